@@ -1,0 +1,1 @@
+"""The suite's environments; each task family in its own subpackage."""

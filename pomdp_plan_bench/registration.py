@@ -1,0 +1,60 @@
+"""Every env id of the suite, registered with gymnasium on `import pomdp_plan_bench`.
+
+Entry points are strings, so registering imports none of the env modules (pybullet, MNIST loading)
+until an env is made. Truncation is the env's own business (it differs between `mode="plan"` and
+`mode="explore"`), so no id sets `max_episode_steps`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import gymnasium
+
+_MAZE = "pomdp_plan_bench.envs.maze.env:MemoryMaze2DEnv"
+_MAZE_VEC = "pomdp_plan_bench.envs.maze.vector_env:MemoryMaze2DVectorEnv"
+_SMNIST = "pomdp_plan_bench.envs.smnist.env:SMNISTEnv"
+_BCM = "pomdp_plan_bench.envs.bcm.env:BlindColorMatchingEnv"
+
+
+@dataclass(frozen=True)
+class EnvEntry:
+    """One registered configuration."""
+
+    id: str
+    entry_point: str
+    kwargs: dict = field(default_factory=dict)
+    vector_entry_point: str | None = None
+    summary: str = ""
+
+
+ENTRIES: tuple[EnvEntry, ...] = (
+    EnvEntry("MemoryMaze2D-9x9-v0", _MAZE, {"size": 9}, _MAZE_VEC,
+             "9x9 procedural maze, 3x3 RGB view, 100-step burn-in, goal L1 > 8"),
+    EnvEntry("MemoryMaze2D-15x15-v0", _MAZE, {"size": 15}, _MAZE_VEC,
+             "15x15 procedural maze, 3x3 RGB view, 300-step burn-in, goal L1 > 12"),
+    EnvEntry("MemoryMaze2D-9x9-LongHorizon-v0", _MAZE, {"size": 9, "long_horizon": True}, _MAZE_VEC,
+             "9x9 maze with a long planning horizon, goal L1 > 5"),
+    EnvEntry("SMNIST-v0", _SMNIST, {"resolution": 28}, None,
+             "superimposed MNIST, 28x28 inputs, 1,568-step context, 784-step plan"),
+    EnvEntry("SMNIST-3.5k-v0", _SMNIST, {"resolution": 42}, None,
+             "superimposed MNIST, inputs upscaled to 42x42, 3,528-step context, 784-step plan"),
+    EnvEntry("SMNIST-6.2k-v0", _SMNIST, {"resolution": 56}, None,
+             "superimposed MNIST, inputs upscaled to 56x56, 6,272-step context, 784-step plan"),
+    EnvEntry("BlindColorMatching-v0", _BCM, {}, None,
+             "PyBullet KUKA iiwa, 3 cubes onto 3 tiles by color, 22-dim blind observation"),
+    EnvEntry("BlindColorMatching-MDP-v0", _BCM, {"observation": "mdp"}, None,
+             "BlindColorMatching with the full 43-dim state (oracle and debugging use)"),
+)
+
+
+def register_envs() -> None:
+    """Register every id; safe to call more than once."""
+    for entry in ENTRIES:
+        if entry.id in gymnasium.registry:
+            continue
+        gymnasium.register(
+            id=entry.id,
+            entry_point=entry.entry_point,
+            vector_entry_point=entry.vector_entry_point,
+            kwargs=dict(entry.kwargs),
+        )

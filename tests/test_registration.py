@@ -1,0 +1,35 @@
+import subprocess
+import sys
+
+import gymnasium
+
+import pomdp_plan_bench
+from pomdp_plan_bench.registration import ENTRIES
+
+
+def test_import_registers_every_id():
+    for entry in ENTRIES:
+        assert entry.id in gymnasium.registry
+
+
+def test_register_envs_is_idempotent_and_accepts_module():
+    gymnasium.register_envs(pomdp_plan_bench)
+    pomdp_plan_bench.register_envs()
+    assert len({e.id for e in ENTRIES}) == len(ENTRIES)
+
+
+def test_module_prefixed_id_resolves_without_prior_import():
+    code = (
+        "import gymnasium, sys\n"
+        "env = gymnasium.make('pomdp_plan_bench:MemoryMaze2D-9x9-v0')\n"
+        "assert env.spec.id == 'MemoryMaze2D-9x9-v0', env.spec.id\n"
+        "assert 'pomdp_plan_bench' in sys.modules\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_cli_list_prints_every_id():
+    out = subprocess.run([sys.executable, "-m", "pomdp_plan_bench.cli", "list"], check=True,
+                         capture_output=True, text=True).stdout
+    for entry in ENTRIES:
+        assert entry.id in out
