@@ -1,0 +1,1 @@
+"""Reference agents: random, oracle, context-oracle and memoryless."""

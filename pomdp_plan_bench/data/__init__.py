@@ -1,0 +1,1 @@
+"""Offline data: dataset cards, collection into Minari datasets, and the window sampler."""

@@ -1,0 +1,1 @@
+"""Scoring: the agent protocol, the per-task evaluation protocol, normalized scores, the leaderboard."""
