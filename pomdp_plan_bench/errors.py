@@ -24,6 +24,34 @@ class DataSourceError(PomdpBenchError, FileNotFoundError):
     """A data file (MNIST folder, dataset) is missing or malformed."""
 
 
+class DatasetCardError(PomdpBenchError, ValueError):
+    """A dataset card (datasets/*.toml) is missing, malformed, or names an unknown env."""
+
+
+class DatasetExistsError(PomdpBenchError, FileExistsError):
+    """Collecting into a dataset id that already exists, without overwrite."""
+
+
+class DatasetVerificationError(PomdpBenchError, ValueError):
+    """A built dataset fails `verify`: checksum, spaces, episode boundaries or split overlap."""
+
+
+class AgentError(PomdpBenchError, ValueError):
+    """An agent string that does not resolve, a factory or checkpoint that fails, or a bad plan."""
+
+
+class SplitLeak(PomdpBenchError, ValueError):
+    """A training dataset card uses the split that scoring evaluates on."""
+
+
+class InvalidBatch(PomdpBenchError, ValueError):
+    """A training/planning batch has a bad shape, dtype or mask (e.g. a mask that is not left-padded)."""
+
+
+class InvalidModelConfig(PomdpBenchError, ValueError):
+    """A baseline model config has a bad value (e.g. a horizon the UNet cannot downsample)."""
+
+
 def reject_unknown_kwargs(env_name: str, unknown: dict) -> None:
     """Raise InvalidEnvArgument naming every unknown kwarg."""
     if unknown:

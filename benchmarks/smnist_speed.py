@@ -1,0 +1,47 @@
+"""Speed of the SMNIST envs: data load (cold and cached), reset in both modes, and step.
+
+Run: python benchmarks/smnist_speed.py
+"""
+from __future__ import annotations
+
+import tempfile
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import pomdp_plan_bench  # noqa: F401  (registers the ids)
+from pomdp_plan_bench.envs.smnist import mnist_source as ms
+
+
+def _per_call(fn, n: int) -> float:
+    """Mean seconds per call of fn over n calls."""
+    start = time.perf_counter()
+    for i in range(n):
+        fn(i)
+    return (time.perf_counter() - start) / n
+
+
+def main() -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        ms.clear_memo()
+        cold = _per_call(lambda i: ms.load_mnist(cache_dir=tmp), 1)
+        ms.clear_memo()
+        warm = _per_call(lambda i: ms.load_mnist(cache_dir=tmp), 1)
+    print(f"embedded MNIST load: cold (parse CSV + write cache) {cold * 1e3:.0f} ms, from the .npy cache {warm * 1e3:.1f} ms")
+    for env_id in ("SMNIST-v0", "SMNIST-3.5k-v0", "SMNIST-6.2k-v0"):
+        plan_env = gym.make(env_id).unwrapped
+        explore_env = gym.make(env_id, mode="explore").unwrapped
+        reset_plan = _per_call(lambda i: plan_env.reset(seed=i), 200)
+        reset_explore = _per_call(lambda i: explore_env.reset(seed=i), 200)
+        action = np.zeros(1, dtype=np.float32)
+        explore_env.reset(seed=0)
+        n_steps = explore_env.total_steps
+        step = _per_call(lambda i: explore_env.step(action), n_steps)
+        print(f"{env_id:15s} L={plan_env.context_length:5d}  reset plan {reset_plan * 1e3:.3f} ms  "
+              f"reset explore {reset_explore * 1e3:.3f} ms  step {step * 1e6:.2f} us "
+              f"({1 / step:,.0f} steps/s, unwrapped)")
+
+
+if __name__ == "__main__":
+    main()
