@@ -44,3 +44,17 @@ class Context:
 
     def __len__(self) -> int:
         return int(len(self.actions))
+
+    def __eq__(self, other: object) -> bool:
+        # Element-wise array equality, so gymnasium's data_equivalence and `==` work on infos.
+        if not isinstance(other, Context):
+            return NotImplemented
+        return _equal(self.observations, other.observations) and _equal(self.actions, other.actions)
+
+    __hash__ = None  # type: ignore[assignment]  # holds mutable arrays
+
+
+def _equal(a: Any, b: Any) -> bool:
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
+    return np.array_equal(np.asarray(a), np.asarray(b))

@@ -32,7 +32,7 @@ ENTRIES: tuple[EnvEntry, ...] = (
              "9x9 procedural maze, 3x3 RGB view, 100-step burn-in, goal L1 > 8"),
     EnvEntry("MemoryMaze2D-15x15-v0", _MAZE, {"size": 15}, _MAZE_VEC,
              "15x15 procedural maze, 3x3 RGB view, 300-step burn-in, goal L1 > 12"),
-    EnvEntry("MemoryMaze2D-9x9-LongHorizon-v0", _MAZE, {"size": 9, "long_horizon": True}, _MAZE_VEC,
+    EnvEntry("MemoryMaze2D-9x9-LongHorizon-v0", _MAZE, {"size": 9, "goal_threshold": 5, "horizon": 256}, _MAZE_VEC,
              "9x9 maze with a long planning horizon, goal L1 > 5"),
     EnvEntry("SMNIST-v0", _SMNIST, {"resolution": 28}, None,
              "superimposed MNIST, 28x28 inputs, 1,568-step context, 784-step plan"),

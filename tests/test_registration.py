@@ -33,3 +33,14 @@ def test_cli_list_prints_every_id():
                          capture_output=True, text=True).stdout
     for entry in ENTRIES:
         assert entry.id in out
+
+
+def test_context_equality_is_elementwise():
+    import numpy as np
+
+    from pomdp_plan_bench import Context
+
+    a = Context({"view": np.zeros((2, 3))}, np.array([0, 1]))
+    assert a == Context({"view": np.zeros((2, 3))}, np.array([0, 1]))
+    assert a != Context({"view": np.ones((2, 3))}, np.array([0, 1]))
+    assert a != Context({"view": np.zeros((2, 3))}, np.array([0, 2]))

@@ -1,0 +1,297 @@
+"""The numpy core shared by `MemoryMaze2DEnv` and `MemoryMaze2DVectorEnv` (STYLE pattern 3).
+
+Everything an episode needs is computed once, at reset, into lookup tables (:class:`MazeTables`):
+the cell each action leads to, the RGB view seen from each cell, and for each cell the walkable
+cells far enough to be a new goal. A step is then a table lookup in both shells (Python indexing in
+the single env, one fancy-indexing gather over all envs in the vector env). The episode start
+(maze choice, start cell, burn-in, goal) is :func:`start_episode`, which both shells call, so a
+vector rollout equals the single-env rollout under the same seeds.
+
+Cells are flat indices ``row * size + col``. Actions: 0 up, 1 down, 2 left, 3 right.
+Goal draws use uniforms from a :class:`UniformStream` (chunks of 64 from the env's generator), so
+the vector env can draw for many envs at once from a (num_envs, 64) buffer and stay bit-identical.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+
+from pomdp_plan_bench.contract import Context, check_mode
+from pomdp_plan_bench.envs.maze.generator import MazeLayout, check_size, generate_maze
+from pomdp_plan_bench.envs.maze.splits import check_split, split_map, split_size
+from pomdp_plan_bench.errors import InvalidEnvArgument
+from pomdp_plan_bench.experts.maze_bfs import ACTION_DELTAS, bfs_distances, greedy_action
+
+ACTION_NAMES: tuple[str, ...] = ("up", "down", "left", "right")
+# Color of view cells that fall outside the map (only for view_size > 3).
+VOID_COLOR: tuple[int, int, int] = (96, 96, 96)
+UNIFORM_CHUNK = 64
+
+# Paper defaults per size: burn-in context length, goal L1 threshold, episode length (B.2);
+# planning horizon is the suite's own choice (the paper does not state it).
+PAPER_DEFAULTS: dict[int, dict[str, int]] = {
+    9: {"burn_in": 100, "goal_threshold": 8, "horizon": 64, "episode_length": 5000},
+    15: {"burn_in": 300, "goal_threshold": 12, "horizon": 128, "episode_length": 10000},
+}
+
+
+@dataclass(frozen=True)
+class MazeParams:
+    """The validated kwargs of a MemoryMaze2D env (shared by the single and vector env)."""
+
+    size: int
+    view_size: int
+    burn_in: int
+    goal_threshold: int
+    horizon: int
+    mode: str
+    split: str | None
+    episode_length: int
+
+    @property
+    def cells(self) -> int:
+        return self.size * self.size
+
+
+def default_params(size: int) -> dict[str, int]:
+    """The defaults for a maze of `size`: the paper's for 9 and 15, else scaled between them."""
+    if size in PAPER_DEFAULTS:
+        return dict(PAPER_DEFAULTS[size])
+    rooms = ((size - 1) // 2) ** 2
+    max_l1 = 2 * (size - 3)  # farthest pair of interior cells
+    frac = (size - 9) / 6  # 0 at 9x9, 1 at 15x15
+    return {
+        "burn_in": round(6.25 * rooms),  # 16 rooms -> 100, 49 rooms -> ~300
+        "goal_threshold": max(1, min(max_l1 - 1, round(8 + 4 * frac))),
+        "horizon": max(16, round(64 + 64 * frac)),
+        "episode_length": max(1000, round(5000 + 5000 * frac)),
+    }
+
+
+def _check_int(env_name: str, name: str, value: object, low: int, hint: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise InvalidEnvArgument(f"{env_name}: {name}={value!r} is invalid; expected an int >= {low} ({hint}).")
+    return int(value)
+
+
+def make_params(env_name: str, size: object, view_size: object, burn_in: object, goal_threshold: object,
+                horizon: object, mode: str, split: object, episode_length: object) -> MazeParams:
+    """Validate the env kwargs (None means the default for `size`) into a MazeParams."""
+    size = check_size(size, env_name)
+    defaults = default_params(size)
+    view_size = _check_int(env_name, "view_size", view_size, 1, "an odd width of the square view, e.g. 3")
+    if view_size % 2 == 0:
+        raise InvalidEnvArgument(f"{env_name}: view_size={view_size} is even; expected an odd int (the agent sits "
+                                 f"at the center), e.g. 3.")
+    values = {}
+    for name, value, low, hint in (
+        ("burn_in", burn_in, 0, "context steps the expert walks at reset in plan mode"),
+        ("goal_threshold", goal_threshold, 0, "a new goal is drawn at L1 distance above it"),
+        ("horizon", horizon, 1, "plan-mode steps before truncation"),
+        ("episode_length", episode_length, 1, "explore-mode steps before truncation"),
+    ):
+        values[name] = defaults[name] if value is None else _check_int(env_name, name, value, low, hint)
+    return MazeParams(size=size, view_size=view_size, mode=check_mode(env_name, mode),
+                      split=check_split(split, env_name), **values)
+
+
+@lru_cache(maxsize=16)
+def l1_matrix(size: int) -> np.ndarray:
+    """(cells, cells) int64 L1 distance between every pair of cells of a size x size grid."""
+    r, c = np.divmod(np.arange(size * size), size)
+    d = np.abs(r[:, None] - r[None, :]) + np.abs(c[:, None] - c[None, :])
+    d.flags.writeable = False
+    return d
+
+
+@lru_cache(maxsize=16)
+def l1_lists(size: int) -> list[list[int]]:
+    """:func:`l1_matrix` as nested Python lists (fast scalar lookups in the single env)."""
+    return l1_matrix(size).tolist()
+
+
+def partial_reward(distance: int | np.ndarray, size: int) -> float | np.ndarray:
+    """The paper's eq. 12 reward for an episode that ends away from the goal: (2*size - L1) / (2*size)."""
+    return (2 * size - distance) / (2 * size)
+
+
+@dataclass(eq=False)
+class MazeTables:
+    """Per-maze lookup tables (read-only arrays; the `far` cache fills as thresholds are used).
+
+    next_cell: (cells, 4) int64, the cell each action leads to (the same cell into a wall).
+    next_rows: next_cell as a list of tuples (the BFS and the single env index it from Python).
+    views: (cells, v, v, 3) uint8, the RGB view centred on each cell.
+    view_list: views as a list of per-cell arrays (one list index per step in the single env).
+    floor: (F,) int64 floor cells, ascending.  walkable: (cells,) bool.
+    """
+
+    layout: MazeLayout
+    next_cell: np.ndarray
+    next_rows: list[tuple[int, ...]]
+    views: np.ndarray
+    view_list: list[np.ndarray]
+    floor: np.ndarray
+    walkable: np.ndarray
+    far: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+    def far_cells(self, threshold: int) -> tuple[np.ndarray, np.ndarray]:
+        """(candidates (cells, K) int16, counts (cells,) int64) of goal cells for each agent cell.
+
+        Row `cell` lists, ascending, the walkable cells at L1 distance > threshold from it; where
+        there are none (a central cell with a large threshold) the farthest walkable cells instead.
+        """
+        if threshold not in self.far:
+            d = l1_matrix(self.layout.size)[self.floor]  # (F, cells)
+            dw = np.where(self.walkable, d, -1)
+            mask = dw > threshold
+            none = ~mask.any(axis=1)
+            if none.any():  # fall back to the farthest walkable cells
+                mask[none] = dw[none] == dw[none].max(axis=1, keepdims=True)
+            counts = np.zeros(self.walkable.shape[0], dtype=np.int64)
+            counts[self.floor] = mask.sum(axis=1)
+            rows, cols = np.nonzero(mask)  # row-major: cols ascending within each row
+            slot = (np.cumsum(mask, axis=1) - 1)[rows, cols]
+            cand = np.zeros((self.walkable.shape[0], int(counts.max())), dtype=np.int16)
+            cand[self.floor[rows], slot] = cols
+            cand.flags.writeable = False
+            counts.flags.writeable = False
+            self.far[threshold] = (cand, counts)
+        return self.far[threshold]
+
+
+def build_tables(layout: MazeLayout, view_size: int) -> MazeTables:
+    """The lookup tables of one maze for views of `view_size`."""
+    size = layout.size
+    cells = size * size
+    walls = layout.walls
+    idx = np.arange(cells)
+    r, c = np.divmod(idx, size)
+    next_cell = np.empty((cells, 4), dtype=np.int64)
+    for a, (dr, dc) in enumerate(ACTION_DELTAS):
+        rr, cc = np.clip(r + dr, 0, size - 1), np.clip(c + dc, 0, size - 1)
+        ok = ~walls[r, c] & ~walls[rr, cc] & ((rr != r) | (cc != c))
+        next_cell[:, a] = np.where(ok, rr * size + cc, idx)
+    next_cell.flags.writeable = False
+
+    pad = view_size // 2
+    padded = np.empty((size + 2 * pad, size + 2 * pad, 3), dtype=np.uint8)
+    padded[...] = VOID_COLOR
+    padded[pad:pad + size, pad:pad + size] = layout.colors
+    # (size, size, 3, v, v) windows -> (cells, v, v, 3); the centre is the cell itself (floor for the agent).
+    windows = sliding_window_view(padded, (view_size, view_size), axis=(0, 1))
+    views = np.ascontiguousarray(windows.transpose(0, 1, 3, 4, 2)).reshape(cells, view_size, view_size, 3)
+    views.flags.writeable = False
+    walkable = ~walls.ravel()
+    walkable.flags.writeable = False
+    floor = np.flatnonzero(walkable)
+    floor.flags.writeable = False
+    return MazeTables(layout=layout, next_cell=next_cell, next_rows=[tuple(row) for row in next_cell.tolist()],
+                      views=views, view_list=list(views), floor=floor, walkable=walkable)
+
+
+@lru_cache(maxsize=512)  # ~100 KB a 15x15 table set; enough for a vector env's live maps
+def split_tables(split: str, size: int, index: int, view_size: int) -> MazeTables:
+    """Cached tables of a split map (a fixed map is reused across many episodes)."""
+    return build_tables(split_map(split, size, index), view_size)
+
+
+class UniformStream:
+    """Uniform [0, 1) draws for goal selection, taken from `rng` in chunks of UNIFORM_CHUNK."""
+
+    __slots__ = ("buffer", "position", "rng")
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self.buffer = rng.random(UNIFORM_CHUNK)  # (UNIFORM_CHUNK,) float64
+        self.position = 0
+
+    def refill(self) -> None:
+        self.buffer = self.rng.random(UNIFORM_CHUNK)
+        self.position = 0
+
+    def next(self) -> float:
+        if self.position == UNIFORM_CHUNK:
+            self.refill()
+        u = float(self.buffer[self.position])
+        self.position += 1
+        return u
+
+
+def draw_goal(tables: MazeTables, threshold: int, cell: int, u: float) -> int:
+    """The goal for an agent at `cell` given the uniform `u` (scalar form of the vector env's draw)."""
+    cand, counts = tables.far_cells(threshold)
+    return int(cand[cell, int(u * int(counts[cell]))])
+
+
+@dataclass
+class EpisodeStart:
+    """Where an episode begins after reset: the maze, agent and goal cells, the burn-in."""
+
+    tables: MazeTables
+    map_index: int  # -1 for split=None
+    cell: int
+    goal: int
+    stream: UniformStream
+    context_cells: np.ndarray  # (N,) int64 agent cell at each context step
+    context_goals: np.ndarray  # (N,) int64 goal cell at each context step
+    context_actions: np.ndarray  # (N,) int64
+
+
+def start_episode(rng: np.random.Generator, params: MazeParams, seed: int | None) -> EpisodeStart:
+    """Choose the maze, start cell and goal from `rng`; in plan mode run the BFS expert's burn-in.
+
+    With a split, a seeded reset uses map ``seed % split_size``; an unseeded one draws the map index
+    from `rng`. With split=None the maze itself is generated from `rng`.
+    """
+    if params.split is None:
+        map_index = -1
+        tables = build_tables(generate_maze(rng, params.size), params.view_size)
+    else:
+        n = split_size(params.split)
+        map_index = int(seed) % n if seed is not None else int(rng.integers(n))
+        tables = split_tables(params.split, params.size, map_index, params.view_size)
+    cell = int(tables.floor[rng.integers(len(tables.floor))])
+    stream = UniformStream(rng)
+    thr = params.goal_threshold
+    goal = draw_goal(tables, thr, cell, stream.next())
+    n_ctx = params.burn_in if params.mode == "plan" else 0
+    cells = np.empty(n_ctx, dtype=np.int64)
+    goals = np.empty(n_ctx, dtype=np.int64)
+    actions = np.empty(n_ctx, dtype=np.int64)
+    if n_ctx:
+        # The burn-in is explore mode driven by the BFS expert: walk to the goal, draw a new far goal, repeat.
+        rows = tables.next_rows
+        dist = bfs_distances(rows, goal)
+        for t in range(n_ctx):
+            a = greedy_action(rows, dist, cell)
+            cells[t], goals[t], actions[t] = cell, goal, a
+            cell = rows[cell][a]
+            if cell == goal:
+                goal = draw_goal(tables, thr, cell, stream.next())
+                dist = bfs_distances(rows, goal)
+        goal = draw_goal(tables, thr, cell, stream.next())  # the goal the agent must plan for
+    return EpisodeStart(tables=tables, map_index=map_index, cell=cell, goal=goal, stream=stream,
+                        context_cells=cells, context_goals=goals, context_actions=actions)
+
+
+def make_context(start: EpisodeStart) -> Context:
+    """The burn-in as a Context: observations {"view": (N,v,v,3), "goal": (N,v,v,3)} uint8, actions (N,) int64."""
+    views = start.tables.views
+    return Context(observations={"view": views[start.context_cells], "goal": views[start.context_goals]},
+                   actions=start.context_actions.copy())
+
+
+def hidden_state(tables: MazeTables, cell: int, goal: int, map_index: int) -> dict[str, np.ndarray]:
+    """The privileged state for info["state"] (fresh arrays: callers may keep or modify them)."""
+    size = tables.layout.size
+    return {
+        "agent": np.array(divmod(cell, size), dtype=np.int64),  # (2,) row, col
+        "goal": np.array(divmod(goal, size), dtype=np.int64),  # (2,) row, col
+        "walls": tables.layout.walls.copy(),  # (size, size) bool
+        "colors": tables.layout.colors.copy(),  # (size, size, 3) uint8
+        "map_index": np.int64(map_index),  # -1 for split=None
+    }

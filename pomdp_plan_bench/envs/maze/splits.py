@@ -1,0 +1,99 @@
+"""The fixed train / validation / test maps of the maze suite (paper B.2: 5,000 training maps,
+100 validation and 100 test maps).
+
+Map ``i`` of a split is ``generate_maze(np.random.default_rng(map_seed(split, size, i)), size)``.
+The seeds come from disjoint SeedSequence streams: one fixed suite entropy, a spawn key
+``(split, size, i)`` per map, so no two maps of any split share a stream, the lists never change
+between releases, and anyone can regenerate them. A validation or test map whose wall layout equals a
+training map's is redrawn (:func:`map_seed`), so no eval maze is a training maze, even with other colors;
+``tests/envs/test_maze_splits.py`` proves it.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from pomdp_plan_bench.envs.maze.generator import MazeLayout, check_size, generate_maze
+from pomdp_plan_bench.errors import InvalidEnvArgument
+
+SPLITS: tuple[str, ...] = ("train", "validation", "test")
+SPLIT_SIZES: dict[str, int] = {"train": 5000, "validation": 100, "test": 100}
+# The suite's fixed root entropy; changing it changes every map of every split (a new version).
+SUITE_ENTROPY = 0x2D_4D454D4F5259_4D415A45  # "2D MEMORY MAZE"
+_SPLIT_KEY = {"train": 0, "validation": 1, "test": 2}
+
+
+def check_split(split: object, env_name: str = "MemoryMaze2D") -> str | None:
+    """Return `split` if it is one of SPLITS or None, else raise InvalidEnvArgument."""
+    if split is not None and split not in SPLITS:
+        raise InvalidEnvArgument(
+            f"{env_name}: split={split!r} is not one of {SPLITS} or None; use 'train' (default), "
+            f"'validation', 'test', or None for unrestricted procedural maps from the seed."
+        )
+    return split  # type: ignore[return-value]
+
+
+def split_size(split: str) -> int:
+    """Number of maps in `split` ('train': 5000, 'validation': 100, 'test': 100)."""
+    check_split(split)
+    if split is None:
+        raise InvalidEnvArgument("split_size: split=None has no fixed maps; use 'train', 'validation' or 'test'.")
+    return SPLIT_SIZES[split]
+
+
+def _candidate_seed(split: str, size: int, index: int, attempt: int) -> np.random.SeedSequence:
+    key = (_SPLIT_KEY[split], size, index) if attempt == 0 else (_SPLIT_KEY[split], size, index, attempt)
+    return np.random.SeedSequence(SUITE_ENTROPY, spawn_key=key)
+
+
+@lru_cache(maxsize=4)
+def _train_walls(size: int) -> frozenset[bytes]:
+    """The wall layouts of every training map of `size` (0.5 s for 9x9, 2 s for 15x15, once a process)."""
+    return frozenset(split_map("train", size, i).walls.tobytes() for i in range(SPLIT_SIZES["train"]))
+
+
+@lru_cache(maxsize=16384)
+def map_seed(split: str, size: int, index: int) -> np.random.SeedSequence:
+    """The SeedSequence that generates map `index` of `split` for mazes of `size`.
+
+    Training map i uses spawn key (0, size, i). Validation / test map i uses (k, size, i), or, if that
+    maze's wall layout equals a training map's, the first (k, size, i, attempt) that does not: small
+    mazes (9x9) repeat layouts often enough that, without this, an eval maze could be a memorized
+    training maze with other colors.
+    """
+    n = split_size(split)
+    size = check_size(size)
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < n:
+        raise InvalidEnvArgument(f"map_seed: index={index!r} is outside split {split!r}; expected an int "
+                                 f"0 <= index < {n}.")
+    index = int(index)
+    if split == "train":
+        return _candidate_seed(split, size, index, 0)
+    train = _train_walls(size)
+    attempt = 0
+    while True:
+        seed = _candidate_seed(split, size, index, attempt)
+        if generate_maze(np.random.default_rng(seed), size).walls.tobytes() not in train:
+            return seed
+        attempt += 1
+
+
+def map_seeds(split: str, size: int) -> list[np.random.SeedSequence]:
+    """Every map seed of `split` for `size`, in map order (the data and scoring code use these)."""
+    return [map_seed(split, size, i) for i in range(split_size(split))]
+
+
+def map_index_for_seed(split: str, seed: int) -> int:
+    """The map a `reset(seed=seed)` uses in `split`: ``seed % split_size(split)``."""
+    return int(seed) % split_size(split)
+
+
+@lru_cache(maxsize=8192)
+def split_map(split: str, size: int, index: int) -> MazeLayout:
+    """Map `index` of `split` (cached; the layout's arrays are read-only).
+
+    The first validation or test map of a size generates every training map of that size once, to
+    keep the splits' wall layouts disjoint (see :func:`map_seed`).
+    """
+    return generate_maze(np.random.default_rng(map_seed(split, size, index)), size)
