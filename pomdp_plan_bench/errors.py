@@ -44,12 +44,20 @@ class SplitLeak(PomdpBenchError, ValueError):
     """A training dataset card uses the split that scoring evaluates on."""
 
 
+class TerminalRequired(PomdpBenchError, RuntimeError):
+    """Interactive play needs a terminal on stdin (or a scripted key sequence)."""
+
+
 class InvalidBatch(PomdpBenchError, ValueError):
     """A training/planning batch has a bad shape, dtype or mask (e.g. a mask that is not left-padded)."""
 
 
 class InvalidModelConfig(PomdpBenchError, ValueError):
     """A baseline model config has a bad value (e.g. a horizon the UNet cannot downsample)."""
+
+
+class InvalidTrainConfig(PomdpBenchError, ValueError):
+    """A training / probing config file (baselines/configs/*.toml) is missing, malformed or has a bad key."""
 
 
 def reject_unknown_kwargs(env_name: str, unknown: dict) -> None:

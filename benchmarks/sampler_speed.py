@@ -1,0 +1,51 @@
+"""Window sampler throughput: windows per second for L=1,000, H=64, batch 256 (target >= 5,000/s).
+
+    python benchmarks/sampler_speed.py                       # maze 9x9, first 64 maps x 5,000 steps
+    python benchmarks/sampler_speed.py --card smnist-1.5k --episodes 128 --context 1568 --horizon 784
+
+Builds the card's first episodes in a temporary folder, loads them into memory (load_arrays) and
+times `WindowSampler.sample`. Figures, not assertions.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+
+import pomdp_plan_bench.data as D
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--card", default="memorymaze2d-9x9")
+    parser.add_argument("--episodes", type=int, default=64)
+    parser.add_argument("--context", type=int, default=1000)
+    parser.add_argument("--horizon", type=int, default=64)
+    parser.add_argument("--batch", type=int, default=256)
+    parser.add_argument("--batches", type=int, default=40)
+    parser.add_argument("--goal", default="hindsight", choices=["hindsight", "dataset", "none"])
+    args = parser.parse_args()
+    sub = D.find_card(args.card).subset(args.episodes)
+    with tempfile.TemporaryDirectory() as root:
+        os.environ["MINARI_DATASETS_PATH"] = root
+        D.collect(sub, workers=2, progress=False)
+        start = time.perf_counter()
+        arrays = D.load_arrays(sub.dataset_id)
+        load_s = time.perf_counter() - start
+    sampler = D.WindowSampler(arrays, args.context, args.horizon, seed=0, goal=args.goal)
+    sampler.sample(args.batch)  # warm-up
+    start = time.perf_counter()
+    for _ in range(args.batches):
+        batch = sampler.sample(args.batch)
+    seconds = time.perf_counter() - start
+    windows = args.batch * args.batches
+    mb = sum(getattr(batch, f).nbytes for f in ("context_obs", "context_actions", "plan_obs", "plan_actions", "goal", "mask")) / 1e6
+    print(f"{sub.name}: {arrays.obs.shape[0]:,} observations of D={arrays.obs.shape[1]} ({arrays.obs.dtype}) in memory, "
+          f"loaded in {load_s:.1f} s")
+    print(f"L={args.context} H={args.horizon} batch={args.batch} goal={args.goal}: {windows / seconds:,.0f} windows/s "
+          f"({seconds / args.batches * 1e3:.1f} ms a batch of {mb:.0f} MB)")
+
+
+if __name__ == "__main__":
+    main()

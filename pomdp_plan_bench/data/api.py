@@ -1,0 +1,62 @@
+"""The offline-data API: load a dataset by id (building a `-mini` card on demand), its statistics."""
+from __future__ import annotations
+
+from typing import Any
+
+from pomdp_plan_bench.data.cards import DatasetCard, find_card
+from pomdp_plan_bench.data.collector import collect, dataset_dir
+from pomdp_plan_bench.data.stats import NormalizationStats
+from pomdp_plan_bench.data.storage import read_metadata
+from pomdp_plan_bench.errors import DatasetCardError, DataSourceError
+
+
+def _card_or_none(name_or_id: str) -> DatasetCard | None:
+    try:
+        return find_card(name_or_id)
+    except DatasetCardError:
+        return None
+
+
+def _dataset_id(name_or_id: str) -> str:
+    card = _card_or_none(name_or_id)
+    return card.dataset_id if card is not None else name_or_id
+
+
+def load(name_or_id: str, build_mini: bool = True, verify: bool = False) -> Any:
+    """The `minari.MinariDataset` of a card name or dataset id.
+
+    A dataset that is not built yet is collected first if its card is a `-mini` card and
+    `build_mini` is True (seconds); a full dataset must be collected explicitly (`pomdp-bench collect`).
+    verify: run `pomdp_plan_bench.data.verify` first and raise DatasetVerificationError on a failure.
+    """
+    import minari
+
+    card = _card_or_none(name_or_id)
+    dataset_id = card.dataset_id if card is not None else name_or_id
+    if not (dataset_dir(dataset_id) / "data").exists():
+        if card is not None and card.is_mini and build_mini:
+            collect(card, progress=False)
+        else:
+            how = f"run `pomdp-bench collect {card.name}`" if card is not None else "see `pomdp-bench datasets list` for the cards"
+            raise DataSourceError(f"dataset {dataset_id} is not built under {dataset_dir(dataset_id).parent}; {how}.")
+    if verify:
+        if card is None:
+            raise DataSourceError(f"verify=True needs the card of {dataset_id}; see `pomdp-bench datasets list`.")
+        from pomdp_plan_bench.data.checks import verify as run_checks
+
+        run_checks(card).raise_if_failed()
+    return minari.load_dataset(dataset_id)
+
+
+def load_stats(name_or_id: str) -> NormalizationStats:
+    """The normalization statistics stored with a built dataset."""
+    dataset_id = _dataset_id(name_or_id)
+    data = dataset_dir(dataset_id) / "data"
+    if not data.exists():
+        raise DataSourceError(f"dataset {dataset_id} is not built; run `pomdp-bench collect` for its card first.")
+    meta = read_metadata(data)
+    try:
+        return NormalizationStats.from_summary(meta["pomdp_plan_bench"]["normalization"])
+    except KeyError:
+        raise DataSourceError(f"dataset {dataset_id} has no normalization statistics in its metadata.json; "
+                              "it was not built by `pomdp-bench collect`; rebuild it.") from None

@@ -1,0 +1,198 @@
+"""The context/plan window sampler: batches of `WindowBatch` cut from episodes held in memory.
+
+All episodes are concatenated into one flat array (observations (N, D), actions (N', ...)) with
+episode offsets; a batch is pure index arithmetic plus one fancy-indexing gather per field, never a
+Python loop over steps or windows.
+
+Burn-in rules (the paper's): a window lies inside one episode. A window is a plan start p in an
+episode with T actions: the plan is o_p..o_{p+H-1} with actions a_p..a_{p+H-1} (so p + H <= T),
+the context the L steps before it, o_{p-L}..o_{p-1} with their actions. Where p < L (a window
+near the episode start) the context is shorter: it is left-padded with zeros and `mask` is False
+there. p >= min_context, so every window has at least that many real context steps. Windows are
+drawn uniformly over all valid (episode, p) pairs.
+
+Goal (option `goal`):
+* "hindsight" (default, for goal-conditioned planning): the flattened observation, without the
+  Dict key `goal_key`, that the plan's last action leads to, o_{p+H}: the place the plan actually
+  reaches. For the maze that is the 3x3 view at the plan's end.
+* "dataset": the observation's own goal field (`goal_key`, e.g. the maze's goal) at the plan start o_p.
+* "none": no goal (G = 0), for tasks without one.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import h5py
+import numpy as np
+
+from pomdp_plan_bench.data.flat import common_dtype, flatten_observations, obs_keys
+from pomdp_plan_bench.data.windows import WindowBatch
+from pomdp_plan_bench.errors import InvalidEnvArgument
+
+GOALS: tuple[str, ...] = ("hindsight", "dataset", "none")
+
+
+@dataclass(frozen=True)
+class EpisodeArrays:
+    """Every episode of a dataset, concatenated."""
+
+    obs: np.ndarray  # (N_obs, D) uint8 or float32: each episode's T+1 flattened observations, in episode order
+    actions: np.ndarray  # (N_act,) int64 or (N_act, A) float32: each episode's T actions
+    obs_offsets: np.ndarray  # (E+1,) int64: episode e's observations are obs[obs_offsets[e]:obs_offsets[e+1]]
+    act_offsets: np.ndarray  # (E+1,) int64: likewise for actions
+    hindsight: np.ndarray  # (N_obs, G_h) observations without the goal key (the hindsight goal source)
+    goal_field: np.ndarray | None  # (N_obs, G_d) the goal key, None if the observation has none
+    discrete: bool  # actions are Discrete indices
+
+    @property
+    def num_episodes(self) -> int:
+        return int(len(self.act_offsets) - 1)
+
+    @property
+    def lengths(self) -> np.ndarray:
+        """(E,) actions per episode."""
+        return np.diff(self.act_offsets)
+
+
+def _data_path(source: Any) -> Path:
+    """The data/ folder of a MinariDataset, a dataset id or a path."""
+    storage = getattr(source, "storage", None) or getattr(source, "_data", None)
+    if storage is not None:
+        return Path(storage.data_path)
+    path = Path(source)
+    if path.is_dir():
+        return path / "data" if (path / "data").is_dir() else path
+    from pomdp_plan_bench.data.collector import dataset_dir
+
+    return dataset_dir(str(source)) / "data"
+
+
+def _read(node: h5py.Group | h5py.Dataset) -> Any:
+    if isinstance(node, h5py.Group):
+        return {k: node[k][()] for k in node}
+    return node[()]
+
+
+def load_arrays(source: Any, episodes: range | list[int] | None = None, goal_key: str = "goal") -> EpisodeArrays:
+    """Read a dataset's episodes (all, or `episodes`) into one `EpisodeArrays`.
+
+    source: a MinariDataset, a dataset id, or the dataset's folder.
+    """
+    from minari.dataset.minari_storage import MinariStorage
+
+    data = _data_path(source)
+    storage = MinariStorage.read(data)
+    obs_space, act_space = storage.observation_space, storage.action_space
+    keys = obs_keys(obs_space)
+    dtype = common_dtype(obs_space)
+    hind_keys = obs_keys(obs_space, exclude=(goal_key,))
+    has_goal = isinstance(obs_space, gym.spaces.Dict) and goal_key in obs_space.spaces
+    discrete = isinstance(act_space, gym.spaces.Discrete)
+    ids = range(storage.total_episodes) if episodes is None else episodes
+    obs_parts, act_parts = [], []
+    with h5py.File(data / "main_data.hdf5", "r") as f:
+        for i in ids:
+            group = f[f"episode_{i}"]
+            obs_parts.append(flatten_observations(_read(group["observations"]), obs_space, keys, dtype))
+            act_parts.append(np.asarray(group["actions"][()]))
+    obs = np.concatenate(obs_parts) if obs_parts else np.zeros((0, 0), dtype)
+    actions = np.concatenate(act_parts)
+    actions = actions.astype(np.int64 if discrete else np.float32, copy=False)
+    obs_offsets = np.concatenate([[0], np.cumsum([len(o) for o in obs_parts])]).astype(np.int64)
+    act_offsets = np.concatenate([[0], np.cumsum([len(a) for a in act_parts])]).astype(np.int64)
+    if isinstance(obs_space, gym.spaces.Dict):
+        # Column ranges of each key inside the flat observation, to cut the goal sources out of it.
+        widths = {k: int(np.prod(obs_space.spaces[k].shape, dtype=int)) for k in keys}
+        starts = dict(zip(keys, np.concatenate([[0], np.cumsum([widths[k] for k in keys])])))
+        hind_cols = np.concatenate([np.arange(starts[k], starts[k] + widths[k]) for k in hind_keys]) if hind_keys else np.zeros(0, int)
+        contiguous = len(hind_cols) > 0 and np.array_equal(hind_cols, np.arange(hind_cols[0], hind_cols[0] + len(hind_cols)))
+        # A column slice is a view (no copy of the whole dataset); the maze's "view" key is one.
+        hindsight = obs[:, hind_cols[0]:hind_cols[0] + len(hind_cols)] if contiguous else obs[:, hind_cols]
+        goal_field = obs[:, starts[goal_key]:starts[goal_key] + widths[goal_key]] if has_goal else None
+    else:
+        hindsight, goal_field = obs, None
+    return EpisodeArrays(obs, actions, obs_offsets, act_offsets, hindsight, goal_field, discrete)
+
+
+class WindowSampler:
+    """Seeded, reproducible batches of context/plan windows (see the module docstring for the rules)."""
+
+    def __init__(self, arrays: EpisodeArrays, context_length: int, plan_horizon: int, seed: int | None = None,
+                 min_context: int = 1, goal: str = "hindsight") -> None:
+        if context_length < 1 or plan_horizon < 1:
+            raise InvalidEnvArgument(f"context_length={context_length} and plan_horizon={plan_horizon} must be >= 1.")
+        if not 0 <= min_context <= context_length:
+            raise InvalidEnvArgument(f"min_context={min_context} must lie in [0, context_length={context_length}].")
+        if goal not in GOALS:
+            raise InvalidEnvArgument(f"goal={goal!r} is not one of {GOALS}.")
+        if goal == "dataset" and arrays.goal_field is None:
+            raise InvalidEnvArgument("goal='dataset' but the observations have no goal field; use goal='hindsight' or 'none'.")
+        self.arrays, self.L, self.H = arrays, context_length, plan_horizon
+        self.min_context, self.goal = min_context, goal
+        self.rng = np.random.default_rng(seed)
+        # Episode e has max(0, T_e - H - min_context + 1) plan starts p in [min_context, T_e - H].
+        self.counts = np.maximum(arrays.lengths - plan_horizon - min_context + 1, 0)  # (E,)
+        self.cum = np.concatenate([[0], np.cumsum(self.counts)]).astype(np.int64)  # (E+1,)
+        if self.cum[-1] == 0:
+            raise InvalidEnvArgument(
+                f"no episode is long enough for plan_horizon={plan_horizon} with min_context={min_context} "
+                f"(longest episode: {int(arrays.lengths.max(initial=0))} steps); lower them.")
+
+    @classmethod
+    def from_dataset(cls, source: Any, context_length: int, plan_horizon: int, seed: int | None = None,
+                     min_context: int = 1, goal: str = "hindsight", goal_key: str = "goal") -> WindowSampler:
+        """Load `source` (a MinariDataset, dataset id or folder) into memory and sample from it."""
+        return cls(load_arrays(source, goal_key=goal_key), context_length, plan_horizon, seed, min_context, goal)
+
+    @property
+    def num_windows(self) -> int:
+        """How many distinct windows the dataset holds."""
+        return int(self.cum[-1])
+
+    def window_starts(self, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
+        """Draw (episode, plan start p) for a batch: (B,) int64 each."""
+        u = self.rng.integers(0, self.cum[-1], size=batch_size)
+        episode = np.searchsorted(self.cum, u, side="right") - 1
+        return episode, self.min_context + (u - self.cum[episode])
+
+    def sample(self, batch_size: int) -> WindowBatch:
+        """One batch of `batch_size` windows."""
+        return self.gather(*self.window_starts(batch_size))
+
+    def batches(self, batch_size: int) -> Iterator[WindowBatch]:
+        """An endless stream of batches."""
+        while True:
+            yield self.sample(batch_size)
+
+    def gather(self, episode: np.ndarray, p: np.ndarray) -> WindowBatch:
+        """The windows with plan start `p` in episodes `episode` ((B,) each)."""
+        a = self.arrays
+        rel_ctx = p[:, None] - self.L + np.arange(self.L)  # (B, L) step index inside the episode
+        mask = rel_ctx >= 0  # (B, L)
+        rel_ctx = np.maximum(rel_ctx, 0)
+        rel_plan = p[:, None] + np.arange(self.H)  # (B, H)
+        # np.take, not a[idx]: about 3x faster for row gathers of a 2-d array.
+        ctx_obs = np.take(a.obs, a.obs_offsets[episode][:, None] + rel_ctx, axis=0)  # (B, L, D) in the stored dtype
+        ctx_act = np.take(a.actions, a.act_offsets[episode][:, None] + rel_ctx, axis=0)
+        ctx_obs[~mask] = 0  # zero the padding before the float cast: cheaper on uint8
+        ctx_act[~mask] = 0
+        plan_obs = np.take(a.obs, a.obs_offsets[episode][:, None] + rel_plan, axis=0)  # (B, H, D)
+        plan_act = np.take(a.actions, a.act_offsets[episode][:, None] + rel_plan, axis=0)
+        if self.goal == "hindsight":
+            goal = np.take(a.hindsight, a.obs_offsets[episode] + p + self.H, axis=0)  # o_{p+H}
+        elif self.goal == "dataset":
+            goal = np.take(a.goal_field, a.obs_offsets[episode] + p, axis=0)
+        else:
+            goal = np.zeros((len(p), 0))
+        return WindowBatch(
+            context_obs=ctx_obs.astype(np.float32, copy=False),
+            context_actions=ctx_act,
+            plan_obs=plan_obs.astype(np.float32, copy=False),
+            plan_actions=plan_act,
+            goal=goal.astype(np.float32, copy=False),
+            mask=mask,
+        )

@@ -1,0 +1,129 @@
+"""Minari 0.5's on-disk layout, written directly with h5py (chunked, compressed, deterministic).
+
+A dataset `ns/name-v0` lives at `$MINARI_DATASETS_PATH/ns/name-v0/data/` with two files:
+
+* `main_data.hdf5`: one group `episode_{i}` per episode (attrs `id`, `seed`, `total_steps`) holding
+  `observations` (T+1 rows; a group of datasets for a Dict space), `actions`, `rewards`,
+  `terminations`, `truncations` (T rows) and `infos/state/<key>` (T+1 rows), as Minari's own
+  HDF5 writer lays them out, so `minari.load_dataset` and `minari show` read it unchanged.
+* `metadata.json`: Minari's metadata keys plus ours under `pomdp_plan_bench`.
+
+Why not Minari's writer: it stores every array unchunked-uncompressed in effect (chunks=True,
+no filter), about 4-30x larger than needed here; h5py filters (gzip/lzf) are read transparently
+by Minari's reader. Determinism: no timestamps (track_times=False), fixed creation order
+(track_order=True, as Minari), a pinned file-format version (libver), fixed chunk shapes, and
+episodes are copied from the shard files into the main file in episode order, so the bytes do
+not depend on how many workers built the shards. The checksum is sha256 over the bytes of
+`main_data.hdf5` only (metadata.json carries the checksum and a size in MB, so it is not hashed).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import h5py
+import numpy as np
+
+from pomdp_plan_bench.data.episodes import Episode
+
+MAIN_FILE = "main_data.hdf5"
+METADATA_FILE = "metadata.json"
+LIBVER = ("v110", "v110")  # pinned so a newer HDF5 library writes the same object-header format
+CHUNK_ROWS = 8192  # rows per chunk along time; fixed so the layout never depends on the machine
+
+
+def open_h5(path: Path, mode: str) -> h5py.File:
+    """Open an HDF5 file with the settings every file of a dataset uses."""
+    if mode == "r":
+        return h5py.File(path, "r")
+    return h5py.File(path, mode, libver=LIBVER, track_order=True, track_times=False)
+
+
+def _filters(compression: str, dtype: np.dtype) -> dict:
+    if compression == "none":
+        return {}
+    opts: dict[str, Any] = {"compression": compression}
+    if compression == "gzip":
+        opts["compression_opts"] = 6  # zlib's default; level 4 is 2-3x larger on these repetitive arrays
+    if dtype.itemsize > 1:
+        opts["shuffle"] = True  # byte-shuffle: the high bytes of small ints/floats compress away
+    return opts
+
+
+def _write_array(group: h5py.Group, key: str, data: np.ndarray, compression: str) -> None:
+    data = np.ascontiguousarray(data)
+    rows = max(1, min(len(data), CHUNK_ROWS))
+    group.create_dataset(key, data=data, chunks=(rows, *data.shape[1:]), maxshape=(None, *data.shape[1:]),
+                         track_times=False, **_filters(compression, data.dtype))
+
+
+def _write_tree(group: h5py.Group, key: str, data: Any, compression: str) -> None:
+    if isinstance(data, dict):
+        sub = group.create_group(key, track_order=True)
+        for k in sorted(data):  # Minari reads Dict keys by name; sorted keeps the bytes fixed
+            _write_tree(sub, k, data[k], compression)
+    else:
+        _write_array(group, key, np.asarray(data), compression)
+
+
+def write_episode(file: h5py.File, episode_id: int, episode: Episode, compression: str) -> None:
+    """Write one episode group, in Minari's layout."""
+    group = file.create_group(f"episode_{episode_id}", track_order=True)
+    group.attrs["id"] = np.int64(episode_id)
+    group.attrs["seed"] = np.int64(episode.seed)
+    group.attrs["total_steps"] = np.int64(episode.num_steps)
+    _write_tree(group, "observations", episode.observations, compression)
+    _write_tree(group, "actions", episode.actions, compression)
+    _write_array(group, "rewards", episode.rewards, compression)
+    _write_array(group, "terminations", episode.terminations, compression)
+    _write_array(group, "truncations", episode.truncations, compression)
+    if episode.state:
+        _write_tree(group, "infos", {"state": episode.state}, compression)
+
+
+def merge_shards(shard_files: list[Path], out: Path) -> int:
+    """Copy every episode group of the shards (in order) into `out`; return the number of episodes.
+
+    h5py's copy (H5Ocopy) moves the compressed chunks as they are, without re-compressing.
+    """
+    n = 0
+    with open_h5(out, "w") as dst:
+        for path in shard_files:
+            with open_h5(path, "r") as src:
+                for name in sorted(src, key=lambda s: int(s.split("_")[1])):
+                    expected = f"episode_{n}"
+                    if name != expected:
+                        raise ValueError(f"shard {path} holds {name} where {expected} was expected; delete the build folder and collect again.")
+                    src.copy(src[name], dst, name=name)
+                    n += 1
+    return n
+
+
+def file_sha256(path: Path) -> str:
+    """sha256 (hex) of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 22), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_metadata(data_dir: Path, metadata: dict) -> None:
+    """Write metadata.json (temporary name, then rename)."""
+    tmp = data_dir / (METADATA_FILE + ".tmp")
+    tmp.write_text(json.dumps(metadata, sort_keys=False))
+    os.replace(tmp, data_dir / METADATA_FILE)
+
+
+def read_metadata(data_dir: Path) -> dict:
+    return json.loads((Path(data_dir) / METADATA_FILE).read_text())
+
+
+def space_json(space: gym.Space) -> str:
+    from minari.serialization import serialize_space
+
+    return serialize_space(space)
