@@ -1,6 +1,8 @@
 """The `pomdp-bench` command line. Each command parses, calls one library function and prints."""
 from __future__ import annotations
 
+from typing import Annotated
+
 import typer
 
 app = typer.Typer(
@@ -25,6 +27,263 @@ def list_envs() -> None:
         vector = " (native vector)" if entry.vector_entry_point else ""
         typer.echo(f"{entry.id:<{width}}  {entry.summary}{vector}")
         typer.echo(f"{'':<{width}}  entry_point={entry.entry_point} kwargs={entry.kwargs}")
+
+
+def _fail(error: Exception) -> None:
+    """Print a package error as one clear line (no traceback) and exit 2."""
+    typer.echo(f"error: {error}", err=True)
+    raise typer.Exit(2)
+
+
+@app.command("collect")
+def collect_cmd(
+    dataset: str = typer.Argument(..., help="card name (datasets/NAME.toml) or dataset id"),
+    workers: int = typer.Option(1, "--workers", "-w", help="parallel shard builders (the bytes do not depend on it)"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace an existing dataset of this id"),
+    executor: str = typer.Option("process", "--executor", help="process | ray"),
+    address: str = typer.Option(None, "--address", help="Ray cluster address (with --executor ray)"),
+    update_card: bool = typer.Option(False, "--update-card", help="write this build's checksum and size into the card"),
+) -> None:
+    """Build a Minari dataset from its card; resumes an interrupted build."""
+    from pomdp_plan_bench.data import collect, find_card
+    from pomdp_plan_bench.errors import PomdpBenchError
+
+    try:
+        r = collect(find_card(dataset), workers=workers, overwrite=overwrite, executor=executor, address=address, update_card=update_card)
+    except PomdpBenchError as e:
+        _fail(e)
+    match = {None: "no-canonical-checksum", True: "matches-card", False: "DIFFERS-FROM-CARD"}[r.matches_card]
+    typer.echo(f"dataset_id={r.dataset_id} path={r.path} episodes={r.num_episodes} steps={r.num_steps} "
+               f"sha256={r.sha256} size_bytes={r.size_bytes} seconds={r.seconds:.1f} steps_per_s={r.steps_per_second:.0f} "
+               f"shards_built={r.shards_built} shards_reused={r.shards_reused} card={match}{' card-updated' if r.card_updated else ''}")
+    if r.matches_card is False and not r.card_updated:
+        typer.echo(f"error: the build differs from the card's canonical checksum; the env or the writer changed. "
+                   f"Bump the env's version, or refresh the card with --update-card.", err=True)
+        raise typer.Exit(1)
+
+
+datasets_app = typer.Typer(help="Dataset cards and built datasets: list | show ID | verify ID.", no_args_is_help=True)
+app.add_typer(datasets_app, name="datasets")
+
+
+@datasets_app.command("list")
+def datasets_list() -> None:
+    """Print every dataset card, and whether its dataset is built here."""
+    from pomdp_plan_bench.data import dataset_dir, list_cards
+    from pomdp_plan_bench.errors import PomdpBenchError
+
+    try:
+        cards = list_cards()
+    except PomdpBenchError as e:
+        _fail(e)
+    for c in cards:
+        built = "built" if (dataset_dir(c.dataset_id) / "data").exists() else "-"
+        canon = "checksum" if c.sha256 else "no-checksum"
+        typer.echo(f"{c.name:<34} {c.dataset_id:<52} {c.split:<10} {c.num_episodes}x{c.episode_length} {canon} {built}")
+
+
+@datasets_app.command("show")
+def datasets_show(dataset: str = typer.Argument(..., help="card name or dataset id")) -> None:
+    """Print a card's fields (and its build's metadata if built)."""
+    from dataclasses import asdict
+
+    from pomdp_plan_bench.data import dataset_dir, find_card
+    from pomdp_plan_bench.data.storage import read_metadata
+    from pomdp_plan_bench.errors import PomdpBenchError
+
+    try:
+        card = find_card(dataset)
+    except PomdpBenchError as e:
+        _fail(e)
+    for key, value in asdict(card).items():
+        typer.echo(f"{key} = {value}")
+    data = dataset_dir(card.dataset_id) / "data"
+    if data.exists():
+        meta = read_metadata(data)
+        typer.echo(f"built = {data.parent}  total_episodes={meta['total_episodes']} total_steps={meta['total_steps']} "
+                   f"sha256={meta['pomdp_plan_bench']['checksum']['sha256']}")
+    else:
+        typer.echo("built = no")
+
+
+@datasets_app.command("verify")
+def datasets_verify(dataset: str = typer.Argument(..., help="card name or dataset id")) -> None:
+    """Recompute checksums and check spaces, episode boundaries and split overlap; exit 1 on failure."""
+    from pomdp_plan_bench.data import find_card, verify
+    from pomdp_plan_bench.errors import PomdpBenchError
+
+    try:
+        report = verify(find_card(dataset))
+    except PomdpBenchError as e:
+        _fail(e)
+    for c in report.checks:
+        typer.echo(f"{'ok  ' if c.ok else 'FAIL'} {c.name}: {c.detail}")
+    if not report.ok:
+        raise typer.Exit(1)
+
+
+@app.command("score")
+def score_cmd(
+    env_id: str = typer.Argument(..., help="registered env id, e.g. MemoryMaze2D-9x9-v0"),
+    agent: str = typer.Option(..., help="random | oracle | context-oracle | memoryless, or module:factory"),
+    checkpoint: str = typer.Option(None, help="checkpoint path handed to the agent factory"),
+    episodes: int = typer.Option(100, help="test episodes; episode i is reset(seed=i)"),
+    seed: int = typer.Option(0, help="run seed (the agent's per-episode seeds derive from it)"),
+    workers: int = typer.Option(1, help="parallel worker processes (same numbers as 1)"),
+    replan_every: int = typer.Option(None, help="closed loop: re-plan every k steps (default: open loop)"),
+    dataset_id: str = typer.Option(None, help="training dataset id, recorded and checked against the test split"),
+    out: str = typer.Option(None, help="write the JSON result here (atomically)"),
+) -> None:
+    """Score an agent on the test episodes of ENV_ID; print a table, optionally write JSON."""
+    from pomdp_plan_bench.errors import PomdpBenchError
+    from pomdp_plan_bench.scoring.harness import (
+        ScoreConfig,
+        format_table,
+        score_to_file,
+    )
+
+    config = ScoreConfig(env_id=env_id, agent=agent, checkpoint=checkpoint, episodes=episodes, seed=seed,
+                         workers=workers, replan_every=replan_every, dataset_id=dataset_id)
+    try:
+        result = score_to_file(config, out)
+    except PomdpBenchError as e:
+        _fail(e)
+    typer.echo(format_table(result))
+    if out:
+        typer.echo(f"wrote {out}")
+    if result.failed:
+        typer.echo(f"warning: {result.failed} of {len(result.episodes)} episodes failed (scored as worst); "
+                   f"see the reasons in the per-episode records.", err=True)
+        if result.failed == len(result.episodes):
+            raise typer.Exit(1)
+
+
+@app.command("leaderboard")
+def leaderboard_cmd(
+    results: Annotated[list[str], typer.Argument(help="result JSON files written by `pomdp-bench score --out`")],
+    markdown: str = typer.Option(None, help="write the Markdown leaderboard here"),
+    csv: str = typer.Option(None, help="write the CSV (long format) here"),
+    figure: str = typer.Option(None, help="write the PNG figure here"),
+) -> None:
+    """Aggregate score results into a Markdown table (Table 1 layout), a CSV and a figure."""
+    from pomdp_plan_bench.errors import PomdpBenchError
+    from pomdp_plan_bench.scoring.leaderboard import write_leaderboard
+
+    try:
+        typer.echo(write_leaderboard(results, markdown=markdown, csv_path=csv, figure=figure))
+    except PomdpBenchError as e:
+        _fail(e)
+
+
+@app.command("play")
+def play_cmd(
+    env_id: str = typer.Argument("MemoryMaze2D-9x9-v0", help="a MemoryMaze2D id"),
+    seed: int = typer.Option(0, help="episode seed (with the test split: test map SEED, as `score` plays it)"),
+    show_map: bool = typer.Option(False, "--show-map", help="also draw the whole map (the agent never sees it)"),
+    mode: str = typer.Option("plan", help="plan (the scored task, after the burn-in) | explore"),
+    split: str = typer.Option("test", help="train | validation | test"),
+    keys: str = typer.Option(None, help="scripted keys instead of the terminal, e.g. wwdds (w/a/s/d, q quits)"),
+    context_delay: float = typer.Option(None, help="seconds per replayed burn-in step (0 skips the replay)"),
+) -> None:
+    """Play a maze yourself: arrow keys or WASD move, q quits; prints the return at the end."""
+    from pomdp_plan_bench.errors import PomdpBenchError
+    from pomdp_plan_bench.play import play, tokenize
+
+    try:
+        play(env_id, seed=seed, keys=None if keys is None else tokenize(keys), show_map=show_map, mode=mode,
+             split=split, context_delay=context_delay)
+    except PomdpBenchError as e:
+        _fail(e)
+
+
+@app.command("render")
+def render_cmd(
+    env_id: str = typer.Argument(..., help="registered env id, e.g. MemoryMaze2D-9x9-v0"),
+    seed: int = typer.Option(0, help="episode seed (episode SEED of `pomdp-bench score`)"),
+    agent: str = typer.Option("oracle", help="random | oracle | context-oracle | memoryless, or module:factory"),
+    checkpoint: str = typer.Option(None, help="checkpoint path handed to the agent factory"),
+    out: str = typer.Option("episode.gif", help="the GIF to write"),
+    every: int = typer.Option(1, help="keep a frame every k steps"),
+    fps: float = typer.Option(8.0, help="GIF frames per second"),
+    max_frames: int = typer.Option(300, help="at most this many frames"),
+) -> None:
+    """Write a GIF of AGENT's episode on ENV_ID, with the plan it imagined beside what happened."""
+    from pomdp_plan_bench.errors import PomdpBenchError
+    from pomdp_plan_bench.render_episode import render_episode
+
+    try:
+        rec = render_episode(env_id, out, seed=seed, agent=agent, checkpoint=checkpoint, every=every, fps=fps,
+                             max_frames=max_frames)
+    except PomdpBenchError as e:
+        _fail(e)
+    typer.echo(f"wrote {out}: {len(rec.frames)} frames, {rec.steps} steps, return {rec.total_return:.3f}, "
+               f"plan length {rec.plan_length}")
+
+
+@app.command("train")
+def train_cmd(
+    config: str = typer.Argument(..., help="experiment config, e.g. baselines/configs/memorymaze2d-9x9-ssm-cpu.toml"),
+    out: str = typer.Option(None, help="output folder (default: [train] out_dir, else runs/NAME); resumes if it holds a run"),
+    steps: int = typer.Option(None, help="override [train] steps"),
+    minutes: float = typer.Option(None, help="override [train] max_minutes (stop and checkpoint after this budget)"),
+    device: str = typer.Option(None, help="override [train] device (auto | cpu | cuda)"),
+) -> None:
+    """Train a baseline from a TOML config; writes model.pt, train_state.pt and log.csv."""
+    from pomdp_plan_bench.errors import PomdpBenchError
+
+    try:
+        from pomdiffuser.training import load_config, train
+
+        cfg = load_config(config)
+        overrides = {k: v for k, v in {"out_dir": out, "steps": steps, "max_minutes": minutes, "device": device}.items()
+                     if v is not None}
+        result = train(cfg.with_overrides(train=overrides) if overrides else cfg)
+    except PomdpBenchError as e:
+        _fail(e)
+    typer.echo(f"trained {cfg.name}: step={result.step} loss={result.loss:.4f} seconds={result.seconds:.0f} "
+               f"checkpoint={result.checkpoint}{' (stopped early; run again to resume)' if result.stopped_early else ''}")
+
+
+@app.command("quickstart")
+def quickstart_cmd(
+    out: str = typer.Option("runs/quickstart", help="output folder"),
+    minutes: float = typer.Option(10.0, help="training budget in minutes"),
+    steps: int = typer.Option(None, help="training steps (default: the embedded config's)"),
+    episodes: int = typer.Option(100, help="test episodes to score each agent on"),
+    tiny: bool = typer.Option(False, "--tiny", help="a seconds-long smoke run (tiny model, few steps and episodes)"),
+) -> None:
+    """Build the mini maze dataset, train SSM-POMDiffuser on CPU, score it against the references."""
+    from pomdp_plan_bench.errors import PomdpBenchError
+
+    try:
+        from pomdiffuser.quickstart import quickstart
+
+        result = quickstart(out=out, minutes=minutes, steps=steps, episodes=episodes, tiny=tiny)
+    except PomdpBenchError as e:
+        _fail(e)
+    typer.echo(result.leaderboard)
+    typer.echo(f"figure: {result.figure}\ncheckpoint: {result.checkpoint}")
+
+
+@app.command("probe")
+def probe_cmd(
+    checkpoint: str = typer.Option(..., help="a model.pt written by `pomdp-bench train` (maze data)"),
+    steps: int = typer.Option(2000, help="probe decoder training steps"),
+    train_windows: int = typer.Option(4096, help="(belief, layout) pairs from the training dataset"),
+    test_maps: int = typer.Option(100, help="test-split maps to evaluate on"),
+    seed: int = typer.Option(0, help="seed of the probe (windows, decoder init)"),
+    out: str = typer.Option(None, help="write the JSON result here"),
+) -> None:
+    """Belief probing (paper 5.6 / appendix C): decode the maze layout from the frozen memory."""
+    from pomdp_plan_bench.errors import PomdpBenchError
+
+    try:
+        from pomdiffuser.probing import probe
+
+        result = probe(checkpoint, steps=steps, train_windows=train_windows, test_maps=test_maps, seed=seed, out=out)
+    except PomdpBenchError as e:
+        _fail(e)
+    typer.echo(result.summary())
 
 
 def main() -> None:

@@ -1,1 +1,38 @@
-"""Reference agents: random, oracle, context-oracle and memoryless."""
+"""Reference agents: random, oracle, context-oracle and memoryless.
+
+They fix the two ends of the normalized score (random = 0, oracle = 100) and bracket what memory is
+worth: ``context-oracle`` plans from what the burn-in context revealed and nothing else, while
+``memoryless`` plans from the current observation (and goal) alone. Each is named on the command
+line (``--agent oracle``) and resolved through :data:`REFERENCE_AGENTS`; only entries here can opt
+into the harness's privileged channel (``privileged=True``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class ReferenceAgent:
+    """A built-in agent: its factory ("module:function") and whether it reads privileged state."""
+
+    name: str
+    factory: str
+    privileged: bool
+    summary: str
+
+
+REFERENCE_AGENTS: dict[str, ReferenceAgent] = {
+    a.name: a
+    for a in (
+        ReferenceAgent("random", "pomdp_plan_bench.agents.random_agent:make", False,
+                       "uniformly random actions over the whole horizon (the lower reference)"),
+        ReferenceAgent("oracle", "pomdp_plan_bench.agents.oracle:make", True,
+                       "the env's expert replayed on a twin of the episode (privileged; the upper reference)"),
+        ReferenceAgent("context-oracle", "pomdp_plan_bench.agents.context_oracle:make", False,
+                       "exact planning from what the context revealed (no learning)"),
+        ReferenceAgent("memoryless", "pomdp_plan_bench.agents.memoryless:make", False,
+                       "plans from the current observation and goal alone"),
+    )
+}
+
+__all__ = ["REFERENCE_AGENTS", "ReferenceAgent"]

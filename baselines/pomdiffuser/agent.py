@@ -1,0 +1,117 @@
+"""A trained checkpoint as a scoring agent:
+
+    pomdp-bench score MemoryMaze2D-9x9-v0 --agent pomdiffuser.agent:load --checkpoint runs/NAME/model.pt
+
+The agent flattens the burn-in context and the current observation into the training layout (the
+`ObsLayout` stored in the checkpoint), keeps the last L context steps (left-padding shorter ones),
+samples one plan with the checkpoint's [plan] settings, and returns its H actions (inverse
+dynamics) with the predicted observations (the maze scores their "view" as Maze MSE).
+Planning is seeded per episode through `reset(seed)`.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from pomdiffuser.model_base import PlanningModel, load_checkpoint
+from pomdiffuser.training.config import PlanConfig, config_from_mapping
+from pomdiffuser.training.data import ObsLayout
+from pomdiffuser.training.loop import resolve_device
+from pomdp_plan_bench.contract import Context
+from pomdp_plan_bench.errors import AgentError
+from pomdp_plan_bench.scoring.protocol import Plan, TaskSpec
+
+
+class PomdiffuserAgent:
+    """Plans with a trained PlanningModel; see the module docstring."""
+
+    def __init__(self, model: PlanningModel, layout: ObsLayout, context_length: int, plan: PlanConfig,
+                 goal_mean: torch.Tensor, goal_std: torch.Tensor, horizon: int | None = None,
+                 device: torch.device | str = "cpu", seed: int = 0) -> None:
+        self.model = model.eval()
+        # the goal is standardized as in training (pomdiffuser.training.loop.normalize_goal)
+        self.goal_mean, self.goal_std = goal_mean.float().cpu(), goal_std.float().cpu()
+        self.layout, self.L, self.sampling, self.horizon = layout, context_length, plan, horizon
+        self.device = torch.device(device)
+        self.generator = torch.Generator(device=self.device).manual_seed(seed)
+
+    def reset(self, seed: int) -> None:
+        self.generator.manual_seed(int(seed))
+
+    def inputs(self, context: Context, observation: Any, goal: Any | None) -> dict[str, torch.Tensor]:
+        """The model's batch-of-one inputs: context (1, L, D), actions, mask (1, L), current (1, D), goal."""
+        obs = self.layout.flatten(context.observations)[-self.L:]  # (n, D)
+        acts = np.asarray(context.actions)[-self.L:]
+        n = len(acts)
+        pad = self.L - n
+        ctx = np.zeros((self.L, self.layout.obs_dim), np.float32)
+        ctx[pad:] = obs
+        spec = self.model.config.action
+        act = np.zeros((self.L,) if spec.discrete else (self.L, spec.n), np.int64 if spec.discrete else np.float32)
+        act[pad:] = acts.reshape(n, *act.shape[1:])
+        mask = np.zeros(self.L, bool)
+        mask[pad:] = True
+        single = {k: np.asarray(v)[None] for k, v in observation.items()} if isinstance(observation, dict) else np.asarray(observation)[None]
+        current = self.layout.flatten(single)  # (1, D)
+        out = {
+            "context_obs": torch.from_numpy(ctx)[None], "context_actions": torch.from_numpy(act)[None],
+            "mask": torch.from_numpy(mask)[None], "current_obs": torch.from_numpy(current),
+        }
+        if self.layout.goal_dim > 0:
+            if goal is None:
+                raise AgentError(f"the model was trained with {self.layout.goal} goals, but the task gives no goal.")
+            out["goal"] = ((torch.from_numpy(self.layout.goal_vector(goal)) - self.goal_mean) / self.goal_std)[None]
+        else:
+            out["goal"] = None
+        return {k: (v.to(self.device) if v is not None else None) for k, v in out.items()}
+
+    @torch.no_grad()
+    def plan(self, context: Context, observation: Any, goal: Any | None) -> Plan:
+        x = self.inputs(context, observation, goal)
+        s = self.sampling
+        result = self.model.plan(x["context_obs"], x["context_actions"], x["mask"], x["current_obs"], x["goal"],
+                                 method=s.method, steps=s.steps, eta=s.eta, temperature=s.temperature,
+                                 generator=self.generator)
+        if result.actions is None:
+            raise AgentError("this checkpoint has no inverse dynamics (use_inverse_dynamics = false), so it cannot act.")
+        actions = result.actions[0].cpu().numpy()
+        obs = result.obs[0].cpu().numpy()  # (H, D) raw units
+        if self.horizon is not None:
+            actions, obs = actions[: self.horizon], obs[: self.horizon]
+        if actions.dtype.kind == "i":
+            actions = actions.astype(np.int64)
+        return Plan(actions=actions, observations=self._predicted(obs))
+
+    def _predicted(self, obs: np.ndarray) -> Any:
+        """Predicted observations in the observation space's structure and range (uint8 keys clipped to 0..255)."""
+        structured = self.layout.unflatten(obs.astype(np.float64))
+        if isinstance(structured, dict):
+            return {k: np.clip(v, 0, 255) for k, v in structured.items()}
+        return structured
+
+
+def load_agent_checkpoint(path: str | Path, device: str = "cpu") -> tuple[PlanningModel, dict]:
+    """The model of a `model.pt` written by `pomdiffuser.training.train`, and the whole blob."""
+    path = Path(path)
+    dev = resolve_device(device)
+    blob = torch.load(path, map_location=dev, weights_only=True)
+    for key in ("class", "config", "state_dict", "experiment", "layout", "goal_mean", "goal_std"):
+        if key not in blob:
+            raise AgentError(f"{path} has no {key!r} entry: it is not a checkpoint written by `pomdp-bench train` "
+                             "(expected runs/NAME/model.pt).")
+    return load_checkpoint(path, dev), blob
+
+
+def load(task: TaskSpec | None, checkpoint: Path | None, seed: int, device: str = "cpu") -> PomdiffuserAgent:
+    """The agent factory of `--agent pomdiffuser.agent:load --checkpoint PATH`."""
+    if checkpoint is None:
+        raise AgentError("pomdiffuser.agent:load needs --checkpoint PATH (a runs/NAME/model.pt written by `pomdp-bench train`).")
+    model, blob = load_agent_checkpoint(checkpoint, device)
+    cfg = config_from_mapping(blob["experiment"], str(checkpoint))
+    layout = ObsLayout.from_dict(blob["layout"])
+    horizon = task.horizon if task is not None else None
+    return PomdiffuserAgent(model, layout, cfg.data.context_length, cfg.plan, blob["goal_mean"], blob["goal_std"], horizon=horizon,
+                            device=model.device, seed=seed)

@@ -1,0 +1,51 @@
+"""The interface every memory encoder shares, and the record it returns."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from torch import nn
+
+
+@dataclass(frozen=True)
+class MemoryTokens:
+    """What the planner cross-attends to: M tokens per batch row and which of them are real."""
+
+    tokens: torch.Tensor  # (B, M, E)
+    mask: torch.Tensor  # (B, M) bool, True = attend
+
+    def append(self, extra: torch.Tensor) -> MemoryTokens:
+        """Add always-valid tokens (B, K, E), e.g. the goal token."""
+        valid = torch.ones(extra.shape[:2], dtype=torch.bool, device=extra.device)
+        return MemoryTokens(torch.cat([self.tokens, extra], dim=1), torch.cat([self.mask, valid], dim=1))
+
+
+class Memory(nn.Module):
+    """A memory encoder over the (o_t, a_{t-1}) sequence.
+
+    - `sequence(obs, prev_actions, mask) -> (outputs (B, L, E), state)`: causal per-step outputs
+      (output t depends on steps <= t only) and, for recurrent memories, the state after step L.
+    - `forward(obs, prev_actions, mask) -> MemoryTokens`: the tokens the planner attends to.
+    Padded steps (mask False, left padding) never change a real step's output.
+    Recurrent memories (`recurrent = True`) also provide `initial_state(batch_size, device)` and
+    `step(obs_t, prev_action_t, state) -> (tokens (B, 1, E), state)`, an O(1) belief update with
+    `prev_action_t = None` for the first step of an episode.
+    """
+
+    recurrent: bool = False
+    d_model: int
+
+    def sequence(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, Any]:
+        raise NotImplementedError
+
+    def forward(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> MemoryTokens:
+        raise NotImplementedError
+
+    def prefill(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> tuple[MemoryTokens, Any]:
+        """Recurrent memories: encode a context in parallel and return the tokens and the state to `step` from."""
+        if not self.recurrent:
+            raise TypeError(f"{type(self).__name__} is not recurrent: it has no state to step from; call it on the window.")
+        out, state = self.sequence(obs, prev_actions, mask)
+        last = out[:, -1:]
+        return MemoryTokens(last, torch.ones(last.shape[:2], dtype=torch.bool, device=last.device)), state

@@ -1,0 +1,263 @@
+"""Selective state-space memory (SSM-POMDiffuser): a small Mamba-style block of our own (Gu & Dao, 2023).
+
+h_t = exp(Δ_t A) h_{t-1} + Δ_t B_t u_t,   y_t = C_t h_t + D u_t   (eq. 1 with input-dependent Δ, B, C;
+A diagonal), gated by SiLU(z) and preceded by an optional causal depthwise conv. Two scan backends
+compute the same recurrence: "sequential" (a loop over `unbind`ed time steps: on CPU far faster in
+the backward pass than indexing x[:, t]) and "parallel" (chunked log-space scan: Heinsen-style
+`logcumsumexp` inside chunks, a short loop over chunk boundaries). "auto" picks sequential on CPU
+and parallel elsewhere. `step` is the O(1) belief update; it carries the conv window in its state, so
+prefill (forward) then step equals one forward over the whole sequence.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from pomdiffuser.batch import prev_action_valid
+from pomdiffuser.layers import ActionSpec, ObsActionEmbedding, gc_paused, step_prev_action
+from pomdiffuser.memory.base import Memory, MemoryTokens
+from pomdp_plan_bench.errors import InvalidModelConfig
+
+BACKENDS = ("auto", "sequential", "parallel")
+
+
+class SSMState(NamedTuple):
+    conv: torch.Tensor  # (B, d_inner, d_conv - 1): the last inputs the causal conv still needs
+    ssm: torch.Tensor  # (B, d_inner, d_state)
+
+
+def scan_sequential(log_a: torch.Tensor, b: torch.Tensor, h0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """h_t = exp(log_a_t) h_{t-1} + b_t over dim 1. log_a, b (B, L, ...); h0 (B, ...) -> (h (B, L, ...), h_L)."""
+    a = torch.exp(log_a)
+    h = h0
+    hs = []
+    with gc_paused():
+        for a_t, b_t in zip(a.unbind(1), b.unbind(1)):
+            h = torch.addcmul(b_t, a_t, h)  # one autograd node per step instead of two
+            hs.append(h)
+    return torch.stack(hs, dim=1), h
+
+
+def scan_parallel(
+    log_a: torch.Tensor, b: torch.Tensor, h0: torch.Tensor, chunk: int = 64
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The same recurrence as `scan_sequential`, in parallel within chunks of `chunk` steps.
+
+    Inside a chunk h_t = e^{S_t} (h_start + sum_{s<=t} e^{-S_s} b_s) with S = cumsum(log_a). The sum is
+    taken in log space (logcumsumexp of log|b| - S, positive and negative parts apart), so nothing
+    overflows; chunking keeps |S| small, which bounds the float32 rounding of S_t + logcumsumexp.
+    """
+    bsz, length = b.shape[:2]
+    rest = b.shape[2:]
+    pad = (-length) % chunk
+    if pad:  # a=1, b=0 at the end leaves every state, the last one included, unchanged
+        log_a = torch.cat([log_a, log_a.new_zeros(bsz, pad, *rest)], dim=1)
+        b = torch.cat([b, b.new_zeros(bsz, pad, *rest)], dim=1)
+    n = log_a.shape[1] // chunk
+    log_a = log_a.reshape(bsz, n, chunk, *rest)
+    b = b.reshape(bsz, n, chunk, *rest)
+    s = torch.cumsum(log_a, dim=2)  # (B, n, T, ...) <= 0
+    tiny = torch.finfo(b.dtype).tiny * 1e8  # keeps log() finite (and its gradient) where a part is 0
+    pos = torch.logcumsumexp(torch.log(b.clamp_min(0).clamp_min(tiny)) - s, dim=2)
+    neg = torch.logcumsumexp(torch.log((-b).clamp_min(0).clamp_min(tiny)) - s, dim=2)
+    intra = torch.exp(s + pos) - torch.exp(s + neg)  # state of each chunk when it starts from 0
+    decay = torch.exp(s)  # (B, n, T, ...): product of a from the chunk start to t
+    starts = []
+    h = h0
+    for c in range(n):  # L / chunk steps on (B, ...) tensors
+        starts.append(h)
+        h = decay[:, c, -1] * h + intra[:, c, -1]
+    start = torch.stack(starts, dim=1)[:, :, None]  # (B, n, 1, ...)
+    hs = (intra + decay * start).reshape(bsz, n * chunk, *rest)[:, :length]
+    return hs, h
+
+
+class SelectiveSSM(nn.Module):
+    """One Mamba mixer: in_proj -> causal depthwise conv -> SiLU -> selective scan -> gate -> out_proj."""
+
+    def __init__(
+        self,
+        d_model: int,
+        d_state: int = 16,
+        expand: int = 2,
+        d_conv: int = 4,
+        dt_rank: int | None = None,
+        dt_min: float = 1e-3,
+        dt_max: float = 1e-1,
+        backend: str = "auto",
+        chunk: int = 64,
+    ) -> None:
+        super().__init__()
+        if backend not in BACKENDS:
+            raise InvalidModelConfig(f"SSM backend {backend!r} is unknown; expected one of {BACKENDS}.")
+        if d_conv < 0:
+            raise InvalidModelConfig(f"d_conv must be >= 0 (0 = no conv), got {d_conv}.")
+        self.d_inner = expand * d_model
+        self.d_state = d_state
+        self.d_conv = d_conv
+        self.backend = backend
+        self.chunk = chunk
+        self.dt_rank = dt_rank or math.ceil(d_model / 16)
+        self.in_proj = nn.Linear(d_model, 2 * self.d_inner, bias=False)
+        # depthwise causal conv as a (d_inner, d_conv) weight: applied by hand so step() can reuse it
+        self.conv_weight = nn.Parameter(torch.randn(self.d_inner, max(d_conv, 1)) / math.sqrt(max(d_conv, 1)))
+        self.conv_bias = nn.Parameter(torch.zeros(self.d_inner))
+        self.x_proj = nn.Linear(self.d_inner, self.dt_rank + 2 * d_state, bias=False)
+        self.dt_proj = nn.Linear(self.dt_rank, self.d_inner)
+        # Mamba's init: dt log-uniform in [dt_min, dt_max] through the softplus; A = -(1..N) (S4D-real)
+        dt = torch.exp(torch.rand(self.d_inner) * (math.log(dt_max) - math.log(dt_min)) + math.log(dt_min))
+        with torch.no_grad():
+            self.dt_proj.bias.copy_(dt + torch.log(-torch.expm1(-dt)))
+        self.A_log = nn.Parameter(torch.log(torch.arange(1, d_state + 1, dtype=torch.float32)).repeat(self.d_inner, 1))
+        self.D = nn.Parameter(torch.ones(self.d_inner))
+        self.out_proj = nn.Linear(self.d_inner, d_model, bias=False)
+
+    def initial_state(self, batch_size: int, device: torch.device | str) -> SSMState:
+        return SSMState(
+            conv=torch.zeros(batch_size, self.d_inner, max(self.d_conv - 1, 0), device=device),
+            ssm=torch.zeros(batch_size, self.d_inner, self.d_state, device=device),
+        )
+
+    def _resolve_backend(self, device: torch.device) -> str:
+        if self.backend == "auto":
+            return "sequential" if device.type == "cpu" else "parallel"
+        return self.backend
+
+    def _conv(self, x: torch.Tensor, conv_state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Causal depthwise conv of x (B, L, d) continuing from conv_state (B, d, K-1)."""
+        if self.d_conv == 0:
+            return x, conv_state
+        full = torch.cat([conv_state, x.transpose(1, 2)], dim=2)  # (B, d, K-1+L)
+        y = F.conv1d(full, self.conv_weight[:, None, :], self.conv_bias, groups=self.d_inner)  # (B, d, L)
+        return y.transpose(1, 2), full[:, :, full.shape[2] - (self.d_conv - 1):]
+
+    def _ssm_inputs(self, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        dt, b, c = self.x_proj(u).split([self.dt_rank, self.d_state, self.d_state], dim=-1)
+        return F.softplus(self.dt_proj(dt)), b, c
+
+    def forward(
+        self, x: torch.Tensor, mask: torch.Tensor | None = None, state: SSMState | None = None
+    ) -> tuple[torch.Tensor, SSMState]:
+        """x (B, L, E), mask (B, L) bool -> (y (B, L, E), state after step L). Padded steps leave the state alone."""
+        bsz = x.shape[0]
+        state = state if state is not None else self.initial_state(bsz, x.device)
+        x_in, z = self.in_proj(x).chunk(2, dim=-1)
+        if mask is not None:  # zero inputs: the conv window then sees what an unpadded run sees
+            x_in = x_in * mask[..., None]
+        x_c, conv_state = self._conv(x_in, state.conv)
+        u = F.silu(x_c)
+        delta, b, c = self._ssm_inputs(u)
+        if mask is not None:  # Δ = 0: exp(0·A) = 1 and Δ·B·u = 0, the state passes through unchanged
+            delta = delta * mask[..., None]
+        a = -torch.exp(self.A_log)  # (d, N)
+        log_a = delta[..., None] * a  # (B, L, d, N)
+        bu = delta[..., None] * b[:, :, None, :] * u[..., None]
+        if self._resolve_backend(x.device) == "sequential":
+            hs, h = scan_sequential(log_a, bu, state.ssm)
+        else:
+            hs, h = scan_parallel(log_a, bu, state.ssm, chunk=self.chunk)
+        y = torch.einsum("bldn,bln->bld", hs, c) + self.D * u
+        return self.out_proj(y * F.silu(z)), SSMState(conv_state, h)
+
+    def step(self, x: torch.Tensor, state: SSMState) -> tuple[torch.Tensor, SSMState]:
+        """One time step x (B, E) -> (y (B, E), new state), in O(1) of the sequence length."""
+        x_in, z = self.in_proj(x).chunk(2, dim=-1)
+        if self.d_conv > 0:
+            window = torch.cat([state.conv, x_in[..., None]], dim=2)  # (B, d, K)
+            x_c = (window * self.conv_weight).sum(-1) + self.conv_bias
+            conv_state = window[:, :, 1:]
+        else:
+            x_c, conv_state = x_in, state.conv
+        u = F.silu(x_c)
+        delta, b, c = self._ssm_inputs(u)
+        a = -torch.exp(self.A_log)
+        h = torch.exp(delta[..., None] * a) * state.ssm + delta[..., None] * b[:, None, :] * u[..., None]
+        y = (h * c[:, None, :]).sum(-1) + self.D * u
+        return self.out_proj(y * F.silu(z)), SSMState(conv_state, h)
+
+
+class RMSNorm(nn.Module):
+    def __init__(self, dim: int, eps: float = 1e-5) -> None:
+        super().__init__()
+        self.eps = eps
+        self.weight = nn.Parameter(torch.ones(dim))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x * torch.rsqrt(x.pow(2).mean(-1, keepdim=True) + self.eps) * self.weight
+
+
+@dataclass(frozen=True)
+class SSMMemoryConfig:
+    d_model: int = 64
+    num_layers: int = 2
+    d_state: int = 16
+    expand: int = 2
+    d_conv: int = 4  # 0 disables the causal conv
+    backend: str = "auto"  # "sequential", "parallel" or "auto" (sequential on CPU)
+    chunk: int = 64  # chunk length of the parallel backend
+    dt_min: float = 1e-3  # Δ is initialized log-uniform in [dt_min, dt_max] (Mamba's defaults)
+    dt_max: float = 1e-1
+
+
+class SSMMemory(Memory):
+    """A stack of pre-norm residual selective-SSM blocks; its token is the output at the last step (M = 1)."""
+
+    recurrent = True
+
+    def __init__(self, obs_dim: int, action: ActionSpec, config: SSMMemoryConfig = SSMMemoryConfig()) -> None:
+        super().__init__()
+        self.config = config
+        self.d_model = config.d_model
+        self.embed = ObsActionEmbedding(obs_dim, action, config.d_model)
+        self.norms = nn.ModuleList(RMSNorm(config.d_model) for _ in range(config.num_layers))
+        self.mixers = nn.ModuleList(
+            SelectiveSSM(
+                config.d_model,
+                d_state=config.d_state,
+                expand=config.expand,
+                d_conv=config.d_conv,
+                backend=config.backend,
+                chunk=config.chunk,
+                dt_min=config.dt_min,
+                dt_max=config.dt_max,
+            )
+            for _ in range(config.num_layers)
+        )
+        self.norm_out = RMSNorm(config.d_model)
+
+    def initial_state(self, batch_size: int, device: torch.device | str) -> list[SSMState]:
+        return [m.initial_state(batch_size, device) for m in self.mixers]
+
+    def sequence(
+        self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor, state: list[SSMState] | None = None
+    ) -> tuple[torch.Tensor, list[SSMState]]:
+        x = self.embed(obs, prev_actions, prev_action_valid(mask))
+        states = state if state is not None else [None] * len(self.mixers)
+        new_states = []
+        for norm, mixer, s in zip(self.norms, self.mixers, states):
+            y, s = mixer(norm(x), mask, s)
+            x = x + y
+            new_states.append(s)
+        return self.norm_out(x), new_states
+
+    def forward(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> MemoryTokens:
+        return self.prefill(obs, prev_actions, mask)[0]
+
+    def step(
+        self, obs_t: torch.Tensor, prev_action_t: torch.Tensor | None, state: list[SSMState]
+    ) -> tuple[MemoryTokens, list[SSMState]]:
+        b = obs_t.shape[0]
+        prev, valid = step_prev_action(self.embed.act.action, prev_action_t, b, obs_t.device)
+        x = self.embed(obs_t, prev, valid)
+        new_states = []
+        for norm, mixer, s in zip(self.norms, self.mixers, state):
+            y, s = mixer.step(norm(x), s)
+            x = x + y
+            new_states.append(s)
+        out = self.norm_out(x)[:, None]
+        return MemoryTokens(out, torch.ones(b, 1, dtype=torch.bool, device=obs_t.device)), new_states

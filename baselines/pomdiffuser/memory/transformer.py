@@ -1,0 +1,79 @@
+"""Transformer memory (Transformer-POMDiffuser): the last N context steps kept as tokens (eq. 6)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from pomdiffuser.batch import prev_action_valid
+from pomdiffuser.layers import (
+    ActionSpec,
+    ObsActionEmbedding,
+    attention_block_mask,
+    sinusoidal_embedding,
+)
+from pomdiffuser.memory.base import Memory, MemoryTokens
+
+
+@dataclass(frozen=True)
+class TransformerMemoryConfig:
+    d_model: int = 64
+    num_layers: int = 2
+    num_heads: int = 4
+    max_len: int = 512  # N: only the last N steps of the context are kept
+    causal: bool = True
+    dropout: float = 0.0
+
+
+class TransformerMemory(Memory):
+    """A pre-norm Transformer encoder over the last N (o_t, a_{t-1}) steps; all N outputs are tokens (M = N).
+
+    Positions count back from the present (the current step is 0, the one before 1, ...), so left
+    padding and truncation do not move them; they enter as sinusoids, so N is not a learned size.
+    `causal=True` (the default) lets step t attend to steps <= t only: the tokens of a prefix do not
+    change when the context grows, as for the recurrent memories. With `causal=False` every token
+    sees the whole window (more mixing, same cost). Padded steps are never attended to; a padded
+    step attends to itself only, so no row of the attention is empty (which would give NaN).
+    """
+
+    recurrent = False
+
+    def __init__(self, obs_dim: int, action: ActionSpec, config: TransformerMemoryConfig = TransformerMemoryConfig()) -> None:
+        super().__init__()
+        self.config = config
+        self.d_model = config.d_model
+        self.embed = ObsActionEmbedding(obs_dim, action, config.d_model)
+        layer = nn.TransformerEncoderLayer(
+            config.d_model,
+            config.num_heads,
+            dim_feedforward=4 * config.d_model,
+            dropout=config.dropout,
+            activation="gelu",
+            batch_first=True,
+            norm_first=True,
+        )
+        self.encoder = nn.TransformerEncoder(layer, config.num_layers, enable_nested_tensor=False)
+        self.norm = nn.LayerNorm(config.d_model)
+
+    def sequence(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, None]:
+        n = self.config.max_len
+        valid_prev = prev_action_valid(mask)
+        obs, prev_actions, mask, valid_prev = obs[:, -n:], prev_actions[:, -n:], mask[:, -n:], valid_prev[:, -n:]
+        l = mask.shape[1]
+        x = self.embed(obs, prev_actions, valid_prev)
+        ago = torch.arange(l - 1, -1, -1, device=x.device)
+        x = x + sinusoidal_embedding(ago, self.d_model)[None]
+        if bool(mask.all()):  # no padding: a shared (L, L) mask lets SDPA use its fused causal kernel
+            causal = self.config.causal
+            attn_mask = nn.Transformer.generate_square_subsequent_mask(l, device=x.device) if causal else None
+            out = self.encoder(x, mask=attn_mask, is_causal=causal)
+        else:
+            attn_mask = attention_block_mask(mask, self.config.causal, self.config.num_heads)  # (B*heads, L, L)
+            out = self.encoder(x, mask=attn_mask)
+        out = self.norm(out)
+        return out, None
+
+    def forward(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> MemoryTokens:
+        out, _ = self.sequence(obs, prev_actions, mask)
+        return MemoryTokens(out, mask[:, -self.config.max_len:])

@@ -1,0 +1,106 @@
+"""What every planner of the family shares: the observation normalizer, inverse dynamics, the
+`loss(batch)` / `plan(...)` interface, the `Plan` record and checkpoints (state_dict + config)."""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+import torch
+from torch import nn
+
+from pomdiffuser.batch import TorchBatch
+from pomdiffuser.config_io import config_from_dict, config_to_dict
+from pomdiffuser.inverse_dynamics import InverseDynamics, InverseDynamicsConfig
+from pomdiffuser.layers import ActionSpec
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A sampled plan: the observation trajectory and the actions inverse dynamics reads off it."""
+
+    obs: torch.Tensor  # (B, H, D), in observation units (de-normalized)
+    actions: torch.Tensor | None  # (B, H) int64 or (B, H, A) float32; None without inverse dynamics
+
+
+class PlanningModel(nn.Module):
+    """Base class: `loss_terms(batch) -> dict`, `loss(batch) -> scalar`, `plan(...) -> Plan`.
+
+    Observations are normalized inside the model ((o - mean) / std, buffers set by
+    `set_normalizer`, identity by default) so callers always pass raw observations.
+    """
+
+    registry: ClassVar[dict[str, type[PlanningModel]]] = {}
+    config: Any
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        PlanningModel.registry[cls.__name__] = cls
+
+    def _init_common(self, obs_dim: int, action: ActionSpec, inverse_dynamics: InverseDynamicsConfig | None) -> None:
+        self.register_buffer("obs_mean", torch.zeros(obs_dim))
+        self.register_buffer("obs_std", torch.ones(obs_dim))
+        self.inverse_dynamics = InverseDynamics(obs_dim, action, inverse_dynamics) if inverse_dynamics else None
+
+    @property
+    def device(self) -> torch.device:
+        return self.obs_mean.device
+
+    def set_normalizer(self, mean: torch.Tensor, std: torch.Tensor, min_std: float = 1e-6) -> None:
+        """Per-dimension observation statistics (e.g. from the training set)."""
+        self.obs_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
+        self.obs_std.copy_(torch.as_tensor(std, dtype=torch.float32).clamp_min(min_std))
+
+    def normalize(self, obs: torch.Tensor) -> torch.Tensor:
+        return (obs - self.obs_mean) / self.obs_std
+
+    def unnormalize(self, x: torch.Tensor) -> torch.Tensor:
+        return x * self.obs_std + self.obs_mean
+
+    def loss_terms(self, batch: TorchBatch, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+        """The named loss terms of one batch; `generator` draws the diffusion step and noise."""
+        raise NotImplementedError
+
+    def loss(self, batch: TorchBatch) -> torch.Tensor:
+        """The training objective on one batch: the sum of `loss_terms` (weights are in the config)."""
+        return sum(self.loss_terms(batch).values())
+
+    def inverse_dynamics_loss(self, batch: TorchBatch) -> torch.Tensor:
+        # trained on clean expert plans, as Decision Diffuser does; it shares no weights with the planner
+        return self.inverse_dynamics.loss(self.normalize(batch.plan_obs), batch.plan_actions)
+
+    def actions_for(self, plan_obs: torch.Tensor) -> torch.Tensor | None:
+        """Actions of a (raw) planned observation trajectory, or None without inverse dynamics."""
+        if self.inverse_dynamics is None:
+            return None
+        return self.inverse_dynamics.predict(self.normalize(plan_obs))
+
+    def plan_batch(self, batch: TorchBatch, **sampling: Any) -> Plan:
+        """`plan` on the context, current observation and goal of a training-style batch."""
+        return self.plan(batch.context_obs, batch.context_actions, batch.mask, batch.plan_obs[:, 0], batch.goal, **sampling)
+
+    def plan(self, *args: Any, **kwargs: Any) -> Plan:
+        raise NotImplementedError
+
+
+def save_checkpoint(model: PlanningModel, path: str | os.PathLike) -> None:
+    """Write {class, config, state_dict} to `path` (via a temporary file, then rename)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(
+        {"class": type(model).__name__, "config": config_to_dict(model.config), "state_dict": model.state_dict()},
+        tmp,
+    )
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str | os.PathLike, device: torch.device | str = "cpu") -> PlanningModel:
+    """Rebuild the model from its config and load its weights on `device`."""
+    import pomdiffuser  # noqa: F401  (registers every model class and config kind)
+
+    blob = torch.load(Path(path), map_location=device, weights_only=True)
+    cls = PlanningModel.registry[blob["class"]]
+    model = cls(config_from_dict(blob["config"])).to(device)
+    model.load_state_dict(blob["state_dict"])
+    return model

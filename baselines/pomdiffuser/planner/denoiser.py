@@ -1,0 +1,50 @@
+"""Transformer-decoder denoiser (eqs. 8-9): z^0 = MLP([τ^k, p, k]); z^{l+1} = Decoder^l(z^l, h); ε̂ = Linear(z^L)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from pomdiffuser.layers import StepEmbedding, sinusoidal_embedding
+
+
+@dataclass(frozen=True)
+class TransformerDenoiserConfig:
+    d_model: int = 64
+    num_layers: int = 2
+    num_heads: int = 4
+    dropout: float = 0.0
+
+
+class TransformerDenoiser(nn.Module):
+    """Predicts the noise ε of a noisy plan τ^k (B, H, D) given memory tokens h (B, M, E).
+
+    Self-attention over the H plan steps (bidirectional: the whole plan is denoised at once), then
+    cross-attention to the memory tokens (padded ones masked out), then an MLP, per layer (pre-norm).
+    """
+
+    def __init__(self, plan_dim: int, memory_dim: int, config: TransformerDenoiserConfig = TransformerDenoiserConfig()) -> None:
+        super().__init__()
+        self.config = config
+        e = config.d_model
+        self.step_emb = StepEmbedding(e)
+        self.inp = nn.Sequential(nn.Linear(plan_dim + 2 * e, 2 * e), nn.Mish(), nn.Linear(2 * e, e))
+        self.mem_proj = nn.Linear(memory_dim, e) if memory_dim != e else nn.Identity()
+        layer = nn.TransformerDecoderLayer(
+            e, config.num_heads, dim_feedforward=4 * e, dropout=config.dropout,
+            activation="gelu", batch_first=True, norm_first=True,
+        )
+        self.decoder = nn.TransformerDecoder(layer, config.num_layers)
+        self.out = nn.Sequential(nn.LayerNorm(e), nn.Linear(e, plan_dim))
+
+    def forward(
+        self, x: torch.Tensor, k: torch.Tensor, memory: torch.Tensor, memory_mask: torch.Tensor
+    ) -> torch.Tensor:
+        """x (B, H, D) noisy plan, k (B,) int64 step, memory (B, M, E), memory_mask (B, M) bool -> ε̂ (B, H, D)."""
+        b, h, _ = x.shape
+        pos = sinusoidal_embedding(torch.arange(h, device=x.device), self.config.d_model)[None].expand(b, h, -1)
+        kk = self.step_emb(k)[:, None].expand(b, h, -1)
+        z = self.inp(torch.cat([x, pos, kk], dim=-1))
+        z = self.decoder(z, self.mem_proj(memory), memory_key_padding_mask=~memory_mask)
+        return self.out(z)

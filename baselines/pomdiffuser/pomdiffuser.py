@@ -1,0 +1,227 @@
+"""POMDiffuser: memory encoder + goal token + denoiser + diffusion + inverse dynamics, in one place.
+
+Training (eq. 7): the memory encodes [(o_1, -), ..., (o_L, a_{L-1}), (o_t, a_L)] into tokens h, the
+goal observation (if any) becomes one more token, and the denoiser learns ε on the plan
+τ^0 = plan_obs (B, H, D), memory and planner jointly. The first plan step is the current
+observation, known at planning time: it is inpainted clean during training and sampling and left
+out of the loss (Diffuser's state conditioning). Latent planning (section 3.4): with `autoencoder`
+set, the plan is diffused as the latents of a pre-trained, frozen `PlanAutoencoder` instead.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from torch import nn
+
+from pomdiffuser.autoencoder import AutoencoderConfig, PlanAutoencoder
+from pomdiffuser.batch import TorchBatch, memory_inputs
+from pomdiffuser.diffusion import DiffusionConfig, GaussianDiffusion
+from pomdiffuser.inverse_dynamics import InverseDynamicsConfig
+from pomdiffuser.layers import ActionSpec
+from pomdiffuser.memory.base import Memory, MemoryTokens
+from pomdiffuser.memory.gru import GRUMemory, GRUMemoryConfig
+from pomdiffuser.memory.ssm import SSMMemory, SSMMemoryConfig
+from pomdiffuser.memory.transformer import TransformerMemory, TransformerMemoryConfig
+from pomdiffuser.model_base import Plan, PlanningModel
+from pomdiffuser.planner.denoiser import TransformerDenoiser, TransformerDenoiserConfig
+from pomdiffuser.planner.unet1d import UNet1D, UNet1DConfig
+from pomdp_plan_bench.errors import InvalidModelConfig
+
+MemoryConfig = GRUMemoryConfig | SSMMemoryConfig | TransformerMemoryConfig
+PlannerConfig = TransformerDenoiserConfig | UNet1DConfig
+
+
+@dataclass(frozen=True)
+class POMDiffuserConfig:
+    obs_dim: int  # D
+    action: ActionSpec
+    horizon: int  # H, plan length including the current observation
+    goal_dim: int = 0  # G; 0 = no goal token
+    memory: MemoryConfig | None = SSMMemoryConfig()  # None: the null Diffuser (no memory)
+    planner: PlannerConfig = TransformerDenoiserConfig()
+    diffusion: DiffusionConfig = DiffusionConfig()
+    inverse_dynamics: InverseDynamicsConfig | None = InverseDynamicsConfig()
+    inverse_dynamics_weight: float = 1.0
+    autoencoder: AutoencoderConfig | None = None  # set: latent-level planning
+    token_dim: int = 64  # width of the current-obs / goal tokens when memory is None
+
+
+def build_memory(obs_dim: int, action: ActionSpec, config: MemoryConfig) -> Memory:
+    """The memory encoder a config names."""
+    if isinstance(config, GRUMemoryConfig):
+        return GRUMemory(obs_dim, action, config)
+    if isinstance(config, SSMMemoryConfig):
+        return SSMMemory(obs_dim, action, config)
+    if isinstance(config, TransformerMemoryConfig):
+        return TransformerMemory(obs_dim, action, config)
+    raise InvalidModelConfig(f"unknown memory config {config!r}; expected a GRU/SSM/Transformer memory config.")
+
+
+def build_planner(plan_dim: int, memory_dim: int, config: PlannerConfig) -> nn.Module:
+    if isinstance(config, TransformerDenoiserConfig):
+        return TransformerDenoiser(plan_dim, memory_dim, config)
+    if isinstance(config, UNet1DConfig):
+        return UNet1D(plan_dim, memory_dim, config)
+    raise InvalidModelConfig(f"unknown planner config {config!r}; expected TransformerDenoiserConfig or UNet1DConfig.")
+
+
+class POMDiffuser(PlanningModel):
+    """The heterogeneous memory + diffusion planner (RNN-, SSM- or Transformer-POMDiffuser).
+
+    Goal conditioning: the goal observation is embedded by a linear layer into one extra memory
+    token, always attended to; the planner then treats "where to go" like any remembered fact.
+    """
+
+    def __init__(self, config: POMDiffuserConfig) -> None:
+        super().__init__()
+        if config.horizon < 2:
+            raise InvalidModelConfig(f"horizon must be >= 2 (the current observation and one step), got {config.horizon}.")
+        self.config = config
+        self._init_common(config.obs_dim, config.action, config.inverse_dynamics)
+        self.memory = build_memory(config.obs_dim, config.action, config.memory) if config.memory else None
+        e = self.memory.d_model if self.memory is not None else config.token_dim
+        # without memory the current observation is the only thing the planner sees besides the goal
+        self.current_token = nn.Linear(config.obs_dim, e) if self.memory is None else None
+        self.goal_token = nn.Linear(config.goal_dim, e) if config.goal_dim > 0 else None
+        if config.autoencoder is not None:
+            self.autoencoder = PlanAutoencoder(config.obs_dim, config.autoencoder)
+            self.plan_len = self.autoencoder.latent_length(config.horizon)
+            self.plan_dim = config.autoencoder.latent_dim
+            # Rombach et al.'s scale factor: set by fit_latent_scale after the autoencoder is trained
+            self.register_buffer("latent_scale", torch.ones(()))
+        else:
+            self.autoencoder = None
+            self.plan_len, self.plan_dim = config.horizon, config.obs_dim
+        self.planner = build_planner(self.plan_dim, e, config.planner)
+        self.diffusion = GaussianDiffusion(config.diffusion)
+
+    @property
+    def latent(self) -> bool:
+        return self.autoencoder is not None
+
+    # ----- memory -------------------------------------------------------------------------------
+    def encode_memory(
+        self, context_obs: torch.Tensor, context_actions: torch.Tensor, mask: torch.Tensor, current_obs: torch.Tensor
+    ) -> MemoryTokens:
+        """Memory tokens of a context window plus the current observation (goal not yet added)."""
+        if self.memory is None:
+            tok = self.current_token(self.normalize(current_obs))[:, None]
+            return MemoryTokens(tok, torch.ones(tok.shape[:2], dtype=torch.bool, device=tok.device))
+        m = memory_inputs(self.normalize(context_obs), context_actions, mask, self.normalize(current_obs))
+        return self.memory(m.obs, m.prev_actions, m.mask)
+
+    def belief_prefill(
+        self, context_obs: torch.Tensor, context_actions: torch.Tensor, mask: torch.Tensor, current_obs: torch.Tensor
+    ) -> tuple[MemoryTokens, Any]:
+        """Recurrent memory: tokens and state after the context, to continue with `belief_step`."""
+        m = memory_inputs(self.normalize(context_obs), context_actions, mask, self.normalize(current_obs))
+        return self.memory.prefill(m.obs, m.prev_actions, m.mask)
+
+    def belief_step(self, obs_t: torch.Tensor, prev_action: torch.Tensor | None, state: Any) -> tuple[MemoryTokens, Any]:
+        """Recurrent memory: the O(1) belief update with a new (raw) observation and the action before it."""
+        return self.memory.step(self.normalize(obs_t), prev_action, state)
+
+    def with_goal(self, tokens: MemoryTokens, goal: torch.Tensor | None) -> MemoryTokens:
+        if self.goal_token is None:
+            return tokens
+        return tokens.append(self.goal_token(goal)[:, None])
+
+    # ----- plan representation ------------------------------------------------------------------
+    def to_plan_space(self, plan_obs: torch.Tensor) -> torch.Tensor:
+        """Raw observations (B, H, D) -> what is diffused (normalized obs, or scaled latents)."""
+        x = self.normalize(plan_obs)
+        if self.latent:
+            with torch.no_grad():
+                x = self.autoencoder.encode(x) * self.latent_scale
+        return x
+
+    def from_plan_space(self, x: torch.Tensor) -> torch.Tensor:
+        if self.latent:
+            x = self.autoencoder.decode(x / self.latent_scale)
+        return self.unnormalize(x)
+
+    @torch.no_grad()
+    def fit_latent_scale(self, plan_obs: torch.Tensor) -> float:
+        """Set the latent scale to 1 / std of the latents of `plan_obs`, so they diffuse at unit variance."""
+        z = self.autoencoder.encode(self.normalize(plan_obs))
+        self.latent_scale.fill_(1.0 / float(z.std().clamp_min(1e-6)))
+        return float(self.latent_scale)
+
+    def autoencoder_loss(self, batch: TorchBatch) -> torch.Tensor:
+        """Stage 1 of latent planning: reconstruction loss of the plan autoencoder."""
+        return self.autoencoder.loss(self.normalize(batch.plan_obs))
+
+    def _known(self, current_obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """Inpainting of plan step 0 with the current observation (observation-space plans only)."""
+        if self.latent:
+            return None
+        b = current_obs.shape[0]
+        mask = torch.zeros(b, self.plan_len, dtype=torch.bool, device=current_obs.device)
+        mask[:, 0] = True
+        values = torch.zeros(b, self.plan_len, self.plan_dim, device=current_obs.device)
+        values[:, 0] = self.normalize(current_obs)
+        return mask, values
+
+    # ----- training -----------------------------------------------------------------------------
+    def loss_terms(self, batch: TorchBatch, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+        current = batch.plan_obs[:, 0]
+        tokens = self.with_goal(self.encode_memory(batch.context_obs, batch.context_actions, batch.mask, current), batch.goal)
+        x0 = self.to_plan_space(batch.plan_obs)
+        known = self._known(current)
+        weight = (~known[0]).float() if known is not None else None
+
+        def eps_fn(x: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
+            return self.planner(x, k, tokens.tokens, tokens.mask)
+
+        terms = {"diffusion": self.diffusion.training_loss(eps_fn, x0, weight=weight, known=known, generator=generator)}
+        if self.inverse_dynamics is not None:
+            terms["inverse_dynamics"] = self.config.inverse_dynamics_weight * self.inverse_dynamics_loss(batch)
+        return terms
+
+    # ----- planning -----------------------------------------------------------------------------
+    @torch.no_grad()
+    def plan_with_memory(
+        self,
+        tokens: MemoryTokens,
+        current_obs: torch.Tensor,
+        goal: torch.Tensor | None = None,
+        *,
+        method: str = "ddim",
+        steps: int | None = None,
+        eta: float = 0.0,
+        temperature: float = 1.0,
+        generator: torch.Generator | None = None,
+    ) -> Plan:
+        """Sample a plan given memory tokens (e.g. from `belief_step`) and the current observation."""
+        cond = self.with_goal(tokens, goal)
+        b = current_obs.shape[0]
+
+        def eps_fn(x: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
+            return self.planner(x, k, cond.tokens, cond.mask)
+
+        x = self.diffusion.sample(
+            eps_fn, (b, self.plan_len, self.plan_dim), device=current_obs.device, method=method, steps=steps,
+            eta=eta, temperature=temperature, known=self._known(current_obs), generator=generator,
+        )
+        obs = self.from_plan_space(x)
+        return Plan(obs=obs, actions=self.actions_for(obs))
+
+    @torch.no_grad()
+    def plan(
+        self,
+        context_obs: torch.Tensor,
+        context_actions: torch.Tensor,
+        mask: torch.Tensor,
+        current_obs: torch.Tensor,
+        goal: torch.Tensor | None = None,
+        **sampling: Any,
+    ) -> Plan:
+        """Sample a plan (B, H, D) and its actions from a context window, the current obs and the goal.
+
+        `sampling`: method ("ddim" | "ddpm"), steps, eta, temperature, generator (see GaussianDiffusion.sample).
+        """
+        tokens = self.encode_memory(context_obs, context_actions, mask, current_obs)
+        return self.plan_with_memory(tokens, current_obs, goal, **sampling)
+

@@ -1,0 +1,202 @@
+"""Belief probing (paper section 5.6, appendix C): how much of the maze layout does the memory hold?
+
+The trained model is frozen. Its memory encodes a burn-in context (L steps and the current
+observation, exactly as when it plans) into a belief; a small decoder is trained to predict the
+maze's wall grid from that belief alone, on windows of the training dataset, and is evaluated on
+the test split's maps (plan-mode resets, the context the scored agent gets). Reported:
+
+* ``probe_mse``: the decoder's wall-grid MSE on the test maps (interior cells; the outer ring is
+  always wall and tells nothing), and on the full grid;
+* ``mean_layout_mse``: the baseline that predicts the mean training layout for every map;
+* ``untrained_mse``: the same probe on a freshly initialized model of the same config (what the
+  architecture alone passes through, without learning).
+
+A belief is the memory's tokens mean-pooled over valid ones (one token for SSM / GRU; for the
+Transformer memory the mean of its tokens; for the null Diffuser the current-observation token).
+Layouts are regenerated from the map seeds (`pomdp_plan_bench.envs.maze.splits`): episode i of a
+card is `reset(seed=card.seed + i)` on map `seed % 5000` of the card's split.
+Deviation from the paper: the decoder is an MLP, not a Transformer decoder from zero tokens.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+import torch
+from torch import nn
+
+from pomdp_plan_bench.envs.maze.splits import map_index_for_seed, split_map
+from pomdp_plan_bench.errors import InvalidTrainConfig
+from pomdiffuser.agent import load_agent_checkpoint
+from pomdiffuser.model_base import PlanningModel
+from pomdiffuser.torch_data import WindowDataset
+from pomdiffuser.training.config import config_from_mapping
+from pomdiffuser.training.data import ObsLayout, load_training_data
+
+
+@dataclass(frozen=True)
+class ProbeResult:
+    """Layout-prediction errors on the test maps (lower is better)."""
+
+    checkpoint: str
+    model: str  # the model class
+    probe_mse: float  # interior cells
+    mean_layout_mse: float
+    untrained_mse: float | None
+    probe_mse_full: float  # all cells, the constant outer wall ring included
+    mean_layout_mse_full: float
+    train_pairs: int
+    test_maps: int
+    steps: int
+    belief_dim: int
+
+    def summary(self) -> str:
+        lines = [f"belief probing of {self.checkpoint} ({self.model}, belief dim {self.belief_dim}); "
+                 f"{self.train_pairs} training pairs, {self.test_maps} test maps, {self.steps} decoder steps",
+                 f"{'wall-grid MSE on test maps':<34}{'interior':>10}{'full grid':>11}",
+                 f"{'probe (trained memory)':<34}{self.probe_mse:>10.4f}{self.probe_mse_full:>11.4f}",
+                 f"{'mean training layout (baseline)':<34}{self.mean_layout_mse:>10.4f}{self.mean_layout_mse_full:>11.4f}"]
+        if self.untrained_mse is not None:
+            lines.append(f"{'probe (untrained memory, control)':<34}{self.untrained_mse:>10.4f}{'':>11}")
+        return "\n".join(lines)
+
+
+class LayoutProbe(nn.Module):
+    """belief (B, E) -> wall probabilities (B, size*size)."""
+
+    def __init__(self, belief_dim: int, cells: int, hidden: int = 256) -> None:
+        super().__init__()
+        self.net = nn.Sequential(nn.LayerNorm(belief_dim), nn.Linear(belief_dim, hidden), nn.GELU(),
+                                 nn.Linear(hidden, hidden), nn.GELU(), nn.Linear(hidden, cells))
+
+    def forward(self, h: torch.Tensor) -> torch.Tensor:
+        return torch.sigmoid(self.net(h))
+
+
+@torch.no_grad()
+def beliefs(model: PlanningModel, ctx_obs: np.ndarray, ctx_act: np.ndarray, mask: np.ndarray, current: np.ndarray,
+            batch: int = 256) -> torch.Tensor:
+    """(N, E) pooled memory tokens of N contexts (raw observations, as the model plans from them)."""
+    if not hasattr(model, "encode_memory"):
+        raise InvalidTrainConfig(f"{type(model).__name__} has no separate memory to probe; probing needs a "
+                                 "POMDiffuser or null-Diffuser checkpoint.")
+    out = []
+    dev = model.device
+    for i in range(0, len(ctx_obs), batch):
+        sl = slice(i, i + batch)
+        tok = model.encode_memory(torch.from_numpy(ctx_obs[sl]).to(dev), torch.from_numpy(ctx_act[sl]).to(dev),
+                                  torch.from_numpy(mask[sl]).to(dev), torch.from_numpy(current[sl]).to(dev))
+        w = tok.mask.float()[..., None]
+        out.append(((tok.tokens * w).sum(1) / w.sum(1).clamp_min(1)).cpu())
+    return torch.cat(out)
+
+
+def _train_pairs(cfg, layout: ObsLayout, n: int, seed: int, size: int) -> tuple[tuple, np.ndarray]:
+    """n training windows (context, current obs) and the wall grids of their maps."""
+    data = load_training_data(cfg.data)
+    if data.card is None:
+        raise InvalidTrainConfig(f"probing needs the dataset card of {cfg.data.dataset} to know each episode's map.")
+    split = data.card.env_kwargs.get("split", "train")
+    ds = WindowDataset(data.arrays, cfg.data.context_length, cfg.data.horizon, n, seed=seed,
+                       goal=cfg.data.goal, min_context=cfg.data.context_length)  # full contexts, as at test time
+    episode, p = ds.sampler.window_starts(n)
+    wb = ds.sampler.gather(episode, p)
+    walls = np.stack([split_map(split, size, map_index_for_seed(split, data.card.episode_seed(int(e)))).walls
+                      for e in episode]).reshape(n, -1).astype(np.float32)
+    return (wb.context_obs, wb.context_actions, wb.mask, wb.plan_obs[:, 0]), walls
+
+
+def _test_pairs(env_id: str, layout: ObsLayout, context_length: int, maps: int, size: int) -> tuple[tuple, np.ndarray]:
+    """The contexts the scored agent gets on test maps 0..maps-1, and those maps' wall grids."""
+    env = gymnasium.make(env_id, split="test", mode="plan")
+    obs_l, act_l, mask_l, cur_l, walls = [], [], [], [], []
+    try:
+        for i in range(maps):
+            obs, info = env.reset(seed=i)
+            ctx = info["context"]
+            flat = layout.flatten(ctx.observations)[-context_length:]
+            acts = np.asarray(ctx.actions)[-context_length:]
+            pad = context_length - len(acts)
+            o = np.zeros((context_length, layout.obs_dim), np.float32)
+            a = np.zeros(context_length, np.int64)
+            m = np.zeros(context_length, bool)
+            o[pad:], a[pad:], m[pad:] = flat, acts, True
+            obs_l.append(o), act_l.append(a), mask_l.append(m)
+            cur_l.append(layout.flatten({k: np.asarray(v)[None] for k, v in obs.items()})[0])
+            walls.append(split_map("test", size, map_index_for_seed("test", i)).walls.reshape(-1))
+    finally:
+        env.close()
+    return (np.stack(obs_l), np.stack(act_l), np.stack(mask_l), np.stack(cur_l)), np.stack(walls).astype(np.float32)
+
+
+def _fit_probe(h_train: torch.Tensor, y_train: torch.Tensor, steps: int, seed: int, batch: int = 256) -> LayoutProbe:
+    gen = torch.Generator().manual_seed(seed)
+    torch.manual_seed(seed)
+    probe = LayoutProbe(h_train.shape[1], y_train.shape[1])
+    opt = torch.optim.AdamW(probe.parameters(), lr=1e-3, weight_decay=1e-4)
+    for _ in range(steps):
+        idx = torch.randint(0, len(h_train), (min(batch, len(h_train)),), generator=gen)
+        loss = (probe(h_train[idx]) - y_train[idx]).pow(2).mean()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+    return probe.eval()
+
+
+def probe(checkpoint: str | Path, steps: int = 2000, train_windows: int = 4096, test_maps: int = 100, seed: int = 0,
+          control: bool = True, out: str | Path | None = None, device: str = "cpu") -> ProbeResult:
+    """Freeze the checkpoint's memory, fit a layout decoder on its beliefs, score it on the test maps."""
+    model, blob = load_agent_checkpoint(checkpoint, device)
+    model.eval().requires_grad_(False)
+    cfg = config_from_mapping(blob["experiment"], str(checkpoint))
+    layout = ObsLayout.from_dict(blob["layout"])
+    env_id = blob.get("env_id")
+    if not env_id or not str(env_id).startswith("MemoryMaze2D"):
+        raise InvalidTrainConfig(f"belief probing predicts maze layouts; {checkpoint} was trained on {env_id!r} data, "
+                                 "not a MemoryMaze2D dataset.")
+    size = int(gymnasium.spec(env_id).kwargs.get("size", 9))
+    train_x, y_train = _train_pairs(cfg, layout, train_windows, seed, size)
+    test_x, y_test = _test_pairs(env_id, layout, cfg.data.context_length, test_maps, size)
+    y_tr, y_te = torch.from_numpy(y_train), torch.from_numpy(y_test)
+    interior = torch.zeros(size, size, dtype=torch.bool)
+    interior[1:-1, 1:-1] = True
+    interior = interior.reshape(-1)
+
+    def mse(pred: torch.Tensor, cells: torch.Tensor | None = None) -> float:
+        err = (pred - y_te).pow(2)
+        return float(err[:, cells].mean() if cells is not None else err.mean())
+
+    def probe_of(m: PlanningModel) -> torch.Tensor:
+        h_tr, h_te = beliefs(m, *train_x), beliefs(m, *test_x)
+        decoder = _fit_probe(h_tr, y_tr, steps, seed)
+        with torch.no_grad():
+            return decoder(h_te)
+
+    pred = probe_of(model)
+    mean_pred = y_tr.mean(0, keepdim=True).expand_as(y_te)
+    untrained = None
+    if control:
+        torch.manual_seed(seed)
+        fresh = type(model)(model.config).to(model.device)
+        fresh.load_state_dict({k: v for k, v in model.state_dict().items() if k in ("obs_mean", "obs_std")}, strict=False)
+        untrained = mse(probe_of(fresh.eval().requires_grad_(False)), interior)
+    result = ProbeResult(
+        checkpoint=str(checkpoint), model=type(model).__name__, probe_mse=mse(pred, interior),
+        mean_layout_mse=mse(mean_pred, interior), untrained_mse=untrained, probe_mse_full=mse(pred),
+        mean_layout_mse_full=mse(mean_pred), train_pairs=train_windows, test_maps=test_maps, steps=steps,
+        belief_dim=int(beliefs(model, *(x[:1] for x in test_x)).shape[1]),
+    )
+    if out is not None:
+        path = Path(out)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(asdict(result), indent=2))
+        os.replace(tmp, path)
+    return result
+
+
+__all__ = ["LayoutProbe", "ProbeResult", "beliefs", "probe"]

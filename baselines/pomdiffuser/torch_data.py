@@ -1,0 +1,64 @@
+"""A thin `torch.utils.data` adapter over the WindowSampler: an IterableDataset of whole batches.
+
+The sampler already draws a batch with one vectorized gather, so the DataLoader does no batching
+(`batch_size=None`); it only moves sampling to worker processes when `num_workers > 0`, each worker
+with its own seed (SeedSequence([seed, worker id])). With `num_workers=0` the stream is the
+sampler's own, which a training run can checkpoint and resume exactly (`state` / `set_state`).
+"""
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+from torch.utils.data import DataLoader, IterableDataset, get_worker_info
+
+from pomdp_plan_bench.data.sampler import EpisodeArrays, WindowSampler
+from pomdp_plan_bench.data.windows import WindowBatch
+
+
+class WindowDataset(IterableDataset):
+    """An endless stream of `WindowBatch`es of `batch_size` windows (L context steps, H plan steps)."""
+
+    def __init__(self, arrays: EpisodeArrays, context_length: int, plan_horizon: int, batch_size: int,
+                 seed: int, goal: str = "dataset", min_context: int = 1) -> None:
+        super().__init__()
+        self.arrays, self.batch_size, self.seed = arrays, batch_size, seed
+        self.kwargs = dict(context_length=context_length, plan_horizon=plan_horizon, goal=goal, min_context=min_context)
+        # The in-process sampler (num_workers=0); built now so that a bad window setting fails here.
+        self.sampler = WindowSampler(arrays, seed=seed, **self.kwargs)
+
+    def __iter__(self) -> Iterator[WindowBatch]:
+        info = get_worker_info()
+        sampler = self.sampler
+        if info is not None:  # one independent stream per worker process
+            seed = np.random.SeedSequence([self.seed, info.id])
+            sampler = WindowSampler(self.arrays, seed=seed, **self.kwargs)
+        while True:
+            yield sampler.sample(self.batch_size)
+
+    def state(self) -> dict[str, Any]:
+        """The in-process sampler's RNG state (for checkpoints)."""
+        return self.sampler.rng.bit_generator.state
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        self.sampler.rng.bit_generator.state = state
+
+
+def _identity(batch: WindowBatch) -> WindowBatch:
+    return batch
+
+
+def window_loader(dataset: WindowDataset, num_workers: int = 0) -> DataLoader:
+    """A DataLoader over whole batches (no collation; `pomdiffuser.to_torch` moves them to a device)."""
+    return DataLoader(dataset, batch_size=None, collate_fn=_identity, num_workers=num_workers,
+                      persistent_workers=num_workers > 0, prefetch_factor=4 if num_workers > 0 else None)
+
+
+def infinite(loader: DataLoader) -> Iterator[WindowBatch]:
+    """Iterate a loader forever (the dataset is endless; this guards against a finite one)."""
+    while True:
+        yield from loader
+
+
+__all__ = ["WindowDataset", "infinite", "window_loader"]

@@ -1,0 +1,73 @@
+"""ModelConfig (from a TOML file) + the dataset's dimensions -> a PlanningModel. Composition in one place."""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from pomdiffuser.autoencoder import AutoencoderConfig
+from pomdiffuser.autoregressive import AutoregressiveConfig, AutoregressiveTransformer
+from pomdiffuser.diffusion import DiffusionConfig
+from pomdiffuser.homogeneous import HomogeneousDiffuser, HomogeneousDiffuserConfig
+from pomdiffuser.inverse_dynamics import InverseDynamicsConfig
+from pomdiffuser.layers import ActionSpec
+from pomdiffuser.memory.gru import GRUMemoryConfig
+from pomdiffuser.memory.ssm import SSMMemoryConfig
+from pomdiffuser.memory.transformer import TransformerMemoryConfig
+from pomdiffuser.model_base import PlanningModel
+from pomdiffuser.null_diffuser import NullDiffuser
+from pomdiffuser.planner.denoiser import TransformerDenoiserConfig
+from pomdiffuser.planner.unet1d import UNet1DConfig
+from pomdiffuser.pomdiffuser import POMDiffuser, POMDiffuserConfig
+from pomdiffuser.training.config import ModelConfig
+from pomdp_plan_bench.errors import InvalidModelConfig, InvalidTrainConfig
+
+_MEMORY = {"ssm": SSMMemoryConfig, "gru": GRUMemoryConfig, "transformer": TransformerMemoryConfig}
+_PLANNER = {"transformer": TransformerDenoiserConfig, "unet": UNet1DConfig}
+
+
+def sub_config(cls: type, table: str, values: dict | None) -> Any:
+    """cls(**values), with an unknown field reported as a config error naming the table and the key."""
+    values = dict(values or {})
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(values) - set(names))
+    if unknown:
+        raise InvalidTrainConfig(f"[{table}] has unknown key(s) {unknown} for {cls.__name__}; expected some of {names}.")
+    values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+    try:
+        return cls(**values)
+    except (TypeError, InvalidModelConfig) as e:
+        raise InvalidTrainConfig(f"[{table}] is invalid for {cls.__name__}: {e}") from None
+
+
+def build_model(cfg: ModelConfig, obs_dim: int, action: ActionSpec, goal_dim: int, horizon: int) -> PlanningModel:
+    """The model `cfg` names, sized for D = obs_dim, the action spec, G = goal_dim and H = horizon."""
+    diffusion = sub_config(DiffusionConfig, "model.diffusion", cfg.diffusion)
+    inv = sub_config(InverseDynamicsConfig, "model.inverse_dynamics", cfg.inverse_dynamics) if cfg.use_inverse_dynamics else None
+    try:
+        if cfg.kind in ("pomdiffuser", "null"):
+            memory = sub_config(_MEMORY[cfg.memory], "model.memory_args", cfg.memory_args) if cfg.kind == "pomdiffuser" else None
+            extra = sub_config(_Extra, "model.args", cfg.args)
+            config = POMDiffuserConfig(
+                obs_dim=obs_dim, action=action, horizon=horizon, goal_dim=goal_dim, memory=memory,
+                planner=sub_config(_PLANNER[cfg.planner], "model.planner_args", cfg.planner_args),
+                diffusion=diffusion, inverse_dynamics=inv, inverse_dynamics_weight=cfg.inverse_dynamics_weight,
+                autoencoder=sub_config(AutoencoderConfig, "model.autoencoder", cfg.autoencoder) if cfg.autoencoder is not None else None,
+                token_dim=extra.token_dim,
+            )
+            return POMDiffuser(config) if cfg.kind == "pomdiffuser" else NullDiffuser(config)
+        common = dict(obs_dim=obs_dim, action=action, horizon=horizon, goal_dim=goal_dim, inverse_dynamics=inv,
+                      inverse_dynamics_weight=cfg.inverse_dynamics_weight)
+        if cfg.kind == "homogeneous":
+            args = {**cfg.args, **common, "diffusion": diffusion}
+            return HomogeneousDiffuser(sub_config(HomogeneousDiffuserConfig, "model.args", args))
+        args = {**cfg.args, **common}
+        return AutoregressiveTransformer(sub_config(AutoregressiveConfig, "model.args", args))
+    except InvalidModelConfig as e:
+        raise InvalidTrainConfig(f"[model] builds an invalid {cfg.kind} model: {e}") from None
+
+
+@dataclasses.dataclass(frozen=True)
+class _Extra:
+    """[model.args] of a pomdiffuser / null model: POMDiffuserConfig fields not covered by a sub-table."""
+
+    token_dim: int = 64

@@ -1,0 +1,290 @@
+"""Experiment configs: frozen dataclasses read from a TOML file (baselines/configs/*.toml).
+
+A config file has four tables::
+
+    name = "memorymaze2d-9x9-ssm"        # the run's name (the default out dir is runs/NAME)
+
+    [data]                               # DataConfig: which windows to train on
+    dataset = "memorymaze2d-9x9"         # a dataset card name or dataset id
+    context_length = 100                 # L
+    horizon = 64                         # H (plan steps, the current observation included)
+
+    [model]                              # ModelConfig: which model, and its sub-configs
+    kind = "pomdiffuser"                 # pomdiffuser | null | homogeneous | autoregressive
+    memory = "ssm"                       # ssm | gru | transformer (kind = "pomdiffuser")
+    planner = "transformer"              # transformer | unet
+    [model.memory_args]                  # fields of SSMMemoryConfig / GRUMemoryConfig / ...
+    d_model = 128
+
+    [train]                              # TrainConfig: optimizer, schedule, budget, logging
+    steps = 100000
+    batch_size = 256
+
+    [plan]                               # PlanConfig: how the agent samples at scoring time
+    method = "ddim"
+    steps = 20
+
+Every key is checked: an unknown or mistyped key raises `InvalidTrainConfig` naming the key, the
+table it is in and the keys that table accepts.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, get_type_hints
+
+import tomllib
+
+from pomdp_plan_bench.errors import InvalidTrainConfig
+
+MODEL_KINDS: tuple[str, ...] = ("pomdiffuser", "null", "homogeneous", "autoregressive")
+MEMORIES: tuple[str, ...] = ("ssm", "gru", "transformer")
+PLANNERS: tuple[str, ...] = ("transformer", "unet")
+GOALS: tuple[str, ...] = ("dataset", "hindsight", "none")
+DEVICES: tuple[str, ...] = ("auto", "cpu", "cuda", "mps")
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """The dataset and the windows cut from it."""
+
+    dataset: str  # card name (datasets/NAME.toml) or dataset id
+    context_length: int  # L
+    horizon: int  # H
+    goal: str = "dataset"  # "dataset" (the expert's goal field), "hindsight" (o_{t+H}) or "none"
+    min_context: int = 1  # every window has at least this many real context steps
+    episodes: int = 0  # > 0: use the card's first N episodes only (built on demand as card.subset(N))
+    build: bool = False  # build a missing (non-mini) dataset instead of failing; -mini cards always build
+    min_std: float = 1e-2  # floor of the per-dimension std used to normalize observations
+
+    def __post_init__(self) -> None:
+        _positive(self, "context_length", "horizon")
+        if self.goal not in GOALS:
+            _bad("data", "goal", self.goal, f"one of {GOALS}")
+        if not 0 <= self.min_context <= self.context_length:
+            _bad("data", "min_context", self.min_context, f"an int in [0, context_length={self.context_length}]")
+        if self.episodes < 0:
+            _bad("data", "episodes", self.episodes, "0 (all episodes) or a positive number of episodes")
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Which planning model to build; the `*_args` tables are passed to the model's own config classes."""
+
+    kind: str = "pomdiffuser"
+    memory: str = "ssm"  # kind = "pomdiffuser" only
+    planner: str = "transformer"  # kind = "pomdiffuser" / "null"
+    memory_args: dict = field(default_factory=dict)  # SSMMemoryConfig / GRUMemoryConfig / TransformerMemoryConfig
+    planner_args: dict = field(default_factory=dict)  # TransformerDenoiserConfig / UNet1DConfig
+    diffusion: dict = field(default_factory=dict)  # DiffusionConfig
+    inverse_dynamics: dict = field(default_factory=dict)  # InverseDynamicsConfig
+    use_inverse_dynamics: bool = True
+    inverse_dynamics_weight: float = 1.0
+    autoencoder: dict | None = None  # AutoencoderConfig: set for latent-level planning (section 3.4)
+    autoencoder_steps: int = 0  # stage 1 of latent planning: autoencoder-only training steps
+    args: dict = field(default_factory=dict)  # extra fields of the model config (homogeneous / autoregressive)
+
+    def __post_init__(self) -> None:
+        if self.kind not in MODEL_KINDS:
+            _bad("model", "kind", self.kind, f"one of {MODEL_KINDS}")
+        if self.memory not in MEMORIES:
+            _bad("model", "memory", self.memory, f"one of {MEMORIES}")
+        if self.planner not in PLANNERS:
+            _bad("model", "planner", self.planner, f"one of {PLANNERS}")
+        if self.autoencoder is not None and self.kind not in ("pomdiffuser", "null"):
+            _bad("model", "autoencoder", self.autoencoder, f"unset: latent planning needs kind 'pomdiffuser' or 'null', not {self.kind!r}")
+        if self.autoencoder is not None and self.autoencoder_steps < 1:
+            _bad("model", "autoencoder_steps", self.autoencoder_steps, ">= 1 when [model.autoencoder] is set (stage 1 trains it)")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimizer, schedule, budget, seed, device and logging of one training run."""
+
+    steps: int = 10_000
+    batch_size: int = 64
+    lr: float = 2e-4
+    weight_decay: float = 1e-4
+    betas: tuple[float, float] = (0.9, 0.999)
+    warmup_steps: int = 500
+    min_lr_ratio: float = 0.1  # the cosine decays to lr * min_lr_ratio at `steps`
+    grad_clip: float = 1.0  # max global gradient norm (0 disables clipping)
+    ema_decay: float = 0.995  # the EMA weights are what the agent plays (0 disables the EMA)
+    ema_start: int = 0  # the EMA copies the weights until this step, then averages
+    seed: int = 0
+    device: str = "auto"  # "auto": cuda if available, else cpu
+    torch_threads: int = 0  # > 0: torch.set_num_threads (CPU runs on shared machines)
+    num_workers: int = 0  # DataLoader workers; 0 samples in the training process (exact resume)
+    max_minutes: float = 0.0  # > 0: stop (and checkpoint) after this wall-clock budget
+    log_every: int = 50
+    checkpoint_every: int = 1000
+    tensorboard: bool = False  # also log to TensorBoard (if the package is installed)
+    out_dir: str = ""  # default runs/NAME
+
+    def __post_init__(self) -> None:
+        _positive(self, "steps", "batch_size", "log_every", "checkpoint_every")
+        if self.lr <= 0:
+            _bad("train", "lr", self.lr, "a positive learning rate")
+        if not 0 <= self.ema_decay < 1:
+            _bad("train", "ema_decay", self.ema_decay, "a float in [0, 1)")
+        if not 0 <= self.min_lr_ratio <= 1:
+            _bad("train", "min_lr_ratio", self.min_lr_ratio, "a float in [0, 1]")
+        if self.warmup_steps < 0 or self.grad_clip < 0 or self.num_workers < 0 or self.max_minutes < 0:
+            _bad("train", "warmup_steps/grad_clip/num_workers/max_minutes",
+                 (self.warmup_steps, self.grad_clip, self.num_workers, self.max_minutes), "non-negative values")
+        if self.device not in DEVICES and not self.device.startswith("cuda:"):
+            _bad("train", "device", self.device, f"one of {DEVICES} or 'cuda:N'")
+
+
+@dataclass(frozen=True)
+class PlanConfig:
+    """How the trained agent samples a plan (GaussianDiffusion.sample options)."""
+
+    method: str = "ddim"
+    steps: int = 20  # denoising steps (<= the model's diffusion num_steps)
+    eta: float = 0.0
+    temperature: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.method not in ("ddim", "ddpm"):
+            _bad("plan", "method", self.method, "'ddim' or 'ddpm'")
+        _positive(self, "steps")
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """One experiment: what to train on, what to train, how, and how it plans."""
+
+    name: str
+    data: DataConfig
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    plan: PlanConfig = field(default_factory=PlanConfig)
+
+    @property
+    def out_dir(self) -> Path:
+        return Path(self.train.out_dir) if self.train.out_dir else Path("runs") / self.name
+
+    def to_dict(self) -> dict:
+        """Plain dict (TOML/JSON-able, tuples as lists), the inverse of `config_from_mapping`."""
+        return _plain(dataclasses.asdict(self))
+
+    def with_overrides(self, **tables: dict) -> ExperimentConfig:
+        """A copy with some fields replaced, e.g. with_overrides(train={"steps": 10})."""
+        d = self.to_dict()
+        for table, values in tables.items():
+            if table == "name":
+                d["name"] = values
+                continue
+            if table not in d or not isinstance(d[table], dict):
+                raise InvalidTrainConfig(f"override table {table!r} is not one of {sorted(k for k in d if k != 'name')}.")
+            d[table] = {**d[table], **values}
+        return config_from_mapping(d)
+
+
+def _plain(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items() if v is not None}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    return x
+
+
+def _bad(table: str, key: str, value: Any, expected: str) -> None:
+    raise InvalidTrainConfig(f"[{table}] {key} = {value!r} is invalid: expected {expected}.")
+
+
+def _positive(cfg: Any, *names: str) -> None:
+    table = {DataConfig: "data", TrainConfig: "train", PlanConfig: "plan"}.get(type(cfg), type(cfg).__name__)
+    for n in names:
+        v = getattr(cfg, n)
+        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+            _bad(table, n, v, "a positive integer")
+
+
+def _check_types(cls: type, table: str, raw: dict) -> dict:
+    """Reject unknown keys and values of the wrong type, naming the key and the table."""
+    hints = get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    out = {}
+    for key, value in raw.items():
+        if key not in hints:
+            raise InvalidTrainConfig(f"[{table}] has unknown key {key!r}; expected some of {names}.")
+        want = hints[key]
+        ok = _type_ok(value, want)
+        if not ok:
+            raise InvalidTrainConfig(f"[{table}] {key} = {value!r} has the wrong type: expected {want}.")
+        if key == "betas":
+            value = tuple(float(v) for v in value)
+        elif want in (float, float | None) and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        out[key] = value
+    return out
+
+
+def _type_ok(value: Any, want: Any) -> bool:
+    if want is bool:
+        return isinstance(value, bool)
+    if want is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if want is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if want is str:
+        return isinstance(value, str)
+    if want is dict:
+        return isinstance(value, dict)
+    if want == (dict | None):
+        return value is None or isinstance(value, dict)
+    if want == tuple[float, float]:
+        return isinstance(value, (list, tuple)) and len(value) == 2 and all(_type_ok(v, float) for v in value)
+    return True
+
+
+def config_from_mapping(raw: dict, source: str = "<dict>") -> ExperimentConfig:
+    """Validate a parsed TOML mapping into an `ExperimentConfig`; raise InvalidTrainConfig naming the bad key."""
+    tables = {"data": DataConfig, "model": ModelConfig, "train": TrainConfig, "plan": PlanConfig}
+    unknown = set(raw) - set(tables) - {"name"}
+    if unknown:
+        raise InvalidTrainConfig(f"{source}: unknown top-level key(s) {sorted(unknown)}; expected 'name' and the tables {sorted(tables)}.")
+    if "name" not in raw or not isinstance(raw["name"], str) or not raw["name"]:
+        raise InvalidTrainConfig(f"{source}: missing top-level key 'name' (a string naming the run, e.g. name = \"maze-ssm\").")
+    if "data" not in raw:
+        raise InvalidTrainConfig(f"{source}: missing table [data] (dataset, context_length, horizon).")
+    built: dict[str, Any] = {"name": raw["name"]}
+    for table, cls in tables.items():
+        values = raw.get(table, {})
+        if not isinstance(values, dict):
+            raise InvalidTrainConfig(f"{source}: '{table}' must be a table ([{table}]), got {type(values).__name__}.")
+        kwargs = _check_types(cls, table, values)
+        required = [f.name for f in dataclasses.fields(cls)
+                    if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+        missing = [r for r in required if r not in kwargs]
+        if missing:
+            raise InvalidTrainConfig(f"{source}: [{table}] is missing required key(s) {missing}.")
+        try:
+            built[table] = cls(**kwargs)
+        except InvalidTrainConfig as e:
+            raise InvalidTrainConfig(f"{source}: {e}") from None
+    return ExperimentConfig(**built)
+
+
+def load_config(path: str | Path) -> ExperimentConfig:
+    """Read and validate a TOML experiment config."""
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise InvalidTrainConfig(f"config file {path} does not exist; see baselines/configs/ for the shipped configs.") from None
+    except tomllib.TOMLDecodeError as e:
+        raise InvalidTrainConfig(f"config file {path} is not valid TOML: {e}.") from None
+    return config_from_mapping(raw, str(path))
+
+
+def parse_config(text: str, source: str = "<string>") -> ExperimentConfig:
+    """Validate a TOML string (e.g. the quickstart's embedded config)."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InvalidTrainConfig(f"{source} is not valid TOML: {e}.") from None
+    return config_from_mapping(raw, source)

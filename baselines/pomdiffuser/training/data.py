@@ -1,0 +1,172 @@
+"""What a training run needs from a dataset: its episodes in memory, its layout and its statistics."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+import pomdp_plan_bench.data as D
+from pomdiffuser.layers import ActionSpec
+from pomdiffuser.training.config import DataConfig
+from pomdp_plan_bench.data.cards import DatasetCard, find_card
+from pomdp_plan_bench.data.collector import collect, dataset_dir
+from pomdp_plan_bench.data.flat import obs_keys
+from pomdp_plan_bench.errors import (
+    DatasetCardError,
+    DataSourceError,
+    InvalidTrainConfig,
+)
+
+GOAL_KEY = "goal"
+
+
+@dataclass(frozen=True)
+class ObsLayout:
+    """How a (Dict) observation is flattened into the model's D-vector, and where the goal comes from.
+
+    keys/shapes: the Dict keys in sorted order with their shapes ([None] and one shape for a Box).
+    goal: the window goal mode; goal_columns: the columns of the flat observation that form the goal
+    vector a planner is conditioned on (the goal key for "dataset", every other key for "hindsight").
+    """
+
+    keys: tuple  # tuple[str | None, ...]
+    shapes: tuple  # tuple[tuple[int, ...], ...]
+    goal: str
+
+    @classmethod
+    def of(cls, space: gym.Space, goal: str) -> ObsLayout:
+        keys = tuple(obs_keys(space))
+        if isinstance(space, gym.spaces.Dict):
+            shapes = tuple(tuple(space.spaces[k].shape) for k in keys)
+        else:
+            shapes = (tuple(space.shape),)
+        if goal == "dataset" and GOAL_KEY not in keys:
+            raise InvalidTrainConfig(f"[data] goal = 'dataset' but the observations have no {GOAL_KEY!r} key (keys: {list(keys)}); "
+                                     "use goal = 'hindsight' or 'none'.")
+        return cls(keys, shapes, goal)
+
+    def widths(self) -> list[int]:
+        return [int(np.prod(s, dtype=int)) for s in self.shapes]
+
+    @property
+    def obs_dim(self) -> int:
+        return int(sum(self.widths()))
+
+    def columns(self, key: str | None) -> np.ndarray:
+        """Columns of `key` inside the flat observation."""
+        starts = np.concatenate([[0], np.cumsum(self.widths())])
+        i = self.keys.index(key)
+        return np.arange(starts[i], starts[i + 1])
+
+    @property
+    def goal_columns(self) -> np.ndarray:
+        if self.goal == "none":
+            return np.zeros(0, dtype=int)
+        if self.goal == "dataset":
+            return self.columns(GOAL_KEY)
+        return np.concatenate([self.columns(k) for k in self.keys if k != GOAL_KEY])
+
+    @property
+    def goal_dim(self) -> int:
+        return len(self.goal_columns)
+
+    def flatten(self, observations: object) -> np.ndarray:
+        """(N, ...) observations (a dict of them for a Dict space) -> (N, D) float32, the dataset's layout."""
+        if self.keys == (None,):
+            arr = np.asarray(observations)
+            return arr.reshape(len(arr), -1).astype(np.float32)
+        parts = [np.asarray(observations[k]).reshape(len(observations[k]), -1) for k in self.keys]  # type: ignore[index]
+        return np.concatenate(parts, axis=1).astype(np.float32)
+
+    def unflatten(self, flat: np.ndarray) -> object:
+        """(N, D) -> the observation structure with a leading N axis (a dict for a Dict space)."""
+        if self.keys == (None,):
+            return flat.reshape(len(flat), *self.shapes[0])
+        return {k: flat[:, self.columns(k)].reshape(len(flat), *s) for k, s in zip(self.keys, self.shapes)}
+
+    def goal_vector(self, goal_observation: object) -> np.ndarray:
+        """The goal a planner is conditioned on, from the env's goal observation (the maze's `goal` view).
+
+        "dataset": the goal key's value; "hindsight": the env goal is what the agent will see at the
+        goal, i.e. the non-goal keys of the goal cell's observation (for the maze: a view).
+        """
+        g = np.asarray(goal_observation, dtype=np.float32).reshape(-1)
+        if len(g) != self.goal_dim:
+            raise InvalidTrainConfig(f"goal of {len(g)} values, but the model was trained on {self.goal} goals of {self.goal_dim}.")
+        return g
+
+    def to_dict(self) -> dict:
+        return {"keys": list(self.keys), "shapes": [list(s) for s in self.shapes], "goal": self.goal}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> ObsLayout:
+        return cls(tuple(d["keys"]), tuple(tuple(s) for s in d["shapes"]), d["goal"])
+
+
+@dataclass(frozen=True)
+class TrainingData:
+    """A dataset ready for the WindowSampler, with what the model and the agent must know about it."""
+
+    card: DatasetCard | None
+    dataset_id: str
+    env_id: str | None
+    arrays: D.EpisodeArrays
+    layout: ObsLayout
+    action: ActionSpec
+    obs_mean: np.ndarray  # (D,) float32
+    obs_std: np.ndarray  # (D,) float32
+
+    def goal_stats(self, min_std: float) -> tuple[np.ndarray, np.ndarray]:
+        """(G,) mean and std of the goal vector (the statistics of its columns), to normalize it."""
+        cols = self.layout.goal_columns
+        return self.obs_mean[cols].copy(), np.maximum(self.obs_std[cols], min_std).astype(np.float32)
+
+
+def resolve_card(cfg: DataConfig) -> DatasetCard | None:
+    """The card the config names (its first `episodes` episodes if set), or None for a bare dataset id."""
+    try:
+        card = find_card(cfg.dataset)
+    except DatasetCardError:
+        if cfg.episodes:
+            raise InvalidTrainConfig(f"[data] episodes = {cfg.episodes} needs a dataset card, but {cfg.dataset!r} is not one; "
+                                     "see `pomdp-bench datasets list`.") from None
+        return None
+    if cfg.episodes and cfg.episodes < card.num_episodes:
+        card = card.subset(cfg.episodes)
+    return card
+
+
+def load_training_data(cfg: DataConfig, progress: bool = False) -> TrainingData:
+    """Build the dataset if allowed (a -mini card, or `build = true`), read it into memory, with its stats."""
+    card = resolve_card(cfg)
+    dataset_id = card.dataset_id if card is not None else cfg.dataset
+    if not (dataset_dir(dataset_id) / "data").exists():
+        if card is not None and (card.is_mini or cfg.build):
+            collect(card, progress=progress)
+        else:
+            how = (f"set [data] build = true to collect it ({card.num_episodes} episodes), or run `pomdp-bench collect {card.name}`"
+                   if card is not None else "see `pomdp-bench datasets list` for the cards")
+            raise DataSourceError(f"dataset {dataset_id} is not built; {how}.")
+    import minari
+
+    ds = minari.load_dataset(dataset_id)
+    layout = ObsLayout.of(ds.observation_space, cfg.goal)
+    arrays = D.load_arrays(ds)
+    stats = _stats(dataset_id, arrays)
+    return TrainingData(card=card, dataset_id=dataset_id, env_id=card.env_id if card is not None else None, arrays=arrays,
+                        layout=layout, action=ActionSpec.from_space(ds.action_space),
+                        obs_mean=stats[0], obs_std=stats[1])
+
+
+def _stats(dataset_id: str, arrays: D.EpisodeArrays) -> tuple[np.ndarray, np.ndarray]:
+    """Per-dimension mean/std: the stored statistics, else computed from the arrays."""
+    try:
+        s = D.load_stats(dataset_id)
+        return s.obs_mean.astype(np.float32), s.obs_std.astype(np.float32)
+    except DataSourceError:
+        x = arrays.obs.astype(np.float64)
+        return x.mean(0).astype(np.float32), x.std(0).astype(np.float32)
+
+
+__all__ = ["GOAL_KEY", "ObsLayout", "TrainingData", "load_training_data", "resolve_card"]

@@ -1,0 +1,88 @@
+"""The context-oracle reference agent: exact planning from what the burn-in context revealed.
+
+No learning and no privileged state; it shows how far perfect use of the context goes.
+
+* Mazes: rebuild the map from the context views by dead reckoning (``maze_map.reconstruct``), find
+  the goal cell by matching the goal view against the seen neighbourhoods, and plan the shortest
+  path over cells seen to be floor. Its predicted observations are the views the rebuilt map
+  shows along the path. If the goal was never seen, or no known path leads there, it falls back
+  to the memoryless plan (one step that cannot hit a wall).
+* SMNIST: the context holds every pixel of both digits, so it sums them. At resolution 42 or 56
+  the observed digits are the bilinear upscales ``M x M^T`` of the 28x28 ones; ``M`` has full
+  column rank, so the least-squares inverse ``pinv(M) u pinv(M)^T`` recovers them.
+* BlindColorMatching: not provided (see the report in docs/agent_protocol.md).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pomdp_plan_bench.agents import maze_map
+from pomdp_plan_bench.agents.memoryless import MazeMemoryless, family
+from pomdp_plan_bench.agents.random_agent import _no_checkpoint
+from pomdp_plan_bench.contract import Context
+from pomdp_plan_bench.errors import AgentError
+from pomdp_plan_bench.scoring.protocol import Plan, TaskSpec
+
+
+class MazeContextOracle:
+    """Shortest path to the goal over the map the context revealed."""
+
+    def __init__(self, task: TaskSpec) -> None:
+        self.task = task
+        self.fallback = MazeMemoryless(task)
+
+    def reset(self, seed: int) -> None:
+        self.fallback.reset(seed)
+
+    def plan(self, context: Context, observation: Any, goal: Any | None) -> Plan:
+        view = np.asarray(observation["view"])
+        rmap = maze_map.reconstruct(np.asarray(context.observations["view"]), np.asarray(context.actions), view)
+        target = maze_map.find_goal(rmap, np.asarray(goal))
+        path = maze_map.bfs_path(rmap, rmap.agent, target) if target is not None else None
+        if not path:  # goal unseen or unreachable on known floor (empty: already there, cannot be)
+            return self.fallback.plan(context, observation, goal)
+        path = path[: self.task.horizon]
+        cells, cell = [], rmap.agent
+        for action in path:
+            cells.append(cell)
+            dr, dc = maze_map.ACTION_DELTAS[action]
+            cell = (cell[0] + dr, cell[1] + dc)
+        views = np.stack([rmap.view_at(c) for c in cells])  # (H, 3, 3, 3)
+        return Plan(actions=np.asarray(path, dtype=np.int64), observations={"view": views})
+
+
+class SMNISTContextOracle:
+    """Sums the two digits the context showed (undoing the bilinear upscale where there is one)."""
+
+    def __init__(self, task: TaskSpec) -> None:
+        self.task = task
+
+    def plan(self, context: Context, observation: Any, goal: Any | None) -> Plan:
+        from pomdp_plan_bench.envs.smnist.env import ACTION_SCALE
+        from pomdp_plan_bench.envs.smnist.pairs import INPUT_SIDE, bilinear_matrix
+
+        pixels = np.asarray(context.observations["pixel"], dtype=np.float64).reshape(-1)  # (L,)
+        side = round(float(np.sqrt(pixels.size / 2)))
+        if 2 * side * side != pixels.size:
+            raise AgentError(f"agent 'context-oracle': an SMNIST context of {pixels.size} pixels is not two full "
+                             f"square digits (pixel_subset=True is not supported).")
+        digits = pixels.reshape(2, side, side)
+        if side != INPUT_SIDE:
+            inverse = np.linalg.pinv(bilinear_matrix(side, INPUT_SIDE))  # (28, side)
+            digits = inverse @ digits @ inverse.T
+        target = np.clip(digits.sum(axis=0).reshape(-1), 0.0, 2.0)  # (784,) in target units
+        return Plan(actions=(target / ACTION_SCALE).astype(np.float32).reshape(-1, 1))
+
+
+def make(task: TaskSpec, checkpoint: Path | None, seed: int) -> Any:
+    """Factory (see pomdp_plan_bench.scoring.protocol.AgentFactory); takes no checkpoint."""
+    _no_checkpoint("context-oracle", checkpoint)
+    kind = family(task)
+    if kind == "maze":
+        return MazeContextOracle(task)
+    if kind == "smnist":
+        return SMNISTContextOracle(task)
+    raise AgentError(f"agent 'context-oracle' has no planner for {task.env_id} (task family {kind!r}); it covers the mazes and SMNIST.")

@@ -1,0 +1,215 @@
+"""The leaderboard: result JSONs -> a Markdown table (Table 1's layout: method x env x metric), a CSV
+and a matplotlib figure (one panel per env, the primary metric per method)."""
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from pomdp_plan_bench.scoring.results import load_result
+
+_LABELS = {"maze_mse": "Maze MSE", "distance": "Distance", "return": "Return", "mse": "MSE", "psnr": "PSNR",
+           "pair_accuracy": "Pair acc.", "success": "Success", "placed": "Cubes placed"}
+_ORDER = ("random", "memoryless", "context-oracle", "oracle")  # reference agents first, then the rest
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One (method, env) cell group of the leaderboard, from one result file."""
+
+    method: str
+    env_id: str
+    metrics: dict[str, dict]  # name -> {"mean", "stderr", "n"}
+    directions: dict[str, bool]  # name -> higher is better
+    primary: str
+    normalized: float | None
+    episodes: int
+    failed: int
+    source: str
+
+
+def load_entries(paths: list[str | Path]) -> list[Entry]:
+    """Read result files; a later file for the same (method, env) replaces an earlier one."""
+    found: dict[tuple[str, str], Entry] = {}
+    for path in paths:
+        data = load_result(path)
+        method = data["agent"]
+        normalized = data.get("normalized_score")
+        if normalized is None:  # scored before the references were stored: use them now
+            from pomdp_plan_bench.scoring.references import normalized_score
+
+            mean = data["metrics"].get(data["primary_metric"], {}).get("mean")
+            normalized = normalized_score(data["env_id"], mean, data["primary_metric"]) if mean is not None else None
+        entry = Entry(method=method, env_id=data["env_id"], metrics=data["metrics"],
+                      directions=data.get("metric_directions", {}), primary=data["primary_metric"],
+                      normalized=normalized, episodes=len(data["episodes"]),
+                      failed=data["failed"], source=str(path))
+        found[(method, entry.env_id)] = entry
+    return list(found.values())
+
+
+def _methods(entries: list[Entry]) -> list[str]:
+    names = {e.method for e in entries}
+    return [m for m in _ORDER if m in names] + sorted(names - set(_ORDER))
+
+
+def _envs(entries: list[Entry]) -> list[str]:
+    """The envs in registration order (the suite's own first), then any others by name."""
+    from pomdp_plan_bench.registration import ENTRIES
+
+    found = {e.env_id for e in entries}
+    known = [e.id for e in ENTRIES if e.id in found]
+    return known + sorted(found - set(known))
+
+
+def _columns(entries: list[Entry], env_id: str) -> list[tuple[str, bool]]:
+    """(metric, higher is better) of an env, in the order the results list them."""
+    cols: dict[str, bool] = {}
+    mine = [e for e in entries if e.env_id == env_id]
+    for e in mine:  # the protocol's order (directions lists every metric), then any others
+        for name in list(e.directions) + list(e.metrics):
+            cols.setdefault(name, e.directions.get(name, True))
+    present = {name for e in mine for name in e.metrics}
+    return [(name, up) for name, up in cols.items() if name in present]
+
+
+def _fmt(summary: dict | None) -> str:
+    if summary is None or summary.get("mean") is None:
+        return "–"
+    return f"{summary['mean']:.4g} ± {summary.get('stderr') or 0.0:.2g}"
+
+
+def _family(env_id: str) -> str:
+    import gymnasium
+
+    from pomdp_plan_bench.errors import InvalidEnvArgument
+    from pomdp_plan_bench.scoring.tasks import task_for
+
+    try:
+        return task_for(env_id).name
+    except (gymnasium.error.Error, InvalidEnvArgument, ImportError):  # not registered here: its own family
+        return env_id
+
+
+_FAMILY_TITLES = {"maze": "2D Memory Maze", "smnist": "Superimposed MNIST", "bcm": "Blind Color Matching"}
+
+
+def to_markdown(entries: list[Entry]) -> str:
+    """Table 1's layout per task family (rows: methods; columns: env x metric, with the direction
+    each metric is better in), then one table of normalized scores (methods x envs)."""
+    index = {(e.method, e.env_id): e for e in entries}
+    envs, methods = _envs(entries), _methods(entries)
+    families: dict[str, list[str]] = {}
+    for env_id in envs:
+        families.setdefault(_family(env_id), []).append(env_id)
+    out = []
+    for family, fam_envs in families.items():
+        cols = [(env_id, name, up) for env_id in fam_envs for name, up in _columns(entries, env_id)]
+        out.append(f"### {_FAMILY_TITLES.get(family, family)}\n")
+        head = ["Method"] + [f"{env_id}<br>{_LABELS.get(n, n)} ({'↑' if up else '↓'})" for env_id, n, up in cols]
+        out.append("| " + " | ".join(head) + " |")
+        out.append("|" + "|".join(["---"] + ["---:"] * len(cols)) + "|")
+        for method in methods:
+            if not any((method, env_id) in index for env_id in fam_envs):
+                continue
+            cells = [_fmt(index[(method, env_id)].metrics.get(n)) if (method, env_id) in index else "–"
+                     for env_id, n, _ in cols]
+            out.append("| " + " | ".join([f"`{method}`"] + cells) + " |")
+        out.append("")
+    out.append("### Normalized score\n")
+    out.append("100 × (score − random) / (oracle − random) on each env's primary metric "
+               "(Return, pair identification accuracy, Success); episodes scored in brackets, failed episodes marked.\n")
+    out.append("| Method | " + " | ".join(envs) + " |")
+    out.append("|" + "|".join(["---"] + ["---:"] * len(envs)) + "|")
+    for method in methods:
+        cells = []
+        for env_id in envs:
+            e = index.get((method, env_id))
+            if e is None:
+                cells.append("–")
+                continue
+            norm = "–" if e.normalized is None else f"{round(e.normalized, 1) + 0.0:.1f}"  # + 0.0: no "-0.0"
+            cells.append(f"{norm} ({e.episodes}{f', {e.failed} failed' if e.failed else ''})")
+        out.append("| " + " | ".join([f"`{method}`"] + cells) + " |")
+    out.append("")
+    return "\n".join(out)
+
+
+def to_csv(entries: list[Entry]) -> str:
+    """Long format: method, env_id, metric, mean, stderr, n, higher_is_better, normalized_score."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(["method", "env_id", "metric", "mean", "stderr", "n", "higher_is_better", "normalized_score"])
+    for env_id in _envs(entries):
+        for method in _methods(entries):
+            for e in entries:
+                if e.method != method or e.env_id != env_id:
+                    continue
+                for name, s in e.metrics.items():
+                    writer.writerow([method, env_id, name, s.get("mean"), s.get("stderr"), s.get("n"),
+                                     e.directions.get(name, True), "" if e.normalized is None else e.normalized])
+    return buf.getvalue()
+
+
+def to_figure(entries: list[Entry], path: str | Path) -> Path:
+    """A PNG: one panel per env, a bar per method of its primary metric with standard-error bars."""
+    import matplotlib
+
+    matplotlib.use("Agg")  # no display needed; must precede pyplot
+    import matplotlib.pyplot as plt
+
+    envs, methods = _envs(entries), _methods(entries)
+    index = {(e.method, e.env_id): e for e in entries}
+    cols = min(len(envs), 4)
+    rows = math.ceil(len(envs) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.8 * rows), squeeze=False)
+    for ax, env_id in zip(axes.ravel(), envs):
+        present = [m for m in methods if (m, env_id) in index]
+        primary = index[(present[0], env_id)].primary
+        means = [index[(m, env_id)].metrics[primary]["mean"] or 0.0 for m in present]
+        errs = [index[(m, env_id)].metrics[primary]["stderr"] or 0.0 for m in present]
+        ax.bar(range(len(present)), means, yerr=errs, color=[f"C{methods.index(m)}" for m in present], capsize=3)
+        ax.set_xticks(range(len(present)), present, rotation=30, ha="right", fontsize=7)
+        up = index[(present[0], env_id)].directions.get(primary, True)
+        ax.set_title(f"{env_id}\n{_LABELS.get(primary, primary)} ({'higher' if up else 'lower'} is better)", fontsize=8)
+        ax.tick_params(axis="y", labelsize=7)
+    for ax in axes.ravel()[len(envs):]:
+        ax.set_visible(False)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
+    fig.savefig(tmp, dpi=90)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+def _write(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def write_leaderboard(results: list[str | Path], markdown: str | Path | None = None, csv_path: str | Path | None = None,
+                      figure: str | Path | None = None, title: str = "Leaderboard") -> str:
+    """Aggregate `results` and write whichever outputs are given; return the Markdown."""
+    entries = load_entries(results)
+    if not entries:
+        raise ValueError("leaderboard: no result files given; pass the JSON files `pomdp-bench score --out` wrote.")
+    md = to_markdown(entries)
+    if markdown is not None:
+        intro = (f"# {title}\n\nGenerated by `pomdp-bench leaderboard` from {len(entries)} result file(s); "
+                 f"each cell is mean ± standard error over the test episodes.\n\n")
+        rel = os.path.relpath(Path(figure), Path(markdown).parent) if figure is not None else None
+        fig_line = f"![leaderboard]({rel})\n\n" if rel is not None else ""
+        _write(Path(markdown), intro + fig_line + md)
+    if csv_path is not None:
+        _write(Path(csv_path), to_csv(entries))
+    if figure is not None:
+        to_figure(entries, figure)
+    return md

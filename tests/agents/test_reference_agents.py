@@ -1,0 +1,96 @@
+import gymnasium
+import numpy as np
+import pytest
+
+from pomdp_plan_bench.agents import maze_map
+from pomdp_plan_bench.experts.maze_bfs import shortest_path_actions
+from pomdp_plan_bench.scoring.harness import ScoreConfig, score
+
+MAZE = "MemoryMaze2D-9x9-v0"
+
+
+@pytest.fixture(autouse=True)
+def _no_cards(tmp_path, monkeypatch):
+    monkeypatch.setenv("POMDP_BENCH_CARDS", str(tmp_path / "cards"))
+
+
+def _score(env_id, agent, n, **kw):
+    return score(ScoreConfig(env_id=env_id, agent=agent, episodes=n, **kw))
+
+
+@pytest.mark.parametrize("env_id, n", [(MAZE, 40), ("MemoryMaze2D-15x15-v0", 5), ("MemoryMaze2D-9x9-LongHorizon-v0", 5)])
+def test_oracle_reaches_every_maze_goal(env_id, n):
+    result = _score(env_id, "oracle", n)
+    assert result.failed == 0
+    assert result.metrics["return"].mean == 1.0
+    assert result.metrics["distance"].mean == 0.0
+    assert result.metrics["maze_mse"].mean == 0.0  # it predicts the views it will see exactly
+
+
+def test_oracle_plan_is_a_shortest_path():
+    from pomdp_plan_bench.agents.oracle import OracleAgent
+    from pomdp_plan_bench.scoring.harness import make_task_spec, scoring_env_kwargs
+    from pomdp_plan_bench.scoring.protocol import Privileged
+
+    kwargs = scoring_env_kwargs(privileged=True)
+    env = gymnasium.make(MAZE, **kwargs)
+    agent = OracleAgent(make_task_spec(MAZE))
+    for seed in range(5):
+        obs, info = env.reset(seed=seed)
+        state = info["state"]
+        plan = agent.plan_privileged(info["context"], obs, obs["goal"], Privileged(MAZE, kwargs, seed, state))
+        best = shortest_path_actions(state["walls"], tuple(state["agent"]), tuple(state["goal"]))
+        assert len(plan) == len(best)
+
+
+def test_memoryless_far_below_context_oracle_on_the_maze():
+    memoryless = _score(MAZE, "memoryless", 100)
+    context = _score(MAZE, "context-oracle", 100)
+    m, c = memoryless.metrics["return"], context.metrics["return"]
+    assert c.mean - m.mean > 0.15
+    assert c.mean - m.mean > 4 * np.hypot(c.stderr, m.stderr)
+    assert context.metrics["distance"].mean < memoryless.metrics["distance"].mean - 2
+
+
+def test_memoryless_far_below_context_oracle_on_smnist():
+    memoryless = _score("SMNIST-v0", "memoryless", 4)
+    context = _score("SMNIST-v0", "context-oracle", 4)
+    assert context.metrics["mse"].mean < 1e-8 and context.metrics["pair_accuracy"].mean == 1.0
+    assert memoryless.metrics["mse"].mean > 0.05 and memoryless.metrics["pair_accuracy"].mean == 0.0
+
+
+def test_context_oracle_undoes_the_smnist_upscale():
+    result = _score("SMNIST-3.5k-v0", "context-oracle", 2)
+    assert result.metrics["mse"].mean < 1e-6 and result.metrics["pair_accuracy"].mean == 1.0
+
+
+def test_maze_map_reconstruction_matches_the_true_map():
+    env = gymnasium.make(MAZE, split="test", mode="plan", expose_state=True)
+    found = 0
+    for seed in range(12):
+        obs, info = env.reset(seed=seed)
+        state, ctx = info["state"], info["context"]
+        rmap = maze_map.reconstruct(ctx.observations["view"], ctx.actions, obs["view"])
+        offset = state["agent"] - np.array(rmap.agent)  # relative -> absolute
+        for (r, c), color in rmap.colors.items():
+            assert tuple(state["colors"][r + offset[0], c + offset[1]]) == color
+        goal = maze_map.find_goal(rmap, obs["goal"])
+        true_goal = tuple(int(x) for x in state["goal"] - offset)
+        if true_goal in rmap.colors:  # the context saw the goal cell: it must be recognised
+            assert goal == true_goal
+            found += 1
+    assert found > 0
+
+
+def test_random_agent_is_seeded_per_episode():
+    a = _score(MAZE, "random", 6, seed=1)
+    b = _score(MAZE, "random", 6, seed=1)
+    assert [e.metrics for e in a.episodes] == [e.metrics for e in b.episodes]
+
+
+def test_oracle_via_a_factory_string_gets_no_privileged_state():
+    # The same factory named as module:factory is a user agent: no privileged channel, so it fails.
+    result = _score(MAZE, "pomdp_plan_bench.agents.oracle:make", 2)
+    assert result.failed == 2
+    assert "privileged channel" in result.episodes[0].reason
+    assert result.metrics["return"].mean == 0.0

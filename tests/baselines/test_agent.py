@@ -1,0 +1,129 @@
+"""A training checkpoint loads as a scoring agent; a model overfit on one maze plans paths that reach the goal."""
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+import pytest
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from training_fixtures import minari_session_root, tiny_config  # noqa: E402,F401
+
+from pomdp_plan_bench.errors import AgentError  # noqa: E402
+from pomdp_plan_bench.scoring.harness import make_task_spec  # noqa: E402
+from pomdp_plan_bench.scoring.loading import load_agent  # noqa: E402
+from pomdiffuser.agent import load  # noqa: E402
+from pomdiffuser.batch import to_torch  # noqa: E402
+from pomdiffuser.torch_data import WindowDataset  # noqa: E402
+from pomdiffuser.training import build_model, load_training_data, train  # noqa: E402
+from pomdiffuser.training.loop import normalize_goal  # noqa: E402
+
+ENV = "MemoryMaze2D-9x9-v0"
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory, minari_session_root):
+    out = tmp_path_factory.mktemp("agent-run")
+    return train(tiny_config(out, steps=3), progress=False).checkpoint
+
+
+def test_checkpoint_loads_as_an_agent_and_plans_the_right_shapes(checkpoint):
+    task = make_task_spec(ENV)
+    loaded = load_agent("pomdiffuser.agent:load", task, checkpoint, seed=0)
+    env = gymnasium.make(ENV, split="test")
+    obs, info = env.reset(seed=3)
+    agent = loaded.agent
+    agent.reset(7)
+    plan = agent.plan(info["context"], obs, obs["goal"])
+    h = 8  # the tiny config's horizon (shorter than the env's 64)
+    assert plan.actions.shape == (h,) and plan.actions.dtype == np.int64
+    assert set(np.unique(plan.actions)) <= {0, 1, 2, 3}
+    assert plan.observations["view"].shape == (h, 3, 3, 3) and plan.observations["goal"].shape == (h, 3, 3, 3)
+    assert plan.observations["view"].min() >= 0 and plan.observations["view"].max() <= 255
+    agent.reset(7)  # plans are seeded per episode
+    again = agent.plan(info["context"], obs, obs["goal"])
+    np.testing.assert_array_equal(plan.actions, again.actions)
+    np.testing.assert_array_equal(plan.observations["view"], again.observations["view"])
+    env.close()
+
+
+def test_missing_or_foreign_checkpoint_is_an_agent_error(tmp_path, checkpoint):
+    task = make_task_spec(ENV)
+    with pytest.raises(AgentError, match="--checkpoint"):
+        load(task, None, 0)
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"state_dict": {}}, foreign)
+    with pytest.raises(AgentError, match="pomdp-bench train"):
+        load(task, foreign, 0)
+
+
+def _reaching_window(sampler, horizon: int, layout) -> tuple[int, int, int]:
+    """(episode, plan start, k): a window whose expert plan reaches its goal at plan step k >= 4."""
+    view, goal = layout.columns("view"), layout.columns("goal")
+    for episode in range(sampler.arrays.num_episodes):
+        for p in range(sampler.L, int(sampler.arrays.lengths[episode]) - horizon):
+            wb = sampler.gather(np.array([episode]), np.array([p]))
+            hits = np.nonzero((wb.plan_obs[0, :, view] == wb.goal[0]).all(axis=1))[0]
+            if len(hits) and 4 <= hits[0] < horizon:
+                return episode, p, int(hits[0])
+    raise AssertionError("no window of the tiny dataset reaches its goal within the horizon")
+
+
+def test_a_model_overfit_on_one_window_plans_a_path_that_reaches_the_goal(tmp_path, minari_session_root):
+    torch.manual_seed(0)
+    cfg = tiny_config(tmp_path, kind="null").with_overrides(data={"horizon": 12, "context_length": 4})
+    data = load_training_data(cfg.data)
+    ds = WindowDataset(data.arrays, 4, 12, 1, seed=0, goal="dataset")
+    episode, p, k = _reaching_window(ds.sampler, 12, data.layout)
+    batch = ds.sampler.gather(np.full(8, episode), np.full(8, p))
+    model = build_model(cfg.model, data.layout.obs_dim, data.action, data.layout.goal_dim, 12)
+    model.set_normalizer(torch.from_numpy(data.obs_mean), torch.from_numpy(data.obs_std), min_std=cfg.data.min_std)
+    mean, std = (torch.from_numpy(a) for a in data.goal_stats(cfg.data.min_std))
+    tb = normalize_goal(to_torch(batch), mean, std)
+    opt = torch.optim.AdamW(model.parameters(), lr=2e-3)
+    for _ in range(300):
+        loss = model.loss(tb)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    model.eval()
+    plan = model.plan_batch(dataclasses.replace(tb, **{f: getattr(tb, f)[:1] for f in ("context_obs", "context_actions", "plan_obs", "plan_actions", "goal", "mask")}),
+                            steps=10, generator=torch.Generator().manual_seed(0))
+    # Replay the episode up to the plan start in a twin of the collection env, then play the plan.
+    card = data.card
+    env = gymnasium.make(card.env_id, **{**card.env_kwargs, "mode": "explore"})
+    env.reset(seed=card.episode_seed(episode))
+    for a in data.arrays.actions[data.arrays.act_offsets[episode]:][:p]:
+        env.step(int(a))
+    rewards = [env.step(int(a))[1] for a in plan.actions[0, :k].numpy()]
+    env.close()
+    assert rewards[-1] == 1.0, f"the plan {plan.actions[0, :k].tolist()} does not reach the goal at step {k}"
+
+
+@pytest.mark.slow
+def test_a_model_overfit_on_one_maze_reaches_goals_when_scored(tmp_path, minari_session_root):
+    """Train the null Diffuser on one map's 1,000 expert steps, then play plan-mode episodes on that map."""
+    cfg = tiny_config(tmp_path / "one-maze", steps=1500, kind="null").with_overrides(
+        data={"episodes": 1, "context_length": 4, "horizon": 24},
+        model={"planner_args": {"d_model": 64, "num_layers": 2}, "diffusion": {"num_steps": 20},
+               "inverse_dynamics": {"d_model": 32, "num_layers": 2}},
+        train={"batch_size": 32, "lr": 1e-3, "warmup_steps": 50, "log_every": 100, "checkpoint_every": 500},
+        plan={"steps": 10})
+    result = train(cfg, progress=False)
+    agent = load(make_task_spec(ENV), result.checkpoint, 0)
+    env = gymnasium.make(ENV, split="train")  # reset(seed=5000 j) plays training map 0, the episode's map
+    reached = 0
+    for j in range(10):
+        obs, info = env.reset(seed=5000 * j)
+        agent.reset(j)
+        for a in agent.plan(info["context"], obs, obs["goal"]).actions:
+            obs, r, term, trunc, _ = env.step(int(a))
+            if term or trunc:
+                break
+        reached += r == 1.0
+    env.close()
+    assert reached >= 5, f"only {reached}/10 plans reached the goal on the training maze"

@@ -1,0 +1,130 @@
+"""Every memory encoder: shapes, causality, left padding that changes nothing, O(1) belief updates."""
+import pytest
+import torch
+from pomdiffuser.layers import ActionSpec
+from pomdiffuser.memory.gru import GRUMemory, GRUMemoryConfig
+from pomdiffuser.memory.ssm import SSMMemory, SSMMemoryConfig
+from pomdiffuser.memory.transformer import TransformerMemory, TransformerMemoryConfig
+
+D = 5
+E = 16
+
+
+def make(kind: str, action: ActionSpec, backend: str = "sequential"):
+    if kind == "gru":
+        return GRUMemory(D, action, GRUMemoryConfig(d_model=E, num_layers=2))
+    if kind == "ssm":
+        return SSMMemory(D, action, SSMMemoryConfig(d_model=E, num_layers=2, d_state=4, backend=backend, chunk=8))
+    return TransformerMemory(D, action, TransformerMemoryConfig(d_model=E, num_layers=2, num_heads=2, max_len=64))
+
+
+KINDS = ["gru", "ssm", "ssm-parallel", "transformer"]
+
+
+def build(kind: str, discrete: bool = True):
+    torch.manual_seed(0)
+    action = ActionSpec(True, 4) if discrete else ActionSpec(False, 2)
+    mem = make(kind.split("-")[0], action, backend="parallel" if kind.endswith("parallel") else "sequential")
+    return mem.eval(), action
+
+
+def inputs(action: ActionSpec, b: int = 3, l: int = 20, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    obs = torch.randn(b, l, D, generator=g)
+    acts = torch.randint(0, action.n, (b, l), generator=g) if action.discrete else torch.randn(b, l, action.n, generator=g)
+    return obs, acts, torch.ones(b, l, dtype=torch.bool)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("discrete", [True, False])
+def test_shapes_and_dtypes(kind, discrete):
+    mem, action = build(kind, discrete)
+    obs, acts, mask = inputs(action)
+    out, _ = mem.sequence(obs, acts, mask)
+    assert out.shape == (3, 20, E) and out.dtype == torch.float32
+    tokens = mem(obs, acts, mask)
+    m = 20 if kind == "transformer" else 1
+    assert tokens.tokens.shape == (3, m, E) and tokens.mask.shape == (3, m) and tokens.mask.dtype == torch.bool
+    assert torch.isfinite(tokens.tokens).all()
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("padded", [False, True])
+def test_causal_outputs_ignore_later_inputs(kind, padded):
+    mem, action = build(kind)
+    obs, acts, mask = inputs(action)
+    if padded:  # the masked code path as well as the unpadded one
+        mask[0, :3] = False
+    out, _ = mem.sequence(obs, acts, mask)
+    t = 11
+    obs2, acts2 = obs.clone(), acts.clone()
+    obs2[:, t + 1:] += 3.0
+    acts2[:, t + 1:] = (acts2[:, t + 1:] + 1) % action.n
+    out2, _ = mem.sequence(obs2, acts2, mask)
+    torch.testing.assert_close(out2[:, : t + 1][mask[:, : t + 1]], out[:, : t + 1][mask[:, : t + 1]], atol=1e-5, rtol=1e-5)
+    assert (out2[:, t + 1:] - out[:, t + 1:]).abs().max() > 1e-3  # and they do read the inputs
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_left_padding_changes_nothing(kind):
+    mem, action = build(kind)
+    obs, acts, _ = inputs(action, b=1, l=12)
+    pad = 7
+    junk_obs = torch.randn(1, pad, D) * 10  # padded steps hold junk, not zeros: the mask must do the work
+    junk_act = torch.randint(0, action.n, (1, pad))
+    padded_obs = torch.cat([junk_obs, obs], 1)
+    padded_acts = torch.cat([junk_act, acts], 1)
+    mask = torch.cat([torch.zeros(1, pad, dtype=torch.bool), torch.ones(1, 12, dtype=torch.bool)], 1)
+    out, _ = mem.sequence(obs, acts, torch.ones(1, 12, dtype=torch.bool))
+    out_p, _ = mem.sequence(padded_obs, padded_acts, mask)
+    torch.testing.assert_close(out_p[:, pad:], out, atol=1e-5, rtol=1e-5)
+    tok = mem(obs, acts, torch.ones(1, 12, dtype=torch.bool))
+    tok_p = mem(padded_obs, padded_acts, mask)
+    real = tok_p.tokens[tok_p.mask]
+    torch.testing.assert_close(real, tok.tokens[tok.mask], atol=1e-5, rtol=1e-5)
+
+
+@pytest.mark.parametrize("kind", ["gru", "ssm"])
+@pytest.mark.parametrize("discrete", [True, False])
+def test_recurrent_prefill_then_step_equals_sequence(kind, discrete):
+    mem, action = build(kind, discrete)
+    obs, acts, mask = inputs(action, b=2, l=15)
+    full, _ = mem.sequence(obs, acts, mask)
+    tok, state = mem.prefill(obs[:, :9], acts[:, :9], mask[:, :9])
+    torch.testing.assert_close(tok.tokens[:, 0], full[:, 8], atol=1e-5, rtol=1e-5)
+    for t in range(9, 15):
+        tok, state = mem.step(obs[:, t], acts[:, t], state)
+        torch.testing.assert_close(tok.tokens[:, 0], full[:, t], atol=1e-5, rtol=1e-5)
+    # from scratch: the first step has no previous action
+    state = mem.initial_state(2, "cpu")
+    tok, state = mem.step(obs[:, 0], None, state)
+    torch.testing.assert_close(tok.tokens[:, 0], full[:, 0], atol=1e-5, rtol=1e-5)
+
+
+def test_transformer_memory_keeps_the_last_n_steps():
+    torch.manual_seed(0)
+    action = ActionSpec(True, 4)
+    mem = TransformerMemory(D, action, TransformerMemoryConfig(d_model=E, num_layers=1, num_heads=2, max_len=6)).eval()
+    obs, acts, mask = inputs(action, b=2, l=20)
+    tok = mem(obs, acts, mask)
+    assert tok.tokens.shape == (2, 6, E)
+    obs2 = obs.clone()
+    obs2[:, :14] = 0.0  # steps older than the last N (and the action of step 14's predecessor) are dropped
+    torch.testing.assert_close(mem(obs2, acts, mask).tokens, tok.tokens)
+
+
+def test_prefill_is_refused_by_the_transformer_memory():
+    mem, action = build("transformer")
+    obs, acts, mask = inputs(action)
+    with pytest.raises(TypeError, match="not recurrent"):
+        mem.prefill(obs, acts, mask)
+
+
+def test_gru_loop_equals_torch_nn_gru():
+    mem, action = build("gru")
+    obs, acts, mask = inputs(action)
+    out, h = mem.sequence(obs, acts, mask)
+    x = mem.embed(obs, acts, torch.cat([torch.zeros(3, 1, dtype=torch.bool), mask[:, :-1]], 1))
+    ref_out, ref_h = mem.gru(x)  # PyTorch's own GRU on the same weights
+    torch.testing.assert_close(out, mem.norm(ref_out), atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(h, ref_h, atol=1e-5, rtol=1e-5)

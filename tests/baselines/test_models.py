@@ -1,0 +1,243 @@
+"""The planners end to end on tiny synthetic data: losses fall, plans follow the memory, checkpoints round-trip."""
+import dataclasses
+
+import pytest
+import torch
+from pomdiffuser import (
+    ActionSpec,
+    AutoencoderConfig,
+    AutoregressiveConfig,
+    AutoregressiveTransformer,
+    DiffusionConfig,
+    GRUMemoryConfig,
+    HomogeneousDiffuser,
+    HomogeneousDiffuserConfig,
+    InverseDynamics,
+    InverseDynamicsConfig,
+    NullDiffuser,
+    POMDiffuser,
+    POMDiffuserConfig,
+    SSMMemoryConfig,
+    TorchBatch,
+    TransformerDenoiserConfig,
+    TransformerMemoryConfig,
+    UNet1DConfig,
+    load_checkpoint,
+    save_checkpoint,
+)
+
+from pomdp_plan_bench.errors import InvalidModelConfig
+
+D, H, L, G = 2, 8, 6, 2
+SMALL_ID = InverseDynamicsConfig(d_model=16, num_layers=1, num_heads=2)
+SMALL_PLANNER = TransformerDenoiserConfig(d_model=32, num_layers=2, num_heads=4)
+
+
+def random_batch(b=4, discrete=True, seed=0, pad=2) -> TorchBatch:
+    g = torch.Generator().manual_seed(seed)
+    acts = (lambda n: torch.randint(0, 4, (b, n), generator=g)) if discrete else (lambda n: torch.randn(b, n, 2, generator=g))
+    mask = torch.ones(b, L, dtype=torch.bool)
+    mask[0, :pad] = False
+    return TorchBatch(
+        torch.randn(b, L, D, generator=g), acts(L), torch.randn(b, H, D, generator=g), acts(H),
+        torch.randn(b, G, generator=g), mask,
+    )
+
+
+def cue_batch(repeat: int = 16) -> TorchBatch:
+    """Two windows: the first context observation is a cue (+1 or -1); the plan walks right or up.
+
+    The cue is 6 steps back, so a planner has to remember it: the current observation is (0, 0) in both.
+    """
+    ctx = torch.zeros(2, L, D)
+    ctx[0, 0, 0], ctx[1, 0, 0] = 1.0, -1.0
+    steps = torch.arange(H).float()[:, None] * 0.25
+    plan = torch.stack([steps * torch.tensor([1.0, 0.0]), steps * torch.tensor([0.0, 1.0])])
+    acts = torch.tensor([0, 1])[:, None].expand(2, H)
+    rep = lambda x: x.repeat(repeat, *([1] * (x.dim() - 1)))
+    return TorchBatch(
+        rep(ctx), rep(torch.zeros(2, L, dtype=torch.long)), rep(plan), rep(acts), rep(torch.zeros(2, G)),
+        rep(torch.ones(2, L, dtype=torch.bool)),
+    )
+
+
+def pomdiffuser_config(memory, planner=SMALL_PLANNER, discrete=True, **kw) -> POMDiffuserConfig:
+    action = ActionSpec(True, 4) if discrete else ActionSpec(False, 2)
+    return POMDiffuserConfig(
+        obs_dim=D, action=action, horizon=H, goal_dim=G, memory=memory, planner=planner,
+        diffusion=DiffusionConfig(num_steps=20), inverse_dynamics=SMALL_ID, token_dim=16, **kw,
+    )
+
+
+MEMORIES = {
+    "gru": GRUMemoryConfig(d_model=16),
+    "ssm": SSMMemoryConfig(d_model=16, num_layers=1, d_state=4),
+    "transformer": TransformerMemoryConfig(d_model=16, num_layers=1, num_heads=2, max_len=16),
+}
+
+
+def all_models(discrete: bool = True):
+    action = ActionSpec(True, 4) if discrete else ActionSpec(False, 2)
+    models = {f"pomdiffuser-{k}": POMDiffuser(pomdiffuser_config(m, discrete=discrete)) for k, m in MEMORIES.items()}
+    models["pomdiffuser-unet"] = POMDiffuser(pomdiffuser_config(MEMORIES["ssm"], UNet1DConfig(dim=8, dim_mults=(1, 2)), discrete))
+    models["latent"] = POMDiffuser(
+        pomdiffuser_config(MEMORIES["ssm"], discrete=discrete, autoencoder=AutoencoderConfig(hidden=16, latent_dim=4, num_down=1))
+    )
+    models["null"] = NullDiffuser(pomdiffuser_config(MEMORIES["ssm"], discrete=discrete))
+    models["homogeneous"] = HomogeneousDiffuser(
+        HomogeneousDiffuserConfig(D, action, H, goal_dim=G, d_model=16, num_heads=2, diffusion=DiffusionConfig(20), inverse_dynamics=SMALL_ID)
+    )
+    models["autoregressive"] = AutoregressiveTransformer(
+        AutoregressiveConfig(D, action, H, goal_dim=G, d_model=16, num_heads=2, inverse_dynamics=SMALL_ID)
+    )
+    return models
+
+
+@pytest.mark.parametrize("discrete", [True, False])
+def test_every_model_has_loss_and_plan_with_the_right_shapes(discrete):
+    torch.manual_seed(0)
+    batch = random_batch(discrete=discrete)
+    for name, model in all_models(discrete).items():
+        loss = model.loss(batch)
+        assert loss.dim() == 0 and torch.isfinite(loss), name
+        loss.backward()
+        plan = model.plan_batch(batch, steps=4, generator=torch.Generator().manual_seed(0))
+        assert plan.obs.shape == (4, H, D) and plan.obs.dtype == torch.float32, name
+        assert plan.actions.shape == ((4, H) if discrete else (4, H, 2)), name
+        assert plan.actions.dtype == (torch.int64 if discrete else torch.float32), name
+        if name != "latent":  # observation-space plans start at the current observation
+            torch.testing.assert_close(plan.obs[:, 0], batch.plan_obs[:, 0], atol=1e-5, rtol=1e-5)
+
+
+def test_checkpoint_round_trip_gives_identical_outputs(tmp_path):
+    torch.manual_seed(0)
+    batch = random_batch()
+    for name, model in all_models().items():
+        model.set_normalizer(torch.tensor([0.5, -1.0]), torch.tensor([2.0, 0.5]))
+        save_checkpoint(model, tmp_path / f"{name}.pt")
+        loaded = load_checkpoint(tmp_path / f"{name}.pt", "cpu")
+        assert type(loaded) is type(model) and loaded.config == model.config, name
+        for (k, v), (k2, v2) in zip(model.state_dict().items(), loaded.state_dict().items()):
+            assert k == k2 and torch.equal(v, v2), (name, k)
+        model.eval(), loaded.eval()
+        p1 = model.plan_batch(batch, steps=3, generator=torch.Generator().manual_seed(5))
+        p2 = loaded.plan_batch(batch, steps=3, generator=torch.Generator().manual_seed(5))
+        assert torch.equal(p1.obs, p2.obs) and torch.equal(p1.actions, p2.actions), name
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_null_diffuser_ignores_the_context():
+    torch.manual_seed(0)
+    model = NullDiffuser(pomdiffuser_config(MEMORIES["ssm"])).eval()
+    assert model.memory is None
+    a, b = random_batch(seed=0), random_batch(seed=1)
+    b = dataclasses.replace(b, plan_obs=a.plan_obs, goal=a.goal)
+    pa = model.plan_batch(a, steps=3, generator=torch.Generator().manual_seed(0))
+    pb = model.plan_batch(b, steps=3, generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(pa.obs, pb.obs)
+
+
+def test_padded_context_does_not_change_the_homogeneous_plan():
+    torch.manual_seed(0)
+    model = all_models()["homogeneous"].eval()
+    batch = random_batch(pad=3)
+    junk = batch.context_obs.clone()
+    junk[0, :3] = 100.0
+    gen = lambda: torch.Generator().manual_seed(0)
+    p1 = model.plan_batch(batch, steps=3, generator=gen())
+    p2 = model.plan_batch(dataclasses.replace(batch, context_obs=junk), steps=3, generator=gen())
+    torch.testing.assert_close(p1.obs, p2.obs, atol=1e-5, rtol=1e-5)
+
+
+def train(model, batch, steps, lr=3e-3, loss_fn=None):
+    """Adam with a cosine learning-rate decay; returns the losses."""
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps)
+    losses = []
+    for _ in range(steps):
+        loss = (loss_fn or model.loss)(batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+        losses.append(loss.item())
+    return losses
+
+
+@pytest.mark.parametrize("name", ["pomdiffuser-ssm", "homogeneous", "autoregressive"])
+def test_loss_falls_on_a_tiny_dataset(name):
+    torch.manual_seed(0)
+    model = all_models()[name]
+    losses = train(model, cue_batch(4), 60)
+    first, last = sum(losses[:10]) / 10, sum(losses[-10:]) / 10
+    assert last < 0.6 * first, (first, last)
+
+
+OVERFIT_MEMORIES = {**MEMORIES, "ssm": SSMMemoryConfig(d_model=16, num_layers=2, d_state=8)}
+
+
+@pytest.mark.parametrize("memory", ["ssm", "gru", "transformer"])
+def test_pomdiffuser_overfits_plans_that_need_memory(memory):
+    torch.manual_seed(0)
+    cfg = dataclasses.replace(
+        pomdiffuser_config(OVERFIT_MEMORIES[memory]), goal_dim=0, diffusion=DiffusionConfig(num_steps=20, clip_sample=2.0)
+    )
+    model = POMDiffuser(cfg)
+    batch = cue_batch(16)
+    train(model, batch, 500, lr=1e-2)
+    model.eval()
+    eight = TorchBatch(*(getattr(batch, f.name)[:8] for f in dataclasses.fields(TorchBatch)))  # 4 of each cue
+    plan = model.plan_batch(eight, steps=10, generator=torch.Generator().manual_seed(0))
+    own = (plan.obs - eight.plan_obs).abs().mean(dim=(1, 2))
+    other = (plan.obs - eight.plan_obs.roll(1, 0)).abs().mean(dim=(1, 2))  # the plan of the other cue
+    assert (own < other).all(), f"{memory}: a plan follows the wrong cue: {own.tolist()} vs {other.tolist()}"
+    assert own.median() < 0.1 and own.mean() < 0.15, f"{memory}: plan errors {own.tolist()}"
+    good = own < 0.1  # inverse dynamics reads the right actions off the plans that are right
+    assert torch.equal(plan.actions[good, :-1], eight.plan_actions[good, :-1])
+
+
+def test_inverse_dynamics_learns_a_toy_mapping():
+    torch.manual_seed(0)
+    moves = torch.tensor([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+
+    def walks(n, seed):
+        g = torch.Generator().manual_seed(seed)
+        a = torch.randint(0, 4, (n, H), generator=g)
+        obs = torch.cat([torch.zeros(n, 1, 2), moves[a].cumsum(1)], 1)[:, :H]  # o_0..o_{H-1}; a_j moves o_j to o_{j+1}
+        return obs, a
+
+    model = InverseDynamics(2, ActionSpec(True, 4), InverseDynamicsConfig(d_model=32, num_layers=2, num_heads=4))
+    obs, acts = walks(256, 0)
+    train(model, None, 150, loss_fn=lambda _: model.loss(obs, acts))
+    obs, acts = walks(256, 1)
+    pred = model.predict(obs)
+    acc = (pred[:, :-1] == acts[:, :-1]).float().mean()  # the last action needs o_H, which a plan does not hold
+    assert acc > 0.95, acc
+
+
+def test_latent_planning_autoencoder_trains_and_checks_the_horizon():
+    torch.manual_seed(0)
+    cfg = pomdiffuser_config(MEMORIES["ssm"], autoencoder=AutoencoderConfig(hidden=16, latent_dim=4, num_down=2))
+    model = POMDiffuser(cfg)
+    assert model.plan_len == H // 4 and model.plan_dim == 4
+    batch = cue_batch(4)
+    losses = train(model, batch, 80, loss_fn=model.autoencoder_loss)
+    assert losses[-1] < 0.3 * losses[0]
+    scale = model.fit_latent_scale(batch.plan_obs)
+    assert scale > 0
+    before = [p.detach().clone() for p in model.autoencoder.parameters()]
+    model.zero_grad(set_to_none=True)
+    model.loss(batch).backward()  # stage 2: the frozen autoencoder gets no gradient
+    assert all(p.grad is None for p in model.autoencoder.parameters())
+    assert all(torch.equal(a, p) for a, p in zip(before, model.autoencoder.parameters()))
+    with pytest.raises(InvalidModelConfig, match="multiple of"):
+        POMDiffuser(dataclasses.replace(cfg, horizon=7))
+
+
+def test_loss_terms_are_reproducible_under_a_generator():
+    torch.manual_seed(0)
+    batch = random_batch()
+    for name, model in all_models().items():
+        a = model.loss_terms(batch, generator=torch.Generator().manual_seed(3))
+        b = model.loss_terms(batch, generator=torch.Generator().manual_seed(3))
+        assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a), name

@@ -1,0 +1,81 @@
+"""The selective SSM: its two scan backends agree, and prefill-then-step equals one full forward."""
+import pytest
+import torch
+from pomdiffuser.layers import ActionSpec
+from pomdiffuser.memory.ssm import (
+    SelectiveSSM,
+    SSMMemory,
+    SSMMemoryConfig,
+    scan_parallel,
+    scan_sequential,
+)
+
+
+@pytest.mark.parametrize("d_conv", [0, 4])
+def test_forward_equals_step_by_step_and_prefill_then_step(d_conv):
+    torch.manual_seed(0)
+    m = SelectiveSSM(8, d_state=4, d_conv=d_conv, backend="sequential")
+    x = torch.randn(2, 30, 8)
+    y, final = m(x)
+    s = m.initial_state(2, "cpu")
+    ys = []
+    for t in range(30):
+        out, s = m.step(x[:, t], s)
+        ys.append(out)
+    torch.testing.assert_close(torch.stack(ys, 1), y, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(s.ssm, final.ssm, atol=1e-5, rtol=1e-5)
+    y_pre, s = m(x[:, :17])
+    tail = []
+    for t in range(17, 30):
+        out, s = m.step(x[:, t], s)
+        tail.append(out)
+    torch.testing.assert_close(torch.cat([y_pre, torch.stack(tail, 1)], 1), y, atol=1e-5, rtol=1e-5)
+    # and a second parallel forward may continue from a state as well
+    y_a, s_a = m(x[:, :11])
+    y_b, _ = m(x[:, 11:], state=s_a)
+    torch.testing.assert_close(torch.cat([y_a, y_b], 1), y, atol=1e-5, rtol=1e-5)
+
+
+def test_parallel_scan_equals_sequential_values_and_gradients():
+    torch.manual_seed(1)
+    log_a = (-torch.rand(2, 150, 3, 4) * 2).requires_grad_()
+    b = torch.randn(2, 150, 3, 4, requires_grad=True)
+    h0 = torch.randn(2, 3, 4)
+    hs1, h1 = scan_sequential(log_a, b, h0)
+    g1 = torch.autograd.grad(hs1.square().sum(), (log_a, b))
+    hs2, h2 = scan_parallel(log_a, b, h0, chunk=32)  # 150 is not a multiple of 32: the padded tail
+    g2 = torch.autograd.grad(hs2.square().sum(), (log_a, b))
+    torch.testing.assert_close(hs2, hs1, atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(h2, h1, atol=1e-4, rtol=1e-4)
+    for a, c in zip(g1, g2):
+        torch.testing.assert_close(c, a, atol=1e-3, rtol=1e-3)
+
+
+def test_ssm_backends_agree_in_the_block_with_mask():
+    torch.manual_seed(2)
+    m = SelectiveSSM(8, d_state=4, backend="sequential")
+    x = torch.randn(3, 70, 8, requires_grad=True)
+    mask = torch.ones(3, 70, dtype=torch.bool)
+    mask[0, :20] = False
+    y1, s1 = m(x, mask)
+    (gx1,) = torch.autograd.grad(y1[mask].sum(), x)
+    m.backend = "parallel"
+    y2, s2 = m(x, mask)
+    (gx2,) = torch.autograd.grad(y2[mask].sum(), x)
+    torch.testing.assert_close(y2[mask], y1[mask], atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(s2.ssm, s1.ssm, atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(gx2, gx1, atol=1e-4, rtol=1e-4)
+
+
+def test_ssm_memory_prefill_then_step_equals_sequence():
+    torch.manual_seed(3)
+    mem = SSMMemory(5, ActionSpec(True, 3), SSMMemoryConfig(d_model=16, num_layers=2, d_state=4))
+    obs = torch.randn(2, 12, 5)
+    acts = torch.randint(0, 3, (2, 12))
+    mask = torch.ones(2, 12, dtype=torch.bool)
+    full, _ = mem.sequence(obs, acts, mask)
+    tokens, state = mem.prefill(obs[:, :8], acts[:, :8], mask[:, :8])
+    torch.testing.assert_close(tokens.tokens[:, 0], full[:, 7], atol=1e-5, rtol=1e-5)
+    for t in range(8, 12):
+        tokens, state = mem.step(obs[:, t], acts[:, t], state)
+        torch.testing.assert_close(tokens.tokens[:, 0], full[:, t], atol=1e-5, rtol=1e-5)

@@ -1,0 +1,100 @@
+"""The training loop: configs, checkpoints, CSV logs, exact resume, falling loss."""
+from __future__ import annotations
+
+import csv
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from training_fixtures import minari_session_root, tiny_config  # noqa: E402,F401
+
+from pomdp_plan_bench.errors import InvalidTrainConfig  # noqa: E402
+from pomdiffuser.layers import ActionSpec  # noqa: E402
+from pomdiffuser.training import build_model, load_config, lr_factor, parse_config, train  # noqa: E402
+
+CONFIGS = sorted((Path(__file__).resolve().parents[2] / "baselines" / "configs").glob("*.toml"))
+MINIMAL = '[data]\ndataset = "memorymaze2d-9x9-mini"\ncontext_length = 4\nhorizon = 4\n'
+
+
+def test_every_shipped_config_parses_and_builds():
+    assert len(CONFIGS) >= 10
+    for path in CONFIGS:
+        cfg = load_config(path)
+        action = ActionSpec(discrete=not cfg.data.dataset.startswith(("smnist", "blindcolor")), n=4)
+        model = build_model(cfg.model, obs_dim=8, action=action, goal_dim=0 if cfg.data.goal == "none" else 4,
+                            horizon=cfg.data.horizon)
+        assert sum(p.numel() for p in model.parameters()) > 0, path.name
+        assert path.stem == cfg.name, f"{path.name}: name = {cfg.name!r} should match the file name"
+
+
+@pytest.mark.parametrize(("text", "names"), [
+    ('name = "x"\n' + MINIMAL + "[train]\nstep = 3\n", ["[train]", "'step'", "steps"]),
+    ('name = "x"\n' + MINIMAL + '[train]\nlr = "fast"\n', ["[train]", "lr", "wrong type"]),
+    ('name = "x"\n' + MINIMAL.replace("horizon = 4", "horizon = 0"), ["[data]", "horizon"]),
+    ('name = "x"\n' + MINIMAL + '[model]\nmemory = "lstm"\n', ["[model]", "memory", "lstm"]),
+    ('name = "x"\n', ["[data]"]),
+    (MINIMAL, ["name"]),
+    ('name = "x"\n' + MINIMAL + "[optim]\nlr = 1\n", ["optim"]),
+])
+def test_bad_config_names_the_key(text, names):
+    with pytest.raises(InvalidTrainConfig) as e:
+        parse_config(text)
+    for n in names:
+        assert n in str(e.value)
+
+
+def test_unknown_sub_config_key_is_named_when_building():
+    cfg = parse_config('name = "x"\n' + MINIMAL + "[model.memory_args]\nwidth = 3\n")
+    with pytest.raises(InvalidTrainConfig, match=r"model\.memory_args.*width"):
+        build_model(cfg.model, 8, ActionSpec(True, 4), 0, 4)
+
+
+def test_lr_schedule_warms_up_then_decays_to_the_floor():
+    assert lr_factor(0, 10, 100, 0.1) == pytest.approx(0.1)
+    assert lr_factor(9, 10, 100, 0.1) == pytest.approx(1.0)
+    assert lr_factor(10, 10, 100, 0.1) == pytest.approx(1.0)
+    assert lr_factor(100, 10, 100, 0.1) == pytest.approx(0.1)
+    mid = [lr_factor(s, 10, 100, 0.1) for s in range(10, 101)]
+    assert all(a >= b for a, b in zip(mid, mid[1:]))
+
+
+def test_a_short_run_writes_checkpoint_and_csv(tmp_path, minari_session_root):
+    result = train(tiny_config(tmp_path / "run", steps=6), progress=False)
+    assert result.step == 6 and not result.stopped_early
+    assert (tmp_path / "run" / "model.pt").exists() and (tmp_path / "run" / "train_state.pt").exists()
+    rows = list(csv.DictReader(open(tmp_path / "run" / "log.csv")))
+    assert [int(r["step"]) for r in rows] == [2, 4, 6]
+    assert {"loss", "diffusion", "inverse_dynamics", "lr", "grad_norm"} <= set(rows[0])
+    blob = torch.load(tmp_path / "run" / "model.pt", weights_only=True)
+    assert blob["step"] == 6 and blob["class"] == "POMDiffuser" and blob["layout"]["goal"] == "dataset"
+
+
+def test_resume_equals_an_uninterrupted_run(tmp_path, minari_session_root):
+    full = train(tiny_config(tmp_path / "full", steps=8), progress=False)
+    part = train(tiny_config(tmp_path / "split", steps=8), progress=False, stop_after=3)
+    assert part.step == 3 and part.stopped_early
+    resumed = train(tiny_config(tmp_path / "split", steps=8), progress=False)
+    assert resumed.step == 8
+    a = torch.load(full.out_dir / "train_state.pt", weights_only=False)
+    b = torch.load(resumed.out_dir / "train_state.pt", weights_only=False)
+    for key in ("model", "ema"):
+        for name, value in a[key].items():
+            assert torch.equal(value, b[key][name]), f"{key}.{name} differs after resuming"
+    rows = list(csv.DictReader(open(resumed.out_dir / "log.csv")))
+    assert int(rows[-1]["step"]) == 8
+
+
+@pytest.mark.parametrize("kind", ["pomdiffuser", "null", "homogeneous", "autoregressive"])
+def test_every_model_kind_trains(tmp_path, minari_session_root, kind):
+    result = train(tiny_config(tmp_path / kind, steps=2, kind=kind), progress=False)
+    assert result.step == 2 and torch.isfinite(torch.tensor(result.loss))
+
+
+def test_the_loss_falls_on_a_tiny_dataset(tmp_path, minari_session_root):
+    cfg = tiny_config(tmp_path / "fall", steps=120).with_overrides(train={"log_every": 20, "lr": 2e-3})
+    train(cfg, progress=False)
+    losses = [float(r["loss"]) for r in csv.DictReader(open(tmp_path / "fall" / "log.csv"))]
+    assert losses[-1] < 0.75 * losses[0], losses

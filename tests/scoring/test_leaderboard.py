@@ -1,0 +1,61 @@
+import csv
+import io
+
+import pytest
+
+from pomdp_plan_bench.scoring.harness import ScoreConfig, score_to_file
+from pomdp_plan_bench.scoring.leaderboard import write_leaderboard
+
+
+@pytest.fixture
+def results(tmp_path, no_cards):
+    paths = []
+    for agent in ("random", "oracle", "memoryless"):
+        path = tmp_path / f"{agent}.json"
+        score_to_file(ScoreConfig(env_id="MemoryMaze2D-9x9-v0", agent=agent, episodes=4), path)
+        paths.append(path)
+    path = tmp_path / "smnist.json"
+    score_to_file(ScoreConfig(env_id="SMNIST-v0", agent="memoryless", episodes=2), path)
+    return paths + [path]
+
+
+def test_leaderboard_outputs(results, tmp_path):
+    md_path, csv_path, fig_path = tmp_path / "lb" / "board.md", tmp_path / "lb" / "board.csv", tmp_path / "lb" / "board.png"
+    md = write_leaderboard(results, markdown=md_path, csv_path=csv_path, figure=fig_path)
+    assert "### 2D Memory Maze" in md and "### Superimposed MNIST" in md and "### Normalized score" in md
+    maze = md.split("### Superimposed MNIST")[0]
+    header = next(line for line in maze.splitlines() if line.startswith("| Method"))
+    assert header.index("Maze MSE") < header.index("Distance") < header.index("Return")  # Table 1's order
+    rows = [line for line in maze.splitlines() if line.startswith("| `")]
+    assert [r.split("|")[1].strip() for r in rows] == ["`random`", "`memoryless`", "`oracle`"]
+    assert rows[-1].split("|")[2:5] == [" 0 ± 0 ", " 0 ± 0 ", " 1 ± 0 "]  # the oracle: MSE 0, distance 0, return 1
+    norm = md.split("### Normalized score")[1]
+    oracle = next(line for line in norm.splitlines() if line.startswith("| `oracle`"))
+    assert "100.0 (4)" in oracle  # normalized with the stored references
+    assert "![leaderboard](board.png)" in md_path.read_text()
+    table = list(csv.DictReader(io.StringIO(csv_path.read_text())))
+    assert {(r["method"], r["env_id"], r["metric"]) for r in table} >= {
+        ("oracle", "MemoryMaze2D-9x9-v0", "return"), ("memoryless", "SMNIST-v0", "mse")}
+    assert fig_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_leaderboard_needs_results():
+    with pytest.raises(ValueError, match="no result files"):
+        write_leaderboard([])
+
+
+def test_cli_score_and_leaderboard(tmp_path, no_cards):
+    import subprocess
+    import sys
+
+    out = tmp_path / "r.json"
+    run = subprocess.run([sys.executable, "-m", "pomdp_plan_bench.cli", "score", "MemoryMaze2D-9x9-v0",
+                          "--agent", "oracle", "--episodes", "2", "--out", str(out)],
+                         capture_output=True, text=True, check=True)
+    assert "return" in run.stdout and out.exists()
+    run = subprocess.run([sys.executable, "-m", "pomdp_plan_bench.cli", "leaderboard", str(out)],
+                         capture_output=True, text=True, check=True)
+    assert "`oracle`" in run.stdout
+    bad = subprocess.run([sys.executable, "-m", "pomdp_plan_bench.cli", "score", "MemoryMaze2D-9x9-v0",
+                          "--agent", "nope_module:make", "--episodes", "1"], capture_output=True, text=True, check=False)
+    assert bad.returncode != 0 and "nope_module" in bad.stderr

@@ -1,0 +1,53 @@
+import pytest
+
+from pomdp_plan_bench.errors import SplitLeak
+from pomdp_plan_bench.scoring.harness import ScoreConfig, score
+from pomdp_plan_bench.scoring.splits import check_test_split_unused
+
+CARD = """
+dataset_id = "pomdp-plan-bench/{name}-v0"
+env_id = "{env}"
+split = "{role}"
+num_episodes = 4
+episode_length = 10
+expert = "default"
+seed = 0
+format_version = 1
+env_version = 0
+
+[env_kwargs]
+size = 9
+split = "{collected}"
+"""
+
+
+def _card(folder, name, env="MemoryMaze2D-9x9-v0", role="train", collected="train"):
+    (folder / f"{name}.toml").write_text(CARD.format(name=name, env=env, role=role, collected=collected))
+
+
+def test_no_folder_and_clean_cards_pass(tmp_path):
+    check_test_split_unused("MemoryMaze2D-9x9-v0", directory=tmp_path / "absent")
+    _card(tmp_path, "maze-train")
+    _card(tmp_path, "maze-test", role="test", collected="test")  # a test dataset is fine
+    (tmp_path / "broken.toml").write_text("this is [not toml")  # skipped, not fatal
+    check_test_split_unused("MemoryMaze2D-9x9-v0", directory=tmp_path)
+
+
+def test_training_card_on_the_test_split_is_an_error(tmp_path):
+    _card(tmp_path, "maze-leak", collected="test")
+    with pytest.raises(SplitLeak, match="maze-leak.*split='test'"):
+        check_test_split_unused("MemoryMaze2D-9x9-v0", directory=tmp_path)
+    check_test_split_unused("SMNIST-v0", directory=tmp_path)  # another env is not affected
+
+
+def test_named_dataset_must_not_be_the_test_set(tmp_path):
+    _card(tmp_path, "maze-test", role="test", collected="test")
+    with pytest.raises(SplitLeak, match="names the test dataset"):
+        check_test_split_unused("MemoryMaze2D-9x9-v0", dataset_id="pomdp-plan-bench/maze-test-v0", directory=tmp_path)
+
+
+def test_score_refuses_a_leak(tmp_path, monkeypatch):
+    _card(tmp_path, "maze-leak", collected="test")
+    monkeypatch.setenv("POMDP_BENCH_CARDS", str(tmp_path))
+    with pytest.raises(SplitLeak):
+        score(ScoreConfig(env_id="MemoryMaze2D-9x9-v0", agent="random", episodes=1))

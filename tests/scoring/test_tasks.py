@@ -1,0 +1,49 @@
+import numpy as np
+import pytest
+
+from pomdp_plan_bench.errors import InvalidEnvArgument
+from pomdp_plan_bench.scoring.protocol import Plan
+from pomdp_plan_bench.scoring.tasks import EpisodeTrace, MazeTask, SMNISTTask, task_for
+
+
+def _trace(views, plans, rewards, distance, exhausted=False):
+    obs = [{"view": v, "goal": v} for v in views]
+    return EpisodeTrace(env_id="MemoryMaze2D-9x9-v0", env_kwargs={}, seed=0, observations=obs,
+                        actions=[0] * len(views), rewards=rewards, reset_info={}, final_info={"distance": distance},
+                        final_observation=obs[-1], plan_exhausted=exhausted, plans=plans)
+
+
+def test_maze_return_eq12_when_the_plan_runs_out():
+    task = MazeTask(9)
+    views = [np.zeros((3, 3, 3), np.uint8)] * 2
+    out = task.episode_metrics(_trace(views, [(0, Plan(np.zeros(2, np.int64)))], [0.0, 0.0], 6, exhausted=True))
+    assert out == {"distance": 6.0, "return": pytest.approx((18 - 6) / 18)}
+    assert "maze_mse" not in out  # no predicted observations, no Maze MSE
+    # The env ended it (goal): the env's reward counts.
+    assert task.episode_metrics(_trace(views, [(0, Plan(np.zeros(2, np.int64)))], [0.0, 1.0], 0))["return"] == 1.0
+
+
+def test_maze_mse_uses_only_the_steps_each_plan_played():
+    task = MazeTask(9)
+    white = np.full((3, 3, 3), 255, np.uint8)
+    black = np.zeros((3, 3, 3), np.uint8)
+    views = [white, white, black]
+    # Plan A (played steps 0-1) predicts white, white, then a wrong black that a re-plan cut off;
+    # plan B (step 2) predicts white where black was seen: 1 error of 1.0 over 3 steps.
+    a = Plan(np.zeros(3, np.int64), {"view": np.stack([white, white, black])})
+    b = Plan(np.zeros(1, np.int64), {"view": white[None]})
+    out = task.episode_metrics(_trace(views, [(0, a), (2, b)], [0.0] * 3, 4))
+    assert out["maze_mse"] == pytest.approx(1 / 3)
+
+
+def test_failed_episode_scores_worst_values():
+    assert MazeTask(15).failed_metrics() == {"distance": 30.0, "return": 0.0}
+    assert SMNISTTask().failed_metrics() == {"mse": 4.0, "psnr": 0.0, "pair_accuracy": 0.0}
+
+
+def test_task_lookup():
+    assert task_for("MemoryMaze2D-15x15-v0").size == 15
+    assert task_for("SMNIST-6.2k-v0").name == "smnist"
+    assert task_for("BlindColorMatching-v0").primary == "success"
+    with pytest.raises(InvalidEnvArgument, match="no evaluation protocol"):
+        task_for("CartPole-v1")
