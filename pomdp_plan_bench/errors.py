@@ -44,6 +44,10 @@ class SplitLeak(PomdpBenchError, ValueError):
     """A training dataset card uses the split that scoring evaluates on."""
 
 
+class EnvVersionMismatch(PomdpBenchError, ValueError):
+    """A dataset or a result made with another version of an env than the one being scored or compared."""
+
+
 class TerminalRequired(PomdpBenchError, RuntimeError):
     """Interactive play needs a terminal on stdin (or a scripted key sequence)."""
 

@@ -37,8 +37,8 @@ class OracleAgent:
                         privileged: Privileged) -> Plan:
         env = self._twin_for(privileged)
         obs, info = env.reset(seed=privileged.seed)
-        if hasattr(env.unwrapped, "_expert_runs"):
-            return self._replay_tail(env, context, info)
+        if hasattr(env.unwrapped, "expert_actions"):
+            return self._replay_tail(env, context)
         if len(context) != len(info["context"]):
             # Closed loop: the twin must first replay the steps already played (in the context tail).
             for action in np.asarray(context.actions)[len(info["context"]):]:
@@ -56,19 +56,14 @@ class OracleAgent:
         return Plan(actions=np.stack(actions).astype(_action_dtype(self.task.action_space)),
                     observations=_stack(seen))
 
-    def _replay_tail(self, env: gymnasium.Env, context: Context, info: dict) -> Plan:
+    def _replay_tail(self, env: gymnasium.Env, context: Context) -> Plan:
         """BlindColorMatching: the tail of the expert run the env's plan-mode reset replayed.
 
         That env runs its expert to the end at reset and replays the first T - horizon steps as
         the context; the expert bound mid-episode would start exploring afresh, so the oracle's
-        plan is the rest of that same run (it solves the episode by construction). The env keeps
-        the run only in a private cache (``_expert_runs``, most recent last); it has no public
-        accessor yet.
+        plan is the rest of that same run (it solves the episode by construction).
         """
-        runs = env.unwrapped._expert_runs
-        if not runs:
-            raise AgentError(f"agent 'oracle': {self.task.env_id} kept no expert run after reset; cannot replay it.")
-        _, actions, _ = next(reversed(runs.values()))  # (T, 8)
+        actions = env.unwrapped.expert_actions()  # (T, 8)
         start = len(context)
         tail = np.asarray(actions[start:start + self.task.horizon], dtype=_action_dtype(self.task.action_space))
         if len(tail) == 0:

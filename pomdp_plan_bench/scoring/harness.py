@@ -33,7 +33,7 @@ from pomdp_plan_bench.errors import AgentError, InvalidAction, InvalidEnvArgumen
 from pomdp_plan_bench.scoring.loading import LoadedAgent, file_sha256, load_agent
 from pomdp_plan_bench.scoring.protocol import Plan, Privileged, TaskSpec, readonly_copy
 from pomdp_plan_bench.scoring.results import EpisodeRecord, MetricSummary, ScoreResult
-from pomdp_plan_bench.scoring.splits import SCORE_SPLIT, check_test_split_unused
+from pomdp_plan_bench.scoring.splits import SCORE_SPLIT, check_dataset_version, check_test_split_unused
 from pomdp_plan_bench.scoring.tasks import (
     EpisodeTrace,
     TaskProtocol,
@@ -290,6 +290,7 @@ def score(config: ScoreConfig) -> ScoreResult:
     spec = resolve_spec(config.env_id)
     config = dataclasses.replace(config, env_id=spec.id)  # workers need no module prefix
     check_test_split_unused(spec.id, config.dataset_id, config.cards_dir)
+    check_dataset_version(spec.id, config.dataset_id, config.cards_dir)
     task = make_task_spec(spec.id)
     protocol = task_for(spec.id)
     # Fail fast on a bad agent string or checkpoint, before spawning workers.

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pomdp_plan_bench.scoring.results import load_result
+from pomdp_plan_bench.scoring.splits import check_same_version
 
 _LABELS = {"maze_mse": "Maze MSE", "distance": "Distance", "return": "Return", "mse": "MSE", "psnr": "PSNR",
            "pair_accuracy": "Pair acc.", "success": "Success", "placed": "Cubes placed"}
@@ -32,10 +33,24 @@ class Entry:
 
 
 def load_entries(paths: list[str | Path]) -> list[Entry]:
-    """Read result files; a later file for the same (method, env) replaces an earlier one."""
+    """Read result files; a later file for the same (method, env) replaces an earlier one.
+
+    Results of two versions of one env, or of a version that is no longer registered, are refused
+    (EnvVersionMismatch): they are not comparable."""
+    import gymnasium
+
     found: dict[tuple[str, str], Entry] = {}
     for path in paths:
         data = load_result(path)
+        try:
+            current = gymnasium.spec(data["env_id"]).id
+        except gymnasium.error.Error as exc:  # DeprecatedEnv, VersionNotFound, NameNotFound
+            from pomdp_plan_bench.errors import EnvVersionMismatch
+
+            raise EnvVersionMismatch(f"result {path} was scored on {data['env_id']}, which is not a registered env "
+                                     f"version ({exc}); score the agent again on the current version.") from exc
+        for other in found.values():
+            check_same_version(current, other.env_id, f"result {other.source}")
         method = data["agent"]
         normalized = data.get("normalized_score")
         if normalized is None:  # scored before the references were stored: use them now

@@ -7,7 +7,9 @@ from pathlib import Path
 import gymnasium
 import tomllib
 
-from pomdp_plan_bench.errors import SplitLeak
+from gymnasium.envs.registration import parse_env_id
+
+from pomdp_plan_bench.errors import EnvVersionMismatch, SplitLeak
 
 SCORE_SPLIT = "test"
 
@@ -77,3 +79,24 @@ def check_test_split_unused(env_id: str, dataset_id: str | None = None, director
                 f"env_kwargs split={SCORE_SPLIT!r}, the split `pomdp-bench score` evaluates on; collect training "
                 f"data with split='train' so test maps stay unseen."
             )
+
+
+def check_same_version(env_id: str, other_id: str, what: str) -> None:
+    """Raise EnvVersionMismatch if `other_id` is another version of the env `env_id` (Gymnasium's
+    rule: a new version may change results, so the two must not be mixed)."""
+    ns, name, version = parse_env_id(env_id.split(":")[-1])
+    other_ns, other_name, other_version = parse_env_id(other_id.split(":")[-1])
+    if (ns, name) == (other_ns, other_name) and version != other_version:
+        raise EnvVersionMismatch(
+            f"{what} was made with {other_id}, but this is {env_id}: results of two env versions are not "
+            f"comparable. Rebuild it with {env_id} (a dataset: `pomdp-bench collect`; a result: `pomdp-bench score`)."
+        )
+
+
+def check_dataset_version(env_id: str, dataset_id: str | None, directory: str | Path | None = None) -> None:
+    """The dataset card named by `dataset_id` (if found) must be for the same version of `env_id`."""
+    if dataset_id is None:
+        return
+    for card in read_card_splits(Path(directory) if directory is not None else default_cards_dir()):
+        if dataset_id in (card.dataset_id, card.path.stem):
+            check_same_version(env_id, card.env_id, f"dataset {dataset_id!r} ({card.path})")

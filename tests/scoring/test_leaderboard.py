@@ -59,3 +59,16 @@ def test_cli_score_and_leaderboard(tmp_path, no_cards):
     bad = subprocess.run([sys.executable, "-m", "pomdp_plan_bench.cli", "score", "MemoryMaze2D-9x9-v0",
                           "--agent", "nope_module:make", "--episodes", "1"], capture_output=True, text=True, check=False)
     assert bad.returncode != 0 and "nope_module" in bad.stderr
+
+
+def test_leaderboard_refuses_results_of_another_env_version(results, tmp_path):
+    import json
+
+    from pomdp_plan_bench.errors import EnvVersionMismatch
+
+    stale = json.loads(results[0].read_text())
+    stale["env_id"] = "MemoryMaze2D-9x9-v7"  # not registered: as if scored on a removed version
+    path = tmp_path / "stale.json"
+    path.write_text(json.dumps(stale))
+    with pytest.raises(EnvVersionMismatch, match="v7"):
+        write_leaderboard([results[0], path])

@@ -51,3 +51,16 @@ def test_score_refuses_a_leak(tmp_path, monkeypatch):
     monkeypatch.setenv("POMDP_BENCH_CARDS", str(tmp_path))
     with pytest.raises(SplitLeak):
         score(ScoreConfig(env_id="MemoryMaze2D-9x9-v0", agent="random", episodes=1))
+
+
+def test_dataset_of_another_env_version_is_refused(tmp_path):
+    from pomdp_plan_bench.errors import EnvVersionMismatch
+    from pomdp_plan_bench.scoring.splits import check_dataset_version, check_same_version
+
+    _card(tmp_path, "maze-old", env="MemoryMaze2D-9x9-v7")
+    with pytest.raises(EnvVersionMismatch, match="MemoryMaze2D-9x9-v7.*MemoryMaze2D-9x9-v0"):
+        check_dataset_version("MemoryMaze2D-9x9-v0", "maze-old", tmp_path)
+    _card(tmp_path, "maze-now")
+    check_dataset_version("MemoryMaze2D-9x9-v0", "maze-now", tmp_path)
+    check_dataset_version("MemoryMaze2D-9x9-v0", None, tmp_path)
+    check_same_version("MemoryMaze2D-9x9-v0", "SMNIST-v3", "x")  # another env: not a version clash

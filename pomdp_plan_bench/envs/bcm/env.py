@@ -402,9 +402,6 @@ class ExpertRun:
     checkpoint: Checkpoint  # the scene at checkpoint_step
     snapshot: Snapshot  # what the scene read at step L, to check the restore against
 
-    def __iter__(self):  # noqa: ANN204 - unpacks as (observations, actions, solved), the cache's first layout
-        return iter((self.observations, self.actions, self.solved))
-
 
 def _same_snapshot(a: Snapshot, b: Snapshot) -> bool:
     return (a.attached == b.attached and np.array_equal(a.q, b.q) and np.array_equal(a.tip, b.tip)
