@@ -115,3 +115,17 @@ def load(task: TaskSpec | None, checkpoint: Path | None, seed: int, device: str 
     horizon = task.horizon if task is not None else None
     return PomdiffuserAgent(model, layout, cfg.data.context_length, cfg.plan, blob["goal_mean"], blob["goal_std"], horizon=horizon,
                             device=model.device, seed=seed)
+
+
+def with_plan(checkpoint: str | Path, out: str | Path, **plan: object) -> Path:
+    """Copy a model.pt with other [plan] sampling settings (e.g. method="ddpm", steps=50), to score them."""
+    blob = torch.load(Path(checkpoint), map_location="cpu", weights_only=True)
+    experiment = dict(blob["experiment"])
+    experiment["plan"] = {**experiment.get("plan", {}), **plan}
+    config_from_mapping(experiment, str(checkpoint))  # validates the new settings
+    blob["experiment"] = experiment
+    out = Path(out)
+    tmp = out.with_name(out.name + ".tmp")
+    torch.save(blob, tmp)
+    tmp.replace(out)
+    return out
