@@ -10,7 +10,9 @@ No learning and no privileged state; it shows how far perfect use of the context
 * SMNIST: the context holds every pixel of both digits, so it sums them. At resolution 42 or 56
   the observed digits are the bilinear upscales ``M x M^T`` of the 28x28 ones; ``M`` has full
   column rank, so the least-squares inverse ``pinv(M) u pinv(M)^T`` recovers them.
-* BlindColorMatching: not provided (see the report in docs/agent_protocol.md).
+* BlindColorMatching: ``bcm_context_oracle.BCMContextOracle`` rebuilds the expert's belief and
+  script from the context, replays the context in a private PyBullet scene of the sensed layout,
+  and lets the rebuilt expert finish there; its actions are the plan.
 """
 from __future__ import annotations
 
@@ -85,4 +87,9 @@ def make(task: TaskSpec, checkpoint: Path | None, seed: int) -> Any:
         return MazeContextOracle(task)
     if kind == "smnist":
         return SMNISTContextOracle(task)
-    raise AgentError(f"agent 'context-oracle' has no planner for {task.env_id} (task family {kind!r}); it covers the mazes and SMNIST.")
+    if kind == "bcm":
+        # imported here: it loads pybullet, which the maze and SMNIST agents do not need
+        from pomdp_plan_bench.agents.bcm_context_oracle import BCMContextOracle
+
+        return BCMContextOracle(task)
+    raise AgentError(f"agent 'context-oracle' has no planner for {task.env_id} (task family {kind!r}); it covers the mazes, SMNIST and BlindColorMatching.")

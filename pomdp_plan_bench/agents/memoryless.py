@@ -77,7 +77,11 @@ class BCMMemoryless:
         obs = np.asarray(observation, dtype=np.float32)
         space = self.task.action_space
         action = np.empty(space.shape, dtype=np.float32)
-        action[:7] = obs[:7]  # joint positions (both observation layouts start with them)
+        from pomdp_plan_bench.envs.bcm.kinematics import JOINT_LIMITS  # lazy: pulls in pybullet's module
+
+        # Actions are joint targets as fractions of the joint limits; both observation layouts
+        # start with the joint positions in radians.
+        action[:7] = obs[:7] / JOINT_LIMITS
         held = obs[7:10].max() if obs.size == 43 else obs[7]  # mdp: held-cube one-hot; pomdp: holding flag
         action[7] = 1.0 if held > 0.5 else -1.0
         action = np.clip(action, space.low, space.high)

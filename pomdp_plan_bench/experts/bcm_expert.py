@@ -57,9 +57,12 @@ def _min_jerk(u: float) -> float:
 class BcmExpert:
     """Explore, infer, pick and place; `reset(env, seed)` after every `env.reset`."""
 
-    def reset(self, env: Any, seed: int | None = None) -> None:
+    def reset(self, env: Any, seed: int | None = None, rng: Any | None = None) -> None:
+        """Bind to `env` (anything with ``unwrapped.blind_observation()``). `rng` replaces the seeded
+        generator of the exploration and tie-breaking draws (it needs ``choice(n, p=)`` and
+        ``shuffle(list)``): a planner that rebuilds a recorded run passes one repeating its choices."""
         self._env = env.unwrapped
-        self._rng = np.random.default_rng(seed)
+        self._rng = np.random.default_rng(seed) if rng is None else rng
         self._ref = np.array(HOME_TIP, dtype=np.float64)  # (azimuth, radius, height) of the reference tip
         self._grasp = False
         self._sensed = self._env.blind_observation()

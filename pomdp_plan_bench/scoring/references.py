@@ -61,11 +61,13 @@ REFERENCE_SCORES: dict[str, dict[str, dict[str, float]]] = {
     'BlindColorMatching-v0': {
         'random': {'success': 0.0, 'placed': 1.4375, 'return': 0.0},
         'oracle': {'success': 1.0, 'placed': 3.0, 'return': 1.0},
+        'context-oracle': {'success': 1.0, 'placed': 3.0, 'return': 1.0},
         'memoryless': {'success': 0.0, 'placed': 2.0, 'return': 0.0},
     },
     'BlindColorMatching-MDP-v0': {
         'random': {'success': 0.0, 'placed': 1.4375, 'return': 0.0},
         'oracle': {'success': 1.0, 'placed': 3.0, 'return': 1.0},
+        'context-oracle': {'success': 1.0, 'placed': 3.0, 'return': 1.0},
         'memoryless': {'success': 0.0, 'placed': 2.0, 'return': 0.0},
     },
 }
@@ -111,7 +113,7 @@ def compute_reference_scores(env_id: str, episodes: int | None = None, workers: 
                              results_dir: str | Path | None = None) -> dict[str, dict[str, float]]:
     """Score each reference agent on `env_id` under the reference protocol; agent -> metric -> mean.
 
-    An agent with no planner for the env (e.g. context-oracle on BlindColorMatching) is left out.
+    An agent with no planner for the env (it raises AgentError) is left out.
     With `results_dir`, each run's JSON is written there as ``{env_id}__{agent}.json``.
     """
     from pomdp_plan_bench.errors import AgentError
