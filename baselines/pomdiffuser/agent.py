@@ -37,6 +37,7 @@ class PomdiffuserAgent:
         self.layout, self.L, self.sampling, self.horizon = layout, context_length, plan, horizon
         self.device = torch.device(device)
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
+        self.action_bounds: tuple[np.ndarray, np.ndarray] | None = None
 
     def reset(self, seed: int) -> None:
         self.generator.manual_seed(int(seed))
@@ -83,6 +84,8 @@ class PomdiffuserAgent:
             actions, obs = actions[: self.horizon], obs[: self.horizon]
         if actions.dtype.kind == "i":
             actions = actions.astype(np.int64)
+        elif self.action_bounds is not None:  # regressed Box actions may overshoot the space by a little
+            actions = np.clip(actions, *self.action_bounds).astype(np.float32)
         return Plan(actions=actions, observations=self._predicted(obs))
 
     def _predicted(self, obs: np.ndarray) -> Any:
@@ -113,8 +116,12 @@ def load(task: TaskSpec | None, checkpoint: Path | None, seed: int, device: str 
     cfg = config_from_mapping(blob["experiment"], str(checkpoint))
     layout = ObsLayout.from_dict(blob["layout"])
     horizon = task.horizon if task is not None else None
-    return PomdiffuserAgent(model, layout, cfg.data.context_length, cfg.plan, blob["goal_mean"], blob["goal_std"], horizon=horizon,
-                            device=model.device, seed=seed)
+    agent = PomdiffuserAgent(model, layout, cfg.data.context_length, cfg.plan, blob["goal_mean"], blob["goal_std"],
+                             horizon=horizon, device=model.device, seed=seed)
+    space = task.action_space if task is not None else None
+    if space is not None and hasattr(space, "low") and hasattr(space, "high"):
+        agent.action_bounds = (np.asarray(space.low, np.float32), np.asarray(space.high, np.float32))
+    return agent
 
 
 def with_plan(checkpoint: str | Path, out: str | Path, **plan: object) -> Path:

@@ -21,6 +21,7 @@ import dataclasses
 import json
 import math
 import os
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -210,7 +211,9 @@ def train(cfg: ExperimentConfig, progress: bool = True, stop_after: int | None =
     from tqdm.auto import tqdm
 
     end = min(tc.steps, stop_after) if stop_after is not None else tc.steps
-    bar = tqdm(total=tc.steps, initial=step, disable=not progress, desc=cfg.name, dynamic_ncols=True)
+    # Off a terminal (nohup, CI logs) redraw rarely, so the log does not fill with carriage returns.
+    bar = tqdm(total=tc.steps, initial=step, disable=not progress, desc=cfg.name, dynamic_ncols=True,
+               mininterval=0.1 if sys.stderr.isatty() else 60.0)
     batches = infinite(window_loader(dataset, tc.num_workers))
     sums: dict[str, float] = {}
     count, last_loss, tick, stopped = 0, float("nan"), time.perf_counter(), False
