@@ -133,6 +133,7 @@ def score_cmd(
     replan_every: int = typer.Option(None, help="closed loop: re-plan every k steps (default: open loop)"),
     dataset_id: str = typer.Option(None, help="training dataset id, recorded and checked against the test split"),
     out: str = typer.Option(None, help="write the JSON result here (atomically)"),
+    label: str = typer.Option(None, help="the method's name on the leaderboard (default: the agent string)"),
 ) -> None:
     """Score an agent on the test episodes of ENV_ID; print a table, optionally write JSON."""
     from pomdp_plan_bench.errors import PomdpBenchError
@@ -143,7 +144,7 @@ def score_cmd(
     )
 
     config = ScoreConfig(env_id=env_id, agent=agent, checkpoint=checkpoint, episodes=episodes, seed=seed,
-                         workers=workers, replan_every=replan_every, dataset_id=dataset_id)
+                         workers=workers, replan_every=replan_every, dataset_id=dataset_id, label=label)
     try:
         result = score_to_file(config, out)
     except PomdpBenchError as e:

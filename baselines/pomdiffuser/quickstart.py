@@ -18,6 +18,7 @@ from pomdiffuser.training.config import ExperimentConfig, parse_config
 ENV_ID = "MemoryMaze2D-9x9-v0"
 REFERENCES: tuple[str, ...] = ("random", "memoryless", "context-oracle", "oracle")
 AGENT = "pomdiffuser.agent:load"
+LABEL = "SSM-POMDiffuser"  # the trained model's name on the leaderboard
 
 # The embedded default: what `pomdp-bench quickstart` trains (baselines/configs/ holds the paper-scale
 # and CPU-scale experiments; this one fits 10 minutes of a laptop CPU on the mini dataset).
@@ -122,7 +123,8 @@ def quickstart(out: str | Path = "runs/quickstart", minutes: float = 10.0, steps
     for agent in (*REFERENCES, AGENT):
         path = out / "results" / f"{agent.replace(':', '_').replace('.', '_')}.json"
         sc = ScoreConfig(env_id=ENV_ID, agent=agent, checkpoint=str(result.checkpoint) if agent == AGENT else None,
-                         episodes=episodes, seed=0, dataset_id=dataset_id)
+                         episodes=episodes, seed=0, dataset_id=dataset_id,
+                         label=LABEL if agent == AGENT else None)
         scored = score_to_file(sc, path)
         if progress:
             print(format_table(scored))

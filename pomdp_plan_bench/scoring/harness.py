@@ -57,6 +57,7 @@ class ScoreConfig:
     replan_every: int | None = None
     dataset_id: str | None = None
     cards_dir: str | None = None  # folder of dataset cards for the split check (default: datasets/)
+    label: str | None = None  # leaderboard name, e.g. "SSM-POMDiffuser" (two checkpoints of one agent string differ)
 
 
 def scoring_env_kwargs(privileged: bool) -> dict:
@@ -315,7 +316,7 @@ def score(config: ScoreConfig) -> ScoreResult:
     primary = summaries[protocol.primary].mean
     return ScoreResult(
         env_id=spec.id, env_version=spec.version, env_kwargs={**spec.kwargs, **scoring_env_kwargs(False)},
-        task=protocol.name, primary_metric=protocol.primary, agent=config.agent,
+        task=protocol.name, primary_metric=protocol.primary, agent=config.agent, label=config.label,
         checkpoint=str(config.checkpoint) if config.checkpoint else None,
         checkpoint_sha256=file_sha256(config.checkpoint) if config.checkpoint else None,
         dataset_id=config.dataset_id, seed=config.seed, episode_seeds=[s for _, s in items],

@@ -51,7 +51,7 @@ def load_entries(paths: list[str | Path]) -> list[Entry]:
                                      f"version ({exc}); score the agent again on the current version.") from exc
         for other in found.values():
             check_same_version(current, other.env_id, f"result {other.source}")
-        method = data["agent"]
+        method = data.get("label") or data["agent"]
         normalized = data.get("normalized_score")
         if normalized is None:  # scored before the references were stored: use them now
             from pomdp_plan_bench.scoring.references import normalized_score

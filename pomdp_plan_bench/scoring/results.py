@@ -69,6 +69,7 @@ class ScoreResult:
     hardware: dict[str, Any]
     schema: str = SCHEMA
     metric_directions: dict[str, bool] = field(default_factory=dict)  # name -> higher is better
+    label: str | None = None  # the method's name on the leaderboard (default: the agent string)
 
     def to_dict(self) -> dict:
         return _finite(asdict(self))

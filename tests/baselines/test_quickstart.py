@@ -11,14 +11,14 @@ from training_fixtures import minari_session_root  # noqa: E402,F401
 from typer.testing import CliRunner  # noqa: E402
 
 from pomdp_plan_bench.cli import app  # noqa: E402
-from pomdiffuser.quickstart import AGENT, REFERENCES, quickstart_config  # noqa: E402
+from pomdiffuser.quickstart import AGENT, LABEL, REFERENCES, quickstart_config  # noqa: E402
 
 
 def test_quickstart_tiny_runs_end_to_end(tmp_path, minari_session_root):
     out = tmp_path / "qs"
     result = CliRunner().invoke(app, ["quickstart", "--tiny", "--out", str(out)])
     assert result.exit_code == 0, result.output
-    for name in (*REFERENCES, AGENT):
+    for name in (*REFERENCES, LABEL):
         assert f"`{name}`" in result.output
     assert (out / "leaderboard.png").stat().st_size > 0 and (out / "leaderboard.md").exists()
     assert (out / "train" / "model.pt").exists()

@@ -72,3 +72,13 @@ def test_leaderboard_refuses_results_of_another_env_version(results, tmp_path):
     path.write_text(json.dumps(stale))
     with pytest.raises(EnvVersionMismatch, match="v7"):
         write_leaderboard([results[0], path])
+
+
+def test_label_names_the_method_on_the_leaderboard(tmp_path, no_cards):
+    paths = []
+    for label in ("run-a", "run-b"):  # one agent string, two labels: two rows
+        path = tmp_path / f"{label}.json"
+        score_to_file(ScoreConfig(env_id="MemoryMaze2D-9x9-v0", agent="random", episodes=2, label=label), path)
+        paths.append(path)
+    md = write_leaderboard(paths)
+    assert "`run-a`" in md and "`run-b`" in md
