@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from pomdiffuser.model_base import PlanningModel, load_checkpoint
+from pomdiffuser.model_base import GOAL_BUFFERS, PlanningModel, load_checkpoint
 from pomdiffuser.training.config import PlanConfig, config_from_mapping
 from pomdiffuser.training.data import ObsLayout
 from pomdiffuser.training.loop import resolve_device
@@ -29,11 +29,8 @@ class PomdiffuserAgent:
     """Plans with a trained PlanningModel; see the module docstring."""
 
     def __init__(self, model: PlanningModel, layout: ObsLayout, context_length: int, plan: PlanConfig,
-                 goal_mean: torch.Tensor, goal_std: torch.Tensor, horizon: int | None = None,
-                 device: torch.device | str = "cpu", seed: int = 0) -> None:
-        self.model = model.eval()
-        # the goal is standardized as in training (pomdiffuser.training.loop.normalize_goal)
-        self.goal_mean, self.goal_std = goal_mean.float().cpu(), goal_std.float().cpu()
+                 horizon: int | None = None, device: torch.device | str = "cpu", seed: int = 0) -> None:
+        self.model = model.eval()  # it normalizes observations and the goal itself
         self.layout, self.L, self.sampling, self.horizon = layout, context_length, plan, horizon
         self.device = torch.device(device)
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
@@ -64,7 +61,7 @@ class PomdiffuserAgent:
         if self.layout.goal_dim > 0:
             if goal is None:
                 raise AgentError(f"the model was trained with {self.layout.goal} goals, but the task gives no goal.")
-            out["goal"] = ((torch.from_numpy(self.layout.goal_vector(goal)) - self.goal_mean) / self.goal_std)[None]
+            out["goal"] = torch.from_numpy(self.layout.goal_vector(goal))[None]  # raw: the model normalizes it
         else:
             out["goal"] = None
         return {k: (v.to(self.device) if v is not None else None) for k, v in out.items()}
@@ -105,7 +102,11 @@ def load_agent_checkpoint(path: str | Path, device: str = "cpu") -> tuple[Planni
         if key not in blob:
             raise AgentError(f"{path} has no {key!r} entry: it is not a checkpoint written by `pomdp-bench train` "
                              "(expected runs/NAME/model.pt).")
-    return load_checkpoint(path, dev), blob
+    model = load_checkpoint(path, dev)
+    if not all(name in blob["state_dict"] for name in GOAL_BUFFERS):
+        # written before the model normalized its goal: the statistics stored beside it are the ones it was trained with
+        model.set_goal_normalizer(blob["goal_mean"].to(dev), blob["goal_std"].to(dev))
+    return model, blob
 
 
 def load(task: TaskSpec | None, checkpoint: Path | None, seed: int, device: str = "cpu") -> PomdiffuserAgent:
@@ -116,8 +117,7 @@ def load(task: TaskSpec | None, checkpoint: Path | None, seed: int, device: str 
     cfg = config_from_mapping(blob["experiment"], str(checkpoint))
     layout = ObsLayout.from_dict(blob["layout"])
     horizon = task.horizon if task is not None else None
-    agent = PomdiffuserAgent(model, layout, cfg.data.context_length, cfg.plan, blob["goal_mean"], blob["goal_std"],
-                             horizon=horizon, device=model.device, seed=seed)
+    agent = PomdiffuserAgent(model, layout, cfg.data.context_length, cfg.plan, horizon=horizon, device=model.device, seed=seed)
     space = task.action_space if task is not None else None
     if space is not None and hasattr(space, "low") and hasattr(space, "high"):
         agent.action_bounds = (np.asarray(space.low, np.float32), np.asarray(space.high, np.float32))

@@ -44,7 +44,7 @@ class AutoregressiveTransformer(PlanningModel):
     def __init__(self, config: AutoregressiveConfig) -> None:
         super().__init__()
         self.config = config
-        self._init_common(config.obs_dim, config.action, config.inverse_dynamics)
+        self._init_common(config.obs_dim, config.action, config.inverse_dynamics, config.goal_dim)
         e = config.d_model
         self.inp = nn.Sequential(nn.Linear(config.obs_dim, e), nn.GELU(), nn.Linear(e, e))
         self.act = ActionEmbedding(config.action, e)
@@ -78,7 +78,7 @@ class AutoregressiveTransformer(PlanningModel):
         ago = torch.arange(l + p, device=dev) - l
         z = self.inp(obs) + act + sinusoidal_embedding(ago, self.config.d_model)[None]
         if self.goal_token is not None:
-            z = torch.cat([self.goal_token(goal)[:, None], z], dim=1)
+            z = torch.cat([self.goal_token(self.normalize_goal(goal))[:, None], z], dim=1)
             valid = torch.cat([torch.ones(b, 1, dtype=torch.bool, device=dev), valid], dim=1)
         y = self.encoder(z, mask=attention_block_mask(valid, True, self.config.num_heads))
         return self.out(y[:, -p:])

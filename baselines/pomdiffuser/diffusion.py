@@ -76,11 +76,15 @@ class GaussianDiffusion(nn.Module):
         ac = self._at(self.alphas_cumprod, k, x0.ndim)
         return ac.sqrt() * x0 + (1 - ac).sqrt() * noise
 
-    def predict_x0(self, x: torch.Tensor, k: torch.Tensor, eps: torch.Tensor) -> torch.Tensor:
+    def predict_x0(
+        self, x: torch.Tensor, k: torch.Tensor, eps: torch.Tensor, x0_range: tuple[torch.Tensor, torch.Tensor] | None = None
+    ) -> torch.Tensor:
+        """x̂_0 from ε̂, clamped to ±clip_sample and, if given, to the per-dimension `x0_range` (low, high) (D,)."""
         ac = self._at(self.alphas_cumprod, k, x.ndim)
         x0 = (x - (1 - ac).sqrt() * eps) / ac.sqrt()
         c = self.config.clip_sample
-        return x0.clamp(-c, c) if c is not None else x0
+        x0 = x0.clamp(-c, c) if c is not None else x0
+        return torch.maximum(torch.minimum(x0, x0_range[1]), x0_range[0]) if x0_range is not None else x0
 
     def posterior(self, x0: torch.Tensor, x: torch.Tensor, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and variance of q(x_{k-1} | x_k, x_0) (Ho et al., eqs. 6-7)."""
@@ -115,21 +119,22 @@ class GaussianDiffusion(nn.Module):
         return sorted(set(ks), reverse=True)
 
     def ddpm_step(
-        self, eps: torch.Tensor, x: torch.Tensor, k: int, noise: torch.Tensor, temperature: float = 1.0
+        self, eps: torch.Tensor, x: torch.Tensor, k: int, noise: torch.Tensor, temperature: float = 1.0,
+        x0_range: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """Ancestral step x_k -> x_{k-1} ~ N(posterior mean, temperature² · β̃_k)."""
         kk = torch.full((x.shape[0],), k, device=x.device, dtype=torch.long)
-        mean, var = self.posterior(self.predict_x0(x, kk, eps), x, kk)
+        mean, var = self.posterior(self.predict_x0(x, kk, eps, x0_range), x, kk)
         return mean + (temperature * var.sqrt() * noise if k > 0 else 0.0)
 
     def ddim_step(
         self, eps: torch.Tensor, x: torch.Tensor, k: int, k_prev: int, noise: torch.Tensor,
-        eta: float = 0.0, temperature: float = 1.0,
+        eta: float = 0.0, temperature: float = 1.0, x0_range: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """DDIM step x_k -> x_{k_prev} (Song et al., 2021, eq. 12); k_prev = -1 means x_0."""
         kk = torch.full((x.shape[0],), k, device=x.device, dtype=torch.long)
-        x0 = self.predict_x0(x, kk, eps)
-        if self.config.clip_sample is not None:  # keep ε consistent with the clamped x̂_0
+        x0 = self.predict_x0(x, kk, eps, x0_range)
+        if self.config.clip_sample is not None or x0_range is not None:  # keep ε consistent with the clamped x̂_0
             ac = self.alphas_cumprod[k]
             eps = (x - ac.sqrt() * x0) / (1 - ac).sqrt()
         ac = self.alphas_cumprod[k]
@@ -151,8 +156,14 @@ class GaussianDiffusion(nn.Module):
         temperature: float = 1.0,
         known: tuple[torch.Tensor, torch.Tensor] | None = None,
         generator: torch.Generator | None = None,
+        x0_range: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """Draw x_0 (shape) from x_K ~ N(0, I).
+
+        x0_range: per-dimension (low, high) bounds of the data (D,) that every x̂_0 is clamped to, as
+        Diffuser clamps to its [-1, 1] data range. At the first step ᾱ_K ~ 1e-6 amplifies ε̂ errors
+        ~1000x in x̂_0; clamped only to ±clip_sample that is a ±5σ junk plan, which DDIM (η = 0)
+        then carries to the end (measured: DDIM plans of an overfit model off by 0.45 vs 0.06).
 
         method="ddpm": ancestral sampling with the posterior variance; with `steps` < K it runs on
         a sub-sequence as DDIM with η = 1 (the respaced DDPM). method="ddim": DDIM with `eta`
@@ -173,8 +184,9 @@ class GaussianDiffusion(nn.Module):
             eps = eps_fn(x, torch.full((shape[0],), k, device=device, dtype=torch.long))
             noise = torch.randn(shape, device=device, generator=generator)
             if method == "ddpm" and k_prev == k - 1:
-                x = self.ddpm_step(eps, x, k, noise, temperature)
+                x = self.ddpm_step(eps, x, k, noise, temperature, x0_range=x0_range)
             else:
-                x = self.ddim_step(eps, x, k, k_prev, noise, eta=1.0 if method == "ddpm" else eta, temperature=temperature)
+                x = self.ddim_step(eps, x, k, k_prev, noise, eta=1.0 if method == "ddpm" else eta, temperature=temperature,
+                                   x0_range=x0_range)
             x = inpaint(x)
         return x

@@ -50,7 +50,7 @@ class HomogeneousDiffuser(PlanningModel):
     def __init__(self, config: HomogeneousDiffuserConfig) -> None:
         super().__init__()
         self.config = config
-        self._init_common(config.obs_dim, config.action, config.inverse_dynamics)
+        self._init_common(config.obs_dim, config.action, config.inverse_dynamics, config.goal_dim)
         e = config.d_model
         self.step_emb = StepEmbedding(e)
         self.inp = nn.Sequential(nn.Linear(config.obs_dim + 2 * e, 2 * e), nn.Mish(), nn.Linear(2 * e, e))
@@ -100,7 +100,7 @@ class HomogeneousDiffuser(PlanningModel):
         z = self.inp(torch.cat([x, pos, kk], dim=-1)) + c["cond"]
         pad = ~c["valid"]
         if self.goal_token is not None:
-            z = torch.cat([self.goal_token(goal)[:, None], z], dim=1)
+            z = torch.cat([self.goal_token(self.normalize_goal(goal))[:, None], z], dim=1)
             pad = torch.cat([torch.zeros_like(pad[:, :1]), pad], dim=1)
         out = self.out(self.encoder(z, src_key_padding_mask=pad))
         return out[:, -t:]

@@ -2,6 +2,7 @@
 `loss(batch)` / `plan(...)` interface, the `Plan` record and checkpoints (state_dict + config)."""
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,8 +28,9 @@ class Plan:
 class PlanningModel(nn.Module):
     """Base class: `loss_terms(batch) -> dict`, `loss(batch) -> scalar`, `plan(...) -> Plan`.
 
-    Observations are normalized inside the model ((o - mean) / std, buffers set by
-    `set_normalizer`, identity by default) so callers always pass raw observations.
+    Observations and goals are normalized inside the model ((o - mean) / std, buffers set by
+    `set_normalizer` / `set_goal_normalizer`, identity by default) so callers always pass raw
+    observations and raw goals.
     """
 
     registry: ClassVar[dict[str, type[PlanningModel]]] = {}
@@ -38,9 +40,18 @@ class PlanningModel(nn.Module):
         super().__init_subclass__(**kwargs)
         PlanningModel.registry[cls.__name__] = cls
 
-    def _init_common(self, obs_dim: int, action: ActionSpec, inverse_dynamics: InverseDynamicsConfig | None) -> None:
+    def _init_common(
+        self, obs_dim: int, action: ActionSpec, inverse_dynamics: InverseDynamicsConfig | None, goal_dim: int = 0
+    ) -> None:
         self.register_buffer("obs_mean", torch.zeros(obs_dim))
         self.register_buffer("obs_std", torch.ones(obs_dim))
+        # The goal token is a Linear of the goal: raw 0..255 maze views swamp the attention and the
+        # denoiser learns nothing (diffusion loss stuck at 1), so the goal is standardized here too.
+        self.register_buffer("goal_mean", torch.zeros(goal_dim))
+        self.register_buffer("goal_std", torch.ones(goal_dim))
+        # per-dimension range of the training observations (raw units) that sampled plans are kept in
+        self.register_buffer("obs_low", torch.full((obs_dim,), -math.inf))
+        self.register_buffer("obs_high", torch.full((obs_dim,), math.inf))
         self.inverse_dynamics = InverseDynamics(obs_dim, action, inverse_dynamics) if inverse_dynamics else None
 
     @property
@@ -51,6 +62,19 @@ class PlanningModel(nn.Module):
         """Per-dimension observation statistics (e.g. from the training set)."""
         self.obs_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
         self.obs_std.copy_(torch.as_tensor(std, dtype=torch.float32).clamp_min(min_std))
+
+    def set_goal_normalizer(self, mean: torch.Tensor, std: torch.Tensor, min_std: float = 1e-6) -> None:
+        """Per-dimension goal statistics (e.g. those of the goal's columns in the training set)."""
+        self.goal_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
+        self.goal_std.copy_(torch.as_tensor(std, dtype=torch.float32).clamp_min(min_std))
+
+    def set_obs_range(self, low: torch.Tensor, high: torch.Tensor) -> None:
+        """Per-dimension min and max of the training observations (raw units); plans are clamped to them."""
+        self.obs_low.copy_(torch.as_tensor(low, dtype=torch.float32))
+        self.obs_high.copy_(torch.as_tensor(high, dtype=torch.float32))
+
+    def normalize_goal(self, goal: torch.Tensor) -> torch.Tensor:
+        return (goal - self.goal_mean) / self.goal_std
 
     def normalize(self, obs: torch.Tensor) -> torch.Tensor:
         return (obs - self.obs_mean) / self.obs_std
@@ -102,5 +126,14 @@ def load_checkpoint(path: str | os.PathLike, device: torch.device | str = "cpu")
     blob = torch.load(Path(path), map_location=device, weights_only=True)
     cls = PlanningModel.registry[blob["class"]]
     model = cls(config_from_dict(blob["config"])).to(device)
-    model.load_state_dict(blob["state_dict"])
+    state = dict(blob["state_dict"])
+    # Checkpoints from before the goal normalizer and the observation range lived in the model lack
+    # those buffers; they keep the identity / no range here (`pomdiffuser.agent` sets the goal
+    # statistics from those stored beside the weights).
+    for name in (*GOAL_BUFFERS, "obs_low", "obs_high"):
+        state.setdefault(name, getattr(model, name))
+    model.load_state_dict(state)
     return model
+
+
+GOAL_BUFFERS = ("goal_mean", "goal_std")

@@ -6,6 +6,9 @@ goal observation (if any) becomes one more token, and the denoiser learns ε on 
 observation, known at planning time: it is inpainted clean during training and sampling and left
 out of the loss (Diffuser's state conditioning). Latent planning (section 3.4): with `autoencoder`
 set, the plan is diffused as the latents of a pre-trained, frozen `PlanAutoencoder` instead.
+Static columns (`static_columns`: the maze's goal view, which changes only when the goal is reached,
+and a plan-mode episode ends there) are not diffused: every plan step copies them from the current
+observation, and the goal token carries them.
 """
 from __future__ import annotations
 
@@ -46,6 +49,11 @@ class POMDiffuserConfig:
     inverse_dynamics_weight: float = 1.0
     autoencoder: AutoencoderConfig | None = None  # set: latent-level planning
     token_dim: int = 64  # width of the current-obs / goal tokens when memory is None
+    # Observation columns that do not change before the goal is reached (the maze's `goal` view): the
+    # plan diffuses the other columns only and copies these from the current observation. Diffused,
+    # they were noise to fit (in the data a new goal is drawn every ~13 steps, at random), and an
+    # overfit null Diffuser's DDPM plans reached the goal 0-2 times in 8 (6-7 copied; measured).
+    static_columns: tuple[int, ...] = ()
 
 
 def build_memory(obs_dim: int, action: ActionSpec, config: MemoryConfig) -> Memory:
@@ -79,7 +87,17 @@ class POMDiffuser(PlanningModel):
         if config.horizon < 2:
             raise InvalidModelConfig(f"horizon must be >= 2 (the current observation and one step), got {config.horizon}.")
         self.config = config
-        self._init_common(config.obs_dim, config.action, config.inverse_dynamics)
+        self._init_common(config.obs_dim, config.action, config.inverse_dynamics, config.goal_dim)
+        static = sorted(set(config.static_columns))
+        if len(static) != len(config.static_columns) or (static and not (0 <= static[0] and static[-1] < config.obs_dim)):
+            raise InvalidModelConfig(f"static_columns {config.static_columns} must be distinct columns in [0, {config.obs_dim}).")
+        if len(static) >= config.obs_dim:
+            raise InvalidModelConfig(f"static_columns cover all {config.obs_dim} columns: nothing would be planned.")
+        if static and config.autoencoder is not None:
+            raise InvalidModelConfig("static_columns need an observation-space plan; unset them for latent planning (autoencoder).")
+        # the diffused columns, as a buffer so that it follows .to(device); not in the state_dict
+        keep = [c for c in range(config.obs_dim) if c not in set(static)]
+        self.register_buffer("plan_columns", torch.tensor(keep, dtype=torch.long), persistent=False)
         self.memory = build_memory(config.obs_dim, config.action, config.memory) if config.memory else None
         e = self.memory.d_model if self.memory is not None else config.token_dim
         # without memory the current observation is the only thing the planner sees besides the goal
@@ -93,7 +111,7 @@ class POMDiffuser(PlanningModel):
             self.register_buffer("latent_scale", torch.ones(()))
         else:
             self.autoencoder = None
-            self.plan_len, self.plan_dim = config.horizon, config.obs_dim
+            self.plan_len, self.plan_dim = config.horizon, len(keep)
         self.planner = build_planner(self.plan_dim, e, config.planner)
         self.diffusion = GaussianDiffusion(config.diffusion)
 
@@ -126,20 +144,29 @@ class POMDiffuser(PlanningModel):
     def with_goal(self, tokens: MemoryTokens, goal: torch.Tensor | None) -> MemoryTokens:
         if self.goal_token is None:
             return tokens
-        return tokens.append(self.goal_token(goal)[:, None])
+        return tokens.append(self.goal_token(self.normalize_goal(goal))[:, None])
 
     # ----- plan representation ------------------------------------------------------------------
     def to_plan_space(self, plan_obs: torch.Tensor) -> torch.Tensor:
-        """Raw observations (B, H, D) -> what is diffused (normalized obs, or scaled latents)."""
+        """Raw observations (B, H, D) -> what is diffused (normalized non-static obs columns, or scaled latents)."""
         x = self.normalize(plan_obs)
+        if self.config.static_columns:
+            x = x[..., self.plan_columns]
         if self.latent:
             with torch.no_grad():
                 x = self.autoencoder.encode(x) * self.latent_scale
         return x
 
-    def from_plan_space(self, x: torch.Tensor) -> torch.Tensor:
+    def from_plan_space(self, x: torch.Tensor, current_obs: torch.Tensor | None = None) -> torch.Tensor:
+        """What is diffused -> raw observations (B, H, D); static columns come from `current_obs` (B, D)."""
         if self.latent:
             x = self.autoencoder.decode(x / self.latent_scale)
+        if self.config.static_columns:
+            if current_obs is None:
+                raise InvalidModelConfig("this model has static_columns: from_plan_space needs the current observation.")
+            full = self.normalize(current_obs)[:, None].expand(-1, x.shape[1], -1).clone()
+            full[..., self.plan_columns] = x
+            x = full
         return self.unnormalize(x)
 
     @torch.no_grad()
@@ -153,6 +180,15 @@ class POMDiffuser(PlanningModel):
         """Stage 1 of latent planning: reconstruction loss of the plan autoencoder."""
         return self.autoencoder.loss(self.normalize(batch.plan_obs))
 
+    def _plan_range(self) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """The training observations' range in plan space (normalized, planned columns); None for latents."""
+        if self.latent or not bool(torch.isfinite(self.obs_low).all() and torch.isfinite(self.obs_high).all()):
+            return None
+        low, high = self.normalize(self.obs_low), self.normalize(self.obs_high)
+        if self.config.static_columns:
+            low, high = low[self.plan_columns], high[self.plan_columns]
+        return low, high
+
     def _known(self, current_obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
         """Inpainting of plan step 0 with the current observation (observation-space plans only)."""
         if self.latent:
@@ -161,7 +197,7 @@ class POMDiffuser(PlanningModel):
         mask = torch.zeros(b, self.plan_len, dtype=torch.bool, device=current_obs.device)
         mask[:, 0] = True
         values = torch.zeros(b, self.plan_len, self.plan_dim, device=current_obs.device)
-        values[:, 0] = self.normalize(current_obs)
+        values[:, 0] = self.to_plan_space(current_obs[:, None])[:, 0]
         return mask, values
 
     # ----- training -----------------------------------------------------------------------------
@@ -204,8 +240,9 @@ class POMDiffuser(PlanningModel):
         x = self.diffusion.sample(
             eps_fn, (b, self.plan_len, self.plan_dim), device=current_obs.device, method=method, steps=steps,
             eta=eta, temperature=temperature, known=self._known(current_obs), generator=generator,
+            x0_range=self._plan_range(),
         )
-        obs = self.from_plan_space(x)
+        obs = self.from_plan_space(x, current_obs)
         return Plan(obs=obs, actions=self.actions_for(obs))
 
     @torch.no_grad()

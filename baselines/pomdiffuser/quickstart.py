@@ -71,7 +71,7 @@ steps = 10
 TINY_OVERRIDES = {
     "data": {"context_length": 16, "horizon": 8},
     "model": {"memory_args": {"d_model": 16, "num_layers": 1, "d_state": 4},
-              "planner_args": {"d_model": 16, "num_layers": 1, "num_heads": 2},
+              "planner_args": {"d_model": 32, "num_layers": 1, "num_heads": 2},  # >= the 27 planned values
               "diffusion": {"num_steps": 5}, "inverse_dynamics": {"d_model": 16, "num_layers": 1, "num_heads": 2}},
     "train": {"steps": 30, "batch_size": 8, "warmup_steps": 5, "log_every": 10, "checkpoint_every": 30},
     "plan": {"steps": 3},

@@ -1,7 +1,6 @@
 """A training checkpoint loads as a scoring agent; a model overfit on one maze plans paths that reach the goal."""
 from __future__ import annotations
 
-import dataclasses
 import sys
 from pathlib import Path
 
@@ -20,7 +19,6 @@ from pomdiffuser.agent import load  # noqa: E402
 from pomdiffuser.batch import to_torch  # noqa: E402
 from pomdiffuser.torch_data import WindowDataset  # noqa: E402
 from pomdiffuser.training import build_model, load_training_data, train  # noqa: E402
-from pomdiffuser.training.loop import normalize_goal  # noqa: E402
 
 ENV = "MemoryMaze2D-9x9-v0"
 
@@ -83,10 +81,11 @@ def test_a_model_overfit_on_one_window_plans_a_path_that_reaches_the_goal(tmp_pa
     ds = WindowDataset(data.arrays, 4, 8, 1, seed=0, goal="dataset")
     episode, p, k = _reaching_window(ds.sampler, 8, data.layout)
     batch = ds.sampler.gather(np.full(8, episode), np.full(8, p))
-    model = build_model(cfg.model, data.layout.obs_dim, data.action, data.layout.goal_dim, 8)
+    model = build_model(cfg.model, data.layout.obs_dim, data.action, data.layout.goal_dim, 8,
+                        static_columns=data.layout.static_columns)
     model.set_normalizer(torch.from_numpy(data.obs_mean), torch.from_numpy(data.obs_std), min_std=cfg.data.min_std)
-    mean, std = (torch.from_numpy(a) for a in data.goal_stats(cfg.data.min_std))
-    tb = normalize_goal(to_torch(batch), mean, std)
+    model.set_goal_normalizer(*(torch.from_numpy(a) for a in data.goal_stats(cfg.data.min_std)))
+    tb = to_torch(batch)
     opt = torch.optim.AdamW(model.parameters(), lr=2e-3)
     for _ in range(800):
         loss = model.loss(tb)
@@ -94,15 +93,33 @@ def test_a_model_overfit_on_one_window_plans_a_path_that_reaches_the_goal(tmp_pa
         loss.backward()
         opt.step()
     model.eval()
-    plan = model.plan_batch(dataclasses.replace(tb, **{f: getattr(tb, f)[:1] for f in ("context_obs", "context_actions", "plan_obs", "plan_actions", "goal", "mask")}),
-                            method="ddpm", generator=torch.Generator().manual_seed(0))
-    # Replay the episode up to the plan start in a twin of the collection env, then play the plan.
+    # Eight plans (raw goal: the model normalizes it); one draw alone passed by luck before the goal
+    # view was copied instead of diffused (then 0-2 of 8 plans reached the goal, now 6-7 of 8; measured).
+    plan = model.plan_batch(tb, method="ddpm", generator=torch.Generator().manual_seed(0))
+    goal_view = data.layout.columns("goal")
+    torch.testing.assert_close(plan.obs[:, :, goal_view], tb.plan_obs[:, :1, goal_view].expand(-1, 8, -1), atol=1e-3, rtol=0)
     card = data.card
-    env = gymnasium.make(card.env_id, **{**card.env_kwargs, "mode": "explore"})
-    env.reset(seed=card.episode_seed(episode))
-    for a in data.arrays.actions[data.arrays.act_offsets[episode]:][:p]:
-        env.step(int(a))
-    rewards = [env.step(int(a))[1] for a in plan.actions[0, :k].numpy()]
-    env.close()
-    assert rewards[-1] == 1.0, f"the plan {plan.actions[0, :k].tolist()} does not reach the goal at step {k}"
+    reached = []
+    for i in range(len(plan.actions)):
+        # Replay the episode up to the plan start in a twin of the collection env, then play the plan.
+        env = gymnasium.make(card.env_id, **{**card.env_kwargs, "mode": "explore"})
+        env.reset(seed=card.episode_seed(episode))
+        for a in data.arrays.actions[data.arrays.act_offsets[episode]:][:p]:
+            env.step(int(a))
+        rewards = [env.step(int(a))[1] for a in plan.actions[i, :k].numpy()]
+        env.close()
+        reached.append(rewards[-1] == 1.0)
+    assert sum(reached) >= 5, f"{sum(reached)} of 8 plans reach the goal at step {k}: {plan.actions[:, :k].tolist()}"
 
+
+
+def test_an_older_checkpoint_gets_its_goal_statistics_from_beside_the_weights(tmp_path, checkpoint):
+    # model.pt files written before the model normalized its goal have no goal buffers in the state_dict
+    blob = torch.load(checkpoint, weights_only=True)
+    assert blob["goal_std"].shape == (27,) and (blob["goal_std"] != 1).any()
+    torch.testing.assert_close(blob["state_dict"]["goal_mean"], blob["goal_mean"])
+    old = {**blob, "state_dict": {k: v for k, v in blob["state_dict"].items() if k not in ("goal_mean", "goal_std")}}
+    torch.save(old, tmp_path / "old.pt")
+    agent = load(make_task_spec(ENV), tmp_path / "old.pt", 0)
+    torch.testing.assert_close(agent.model.goal_mean, blob["goal_mean"])
+    torch.testing.assert_close(agent.model.goal_std, blob["goal_std"])

@@ -106,3 +106,49 @@ def test_timesteps_and_bad_options():
         d.sample(eps_fn, (1, 2, 1), device="cpu", method="euler")
     with pytest.raises(InvalidModelConfig, match="schedule"):
         GaussianDiffusion(DiffusionConfig(schedule="sigmoid"))
+
+
+def point_oracle(d: GaussianDiffusion, point: torch.Tensor):
+    """The exact ε of a data distribution that is the single point `point`: ε = (x_k - sqrt(ᾱ_k) x_0) / sqrt(1 - ᾱ_k)."""
+    def eps(x, k):
+        ac = d.alphas_cumprod[k].reshape(-1, *([1] * (x.dim() - 1)))
+        return (x - ac.sqrt() * point) / (1 - ac).sqrt()
+    return eps
+
+
+@pytest.mark.parametrize("schedule", ["cosine", "linear"])
+@pytest.mark.parametrize("method,steps", [("ddpm", None), ("ddpm", 7), ("ddim", None), ("ddim", 3), ("ddim", 1)])
+def test_sampling_with_the_exact_eps_of_a_point_returns_that_point(schedule, method, steps):
+    # Every step's x̂_0 is then the point itself, so any error in the posterior, the DDIM update,
+    # the timestep sub-sequence or the noise handling shows up as a miss.
+    d = GaussianDiffusion(DiffusionConfig(num_steps=50, schedule=schedule, clip_sample=5.0))
+    point = (torch.rand(1, 6, 3, generator=torch.Generator().manual_seed(0)) * 2 - 1) * 2  # inside the clip
+    for eta in (0.0, 1.0):
+        x = d.sample(point_oracle(d, point), (4, 6, 3), device="cpu", method=method, steps=steps, eta=eta,
+                     generator=torch.Generator().manual_seed(1))
+        torch.testing.assert_close(x, point.expand(4, 6, 3), atol=1e-4, rtol=0)
+
+
+def test_inpainted_steps_are_the_given_values_and_the_rest_follows_the_oracle():
+    d = GaussianDiffusion(DiffusionConfig(num_steps=30))
+    point = torch.randn(1, 5, 2, generator=torch.Generator().manual_seed(0)).clamp(-2, 2)
+    mask = torch.zeros(3, 5, dtype=torch.bool)
+    mask[:, 0] = True
+    mask[1, 3] = True
+    values = torch.randn(3, 5, 2, generator=torch.Generator().manual_seed(2)) * 3  # not the point: kept anyway
+    for method, steps in (("ddpm", None), ("ddpm", 5), ("ddim", 4)):
+        x = d.sample(point_oracle(d, point), (3, 5, 2), device="cpu", method=method, steps=steps, known=(mask, values),
+                     generator=torch.Generator().manual_seed(3))
+        assert torch.equal(x[mask], values[mask]), method
+        torch.testing.assert_close(x[~mask], point.expand(3, 5, 2)[~mask], atol=1e-4, rtol=0)
+
+
+def test_x0_range_bounds_every_estimate_and_so_the_sample():
+    d = GaussianDiffusion(DiffusionConfig(num_steps=20))
+    point = torch.tensor([[[0.5, -3.0, 4.0]]]).expand(1, 4, 3)
+    low, high = torch.tensor([-1.0, -1.0, -1.0]), torch.tensor([1.0, 1.0, 2.0])
+    for method, steps in (("ddpm", None), ("ddim", 5)):
+        x = d.sample(point_oracle(d, point), (2, 4, 3), device="cpu", method=method, steps=steps, x0_range=(low, high),
+                     generator=torch.Generator().manual_seed(0))
+        # the last step returns x̂_0 itself, which the range clamps: the in-range value is kept exactly
+        torch.testing.assert_close(x, torch.tensor([0.5, -1.0, 2.0]).expand(2, 4, 3), atol=1e-5, rtol=0)

@@ -241,3 +241,106 @@ def test_loss_terms_are_reproducible_under_a_generator():
         a = model.loss_terms(batch, generator=torch.Generator().manual_seed(3))
         b = model.loss_terms(batch, generator=torch.Generator().manual_seed(3))
         assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a), name
+
+
+def test_a_denoiser_narrower_than_the_plan_step_is_refused():
+    with pytest.raises(InvalidModelConfig, match="narrower than the plan step"):
+        POMDiffuser(dataclasses.replace(pomdiffuser_config(MEMORIES["ssm"]), obs_dim=40, planner=TransformerDenoiserConfig(d_model=32)))
+    with pytest.raises(InvalidModelConfig, match="divisible"):
+        POMDiffuser(pomdiffuser_config(MEMORIES["ssm"], planner=TransformerDenoiserConfig(d_model=30, num_heads=4)))
+    # static columns are not planned, so they do not count against the width
+    POMDiffuser(dataclasses.replace(pomdiffuser_config(MEMORIES["ssm"]), obs_dim=40, static_columns=tuple(range(10)),
+                                    planner=TransformerDenoiserConfig(d_model=32)))
+
+
+def test_static_columns_are_copied_from_the_current_observation_not_diffused():
+    torch.manual_seed(0)
+    cfg = dataclasses.replace(pomdiffuser_config(MEMORIES["gru"]), obs_dim=3, static_columns=(1,))
+    model = POMDiffuser(cfg).eval()
+    model.set_normalizer(torch.tensor([1.0, 50.0, -2.0]), torch.tensor([2.0, 30.0, 0.5]))
+    assert model.plan_dim == 2
+    g = torch.Generator().manual_seed(0)
+    batch = TorchBatch(torch.randn(4, L, 3, generator=g), torch.zeros(4, L, dtype=torch.long),
+                       torch.randn(4, H, 3, generator=g) * 30 + 50, torch.zeros(4, H, dtype=torch.long),
+                       torch.randn(4, G, generator=g), torch.ones(4, L, dtype=torch.bool))
+    assert torch.isfinite(model.loss(batch))
+    plan = model.plan_batch(batch, method="ddpm", generator=torch.Generator().manual_seed(0))
+    current = batch.plan_obs[:, 0]
+    torch.testing.assert_close(plan.obs[:, :, 1], current[:, None, 1].expand(4, H), atol=1e-4, rtol=0)
+    torch.testing.assert_close(plan.obs[:, 0], current, atol=1e-4, rtol=0)  # step 0 is inpainted
+    with pytest.raises(InvalidModelConfig, match="static_columns"):
+        POMDiffuser(dataclasses.replace(cfg, static_columns=(3,)))
+    with pytest.raises(InvalidModelConfig, match="latent"):
+        POMDiffuser(dataclasses.replace(cfg, autoencoder=AutoencoderConfig(hidden=16, latent_dim=4, num_down=1)))
+
+
+@pytest.mark.parametrize("name", ["null", "homogeneous", "autoregressive"])
+def test_the_model_normalizes_the_raw_goal_itself(name):
+    # Callers pass the raw goal (as the agent does); the model standardizes it with its own buffers.
+    torch.manual_seed(0)
+    model = all_models()[name].eval()
+    batch = random_batch()
+    mean, std = torch.tensor([100.0, -3.0]), torch.tensor([50.0, 0.1])
+    raw = dataclasses.replace(batch, goal=batch.goal * std + mean)
+    gen = lambda: torch.Generator().manual_seed(0)
+    before = model.plan_batch(batch, steps=3, generator=gen())
+    model.set_goal_normalizer(mean, std)
+    after = model.plan_batch(raw, steps=3, generator=gen())
+    torch.testing.assert_close(after.obs, before.obs, atol=1e-4, rtol=1e-4)
+
+
+def test_a_checkpoint_without_goal_buffers_still_loads(tmp_path):
+    model = all_models()["null"]
+    save_checkpoint(model, tmp_path / "m.pt")
+    blob = torch.load(tmp_path / "m.pt", weights_only=True)
+    for name in ("goal_mean", "goal_std"):
+        del blob["state_dict"][name]
+    torch.save(blob, tmp_path / "old.pt")
+    loaded = load_checkpoint(tmp_path / "old.pt")
+    assert torch.equal(loaded.goal_mean, torch.zeros(G)) and torch.equal(loaded.goal_std, torch.ones(G))
+
+
+def goal_batch(repeat: int = 8) -> TorchBatch:
+    """Two windows from the same current observation: goal (+1, 0) walks right, goal (0, +1) walks up."""
+    steps = torch.arange(H).float()[:, None] * 0.25
+    plan = torch.stack([steps * torch.tensor([1.0, 0.0]), steps * torch.tensor([0.0, 1.0])])
+    rep = lambda x: x.repeat(repeat, *([1] * (x.dim() - 1)))
+    return TorchBatch(
+        rep(torch.zeros(2, L, D)), rep(torch.zeros(2, L, dtype=torch.long)), rep(plan),
+        rep(torch.tensor([0, 1])[:, None].expand(2, H)), rep(torch.eye(2) * torch.tensor([40.0, 7.0]) + 3.0),
+        rep(torch.ones(2, L, dtype=torch.bool)),
+    )
+
+
+def test_an_overfit_null_diffuser_reproduces_its_plans_with_ddpm_and_ddim():
+    # The sampling path end to end: normalized training, raw-goal planning, DDPM and DDIM, unnormalized plans.
+    # x̂_0 is clamped to the data range (set_obs_range), as Diffuser clamps to its [-1, 1]: clamped only
+    # to the default ±5σ, the same model's DDIM plans were off by a median 0.45 (DDPM: 0.03; measured).
+    torch.manual_seed(0)
+    cfg = dataclasses.replace(pomdiffuser_config(MEMORIES["ssm"]), diffusion=DiffusionConfig(num_steps=20))
+    model = NullDiffuser(cfg)
+    model.set_normalizer(torch.tensor([0.8, 0.8]), torch.tensor([0.5, 0.5]))
+    model.set_obs_range(torch.zeros(D), torch.full((D,), 1.75))  # the plans' extremes
+    model.set_goal_normalizer(torch.tensor([23.0, 6.5]), torch.tensor([20.0, 3.5]))  # the raw goals are far from 0
+    batch = goal_batch()
+    train(model, batch, 400, lr=1e-2)
+    model.eval()
+    for method, steps, median in (("ddpm", None, 0.06), ("ddim", 10, 0.1), ("ddim", 20, 0.1)):
+        plan = model.plan_batch(batch, method=method, steps=steps, generator=torch.Generator().manual_seed(0))
+        err = (plan.obs - batch.plan_obs).abs().amax(dim=(1, 2))  # (16,) the worst step of each plan
+        assert err.median() < median, f"{method} {steps}: plan errors {err.tolist()}"
+        if method == "ddpm":
+            assert (err < 0.3).all(), f"{method}: plan errors {err.tolist()}"
+
+
+def test_plans_stay_in_the_observation_range():
+    torch.manual_seed(0)
+    model = all_models()["pomdiffuser-ssm"].eval()  # untrained: its x̂_0 are far outside any range
+    model.set_normalizer(torch.tensor([0.5, -1.0]), torch.tensor([2.0, 0.5]))
+    low, high = torch.tensor([-0.5, -2.0]), torch.tensor([1.5, 0.0])
+    model.set_obs_range(low, high)
+    batch = random_batch()
+    batch = dataclasses.replace(batch, plan_obs=torch.maximum(torch.minimum(batch.plan_obs, high), low))
+    for method in ("ddpm", "ddim"):
+        plan = model.plan_batch(batch, method=method, steps=5, generator=torch.Generator().manual_seed(0))
+        assert (plan.obs >= low - 1e-5).all() and (plan.obs <= high + 1e-5).all(), method

@@ -23,7 +23,7 @@ memory = "{memory}"
 d_model = 16
 num_layers = 1
 [model.planner_args]
-d_model = 16
+d_model = 32
 num_layers = 1
 num_heads = 2
 [model.diffusion]

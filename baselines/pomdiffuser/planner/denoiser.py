@@ -7,6 +7,7 @@ import torch
 from torch import nn
 
 from pomdiffuser.layers import StepEmbedding, sinusoidal_embedding
+from pomdp_plan_bench.errors import InvalidModelConfig
 
 
 @dataclass(frozen=True)
@@ -26,6 +27,15 @@ class TransformerDenoiser(nn.Module):
 
     def __init__(self, plan_dim: int, memory_dim: int, config: TransformerDenoiserConfig = TransformerDenoiserConfig()) -> None:
         super().__init__()
+        # Every plan step passes through a d_model-wide stream, and ε̂ must give back all plan_dim
+        # values of it: narrower than the plan step, the denoiser cannot represent the plan.
+        if config.d_model < plan_dim:
+            raise InvalidModelConfig(
+                f"TransformerDenoiser d_model = {config.d_model} is narrower than the plan step ({plan_dim} values); "
+                f"set planner d_model >= {plan_dim}."
+            )
+        if config.d_model % config.num_heads:
+            raise InvalidModelConfig(f"TransformerDenoiser d_model = {config.d_model} is not divisible by num_heads = {config.num_heads}.")
         self.config = config
         e = config.d_model
         self.step_emb = StepEmbedding(e)

@@ -84,6 +84,9 @@ class ModelConfig:
     autoencoder: dict | None = None  # AutoencoderConfig: set for latent-level planning (section 3.4)
     autoencoder_steps: int = 0  # stage 1 of latent planning: autoencoder-only training steps
     args: dict = field(default_factory=dict)  # extra fields of the model config (homogeneous / autoregressive)
+    # kind = "pomdiffuser" / "null" without an autoencoder: the observation's `goal` key (fixed until
+    # the goal is reached) is copied from the current observation instead of diffused
+    static_goal: bool = True
 
     def __post_init__(self) -> None:
         if self.kind not in MODEL_KINDS:

@@ -68,6 +68,11 @@ class ObsLayout:
         return np.concatenate([self.columns(k) for k in self.keys if k != GOAL_KEY])
 
     @property
+    def static_columns(self) -> tuple[int, ...]:
+        """Columns fixed until the goal is reached, which a plan copies: the goal key's (the env's goal view), if any."""
+        return tuple(int(c) for c in self.columns(GOAL_KEY)) if GOAL_KEY in self.keys else ()
+
+    @property
     def goal_dim(self) -> int:
         return len(self.goal_columns)
 

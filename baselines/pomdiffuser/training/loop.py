@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import copy
 import csv
-import dataclasses
 import json
 import math
 import os
@@ -29,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pomdiffuser.batch import TorchBatch, to_torch
+from pomdiffuser.batch import to_torch
 from pomdiffuser.config_io import config_to_dict
 from pomdiffuser.model_base import PlanningModel
 from pomdiffuser.torch_data import WindowDataset, infinite, window_loader
@@ -80,19 +79,6 @@ def ema_update(ema: torch.nn.Module, model: torch.nn.Module, decay: float) -> No
         eb.copy_(mb)
 
 
-def normalize_goal(batch: TorchBatch, mean: torch.Tensor, std: torch.Tensor) -> TorchBatch:
-    """The batch with its goal standardized.
-
-    The models normalize observations internally but embed the goal as given (POMDiffuser's
-    `goal_token` is a Linear of the raw goal): raw 0..255 maze views then swamp the cross-attention
-    and the denoiser learns nothing (diffusion loss stuck at 1). So training and the agent both
-    standardize the goal with the dataset statistics of its columns (stored in model.pt).
-    """
-    if batch.goal.shape[-1] == 0:
-        return batch
-    return dataclasses.replace(batch, goal=(batch.goal - mean) / std)
-
-
 def agent_checkpoint(model: PlanningModel, cfg: ExperimentConfig, data: TrainingData, step: int) -> dict:
     """The blob `model.pt` holds: `pomdiffuser.load_checkpoint` reads its class/config/state_dict."""
     goal_mean, goal_std = data.goal_stats(cfg.data.min_std)
@@ -104,6 +90,7 @@ def agent_checkpoint(model: PlanningModel, cfg: ExperimentConfig, data: Training
         "dataset_id": data.dataset_id,
         "env_id": data.env_id,
         "layout": data.layout.to_dict(),
+        # also in the state_dict now (the model normalizes its goal); kept for older readers
         "goal_mean": torch.from_numpy(goal_mean),
         "goal_std": torch.from_numpy(goal_std),
         "step": step,
@@ -164,14 +151,17 @@ def train(cfg: ExperimentConfig, progress: bool = True, stop_after: int | None =
                             seed=tc.seed, goal=cfg.data.goal, min_context=cfg.data.min_context)
 
     # --- model, EMA, optimizer, schedule ---------------------------------------------------------
-    model = build_model(cfg.model, data.layout.obs_dim, data.action, data.layout.goal_dim, cfg.data.horizon)
+    model = build_model(cfg.model, data.layout.obs_dim, data.action, data.layout.goal_dim, cfg.data.horizon,
+                        static_columns=data.layout.static_columns)
     model.set_normalizer(torch.from_numpy(data.obs_mean), torch.from_numpy(data.obs_std), min_std=cfg.data.min_std)
+    model.set_goal_normalizer(*(torch.from_numpy(a) for a in data.goal_stats(cfg.data.min_std)))
+    model.set_obs_range(torch.from_numpy(data.arrays.obs.min(0).astype(np.float32)),
+                        torch.from_numpy(data.arrays.obs.max(0).astype(np.float32)))
     model.to(device)
     ema = copy.deepcopy(model).requires_grad_(False)
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, betas=tc.betas, weight_decay=tc.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: lr_factor(s, tc.warmup_steps, tc.steps, tc.min_lr_ratio))
-    goal_mean, goal_std = (torch.from_numpy(a).to(device) for a in data.goal_stats(cfg.data.min_std))
     latent = getattr(model, "latent", False)
     ae_steps = cfg.model.autoencoder_steps if latent else 0
 
@@ -222,7 +212,7 @@ def train(cfg: ExperimentConfig, progress: bool = True, stop_after: int | None =
         if tc.max_minutes > 0 and time.perf_counter() - t0 > 60 * tc.max_minutes:
             stopped = True
             break
-        batch = normalize_goal(to_torch(next(batches), device), goal_mean, goal_std)
+        batch = to_torch(next(batches), device)
 
         # --- one gradient step --------------------------------------------------------------------
         if step < ae_steps:  # stage 1 of latent planning: the plan autoencoder alone
