@@ -89,8 +89,7 @@ class AutoregressiveTransformer(PlanningModel):
         goal = batch.goal if self.goal_token is not None else None
         pred = self._next_obs(self.normalize(batch.context_obs), batch.context_actions, batch.mask, plan[:, :-1], goal)
         terms = {"next_obs": F.mse_loss(pred, plan[:, 1:])}  # teacher forcing
-        if self.inverse_dynamics is not None:
-            terms["inverse_dynamics"] = self.config.inverse_dynamics_weight * self.inverse_dynamics_loss(batch)
+        terms.update(self.inverse_dynamics_terms(batch))
         return terms
 
     @torch.no_grad()

@@ -118,8 +118,7 @@ class HomogeneousDiffuser(PlanningModel):
                 lambda x, k: self._eps(x, k, c, goal), x0, weight=weight, known=(c["known"], c["values"]), generator=generator
             )
         }
-        if self.inverse_dynamics is not None:
-            terms["inverse_dynamics"] = self.config.inverse_dynamics_weight * self.inverse_dynamics_loss(batch)
+        terms.update(self.inverse_dynamics_terms(batch))
         return terms
 
     @torch.no_grad()

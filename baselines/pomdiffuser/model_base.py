@@ -90,9 +90,13 @@ class PlanningModel(nn.Module):
         """The training objective on one batch: the sum of `loss_terms` (weights are in the config)."""
         return sum(self.loss_terms(batch).values())
 
-    def inverse_dynamics_loss(self, batch: TorchBatch) -> torch.Tensor:
+    def inverse_dynamics_terms(self, batch: TorchBatch) -> dict[str, torch.Tensor]:
+        """The weighted inverse-dynamics loss term, or none for a model without inverse dynamics."""
+        if self.inverse_dynamics is None:
+            return {}
         # trained on clean expert plans, as Decision Diffuser does; it shares no weights with the planner
-        return self.inverse_dynamics.loss(self.normalize(batch.plan_obs), batch.plan_actions)
+        loss = self.inverse_dynamics.loss(self.normalize(batch.plan_obs), batch.plan_actions)
+        return {"inverse_dynamics": self.config.inverse_dynamics_weight * loss}
 
     def actions_for(self, plan_obs: torch.Tensor) -> torch.Tensor | None:
         """Actions of a (raw) planned observation trajectory, or None without inverse dynamics."""

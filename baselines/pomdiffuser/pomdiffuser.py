@@ -212,8 +212,7 @@ class POMDiffuser(PlanningModel):
             return self.planner(x, k, tokens.tokens, tokens.mask)
 
         terms = {"diffusion": self.diffusion.training_loss(eps_fn, x0, weight=weight, known=known, generator=generator)}
-        if self.inverse_dynamics is not None:
-            terms["inverse_dynamics"] = self.config.inverse_dynamics_weight * self.inverse_dynamics_loss(batch)
+        terms.update(self.inverse_dynamics_terms(batch))
         return terms
 
     # ----- planning -----------------------------------------------------------------------------
