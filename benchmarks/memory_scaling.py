@@ -124,7 +124,7 @@ def belief_latency(name: str, model: torch.nn.Module, batch: TorchBatch, n: int 
 
 @torch.no_grad()
 def plan_latency(model: torch.nn.Module, batch: TorchBatch, steps: int) -> float:
-    one = TorchBatch(*(getattr(batch, f.name)[:1] for f in dataclasses.fields(TorchBatch)))
+    one = batch[:1]
     t0 = time.perf_counter()
     model.plan_batch(one, steps=steps, generator=torch.Generator().manual_seed(0))
     return time.perf_counter() - t0

@@ -20,12 +20,19 @@ class TorchBatch:
     plan_actions: torch.Tensor  # (B, H) int64 or (B, H, A) float32
     goal: torch.Tensor  # (B, G) float32
     mask: torch.Tensor  # (B, L) bool, left padding
+    plan_mask: torch.Tensor | None = None  # (B, H) bool: False where a plan action is undefined; None = all real
 
     def __len__(self) -> int:
         return int(self.context_obs.shape[0])
 
+    def __getitem__(self, rows: slice | torch.Tensor) -> TorchBatch:
+        """The windows `rows` (a slice or an index tensor) of every field."""
+        return TorchBatch(**{f.name: None if getattr(self, f.name) is None else getattr(self, f.name)[rows]
+                             for f in fields(self)})
+
     def to(self, device: torch.device | str) -> TorchBatch:
-        return TorchBatch(**{f.name: getattr(self, f.name).to(device) for f in fields(self)})
+        return TorchBatch(**{f.name: None if getattr(self, f.name) is None else getattr(self, f.name).to(device)
+                             for f in fields(self)})
 
 
 def check_left_padded(mask: np.ndarray | torch.Tensor) -> None:
@@ -45,12 +52,16 @@ def to_torch(batch: WindowBatch, device: torch.device | str = "cpu") -> TorchBat
     """Convert a numpy `WindowBatch` to a `TorchBatch` on `device` (actions keep int64 / float32)."""
     check_left_padded(batch.mask)
     b = len(batch)
-    for name in ("context_actions", "plan_obs", "plan_actions", "goal", "mask"):
+    for name in ("context_actions", "plan_obs", "plan_actions", "goal", "mask", "plan_mask"):
+        if getattr(batch, name, None) is None:
+            continue
         n = getattr(batch, name).shape[0]
         if n != b:
             raise InvalidBatch(f"{name} has batch size {n} but context_obs has {b}; all fields need the same B.")
 
-    def conv(x: np.ndarray) -> torch.Tensor:
+    def conv(x: np.ndarray | None) -> torch.Tensor | None:
+        if x is None:
+            return None
         x = np.asarray(x)
         if x.dtype == np.bool_:
             return torch.from_numpy(x).to(device)
@@ -58,7 +69,7 @@ def to_torch(batch: WindowBatch, device: torch.device | str = "cpu") -> TorchBat
             return torch.from_numpy(x.astype(np.int64)).to(device)
         return torch.from_numpy(x.astype(np.float32)).to(device)
 
-    return TorchBatch(**{f.name: conv(getattr(batch, f.name)) for f in fields(TorchBatch)})
+    return TorchBatch(**{f.name: conv(getattr(batch, f.name, None)) for f in fields(TorchBatch)})
 
 
 @dataclass(frozen=True)

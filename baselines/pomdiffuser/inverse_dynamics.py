@@ -45,11 +45,17 @@ class InverseDynamics(nn.Module):
         z = self.inp(plan_obs) + sinusoidal_embedding(torch.arange(h, device=plan_obs.device), self.config.d_model)
         return self.head(self.encoder(z))
 
-    def loss(self, plan_obs: torch.Tensor, plan_actions: torch.Tensor) -> torch.Tensor:
+    def loss(self, plan_obs: torch.Tensor, plan_actions: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """Mean loss over the plan steps, or over those where `mask` (B, H) is True."""
         out = self(plan_obs)
         if self.action.discrete:
-            return F.cross_entropy(out.reshape(-1, self.action.n), plan_actions.reshape(-1).long())
-        return F.mse_loss(out, plan_actions.float())
+            per_step = F.cross_entropy(out.transpose(1, 2), plan_actions.long(), reduction="none")  # (B, H)
+        else:
+            per_step = F.mse_loss(out, plan_actions.float(), reduction="none").mean(-1)
+        if mask is None:
+            return per_step.mean()
+        m = mask.float()
+        return (per_step * m).sum() / m.sum().clamp_min(1.0)
 
     @torch.no_grad()
     def predict(self, plan_obs: torch.Tensor) -> torch.Tensor:

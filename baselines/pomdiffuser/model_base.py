@@ -95,7 +95,7 @@ class PlanningModel(nn.Module):
         if self.inverse_dynamics is None:
             return {}
         # trained on clean expert plans, as Decision Diffuser does; it shares no weights with the planner
-        loss = self.inverse_dynamics.loss(self.normalize(batch.plan_obs), batch.plan_actions)
+        loss = self.inverse_dynamics.loss(self.normalize(batch.plan_obs), batch.plan_actions, batch.plan_mask)
         return {"inverse_dynamics": self.config.inverse_dynamics_weight * loss}
 
     def actions_for(self, plan_obs: torch.Tensor) -> torch.Tensor | None:

@@ -11,8 +11,9 @@ the test split's maps (plan-mode resets, the context the scored agent gets). Rep
 * ``untrained_mse``: the same probe on a freshly initialized model of the same config (what the
   architecture alone passes through, without learning).
 
-A belief is the memory's tokens mean-pooled over valid ones (one token for SSM / GRU; for the
-Transformer memory the mean of its tokens; for the null Diffuser the current-observation token).
+A belief is the recurrent memory's tokens concatenated (SSM / GRU: one token, or with the SSM's
+`state_tokens` the output and the state tokens), else the tokens mean-pooled over valid ones (the
+Transformer memory's variable number; for the null Diffuser the current-observation token).
 Layouts are regenerated from the map seeds (`pomdp_plan_bench.envs.maze.splits`): episode i of a
 card is `reset(seed=card.seed + i)` on map `seed % 5000` of the card's split.
 Deviation from the paper: the decoder is an MLP, not a Transformer decoder from zero tokens.
@@ -90,6 +91,9 @@ def beliefs(model: PlanningModel, ctx_obs: np.ndarray, ctx_act: np.ndarray, mask
         sl = slice(i, i + batch)
         tok = model.encode_memory(torch.from_numpy(ctx_obs[sl]).to(dev), torch.from_numpy(ctx_act[sl]).to(dev),
                                   torch.from_numpy(mask[sl]).to(dev), torch.from_numpy(current[sl]).to(dev))
+        if getattr(model.memory, "recurrent", False):  # a fixed number of tokens: keep them all
+            out.append(tok.tokens.flatten(1).cpu())
+            continue
         w = tok.mask.float()[..., None]
         out.append(((tok.tokens * w).sum(1) / w.sum(1).clamp_min(1)).cpu())
     return torch.cat(out)

@@ -17,6 +17,17 @@ Goal (option `goal`):
   reaches. For the maze that is the 3x3 view at the plan's end.
 * "dataset": the observation's own goal field (`goal_key`, e.g. the maze's goal) at the plan start o_p.
 * "none": no goal (G = 0), for tasks without one.
+
+Stopping at the goal (option `stop_at_goal`, with goal="dataset"): the expert's goal field changes
+the step it reaches its goal (explore mode then draws a new one), so a plan window that runs past
+that step would follow a goal the planner was never given. With `stop_at_goal=True` a plan ends
+where its goal is reached, as a plan-mode episode does: every later plan step repeats the
+observation at the goal (with the plan's goal field), and `plan_mask` is False for the actions
+from there on, which are undefined.
+
+Plan starts (option `plan_starts`): "any" (default) draws p uniformly as above; "new_goal" only
+where a new goal appears (goal_field[p] != goal_field[p-1]), the moment a plan-mode episode starts
+from: the expert has walked to earlier goals for the context and a fresh far goal was just drawn.
 """
 from __future__ import annotations
 
@@ -34,6 +45,7 @@ from pomdp_plan_bench.data.windows import WindowBatch
 from pomdp_plan_bench.errors import InvalidEnvArgument
 
 GOALS: tuple[str, ...] = ("hindsight", "dataset", "none")
+PLAN_STARTS: tuple[str, ...] = ("any", "new_goal")
 
 
 @dataclass(frozen=True)
@@ -47,6 +59,7 @@ class EpisodeArrays:
     hindsight: np.ndarray  # (N_obs, G_h) observations without the goal key (the hindsight goal source)
     goal_field: np.ndarray | None  # (N_obs, G_d) the goal key, None if the observation has none
     discrete: bool  # actions are Discrete indices
+    goal_columns: np.ndarray | None = None  # (G_d,) the goal key's columns in `obs`, None without one
 
     @property
     def num_episodes(self) -> int:
@@ -112,17 +125,19 @@ def load_arrays(source: Any, episodes: range | list[int] | None = None, goal_key
         contiguous = len(hind_cols) > 0 and np.array_equal(hind_cols, np.arange(hind_cols[0], hind_cols[0] + len(hind_cols)))
         # A column slice is a view (no copy of the whole dataset); the maze's "view" key is one.
         hindsight = obs[:, hind_cols[0]:hind_cols[0] + len(hind_cols)] if contiguous else obs[:, hind_cols]
-        goal_field = obs[:, starts[goal_key]:starts[goal_key] + widths[goal_key]] if has_goal else None
+        goal_columns = np.arange(starts[goal_key], starts[goal_key] + widths[goal_key]) if has_goal else None
+        goal_field = obs[:, goal_columns[0]:goal_columns[-1] + 1] if has_goal else None
     else:
-        hindsight, goal_field = obs, None
-    return EpisodeArrays(obs, actions, obs_offsets, act_offsets, hindsight, goal_field, discrete)
+        hindsight, goal_field, goal_columns = obs, None, None
+    return EpisodeArrays(obs, actions, obs_offsets, act_offsets, hindsight, goal_field, discrete, goal_columns)
 
 
 class WindowSampler:
     """Seeded, reproducible batches of context/plan windows (see the module docstring for the rules)."""
 
     def __init__(self, arrays: EpisodeArrays, context_length: int, plan_horizon: int, seed: int | None = None,
-                 min_context: int = 1, goal: str = "hindsight") -> None:
+                 min_context: int = 1, goal: str = "hindsight", stop_at_goal: bool = False,
+                 plan_starts: str = "any") -> None:
         if context_length < 1 or plan_horizon < 1:
             raise InvalidEnvArgument(f"context_length={context_length} and plan_horizon={plan_horizon} must be >= 1.")
         if not 0 <= min_context <= context_length:
@@ -131,30 +146,60 @@ class WindowSampler:
             raise InvalidEnvArgument(f"goal={goal!r} is not one of {GOALS}.")
         if goal == "dataset" and arrays.goal_field is None:
             raise InvalidEnvArgument("goal='dataset' but the observations have no goal field; use goal='hindsight' or 'none'.")
+        if stop_at_goal and (goal != "dataset" or arrays.goal_columns is None):
+            raise InvalidEnvArgument(
+                f"stop_at_goal=True needs goal='dataset' and observations with a goal field (got goal={goal!r}); "
+                "it cuts plans where the dataset's goal field changes.")
+        if plan_starts not in PLAN_STARTS:
+            raise InvalidEnvArgument(f"plan_starts={plan_starts!r} is not one of {PLAN_STARTS}.")
+        if plan_starts == "new_goal" and arrays.goal_field is None:
+            raise InvalidEnvArgument("plan_starts='new_goal' needs observations with a goal field; use plan_starts='any'.")
+        self.stop_at_goal, self.plan_starts = stop_at_goal, plan_starts
         self.arrays, self.L, self.H = arrays, context_length, plan_horizon
         self.min_context, self.goal = min_context, goal
         self.rng = np.random.default_rng(seed)
         # Episode e has max(0, T_e - H - min_context + 1) plan starts p in [min_context, T_e - H].
         self.counts = np.maximum(arrays.lengths - plan_horizon - min_context + 1, 0)  # (E,)
         self.cum = np.concatenate([[0], np.cumsum(self.counts)]).astype(np.int64)  # (E+1,)
-        if self.cum[-1] == 0:
+        # plan_starts="new_goal": the valid (episode, p) pairs, listed once
+        self._starts = self._new_goal_starts() if plan_starts == "new_goal" else None
+        if self.num_windows == 0:
             raise InvalidEnvArgument(
                 f"no episode is long enough for plan_horizon={plan_horizon} with min_context={min_context} "
-                f"(longest episode: {int(arrays.lengths.max(initial=0))} steps); lower them.")
+                f"(longest episode: {int(arrays.lengths.max(initial=0))} steps) and plan_starts={plan_starts!r}; lower them.")
+
+    def _new_goal_starts(self, chunk: int = 1 << 20) -> tuple[np.ndarray, np.ndarray]:
+        """(episode, p) of every valid plan start where the goal field differs from the step before."""
+        a = self.arrays
+        gf = a.goal_field
+        new = np.zeros(len(gf), dtype=bool)  # new[i]: flat observation i has another goal than i - 1
+        for lo in range(1, len(gf), chunk):  # chunks bound the (chunk, G) temporary
+            hi = min(lo + chunk, len(gf))
+            new[lo:hi] = (gf[lo:hi] != gf[lo - 1:hi - 1]).any(axis=1)
+        flat = np.nonzero(new)[0]
+        episode = np.searchsorted(a.obs_offsets, flat, side="right") - 1
+        p = flat - a.obs_offsets[episode]
+        ok = (p >= self.min_context) & (p + self.H <= a.lengths[episode])
+        return episode[ok].astype(np.int64), p[ok].astype(np.int64)
 
     @classmethod
     def from_dataset(cls, source: Any, context_length: int, plan_horizon: int, seed: int | None = None,
-                     min_context: int = 1, goal: str = "hindsight", goal_key: str = "goal") -> WindowSampler:
+                     min_context: int = 1, goal: str = "hindsight", goal_key: str = "goal",
+                     stop_at_goal: bool = False, plan_starts: str = "any") -> WindowSampler:
         """Load `source` (a MinariDataset, dataset id or folder) into memory and sample from it."""
-        return cls(load_arrays(source, goal_key=goal_key), context_length, plan_horizon, seed, min_context, goal)
+        return cls(load_arrays(source, goal_key=goal_key), context_length, plan_horizon, seed, min_context, goal,
+                   stop_at_goal, plan_starts)
 
     @property
     def num_windows(self) -> int:
         """How many distinct windows the dataset holds."""
-        return int(self.cum[-1])
+        return int(self.cum[-1]) if self._starts is None else len(self._starts[0])
 
     def window_starts(self, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
         """Draw (episode, plan start p) for a batch: (B,) int64 each."""
+        if self._starts is not None:
+            i = self.rng.integers(0, len(self._starts[0]), size=batch_size)
+            return self._starts[0][i], self._starts[1][i]
         u = self.rng.integers(0, self.cum[-1], size=batch_size)
         episode = np.searchsorted(self.cum, u, side="right") - 1
         return episode, self.min_context + (u - self.cum[episode])
@@ -183,11 +228,14 @@ class WindowSampler:
         plan_obs = np.take(a.obs, a.obs_offsets[episode][:, None] + rel_plan, axis=0)  # (B, H, D)
         plan_act = np.take(a.actions, a.act_offsets[episode][:, None] + rel_plan, axis=0)
         if self.goal == "hindsight":
-            goal = np.take(a.hindsight, a.obs_offsets[episode] + p + self.H, axis=0)  # o_{p+H}
+            # fancy indexing, not np.take: hindsight / goal_field are column views of `obs`, and np.take
+            # copies a strided view whole first (1.2 s for a 10 M-step dataset; measured)
+            goal = a.hindsight[a.obs_offsets[episode] + p + self.H]  # o_{p+H}
         elif self.goal == "dataset":
-            goal = np.take(a.goal_field, a.obs_offsets[episode] + p, axis=0)
+            goal = a.goal_field[a.obs_offsets[episode] + p]
         else:
             goal = np.zeros((len(p), 0))
+        plan_mask = self._hold_at_goal(plan_obs, goal) if self.stop_at_goal else None
         return WindowBatch(
             context_obs=ctx_obs.astype(np.float32, copy=False),
             context_actions=ctx_act,
@@ -195,4 +243,21 @@ class WindowSampler:
             plan_actions=plan_act,
             goal=goal.astype(np.float32, copy=False),
             mask=mask,
+            plan_mask=plan_mask,
         )
+
+    def _hold_at_goal(self, plan_obs: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """Cut plans at their goal, in place: steps after the goal repeat it; returns the (B, H) action mask."""
+        cols = self.arrays.goal_columns
+        changed = (plan_obs[:, :, cols] != goal[:, None, :]).any(axis=2)  # (B, H): goal field differs from the plan's
+        # j: the first step whose goal field differs, i.e. the step standing on the goal (H if none)
+        j = np.where(changed.any(axis=1), changed.argmax(axis=1), self.H)
+        steps = np.arange(self.H)
+        held = steps[None, :] >= j[:, None]  # (B, H)
+        rows = np.nonzero(held.any(axis=1))[0]
+        if len(rows):
+            at_goal = plan_obs[rows, j[rows]]  # (R, D): the observation on the goal cell
+            at_goal[:, cols] = goal[rows]  # the goal it reached, not the next one explore mode drew
+            plan_obs[rows] = np.where(held[rows, :, None], at_goal[:, None, :], plan_obs[rows])
+        # the action at step j-1 leads onto the goal; those from j on are never taken
+        return ~held

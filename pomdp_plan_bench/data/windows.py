@@ -21,6 +21,9 @@ class WindowBatch:
     plan_actions: np.ndarray  # (B, H) int64 or (B, H, A) float32: the actions taken at plan_obs
     goal: np.ndarray  # (B, G) float32: the goal observation (G = 0 for tasks without a goal)
     mask: np.ndarray  # (B, L) bool: True where the context step is real, False where padded
+    # (B, H) bool: False where a plan action is undefined (after the goal is reached, with the
+    # sampler's stop_at_goal); None = every plan action is real
+    plan_mask: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.context_obs.shape[0])

@@ -186,7 +186,7 @@ def test_pomdiffuser_overfits_plans_that_need_memory(memory):
     batch = cue_batch(16)
     train(model, batch, 500, lr=1e-2)
     model.eval()
-    eight = TorchBatch(*(getattr(batch, f.name)[:8] for f in dataclasses.fields(TorchBatch)))  # 4 of each cue
+    eight = batch[:8]  # 4 of each cue
     plan = model.plan_batch(eight, steps=10, generator=torch.Generator().manual_seed(0))
     own = (plan.obs - eight.plan_obs).abs().mean(dim=(1, 2))
     other = (plan.obs - eight.plan_obs.roll(1, 0)).abs().mean(dim=(1, 2))  # the plan of the other cue

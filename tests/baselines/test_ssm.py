@@ -1,4 +1,4 @@
-"""The selective SSM: its two scan backends agree, and prefill-then-step equals one full forward."""
+"""The selective SSM: its scan backends agree, and prefill-then-step equals one full forward."""
 import pytest
 import torch
 from pomdiffuser.layers import ActionSpec
@@ -9,6 +9,7 @@ from pomdiffuser.memory.ssm import (
     scan_parallel,
     scan_sequential,
 )
+from pomdiffuser.memory.selective_scan import selective_scan
 
 
 @pytest.mark.parametrize("d_conv", [0, 4])
@@ -51,20 +52,38 @@ def test_parallel_scan_equals_sequential_values_and_gradients():
         torch.testing.assert_close(c, a, atol=1e-3, rtol=1e-3)
 
 
-def test_ssm_backends_agree_in_the_block_with_mask():
+def test_fused_scan_gradients_are_exact():
+    torch.manual_seed(4)
+    b, length, d, n = 2, 9, 3, 4
+    args = [torch.randn(b, length, d), torch.rand(b, length, d), -torch.rand(d, n), torch.randn(b, length, n),
+            torch.randn(b, length, n), torch.randn(b, d, n)]
+    args = [x.double().requires_grad_() for x in args]
+    assert torch.autograd.gradcheck(selective_scan, args)
+    # and it is the recurrence the other backends scan
+    u, delta, a, bm, c, h0 = args
+    hs, h = scan_sequential(delta[..., None] * a, delta[..., None] * bm[:, :, None, :] * u[..., None], h0)
+    y, h_fused = selective_scan(*args)
+    torch.testing.assert_close(y, torch.einsum("bldn,bln->bld", hs, c))
+    torch.testing.assert_close(h_fused, h)
+
+
+@pytest.mark.parametrize("other", ["parallel", "fused"])
+def test_ssm_backends_agree_in_the_block_with_mask(other):
     torch.manual_seed(2)
     m = SelectiveSSM(8, d_state=4, backend="sequential")
     x = torch.randn(3, 70, 8, requires_grad=True)
     mask = torch.ones(3, 70, dtype=torch.bool)
     mask[0, :20] = False
     y1, s1 = m(x, mask)
-    (gx1,) = torch.autograd.grad(y1[mask].sum(), x)
-    m.backend = "parallel"
+    gx1, *g1 = torch.autograd.grad(y1[mask].square().sum(), [x, *m.parameters()])
+    m.backend = other
     y2, s2 = m(x, mask)
-    (gx2,) = torch.autograd.grad(y2[mask].sum(), x)
+    gx2, *g2 = torch.autograd.grad(y2[mask].square().sum(), [x, *m.parameters()])
     torch.testing.assert_close(y2[mask], y1[mask], atol=1e-4, rtol=1e-4)
     torch.testing.assert_close(s2.ssm, s1.ssm, atol=1e-4, rtol=1e-4)
     torch.testing.assert_close(gx2, gx1, atol=1e-4, rtol=1e-4)
+    for a, c in zip(g1, g2):
+        torch.testing.assert_close(c, a, atol=1e-3, rtol=1e-3)
 
 
 def test_ssm_memory_prefill_then_step_equals_sequence():
@@ -79,3 +98,22 @@ def test_ssm_memory_prefill_then_step_equals_sequence():
     for t in range(8, 12):
         tokens, state = mem.step(obs[:, t], acts[:, t], state)
         torch.testing.assert_close(tokens.tokens[:, 0], full[:, t], atol=1e-5, rtol=1e-5)
+
+
+def test_state_tokens_hand_the_planner_the_whole_state():
+    torch.manual_seed(5)
+    cfg = SSMMemoryConfig(d_model=16, num_layers=2, d_state=4, state_tokens=True)
+    mem = SSMMemory(5, ActionSpec(True, 3), cfg)
+    obs, acts = torch.randn(2, 12, 5), torch.randint(0, 3, (2, 12))
+    mask = torch.ones(2, 12, dtype=torch.bool)
+    tokens = mem(obs, acts, mask)
+    assert tokens.tokens.shape == (2, 1 + 4, 16) and tokens.mask.all()
+    # prefill then step equals the tokens of the longer context, state tokens included
+    _, state = mem.prefill(obs[:, :8], acts[:, :8], mask[:, :8])
+    for t in range(8, 12):
+        stepped, state = mem.step(obs[:, t], acts[:, t], state)
+    torch.testing.assert_close(stepped.tokens, tokens.tokens, atol=1e-5, rtol=1e-5)
+    # the state tokens change with an early observation the last output token may forget
+    changed = obs.clone()
+    changed[:, 0] += 3.0
+    assert not torch.allclose(mem(changed, acts, mask).tokens[:, 1:], tokens.tokens[:, 1:])

@@ -1,7 +1,10 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
 from pomdp_plan_bench.data import (
+    EpisodeArrays,
     WindowBatch,
     WindowSampler,
     collect,
@@ -104,3 +107,64 @@ def test_from_dataset_equals_arrays(arrays, minari_root):
     b = WindowSampler.from_dataset(ds, 10, 4, seed=3).sample(16)
     np.testing.assert_array_equal(a.context_obs, b.context_obs)
     np.testing.assert_array_equal(a.goal, b.goal)
+
+
+def goal_arrays() -> EpisodeArrays:
+    """Two hand-made episodes of 20 steps: column 0 is the goal, 1-2 the view; the view equals the goal
+    on the step the goal is reached, and that step already shows the next goal (explore mode)."""
+    obs, act = [], []
+    for reach in ([5, 11, 17], [8, 14]):
+        goal, rows = 100, []
+        for t in range(21):
+            if t in reach:
+                rows.append([goal + 1, goal, goal])  # standing on goal `goal`; the next one is drawn
+                goal += 1
+            else:
+                rows.append([goal, t, -t])
+        obs.append(np.array(rows, np.float32))
+        act.append(np.arange(20) % 4)
+    flat = np.concatenate(obs)
+    return EpisodeArrays(flat, np.concatenate(act).astype(np.int64), np.array([0, 21, 42]), np.array([0, 20, 40]),
+                         flat[:, 1:], flat[:, :1], True, np.array([0]))
+
+
+def test_stop_at_goal_holds_the_plan_at_its_goal():
+    arrays = goal_arrays()
+    sampler = WindowSampler(arrays, 4, 8, seed=0, goal="dataset", stop_at_goal=True)
+    batch = sampler.gather(np.array([0, 0, 1]), np.array([1, 12, 9]))
+    # episode 0 from step 1: goal 100 is reached at step 5 (plan index 4)
+    np.testing.assert_array_equal(batch.plan_mask[0], [True] * 4 + [False] * 4)
+    np.testing.assert_array_equal(batch.plan_obs[0, :4], arrays.obs[1:5])
+    np.testing.assert_array_equal(batch.plan_obs[0, 4:], [[100, 100, 100]] * 4)  # held, with its own goal
+    np.testing.assert_array_equal(batch.plan_actions[0], arrays.actions[1:9])
+    # from step 12 goal 102 is reached at 17 (index 5); episode 1 from 9: goal 101 at 14 (index 5)
+    np.testing.assert_array_equal(batch.plan_mask[1], [True] * 5 + [False] * 3)
+    np.testing.assert_array_equal(batch.plan_obs[1, 5:], [[102, 102, 102]] * 3)
+    np.testing.assert_array_equal(batch.plan_obs[2, 5:], [[101, 101, 101]] * 3)
+    assert (batch.plan_obs[:, :, 0] == batch.goal).all()  # the goal field never switches inside a plan
+    # a plan that does not reach its goal is untouched
+    far = sampler.gather(np.array([1]), np.array([0]))
+    assert far.plan_mask.all() and np.array_equal(far.plan_obs[0], arrays.obs[21:29])
+    assert WindowSampler(arrays, 4, 8, seed=0, goal="dataset").sample(5).plan_mask is None
+
+
+def test_new_goal_plan_starts():
+    arrays = goal_arrays()
+    sampler = WindowSampler(arrays, 4, 3, seed=0, goal="dataset", plan_starts="new_goal")
+    # new goals appear at 5, 11, 17 (ep 0) and 8, 14 (ep 1); all leave 3 plan steps
+    assert sampler.num_windows == 5
+    episode, p = sampler.window_starts(400)
+    assert set(zip(episode.tolist(), p.tolist())) == {(0, 5), (0, 11), (0, 17), (1, 8), (1, 14)}
+    batch = sampler.gather(episode, p)
+    assert (batch.context_obs[:, -1, 0] != batch.goal[:, 0]).all()  # the goal changed at the plan start
+    assert WindowSampler(arrays, 4, 8, seed=0, goal="dataset", plan_starts="new_goal").num_windows == 3
+
+
+def test_goal_window_options_need_a_goal_field(arrays):
+    with pytest.raises(InvalidEnvArgument, match="stop_at_goal=True needs goal='dataset'"):
+        WindowSampler(arrays, 10, 4, goal="hindsight", stop_at_goal=True)
+    with pytest.raises(InvalidEnvArgument, match="plan_starts='first'"):
+        WindowSampler(arrays, 10, 4, plan_starts="first")
+    no_goal = dataclasses.replace(goal_arrays(), goal_field=None, goal_columns=None)
+    with pytest.raises(InvalidEnvArgument, match="plan_starts='new_goal' needs observations with a goal field"):
+        WindowSampler(no_goal, 4, 3, goal="none", plan_starts="new_goal")

@@ -1,17 +1,19 @@
 """Selective state-space memory (SSM-POMDiffuser): a small Mamba-style block of our own (Gu & Dao, 2023).
 
 h_t = exp(Δ_t A) h_{t-1} + Δ_t B_t u_t,   y_t = C_t h_t + D u_t   (eq. 1 with input-dependent Δ, B, C;
-A diagonal), gated by SiLU(z) and preceded by an optional causal depthwise conv. Two scan backends
-compute the same recurrence: "sequential" (a loop over `unbind`ed time steps: on CPU far faster in
-the backward pass than indexing x[:, t]) and "parallel" (chunked log-space scan: Heinsen-style
-`logcumsumexp` inside chunks, a short loop over chunk boundaries). "auto" picks sequential on CPU
-and parallel elsewhere. `step` is the O(1) belief update; it carries the conv window in its state, so
+A diagonal), gated by SiLU(z) and preceded by an optional causal depthwise conv. Three scan backends
+compute the same recurrence: "fused" (one autograd node with a hand-written backward,
+`selective_scan.py`: the fastest on CPU, with O(L·d) activation memory), "sequential" (autograd over
+a loop of `unbind`ed time steps: on CPU far faster in the backward pass than indexing x[:, t]) and
+"parallel" (chunked log-space scan: Heinsen-style `logcumsumexp` inside chunks, a short loop over
+chunk boundaries). "auto" picks fused on CPU and parallel elsewhere. `step` is the O(1) belief update; it carries the conv window in its state, so
 prefill (forward) then step equals one forward over the whole sequence.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 from typing import NamedTuple
 
 import torch
@@ -21,9 +23,10 @@ from torch import nn
 from pomdiffuser.batch import prev_action_valid
 from pomdiffuser.layers import ActionSpec, ObsActionEmbedding, gc_paused, step_prev_action
 from pomdiffuser.memory.base import Memory, MemoryTokens
+from pomdiffuser.memory.selective_scan import selective_scan
 from pomdp_plan_bench.errors import InvalidModelConfig
 
-BACKENDS = ("auto", "sequential", "parallel")
+BACKENDS = ("auto", "fused", "sequential", "parallel")
 
 
 class SSMState(NamedTuple):
@@ -125,7 +128,7 @@ class SelectiveSSM(nn.Module):
 
     def _resolve_backend(self, device: torch.device) -> str:
         if self.backend == "auto":
-            return "sequential" if device.type == "cpu" else "parallel"
+            return "fused" if device.type == "cpu" else "parallel"
         return self.backend
 
     def _conv(self, x: torch.Tensor, conv_state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -155,13 +158,16 @@ class SelectiveSSM(nn.Module):
         if mask is not None:  # Δ = 0: exp(0·A) = 1 and Δ·B·u = 0, the state passes through unchanged
             delta = delta * mask[..., None]
         a = -torch.exp(self.A_log)  # (d, N)
-        log_a = delta[..., None] * a  # (B, L, d, N)
-        bu = delta[..., None] * b[:, :, None, :] * u[..., None]
-        if self._resolve_backend(x.device) == "sequential":
-            hs, h = scan_sequential(log_a, bu, state.ssm)
+        backend = self._resolve_backend(x.device)
+        if backend == "fused":
+            y, h = selective_scan(u, delta, a, b, c, state.ssm)
         else:
-            hs, h = scan_parallel(log_a, bu, state.ssm, chunk=self.chunk)
-        y = torch.einsum("bldn,bln->bld", hs, c) + self.D * u
+            log_a = delta[..., None] * a  # (B, L, d, N)
+            bu = delta[..., None] * b[:, :, None, :] * u[..., None]
+            scan = scan_sequential if backend == "sequential" else partial(scan_parallel, chunk=self.chunk)
+            hs, h = scan(log_a, bu, state.ssm)
+            y = torch.einsum("bldn,bln->bld", hs, c)
+        y = y + self.D * u
         return self.out_proj(y * F.silu(z)), SSMState(conv_state, h)
 
     def step(self, x: torch.Tensor, state: SSMState) -> tuple[torch.Tensor, SSMState]:
@@ -198,14 +204,20 @@ class SSMMemoryConfig:
     d_state: int = 16
     expand: int = 2
     d_conv: int = 4  # 0 disables the causal conv
-    backend: str = "auto"  # "sequential", "parallel" or "auto" (sequential on CPU)
+    backend: str = "auto"  # "fused", "sequential", "parallel" or "auto" (fused on CPU, parallel elsewhere)
     chunk: int = 64  # chunk length of the parallel backend
     dt_min: float = 1e-3  # Δ is initialized log-uniform in [dt_min, dt_max] (Mamba's defaults)
     dt_max: float = 1e-1
+    # The belief the planner attends to: False = the last step's output only (M = 1); True = that
+    # output plus the last block's state h_L read as d_state tokens (M = 1 + d_state). The output is
+    # a d_model projection of a d_inner x d_state state; the state tokens hand the planner the whole
+    # belief of eq. 5 (the paper probes "the final hidden state"), still O(1) in the context length.
+    state_tokens: bool = False
 
 
 class SSMMemory(Memory):
-    """A stack of pre-norm residual selective-SSM blocks; its token is the output at the last step (M = 1)."""
+    """A stack of pre-norm residual selective-SSM blocks; its tokens are the output at the last step
+    (M = 1) and, with `state_tokens`, the last block's state as d_state tokens."""
 
     recurrent = True
 
@@ -229,6 +241,20 @@ class SSMMemory(Memory):
             for _ in range(config.num_layers)
         )
         self.norm_out = RMSNorm(config.d_model)
+        if config.state_tokens:
+            d_inner = config.expand * config.d_model
+            self.state_proj = nn.Sequential(nn.Linear(d_inner, config.d_model), RMSNorm(config.d_model))
+
+    def _tokens(self, out: torch.Tensor, states: list[SSMState]) -> MemoryTokens:
+        """The belief tokens from the last output (B, 1, E) and the blocks' states."""
+        if self.config.state_tokens:
+            # (B, d_inner, d_state) -> d_state tokens of width d_inner -> E
+            out = torch.cat([out, self.state_proj(states[-1].ssm.transpose(1, 2))], dim=1)
+        return MemoryTokens(out, torch.ones(out.shape[:2], dtype=torch.bool, device=out.device))
+
+    def prefill(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> tuple[MemoryTokens, list[SSMState]]:
+        out, states = self.sequence(obs, prev_actions, mask)
+        return self._tokens(out[:, -1:], states), states
 
     def initial_state(self, batch_size: int, device: torch.device | str) -> list[SSMState]:
         return [m.initial_state(batch_size, device) for m in self.mixers]
@@ -259,5 +285,4 @@ class SSMMemory(Memory):
             y, s = mixer.step(norm(x), s)
             x = x + y
             new_states.append(s)
-        out = self.norm_out(x)[:, None]
-        return MemoryTokens(out, torch.ones(b, 1, dtype=torch.bool, device=obs_t.device)), new_states
+        return self._tokens(self.norm_out(x)[:, None], new_states), new_states

@@ -42,6 +42,7 @@ MODEL_KINDS: tuple[str, ...] = ("pomdiffuser", "null", "homogeneous", "autoregre
 MEMORIES: tuple[str, ...] = ("ssm", "gru", "transformer")
 PLANNERS: tuple[str, ...] = ("transformer", "unet")
 GOALS: tuple[str, ...] = ("dataset", "hindsight", "none")
+PLAN_STARTS: tuple[str, ...] = ("any", "new_goal")
 DEVICES: tuple[str, ...] = ("auto", "cpu", "cuda", "mps")
 
 
@@ -57,6 +58,11 @@ class DataConfig:
     episodes: int = 0  # > 0: use the card's first N episodes only (built on demand as card.subset(N))
     build: bool = False  # build a missing (non-mini) dataset instead of failing; -mini cards always build
     min_std: float = 1e-2  # floor of the per-dimension std used to normalize observations
+    # goal = "dataset": end each plan where the expert reaches its goal (later steps hold there), as a
+    # plan-mode episode ends; without it the rest of the window follows the next, unseen, goal
+    stop_at_goal: bool = False
+    # "any" step, or only "new_goal" steps where a fresh goal was just drawn: a plan-mode episode's start
+    plan_starts: str = "any"
 
     def __post_init__(self) -> None:
         _positive(self, "context_length", "horizon")
@@ -64,6 +70,12 @@ class DataConfig:
             _bad("data", "goal", self.goal, f"one of {GOALS}")
         if not 0 <= self.min_context <= self.context_length:
             _bad("data", "min_context", self.min_context, f"an int in [0, context_length={self.context_length}]")
+        if self.stop_at_goal and self.goal != "dataset":
+            _bad("data", "stop_at_goal", self.stop_at_goal, "false unless goal = 'dataset' (it cuts plans where the dataset's goal changes)")
+        if self.plan_starts not in PLAN_STARTS:
+            _bad("data", "plan_starts", self.plan_starts, f"one of {PLAN_STARTS}")
+        if self.plan_starts == "new_goal" and self.goal != "dataset":
+            _bad("data", "plan_starts", self.plan_starts, "'any' unless goal = 'dataset' (new goals are read from the dataset's goal field)")
         if self.episodes < 0:
             _bad("data", "episodes", self.episodes, "0 (all episodes) or a positive number of episodes")
 

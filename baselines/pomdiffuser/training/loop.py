@@ -148,7 +148,8 @@ def train(cfg: ExperimentConfig, progress: bool = True, stop_after: int | None =
     # --- data ------------------------------------------------------------------------------------
     data = data if data is not None else load_training_data(cfg.data, progress=progress)
     dataset = WindowDataset(data.arrays, cfg.data.context_length, cfg.data.horizon, tc.batch_size,
-                            seed=tc.seed, goal=cfg.data.goal, min_context=cfg.data.min_context)
+                            seed=tc.seed, goal=cfg.data.goal, min_context=cfg.data.min_context,
+                            stop_at_goal=cfg.data.stop_at_goal, plan_starts=cfg.data.plan_starts)
 
     # --- model, EMA, optimizer, schedule ---------------------------------------------------------
     model = build_model(cfg.model, data.layout.obs_dim, data.action, data.layout.goal_dim, cfg.data.horizon,
