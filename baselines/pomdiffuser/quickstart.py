@@ -30,6 +30,8 @@ dataset = "memorymaze2d-9x9-mini"
 context_length = 100
 horizon = 32
 goal = "dataset"
+stop_at_goal = true
+plan_starts = "new_goal"
 
 [model]
 kind = "pomdiffuser"
@@ -40,6 +42,7 @@ planner = "transformer"
 d_model = 64
 num_layers = 2
 d_state = 8
+state_tokens = true
 
 [model.planner_args]
 d_model = 64

@@ -173,7 +173,9 @@ def test_loss_falls_on_a_tiny_dataset(name):
     assert last < 0.6 * first, (first, last)
 
 
-OVERFIT_MEMORIES = {**MEMORIES, "ssm": SSMMemoryConfig(d_model=16, num_layers=2, d_state=8)}
+# The SSM as the maze configs ship it, with state tokens: the last output token alone passed this
+# test for 2 of 6 seeds, the state tokens for 6 of 6 (seeds 0-5, measured).
+OVERFIT_MEMORIES = {**MEMORIES, "ssm": SSMMemoryConfig(d_model=16, num_layers=2, d_state=8, state_tokens=True)}
 
 
 @pytest.mark.parametrize("memory", ["ssm", "gru", "transformer"])
@@ -344,3 +346,19 @@ def test_plans_stay_in_the_observation_range():
     for method in ("ddpm", "ddim"):
         plan = model.plan_batch(batch, method=method, steps=5, generator=torch.Generator().manual_seed(0))
         assert (plan.obs >= low - 1e-5).all() and (plan.obs <= high + 1e-5).all(), method
+
+
+@pytest.mark.parametrize("discrete", [True, False])
+def test_inverse_dynamics_ignores_actions_where_plan_mask_is_false(discrete):
+    torch.manual_seed(0)
+    model = POMDiffuser(pomdiffuser_config(SSMMemoryConfig(d_model=16, num_layers=1, d_state=4), discrete=discrete))
+    batch = random_batch(discrete=discrete)
+    plan_mask = torch.ones(4, H, dtype=torch.bool)
+    plan_mask[:, 5:] = False  # e.g. after the goal is reached (the sampler's stop_at_goal)
+    masked = dataclasses.replace(batch, plan_mask=plan_mask)
+    junk = batch.plan_actions.clone()
+    junk[:, 5:] = (junk[:, 5:] + 1) % 4 if discrete else junk[:, 5:] + 10.0
+    a = model.inverse_dynamics_terms(masked)["inverse_dynamics"]
+    b = model.inverse_dynamics_terms(dataclasses.replace(masked, plan_actions=junk))["inverse_dynamics"]
+    torch.testing.assert_close(a, b)
+    assert not torch.allclose(model.inverse_dynamics_terms(batch)["inverse_dynamics"], a)

@@ -38,6 +38,8 @@ def test_every_shipped_config_parses_and_builds():
     ('name = "x"\n', ["[data]"]),
     (MINIMAL, ["name"]),
     ('name = "x"\n' + MINIMAL + "[optim]\nlr = 1\n", ["optim"]),
+    ('name = "x"\n' + MINIMAL + 'goal = "hindsight"\nstop_at_goal = true\n', ["[data]", "stop_at_goal", "goal = 'dataset'"]),
+    ('name = "x"\n' + MINIMAL + 'plan_starts = "goal"\n', ["[data]", "plan_starts", "new_goal"]),
 ])
 def test_bad_config_names_the_key(text, names):
     with pytest.raises(InvalidTrainConfig) as e:
@@ -98,3 +100,43 @@ def test_the_loss_falls_on_a_tiny_dataset(tmp_path, minari_session_root):
     train(cfg, progress=False)
     losses = [float(r["loss"]) for r in csv.DictReader(open(tmp_path / "fall" / "log.csv"))]
     assert losses[-1] < 0.75 * losses[0], losses
+
+
+class FakeSummaryWriter:
+    """Stands in for torch.utils.tensorboard.SummaryWriter (tensorboard is not a dependency)."""
+
+    made: list[FakeSummaryWriter] = []
+
+    def __init__(self, log_dir: str) -> None:
+        self.log_dir, self.scalars, self.closed = log_dir, [], False
+        FakeSummaryWriter.made.append(self)
+
+    def add_scalar(self, tag: str, value: float, step: int) -> None:
+        self.scalars.append((tag, value, step))
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def test_tensorboard_logging_writes_every_csv_column(tmp_path, minari_session_root, monkeypatch):
+    import types
+
+    fake = types.ModuleType("torch.utils.tensorboard")
+    fake.SummaryWriter = FakeSummaryWriter
+    monkeypatch.setitem(sys.modules, "torch.utils.tensorboard", fake)
+    FakeSummaryWriter.made.clear()
+    train(tiny_config(tmp_path / "tb", steps=4).with_overrides(train={"tensorboard": True}), progress=False)
+    (writer,) = FakeSummaryWriter.made
+    assert writer.log_dir == str(tmp_path / "tb" / "tensorboard") and writer.closed
+    rows = list(csv.DictReader(open(tmp_path / "tb" / "log.csv")))
+    for row in rows:
+        logged = {tag: value for tag, value, step in writer.scalars if step == int(row["step"])}
+        assert set(logged) == set(row) - {"step"}
+        assert logged["loss"] == pytest.approx(float(row["loss"]), rel=1e-5)
+
+
+def test_tensorboard_missing_falls_back_to_csv(tmp_path, minari_session_root, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "torch.utils.tensorboard", None)  # import raises ImportError
+    result = train(tiny_config(tmp_path / "notb", steps=2).with_overrides(train={"tensorboard": True}), progress=False)
+    assert result.step == 2 and (tmp_path / "notb" / "log.csv").exists()
+    assert "pip install tensorboard" in capsys.readouterr().out
