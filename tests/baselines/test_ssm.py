@@ -10,6 +10,7 @@ from pomdiffuser.memory.ssm import (
     scan_sequential,
 )
 from pomdiffuser.memory.selective_scan import selective_scan
+from pomdp_plan_bench.errors import InvalidModelConfig
 
 
 @pytest.mark.parametrize("d_conv", [0, 4])
@@ -117,3 +118,56 @@ def test_state_tokens_hand_the_planner_the_whole_state():
     changed = obs.clone()
     changed[:, 0] += 3.0
     assert not torch.allclose(mem(changed, acts, mask).tokens[:, 1:], tokens.tokens[:, 1:])
+
+
+def reference_selective_scan_fn(u, delta, A, B, C, D=None, z=None, delta_bias=None, delta_softplus=False,
+                                return_last_state=False):
+    """mamba-ssm's selective_scan_fn interface (channels-first), computed on CPU, for the adapter test."""
+    h = torch.zeros(u.shape[0], u.shape[1], A.shape[1])
+    ys = []
+    for t in range(u.shape[2]):
+        h = torch.exp(delta[:, :, t, None] * A) * h + (delta[:, :, t] * u[:, :, t])[:, :, None] * B[:, None, :, t]
+        ys.append((h * C[:, None, :, t]).sum(-1))
+    y = torch.stack(ys, dim=2)
+    return (y, h) if return_last_state else y
+
+
+def test_mamba_backend_adapts_the_kernel_layout(monkeypatch):
+    import sys
+    import types
+
+    fake = types.ModuleType("mamba_ssm.ops.selective_scan_interface")
+    fake.selective_scan_fn = reference_selective_scan_fn
+    for name in ("mamba_ssm", "mamba_ssm.ops"):
+        monkeypatch.setitem(sys.modules, name, types.ModuleType(name))
+    monkeypatch.setitem(sys.modules, "mamba_ssm.ops.selective_scan_interface", fake)
+    torch.manual_seed(6)
+    m = SelectiveSSM(8, d_state=4, backend="sequential")
+    x = torch.randn(2, 20, 8)
+    y_ref, s_ref = m(x)
+    m.backend = "mamba"
+    monkeypatch.setattr(SelectiveSSM, "_resolve_backend", lambda self, device: "mamba")  # as on a GPU
+    y, s = m(x)
+    torch.testing.assert_close(y, y_ref, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(s.ssm, s_ref.ssm, atol=1e-5, rtol=1e-5)
+    y_b, _ = m(x[:, 11:], state=m(x[:, :11])[1])  # continuing from a state: the fused scan
+    torch.testing.assert_close(y_b, y_ref[:, 11:], atol=1e-5, rtol=1e-5)
+
+
+def test_mamba_backend_off_a_gpu_runs_the_same_recurrence():
+    torch.manual_seed(7)
+    m = SelectiveSSM(8, d_state=4, backend="mamba")
+    x = torch.randn(2, 15, 8)
+    y, _ = m(x)  # CPU: fused, no mamba-ssm needed
+    m.backend = "sequential"
+    torch.testing.assert_close(y, m(x)[0], atol=1e-5, rtol=1e-5)
+
+
+def test_mamba_backend_without_the_package_names_it(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "mamba_ssm", None)
+    m = SelectiveSSM(8, d_state=4, backend="mamba")
+    monkeypatch.setattr(SelectiveSSM, "_resolve_backend", lambda self, device: "mamba")
+    with pytest.raises(InvalidModelConfig, match="pip install mamba-ssm"):
+        m(torch.randn(1, 5, 8))

@@ -6,7 +6,10 @@ compute the same recurrence: "fused" (one autograd node with a hand-written back
 `selective_scan.py`: the fastest on CPU, with O(L·d) activation memory), "sequential" (autograd over
 a loop of `unbind`ed time steps: on CPU far faster in the backward pass than indexing x[:, t]) and
 "parallel" (chunked log-space scan: Heinsen-style `logcumsumexp` inside chunks, a short loop over
-chunk boundaries). "auto" picks fused on CPU and parallel elsewhere. `step` is the O(1) belief update; it carries the conv window in its state, so
+chunk boundaries). "auto" picks fused on CPU and parallel elsewhere. "mamba" calls the CUDA
+kernel of the optional `mamba-ssm` package on a GPU (`pip install mamba-ssm`); that kernel starts
+from a zero state, so a forward that continues from a state, and any forward off a GPU (e.g.
+scoring a GPU-trained checkpoint on CPU), runs the same recurrence with "fused" instead. `step` is the O(1) belief update; it carries the conv window in its state, so
 prefill (forward) then step equals one forward over the whole sequence.
 """
 from __future__ import annotations
@@ -26,7 +29,7 @@ from pomdiffuser.memory.base import Memory, MemoryTokens
 from pomdiffuser.memory.selective_scan import selective_scan
 from pomdp_plan_bench.errors import InvalidModelConfig
 
-BACKENDS = ("auto", "fused", "sequential", "parallel")
+BACKENDS = ("auto", "fused", "sequential", "parallel", "mamba")
 
 
 class SSMState(NamedTuple):
@@ -80,6 +83,21 @@ def scan_parallel(
     return hs, h
 
 
+def mamba_selective_scan(u: torch.Tensor, delta: torch.Tensor, a: torch.Tensor, b: torch.Tensor, c: torch.Tensor
+                         ) -> tuple[torch.Tensor, torch.Tensor]:
+    """The scan from a zero state with mamba-ssm's CUDA kernel: (y (B, L, d), h_L (B, d, N))."""
+    try:
+        from mamba_ssm.ops.selective_scan_interface import selective_scan_fn
+    except ImportError as e:
+        raise InvalidModelConfig(
+            "SSM backend 'mamba' needs the optional CUDA package mamba-ssm (pip install mamba-ssm); "
+            "or set backend = 'parallel' / 'auto'.") from e
+    # the kernel's layout is channels-first: u, delta (B, d, L); B, C (B, N, L)
+    y, last = selective_scan_fn(u.transpose(1, 2).contiguous(), delta.transpose(1, 2).contiguous(), a.contiguous(),
+                                b.transpose(1, 2).contiguous(), c.transpose(1, 2).contiguous(), return_last_state=True)
+    return y.transpose(1, 2), last
+
+
 class SelectiveSSM(nn.Module):
     """One Mamba mixer: in_proj -> causal depthwise conv -> SiLU -> selective scan -> gate -> out_proj."""
 
@@ -129,6 +147,8 @@ class SelectiveSSM(nn.Module):
     def _resolve_backend(self, device: torch.device) -> str:
         if self.backend == "auto":
             return "fused" if device.type == "cpu" else "parallel"
+        if self.backend == "mamba" and device.type != "cuda":
+            return "fused"
         return self.backend
 
     def _conv(self, x: torch.Tensor, conv_state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -159,7 +179,11 @@ class SelectiveSSM(nn.Module):
             delta = delta * mask[..., None]
         a = -torch.exp(self.A_log)  # (d, N)
         backend = self._resolve_backend(x.device)
-        if backend == "fused":
+        if backend == "mamba" and bool(state.ssm.any()):
+            backend = "fused"  # the kernel has no initial-state input
+        if backend == "mamba":
+            y, h = mamba_selective_scan(u, delta, a, b, c)
+        elif backend == "fused":
             y, h = selective_scan(u, delta, a, b, c, state.ssm)
         else:
             log_a = delta[..., None] * a  # (B, L, d, N)
@@ -204,7 +228,7 @@ class SSMMemoryConfig:
     d_state: int = 16
     expand: int = 2
     d_conv: int = 4  # 0 disables the causal conv
-    backend: str = "auto"  # "fused", "sequential", "parallel" or "auto" (fused on CPU, parallel elsewhere)
+    backend: str = "auto"  # "fused", "sequential", "parallel", "mamba" (CUDA kernel) or "auto" (fused on CPU, parallel elsewhere)
     chunk: int = 64  # chunk length of the parallel backend
     dt_min: float = 1e-3  # Δ is initialized log-uniform in [dt_min, dt_max] (Mamba's defaults)
     dt_max: float = 1e-1
