@@ -55,7 +55,8 @@ def build_models(max_len: int) -> dict[str, torch.nn.Module]:
     )
     mems = {
         "GRU": GRUMemoryConfig(d_model=D_MODEL, num_layers=1),
-        "SSM": SSMMemoryConfig(d_model=D_MODEL, num_layers=2, d_state=8, backend="sequential"),
+        "SSM": SSMMemoryConfig(d_model=D_MODEL, num_layers=2, d_state=8, backend="fused"),  # the CPU default
+        "SSM (sequential)": SSMMemoryConfig(d_model=D_MODEL, num_layers=2, d_state=8, backend="sequential"),
         "SSM (parallel scan)": SSMMemoryConfig(d_model=D_MODEL, num_layers=2, d_state=8, backend="parallel"),
         "Transformer": TransformerMemoryConfig(d_model=D_MODEL, num_layers=2, num_heads=4, max_len=max_len),
     }
@@ -145,6 +146,7 @@ def main() -> None:
     p.add_argument("--plan-steps", type=int, default=None)
     p.add_argument("--threads", type=int, default=1, help="torch threads (1 keeps timings stable on a shared machine)")
     p.add_argument("--device", default="cpu")
+    p.add_argument("--only", nargs="*", default=None, help="model names to run (e.g. SSM GRU); default all")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "out" / "memory_scaling.png")
     args = p.parse_args()
     lengths = args.lengths or ([256, 512, 1024, 2048] if args.quick else [256, 512, 1024, 2048, 4096])
@@ -153,7 +155,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
     torch.manual_seed(0)
-    models = {k: m.to(device) for k, m in build_models(max(lengths)).items()}
+    models = {k: m.to(device) for k, m in build_models(max(lengths)).items() if args.only is None or k in args.only}
     print(f"device={device} threads={args.threads} batch={args.batch} H={HORIZON} D={OBS_DIM} d_model={D_MODEL} reps={reps}")
     results: dict[str, dict[str, dict[int, float]]] = {k: {"train": {}, "mem": {}, "belief": {}, "plan": {}} for k in models}
     header = f"{'model':<20} {'L':>5} {'train step s':>12} {'act MB':>8} {'belief ms':>10} {'plan s':>8}"

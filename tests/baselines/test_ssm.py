@@ -53,17 +53,18 @@ def test_parallel_scan_equals_sequential_values_and_gradients():
         torch.testing.assert_close(c, a, atol=1e-3, rtol=1e-3)
 
 
-def test_fused_scan_gradients_are_exact():
+@pytest.mark.parametrize("chunk", [64, 4])  # one chunk; three, the last one short
+def test_fused_scan_gradients_are_exact(chunk):
     torch.manual_seed(4)
     b, length, d, n = 2, 9, 3, 4
     args = [torch.randn(b, length, d), torch.rand(b, length, d), -torch.rand(d, n), torch.randn(b, length, n),
             torch.randn(b, length, n), torch.randn(b, d, n)]
     args = [x.double().requires_grad_() for x in args]
-    assert torch.autograd.gradcheck(selective_scan, args)
+    assert torch.autograd.gradcheck(lambda *x: selective_scan(*x, chunk=chunk), args)
     # and it is the recurrence the other backends scan
     u, delta, a, bm, c, h0 = args
     hs, h = scan_sequential(delta[..., None] * a, delta[..., None] * bm[:, :, None, :] * u[..., None], h0)
-    y, h_fused = selective_scan(*args)
+    y, h_fused = selective_scan(*args, chunk=chunk)
     torch.testing.assert_close(y, torch.einsum("bldn,bln->bld", hs, c))
     torch.testing.assert_close(h_fused, h)
 

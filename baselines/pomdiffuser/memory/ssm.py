@@ -184,7 +184,7 @@ class SelectiveSSM(nn.Module):
         if backend == "mamba":
             y, h = mamba_selective_scan(u, delta, a, b, c)
         elif backend == "fused":
-            y, h = selective_scan(u, delta, a, b, c, state.ssm)
+            y, h = selective_scan(u, delta, a, b, c, state.ssm, chunk=self.chunk)
         else:
             log_a = delta[..., None] * a  # (B, L, d, N)
             bu = delta[..., None] * b[:, :, None, :] * u[..., None]
