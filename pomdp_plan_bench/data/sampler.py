@@ -176,6 +176,7 @@ class WindowSampler:
         for lo in range(1, len(gf), chunk):  # chunks bound the (chunk, G) temporary
             hi = min(lo + chunk, len(gf))
             new[lo:hi] = (gf[lo:hi] != gf[lo - 1:hi - 1]).any(axis=1)
+        new[a.obs_offsets[:-1]] = True  # an episode starts with a fresh goal, whatever the previous one ended on
         flat = np.nonzero(new)[0]
         episode = np.searchsorted(a.obs_offsets, flat, side="right") - 1
         p = flat - a.obs_offsets[episode]

@@ -158,6 +158,9 @@ def test_new_goal_plan_starts():
     batch = sampler.gather(episode, p)
     assert (batch.context_obs[:, -1, 0] != batch.goal[:, 0]).all()  # the goal changed at the plan start
     assert WindowSampler(arrays, 4, 8, seed=0, goal="dataset", plan_starts="new_goal").num_windows == 3
+    # with empty contexts allowed, each episode's first step is a fresh goal too
+    starts = WindowSampler(arrays, 4, 3, seed=0, goal="dataset", plan_starts="new_goal", min_context=0).window_starts(400)
+    assert {(0, 0), (1, 0)} <= set(zip(*(x.tolist() for x in starts)))
 
 
 def test_goal_window_options_need_a_goal_field(arrays):

@@ -1,15 +1,20 @@
 """Selective state-space memory (SSM-POMDiffuser): a small Mamba-style block of our own (Gu & Dao, 2023).
 
 h_t = exp(Δ_t A) h_{t-1} + Δ_t B_t u_t,   y_t = C_t h_t + D u_t   (eq. 1 with input-dependent Δ, B, C;
-A diagonal), gated by SiLU(z) and preceded by an optional causal depthwise conv. Three scan backends
-compute the same recurrence: "fused" (one autograd node with a hand-written backward,
-`selective_scan.py`: the fastest on CPU, with O(L·d) activation memory), "sequential" (autograd over
-a loop of `unbind`ed time steps: on CPU far faster in the backward pass than indexing x[:, t]) and
-"parallel" (chunked log-space scan: Heinsen-style `logcumsumexp` inside chunks, a short loop over
-chunk boundaries). "auto" picks fused on CPU and parallel elsewhere. "mamba" calls the CUDA
-kernel of the optional `mamba-ssm` package on a GPU (`pip install mamba-ssm`); that kernel starts
-from a zero state, so a forward that continues from a state, and any forward off a GPU (e.g.
-scoring a GPU-trained checkpoint on CPU), runs the same recurrence with "fused" instead. `step` is the O(1) belief update; it carries the conv window in its state, so
+A diagonal), gated by SiLU(z) and preceded by an optional causal depthwise conv. Four scan backends
+compute the same recurrence:
+
+* "fused": one autograd node with a hand-written backward (`selective_scan.py`), the fastest on
+  CPU at training size, with O(L·d) activation memory; "auto" picks it on CPU;
+* "sequential": autograd over a loop of `unbind`ed time steps (on CPU far faster in the backward
+  pass than indexing x[:, t]);
+* "parallel": a chunked log-space scan (Heinsen-style `logcumsumexp` inside chunks, a short loop
+  over chunk boundaries); "auto" picks it off the CPU;
+* "mamba": the CUDA kernel of the optional `mamba-ssm` package, on a GPU. The kernel starts from a
+  zero state, so a forward that continues from a state, and any forward off a GPU (e.g. scoring a
+  GPU-trained checkpoint on CPU), runs the same recurrence with "fused" instead.
+
+`step` is the O(1) belief update; it carries the conv window in its state, so
 prefill (forward) then step equals one forward over the whole sequence.
 """
 from __future__ import annotations
@@ -229,7 +234,7 @@ class SSMMemoryConfig:
     expand: int = 2
     d_conv: int = 4  # 0 disables the causal conv
     backend: str = "auto"  # "fused", "sequential", "parallel", "mamba" (CUDA kernel) or "auto" (fused on CPU, parallel elsewhere)
-    chunk: int = 64  # chunk length of the parallel backend
+    chunk: int = 64  # chunk length of the parallel scan, and of the fused scan's recomputation
     dt_min: float = 1e-3  # Δ is initialized log-uniform in [dt_min, dt_max] (Mamba's defaults)
     dt_max: float = 1e-1
     # The belief the planner attends to: False = the last step's output only (M = 1); True = that
