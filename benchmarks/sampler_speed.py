@@ -18,6 +18,13 @@ import time
 import pomdp_plan_bench.data as D
 
 
+def timed_load(dataset_id: str) -> tuple[D.EpisodeArrays, float]:
+    """The dataset's episodes in memory and the seconds that took."""
+    start = time.perf_counter()
+    arrays = D.load_arrays(dataset_id)
+    return arrays, time.perf_counter() - start
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--card", default="memorymaze2d-9x9")
@@ -32,18 +39,14 @@ def main() -> None:
     args = parser.parse_args()
     if args.dataset:
         name = args.dataset
-        start = time.perf_counter()
-        arrays = D.load_arrays(args.dataset)
-        load_s = time.perf_counter() - start
+        arrays, load_s = timed_load(args.dataset)
     else:
         sub = D.find_card(args.card).subset(args.episodes)
         name = sub.name
         with tempfile.TemporaryDirectory() as root:
             os.environ["MINARI_DATASETS_PATH"] = root
             D.collect(sub, workers=2, progress=False)
-            start = time.perf_counter()
-            arrays = D.load_arrays(sub.dataset_id)
-            load_s = time.perf_counter() - start
+            arrays, load_s = timed_load(sub.dataset_id)
     sampler = D.WindowSampler(arrays, args.context, args.horizon, seed=0, goal=args.goal, stop_at_goal=args.stop_at_goal)
     sampler.sample(args.batch)  # warm-up
     start = time.perf_counter()

@@ -42,7 +42,7 @@ import numpy as np
 
 from pomdp_plan_bench.data.flat import common_dtype, flatten_observations, obs_keys
 from pomdp_plan_bench.data.windows import WindowBatch
-from pomdp_plan_bench.errors import InvalidEnvArgument
+from pomdp_plan_bench.errors import DataSourceError, InvalidEnvArgument
 
 GOALS: tuple[str, ...] = ("hindsight", "dataset", "none")
 PLAN_STARTS: tuple[str, ...] = ("any", "new_goal")
@@ -81,7 +81,12 @@ def _data_path(source: Any) -> Path:
         return path / "data" if (path / "data").is_dir() else path
     from pomdp_plan_bench.data.collector import dataset_dir
 
-    return dataset_dir(str(source)) / "data"
+    data = dataset_dir(str(source)) / "data"
+    if not (data / "main_data.hdf5").is_file():
+        raise DataSourceError(
+            f"dataset {source!r} is not built (no {data / 'main_data.hdf5'}); build it from its card with "
+            "`pomdp-bench collect NAME` (`pomdp-bench datasets list` names the cards), or check MINARI_DATASETS_PATH.")
+    return data
 
 
 def _read(node: h5py.Group | h5py.Dataset) -> Any:

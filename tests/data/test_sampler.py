@@ -171,3 +171,10 @@ def test_goal_window_options_need_a_goal_field(arrays):
     no_goal = dataclasses.replace(goal_arrays(), goal_field=None, goal_columns=None)
     with pytest.raises(InvalidEnvArgument, match="plan_starts='new_goal' needs observations with a goal field"):
         WindowSampler(no_goal, 4, 3, goal="none", plan_starts="new_goal")
+
+
+def test_load_arrays_of_an_unbuilt_dataset_names_the_fix(minari_root):
+    from pomdp_plan_bench.errors import DataSourceError
+
+    with pytest.raises(DataSourceError, match="pomdp-bench collect"):
+        load_arrays("pomdp-plan-bench/nothing-here/expert-v0")
