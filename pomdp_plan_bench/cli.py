@@ -273,6 +273,7 @@ def probe_cmd(
     train_windows: int = typer.Option(4096, help="(belief, layout) pairs from the training dataset"),
     test_maps: int = typer.Option(100, help="test-split maps to evaluate on"),
     seed: int = typer.Option(0, help="seed of the probe (windows, decoder init)"),
+    decoder: str = typer.Option("transformer", help="probe decoder: transformer (the paper's) or mlp"),
     out: str = typer.Option(None, help="write the JSON result here"),
 ) -> None:
     """Belief probing (paper 5.6 / appendix C): decode the maze layout from the frozen memory."""
@@ -281,7 +282,8 @@ def probe_cmd(
     try:
         from pomdiffuser.probing import probe
 
-        result = probe(checkpoint, steps=steps, train_windows=train_windows, test_maps=test_maps, seed=seed, out=out)
+        result = probe(checkpoint, steps=steps, train_windows=train_windows, test_maps=test_maps, seed=seed,
+                       decoder=decoder, out=out)
     except PomdpBenchError as e:
         _fail(e)
     typer.echo(result.summary())

@@ -41,8 +41,9 @@ class GaussianDiffusion(nn.Module):
     """The schedule as buffers (index k = 0..K-1 is noise level t = k+1) and the samplers.
 
     Conditioning by inpainting: `sample(..., known=(mask, values))` overwrites the entries where
-    mask (B, H) is True with the clean values after every step and before the first one, as
-    Diffuser does for the current state; the training loss can skip them through its `weight`.
+    mask (B, H) (whole steps) or (B, H, D) (single entries) is True with the clean values after
+    every step and before the first one, as Diffuser does for the current state; the training loss
+    can skip them through its `weight`, of either shape too.
     """
 
     def __init__(self, config: DiffusionConfig = DiffusionConfig()) -> None:
@@ -99,17 +100,18 @@ class GaussianDiffusion(nn.Module):
         known: tuple[torch.Tensor, torch.Tensor] | None = None,
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
-        """E_k,ε ||ε - ε̂(x_k, k)||², averaged over the entries where `weight` (B, H) is nonzero."""
+        """E_k,ε ||ε - ε̂(x_k, k)||², averaged over the entries where `weight` (B, H) or (B, H, D) is nonzero."""
         b = x0.shape[0]
         k = torch.randint(0, self.num_steps, (b,), device=x0.device, generator=generator)
         noise = torch.randn(x0.shape, device=x0.device, generator=generator, dtype=x0.dtype)
         xk = self.q_sample(x0, k, noise)
         if known is not None:
-            xk = torch.where(known[0][..., None], known[1], xk)
-        err = (eps_fn(xk, k) - noise).pow(2).mean(dim=-1)  # (B, H)
+            xk = torch.where(_per_entry(known[0], xk), known[1], xk)
+        err = (eps_fn(xk, k) - noise).pow(2)  # (B, H, D)
         if weight is None:
             return err.mean()
-        return (err * weight).sum() / weight.sum().clamp_min(1e-8)
+        w = _per_entry(weight, err).to(err.dtype).expand_as(err)
+        return (err * w).sum() / w.sum().clamp_min(1e-8)
 
     def timesteps(self, steps: int) -> list[int]:
         """`steps` noise levels from K-1 down to 0, evenly spaced (DDIM's sub-sequence)."""
@@ -175,7 +177,7 @@ class GaussianDiffusion(nn.Module):
         x = torch.randn(shape, device=device, generator=generator)
 
         def inpaint(x: torch.Tensor) -> torch.Tensor:
-            return torch.where(known[0][..., None], known[1], x) if known is not None else x
+            return torch.where(_per_entry(known[0], x), known[1], x) if known is not None else x
 
         x = inpaint(x)
         ks = self.timesteps(steps)
@@ -190,3 +192,8 @@ class GaussianDiffusion(nn.Module):
                                    x0_range=x0_range)
             x = inpaint(x)
         return x
+
+
+def _per_entry(mask: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """A per-step (B, H) or per-entry (B, H, D) mask or weight, broadcastable against x (B, H, D)."""
+    return mask if mask.ndim == x.ndim else mask[..., None]

@@ -2,7 +2,9 @@
 
 The context is part of the denoising target but inpainted clean at every step (τ^k_{1:t} ← τ^0_{1:t}),
 and the loss is masked to the unknown plan steps. Self-attention over L + H tokens costs
-O((L + H)²), the complexity POMDiffuser's separate memory avoids.
+O((L + H)²), the complexity POMDiffuser's separate memory avoids. As in POMDiffuser, static columns
+(the maze's goal view) of the plan steps are copied from the current observation (inpainted, out
+of the loss) and every x̂_0 is clamped to the training observations' range.
 """
 from __future__ import annotations
 
@@ -21,7 +23,7 @@ from pomdiffuser.layers import (
     StepEmbedding,
     sinusoidal_embedding,
 )
-from pomdiffuser.model_base import Plan, PlanningModel
+from pomdiffuser.model_base import Plan, PlanningModel, checked_static_columns
 
 
 @dataclass(frozen=True)
@@ -37,6 +39,8 @@ class HomogeneousDiffuserConfig:
     diffusion: DiffusionConfig = DiffusionConfig()
     inverse_dynamics: InverseDynamicsConfig | None = InverseDynamicsConfig()
     inverse_dynamics_weight: float = 1.0
+    # observation columns constant until the goal is reached (POMDiffuserConfig.static_columns)
+    static_columns: tuple[int, ...] = ()
 
 
 class HomogeneousDiffuser(PlanningModel):
@@ -51,6 +55,9 @@ class HomogeneousDiffuser(PlanningModel):
         super().__init__()
         self.config = config
         self._init_common(config.obs_dim, config.action, config.inverse_dynamics, config.goal_dim)
+        is_static = torch.zeros(config.obs_dim, dtype=torch.bool)
+        is_static[checked_static_columns(config.static_columns, config.obs_dim)] = True
+        self.register_buffer("static_mask", is_static, persistent=False)  # (D,); follows .to(device)
         e = config.d_model
         self.step_emb = StepEmbedding(e)
         self.inp = nn.Sequential(nn.Linear(config.obs_dim + 2 * e, 2 * e), nn.Mish(), nn.Linear(2 * e, e))
@@ -77,19 +84,21 @@ class HomogeneousDiffuser(PlanningModel):
     ) -> dict[str, torch.Tensor]:
         """Everything about the sequence that does not depend on the noisy values."""
         b, l = mask.shape
-        h = self.config.horizon
+        h, d = self.config.horizon, self.config.obs_dim
         dev = mask.device
-        known = torch.zeros(b, l + h, dtype=torch.bool, device=dev)
-        known[:, : l + 1] = True  # the context and the current observation
-        values = torch.zeros(b, l + h, self.config.obs_dim, device=dev)
+        known_step = torch.zeros(b, l + h, dtype=torch.bool, device=dev)
+        known_step[:, : l + 1] = True  # the context and the current observation
+        # per entry: the known steps, and the static columns of every plan step
+        known = known_step[..., None] | (self.static_mask & ~known_step[..., None])
+        values = torch.zeros(b, l + h, d, device=dev)
         values[:, :l] = self.normalize(context_obs) * mask[..., None]
-        values[:, l] = self.normalize(current_obs)
+        values[:, l:] = self.normalize(current_obs)[:, None]  # plan steps: only their static columns are read
         valid = torch.cat([mask, torch.ones(b, h, dtype=torch.bool, device=dev)], dim=1)
         prev = torch.cat([torch.zeros_like(context_actions[:, :1]), context_actions], dim=1)  # a_{i-1} for i <= L
         prev_valid = prev_action_valid(torch.cat([mask, torch.ones(b, 1, dtype=torch.bool, device=dev)], dim=1))
         cond = self.act(prev, prev_valid)  # (B, L+1, E)
         cond = torch.cat([cond, self.act.none.expand(b, h - 1, -1)], dim=1)
-        cond = cond + self.known_emb(known.long())
+        cond = cond + self.known_emb(known_step.long())
         return {"known": known, "values": values, "valid": valid, "cond": cond}
 
     def _eps(self, x: torch.Tensor, k: torch.Tensor, c: dict[str, torch.Tensor], goal: torch.Tensor | None) -> torch.Tensor:
@@ -111,7 +120,7 @@ class HomogeneousDiffuser(PlanningModel):
         l = mask.shape[1]
         x0 = c["values"].clone()
         x0[:, l:] = self.normalize(batch.plan_obs)
-        weight = (~c["known"]).float()  # only the plan steps after the current one
+        weight = (~c["known"]).float()  # only the plan steps after the current one, their non-static columns
         goal = batch.goal if self.goal_token is not None else None
         terms = {
             "diffusion": self.diffusion.training_loss(
@@ -134,11 +143,11 @@ class HomogeneousDiffuser(PlanningModel):
         """Sample the plan part of the sequence with the context inpainted (sampling options as POMDiffuser.plan)."""
         ctx_obs, ctx_act, mask = self._window(context_obs, context_actions, mask)
         c = self._conditioning(ctx_obs, ctx_act, mask, current_obs)
-        b, t = c["known"].shape
+        b, t = c["known"].shape[:2]
         goal = goal if self.goal_token is not None else None
         x = self.diffusion.sample(
             lambda x, k: self._eps(x, k, c, goal), (b, t, self.config.obs_dim), device=current_obs.device,
-            known=(c["known"], c["values"]), **sampling,
+            known=(c["known"], c["values"]), x0_range=self.normalized_range(), **sampling,
         )
         obs = self.unnormalize(x[:, t - self.config.horizon:])
         return Plan(obs=obs, actions=self.actions_for(obs))

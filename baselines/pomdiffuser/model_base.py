@@ -15,6 +15,7 @@ from pomdiffuser.batch import TorchBatch
 from pomdiffuser.config_io import config_from_dict, config_to_dict
 from pomdiffuser.inverse_dynamics import InverseDynamics, InverseDynamicsConfig
 from pomdiffuser.layers import ActionSpec
+from pomdp_plan_bench.errors import InvalidModelConfig
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,12 @@ class PlanningModel(nn.Module):
         self.obs_low.copy_(torch.as_tensor(low, dtype=torch.float32))
         self.obs_high.copy_(torch.as_tensor(high, dtype=torch.float32))
 
+    def normalized_range(self) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """The training observations' range (low, high) (D,) in normalized units; None until it is set."""
+        if not bool(torch.isfinite(self.obs_low).all() and torch.isfinite(self.obs_high).all()):
+            return None
+        return self.normalize(self.obs_low), self.normalize(self.obs_high)
+
     def normalize_goal(self, goal: torch.Tensor) -> torch.Tensor:
         return (goal - self.goal_mean) / self.goal_std
 
@@ -110,6 +117,16 @@ class PlanningModel(nn.Module):
 
     def plan(self, *args: Any, **kwargs: Any) -> Plan:
         raise NotImplementedError
+
+
+def checked_static_columns(columns: tuple[int, ...], obs_dim: int) -> list[int]:
+    """The sorted static columns of a D = obs_dim observation; InvalidModelConfig unless distinct, in range, not all."""
+    static = sorted(set(columns))
+    if len(static) != len(columns) or (static and not (0 <= static[0] and static[-1] < obs_dim)):
+        raise InvalidModelConfig(f"static_columns {columns} must be distinct columns in [0, {obs_dim}).")
+    if len(static) >= obs_dim:
+        raise InvalidModelConfig(f"static_columns cover all {obs_dim} columns: nothing would be planned.")
+    return static
 
 
 def save_checkpoint(model: PlanningModel, path: str | os.PathLike) -> None:

@@ -27,7 +27,7 @@ from pomdiffuser.memory.base import Memory, MemoryTokens
 from pomdiffuser.memory.gru import GRUMemory, GRUMemoryConfig
 from pomdiffuser.memory.ssm import SSMMemory, SSMMemoryConfig
 from pomdiffuser.memory.transformer import TransformerMemory, TransformerMemoryConfig
-from pomdiffuser.model_base import Plan, PlanningModel
+from pomdiffuser.model_base import Plan, PlanningModel, checked_static_columns
 from pomdiffuser.planner.denoiser import TransformerDenoiser, TransformerDenoiserConfig
 from pomdiffuser.planner.unet1d import UNet1D, UNet1DConfig
 from pomdp_plan_bench.errors import InvalidModelConfig
@@ -88,11 +88,7 @@ class POMDiffuser(PlanningModel):
             raise InvalidModelConfig(f"horizon must be >= 2 (the current observation and one step), got {config.horizon}.")
         self.config = config
         self._init_common(config.obs_dim, config.action, config.inverse_dynamics, config.goal_dim)
-        static = sorted(set(config.static_columns))
-        if len(static) != len(config.static_columns) or (static and not (0 <= static[0] and static[-1] < config.obs_dim)):
-            raise InvalidModelConfig(f"static_columns {config.static_columns} must be distinct columns in [0, {config.obs_dim}).")
-        if len(static) >= config.obs_dim:
-            raise InvalidModelConfig(f"static_columns cover all {config.obs_dim} columns: nothing would be planned.")
+        static = checked_static_columns(config.static_columns, config.obs_dim)
         if static and config.autoencoder is not None:
             raise InvalidModelConfig("static_columns need an observation-space plan; unset them for latent planning (autoencoder).")
         # the diffused columns, as a buffer so that it follows .to(device); not in the state_dict
@@ -182,9 +178,10 @@ class POMDiffuser(PlanningModel):
 
     def _plan_range(self) -> tuple[torch.Tensor, torch.Tensor] | None:
         """The training observations' range in plan space (normalized, planned columns); None for latents."""
-        if self.latent or not bool(torch.isfinite(self.obs_low).all() and torch.isfinite(self.obs_high).all()):
+        bounds = None if self.latent else self.normalized_range()
+        if bounds is None:
             return None
-        low, high = self.normalize(self.obs_low), self.normalize(self.obs_high)
+        low, high = bounds
         if self.config.static_columns:
             low, high = low[self.plan_columns], high[self.plan_columns]
         return low, high

@@ -16,7 +16,9 @@ A belief is the recurrent memory's tokens concatenated (SSM / GRU: one token, or
 Transformer memory's variable number; for the null Diffuser the current-observation token).
 Layouts are regenerated from the map seeds (`pomdp_plan_bench.envs.maze.splits`): episode i of a
 card is `reset(seed=card.seed + i)` on map `seed % 5000` of the card's split.
-Deviation from the paper: the decoder is an MLP, not a Transformer decoder from zero tokens.
+Decoders (`decoder=`): "transformer" is the paper's (appendix C): one query per maze cell, starting
+from zero tokens plus a learned cell embedding, cross-attends to the belief's tokens; "mlp" maps the
+belief vector above to the wall grid.
 """
 from __future__ import annotations
 
@@ -54,10 +56,11 @@ class ProbeResult:
     test_maps: int
     steps: int
     belief_dim: int
+    decoder: str = "mlp"
 
     def summary(self) -> str:
         lines = [f"belief probing of {self.checkpoint} ({self.model}, belief dim {self.belief_dim}); "
-                 f"{self.train_pairs} training pairs, {self.test_maps} test maps, {self.steps} decoder steps",
+                 f"{self.train_pairs} training pairs, {self.test_maps} test maps, {self.decoder} decoder, {self.steps} steps",
                  f"{'wall-grid MSE on test maps':<34}{'interior':>10}{'full grid':>11}",
                  f"{'probe (trained memory)':<34}{self.probe_mse:>10.4f}{self.probe_mse_full:>11.4f}",
                  f"{'mean training layout (baseline)':<34}{self.mean_layout_mse:>10.4f}{self.mean_layout_mse_full:>11.4f}"]
@@ -66,37 +69,74 @@ class ProbeResult:
         return "\n".join(lines)
 
 
+@dataclass(frozen=True)
+class Beliefs:
+    """N beliefs as memory tokens (N, M, E) with their validity (N, M), and as one vector each (N, V)."""
+
+    tokens: torch.Tensor
+    mask: torch.Tensor
+    vectors: torch.Tensor
+
+    def __getitem__(self, rows: torch.Tensor) -> Beliefs:
+        return Beliefs(self.tokens[rows], self.mask[rows], self.vectors[rows])
+
+
 class LayoutProbe(nn.Module):
-    """belief (B, E) -> wall probabilities (B, size*size)."""
+    """belief vector (B, V) -> wall probabilities (B, size*size)."""
 
     def __init__(self, belief_dim: int, cells: int, hidden: int = 256) -> None:
         super().__init__()
         self.net = nn.Sequential(nn.LayerNorm(belief_dim), nn.Linear(belief_dim, hidden), nn.GELU(),
                                  nn.Linear(hidden, hidden), nn.GELU(), nn.Linear(hidden, cells))
 
-    def forward(self, h: torch.Tensor) -> torch.Tensor:
-        return torch.sigmoid(self.net(h))
+    def forward(self, b: Beliefs) -> torch.Tensor:
+        return torch.sigmoid(self.net(b.vectors))
+
+
+class TransformerLayoutProbe(nn.Module):
+    """belief tokens (B, M, E) -> wall probabilities (B, size*size): a Transformer decoder whose
+    queries are zero tokens plus a learned embedding of their cell (appendix C)."""
+
+    def __init__(self, token_dim: int, cells: int, d_model: int = 64, num_layers: int = 2, num_heads: int = 4) -> None:
+        super().__init__()
+        self.cell = nn.Parameter(torch.randn(cells, d_model) * 0.02)
+        self.memory = nn.Sequential(nn.LayerNorm(token_dim), nn.Linear(token_dim, d_model))
+        layer = nn.TransformerDecoderLayer(d_model, num_heads, dim_feedforward=4 * d_model, dropout=0.0,
+                                           activation="gelu", batch_first=True, norm_first=True)
+        self.decoder = nn.TransformerDecoder(layer, num_layers)
+        self.out = nn.Sequential(nn.LayerNorm(d_model), nn.Linear(d_model, 1))
+
+    def forward(self, b: Beliefs) -> torch.Tensor:
+        queries = self.cell[None].expand(b.tokens.shape[0], -1, -1)  # zero tokens + cell embeddings
+        z = self.decoder(queries, self.memory(b.tokens), memory_key_padding_mask=~b.mask)
+        return torch.sigmoid(self.out(z)[..., 0])
+
+
+PROBE_DECODERS = ("transformer", "mlp")
 
 
 @torch.no_grad()
 def beliefs(model: PlanningModel, ctx_obs: np.ndarray, ctx_act: np.ndarray, mask: np.ndarray, current: np.ndarray,
-            batch: int = 256) -> torch.Tensor:
-    """(N, E) pooled memory tokens of N contexts (raw observations, as the model plans from them)."""
+            batch: int = 256) -> Beliefs:
+    """The memory tokens of N contexts (raw observations, as the model plans from them), and their vectors."""
     if not hasattr(model, "encode_memory"):
         raise InvalidTrainConfig(f"{type(model).__name__} has no separate memory to probe; probing needs a "
                                  "POMDiffuser or null-Diffuser checkpoint.")
-    out = []
+    tokens, masks = [], []
     dev = model.device
     for i in range(0, len(ctx_obs), batch):
         sl = slice(i, i + batch)
         tok = model.encode_memory(torch.from_numpy(ctx_obs[sl]).to(dev), torch.from_numpy(ctx_act[sl]).to(dev),
                                   torch.from_numpy(mask[sl]).to(dev), torch.from_numpy(current[sl]).to(dev))
-        if getattr(model.memory, "recurrent", False):  # a fixed number of tokens: keep them all
-            out.append(tok.tokens.flatten(1).cpu())
-            continue
-        w = tok.mask.float()[..., None]
-        out.append(((tok.tokens * w).sum(1) / w.sum(1).clamp_min(1)).cpu())
-    return torch.cat(out)
+        tokens.append(tok.tokens.cpu())
+        masks.append(tok.mask.cpu())
+    t, m = torch.cat(tokens), torch.cat(masks)
+    if getattr(model.memory, "recurrent", False):  # a fixed number of tokens: keep them all
+        vectors = t.flatten(1)
+    else:
+        w = m.float()[..., None]
+        vectors = (t * w).sum(1) / w.sum(1).clamp_min(1)
+    return Beliefs(t, m, vectors)
 
 
 def _train_pairs(cfg, layout: ObsLayout, n: int, seed: int, size: int) -> tuple[tuple, np.ndarray]:
@@ -137,13 +177,18 @@ def _test_pairs(env_id: str, layout: ObsLayout, context_length: int, maps: int, 
     return (np.stack(obs_l), np.stack(act_l), np.stack(mask_l), np.stack(cur_l)), np.stack(walls).astype(np.float32)
 
 
-def _fit_probe(h_train: torch.Tensor, y_train: torch.Tensor, steps: int, seed: int, batch: int = 256) -> LayoutProbe:
+def fit_probe(h_train: Beliefs, y_train: torch.Tensor, steps: int, seed: int, decoder: str, batch: int = 256) -> nn.Module:
     gen = torch.Generator().manual_seed(seed)
     torch.manual_seed(seed)
-    probe = LayoutProbe(h_train.shape[1], y_train.shape[1])
+    cells = y_train.shape[1]
+    if decoder == "transformer":
+        probe = TransformerLayoutProbe(h_train.tokens.shape[-1], cells)
+    else:
+        probe = LayoutProbe(h_train.vectors.shape[1], cells)
     opt = torch.optim.AdamW(probe.parameters(), lr=1e-3, weight_decay=1e-4)
+    n = len(y_train)
     for _ in range(steps):
-        idx = torch.randint(0, len(h_train), (min(batch, len(h_train)),), generator=gen)
+        idx = torch.randint(0, n, (min(batch, n),), generator=gen)
         loss = (probe(h_train[idx]) - y_train[idx]).pow(2).mean()
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -152,8 +197,11 @@ def _fit_probe(h_train: torch.Tensor, y_train: torch.Tensor, steps: int, seed: i
 
 
 def probe(checkpoint: str | Path, steps: int = 2000, train_windows: int = 4096, test_maps: int = 100, seed: int = 0,
-          control: bool = True, out: str | Path | None = None, device: str = "cpu") -> ProbeResult:
+          control: bool = True, out: str | Path | None = None, device: str = "cpu",
+          decoder: str = "transformer") -> ProbeResult:
     """Freeze the checkpoint's memory, fit a layout decoder on its beliefs, score it on the test maps."""
+    if decoder not in PROBE_DECODERS:
+        raise InvalidTrainConfig(f"probe decoder {decoder!r} is unknown; expected one of {PROBE_DECODERS}.")
     model, blob = load_agent_checkpoint(checkpoint, device)
     model.eval().requires_grad_(False)
     cfg = config_from_mapping(blob["experiment"], str(checkpoint))
@@ -176,9 +224,9 @@ def probe(checkpoint: str | Path, steps: int = 2000, train_windows: int = 4096, 
 
     def probe_of(m: PlanningModel) -> torch.Tensor:
         h_tr, h_te = beliefs(m, *train_x), beliefs(m, *test_x)
-        decoder = _fit_probe(h_tr, y_tr, steps, seed)
+        fitted = fit_probe(h_tr, y_tr, steps, seed, decoder)
         with torch.no_grad():
-            return decoder(h_te)
+            return fitted(h_te)
 
     pred = probe_of(model)
     mean_pred = y_tr.mean(0, keepdim=True).expand_as(y_te)
@@ -192,7 +240,7 @@ def probe(checkpoint: str | Path, steps: int = 2000, train_windows: int = 4096, 
         checkpoint=str(checkpoint), model=type(model).__name__, probe_mse=mse(pred, interior),
         mean_layout_mse=mse(mean_pred, interior), untrained_mse=untrained, probe_mse_full=mse(pred),
         mean_layout_mse_full=mse(mean_pred), train_pairs=train_windows, test_maps=test_maps, steps=steps,
-        belief_dim=int(beliefs(model, *(x[:1] for x in test_x)).shape[1]),
+        belief_dim=int(beliefs(model, *(x[:1] for x in test_x)).vectors.shape[1]), decoder=decoder,
     )
     if out is not None:
         path = Path(out)
@@ -203,4 +251,4 @@ def probe(checkpoint: str | Path, steps: int = 2000, train_windows: int = 4096, 
     return result
 
 
-__all__ = ["LayoutProbe", "ProbeResult", "beliefs", "probe"]
+__all__ = ["Beliefs", "LayoutProbe", "PROBE_DECODERS", "ProbeResult", "TransformerLayoutProbe", "beliefs", "fit_probe", "probe"]

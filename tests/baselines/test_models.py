@@ -276,6 +276,30 @@ def test_static_columns_are_copied_from_the_current_observation_not_diffused():
         POMDiffuser(dataclasses.replace(cfg, autoencoder=AutoencoderConfig(hidden=16, latent_dim=4, num_down=1)))
 
 
+def test_the_homogeneous_diffuser_copies_static_columns_and_keeps_them_out_of_the_loss():
+    torch.manual_seed(0)
+    cfg = HomogeneousDiffuserConfig(3, ActionSpec(True, 4), H, goal_dim=G, d_model=16, num_heads=2,
+                                    diffusion=DiffusionConfig(20), inverse_dynamics=None, static_columns=(1,))
+    model = HomogeneousDiffuser(cfg).eval()
+    model.set_normalizer(torch.tensor([1.0, 50.0, -2.0]), torch.tensor([2.0, 30.0, 0.5]))
+    g = torch.Generator().manual_seed(0)
+    batch = TorchBatch(torch.randn(4, L, 3, generator=g), torch.zeros(4, L, dtype=torch.long),
+                       torch.randn(4, H, 3, generator=g) * 30 + 50, torch.zeros(4, H, dtype=torch.long),
+                       torch.randn(4, G, generator=g), torch.ones(4, L, dtype=torch.bool))
+    current = batch.plan_obs[:, 0]
+    plan = model.plan_batch(batch, method="ddpm", generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(plan.obs[:, :, 1], current[:, None, 1].expand(4, H), atol=1e-4, rtol=0)
+    torch.testing.assert_close(plan.obs[:, 0], current, atol=1e-4, rtol=0)
+    # the planned steps' static column is neither diffused nor fit: changing it changes no loss
+    junk = batch.plan_obs.clone()
+    junk[:, 1:, 1] += 1000.0
+    gen = lambda: torch.Generator().manual_seed(1)
+    torch.testing.assert_close(model.loss_terms(batch, gen())["diffusion"],
+                               model.loss_terms(dataclasses.replace(batch, plan_obs=junk), gen())["diffusion"])
+    with pytest.raises(InvalidModelConfig, match="static_columns"):
+        HomogeneousDiffuser(dataclasses.replace(cfg, static_columns=(0, 1, 2)))
+
+
 @pytest.mark.parametrize("name", ["null", "homogeneous", "autoregressive"])
 def test_the_model_normalizes_the_raw_goal_itself(name):
     # Callers pass the raw goal (as the agent does); the model standardizes it with its own buffers.
@@ -335,9 +359,10 @@ def test_an_overfit_null_diffuser_reproduces_its_plans_with_ddpm_and_ddim():
             assert (err < 0.3).all(), f"{method}: plan errors {err.tolist()}"
 
 
-def test_plans_stay_in_the_observation_range():
+@pytest.mark.parametrize("name", ["pomdiffuser-ssm", "homogeneous"])
+def test_plans_stay_in_the_observation_range(name):
     torch.manual_seed(0)
-    model = all_models()["pomdiffuser-ssm"].eval()  # untrained: its x̂_0 are far outside any range
+    model = all_models()[name].eval()  # untrained: its x̂_0 are far outside any range
     model.set_normalizer(torch.tensor([0.5, -1.0]), torch.tensor([2.0, 0.5]))
     low, high = torch.tensor([-0.5, -2.0]), torch.tensor([1.5, 0.0])
     model.set_obs_range(low, high)

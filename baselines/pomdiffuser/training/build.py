@@ -43,11 +43,12 @@ def build_model(cfg: ModelConfig, obs_dim: int, action: ActionSpec, goal_dim: in
                 static_columns: tuple[int, ...] = ()) -> PlanningModel:
     """The model `cfg` names, sized for D = obs_dim, the action spec, G = goal_dim and H = horizon.
 
-    static_columns: observation columns constant within an episode (the goal key's); a POMDiffuser
-    or null Diffuser copies them instead of diffusing them when `cfg.static_goal` is set.
+    static_columns: observation columns constant within an episode (the goal key's); a POMDiffuser,
+    null or homogeneous Diffuser copies them instead of diffusing them when `cfg.static_goal` is set.
     """
     diffusion = sub_config(DiffusionConfig, "model.diffusion", cfg.diffusion)
     inv = sub_config(InverseDynamicsConfig, "model.inverse_dynamics", cfg.inverse_dynamics) if cfg.use_inverse_dynamics else None
+    static_goal_columns = tuple(int(c) for c in static_columns) if cfg.static_goal and cfg.autoencoder is None else ()
     try:
         if cfg.kind in ("pomdiffuser", "null"):
             memory = sub_config(_MEMORY[cfg.memory], "model.memory_args", cfg.memory_args) if cfg.kind == "pomdiffuser" else None
@@ -58,13 +59,13 @@ def build_model(cfg: ModelConfig, obs_dim: int, action: ActionSpec, goal_dim: in
                 diffusion=diffusion, inverse_dynamics=inv, inverse_dynamics_weight=cfg.inverse_dynamics_weight,
                 autoencoder=sub_config(AutoencoderConfig, "model.autoencoder", cfg.autoencoder) if cfg.autoencoder is not None else None,
                 token_dim=extra.token_dim,
-                static_columns=tuple(int(c) for c in static_columns) if cfg.static_goal and cfg.autoencoder is None else (),
+                static_columns=static_goal_columns,
             )
             return POMDiffuser(config) if cfg.kind == "pomdiffuser" else NullDiffuser(config)
         common = dict(obs_dim=obs_dim, action=action, horizon=horizon, goal_dim=goal_dim, inverse_dynamics=inv,
                       inverse_dynamics_weight=cfg.inverse_dynamics_weight)
         if cfg.kind == "homogeneous":
-            args = {**cfg.args, **common, "diffusion": diffusion}
+            args = {**cfg.args, **common, "diffusion": diffusion, "static_columns": static_goal_columns}
             return HomogeneousDiffuser(sub_config(HomogeneousDiffuserConfig, "model.args", args))
         args = {**cfg.args, **common}
         return AutoregressiveTransformer(sub_config(AutoregressiveConfig, "model.args", args))
