@@ -228,6 +228,7 @@ def train_cmd(
     steps: int = typer.Option(None, help="override [train] steps"),
     minutes: float = typer.Option(None, help="override [train] max_minutes (stop and checkpoint after this budget)"),
     device: str = typer.Option(None, help="override [train] device (auto | cpu | cuda)"),
+    seed: int = typer.Option(None, help="override [train] seed (a training seed; use a fresh --out per seed)"),
 ) -> None:
     """Train a baseline from a TOML config; writes model.pt, train_state.pt and log.csv."""
     from pomdp_plan_bench.errors import PomdpBenchError
@@ -236,7 +237,8 @@ def train_cmd(
         from pomdiffuser.training import load_config, train
 
         cfg = load_config(config)
-        overrides = {k: v for k, v in {"out_dir": out, "steps": steps, "max_minutes": minutes, "device": device}.items()
+        overrides = {k: v for k, v in {"out_dir": out, "steps": steps, "max_minutes": minutes, "device": device,
+                                          "seed": seed}.items()
                      if v is not None}
         result = train(cfg.with_overrides(train=overrides) if overrides else cfg)
     except PomdpBenchError as e:

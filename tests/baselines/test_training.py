@@ -140,3 +140,20 @@ def test_tensorboard_missing_falls_back_to_csv(tmp_path, minari_session_root, mo
     result = train(tiny_config(tmp_path / "notb", steps=2).with_overrides(train={"tensorboard": True}), progress=False)
     assert result.step == 2 and (tmp_path / "notb" / "log.csv").exists()
     assert "pip install tensorboard" in capsys.readouterr().out
+
+
+def test_the_train_command_overrides_the_seed_and_steps(tmp_path, minari_session_root):
+    import json
+
+    from typer.testing import CliRunner
+
+    from pomdp_plan_bench.cli import app
+    from training_fixtures import TINY_TOML
+
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY_TOML.format(kind="pomdiffuser", memory="ssm", steps=50, out=str(tmp_path / "unused")))
+    out = tmp_path / "seed3"
+    result = CliRunner().invoke(app, ["train", str(path), "--out", str(out), "--seed", "3", "--steps", "2"])
+    assert result.exit_code == 0, result.output
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["train"]["seed"] == 3 and saved["train"]["steps"] == 2 and "step=2" in result.output

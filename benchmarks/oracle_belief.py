@@ -1,0 +1,221 @@
+"""Diagnostic: how well does the CPU-scale maze planner plan when its memory holds the true map?
+
+The shipped 9x9 CPU configs all land near 0.55 Return, memory or not. This script separates the
+two halves of the problem. It trains the Transformer-memory POMDiffuser of
+`memorymaze2d-9x9-tf-cpu.toml` (same windows, planner, inverse dynamics, optimizer, schedule and
+EMA) on an *oracle belief* in place of the burn-in context: 81 memory tokens, one per maze cell in
+reading order, each holding the cell's wall flag and color and whether the agent and the goal are
+there (from the dataset's hidden state, `infos/state`). It then scores the model on the test
+split exactly as `pomdp-bench score` does (same episodes, same harness; the agent reads the map
+through the harness's privileged channel, which only this diagnostic uses).
+
+* If the oracle-belief planner scores well, the planner and inverse dynamics can turn a known map
+  into plans at this budget, and what is missing is a memory that learns the map from the context.
+* If it scores like the null Diffuser, the planner itself cannot yet plan at this budget.
+
+    MINARI_DATASETS_PATH=... python benchmarks/oracle_belief.py --steps 2000 --episodes 500 \
+        --paired null-500.json --out oracle-belief-500.json
+
+Prints the training time, Return ± standard error, successes, and (with --paired) the difference
+to another score file of the same episodes. Needs the 9x9 train card built (`pomdp-bench collect
+memorymaze2d-9x9`).
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import h5py
+import numpy as np
+import torch
+
+from pomdiffuser.agent import PomdiffuserAgent
+from pomdiffuser.batch import to_torch
+from pomdiffuser.torch_data import WindowDataset
+from pomdiffuser.training.build import build_model
+from pomdiffuser.training.config import load_config
+from pomdiffuser.training.data import ObsLayout, load_training_data
+from pomdiffuser.training.loop import ema_update, lr_factor
+from pomdp_plan_bench.contract import Context
+from pomdp_plan_bench.data.collector import dataset_dir
+from pomdp_plan_bench.scoring.harness import make_task_spec, run_episode, scoring_env_kwargs
+from pomdp_plan_bench.scoring.loading import LoadedAgent
+from pomdp_plan_bench.scoring.protocol import Plan, Privileged
+from pomdp_plan_bench.scoring.tasks import task_for
+
+CONFIG = Path(__file__).resolve().parents[1] / "baselines" / "configs" / "memorymaze2d-9x9-tf-cpu.toml"
+ENV_ID = "MemoryMaze2D-9x9-v0"
+
+
+def oracle_context(walls: np.ndarray, colors: np.ndarray, agent: np.ndarray, goal: np.ndarray,
+                   layout: ObsLayout) -> np.ndarray:
+    """(B, S, S) walls, (B, S, S, 3) colors, (B, 2) agent and goal cells -> (B, S*S, D) pseudo-observations.
+
+    Each cell becomes one context step whose first 6 `view` columns hold [wall, r, g, b, agent here,
+    goal here] on the 0..255 scale of the views (the model's normalizer then treats them as views).
+    """
+    b, s = walls.shape[:2]
+    rows, cols = np.divmod(np.arange(s * s), s)
+    feats = np.zeros((b, s * s, 6), np.float32)
+    feats[..., 0] = walls.reshape(b, -1) * 255.0
+    feats[..., 1:4] = colors.reshape(b, -1, 3)
+    feats[..., 4] = ((rows[None] == agent[:, :1]) & (cols[None] == agent[:, 1:])) * 255.0
+    feats[..., 5] = ((rows[None] == goal[:, :1]) & (cols[None] == goal[:, 1:])) * 255.0
+    out = np.zeros((b, s * s, layout.obs_dim), np.float32)
+    out[..., layout.columns("view")[:6]] = feats
+    return out
+
+
+def load_states(dataset_id: str, episodes: int) -> dict[str, Any]:
+    """Per episode: agent and goal cells at every step, the map's walls and colors (from infos/state)."""
+    path = dataset_dir(dataset_id) / "data" / "main_data.hdf5"
+    agent, goal, walls, colors = [], [], [], []
+    with h5py.File(path, "r") as f:
+        for i in range(episodes):
+            st = f[f"episode_{i}/infos/state"]
+            agent.append(st["agent"][()])
+            goal.append(st["goal"][()])
+            walls.append(st["walls"][0])
+            colors.append(st["colors"][0])
+    return {"agent": agent, "goal": goal, "walls": np.stack(walls), "colors": np.stack(colors)}
+
+
+class OracleBeliefAgent(PomdiffuserAgent):
+    """Plans from the true map (privileged state) in place of the burn-in context."""
+
+    def plan(self, context: Context, observation: Any, goal: Any | None) -> Plan:
+        raise RuntimeError("the oracle-belief agent plans from the privileged state only")
+
+    def plan_privileged(self, context: Context, observation: Any, goal: Any | None, privileged: Privileged) -> Plan:
+        st = privileged.state
+        cells = oracle_context(np.asarray(st["walls"])[None], np.asarray(st["colors"])[None],
+                               np.asarray(st["agent"])[None], np.asarray(st["goal"])[None], self.layout)[0]
+        n = len(cells)
+        fake = Context(observations=self.layout.unflatten(cells.astype(np.float64)),
+                       actions=np.zeros(n, np.int64))
+        return super().plan(fake, observation, goal)
+
+
+def train_oracle(steps: int, seed: int) -> tuple[torch.nn.Module, Any, float, float]:
+    cfg = load_config(CONFIG)
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, steps=steps, seed=seed))
+    tc = cfg.train
+    torch.set_num_threads(max(tc.torch_threads, 1))
+    torch.manual_seed(tc.seed)
+    np.random.seed(tc.seed)
+    data = load_training_data(cfg.data)
+    states = load_states(data.dataset_id, data.arrays.num_episodes)
+    size = states["walls"].shape[1]
+    memory_args = {**cfg.model.memory_args, "max_len": size * size + 1, "causal": False}
+    model_cfg = dataclasses.replace(cfg.model, memory_args=memory_args)
+    model = build_model(model_cfg, data.layout.obs_dim, data.action, data.layout.goal_dim, cfg.data.horizon,
+                        static_columns=data.layout.static_columns)
+    model.set_normalizer(torch.from_numpy(data.obs_mean), torch.from_numpy(data.obs_std), min_std=cfg.data.min_std)
+    model.set_goal_normalizer(*(torch.from_numpy(a) for a in data.goal_stats(cfg.data.min_std)))
+    model.set_obs_range(torch.from_numpy(data.arrays.obs.min(0).astype(np.float32)),
+                        torch.from_numpy(data.arrays.obs.max(0).astype(np.float32)))
+    ema = copy.deepcopy(model).requires_grad_(False)
+    opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, betas=tc.betas, weight_decay=tc.weight_decay)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, tc.warmup_steps, tc.steps, tc.min_lr_ratio))
+    sampler = WindowDataset(data.arrays, cfg.data.context_length, cfg.data.horizon, tc.batch_size, seed=tc.seed,
+                            goal=cfg.data.goal, min_context=cfg.data.min_context, stop_at_goal=cfg.data.stop_at_goal,
+                            plan_starts=cfg.data.plan_starts).sampler
+    noise = torch.Generator().manual_seed(tc.seed + 1)
+    checked = False
+    t0 = time.perf_counter()
+    loss = float("nan")
+    for step in range(tc.steps):
+        episode, p = sampler.window_starts(tc.batch_size)
+        wb = sampler.gather(episode, p)
+        agent = np.stack([states["agent"][e][q] for e, q in zip(episode, p)])
+        goal = np.stack([states["goal"][e][q] for e, q in zip(episode, p)])
+        cells = oracle_context(states["walls"][episode], states["colors"][episode], agent, goal, data.layout)
+        if not checked:  # the states line up with the windows: the walls around the agent are the view's
+            view = wb.plan_obs[:, 0, data.layout.columns("view")].reshape(-1, 3, 3, 3).sum(-1) > 0
+            around = np.stack([states["walls"][e, r - 1:r + 2, c - 1:c + 2] for e, (r, c) in zip(episode, agent)])
+            assert (view == around).all() and not states["walls"][episode, goal[:, 0], goal[:, 1]].any()
+            checked = True
+        n = cells.shape[1]
+        wb = dataclasses.replace(wb, context_obs=cells, context_actions=np.zeros((len(episode), n), np.int64),
+                                 mask=np.ones((len(episode), n), bool))
+        batch = to_torch(wb)
+        terms = model.loss_terms(batch, generator=noise)
+        total = sum(terms.values())
+        opt.zero_grad(set_to_none=True)
+        total.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip if tc.grad_clip > 0 else float("inf"))
+        opt.step()
+        sched.step()
+        ema_update(ema, model, 0.0 if step + 1 <= tc.ema_start else tc.ema_decay)
+        loss = float(terms["diffusion"].detach())
+        if (step + 1) % 250 == 0:
+            print(f"step {step + 1}/{tc.steps}: diffusion loss {loss:.4f} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    return ema.eval(), (cfg, data.layout), time.perf_counter() - t0, loss
+
+
+def score_oracle(model: torch.nn.Module, cfg: Any, layout: ObsLayout, episodes: int) -> list[dict]:
+    task = make_task_spec(ENV_ID)
+    protocol = task_for(ENV_ID)
+    kwargs = scoring_env_kwargs(privileged=True)
+    env = gymnasium.make(ENV_ID, **kwargs)
+    agent = OracleBeliefAgent(model, layout, model.config.memory.max_len - 1, cfg.plan, horizon=task.horizon)
+    loaded = LoadedAgent(name="oracle-belief", agent=agent, privileged=True)
+    records = []
+    try:
+        for i in range(episodes):  # episode i: reset(seed=i), as `pomdp-bench score` plays them
+            rec = run_episode(env, loaded, task, protocol, index=i, env_seed=i, run_seed=0, replan_every=None,
+                              env_kwargs=kwargs)
+            if rec.status != "ok":
+                raise RuntimeError(f"episode {i} failed: {rec.reason}")
+            records.append({"seed": i, "metrics": rec.metrics, "steps": rec.steps})
+    finally:
+        env.close()
+    return records
+
+
+def mean_se(x: list[float]) -> tuple[float, float]:
+    m = sum(x) / len(x)
+    sd = math.sqrt(sum((v - m) ** 2 for v in x) / max(len(x) - 1, 1))
+    return m, sd / math.sqrt(len(x))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--episodes", type=int, default=500)
+    ap.add_argument("--paired", action="append", default=[], help="a score JSON of the same episodes to compare with")
+    ap.add_argument("--out", help="write the per-episode results here (JSON)")
+    args = ap.parse_args()
+    model, (cfg, layout), seconds, loss = train_oracle(args.steps, args.seed)
+    records = score_oracle(model, cfg, layout, args.episodes)
+    returns = [r["metrics"]["return"] for r in records]
+    m, se = mean_se(returns)
+    steps = [r["steps"] for r in records]
+    print(f"oracle-belief planner ({args.steps} steps, seed {args.seed}): trained in {seconds:.0f} s, final diffusion loss {loss:.4f}")
+    print(f"Return over {len(returns)} episodes: {m:.4f} ± {se:.4f}; successes {sum(r == 1.0 for r in returns)}; "
+          f"mean steps played {sum(steps) / len(steps):.2f}")
+    for path in args.paired:
+        other = {e["seed"]: e["metrics"]["return"] for e in json.loads(Path(path).read_text())["episodes"]}
+        diff = [r - other[s] for r, s in zip(returns, (r["seed"] for r in records)) if s in other]
+        dm, dse = mean_se(diff)
+        print(f"  − {path}: {dm:+.4f} ± {dse:.4f} (paired over {len(diff)} episodes)")
+    if args.out:
+        out = Path(args.out)
+        tmp = out.with_name(out.name + ".tmp")
+        tmp.write_text(json.dumps({"steps": args.steps, "seed": args.seed, "train_seconds": seconds,
+                                   "final_diffusion_loss": loss, "episodes": records}, indent=1))
+        os.replace(tmp, out)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

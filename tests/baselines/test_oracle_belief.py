@@ -1,0 +1,29 @@
+"""The oracle-belief diagnostic (benchmarks/oracle_belief.py): its map tokens say what the map holds."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+from oracle_belief import oracle_context  # noqa: E402
+
+from pomdiffuser.training.data import ObsLayout  # noqa: E402
+
+
+def test_oracle_tokens_hold_the_walls_colors_agent_and_goal_of_a_real_map():
+    env = gymnasium.make("MemoryMaze2D-9x9-v0", split="test", mode="plan", expose_state=True)
+    _, info = env.reset(seed=3)
+    env.close()
+    st = info["state"]
+    layout = ObsLayout.of(env.observation_space, "dataset")
+    cells = oracle_context(st["walls"][None], st["colors"][None], st["agent"][None], st["goal"][None], layout)[0]
+    assert cells.shape == (81, layout.obs_dim)
+    feats = cells[:, layout.columns("view")[:6]]
+    np.testing.assert_array_equal(feats[:, 0] > 0, st["walls"].reshape(-1))
+    np.testing.assert_array_equal(feats[:, 1:4], st["colors"].reshape(-1, 3))
+    (r, c), (gr, gc) = st["agent"], st["goal"]
+    assert np.flatnonzero(feats[:, 4]).tolist() == [r * 9 + c] and np.flatnonzero(feats[:, 5]).tolist() == [gr * 9 + gc]
+    assert not cells[:, layout.columns("goal")].any()  # nothing but the six features is set
