@@ -105,9 +105,11 @@ class OracleBeliefAgent(PomdiffuserAgent):
         return super().plan(fake, observation, goal)
 
 
-def train_oracle(steps: int, seed: int) -> tuple[torch.nn.Module, Any, float, float]:
+def train_oracle(steps: int, seed: int, planner: dict[str, int]) -> tuple[torch.nn.Module, Any, float, float]:
     cfg = load_config(CONFIG)
     cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, steps=steps, seed=seed))
+    if planner:  # a larger denoiser than the config's (e.g. d_model, num_layers)
+        cfg = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, planner_args={**cfg.model.planner_args, **planner}))
     tc = cfg.train
     torch.set_num_threads(max(tc.torch_threads, 1))
     torch.manual_seed(tc.seed)
@@ -193,15 +195,18 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--episodes", type=int, default=500)
+    ap.add_argument("--planner-width", type=int, help="denoiser d_model (default: the config's 64)")
+    ap.add_argument("--planner-layers", type=int, help="denoiser layers (default: the config's 2)")
     ap.add_argument("--paired", action="append", default=[], help="a score JSON of the same episodes to compare with")
     ap.add_argument("--out", help="write the per-episode results here (JSON)")
     args = ap.parse_args()
-    model, (cfg, layout), seconds, loss = train_oracle(args.steps, args.seed)
+    planner = {k: v for k, v in (("d_model", args.planner_width), ("num_layers", args.planner_layers)) if v is not None}
+    model, (cfg, layout), seconds, loss = train_oracle(args.steps, args.seed, planner)
     records = score_oracle(model, cfg, layout, args.episodes)
     returns = [r["metrics"]["return"] for r in records]
     m, se = mean_se(returns)
     steps = [r["steps"] for r in records]
-    print(f"oracle-belief planner ({args.steps} steps, seed {args.seed}): trained in {seconds:.0f} s, final diffusion loss {loss:.4f}")
+    print(f"oracle-belief planner ({args.steps} steps, seed {args.seed}, planner {cfg.model.planner_args}): trained in {seconds:.0f} s, final diffusion loss {loss:.4f}")
     print(f"Return over {len(returns)} episodes: {m:.4f} ± {se:.4f}; successes {sum(r == 1.0 for r in returns)}; "
           f"mean steps played {sum(steps) / len(steps):.2f}")
     for path in args.paired:

@@ -89,7 +89,7 @@ class HomogeneousDiffuser(PlanningModel):
         known_step = torch.zeros(b, l + h, dtype=torch.bool, device=dev)
         known_step[:, : l + 1] = True  # the context and the current observation
         # per entry: the known steps, and the static columns of every plan step
-        known = known_step[..., None] | (self.static_mask & ~known_step[..., None])
+        known = known_step[..., None] | self.static_mask
         values = torch.zeros(b, l + h, d, device=dev)
         values[:, :l] = self.normalize(context_obs) * mask[..., None]
         values[:, l:] = self.normalize(current_obs)[:, None]  # plan steps: only their static columns are read
