@@ -96,6 +96,9 @@ class PomdiffuserAgent:
 def load_agent_checkpoint(path: str | Path, device: str = "cpu") -> tuple[PlanningModel, dict]:
     """The model of a `model.pt` written by `pomdiffuser.training.train`, and the whole blob."""
     path = Path(path)
+    if not path.is_file():
+        raise AgentError(f"checkpoint {path} does not exist; pass the model.pt that `pomdp-bench train` wrote "
+                         "(runs/NAME/model.pt).")
     dev = resolve_device(device)
     blob = torch.load(path, map_location=dev, weights_only=True)
     for key in ("class", "config", "state_dict", "experiment", "layout", "goal_mean", "goal_std"):

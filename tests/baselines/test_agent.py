@@ -57,6 +57,8 @@ def test_missing_or_foreign_checkpoint_is_an_agent_error(tmp_path, checkpoint):
     torch.save({"state_dict": {}}, foreign)
     with pytest.raises(AgentError, match="pomdp-bench train"):
         load(task, foreign, 0)
+    with pytest.raises(AgentError, match="does not exist"):
+        load(task, tmp_path / "missing.pt", 0)
 
 
 def _reaching_window(sampler, horizon: int, layout) -> tuple[int, int, int]:
