@@ -41,10 +41,9 @@ import torch
 from pomdiffuser.agent import PomdiffuserAgent
 from pomdiffuser.batch import to_torch
 from pomdiffuser.torch_data import WindowDataset
-from pomdiffuser.training.build import build_model
 from pomdiffuser.training.config import load_config
 from pomdiffuser.training.data import ObsLayout, load_training_data
-from pomdiffuser.training.loop import ema_update, lr_factor
+from pomdiffuser.training.loop import ema_update, lr_factor, model_for_data
 from pomdp_plan_bench.contract import Context
 from pomdp_plan_bench.data.collector import dataset_dir
 from pomdp_plan_bench.scoring.harness import make_task_spec, run_episode, scoring_env_kwargs
@@ -119,12 +118,7 @@ def train_oracle(steps: int, seed: int, planner: dict[str, int]) -> tuple[torch.
     size = states["walls"].shape[1]
     memory_args = {**cfg.model.memory_args, "max_len": size * size + 1, "causal": False}
     model_cfg = dataclasses.replace(cfg.model, memory_args=memory_args)
-    model = build_model(model_cfg, data.layout.obs_dim, data.action, data.layout.goal_dim, cfg.data.horizon,
-                        static_columns=data.layout.static_columns)
-    model.set_normalizer(torch.from_numpy(data.obs_mean), torch.from_numpy(data.obs_std), min_std=cfg.data.min_std)
-    model.set_goal_normalizer(*(torch.from_numpy(a) for a in data.goal_stats(cfg.data.min_std)))
-    model.set_obs_range(torch.from_numpy(data.arrays.obs.min(0).astype(np.float32)),
-                        torch.from_numpy(data.arrays.obs.max(0).astype(np.float32)))
+    model = model_for_data(model_cfg, cfg.data, data)
     ema = copy.deepcopy(model).requires_grad_(False)
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, betas=tc.betas, weight_decay=tc.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, tc.warmup_steps, tc.steps, tc.min_lr_ratio))

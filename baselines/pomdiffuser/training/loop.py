@@ -33,7 +33,7 @@ from pomdiffuser.config_io import config_to_dict
 from pomdiffuser.model_base import PlanningModel
 from pomdiffuser.torch_data import WindowDataset, infinite, window_loader
 from pomdiffuser.training.build import build_model
-from pomdiffuser.training.config import ExperimentConfig
+from pomdiffuser.training.config import DataConfig, ExperimentConfig, ModelConfig
 from pomdiffuser.training.data import TrainingData, load_training_data
 
 MODEL_FILE = "model.pt"
@@ -125,6 +125,17 @@ def _write_log(path: Path, rows: list[dict]) -> None:
     os.replace(tmp, path)
 
 
+def model_for_data(model_cfg: ModelConfig, data_cfg: DataConfig, data: TrainingData) -> PlanningModel:
+    """The model `model_cfg` names, sized for `data`, with its normalizers and observation range set."""
+    model = build_model(model_cfg, data.layout.obs_dim, data.action, data.layout.goal_dim, data_cfg.horizon,
+                        static_columns=data.layout.static_columns)
+    model.set_normalizer(torch.from_numpy(data.obs_mean), torch.from_numpy(data.obs_std), min_std=data_cfg.min_std)
+    model.set_goal_normalizer(*(torch.from_numpy(a) for a in data.goal_stats(data_cfg.min_std)))
+    model.set_obs_range(torch.from_numpy(data.arrays.obs.min(0).astype(np.float32)),
+                        torch.from_numpy(data.arrays.obs.max(0).astype(np.float32)))
+    return model
+
+
 def train(cfg: ExperimentConfig, progress: bool = True, stop_after: int | None = None,
           data: TrainingData | None = None) -> TrainResult:
     """Train `cfg`'s model; resume from `cfg.out_dir`/train_state.pt if it exists.
@@ -152,13 +163,7 @@ def train(cfg: ExperimentConfig, progress: bool = True, stop_after: int | None =
                             stop_at_goal=cfg.data.stop_at_goal, plan_starts=cfg.data.plan_starts)
 
     # --- model, EMA, optimizer, schedule ---------------------------------------------------------
-    model = build_model(cfg.model, data.layout.obs_dim, data.action, data.layout.goal_dim, cfg.data.horizon,
-                        static_columns=data.layout.static_columns)
-    model.set_normalizer(torch.from_numpy(data.obs_mean), torch.from_numpy(data.obs_std), min_std=cfg.data.min_std)
-    model.set_goal_normalizer(*(torch.from_numpy(a) for a in data.goal_stats(cfg.data.min_std)))
-    model.set_obs_range(torch.from_numpy(data.arrays.obs.min(0).astype(np.float32)),
-                        torch.from_numpy(data.arrays.obs.max(0).astype(np.float32)))
-    model.to(device)
+    model = model_for_data(cfg.model, cfg.data, data).to(device)
     ema = copy.deepcopy(model).requires_grad_(False)
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, betas=tc.betas, weight_decay=tc.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(
