@@ -3,9 +3,9 @@
 The shipped 9x9 CPU configs all land near 0.55 Return, memory or not. This script separates the
 two halves of the problem. It trains the Transformer-memory POMDiffuser of
 `memorymaze2d-9x9-tf-cpu.toml` (same windows, planner, inverse dynamics, optimizer, schedule and
-EMA) on an *oracle belief* in place of the burn-in context: 81 memory tokens, one per maze cell in
-reading order, each holding the cell's wall flag and color and whether the agent and the goal are
-there (from the dataset's hidden state, `infos/state`). It then scores the model on the test
+EMA) on an *oracle belief* in place of the burn-in context: 81 memory tokens, one per maze cell,
+each holding the cell's wall flag and color, whether the agent and the goal are there and its 2-D
+coordinates (absolute, and relative to the agent and to the goal) (from the dataset's hidden state, `infos/state`). It then scores the model on the test
 split exactly as `pomdp-bench score` does (same episodes, same harness; the agent reads the map
 through the harness's privileged channel, which only this diagnostic uses).
 
@@ -59,18 +59,27 @@ def oracle_context(walls: np.ndarray, colors: np.ndarray, agent: np.ndarray, goa
                    layout: ObsLayout) -> np.ndarray:
     """(B, S, S) walls, (B, S, S, 3) colors, (B, 2) agent and goal cells -> (B, S*S, D) pseudo-observations.
 
-    Each cell becomes one context step whose first 6 `view` columns hold [wall, r, g, b, agent here,
-    goal here] on the 0..255 scale of the views (the model's normalizer then treats them as views).
+    Each cell becomes one context step whose first 12 `view` columns hold [wall, r, g, b, agent here,
+    goal here, row, col, row and col offset from the agent, row and col offset from the goal], all on
+    the 0..255 scale of the views (the model's normalizer then treats them as views). The 2-D
+    coordinates spare the planner learning the grid's geometry from 1-D token positions.
     """
     b, s = walls.shape[:2]
     rows, cols = np.divmod(np.arange(s * s), s)
-    feats = np.zeros((b, s * s, 6), np.float32)
+    scale = 255.0 / max(s - 1, 1)
+    feats = np.zeros((b, s * s, 12), np.float32)
     feats[..., 0] = walls.reshape(b, -1) * 255.0
     feats[..., 1:4] = colors.reshape(b, -1, 3)
     feats[..., 4] = ((rows[None] == agent[:, :1]) & (cols[None] == agent[:, 1:])) * 255.0
     feats[..., 5] = ((rows[None] == goal[:, :1]) & (cols[None] == goal[:, 1:])) * 255.0
+    feats[..., 6] = rows[None] * scale
+    feats[..., 7] = cols[None] * scale
+    feats[..., 8] = (rows[None] - agent[:, :1]) * scale
+    feats[..., 9] = (cols[None] - agent[:, 1:]) * scale
+    feats[..., 10] = (rows[None] - goal[:, :1]) * scale
+    feats[..., 11] = (cols[None] - goal[:, 1:]) * scale
     out = np.zeros((b, s * s, layout.obs_dim), np.float32)
-    out[..., layout.columns("view")[:6]] = feats
+    out[..., layout.columns("view")[:12]] = feats
     return out
 
 

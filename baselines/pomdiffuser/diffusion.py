@@ -1,4 +1,13 @@
-"""Gaussian diffusion over plans: the cosine schedule, the ε-objective (eqs. 3/7), DDPM and DDIM sampling."""
+"""Gaussian diffusion over plans: the cosine schedule, the ε, x0 and v objectives, DDPM and DDIM sampling.
+
+The network's output means what `DiffusionConfig.objective` says: ε (the paper's eqs. 3/7), the
+clean plan x_0 (Janner et al.'s Diffuser on maze2d, `predict_epsilon=False`) or the velocity
+v = sqrt(ᾱ) ε - sqrt(1 - ᾱ) x_0 (Salimans & Ho, 2022). Every sampler first turns the output into
+the pair (x̂_0, ε̂) by :meth:`GaussianDiffusion.split_output`, so DDPM and DDIM are one formula per
+objective. Why the objective matters: the ε loss weights the x_0 error by the SNR ᾱ/(1 - ᾱ),
+which under the cosine schedule with K = 50 is 571 at k = 0 and 1e-6 at k = 49, so the noise
+levels where a plan's shape is decided get almost no gradient; the x0 loss weights them equally.
+"""
 from __future__ import annotations
 
 import math
@@ -10,7 +19,9 @@ from torch import nn
 
 from pomdp_plan_bench.errors import InvalidModelConfig
 
-EpsFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]  # (x_k (B, H, D), k (B,)) -> ε̂ (B, H, D)
+# (x_k (B, H, D), k (B,)) -> the network's output (B, H, D): ε̂, x̂_0 or v̂ by the objective
+DenoiserFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+OBJECTIVES: tuple[str, ...] = ("eps", "x0", "v")
 
 
 @dataclass(frozen=True)
@@ -21,6 +32,11 @@ class DiffusionConfig:
     # cosine schedule ends at ᾱ_K ~ 1e-5, so ε errors at the first steps are amplified ~1/sqrt(ᾱ_K)
     # (measured: plans off by 100x unclamped); Diffuser clamps to its [-1, 1] data range for this reason.
     clip_sample: float | None = 5.0
+    objective: str = "eps"  # what the network predicts: "eps" (the paper), "x0" or "v"
+
+    def __post_init__(self) -> None:
+        if self.objective not in OBJECTIVES:
+            raise InvalidModelConfig(f"objective {self.objective!r} is unknown; expected one of {OBJECTIVES}.")
 
 
 def cosine_alphas_cumprod(num_steps: int, s: float = 0.008) -> torch.Tensor:
@@ -77,12 +93,32 @@ class GaussianDiffusion(nn.Module):
         ac = self._at(self.alphas_cumprod, k, x0.ndim)
         return ac.sqrt() * x0 + (1 - ac).sqrt() * noise
 
-    def predict_x0(
-        self, x: torch.Tensor, k: torch.Tensor, eps: torch.Tensor, x0_range: tuple[torch.Tensor, torch.Tensor] | None = None
-    ) -> torch.Tensor:
-        """x̂_0 from ε̂, clamped to ±clip_sample and, if given, to the per-dimension `x0_range` (low, high) (D,)."""
+    def split_output(self, out: torch.Tensor, x: torch.Tensor, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The network output at x_k -> (x̂_0, ε̂), unclamped, by the objective."""
         ac = self._at(self.alphas_cumprod, k, x.ndim)
-        x0 = (x - (1 - ac).sqrt() * eps) / ac.sqrt()
+        a, s = ac.sqrt(), (1 - ac).sqrt()
+        objective = self.config.objective
+        if objective == "eps":
+            return (x - s * out) / a, out
+        if objective == "x0":
+            return out, (x - a * out) / s
+        return a * x - s * out, s * x + a * out  # v = a ε - s x_0
+
+    def target(self, x0: torch.Tensor, k: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+        """What the network is trained to output at x_k = q_sample(x0, k, noise)."""
+        objective = self.config.objective
+        if objective == "eps":
+            return noise
+        if objective == "x0":
+            return x0
+        ac = self._at(self.alphas_cumprod, k, x0.ndim)
+        return ac.sqrt() * noise - (1 - ac).sqrt() * x0
+
+    def predict_x0(
+        self, x: torch.Tensor, k: torch.Tensor, out: torch.Tensor, x0_range: tuple[torch.Tensor, torch.Tensor] | None = None
+    ) -> torch.Tensor:
+        """x̂_0 from the network output, clamped to ±clip_sample and, if given, to the per-dimension `x0_range` (low, high) (D,)."""
+        x0 = self.split_output(out, x, k)[0]
         c = self.config.clip_sample
         x0 = x0.clamp(-c, c) if c is not None else x0
         return torch.maximum(torch.minimum(x0, x0_range[1]), x0_range[0]) if x0_range is not None else x0
@@ -94,20 +130,21 @@ class GaussianDiffusion(nn.Module):
 
     def training_loss(
         self,
-        eps_fn: EpsFn,
+        denoiser: DenoiserFn,
         x0: torch.Tensor,
         weight: torch.Tensor | None = None,
         known: tuple[torch.Tensor, torch.Tensor] | None = None,
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
-        """E_k,ε ||ε - ε̂(x_k, k)||², averaged over the entries where `weight` (B, H) or (B, H, D) is nonzero."""
+        """E_k,ε ||target - output(x_k, k)||² (target ε, x_0 or v by the objective), averaged over the
+        entries where `weight` (B, H) or (B, H, D) is nonzero."""
         b = x0.shape[0]
         k = torch.randint(0, self.num_steps, (b,), device=x0.device, generator=generator)
         noise = torch.randn(x0.shape, device=x0.device, generator=generator, dtype=x0.dtype)
         xk = self.q_sample(x0, k, noise)
         if known is not None:
             xk = torch.where(_per_entry(known[0], xk), known[1], xk)
-        err = (eps_fn(xk, k) - noise).pow(2)  # (B, H, D)
+        err = (denoiser(xk, k) - self.target(x0, k, noise)).pow(2)  # (B, H, D)
         if weight is None:
             return err.mean()
         w = _per_entry(weight, err).to(err.dtype).expand_as(err)
@@ -121,25 +158,24 @@ class GaussianDiffusion(nn.Module):
         return sorted(set(ks), reverse=True)
 
     def ddpm_step(
-        self, eps: torch.Tensor, x: torch.Tensor, k: int, noise: torch.Tensor, temperature: float = 1.0,
+        self, out: torch.Tensor, x: torch.Tensor, k: int, noise: torch.Tensor, temperature: float = 1.0,
         x0_range: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """Ancestral step x_k -> x_{k-1} ~ N(posterior mean, temperature² · β̃_k)."""
         kk = torch.full((x.shape[0],), k, device=x.device, dtype=torch.long)
-        mean, var = self.posterior(self.predict_x0(x, kk, eps, x0_range), x, kk)
+        mean, var = self.posterior(self.predict_x0(x, kk, out, x0_range), x, kk)
         return mean + (temperature * var.sqrt() * noise if k > 0 else 0.0)
 
     def ddim_step(
-        self, eps: torch.Tensor, x: torch.Tensor, k: int, k_prev: int, noise: torch.Tensor,
+        self, out: torch.Tensor, x: torch.Tensor, k: int, k_prev: int, noise: torch.Tensor,
         eta: float = 0.0, temperature: float = 1.0, x0_range: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """DDIM step x_k -> x_{k_prev} (Song et al., 2021, eq. 12); k_prev = -1 means x_0."""
         kk = torch.full((x.shape[0],), k, device=x.device, dtype=torch.long)
-        x0 = self.predict_x0(x, kk, eps, x0_range)
-        if self.config.clip_sample is not None or x0_range is not None:  # keep ε consistent with the clamped x̂_0
-            ac = self.alphas_cumprod[k]
-            eps = (x - ac.sqrt() * x0) / (1 - ac).sqrt()
+        x0 = self.predict_x0(x, kk, out, x0_range)
         ac = self.alphas_cumprod[k]
+        # ε̂ consistent with the clamped x̂_0 (for the ε objective without clamping it is the output itself)
+        eps = (x - ac.sqrt() * x0) / (1 - ac).sqrt()
         ac_prev = self.alphas_cumprod[k_prev] if k_prev >= 0 else torch.ones_like(ac)
         sigma = eta * ((1 - ac_prev) / (1 - ac) * (1 - ac / ac_prev)).sqrt()
         direction = (1 - ac_prev - sigma**2).clamp_min(0).sqrt() * eps
@@ -148,7 +184,7 @@ class GaussianDiffusion(nn.Module):
     @torch.no_grad()
     def sample(
         self,
-        eps_fn: EpsFn,
+        denoiser: DenoiserFn,
         shape: tuple[int, ...],
         *,
         device: torch.device | str,
@@ -183,12 +219,12 @@ class GaussianDiffusion(nn.Module):
         ks = self.timesteps(steps)
         for i, k in enumerate(ks):
             k_prev = ks[i + 1] if i + 1 < len(ks) else -1
-            eps = eps_fn(x, torch.full((shape[0],), k, device=device, dtype=torch.long))
+            out = denoiser(x, torch.full((shape[0],), k, device=device, dtype=torch.long))
             noise = torch.randn(shape, device=device, generator=generator)
             if method == "ddpm" and k_prev == k - 1:
-                x = self.ddpm_step(eps, x, k, noise, temperature, x0_range=x0_range)
+                x = self.ddpm_step(out, x, k, noise, temperature, x0_range=x0_range)
             else:
-                x = self.ddim_step(eps, x, k, k_prev, noise, eta=1.0 if method == "ddpm" else eta, temperature=temperature,
+                x = self.ddim_step(out, x, k, k_prev, noise, eta=1.0 if method == "ddpm" else eta, temperature=temperature,
                                    x0_range=x0_range)
             x = inpaint(x)
         return x

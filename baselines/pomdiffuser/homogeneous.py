@@ -101,7 +101,7 @@ class HomogeneousDiffuser(PlanningModel):
         cond = cond + self.known_emb(known_step.long())
         return {"known": known, "values": values, "valid": valid, "cond": cond}
 
-    def _eps(self, x: torch.Tensor, k: torch.Tensor, c: dict[str, torch.Tensor], goal: torch.Tensor | None) -> torch.Tensor:
+    def _denoise(self, x: torch.Tensor, k: torch.Tensor, c: dict[str, torch.Tensor], goal: torch.Tensor | None) -> torch.Tensor:
         b, t, _ = x.shape
         l = t - self.config.horizon
         pos = sinusoidal_embedding(torch.arange(t, device=x.device) - l, self.config.d_model)[None].expand(b, t, -1)
@@ -124,7 +124,7 @@ class HomogeneousDiffuser(PlanningModel):
         goal = batch.goal if self.goal_token is not None else None
         terms = {
             "diffusion": self.diffusion.training_loss(
-                lambda x, k: self._eps(x, k, c, goal), x0, weight=weight, known=(c["known"], c["values"]), generator=generator
+                lambda x, k: self._denoise(x, k, c, goal), x0, weight=weight, known=(c["known"], c["values"]), generator=generator
             )
         }
         terms.update(self.inverse_dynamics_terms(batch))
@@ -146,7 +146,7 @@ class HomogeneousDiffuser(PlanningModel):
         b, t = c["known"].shape[:2]
         goal = goal if self.goal_token is not None else None
         x = self.diffusion.sample(
-            lambda x, k: self._eps(x, k, c, goal), (b, t, self.config.obs_dim), device=current_obs.device,
+            lambda x, k: self._denoise(x, k, c, goal), (b, t, self.config.obs_dim), device=current_obs.device,
             known=(c["known"], c["values"]), x0_range=self.normalized_range(), **sampling,
         )
         obs = self.unnormalize(x[:, t - self.config.horizon:])

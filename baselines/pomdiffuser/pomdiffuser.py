@@ -1,7 +1,7 @@
 """POMDiffuser: memory encoder + goal token + denoiser + diffusion + inverse dynamics, in one place.
 
 Training (eq. 7): the memory encodes [(o_1, -), ..., (o_L, a_{L-1}), (o_t, a_L)] into tokens h, the
-goal observation (if any) becomes one more token, and the denoiser learns ε on the plan
+goal observation (if any) becomes one more token, and the denoiser learns ε, x0 or v on the plan
 τ^0 = plan_obs (B, H, D), memory and planner jointly. The first plan step is the current
 observation, known at planning time: it is inpainted clean during training and sampling and left
 out of the loss (Diffuser's state conditioning). Latent planning (section 3.4): with `autoencoder`
@@ -54,6 +54,10 @@ class POMDiffuserConfig:
     # they were noise to fit (in the data a new goal is drawn every ~13 steps, at random), and an
     # overfit null Diffuser's DDPM plans reached the goal 0-2 times in 8 (6-7 copied; measured).
     static_columns: tuple[int, ...] = ()
+    # Observation columns that hold the goal vector on the goal cell (the maze's `view`): set, the
+    # plan's last step is inpainted with the goal there, as Diffuser inpaints its goal state. Its
+    # training windows must end on the goal (`plan_reaches_goal`), or the fixed step is false.
+    goal_inpaint_columns: tuple[int, ...] = ()
 
 
 def build_memory(obs_dim: int, action: ActionSpec, config: MemoryConfig) -> Memory:
@@ -110,6 +114,21 @@ class POMDiffuser(PlanningModel):
             self.plan_len, self.plan_dim = config.horizon, len(keep)
         self.planner = build_planner(self.plan_dim, e, config.planner)
         self.diffusion = GaussianDiffusion(config.diffusion)
+        self._check_goal_inpainting(set(keep))
+
+    def _check_goal_inpainting(self, planned: set[int]) -> None:
+        cols = self.config.goal_inpaint_columns
+        if not cols:
+            return
+        if self.latent:
+            raise InvalidModelConfig("goal_inpaint_columns need an observation-space plan; unset them for latent planning.")
+        if len(cols) != self.config.goal_dim or not set(cols) <= planned:
+            raise InvalidModelConfig(f"goal_inpaint_columns {cols} must be {self.config.goal_dim} planned (non-static) "
+                                     "columns, one per goal entry.")
+        # the goal entry i lands in position plan_position[i] of the diffused (plan-space) vector
+        position = {c: i for i, c in enumerate(int(c) for c in self.plan_columns)}
+        self.register_buffer("goal_plan_positions", torch.tensor([position[c] for c in cols], dtype=torch.long),
+                             persistent=False)
 
     @property
     def latent(self) -> bool:
@@ -140,6 +159,8 @@ class POMDiffuser(PlanningModel):
     def with_goal(self, tokens: MemoryTokens, goal: torch.Tensor | None) -> MemoryTokens:
         if self.goal_token is None:
             return tokens
+        if goal is None:
+            raise InvalidModelConfig(f"this model is goal-conditioned (goal_dim = {self.config.goal_dim}): plan() needs the goal.")
         return tokens.append(self.goal_token(self.normalize_goal(goal))[:, None])
 
     # ----- plan representation ------------------------------------------------------------------
@@ -186,15 +207,26 @@ class POMDiffuser(PlanningModel):
             low, high = low[self.plan_columns], high[self.plan_columns]
         return low, high
 
-    def _known(self, current_obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
-        """Inpainting of plan step 0 with the current observation (observation-space plans only)."""
+    def _known(self, current_obs: torch.Tensor, goal: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """Inpainting (mask, values) in plan space: step 0 is the current observation (observation-space
+        plans only) and, with `goal_inpaint_columns`, the last step's goal columns are the goal."""
         if self.latent:
             return None
         b = current_obs.shape[0]
-        mask = torch.zeros(b, self.plan_len, dtype=torch.bool, device=current_obs.device)
-        mask[:, 0] = True
         values = torch.zeros(b, self.plan_len, self.plan_dim, device=current_obs.device)
         values[:, 0] = self.to_plan_space(current_obs[:, None])[:, 0]
+        if not self.config.goal_inpaint_columns:
+            mask = torch.zeros(b, self.plan_len, dtype=torch.bool, device=current_obs.device)
+            mask[:, 0] = True
+            return mask, values
+        if goal is None:
+            raise InvalidModelConfig("this model inpaints its goal (goal_inpaint_columns): plan() needs the goal.")
+        mask = torch.zeros(b, self.plan_len, self.plan_dim, dtype=torch.bool, device=current_obs.device)
+        mask[:, 0] = True
+        at_goal = current_obs.clone()  # the observation on the goal cell: the goal in the goal columns
+        at_goal[:, list(self.config.goal_inpaint_columns)] = goal.to(at_goal.dtype)
+        mask[:, -1, self.goal_plan_positions] = True
+        values[:, -1] = self.to_plan_space(at_goal[:, None])[:, 0]
         return mask, values
 
     # ----- training -----------------------------------------------------------------------------
@@ -202,13 +234,13 @@ class POMDiffuser(PlanningModel):
         current = batch.plan_obs[:, 0]
         tokens = self.with_goal(self.encode_memory(batch.context_obs, batch.context_actions, batch.mask, current), batch.goal)
         x0 = self.to_plan_space(batch.plan_obs)
-        known = self._known(current)
+        known = self._known(current, batch.goal)
         weight = (~known[0]).float() if known is not None else None
 
-        def eps_fn(x: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
+        def denoiser(x: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
             return self.planner(x, k, tokens.tokens, tokens.mask)
 
-        terms = {"diffusion": self.diffusion.training_loss(eps_fn, x0, weight=weight, known=known, generator=generator)}
+        terms = {"diffusion": self.diffusion.training_loss(denoiser, x0, weight=weight, known=known, generator=generator)}
         terms.update(self.inverse_dynamics_terms(batch))
         return terms
 
@@ -230,12 +262,12 @@ class POMDiffuser(PlanningModel):
         cond = self.with_goal(tokens, goal)
         b = current_obs.shape[0]
 
-        def eps_fn(x: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
+        def denoiser(x: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
             return self.planner(x, k, cond.tokens, cond.mask)
 
         x = self.diffusion.sample(
-            eps_fn, (b, self.plan_len, self.plan_dim), device=current_obs.device, method=method, steps=steps,
-            eta=eta, temperature=temperature, known=self._known(current_obs), generator=generator,
+            denoiser, (b, self.plan_len, self.plan_dim), device=current_obs.device, method=method, steps=steps,
+            eta=eta, temperature=temperature, known=self._known(current_obs, goal), generator=generator,
             x0_range=self._plan_range(),
         )
         obs = self.from_plan_space(x, current_obs)

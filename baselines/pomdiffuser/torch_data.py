@@ -22,11 +22,11 @@ class WindowDataset(IterableDataset):
 
     def __init__(self, arrays: EpisodeArrays, context_length: int, plan_horizon: int, batch_size: int,
                  seed: int, goal: str = "dataset", min_context: int = 1, stop_at_goal: bool = False,
-                 plan_starts: str = "any") -> None:
+                 plan_starts: str = "any", plan_reaches_goal: bool = False) -> None:
         super().__init__()
         self.arrays, self.batch_size, self.seed = arrays, batch_size, seed
         self.kwargs = dict(context_length=context_length, plan_horizon=plan_horizon, goal=goal, min_context=min_context,
-                           stop_at_goal=stop_at_goal, plan_starts=plan_starts)
+                           stop_at_goal=stop_at_goal, plan_starts=plan_starts, plan_reaches_goal=plan_reaches_goal)
         # The in-process sampler (num_workers=0); built now so that a bad window setting fails here.
         self.sampler = WindowSampler(arrays, seed=seed, **self.kwargs)
 

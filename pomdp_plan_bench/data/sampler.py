@@ -28,6 +28,11 @@ from there on, which are undefined.
 Plan starts (option `plan_starts`): "any" (default) draws p uniformly as above; "new_goal" only
 where a new goal appears (goal_field[p] != goal_field[p-1]), the moment a plan-mode episode starts
 from: the expert has walked to earlier goals for the context and a fresh far goal was just drawn.
+
+Plans that reach their goal (option `plan_reaches_goal`, with `stop_at_goal` and "new_goal" starts):
+only the windows whose expert reaches the goal within the plan (by step H - 1), so that the plan's
+last observation is always the one on the goal cell. A planner that inpaints the goal as its last
+step (`pomdiffuser`'s `inpaint_goal`) needs these windows for its training target to hold.
 """
 from __future__ import annotations
 
@@ -142,7 +147,7 @@ class WindowSampler:
 
     def __init__(self, arrays: EpisodeArrays, context_length: int, plan_horizon: int, seed: int | None = None,
                  min_context: int = 1, goal: str = "hindsight", stop_at_goal: bool = False,
-                 plan_starts: str = "any") -> None:
+                 plan_starts: str = "any", plan_reaches_goal: bool = False) -> None:
         if context_length < 1 or plan_horizon < 1:
             raise InvalidEnvArgument(f"context_length={context_length} and plan_horizon={plan_horizon} must be >= 1.")
         if not 0 <= min_context <= context_length:
@@ -159,7 +164,11 @@ class WindowSampler:
             raise InvalidEnvArgument(f"plan_starts={plan_starts!r} is not one of {PLAN_STARTS}.")
         if plan_starts == "new_goal" and arrays.goal_field is None:
             raise InvalidEnvArgument("plan_starts='new_goal' needs observations with a goal field; use plan_starts='any'.")
-        self.stop_at_goal, self.plan_starts = stop_at_goal, plan_starts
+        if plan_reaches_goal and not (stop_at_goal and plan_starts == "new_goal"):
+            raise InvalidEnvArgument(
+                "plan_reaches_goal=True needs stop_at_goal=True and plan_starts='new_goal' (it keeps the plans from a "
+                f"fresh goal that reach it); got stop_at_goal={stop_at_goal}, plan_starts={plan_starts!r}.")
+        self.stop_at_goal, self.plan_starts, self.plan_reaches_goal = stop_at_goal, plan_starts, plan_reaches_goal
         self.arrays, self.L, self.H = arrays, context_length, plan_horizon
         self.min_context, self.goal = min_context, goal
         self.rng = np.random.default_rng(seed)
@@ -186,15 +195,19 @@ class WindowSampler:
         episode = np.searchsorted(a.obs_offsets, flat, side="right") - 1
         p = flat - a.obs_offsets[episode]
         ok = (p >= self.min_context) & (p + self.H <= a.lengths[episode])
+        if self.plan_reaches_goal:
+            # the next new goal in the same episode is drawn the step this one is reached
+            same = np.append(episode[1:] == episode[:-1], False)
+            ok &= same & (np.append(np.diff(flat), self.H) <= self.H - 1)
         return episode[ok].astype(np.int64), p[ok].astype(np.int64)
 
     @classmethod
     def from_dataset(cls, source: Any, context_length: int, plan_horizon: int, seed: int | None = None,
                      min_context: int = 1, goal: str = "hindsight", goal_key: str = "goal",
-                     stop_at_goal: bool = False, plan_starts: str = "any") -> WindowSampler:
+                     stop_at_goal: bool = False, plan_starts: str = "any", plan_reaches_goal: bool = False) -> WindowSampler:
         """Load `source` (a MinariDataset, dataset id or folder) into memory and sample from it."""
         return cls(load_arrays(source, goal_key=goal_key), context_length, plan_horizon, seed, min_context, goal,
-                   stop_at_goal, plan_starts)
+                   stop_at_goal, plan_starts, plan_reaches_goal)
 
     @property
     def num_windows(self) -> int:

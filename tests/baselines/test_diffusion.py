@@ -152,3 +152,59 @@ def test_x0_range_bounds_every_estimate_and_so_the_sample():
                      generator=torch.Generator().manual_seed(0))
         # the last step returns x̂_0 itself, which the range clamps: the in-range value is kept exactly
         torch.testing.assert_close(x, torch.tensor([0.5, -1.0, 2.0]).expand(2, 4, 3), atol=1e-5, rtol=0)
+
+
+def exact_output(d: GaussianDiffusion, point: torch.Tensor):
+    """The exact network output, under d's objective, for a data distribution that is the single point `point`."""
+    def out(x, k):
+        ac = d.alphas_cumprod[k].reshape(-1, *([1] * (x.dim() - 1)))
+        eps = (x - ac.sqrt() * point) / (1 - ac).sqrt()
+        return d.target(point.expand_as(x), k, eps)
+    return out
+
+
+@pytest.mark.parametrize("objective", ["eps", "x0", "v"])
+def test_every_objective_splits_its_own_target_back_into_x0_and_eps(objective):
+    d = GaussianDiffusion(DiffusionConfig(num_steps=50, objective=objective))
+    g = torch.Generator().manual_seed(0)
+    x0, noise = torch.randn(6, 4, 3, generator=g), torch.randn(6, 4, 3, generator=g)
+    k = torch.tensor([0, 1, 10, 25, 48, 49])
+    xk = d.q_sample(x0, k, noise)
+    x0_hat, eps_hat = d.split_output(d.target(x0, k, noise), xk, k)
+    # k = 49 has ᾱ ~ 1e-6: recovering x0 from ε divides by sqrt(ᾱ), so float32 keeps ~1e-2 there
+    torch.testing.assert_close(x0_hat[:-1], x0[:-1], atol=2e-3, rtol=0)
+    torch.testing.assert_close(eps_hat[1:], noise[1:], atol=2e-3, rtol=0)
+
+
+@pytest.mark.parametrize("objective", ["x0", "v"])
+@pytest.mark.parametrize("method,steps", [("ddpm", None), ("ddpm", 7), ("ddim", 3), ("ddim", 1)])
+def test_sampling_with_the_exact_output_of_a_point_returns_that_point_for_x0_and_v(objective, method, steps):
+    d = GaussianDiffusion(DiffusionConfig(num_steps=50, objective=objective, clip_sample=5.0))
+    point = (torch.rand(1, 6, 3, generator=torch.Generator().manual_seed(0)) * 2 - 1) * 2
+    for eta in (0.0, 1.0):
+        x = d.sample(exact_output(d, point), (4, 6, 3), device="cpu", method=method, steps=steps, eta=eta,
+                     generator=torch.Generator().manual_seed(1))
+        torch.testing.assert_close(x, point.expand(4, 6, 3), atol=1e-4, rtol=0)
+
+
+def test_ddpm_and_ddim_read_the_same_x0_from_one_output_whatever_the_objective():
+    g = torch.Generator().manual_seed(0)
+    x, out = torch.randn(3, 5, 2, generator=g), torch.randn(3, 5, 2, generator=g)
+    for objective in ("eps", "x0", "v"):
+        d = GaussianDiffusion(DiffusionConfig(num_steps=30, objective=objective, clip_sample=None))
+        for k in (29, 12, 1):
+            kk = torch.full((3,), k)
+            x0 = d.predict_x0(x, kk, out)
+            zero = torch.zeros_like(x)
+            # DDIM with η = 1 over one step is the DDPM posterior: both built on the same x̂_0
+            torch.testing.assert_close(d.ddim_step(out, x, k, k - 1, zero, eta=1.0), d.ddpm_step(out, x, k, zero),
+                                       atol=1e-4, rtol=1e-4)
+            torch.testing.assert_close(d.posterior(x0, x, kk)[0], d.ddpm_step(out, x, k, zero), atol=1e-5, rtol=1e-5)
+
+
+def test_the_x0_loss_is_zero_for_the_clean_plan_and_an_unknown_objective_is_refused():
+    d = GaussianDiffusion(DiffusionConfig(num_steps=20, objective="x0"))
+    x0 = torch.randn(4, 5, 3)
+    assert float(d.training_loss(lambda x, k: x0, x0, generator=torch.Generator().manual_seed(0))) == 0.0
+    with pytest.raises(InvalidModelConfig, match="objective"):
+        GaussianDiffusion(DiffusionConfig(objective="score"))

@@ -387,3 +387,48 @@ def test_inverse_dynamics_ignores_actions_where_plan_mask_is_false(discrete):
     b = model.inverse_dynamics_terms(dataclasses.replace(masked, plan_actions=junk))["inverse_dynamics"]
     torch.testing.assert_close(a, b)
     assert not torch.allclose(model.inverse_dynamics_terms(batch)["inverse_dynamics"], a)
+
+
+def test_goal_inpainting_fixes_the_last_plan_step_and_keeps_it_out_of_the_loss():
+    # D = 4: columns 0-1 are what is seen (the maze's view), 2-3 the goal key (static); on the goal
+    # cell the seen columns equal the goal vector
+    torch.manual_seed(0)
+    cfg = POMDiffuserConfig(obs_dim=4, action=ActionSpec(True, 4), horizon=H, goal_dim=2, memory=None, planner=SMALL_PLANNER,
+                            diffusion=DiffusionConfig(num_steps=20, objective="x0"), inverse_dynamics=None, token_dim=16,
+                            static_columns=(2, 3), goal_inpaint_columns=(0, 1))
+    model = NullDiffuser(cfg).eval()
+    model.set_normalizer(torch.tensor([1.0, -1.0, 0.0, 0.0]), torch.tensor([2.0, 0.5, 1.0, 1.0]))
+    g = torch.Generator().manual_seed(0)
+    plan_obs = torch.randn(4, H, 4, generator=g)
+    goal = torch.randn(4, 2, generator=g)
+    plan_obs[:, :, 2:] = goal[:, None]
+    batch = TorchBatch(torch.zeros(4, L, 4), torch.zeros(4, L, dtype=torch.long), plan_obs,
+                       torch.zeros(4, H, dtype=torch.long), goal, torch.ones(4, L, dtype=torch.bool))
+    for method in ("ddim", "ddpm"):
+        plan = model.plan_batch(batch, method=method, steps=5, generator=torch.Generator().manual_seed(0))
+        torch.testing.assert_close(plan.obs[:, -1, :2], goal, atol=1e-5, rtol=0)
+        torch.testing.assert_close(plan.obs[:, 0], plan_obs[:, 0], atol=1e-5, rtol=0)
+    junk = plan_obs.clone()
+    junk[:, -1, :2] += 100.0  # the inpainted entries are not fit
+    gen = lambda: torch.Generator().manual_seed(1)
+    torch.testing.assert_close(model.loss_terms(batch, gen())["diffusion"],
+                               model.loss_terms(dataclasses.replace(batch, plan_obs=junk), gen())["diffusion"])
+    with pytest.raises(InvalidModelConfig, match="goal_inpaint_columns"):
+        NullDiffuser(dataclasses.replace(cfg, goal_inpaint_columns=(2, 3)))  # static columns are not planned
+    with pytest.raises(InvalidModelConfig, match="needs the goal"):
+        model.plan_batch(dataclasses.replace(batch, goal=None))
+
+
+def test_the_x0_objective_overfits_plans_that_need_memory():
+    torch.manual_seed(0)
+    cfg = dataclasses.replace(pomdiffuser_config(OVERFIT_MEMORIES["transformer"]), goal_dim=0,
+                              diffusion=DiffusionConfig(num_steps=20, clip_sample=2.0, objective="x0"))
+    model = POMDiffuser(cfg)
+    batch = cue_batch(16)
+    train(model, batch, 300, lr=1e-2)
+    model.eval()
+    eight = batch[:8]
+    plan = model.plan_batch(eight, steps=10, generator=torch.Generator().manual_seed(0))
+    own = (plan.obs - eight.plan_obs).abs().mean(dim=(1, 2))
+    other = (plan.obs - eight.plan_obs.roll(1, 0)).abs().mean(dim=(1, 2))
+    assert (own < other).all() and own.max() < 0.1, own.tolist()

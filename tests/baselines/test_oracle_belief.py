@@ -26,4 +26,8 @@ def test_oracle_tokens_hold_the_walls_colors_agent_and_goal_of_a_real_map():
     np.testing.assert_array_equal(feats[:, 1:4], st["colors"].reshape(-1, 3))
     (r, c), (gr, gc) = st["agent"], st["goal"]
     assert np.flatnonzero(feats[:, 4]).tolist() == [r * 9 + c] and np.flatnonzero(feats[:, 5]).tolist() == [gr * 9 + gc]
-    assert not cells[:, layout.columns("goal")].any()  # nothing but the six features is set
+    # the 2-D coordinates: absolute, then relative to the agent and to the goal (0..255 over the grid)
+    pos = cells[:, layout.columns("view")[6:12]] * 8 / 255
+    rows, cols = np.divmod(np.arange(81), 9)
+    np.testing.assert_allclose(pos, np.stack([rows, cols, rows - r, cols - c, rows - gr, cols - gc], 1), atol=1e-4)
+    assert not cells[:, layout.columns("goal")].any()  # nothing but the twelve features is set

@@ -40,6 +40,9 @@ def test_every_shipped_config_parses_and_builds():
     ('name = "x"\n' + MINIMAL + "[optim]\nlr = 1\n", ["optim"]),
     ('name = "x"\n' + MINIMAL + 'goal = "hindsight"\nstop_at_goal = true\n', ["[data]", "stop_at_goal", "goal = 'dataset'"]),
     ('name = "x"\n' + MINIMAL + 'plan_starts = "goal"\n', ["[data]", "plan_starts", "new_goal"]),
+    ('name = "x"\n' + MINIMAL + 'plan_reaches_goal = true\n', ["[data]", "plan_reaches_goal", "stop_at_goal"]),
+    ('name = "x"\n' + MINIMAL + '[model]\ninpaint_goal = true\n', ["[model]", "inpaint_goal", "plan_reaches_goal"]),
+    ('name = "x"\n' + MINIMAL + '[model]\nkind = "homogeneous"\ninpaint_goal = true\n', ["[model]", "inpaint_goal", "'null'"]),
 ])
 def test_bad_config_names_the_key(text, names):
     with pytest.raises(InvalidTrainConfig) as e:
@@ -51,6 +54,12 @@ def test_bad_config_names_the_key(text, names):
 def test_unknown_sub_config_key_is_named_when_building():
     cfg = parse_config('name = "x"\n' + MINIMAL + "[model.memory_args]\nwidth = 3\n")
     with pytest.raises(InvalidTrainConfig, match=r"model\.memory_args.*width"):
+        build_model(cfg.model, 8, ActionSpec(True, 4), 0, 4)
+
+
+def test_an_unknown_diffusion_objective_is_named_when_building():
+    cfg = parse_config('name = "x"\n' + MINIMAL + '[model.diffusion]\nobjective = "score"\n')
+    with pytest.raises(InvalidTrainConfig, match=r"model\.diffusion.*objective 'score'.*'x0'"):
         build_model(cfg.model, 8, ActionSpec(True, 4), 0, 4)
 
 

@@ -40,15 +40,20 @@ def sub_config(cls: type, table: str, values: dict | None) -> Any:
 
 
 def build_model(cfg: ModelConfig, obs_dim: int, action: ActionSpec, goal_dim: int, horizon: int,
-                static_columns: tuple[int, ...] = ()) -> PlanningModel:
+                static_columns: tuple[int, ...] = (), goal_columns: tuple[int, ...] = ()) -> PlanningModel:
     """The model `cfg` names, sized for D = obs_dim, the action spec, G = goal_dim and H = horizon.
 
     static_columns: observation columns constant within an episode (the goal key's); a POMDiffuser,
     null or homogeneous Diffuser copies them instead of diffusing them when `cfg.static_goal` is set.
+    goal_columns: the columns that equal the goal vector on the goal cell, which `cfg.inpaint_goal` fixes
+    at the plan's last step.
     """
     diffusion = sub_config(DiffusionConfig, "model.diffusion", cfg.diffusion)
     inv = sub_config(InverseDynamicsConfig, "model.inverse_dynamics", cfg.inverse_dynamics) if cfg.use_inverse_dynamics else None
     static_goal_columns = tuple(int(c) for c in static_columns) if cfg.static_goal and cfg.autoencoder is None else ()
+    if cfg.inpaint_goal and not goal_columns:
+        raise InvalidTrainConfig("[model] inpaint_goal = true, but no observation columns equal the goal on the goal cell "
+                                 "(it needs [data] goal = 'dataset' and a goal key as wide as the other keys, as the maze has).")
     try:
         if cfg.kind in ("pomdiffuser", "null"):
             memory = sub_config(_MEMORY[cfg.memory], "model.memory_args", cfg.memory_args) if cfg.kind == "pomdiffuser" else None
@@ -60,6 +65,7 @@ def build_model(cfg: ModelConfig, obs_dim: int, action: ActionSpec, goal_dim: in
                 autoencoder=sub_config(AutoencoderConfig, "model.autoencoder", cfg.autoencoder) if cfg.autoencoder is not None else None,
                 token_dim=extra.token_dim,
                 static_columns=static_goal_columns,
+                goal_inpaint_columns=tuple(int(c) for c in goal_columns) if cfg.inpaint_goal else (),
             )
             return POMDiffuser(config) if cfg.kind == "pomdiffuser" else NullDiffuser(config)
         common = dict(obs_dim=obs_dim, action=action, horizon=horizon, goal_dim=goal_dim, inverse_dynamics=inv,

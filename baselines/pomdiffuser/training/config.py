@@ -63,6 +63,9 @@ class DataConfig:
     stop_at_goal: bool = False
     # "any" step, or only "new_goal" steps where a fresh goal was just drawn: a plan-mode episode's start
     plan_starts: str = "any"
+    # only windows whose expert reaches the goal within the plan (needs stop_at_goal, "new_goal"
+    # starts): then the last plan step is the goal observation, which `inpaint_goal` fixes
+    plan_reaches_goal: bool = False
 
     def __post_init__(self) -> None:
         _positive(self, "context_length", "horizon")
@@ -76,6 +79,9 @@ class DataConfig:
             _bad("data", "plan_starts", self.plan_starts, f"one of {PLAN_STARTS}")
         if self.plan_starts == "new_goal" and self.goal != "dataset":
             _bad("data", "plan_starts", self.plan_starts, "'any' unless goal = 'dataset' (new goals are read from the dataset's goal field)")
+        if self.plan_reaches_goal and not (self.stop_at_goal and self.plan_starts == "new_goal"):
+            _bad("data", "plan_reaches_goal", self.plan_reaches_goal,
+                 "false unless stop_at_goal = true and plan_starts = 'new_goal' (it keeps the plans that reach a fresh goal)")
         if self.episodes < 0:
             _bad("data", "episodes", self.episodes, "0 (all episodes) or a positive number of episodes")
 
@@ -99,6 +105,10 @@ class ModelConfig:
     # kind = "pomdiffuser" / "null" without an autoencoder: the observation's `goal` key (fixed until
     # the goal is reached) is copied from the current observation instead of diffused
     static_goal: bool = True
+    # kind = "pomdiffuser" / "null" without an autoencoder: the plan's last step is inpainted with the
+    # goal (the observation on the goal cell), as Diffuser fixes its goal state; train it with
+    # [data] plan_reaches_goal = true so that the windows agree
+    inpaint_goal: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in MODEL_KINDS:
@@ -109,6 +119,9 @@ class ModelConfig:
             _bad("model", "planner", self.planner, f"one of {PLANNERS}")
         if self.autoencoder is not None and self.kind not in ("pomdiffuser", "null"):
             _bad("model", "autoencoder", self.autoencoder, f"unset: latent planning needs kind 'pomdiffuser' or 'null', not {self.kind!r}")
+        if self.inpaint_goal and (self.kind not in ("pomdiffuser", "null") or self.autoencoder is not None):
+            _bad("model", "inpaint_goal", self.inpaint_goal, "false unless kind is 'pomdiffuser' or 'null' with no autoencoder "
+                 "(it fixes observation entries of the plan)")
         if self.autoencoder is not None and self.autoencoder_steps < 1:
             _bad("model", "autoencoder_steps", self.autoencoder_steps, ">= 1 when [model.autoencoder] is set (stage 1 trains it)")
 
@@ -176,6 +189,11 @@ class ExperimentConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     plan: PlanConfig = field(default_factory=PlanConfig)
+
+    def __post_init__(self) -> None:
+        if self.model.inpaint_goal and not self.data.plan_reaches_goal:
+            _bad("model", "inpaint_goal", True, "false unless [data] plan_reaches_goal = true (the inpainted goal is "
+                 "the last plan step only in windows that reach it)")
 
     @property
     def out_dir(self) -> Path:

@@ -73,6 +73,18 @@ class ObsLayout:
         return tuple(int(c) for c in self.columns(GOAL_KEY)) if GOAL_KEY in self.keys else ()
 
     @property
+    def reached_goal_columns(self) -> tuple[int, ...]:
+        """Columns that equal the goal vector once the goal is reached (the maze's `view`), or () if none do.
+
+        With "dataset" goals the goal is the observation seen on the goal cell without its goal key
+        (the env's goal view is the view there), so the non-goal keys hold it at the plan's end.
+        """
+        if self.goal != "dataset":
+            return ()
+        cols = np.concatenate([self.columns(k) for k in self.keys if k != GOAL_KEY] or [np.zeros(0, int)])
+        return tuple(int(c) for c in cols) if len(cols) == self.goal_dim else ()
+
+    @property
     def goal_dim(self) -> int:
         return len(self.goal_columns)
 

@@ -128,7 +128,7 @@ def _write_log(path: Path, rows: list[dict]) -> None:
 def model_for_data(model_cfg: ModelConfig, data_cfg: DataConfig, data: TrainingData) -> PlanningModel:
     """The model `model_cfg` names, sized for `data`, with its normalizers and observation range set."""
     model = build_model(model_cfg, data.layout.obs_dim, data.action, data.layout.goal_dim, data_cfg.horizon,
-                        static_columns=data.layout.static_columns)
+                        static_columns=data.layout.static_columns, goal_columns=data.layout.reached_goal_columns)
     model.set_normalizer(torch.from_numpy(data.obs_mean), torch.from_numpy(data.obs_std), min_std=data_cfg.min_std)
     model.set_goal_normalizer(*(torch.from_numpy(a) for a in data.goal_stats(data_cfg.min_std)))
     model.set_obs_range(torch.from_numpy(data.arrays.obs.min(0).astype(np.float32)),
@@ -160,7 +160,8 @@ def train(cfg: ExperimentConfig, progress: bool = True, stop_after: int | None =
     data = data if data is not None else load_training_data(cfg.data, progress=progress)
     dataset = WindowDataset(data.arrays, cfg.data.context_length, cfg.data.horizon, tc.batch_size,
                             seed=tc.seed, goal=cfg.data.goal, min_context=cfg.data.min_context,
-                            stop_at_goal=cfg.data.stop_at_goal, plan_starts=cfg.data.plan_starts)
+                            stop_at_goal=cfg.data.stop_at_goal, plan_starts=cfg.data.plan_starts,
+                            plan_reaches_goal=cfg.data.plan_reaches_goal)
 
     # --- model, EMA, optimizer, schedule ---------------------------------------------------------
     model = model_for_data(cfg.model, cfg.data, data).to(device)
