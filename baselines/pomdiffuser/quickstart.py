@@ -50,6 +50,7 @@ num_layers = 2
 
 [model.diffusion]
 num_steps = 50
+objective = "x0"
 
 [model.inverse_dynamics]
 d_model = 64

@@ -128,3 +128,36 @@ def test_gru_loop_equals_torch_nn_gru():
     ref_out, ref_h = mem.gru(x)  # PyTorch's own GRU on the same weights
     torch.testing.assert_close(out, mem.norm(ref_out), atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(h, ref_h, atol=1e-5, rtol=1e-5)
+
+
+def test_odometry_positions_are_dead_reckoned_relative_to_the_present():
+    from pomdiffuser.memory.transformer import dead_reckoning
+
+    moves = torch.tensor([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])  # the maze's up, down, left, right
+    # a padded step, then a start, right, down, down: relative to the end the start is 2 up and 1 left
+    actions = torch.tensor([[2, 0, 3, 1, 1]])
+    valid = torch.tensor([[False, False, True, True, True]])
+    pos = dead_reckoning(actions, valid, moves)
+    torch.testing.assert_close(pos[0, 1:], torch.tensor([[-2.0, -1.0], [-2.0, 0.0], [-1.0, 0.0], [0.0, 0.0]]))
+
+
+def test_a_transformer_memory_with_odometry_sees_where_a_step_was():
+    import pytest
+
+    from pomdiffuser.layers import ActionSpec
+    from pomdiffuser.memory.transformer import TransformerMemory, TransformerMemoryConfig
+    from pomdp_plan_bench.errors import InvalidModelConfig
+
+    odometry = [[-1, 0], [1, 0], [0, -1], [0, 1]]
+    cfg = TransformerMemoryConfig(d_model=16, num_layers=1, num_heads=2, odometry=odometry)
+    mem = TransformerMemory(3, ActionSpec(True, 4), cfg)
+    obs, mask = torch.zeros(2, 5, 3), torch.ones(2, 5, dtype=torch.bool)
+    # the same observations and actions; only the position embedding changes the first token, which
+    # has no previous action: it lies 4 steps left of the present in one path, 4 steps up in the other
+    a = torch.tensor([[0, 3, 3, 3, 3], [0, 1, 1, 1, 1]])
+    pos = mem.position_embedding(a, torch.tensor([[False, True, True, True, True]] * 2))
+    assert pos.shape == (2, 5, 16) and not torch.allclose(pos[0, 0], pos[1, 0])
+    torch.testing.assert_close(pos[0, -1], pos[1, -1])  # the present is at 0 in both
+    assert mem(obs, a, mask).tokens.shape == (2, 5, 16)
+    with pytest.raises(InvalidModelConfig, match="odometry"):
+        TransformerMemory(3, ActionSpec(True, 3), cfg)

@@ -1,0 +1,33 @@
+"""Every checkpoint in baselines/checkpoints/ loads, matches its card, and replays its first scored episodes."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from pomdp_plan_bench.scoring.harness import ScoreConfig, score
+from pomdp_plan_bench.scoring.loading import file_sha256
+
+ROOT = Path(__file__).resolve().parents[2]
+CARDS = sorted((ROOT / "baselines" / "checkpoints").glob("*.json"))
+
+
+def test_checkpoints_are_shipped():
+    assert CARDS, "baselines/checkpoints/ holds no checkpoint card"
+
+
+@pytest.mark.parametrize("card_path", CARDS, ids=[c.stem for c in CARDS])
+def test_a_shipped_checkpoint_reproduces_its_first_episodes(card_path):
+    card = json.loads(card_path.read_text())
+    checkpoint = ROOT / card["checkpoint"]
+    assert checkpoint.is_file() and file_sha256(checkpoint) == card["sha256"], card["checkpoint"]
+    assert checkpoint.stat().st_size < 8e6, "a shipped checkpoint stays small"
+    first = card["first_episodes"]
+    result = score(ScoreConfig(env_id=card["env_id"], agent="pomdiffuser.agent:load", checkpoint=str(checkpoint),
+                               episodes=len(first), seed=card["seed"], replan_every=card["replan_every"]))
+    for want, got in zip(first, result.episodes):
+        assert got.seed == want["seed"] and got.status == "ok"
+        assert got.metrics == pytest.approx(want["metrics"], abs=1e-9), f"episode {got.seed}"
+    for name in ("return", "distance"):
+        assert name in card["metrics"] and card["metrics"][name]["n"] >= 500
