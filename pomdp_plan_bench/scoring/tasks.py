@@ -73,13 +73,15 @@ class TaskProtocol:
 
 
 class MazeTask(TaskProtocol):
-    """MemoryMaze2D (appendix B.2): Return (1 at the goal, else eq. 12), Distance, Maze MSE.
+    """MemoryMaze2D (appendix B.2): Return (1 at the goal, else eq. 12), Distance, Maze MSE, Success.
 
     Return is the env's reward sum when the env ended the episode (goal: 1; wall hit or horizon:
     eq. 12). When the plan ends first, the harness truncates the episode and scores eq. 12 at the
-    final distance itself, r = (2 size - d) / (2 size). Maze MSE compares the plan's predicted
-    "view" observations, scaled to [0, 1] by / 255, with the views the env returned at the same
-    steps; it is defined only for plans that predict observations.
+    final distance itself, r = (2 size - d) / (2 size). As d = 0 at the goal, every episode's
+    Return is 1 - Distance / (2 size). Success is 1 where the episode ended on the goal (the env's
+    final distance is 0), else 0. Maze MSE compares the plan's predicted "view" observations,
+    scaled to [0, 1] by / 255, with the views the env returned at the same steps; it is defined only
+    for plans that predict observations.
     """
 
     name = "maze"
@@ -93,6 +95,8 @@ class MazeTask(TaskProtocol):
             MetricDef("maze_mse", "Maze MSE", False, 1.0, optional=True),
             MetricDef("distance", "Distance", False, float(2 * self.size)),
             MetricDef("return", "Return", True, 0.0),
+            # Return is affine in Distance; the paper's Table 1 "Return" fits a success rate instead.
+            MetricDef("success", "Success", True, 0.0),
         )
 
     def episode_metrics(self, trace: EpisodeTrace) -> dict[str, float]:
@@ -101,7 +105,8 @@ class MazeTask(TaskProtocol):
             ret = (2 * self.size - distance) / (2 * self.size)  # eq. 12 (the env did not end it)
         else:
             ret = float(np.sum(trace.rewards))
-        out = {"distance": distance, "return": float(ret)}
+        # Stepping onto the goal ends the episode, so distance 0 at the end is reaching the goal.
+        out = {"distance": distance, "return": float(ret), "success": float(distance == 0.0)}
         mse = _maze_mse(trace)
         if mse is not None:
             out["maze_mse"] = mse

@@ -24,6 +24,7 @@ def test_oracle_reaches_every_maze_goal(env_id, n):
     assert result.failed == 0
     assert result.metrics["return"].mean == 1.0
     assert result.metrics["distance"].mean == 0.0
+    assert result.metrics["success"].mean == 1.0
     assert result.metrics["maze_mse"].mean == 0.0  # it predicts the views it will see exactly
 
 

@@ -3,7 +3,7 @@ import io
 
 import pytest
 
-from pomdp_plan_bench.scoring.harness import ScoreConfig, score_to_file
+from pomdp_plan_bench.scoring.harness import ScoreConfig, format_table, score_to_file
 from pomdp_plan_bench.scoring.leaderboard import write_leaderboard
 
 
@@ -37,6 +37,28 @@ def test_leaderboard_outputs(results, tmp_path):
     assert {(r["method"], r["env_id"], r["metric"]) for r in table} >= {
         ("oracle", "MemoryMaze2D-9x9-v0", "return"), ("memoryless", "SMNIST-v0", "mse")}
     assert fig_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_maze_success_reaches_json_table_and_leaderboard(results, tmp_path):
+    import json
+
+    from pomdp_plan_bench.scoring.harness import score
+
+    oracle = json.loads(results[1].read_text())
+    assert oracle["metrics"]["success"] == {"mean": 1.0, "stderr": 0.0, "n": 4}
+    assert oracle["metric_directions"]["success"] is True
+    assert all(e["metrics"]["success"] == 1.0 for e in oracle["episodes"])
+    table = format_table(score(ScoreConfig(env_id="MemoryMaze2D-9x9-v0", agent="memoryless", episodes=2)))
+    assert any(line.split()[:2] == ["success", "0.0000"] for line in table.splitlines())
+    md_path, csv_path = tmp_path / "board.md", tmp_path / "board.csv"
+    md = write_leaderboard(results, markdown=md_path, csv_path=csv_path)
+    maze = md.split("### Superimposed MNIST")[0]
+    header = next(line for line in maze.splitlines() if line.startswith("| Method"))
+    assert header.index("Return") < header.index("Success (↑)")
+    row = next(line for line in maze.splitlines() if line.startswith("| `oracle`"))
+    assert row.split("|")[5] == " 1 ± 0 "  # Success, after Maze MSE, Distance and Return
+    rows = list(csv.DictReader(io.StringIO(csv_path.read_text())))
+    assert {(r["method"], r["metric"], r["mean"]) for r in rows} >= {("oracle", "success", "1.0"), ("random", "success", "0.0")}
 
 
 def test_leaderboard_needs_results():

@@ -17,10 +17,22 @@ def test_maze_return_eq12_when_the_plan_runs_out():
     task = MazeTask(9)
     views = [np.zeros((3, 3, 3), np.uint8)] * 2
     out = task.episode_metrics(_trace(views, [(0, Plan(np.zeros(2, np.int64)))], [0.0, 0.0], 6, exhausted=True))
-    assert out == {"distance": 6.0, "return": pytest.approx((18 - 6) / 18)}
+    assert out == {"distance": 6.0, "return": pytest.approx((18 - 6) / 18), "success": 0.0}
     assert "maze_mse" not in out  # no predicted observations, no Maze MSE
     # The env ended it (goal): the env's reward counts.
     assert task.episode_metrics(_trace(views, [(0, Plan(np.zeros(2, np.int64)))], [0.0, 1.0], 0))["return"] == 1.0
+
+
+def test_maze_success_is_ending_on_the_goal():
+    task = MazeTask(9)
+    views = [np.zeros((3, 3, 3), np.uint8)] * 2
+    plans = [(0, Plan(np.zeros(2, np.int64)))]
+    goal = task.episode_metrics(_trace(views, plans, [0.0, 1.0], 0))
+    wall = task.episode_metrics(_trace(views, plans, [0.0, 16 / 18], 2))  # the env ended it off the goal
+    assert (goal["success"], wall["success"]) == (1.0, 0.0)
+    # Distance is 0 at the goal, so Return is 1 - Distance / (2 size) on every episode.
+    for out in (goal, wall):
+        assert out["return"] == pytest.approx(1 - out["distance"] / 18)
 
 
 def test_maze_mse_uses_only_the_steps_each_plan_played():
@@ -37,7 +49,7 @@ def test_maze_mse_uses_only_the_steps_each_plan_played():
 
 
 def test_failed_episode_scores_worst_values():
-    assert MazeTask(15).failed_metrics() == {"distance": 30.0, "return": 0.0}
+    assert MazeTask(15).failed_metrics() == {"distance": 30.0, "return": 0.0, "success": 0.0}
     assert SMNISTTask().failed_metrics() == {"mse": 4.0, "psnr": 0.0, "pair_accuracy": 0.0}
 
 
