@@ -125,7 +125,7 @@ def datasets_verify(dataset: str = typer.Argument(..., help="card name or datase
 @app.command("score")
 def score_cmd(
     env_id: str = typer.Argument(..., help="registered env id, e.g. MemoryMaze2D-9x9-v0"),
-    agent: str = typer.Option(..., help="random | oracle | context-oracle | memoryless, or module:factory"),
+    agent: str = typer.Option(..., help="random | oracle | context-oracle | memoryless | walker, or module:factory"),
     checkpoint: str = typer.Option(None, help="checkpoint path handed to the agent factory"),
     episodes: int = typer.Option(100, help="test episodes; episode i is reset(seed=i)"),
     seed: int = typer.Option(0, help="run seed (the agent's per-episode seeds derive from it)"),
@@ -201,7 +201,7 @@ def play_cmd(
 def render_cmd(
     env_id: str = typer.Argument(..., help="registered env id, e.g. MemoryMaze2D-9x9-v0"),
     seed: int = typer.Option(0, help="episode seed (episode SEED of `pomdp-bench score`)"),
-    agent: str = typer.Option("oracle", help="random | oracle | context-oracle | memoryless, or module:factory"),
+    agent: str = typer.Option("oracle", help="random | oracle | context-oracle | memoryless | walker, or module:factory"),
     checkpoint: str = typer.Option(None, help="checkpoint path handed to the agent factory"),
     out: str = typer.Option("episode.gif", help="the GIF to write"),
     every: int = typer.Option(1, help="keep a frame every k steps"),

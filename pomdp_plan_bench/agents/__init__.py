@@ -1,8 +1,9 @@
-"""Reference agents: random, oracle, context-oracle and memoryless.
+"""Reference agents: random, oracle, context-oracle, memoryless and walker.
 
 They fix the two ends of the normalized score (random = 0, oracle = 100) and bracket what memory is
 worth: ``context-oracle`` plans from what the burn-in context revealed and nothing else, while
-``memoryless`` plans from the current observation (and goal) alone. Each is named on the command
+``memoryless`` plans from the current observation (and goal) alone. ``walker`` (mazes, closed loop)
+is a wall-avoiding random walk: what a closed loop reaches without memory. Each is named on the command
 line (``--agent oracle``) and resolved through :data:`REFERENCE_AGENTS`; only entries here can opt
 into the harness's privileged channel (``privileged=True``).
 """
@@ -32,6 +33,8 @@ REFERENCE_AGENTS: dict[str, ReferenceAgent] = {
                        "exact planning from what the context revealed (no learning)"),
         ReferenceAgent("memoryless", "pomdp_plan_bench.agents.memoryless:make", False,
                        "plans from the current observation and goal alone"),
+        ReferenceAgent("walker", "pomdp_plan_bench.agents.walker:make", False,
+                       "mazes, closed loop: a random step onto a floor neighbour, never straight back unless at a dead end"),
     )
 }
 

@@ -14,7 +14,7 @@ from pomdp_plan_bench.scoring.splits import check_same_version
 
 _LABELS = {"maze_mse": "Maze MSE", "distance": "Distance", "return": "Return", "mse": "MSE", "psnr": "PSNR",
            "pair_accuracy": "Pair acc.", "success": "Success", "placed": "Cubes placed"}
-_ORDER = ("random", "memoryless", "context-oracle", "oracle")  # reference agents first, then the rest
+_ORDER = ("random", "memoryless", "walker", "context-oracle", "oracle")  # reference agents first, then the rest
 
 
 @dataclass(frozen=True)
