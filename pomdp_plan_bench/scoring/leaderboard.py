@@ -33,7 +33,8 @@ class Entry:
 
 
 def load_entries(paths: list[str | Path]) -> list[Entry]:
-    """Read result files; a later file for the same (method, env) replaces an earlier one.
+    """Read result files; a later file for the same (method, env) replaces an earlier one. A
+    closed-loop result (``--replan-every k``) is its own method, named with k.
 
     Results of two versions of one env, or of a version that is no longer registered, are refused
     (EnvVersionMismatch): they are not comparable."""
@@ -52,6 +53,8 @@ def load_entries(paths: list[str | Path]) -> list[Entry]:
         for other in found.values():
             check_same_version(current, other.env_id, f"result {other.source}")
         method = data.get("label") or data["agent"]
+        if data.get("replan_every") is not None:  # a closed-loop number must never pass for an open-loop one
+            method = f"{method} (closed loop, k={data['replan_every']})"
         normalized = data.get("normalized_score")
         if normalized is None:  # scored before the references were stored: use them now
             from pomdp_plan_bench.scoring.references import normalized_score

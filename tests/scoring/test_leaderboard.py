@@ -104,3 +104,13 @@ def test_label_names_the_method_on_the_leaderboard(tmp_path, no_cards):
         paths.append(path)
     md = write_leaderboard(paths)
     assert "`run-a`" in md and "`run-b`" in md
+
+
+def test_closed_loop_results_are_their_own_rows(tmp_path, no_cards):
+    paths = []
+    for name, k in (("open", None), ("closed", 1)):
+        path = tmp_path / f"{name}.json"
+        score_to_file(ScoreConfig(env_id="MemoryMaze2D-9x9-v0", agent="walker", episodes=2, replan_every=k), path)
+        paths.append(path)
+    md = write_leaderboard(paths)
+    assert "| `walker` |" in md and "| `walker (closed loop, k=1)` |" in md
