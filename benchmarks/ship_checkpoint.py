@@ -39,7 +39,7 @@ def train_minutes(run: Path) -> float | None:
     return round(float(rows[-1]["seconds"]) / 60, 1) if rows else None
 
 
-def card(run: Path, score: dict, name: str, command: str, note: str) -> dict:
+def card(run: Path, score: dict, name: str, command: str, note: str, commit: str) -> dict:
     blob = torch.load(run / "model.pt", map_location="cpu", weights_only=True)
     replan = f" --replan-every {score['replan_every']}" if score.get("replan_every") else ""
     return {
@@ -53,7 +53,7 @@ def card(run: Path, score: dict, name: str, command: str, note: str) -> dict:
         "train_minutes": train_minutes(run),
         "train_command": command,
         "experiment": blob["experiment"],
-        "commit": git_commit(),
+        "commit": commit,
         "score_command": (f"pomdp-bench score {score['env_id']} --agent pomdiffuser.agent:load "
                           f"--checkpoint baselines/checkpoints/{name}.pt --episodes {len(score['episodes'])} "
                           f"--seed {score['seed']}{replan}"),
@@ -73,12 +73,13 @@ def main() -> None:
     ap.add_argument("--name", required=True)
     ap.add_argument("--command", required=True, help="the exact training command")
     ap.add_argument("--note", default="")
+    ap.add_argument("--commit", help="the commit whose code trained the run (default: HEAD)")
     args = ap.parse_args()
     score = json.loads(args.score.read_text())
     if score.get("checkpoint_sha256") != file_sha256(args.run / "model.pt"):
         raise SystemExit(f"{args.score} scored another checkpoint than {args.run / 'model.pt'} (sha256 differs).")
     OUT.mkdir(parents=True, exist_ok=True)
-    info = card(args.run, score, args.name, args.command, args.note)
+    info = card(args.run, score, args.name, args.command, args.note, args.commit or git_commit())
     shutil.copyfile(args.run / "model.pt", OUT / f"{args.name}.pt")
     (OUT / f"{args.name}.json").write_text(json.dumps(info, indent=2) + "\n")
     print(f"wrote {OUT / args.name}.pt ({(OUT / f'{args.name}.pt').stat().st_size / 1e6:.2f} MB) and its card")

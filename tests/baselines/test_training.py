@@ -25,7 +25,7 @@ def test_every_shipped_config_parses_and_builds():
         cfg = load_config(path)
         action = ActionSpec(discrete=not cfg.data.dataset.startswith(("smnist", "blindcolor")), n=4)
         model = build_model(cfg.model, obs_dim=8, action=action, goal_dim=0 if cfg.data.goal == "none" else 4,
-                            horizon=cfg.data.horizon)
+                            horizon=cfg.data.horizon, goal_columns=(0, 1, 2, 3) if cfg.model.inpaint_goal else ())
         assert sum(p.numel() for p in model.parameters()) > 0, path.name
         assert path.stem == cfg.name, f"{path.name}: name = {cfg.name!r} should match the file name"
 
