@@ -35,8 +35,10 @@ def train_minutes(run: Path) -> float | None:
     log = run / "log.csv"
     if not log.exists():
         return None
-    rows = list(csv.DictReader(open(log, newline="")))
-    return round(float(rows[-1]["seconds"]) / 60, 1) if rows else None
+    seconds = [float(r["seconds"]) for r in csv.DictReader(open(log, newline=""))]
+    # a resumed run restarts its clock: add up the segments (each ends where the clock falls back)
+    total = sum(a for a, b in zip(seconds, seconds[1:]) if b < a) + (seconds[-1] if seconds else 0.0)
+    return round(total / 60, 1) if seconds else None
 
 
 def card(run: Path, score: dict, name: str, command: str, note: str, commit: str) -> dict:
