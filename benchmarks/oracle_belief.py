@@ -83,6 +83,43 @@ def oracle_context(walls: np.ndarray, colors: np.ndarray, agent: np.ndarray, goa
     return out
 
 
+def oracle_walk(agent: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(B, 2) agent cells -> a walk over the whole grid that ends on the agent, for `--positions odometry`.
+
+    The walk visits every cell row by row (a snake), then goes up and left to the agent, one cell a
+    move, walls or not: a fake context whose dead-reckoned positions (the Transformer memory's
+    `odometry`) are then each cell's exact offset from the agent. Returns, left-padded to the
+    longest walk, the cell of each step before the agent's (B, T), the move taken there (B, T) and
+    the mask of real steps (B, T).
+    """
+    snake = [r * size + (c if r % 2 == 0 else size - 1 - c) for r in range(size) for c in range(size)]
+    end_r, end_c = divmod(snake[-1], size)
+    longest = len(snake) - 1 + end_r + end_c
+    b = len(agent)
+    cells, moves, mask = np.zeros((b, longest), np.int64), np.zeros((b, longest), np.int64), np.zeros((b, longest), bool)
+    for i, (r, c) in enumerate(np.asarray(agent)):
+        path = list(snake)
+        row, col = end_r, end_c
+        while row != r or col != c:  # up (action 0) or down (1), then left (2) or right (3)
+            row, col = (row - 1, col) if row > r else (row + 1, col) if row < r else (row, col - 1) if col > c else (row, col + 1)
+            path.append(row * size + col)
+        steps = np.array(path[:-1])
+        delta = np.diff(np.array(path))
+        action = np.select([delta == -size, delta == size, delta == -1], [0, 1, 2], default=3)
+        n = len(steps)
+        cells[i, longest - n:], moves[i, longest - n:], mask[i, longest - n:] = steps, action, True
+    return cells, moves, mask
+
+
+def odometry_context(walls: np.ndarray, colors: np.ndarray, agent: np.ndarray, goal: np.ndarray,
+                     layout: ObsLayout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The map tokens of `oracle_context` in the order of `oracle_walk`: (B, T, D), moves (B, T), mask (B, T)."""
+    feats = oracle_context(walls, colors, agent, goal, layout)
+    cells, moves, mask = oracle_walk(agent, walls.shape[1])
+    obs = np.take_along_axis(feats, cells[..., None], axis=1) * mask[..., None]
+    return obs.astype(np.float32), moves, mask
+
+
 def load_states(dataset_id: str, episodes: int) -> dict[str, Any]:
     """Per episode: agent and goal cells at every step, the map's walls and colors (from infos/state)."""
     path = dataset_dir(dataset_id) / "data" / "main_data.hdf5"
@@ -100,20 +137,27 @@ def load_states(dataset_id: str, episodes: int) -> dict[str, Any]:
 class OracleBeliefAgent(PomdiffuserAgent):
     """Plans from the true map (privileged state) in place of the burn-in context."""
 
+    odometry = False  # True: the map tokens in walk order, with the walk's moves (`--positions odometry`)
+
     def plan(self, context: Context, observation: Any, goal: Any | None) -> Plan:
         raise RuntimeError("the oracle-belief agent plans from the privileged state only")
 
     def plan_privileged(self, context: Context, observation: Any, goal: Any | None, privileged: Privileged) -> Plan:
         st = privileged.state
-        cells = oracle_context(np.asarray(st["walls"])[None], np.asarray(st["colors"])[None],
-                               np.asarray(st["agent"])[None], np.asarray(st["goal"])[None], self.layout)[0]
-        n = len(cells)
-        fake = Context(observations=self.layout.unflatten(cells.astype(np.float64)),
-                       actions=np.zeros(n, np.int64))
+        args = (np.asarray(st["walls"])[None], np.asarray(st["colors"])[None], np.asarray(st["agent"])[None],
+                np.asarray(st["goal"])[None], self.layout)
+        if self.odometry:
+            obs, moves, mask = (x[0] for x in odometry_context(*args))
+            cells, actions = obs[mask], moves[mask]
+        else:
+            cells = oracle_context(*args)[0]
+            actions = np.zeros(len(cells), np.int64)
+        fake = Context(observations=self.layout.unflatten(cells.astype(np.float64)), actions=actions)
         return super().plan(fake, observation, goal)
 
 
-def train_oracle(steps: int, seed: int, planner: dict[str, int]) -> tuple[torch.nn.Module, Any, float, float]:
+def train_oracle(steps: int, seed: int, planner: dict[str, int], odometry: bool = False
+                 ) -> tuple[torch.nn.Module, Any, float, float]:
     cfg = load_config(CONFIG)
     cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, steps=steps, seed=seed))
     if planner:  # a larger denoiser than the config's (e.g. d_model, num_layers)
@@ -126,6 +170,9 @@ def train_oracle(steps: int, seed: int, planner: dict[str, int]) -> tuple[torch.
     states = load_states(data.dataset_id, data.arrays.num_episodes)
     size = states["walls"].shape[1]
     memory_args = {**cfg.model.memory_args, "max_len": size * size + 1, "causal": False}
+    if odometry:  # the walk's moves give every token its offset from the agent
+        memory_args.update(max_len=oracle_walk(np.zeros((1, 2), np.int64), size)[0].shape[1] + 1,
+                           odometry=[[-1, 0], [1, 0], [0, -1], [0, 1]])
     model_cfg = dataclasses.replace(cfg.model, memory_args=memory_args)
     model = model_for_data(model_cfg, cfg.data, data)
     ema = copy.deepcopy(model).requires_grad_(False)
@@ -149,9 +196,13 @@ def train_oracle(steps: int, seed: int, planner: dict[str, int]) -> tuple[torch.
             around = np.stack([states["walls"][e, r - 1:r + 2, c - 1:c + 2] for e, (r, c) in zip(episode, agent)])
             assert (view == around).all() and not states["walls"][episode, goal[:, 0], goal[:, 1]].any()
             checked = True
-        n = cells.shape[1]
-        wb = dataclasses.replace(wb, context_obs=cells, context_actions=np.zeros((len(episode), n), np.int64),
-                                 mask=np.ones((len(episode), n), bool))
+        if odometry:
+            cells, moves, mask = odometry_context(states["walls"][episode], states["colors"][episode], agent, goal,
+                                                  data.layout)
+        else:
+            n = cells.shape[1]
+            moves, mask = np.zeros((len(episode), n), np.int64), np.ones((len(episode), n), bool)
+        wb = dataclasses.replace(wb, context_obs=cells, context_actions=moves, mask=mask)
         batch = to_torch(wb)
         terms = model.loss_terms(batch, generator=noise)
         total = sum(terms.values())
@@ -167,12 +218,13 @@ def train_oracle(steps: int, seed: int, planner: dict[str, int]) -> tuple[torch.
     return ema.eval(), (cfg, data.layout), time.perf_counter() - t0, loss
 
 
-def score_oracle(model: torch.nn.Module, cfg: Any, layout: ObsLayout, episodes: int) -> list[dict]:
+def score_oracle(model: torch.nn.Module, cfg: Any, layout: ObsLayout, episodes: int, odometry: bool = False) -> list[dict]:
     task = make_task_spec(ENV_ID)
     protocol = task_for(ENV_ID)
     kwargs = scoring_env_kwargs(privileged=True)
     env = gymnasium.make(ENV_ID, **kwargs)
     agent = OracleBeliefAgent(model, layout, model.config.memory.max_len - 1, cfg.plan, horizon=task.horizon)
+    agent.odometry = odometry
     loaded = LoadedAgent(name="oracle-belief", agent=agent, privileged=True)
     records = []
     try:
@@ -200,16 +252,20 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=500)
     ap.add_argument("--planner-width", type=int, help="denoiser d_model (default: the config's 64)")
     ap.add_argument("--planner-layers", type=int, help="denoiser layers (default: the config's 2)")
+    ap.add_argument("--positions", choices=["features", "odometry"], default="features",
+                    help="cell coordinates as token features (default), or the tokens in a walk order read by the "
+                         "Transformer memory's odometry (sinusoidal offsets from the agent)")
     ap.add_argument("--paired", action="append", default=[], help="a score JSON of the same episodes to compare with")
     ap.add_argument("--out", help="write the per-episode results here (JSON)")
     args = ap.parse_args()
     planner = {k: v for k, v in (("d_model", args.planner_width), ("num_layers", args.planner_layers)) if v is not None}
-    model, (cfg, layout), seconds, loss = train_oracle(args.steps, args.seed, planner)
-    records = score_oracle(model, cfg, layout, args.episodes)
+    odometry = args.positions == "odometry"
+    model, (cfg, layout), seconds, loss = train_oracle(args.steps, args.seed, planner, odometry)
+    records = score_oracle(model, cfg, layout, args.episodes, odometry)
     returns = [r["metrics"]["return"] for r in records]
     m, se = mean_se(returns)
     steps = [r["steps"] for r in records]
-    print(f"oracle-belief planner ({args.steps} steps, seed {args.seed}, planner {cfg.model.planner_args}): trained in {seconds:.0f} s, final diffusion loss {loss:.4f}")
+    print(f"oracle-belief planner ({args.steps} steps, seed {args.seed}, positions {args.positions}, planner {cfg.model.planner_args}): trained in {seconds:.0f} s, final diffusion loss {loss:.4f}")
     print(f"Return over {len(returns)} episodes: {m:.4f} ± {se:.4f}; successes {sum(r == 1.0 for r in returns)}; "
           f"mean steps played {sum(steps) / len(steps):.2f}")
     for path in args.paired:

@@ -31,3 +31,17 @@ def test_oracle_tokens_hold_the_walls_colors_agent_and_goal_of_a_real_map():
     rows, cols = np.divmod(np.arange(81), 9)
     np.testing.assert_allclose(pos, np.stack([rows, cols, rows - r, cols - c, rows - gr, cols - gc], 1), atol=1e-4)
     assert not cells[:, layout.columns("goal")].any()  # nothing but the twelve features is set
+
+
+def test_the_odometry_walk_visits_every_cell_and_ends_on_the_agent():
+    from oracle_belief import oracle_walk
+
+    agents = np.array([[3, 5], [1, 1], [7, 7]])
+    cells, moves, mask = oracle_walk(agents, 9)
+    step = {0: -9, 1: 9, 2: -1, 3: 1}  # up, down, left, right as flat-cell offsets
+    for (r, c), cs, ms, m in zip(agents, cells, moves, mask):
+        cs, ms = cs[m], ms[m]
+        path = np.append(cs, r * 9 + c)
+        assert set(path.tolist()) == set(range(81))
+        assert all(path[j] + step[int(ms[j])] == path[j + 1] for j in range(len(cs)))
+        assert not m[:-len(cs)].any() and m[-len(cs):].all()  # left-padded
