@@ -46,6 +46,8 @@ from pomdiffuser.training.data import ObsLayout, load_training_data
 from pomdiffuser.training.loop import ema_update, lr_factor, model_for_data
 from pomdp_plan_bench.contract import Context
 from pomdp_plan_bench.data.collector import dataset_dir
+from pomdp_plan_bench.envs.maze.core import build_tables
+from pomdp_plan_bench.envs.maze.generator import MazeLayout
 from pomdp_plan_bench.scoring.harness import make_task_spec, run_episode, scoring_env_kwargs
 from pomdp_plan_bench.scoring.loading import LoadedAgent
 from pomdp_plan_bench.scoring.protocol import Plan, Privileged
@@ -111,10 +113,22 @@ def oracle_walk(agent: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray, n
     return cells, moves, mask
 
 
+def view_context(walls: np.ndarray, colors: np.ndarray, layout: ObsLayout) -> np.ndarray:
+    """(B, S, S) walls, (B, S, S, 3) colors -> (B, S*S, D): each cell's token is the 3x3 view seen from it
+    (what a plan step is made of), in the `view` columns."""
+    b, s = walls.shape[:2]
+    out = np.zeros((b, s * s, layout.obs_dim), np.float32)
+    for i in range(b):
+        views = build_tables(MazeLayout(walls=walls[i], colors=colors[i]), 3).views  # (S*S, 3, 3, 3)
+        out[i][:, layout.columns("view")] = views.reshape(s * s, -1)
+    return out
+
+
 def odometry_context(walls: np.ndarray, colors: np.ndarray, agent: np.ndarray, goal: np.ndarray,
-                     layout: ObsLayout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The map tokens of `oracle_context` in the order of `oracle_walk`: (B, T, D), moves (B, T), mask (B, T)."""
-    feats = oracle_context(walls, colors, agent, goal, layout)
+                     layout: ObsLayout, views: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The map tokens of `oracle_context` (or, with `views`, of `view_context`) in the order of
+    `oracle_walk`: (B, T, D), moves (B, T), mask (B, T)."""
+    feats = view_context(walls, colors, layout) if views else oracle_context(walls, colors, agent, goal, layout)
     cells, moves, mask = oracle_walk(agent, walls.shape[1])
     obs = np.take_along_axis(feats, cells[..., None], axis=1) * mask[..., None]
     return obs.astype(np.float32), moves, mask
@@ -138,6 +152,7 @@ class OracleBeliefAgent(PomdiffuserAgent):
     """Plans from the true map (privileged state) in place of the burn-in context."""
 
     odometry = False  # True: the map tokens in walk order, with the walk's moves (`--positions odometry`)
+    views = False  # True: each cell's token is the view seen from it (`--tokens views`)
 
     def plan(self, context: Context, observation: Any, goal: Any | None) -> Plan:
         raise RuntimeError("the oracle-belief agent plans from the privileged state only")
@@ -147,7 +162,7 @@ class OracleBeliefAgent(PomdiffuserAgent):
         args = (np.asarray(st["walls"])[None], np.asarray(st["colors"])[None], np.asarray(st["agent"])[None],
                 np.asarray(st["goal"])[None], self.layout)
         if self.odometry:
-            obs, moves, mask = (x[0] for x in odometry_context(*args))
+            obs, moves, mask = (x[0] for x in odometry_context(*args, views=self.views))
             cells, actions = obs[mask], moves[mask]
         else:
             cells = oracle_context(*args)[0]
@@ -156,7 +171,7 @@ class OracleBeliefAgent(PomdiffuserAgent):
         return super().plan(fake, observation, goal)
 
 
-def train_oracle(steps: int, seed: int, planner: dict[str, int], odometry: bool = False
+def train_oracle(steps: int, seed: int, planner: dict[str, int], odometry: bool = False, views: bool = False
                  ) -> tuple[torch.nn.Module, Any, float, float]:
     cfg = load_config(CONFIG)
     cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, steps=steps, seed=seed))
@@ -198,7 +213,7 @@ def train_oracle(steps: int, seed: int, planner: dict[str, int], odometry: bool 
             checked = True
         if odometry:
             cells, moves, mask = odometry_context(states["walls"][episode], states["colors"][episode], agent, goal,
-                                                  data.layout)
+                                                  data.layout, views=views)
         else:
             n = cells.shape[1]
             moves, mask = np.zeros((len(episode), n), np.int64), np.ones((len(episode), n), bool)
@@ -218,13 +233,14 @@ def train_oracle(steps: int, seed: int, planner: dict[str, int], odometry: bool 
     return ema.eval(), (cfg, data.layout), time.perf_counter() - t0, loss
 
 
-def score_oracle(model: torch.nn.Module, cfg: Any, layout: ObsLayout, episodes: int, odometry: bool = False) -> list[dict]:
+def score_oracle(model: torch.nn.Module, cfg: Any, layout: ObsLayout, episodes: int, odometry: bool = False,
+                 views: bool = False) -> list[dict]:
     task = make_task_spec(ENV_ID)
     protocol = task_for(ENV_ID)
     kwargs = scoring_env_kwargs(privileged=True)
     env = gymnasium.make(ENV_ID, **kwargs)
     agent = OracleBeliefAgent(model, layout, model.config.memory.max_len - 1, cfg.plan, horizon=task.horizon)
-    agent.odometry = odometry
+    agent.odometry, agent.views = odometry, views
     loaded = LoadedAgent(name="oracle-belief", agent=agent, privileged=True)
     records = []
     try:
@@ -255,17 +271,21 @@ def main() -> None:
     ap.add_argument("--positions", choices=["features", "odometry"], default="features",
                     help="cell coordinates as token features (default), or the tokens in a walk order read by the "
                          "Transformer memory's odometry (sinusoidal offsets from the agent)")
+    ap.add_argument("--tokens", choices=["cells", "views"], default="cells",
+                    help="a cell's token holds its features (default), or the 3x3 view seen from it (needs --positions odometry)")
     ap.add_argument("--paired", action="append", default=[], help="a score JSON of the same episodes to compare with")
     ap.add_argument("--out", help="write the per-episode results here (JSON)")
     args = ap.parse_args()
     planner = {k: v for k, v in (("d_model", args.planner_width), ("num_layers", args.planner_layers)) if v is not None}
-    odometry = args.positions == "odometry"
-    model, (cfg, layout), seconds, loss = train_oracle(args.steps, args.seed, planner, odometry)
-    records = score_oracle(model, cfg, layout, args.episodes, odometry)
+    odometry, views = args.positions == "odometry", args.tokens == "views"
+    if views and not odometry:
+        raise SystemExit("--tokens views needs --positions odometry (a view token has no coordinate features).")
+    model, (cfg, layout), seconds, loss = train_oracle(args.steps, args.seed, planner, odometry, views)
+    records = score_oracle(model, cfg, layout, args.episodes, odometry, views)
     returns = [r["metrics"]["return"] for r in records]
     m, se = mean_se(returns)
     steps = [r["steps"] for r in records]
-    print(f"oracle-belief planner ({args.steps} steps, seed {args.seed}, positions {args.positions}, planner {cfg.model.planner_args}): trained in {seconds:.0f} s, final diffusion loss {loss:.4f}")
+    print(f"oracle-belief planner ({args.steps} steps, seed {args.seed}, positions {args.positions}, tokens {args.tokens}, planner {cfg.model.planner_args}): trained in {seconds:.0f} s, final diffusion loss {loss:.4f}")
     print(f"Return over {len(returns)} episodes: {m:.4f} ± {se:.4f}; successes {sum(r == 1.0 for r in returns)}; "
           f"mean steps played {sum(steps) / len(steps):.2f}")
     for path in args.paired:

@@ -60,7 +60,7 @@ def main() -> None:
     if paired is not None:
         ref = json.loads(args.paired.read_text())
         who = ref.get("label") or ref["agent"]
-        head += [f"Success − {who}, paired (points)", f"Return − {who}, paired"]
+        head += [f"Δ Success vs {who} (points)", f"Δ Return vs {who}"]
     head.append("Episodes")
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" + "---:|" * (len(head) - 1))

@@ -45,3 +45,17 @@ def test_the_odometry_walk_visits_every_cell_and_ends_on_the_agent():
         assert set(path.tolist()) == set(range(81))
         assert all(path[j] + step[int(ms[j])] == path[j + 1] for j in range(len(cs)))
         assert not m[:-len(cs)].any() and m[-len(cs):].all()  # left-padded
+
+
+def test_view_tokens_are_the_views_seen_from_each_cell():
+    from oracle_belief import view_context
+
+    env = gymnasium.make("MemoryMaze2D-9x9-v0", split="test", mode="plan", expose_state=True)
+    obs, info = env.reset(seed=3)
+    env.close()
+    st = info["state"]
+    layout = ObsLayout.of(env.observation_space, "dataset")
+    tokens = view_context(st["walls"][None], st["colors"][None], layout)[0]
+    r, c = st["agent"]
+    np.testing.assert_array_equal(tokens[r * 9 + c, layout.columns("view")].reshape(3, 3, 3), obs["view"])
+    assert not tokens[:, layout.columns("goal")].any()
