@@ -1,13 +1,18 @@
 """Diagnostic: how well does the CPU-scale maze planner plan when its memory holds the true map?
 
-The shipped 9x9 CPU configs all land near 0.55 Return, memory or not. This script separates the
-two halves of the problem. It trains the Transformer-memory POMDiffuser of
+This script separates the two halves of the maze problem, reading the map and planning with it. It trains the Transformer-memory POMDiffuser of
 `memorymaze2d-9x9-tf-cpu.toml` (same windows, planner, inverse dynamics, optimizer, schedule and
 EMA) on an *oracle belief* in place of the burn-in context: 81 memory tokens, one per maze cell,
 each holding the cell's wall flag and color, whether the agent and the goal are there and its 2-D
-coordinates (absolute, and relative to the agent and to the goal) (from the dataset's hidden state, `infos/state`). It then scores the model on the test
+coordinates, absolute and relative to the agent and to the goal (from the dataset's hidden state,
+`infos/state`). It then scores the model on the test
 split exactly as `pomdp-bench score` does (same episodes, same harness; the agent reads the map
 through the harness's privileged channel, which only this diagnostic uses).
+
+`--positions odometry` orders the tokens along a walk over every cell that ends on the agent and
+hands the memory the walk's moves, so the Transformer memory's `odometry` gives each token its exact
+offset from the agent; `--tokens views` (with it) makes each cell's token the 3x3 view seen from
+that cell, the stuff plans are made of.
 
 * If the oracle-belief planner scores well, the planner and inverse dynamics can turn a known map
   into plans at this budget, and what is missing is a memory that learns the map from the context.
