@@ -13,12 +13,16 @@ from oracle_belief import oracle_context  # noqa: E402
 from pomdiffuser.training.data import ObsLayout  # noqa: E402
 
 
-def test_oracle_tokens_hold_the_walls_colors_agent_and_goal_of_a_real_map():
+def episode_of_a_test_map() -> tuple[dict, dict, ObsLayout]:
+    """A plan-mode test episode's first observation, its hidden state and the training layout."""
     env = gymnasium.make("MemoryMaze2D-9x9-v0", split="test", mode="plan", expose_state=True)
-    _, info = env.reset(seed=3)
+    obs, info = env.reset(seed=3)
     env.close()
-    st = info["state"]
-    layout = ObsLayout.of(env.observation_space, "dataset")
+    return obs, info["state"], ObsLayout.of(env.observation_space, "dataset")
+
+
+def test_oracle_tokens_hold_the_walls_colors_agent_and_goal_of_a_real_map():
+    _, st, layout = episode_of_a_test_map()
     cells = oracle_context(st["walls"][None], st["colors"][None], st["agent"][None], st["goal"][None], layout)[0]
     assert cells.shape == (81, layout.obs_dim)
     feats = cells[:, layout.columns("view")[:6]]
@@ -50,11 +54,7 @@ def test_the_odometry_walk_visits_every_cell_and_ends_on_the_agent():
 def test_view_tokens_are_the_views_seen_from_each_cell():
     from oracle_belief import view_context
 
-    env = gymnasium.make("MemoryMaze2D-9x9-v0", split="test", mode="plan", expose_state=True)
-    obs, info = env.reset(seed=3)
-    env.close()
-    st = info["state"]
-    layout = ObsLayout.of(env.observation_space, "dataset")
+    obs, st, layout = episode_of_a_test_map()
     tokens = view_context(st["walls"][None], st["colors"][None], layout)[0]
     r, c = st["agent"]
     np.testing.assert_array_equal(tokens[r * 9 + c, layout.columns("view")].reshape(3, 3, 3), obs["view"])
