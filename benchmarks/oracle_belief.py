@@ -31,7 +31,6 @@ import argparse
 import copy
 import dataclasses
 import json
-import math
 import os
 import sys
 import time
@@ -56,6 +55,7 @@ from pomdp_plan_bench.envs.maze.generator import MazeLayout
 from pomdp_plan_bench.scoring.harness import make_task_spec, run_episode, scoring_env_kwargs
 from pomdp_plan_bench.scoring.loading import LoadedAgent
 from pomdp_plan_bench.scoring.protocol import Plan, Privileged
+from pomdp_plan_bench.scoring.results import MetricSummary
 from pomdp_plan_bench.scoring.tasks import task_for
 
 CONFIG = Path(__file__).resolve().parents[1] / "baselines" / "configs" / "memorymaze2d-9x9-tf-cpu.toml"
@@ -261,9 +261,8 @@ def score_oracle(model: torch.nn.Module, cfg: Any, layout: ObsLayout, episodes: 
 
 
 def mean_se(x: list[float]) -> tuple[float, float]:
-    m = sum(x) / len(x)
-    sd = math.sqrt(sum((v - m) ** 2 for v in x) / max(len(x) - 1, 1))
-    return m, sd / math.sqrt(len(x))
+    s = MetricSummary.of(x)
+    return s.mean, s.stderr
 
 
 def main() -> None:

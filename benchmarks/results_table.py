@@ -12,15 +12,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
+
+from pomdp_plan_bench.scoring.results import MetricSummary
 
 
 def mean_se(values: list[float]) -> tuple[float, float]:
-    n = len(values)
-    m = sum(values) / n
-    sd = math.sqrt(sum((v - m) ** 2 for v in values) / (n - 1)) if n > 1 else 0.0
-    return m, sd / math.sqrt(n)
+    """Mean and standard error, as the score files' summaries compute them."""
+    s = MetricSummary.of(values)
+    return s.mean, s.stderr
 
 
 def per_episode(result: dict) -> dict[int, dict[str, float]]:
