@@ -161,3 +161,34 @@ def test_a_transformer_memory_with_odometry_sees_where_a_step_was():
     assert mem(obs, a, mask).tokens.shape == (2, 5, 16)
     with pytest.raises(InvalidModelConfig, match="odometry"):
         TransformerMemory(3, ActionSpec(True, 3), cfg)
+
+
+def test_an_ssm_memory_with_odometry_carries_the_position_in_its_state():
+    from pomdiffuser.memory.odometry import position_from_start
+    from pomdp_plan_bench.errors import InvalidModelConfig
+
+    moves = [[-1, 0], [1, 0], [0, -1], [0, 1]]
+    # positions from the start are causal: right, down, down after a padded step and a start
+    actions = torch.tensor([[2, 0, 3, 1, 1]])
+    valid = torch.tensor([[False, False, True, True, True]])
+    pos = position_from_start(actions, valid, torch.tensor(moves, dtype=torch.float32))
+    torch.testing.assert_close(pos[0], torch.tensor([[0.0, 0.0], [0.0, 0.0], [0.0, 1.0], [1.0, 1.0], [2.0, 1.0]]))
+
+    torch.manual_seed(0)
+    cfg = SSMMemoryConfig(d_model=E, num_layers=2, d_state=4, backend="sequential", state_tokens=True, odometry=moves)
+    mem = SSMMemory(D, ActionSpec(True, 4), cfg).eval()
+    obs, acts, mask = inputs(ActionSpec(True, 4), b=2, l=15)
+    full, last = mem.sequence(obs, acts, mask)
+    expected_last = torch.tensor(moves, dtype=torch.float32)[acts[:, 1:]].sum(1)  # acts[:, t] moves into step t; step 0 has none
+    torch.testing.assert_close(last.position, expected_last)
+    tok, state = mem.prefill(obs[:, :9], acts[:, :9], mask[:, :9])
+    for t in range(9, 15):
+        tok, state = mem.step(obs[:, t], acts[:, t], state)
+        torch.testing.assert_close(tok.tokens[:, 0], full[:, t], atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(state.position, last.position)
+    # the same views along two paths that end in different places give different beliefs
+    other = acts.clone()
+    other[:, 1:] = 3 - other[:, 1:]
+    assert not torch.allclose(mem(obs, other, mask).tokens, mem(obs, acts, mask).tokens)
+    with pytest.raises(InvalidModelConfig, match="odometry"):
+        SSMMemory(D, ActionSpec(False, 2), cfg)

@@ -31,6 +31,7 @@ from torch import nn
 from pomdiffuser.batch import prev_action_valid
 from pomdiffuser.layers import ActionSpec, ObsActionEmbedding, gc_paused, step_prev_action
 from pomdiffuser.memory.base import Memory, MemoryTokens
+from pomdiffuser.memory.odometry import check_odometry, odometry_rows, position_embedding, position_from_start
 from pomdiffuser.memory.selective_scan import selective_scan
 from pomdp_plan_bench.errors import InvalidModelConfig
 
@@ -242,6 +243,20 @@ class SSMMemoryConfig:
     # a d_model projection of a d_inner x d_state state; the state tokens hand the planner the whole
     # belief of eq. 5 (the paper probes "the final hidden state"), still O(1) in the context length.
     state_tokens: bool = False
+    # Odometry (as in TransformerMemoryConfig): one displacement per discrete action. Set, every
+    # step's input also carries its position dead-reckoned from where the sequence began, so the
+    # state can file what it sees by where; the state carries the position on (`SSMMemoryState`).
+    odometry: tuple[tuple[float, ...], ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "odometry", odometry_rows(self.odometry))
+
+
+class SSMMemoryState(NamedTuple):
+    """What `step` continues from: each block's state, and where the last step was (odometry)."""
+
+    blocks: list[SSMState]
+    position: torch.Tensor  # (B, P): the last step's dead-reckoned position; P = 0 without odometry
 
 
 class SSMMemory(Memory):
@@ -273,45 +288,60 @@ class SSMMemory(Memory):
         if config.state_tokens:
             d_inner = config.expand * config.d_model
             self.state_proj = nn.Sequential(nn.Linear(d_inner, config.d_model), RMSNorm(config.d_model))
+        displacement = check_odometry(config.odometry, action) if config.odometry else torch.zeros(0, 0)
+        self.register_buffer("displacement", displacement, persistent=False)
 
-    def _tokens(self, out: torch.Tensor, states: list[SSMState]) -> MemoryTokens:
+    def _tokens(self, out: torch.Tensor, state: SSMMemoryState) -> MemoryTokens:
         """The belief tokens from the last output (B, 1, E) and the blocks' states."""
         if self.config.state_tokens:
             # (B, d_inner, d_state) -> d_state tokens of width d_inner -> E
-            out = torch.cat([out, self.state_proj(states[-1].ssm.transpose(1, 2))], dim=1)
+            out = torch.cat([out, self.state_proj(state.blocks[-1].ssm.transpose(1, 2))], dim=1)
         return MemoryTokens(out, torch.ones(out.shape[:2], dtype=torch.bool, device=out.device))
 
-    def prefill(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> tuple[MemoryTokens, list[SSMState]]:
-        out, states = self.sequence(obs, prev_actions, mask)
-        return self._tokens(out[:, -1:], states), states
+    def prefill(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> tuple[MemoryTokens, SSMMemoryState]:
+        out, state = self.sequence(obs, prev_actions, mask)
+        return self._tokens(out[:, -1:], state), state
 
-    def initial_state(self, batch_size: int, device: torch.device | str) -> list[SSMState]:
-        return [m.initial_state(batch_size, device) for m in self.mixers]
+    def initial_state(self, batch_size: int, device: torch.device | str) -> SSMMemoryState:
+        position = torch.zeros(batch_size, self.displacement.shape[1], device=device)
+        return SSMMemoryState([m.initial_state(batch_size, device) for m in self.mixers], position)
+
+    def _embed(self, obs: torch.Tensor, prev_actions: torch.Tensor, valid_prev: torch.Tensor,
+               start: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The per-step inputs (B, L, E) and, with odometry, each step's position (B, L, P)."""
+        x = self.embed(obs, prev_actions, valid_prev)
+        if not self.config.odometry:
+            return x, None
+        pos = position_from_start(prev_actions, valid_prev, self.displacement, start)
+        return x + position_embedding(pos, self.d_model), pos
 
     def sequence(
-        self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor, state: list[SSMState] | None = None
-    ) -> tuple[torch.Tensor, list[SSMState]]:
-        x = self.embed(obs, prev_actions, prev_action_valid(mask))
-        states = state if state is not None else [None] * len(self.mixers)
-        new_states = []
-        for norm, mixer, s in zip(self.norms, self.mixers, states):
+        self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor, state: SSMMemoryState | None = None
+    ) -> tuple[torch.Tensor, SSMMemoryState]:
+        state = state if state is not None else self.initial_state(obs.shape[0], obs.device)
+        x, pos = self._embed(obs, prev_actions, prev_action_valid(mask), state.position)
+        new_blocks = []
+        for norm, mixer, s in zip(self.norms, self.mixers, state.blocks):
             y, s = mixer(norm(x), mask, s)
             x = x + y
-            new_states.append(s)
-        return self.norm_out(x), new_states
+            new_blocks.append(s)
+        position = state.position if pos is None else pos[:, -1]
+        return self.norm_out(x), SSMMemoryState(new_blocks, position)
 
     def forward(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> MemoryTokens:
         return self.prefill(obs, prev_actions, mask)[0]
 
     def step(
-        self, obs_t: torch.Tensor, prev_action_t: torch.Tensor | None, state: list[SSMState]
-    ) -> tuple[MemoryTokens, list[SSMState]]:
+        self, obs_t: torch.Tensor, prev_action_t: torch.Tensor | None, state: SSMMemoryState
+    ) -> tuple[MemoryTokens, SSMMemoryState]:
         b = obs_t.shape[0]
         prev, valid = step_prev_action(self.embed.act.action, prev_action_t, b, obs_t.device)
-        x = self.embed(obs_t, prev, valid)
-        new_states = []
-        for norm, mixer, s in zip(self.norms, self.mixers, state):
+        x, pos = self._embed(obs_t[:, None], prev[:, None], valid[:, None], state.position)
+        x = x[:, 0]
+        new_blocks = []
+        for norm, mixer, s in zip(self.norms, self.mixers, state.blocks):
             y, s = mixer.step(norm(x), s)
             x = x + y
-            new_states.append(s)
-        return self._tokens(self.norm_out(x)[:, None], new_states), new_states
+            new_blocks.append(s)
+        new = SSMMemoryState(new_blocks, state.position if pos is None else pos[:, 0])
+        return self._tokens(self.norm_out(x)[:, None], new), new

@@ -14,7 +14,9 @@ from pomdiffuser.layers import (
     sinusoidal_embedding,
 )
 from pomdiffuser.memory.base import Memory, MemoryTokens
-from pomdp_plan_bench.errors import InvalidModelConfig
+from pomdiffuser.memory.odometry import check_odometry, dead_reckoning, odometry_rows, position_embedding
+
+__all__ = ["TransformerMemory", "TransformerMemoryConfig", "dead_reckoning"]
 
 
 @dataclass(frozen=True)
@@ -33,17 +35,7 @@ class TransformerMemoryConfig:
     odometry: tuple[tuple[float, ...], ...] = ()
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "odometry", tuple(tuple(float(v) for v in row) for row in self.odometry))
-        if len({len(row) for row in self.odometry}) > 1:
-            raise InvalidModelConfig(f"odometry rows must all have the same length, got {self.odometry}.")
-
-
-def dead_reckoning(prev_actions: torch.Tensor, valid_prev: torch.Tensor, displacement: torch.Tensor) -> torch.Tensor:
-    """(B, L) actions a_{t-1} into each step, (B, L) their validity, (A, P) displacement per action ->
-    (B, L, P) the position of each step relative to the last one (which is at 0)."""
-    moves = displacement[prev_actions] * valid_prev[..., None].to(displacement.dtype)  # (B, L, P): the move into step t
-    after = moves.flip(1).cumsum(1).flip(1) - moves  # sum of the moves into steps t+1..L-1
-    return -after
+        object.__setattr__(self, "odometry", odometry_rows(self.odometry))
 
 
 class TransformerMemory(Memory):
@@ -76,18 +68,11 @@ class TransformerMemory(Memory):
         self.encoder = nn.TransformerEncoder(layer, config.num_layers, enable_nested_tensor=False)
         self.norm = nn.LayerNorm(config.d_model)
         if config.odometry:
-            if not action.discrete or len(config.odometry) != action.n:
-                raise InvalidModelConfig(f"odometry needs one displacement per discrete action ({action.n}), "
-                                         f"got {len(config.odometry)} rows for a {'discrete' if action.discrete else 'Box'} action.")
-            self.register_buffer("displacement", torch.tensor(config.odometry, dtype=torch.float32), persistent=False)
+            self.register_buffer("displacement", check_odometry(config.odometry, action), persistent=False)
 
     def position_embedding(self, prev_actions: torch.Tensor, valid_prev: torch.Tensor) -> torch.Tensor:
         """(B, L, d_model) sinusoids of each step's dead-reckoned position, d_model / P features per axis."""
-        pos = dead_reckoning(prev_actions, valid_prev, self.displacement)
-        axes = pos.shape[-1]
-        width = self.d_model // axes
-        emb = torch.cat([sinusoidal_embedding(pos[..., i], width, max_period=64.0) for i in range(axes)], dim=-1)
-        return nn.functional.pad(emb, (0, self.d_model - emb.shape[-1]))
+        return position_embedding(dead_reckoning(prev_actions, valid_prev, self.displacement), self.d_model)
 
     def sequence(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, None]:
         n = self.config.max_len
