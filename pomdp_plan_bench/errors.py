@@ -40,6 +40,14 @@ class AgentError(PomdpBenchError, ValueError):
     """An agent string that does not resolve, a factory or checkpoint that fails, or a bad plan."""
 
 
+class TamperedResult(PomdpBenchError, ValueError):
+    """A result file whose digest, signature or per-episode values do not match its numbers."""
+
+
+class AgentFailed(PomdpBenchError, RuntimeError):
+    """Scored episodes failed (the agent raised, hung, died or planned badly); the result records why."""
+
+
 class SplitLeak(PomdpBenchError, ValueError):
     """A training dataset card uses the split that scoring evaluates on."""
 

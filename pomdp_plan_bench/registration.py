@@ -3,10 +3,16 @@
 Entry points are strings, so registering imports none of the env modules (pybullet, MNIST loading)
 until an env is made. Truncation is the env's own business (it differs between `mode="plan"` and
 `mode="explore"`), so no id sets `max_episode_steps`.
+
+Each id carries its task spec (``pomdp_plan_bench.scoring.tasks.Task``, declared beside the env
+family), which is how scoring finds it. A third-party package registers its own task the same way::
+
+    pomdp_plan_bench.registration.register("MyTask-v0", "my_pkg.env:MyEnv", task=MyTask())
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import gymnasium
 
@@ -14,6 +20,9 @@ _MAZE = "pomdp_plan_bench.envs.maze.env:MemoryMaze2DEnv"
 _MAZE_VEC = "pomdp_plan_bench.envs.maze.vector_env:MemoryMaze2DVectorEnv"
 _SMNIST = "pomdp_plan_bench.envs.smnist.env:SMNISTEnv"
 _BCM = "pomdp_plan_bench.envs.bcm.env:BlindColorMatchingEnv"
+_MAZE_TASK = "pomdp_plan_bench.envs.maze.task:make_task"
+_SMNIST_TASK = "pomdp_plan_bench.envs.smnist.task:TASK"
+_BCM_TASK = "pomdp_plan_bench.envs.bcm.task:TASK"
 
 
 @dataclass(frozen=True)
@@ -25,36 +34,42 @@ class EnvEntry:
     kwargs: dict = field(default_factory=dict)
     vector_entry_point: str | None = None
     summary: str = ""
+    task: str = ""  # "module:attr" of its task spec (a Task, or a function(kwargs) -> Task)
 
 
 ENTRIES: tuple[EnvEntry, ...] = (
     EnvEntry("MemoryMaze2D-9x9-v0", _MAZE, {"size": 9}, _MAZE_VEC,
-             "9x9 procedural maze, 3x3 RGB view, 100-step burn-in, goal L1 > 8"),
+             "9x9 procedural maze, 3x3 RGB view, 100-step burn-in, goal L1 > 8", _MAZE_TASK),
     EnvEntry("MemoryMaze2D-15x15-v0", _MAZE, {"size": 15}, _MAZE_VEC,
-             "15x15 procedural maze, 3x3 RGB view, 300-step burn-in, goal L1 > 12"),
+             "15x15 procedural maze, 3x3 RGB view, 300-step burn-in, goal L1 > 12", _MAZE_TASK),
     EnvEntry("MemoryMaze2D-9x9-LongHorizon-v0", _MAZE, {"size": 9, "goal_threshold": 5, "horizon": 256}, _MAZE_VEC,
-             "9x9 maze with a long planning horizon, goal L1 > 5"),
+             "9x9 maze with a long planning horizon, goal L1 > 5", _MAZE_TASK),
     EnvEntry("SMNIST-v0", _SMNIST, {"resolution": 28}, None,
-             "superimposed MNIST, 28x28 inputs, 1,568-step context, 784-step plan"),
+             "superimposed MNIST, 28x28 inputs, 1,568-step context, 784-step plan", _SMNIST_TASK),
     EnvEntry("SMNIST-3.5k-v0", _SMNIST, {"resolution": 42}, None,
-             "superimposed MNIST, inputs upscaled to 42x42, 3,528-step context, 784-step plan"),
+             "superimposed MNIST, inputs upscaled to 42x42, 3,528-step context, 784-step plan", _SMNIST_TASK),
     EnvEntry("SMNIST-6.2k-v0", _SMNIST, {"resolution": 56}, None,
-             "superimposed MNIST, inputs upscaled to 56x56, 6,272-step context, 784-step plan"),
+             "superimposed MNIST, inputs upscaled to 56x56, 6,272-step context, 784-step plan", _SMNIST_TASK),
     EnvEntry("BlindColorMatching-v0", _BCM, {}, None,
-             "PyBullet KUKA iiwa, 3 cubes onto 3 tiles by color, 22-dim blind observation"),
+             "PyBullet KUKA iiwa, 3 cubes onto 3 tiles by color, 22-dim blind observation", _BCM_TASK),
     EnvEntry("BlindColorMatching-MDP-v0", _BCM, {"observation": "mdp"}, None,
-             "BlindColorMatching with the full 43-dim state (oracle and debugging use)"),
+             "BlindColorMatching with the full 43-dim state (oracle and debugging use)", _BCM_TASK),
 )
 
 
+def register(id: str, entry_point: Any, task: Any, **kwargs: Any) -> None:
+    """Register env `id` with gymnasium (``gymnasium.register(id, entry_point, **kwargs)``) and attach
+    its task spec (a Task, a function(env kwargs) -> Task, or a "module:attr" naming one), so that
+    `pomdp-bench score` and `leaderboard` work on it. Safe to call again for the same id."""
+    from pomdp_plan_bench.scoring.tasks import register_task
+
+    if id not in gymnasium.registry:
+        gymnasium.register(id=id, entry_point=entry_point, **kwargs)
+    register_task(id, task)
+
+
 def register_envs() -> None:
-    """Register every id; safe to call more than once."""
+    """Register every id of the suite; safe to call more than once."""
     for entry in ENTRIES:
-        if entry.id in gymnasium.registry:
-            continue
-        gymnasium.register(
-            id=entry.id,
-            entry_point=entry.entry_point,
-            vector_entry_point=entry.vector_entry_point,
-            kwargs=dict(entry.kwargs),
-        )
+        register(entry.id, entry.entry_point, entry.task, vector_entry_point=entry.vector_entry_point,
+                 kwargs=dict(entry.kwargs))

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from pomdp_plan_bench.agents import maze_map
-from pomdp_plan_bench.agents.memoryless import MazeMemoryless, family
+from pomdp_plan_bench.agents.memoryless import MazeMemoryless
 from pomdp_plan_bench.agents.random_agent import _no_checkpoint
 from pomdp_plan_bench.contract import Context
 from pomdp_plan_bench.errors import AgentError
@@ -79,17 +79,21 @@ class SMNISTContextOracle:
         return Plan(actions=(target / ACTION_SCALE).astype(np.float32).reshape(-1, 1))
 
 
-def make(task: TaskSpec, checkpoint: Path | None, seed: int) -> Any:
-    """Factory (see pomdp_plan_bench.scoring.protocol.AgentFactory); takes no checkpoint."""
+def maze(task: TaskSpec, checkpoint: Path | None, seed: int) -> MazeContextOracle:
+    """Factory of the maze context-oracle (named by the maze task spec); takes no checkpoint."""
     _no_checkpoint("context-oracle", checkpoint)
-    kind = family(task)
-    if kind == "maze":
-        return MazeContextOracle(task)
-    if kind == "smnist":
-        return SMNISTContextOracle(task)
-    if kind == "bcm":
-        # imported here: it loads pybullet, which the maze and SMNIST agents do not need
-        from pomdp_plan_bench.agents.bcm_context_oracle import BCMContextOracle
+    return MazeContextOracle(task)
 
-        return BCMContextOracle(task)
-    raise AgentError(f"agent 'context-oracle' has no planner for {task.env_id} (task family {kind!r}); it covers the mazes, SMNIST and BlindColorMatching.")
+
+def smnist(task: TaskSpec, checkpoint: Path | None, seed: int) -> SMNISTContextOracle:
+    """Factory of the SMNIST context-oracle (named by the SMNIST task spec); takes no checkpoint."""
+    _no_checkpoint("context-oracle", checkpoint)
+    return SMNISTContextOracle(task)
+
+
+def bcm(task: TaskSpec, checkpoint: Path | None, seed: int) -> Any:
+    """Factory of the BlindColorMatching context-oracle; imported here: it loads pybullet."""
+    _no_checkpoint("context-oracle", checkpoint)
+    from pomdp_plan_bench.agents.bcm_context_oracle import BCMContextOracle
+
+    return BCMContextOracle(task)

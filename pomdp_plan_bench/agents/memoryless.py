@@ -20,15 +20,7 @@ import numpy as np
 from pomdp_plan_bench.agents import maze_map
 from pomdp_plan_bench.agents.random_agent import _no_checkpoint
 from pomdp_plan_bench.contract import Context
-from pomdp_plan_bench.errors import AgentError
 from pomdp_plan_bench.scoring.protocol import Plan, TaskSpec
-
-
-def family(task: TaskSpec) -> str:
-    """The task family name of `task` ("maze", "smnist", "bcm", ...)."""
-    from pomdp_plan_bench.scoring.tasks import task_for
-
-    return task_for(task.env_id).name
 
 
 class MazeMemoryless:
@@ -55,7 +47,7 @@ class SMNISTMemoryless:
         from pomdp_plan_bench.envs.smnist.metrics import mean_superposition
         from pomdp_plan_bench.envs.smnist.mnist_source import load_split
 
-        mnist_dir = task.env_spec.kwargs.get("mnist_dir")
+        mnist_dir = task.env_kwargs.get("mnist_dir")
         mean = mean_superposition(load_split("train", mnist_dir).images)  # (784,) in [0, 2]
         self.actions = np.clip(mean / ACTION_SCALE, 0.0, 1.0).astype(np.float32).reshape(-1, 1)
 
@@ -88,14 +80,19 @@ class BCMMemoryless:
         return Plan(actions=np.repeat(action[None], self.task.horizon, axis=0))
 
 
-def make(task: TaskSpec, checkpoint: Path | None, seed: int) -> Any:
-    """Factory (see pomdp_plan_bench.scoring.protocol.AgentFactory); takes no checkpoint."""
+def maze(task: TaskSpec, checkpoint: Path | None, seed: int) -> MazeMemoryless:
+    """Factory of the maze memoryless planner (named by the maze task spec); takes no checkpoint."""
     _no_checkpoint("memoryless", checkpoint)
-    kind = family(task)
-    if kind == "maze":
-        return MazeMemoryless(task)
-    if kind == "smnist":
-        return SMNISTMemoryless(task)
-    if kind == "bcm":
-        return BCMMemoryless(task)
-    raise AgentError(f"agent 'memoryless' has no planner for {task.env_id} (task family {kind!r}); it covers the mazes, SMNIST and BlindColorMatching.")
+    return MazeMemoryless(task)
+
+
+def smnist(task: TaskSpec, checkpoint: Path | None, seed: int) -> SMNISTMemoryless:
+    """Factory of the SMNIST memoryless planner; takes no checkpoint."""
+    _no_checkpoint("memoryless", checkpoint)
+    return SMNISTMemoryless(task)
+
+
+def bcm(task: TaskSpec, checkpoint: Path | None, seed: int) -> BCMMemoryless:
+    """Factory of the BlindColorMatching memoryless planner; takes no checkpoint."""
+    _no_checkpoint("memoryless", checkpoint)
+    return BCMMemoryless(task)

@@ -9,6 +9,7 @@ plan, and the observations it saw are the predicted observations, so on the maze
 """
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
 from typing import Any
 
@@ -23,10 +24,14 @@ from pomdp_plan_bench.scoring.protocol import Plan, Privileged, TaskSpec
 
 
 class OracleAgent:
-    """Plans by running the expert on a twin env rebuilt from the privileged channel."""
+    """Plans by running the task's oracle hook on a twin env rebuilt from the privileged channel."""
 
     def __init__(self, task: TaskSpec) -> None:
+        from pomdp_plan_bench.scoring.tasks import task_for
+
         self.task = task
+        module, _, name = task_for(task.env_id).oracle.partition(":")
+        self._hook = getattr(importlib.import_module(module), name)
         self._twin: gymnasium.Env | None = None
         self._twin_kwargs: dict | None = None
 
@@ -37,38 +42,7 @@ class OracleAgent:
                         privileged: Privileged) -> Plan:
         env = self._twin_for(privileged)
         obs, info = env.reset(seed=privileged.seed)
-        if hasattr(env.unwrapped, "expert_actions"):
-            return self._replay_tail(env, context)
-        if len(context) != len(info["context"]):
-            # Closed loop: the twin must first replay the steps already played (in the context tail).
-            for action in np.asarray(context.actions)[len(info["context"]):]:
-                obs, _, terminated, truncated, info = env.step(_as_action(action, env.action_space))
-        expert = make_expert(env)
-        expert.reset(env, seed=privileged.seed)
-        actions, seen = [], []
-        for _ in range(self.task.horizon):
-            action = expert.act(obs, info)
-            seen.append(obs)
-            actions.append(np.asarray(action))
-            obs, _, terminated, truncated, info = env.step(action)
-            if terminated or truncated:
-                break
-        return Plan(actions=np.stack(actions).astype(_action_dtype(self.task.action_space)),
-                    observations=_stack(seen))
-
-    def _replay_tail(self, env: gymnasium.Env, context: Context) -> Plan:
-        """BlindColorMatching: the tail of the expert run the env's plan-mode reset replayed.
-
-        That env runs its expert to the end at reset and replays the first T - horizon steps as
-        the context; the expert bound mid-episode would start exploring afresh, so the oracle's
-        plan is the rest of that same run (it solves the episode by construction).
-        """
-        actions = env.unwrapped.expert_actions()  # (T, 8)
-        start = len(context)
-        tail = np.asarray(actions[start:start + self.task.horizon], dtype=_action_dtype(self.task.action_space))
-        if len(tail) == 0:
-            raise AgentError(f"agent 'oracle': the expert run of this episode ends inside the context (step {start}).")
-        return Plan(actions=tail)
+        return self._hook(env, obs, info, context, self.task.horizon, privileged.seed)
 
     def _twin_for(self, privileged: Privileged) -> gymnasium.Env:
         # One twin per agent (made lazily, kept across episodes): making a pybullet scene is slow.
@@ -78,6 +52,41 @@ class OracleAgent:
             self._twin = gymnasium.make(privileged.env_id, **privileged.env_kwargs)
             self._twin_kwargs = dict(privileged.env_kwargs)
         return self._twin
+
+
+def expert_rollout(env: gymnasium.Env, obs: Any, info: dict, context: Context, horizon: int, seed: int) -> Plan:
+    """The default oracle hook: the env's scripted expert plays the twin (just reset with the
+    episode's seed, giving `obs`, `info`) to the end; closed loop, it first replays the steps already played."""
+    if len(context) != len(info["context"]):
+        # Closed loop: the twin must first replay the steps already played (in the context tail).
+        for action in np.asarray(context.actions)[len(info["context"]):]:
+            obs, _, terminated, truncated, info = env.step(_as_action(action, env.action_space))
+    expert = make_expert(env)
+    expert.reset(env, seed=seed)
+    actions, seen = [], []
+    for _ in range(horizon):
+        action = expert.act(obs, info)
+        seen.append(obs)
+        actions.append(np.asarray(action))
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    return Plan(actions=np.stack(actions).astype(_action_dtype(env.action_space)), observations=_stack(seen))
+
+
+def replay_expert_tail(env: gymnasium.Env, obs: Any, info: dict, context: Context, horizon: int, seed: int) -> Plan:
+    """The BlindColorMatching oracle hook: the tail of the expert run the env's plan-mode reset replayed.
+
+    That env runs its expert to the end at reset and replays the first T - horizon steps as
+    the context; the expert bound mid-episode would start exploring afresh, so the oracle's
+    plan is the rest of that same run (it solves the episode by construction).
+    """
+    actions = env.unwrapped.expert_actions()  # (T, 8)
+    start = len(context)
+    tail = np.asarray(actions[start:start + horizon], dtype=_action_dtype(env.action_space))
+    if len(tail) == 0:
+        raise AgentError(f"agent 'oracle': the expert run of this episode ends inside the context (step {start}).")
+    return Plan(actions=tail)
 
 
 def _as_action(action: np.ndarray, space: gymnasium.Space) -> Any:

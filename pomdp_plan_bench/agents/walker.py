@@ -19,7 +19,6 @@ from typing import Any
 import numpy as np
 
 from pomdp_plan_bench.agents import maze_map
-from pomdp_plan_bench.agents.memoryless import family
 from pomdp_plan_bench.agents.random_agent import _no_checkpoint
 from pomdp_plan_bench.contract import Context
 from pomdp_plan_bench.envs.maze.generator import FLOOR_COLOR
@@ -69,7 +68,6 @@ class MazeWalker:
 def make(task: TaskSpec, checkpoint: Path | None, seed: int) -> MazeWalker:
     """Factory (see pomdp_plan_bench.scoring.protocol.AgentFactory); takes no checkpoint."""
     _no_checkpoint("walker", checkpoint)
-    kind = family(task)
-    if kind != "maze":
-        raise AgentError(f"agent 'walker' has no planner for {task.env_id} (task family {kind!r}); it walks the mazes only.")
+    if task.family != "maze":
+        raise AgentError(f"agent 'walker' has no planner for {task.env_id} (task family {task.family!r}); it walks the mazes only.")
     return MazeWalker(seed)

@@ -1,9 +1,11 @@
 """The agent protocol: what a planner is given, what it returns, and how it is built.
 
 A planner sees exactly three things per planning call: the burn-in :class:`Context`, the current
-observation and the goal (``obs["goal"]`` for the mazes, ``None`` for tasks without one). It never
-gets the env object, its ``info`` dict or its hidden state; every array it gets is a read-only copy.
-It answers with a :class:`Plan`. See docs/agent_protocol.md for a worked example.
+observation and the goal (``obs["goal"]`` for the mazes, ``None`` for tasks without one). It runs in
+its own process (``scoring.agent_process``) and never gets the env object, its ``info`` dict, its
+hidden state or the registry; every array it gets is a read-only copy. It answers with a
+:class:`Plan`, which :func:`validate_plan` checks. See docs/agent_protocol.md for a worked example
+and the message format.
 """
 from __future__ import annotations
 
@@ -43,11 +45,12 @@ class TaskSpec:
     """What an agent factory learns about the task it will be scored on (no env object)."""
 
     env_id: str  # e.g. "MemoryMaze2D-9x9-v0"
-    env_spec: gymnasium.envs.registration.EnvSpec  # the registered spec (kwargs included)
+    env_kwargs: dict  # a copy of the registered kwargs (e.g. {"size": 9}), never the live spec
     observation_space: gymnasium.Space
     action_space: gymnasium.Space
     horizon: int  # the number of plan steps the env allows before it truncates
     has_goal: bool  # True where `plan` is given a goal (the mazes)
+    family: str = "generic"  # the task family ("maze", "smnist", "bcm", or a plug-in's name)
 
 
 @dataclass(frozen=True)
@@ -103,3 +106,69 @@ def readonly_copy(value: Any) -> Any:
         arr.setflags(write=False)
         return arr
     raise TypeError(f"cannot hand a {type(value).__name__} to an agent; expected arrays, dicts of arrays or a Context")
+
+
+def validate_plan(plan: Any, task: TaskSpec, agent: str) -> Plan:
+    """Return a copy of `plan` if it is a well-formed Plan for `task`; else raise AgentError saying what is wrong."""
+    from pomdp_plan_bench.errors import AgentError
+
+    where = f"agent {agent!r} on {task.env_id}"
+    if not isinstance(plan, Plan):
+        raise AgentError(f"{where}: plan() returned a {type(plan).__name__}, expected a pomdp_plan_bench.scoring.Plan.")
+    actions = np.asarray(plan.actions)
+    space = task.action_space
+    want_shape = tuple(space.shape or ())
+    if actions.ndim != 1 + len(want_shape) or tuple(actions.shape[1:]) != want_shape or len(actions) == 0:
+        expected = "(H,)" if not want_shape else f"(H, {', '.join(map(str, want_shape))})"
+        raise AgentError(f"{where}: plan actions have shape {actions.shape}, expected {expected} "
+                         f"with H >= 1 (H = {task.horizon} for the full horizon).")
+    if isinstance(space, gymnasium.spaces.Discrete):
+        if not np.issubdtype(actions.dtype, np.integer):
+            raise AgentError(f"{where}: plan actions have dtype {actions.dtype}, expected an integer dtype for {space}; "
+                             f"use np.asarray(actions, dtype=np.int64).")
+        low, high = int(space.start), int(space.start + space.n - 1)
+        bad = (actions < low) | (actions > high)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise AgentError(f"{where}: plan action {k} is {actions[k]}, outside {space} (expected {low}..{high}).")
+    elif isinstance(space, gymnasium.spaces.Box):
+        if not np.issubdtype(actions.dtype, np.floating):
+            raise AgentError(f"{where}: plan actions have dtype {actions.dtype}, expected a floating dtype for {space}.")
+        bad_steps = ~np.isfinite(actions).reshape(len(actions), -1).all(axis=1)
+        if bad_steps.any():
+            raise AgentError(f"{where}: plan action {int(np.argmax(bad_steps))} is NaN or infinite; every action must be finite.")
+        out = ((actions < space.low) | (actions > space.high)).reshape(len(actions), -1).any(axis=1)
+        if out.any():
+            k = int(np.argmax(out))
+            raise AgentError(f"{where}: plan action {k} = {actions[k]} lies outside the action space "
+                             f"[{space.low.min()}, {space.high.max()}]; clip it.")
+    if plan.observations is not None:
+        _validate_predicted(plan.observations, task, len(actions), where)
+    # Copies: the harness scores the plan after the agent has run on, and must not see it change.
+    predicted = plan.observations
+    if predicted is not None:
+        predicted = {k: np.array(v) for k, v in predicted.items()} if isinstance(predicted, dict) else np.array(predicted)
+    return Plan(actions=np.array(actions), observations=predicted)
+
+
+def _validate_predicted(observations: Any, task: TaskSpec, horizon: int, where: str) -> None:
+    from pomdp_plan_bench.errors import AgentError
+
+    space = task.observation_space
+    pairs = []
+    if isinstance(space, gymnasium.spaces.Dict):
+        if not isinstance(observations, dict) or not observations:
+            raise AgentError(f"{where}: plan observations must be a dict of (H, ...) arrays with keys from "
+                             f"{list(space.spaces)}, got {type(observations).__name__}.")
+        for key, value in observations.items():
+            if key not in space.spaces:
+                raise AgentError(f"{where}: plan observations have key {key!r}; the observation space has {list(space.spaces)}.")
+            pairs.append((key, value, space.spaces[key]))
+    else:
+        pairs.append(("observations", observations, space))
+    for key, value, sub in pairs:
+        arr = np.asarray(value)
+        if arr.shape != (horizon, *sub.shape):
+            raise AgentError(f"{where}: plan {key} have shape {arr.shape}, expected {(horizon, *sub.shape)} (one per plan action).")
+        if not np.issubdtype(arr.dtype, np.number) or not np.isfinite(arr).all():
+            raise AgentError(f"{where}: plan {key} must be finite numbers (dtype {arr.dtype}).")

@@ -5,7 +5,7 @@ the first ``reference_episodes(env_id)`` test episodes (100; 32 for BlindColorMa
 seed ``REFERENCE_PROTOCOL["seed"]``, open loop, as written
 by ``python -m pomdp_plan_bench.scoring.compute_references`` (which recomputes and prints the table);
 ``tests/scoring/test_references.py`` recomputes them. The normalized score of a result is
-``100 * (score - random) / (oracle - random)`` on the env's primary metric (``tasks.task_for``):
+``100 * (score - random) / (oracle - random)`` on the env's primary metric (its task spec, ``tasks.task_for``):
 0 for the random agent, 100 for the oracle, whichever way the metric points.
 """
 from __future__ import annotations
@@ -74,11 +74,12 @@ REFERENCE_SCORES: dict[str, dict[str, dict[str, float]]] = {
 
 
 def _canonical(env_id: str) -> str:
+    from pomdp_plan_bench.errors import InvalidEnvArgument
     from pomdp_plan_bench.scoring.tasks import resolve_spec
 
     try:
         return resolve_spec(env_id).id
-    except (gymnasium.error.Error, ImportError):
+    except (gymnasium.error.Error, ImportError, InvalidEnvArgument):
         return env_id
 
 

@@ -1,6 +1,15 @@
-"""The records a scoring run produces, and their JSON form (written atomically)."""
+"""The records a scoring run produces, and their JSON form (written atomically, with a digest).
+
+Each result file carries ``digest``: the sha256 of its canonical JSON (sorted keys, no spaces)
+without the ``digest`` and ``signature`` fields, so it covers the metrics, every per-episode value,
+the env spec and kwargs, the protocol and the package version. With ``POMDP_BENCH_RESULT_KEY`` set,
+``signature`` is an HMAC-SHA256 of the same bytes under that key: a digest shows an edit made
+without recomputing it, a signature also one made by someone without the key.
+"""
 from __future__ import annotations
 
+import hashlib
+import hmac
 import json
 import math
 import os
@@ -10,9 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from pomdp_plan_bench.errors import DataSourceError
+from pomdp_plan_bench.errors import DataSourceError, TamperedResult
 
-SCHEMA = "pomdp-plan-bench/score/v1"
+SCHEMA = "pomdp-plan-bench/score/v2"
+SCHEMA_V1 = "pomdp-plan-bench/score/v1"  # no digest, no protocol field: read, checked for consistency
+KEY_ENV = "POMDP_BENCH_RESULT_KEY"
 
 
 @dataclass(frozen=True)
@@ -37,7 +48,7 @@ class EpisodeRecord:
     """One scored episode."""
 
     index: int  # position in the run, 0..n-1
-    seed: int  # the env reset seed (test map / configuration index)
+    seed: int  # the env reset seed (test map / configuration index); -1 in a secret-seed run
     status: str  # "ok" or "failed"
     metrics: dict[str, float]
     steps: int  # env steps executed
@@ -58,7 +69,7 @@ class ScoreResult:
     checkpoint_sha256: str | None
     dataset_id: str | None
     seed: int
-    episode_seeds: list[int]
+    episode_seeds: list[int] | None  # None in a secret-seed run (the seeds stay secret)
     replan_every: int | None
     metrics: dict[str, MetricSummary]
     normalized_score: float | None
@@ -70,18 +81,60 @@ class ScoreResult:
     schema: str = SCHEMA
     metric_directions: dict[str, bool] = field(default_factory=dict)  # name -> higher is better
     label: str | None = None  # the method's name on the leaderboard (default: the agent string)
+    protocol: str = "public-test"  # "public-test" (seeds 0..n-1) or "secret" (--secret-seed)
+    secret_sha256: str | None = None  # sha256 of the secret, so its owner can show which one was used
+    env_import: str | None = None  # the id as given ("module:EnvId" for a plug-in), to re-resolve it
+    task_title: str = ""  # the leaderboard section of the task family
+    metric_labels: dict[str, str] = field(default_factory=dict)  # name -> column header
+    limits: dict[str, Any] = field(default_factory=dict)  # the agent's time and memory limits
 
     def to_dict(self) -> dict:
-        return _finite(asdict(self))
+        """The JSON form, with its digest (and signature, with POMDP_BENCH_RESULT_KEY set)."""
+        return seal(_finite(asdict(self)))
 
     def write(self, path: str | Path) -> Path:
         """Write the JSON to `path` atomically (temporary file in the same folder, then rename)."""
         path = Path(path)
+        if path.is_dir():
+            raise DataSourceError(f"--out {path} is a directory; name a file, e.g. {path / 'result.json'}.")
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
-        os.replace(tmp, path)
+        try:
+            tmp.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
         return path
+
+
+def _canonical(data: dict) -> bytes:
+    body = {k: v for k, v in data.items() if k not in ("digest", "signature")}
+    return json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+
+
+def seal(data: dict) -> dict:
+    """`data` with its digest and, where POMDP_BENCH_RESULT_KEY is set, its signature."""
+    data = {k: v for k, v in data.items() if k not in ("digest", "signature")}
+    raw = _canonical(data)
+    data["digest"] = hashlib.sha256(raw).hexdigest()
+    key = os.environ.get(KEY_ENV)
+    if key:
+        data["signature"] = hmac.new(key.encode(), raw, hashlib.sha256).hexdigest()
+    return data
+
+
+def check_seal(data: dict, path: str | Path) -> None:
+    """Raise TamperedResult if a v2 result's digest (or, with the key set, its signature) is wrong."""
+    raw = _canonical(data)
+    if data.get("digest") != hashlib.sha256(raw).hexdigest():
+        raise TamperedResult(f"result file {path} was edited after `pomdp-bench score` wrote it (its digest does not "
+                             f"match its contents); score the agent again instead of editing the file.")
+    key = os.environ.get(KEY_ENV)
+    if key:
+        want = hmac.new(key.encode(), raw, hashlib.sha256).hexdigest()
+        if not isinstance(data.get("signature"), str) or not hmac.compare_digest(data["signature"], want):
+            raise TamperedResult(f"result file {path} is not signed with this leaderboard's {KEY_ENV}; only results "
+                                 f"scored with the key set are accepted.")
 
 
 def _finite(value: Any) -> Any:
@@ -96,7 +149,8 @@ def _finite(value: Any) -> Any:
 
 
 def load_result(path: str | Path) -> dict:
-    """Read a result JSON written by `pomdp-bench score`; raise DataSourceError if it is not one."""
+    """Read a result JSON written by `pomdp-bench score`; raise DataSourceError if it is not one and
+    TamperedResult if its digest shows an edit (a v1 file has none; `leaderboard` checks it otherwise)."""
     path = Path(path)
     try:
         data = json.loads(path.read_text())
@@ -104,6 +158,8 @@ def load_result(path: str | Path) -> dict:
         raise DataSourceError(f"result file {path} does not exist; write one with `pomdp-bench score ENV --agent A --out {path}`.") from None
     except json.JSONDecodeError as e:
         raise DataSourceError(f"result file {path} is not JSON ({e}); expected the output of `pomdp-bench score`.") from None
-    if not isinstance(data, dict) or data.get("schema") != SCHEMA:
+    if not isinstance(data, dict) or data.get("schema") not in (SCHEMA, SCHEMA_V1):
         raise DataSourceError(f"result file {path} has schema {data.get('schema') if isinstance(data, dict) else None!r}, expected {SCHEMA!r}; it was not written by `pomdp-bench score`.")
+    if data["schema"] == SCHEMA:
+        check_seal(data, path)
     return data

@@ -16,7 +16,8 @@ import pytest
 
 from pomdp_plan_bench.contract import Context, check_mode
 from pomdp_plan_bench.errors import EpisodeFinished
-from pomdp_plan_bench.scoring.tasks import TaskProtocol, register_task
+from pomdp_plan_bench.registration import register
+from pomdp_plan_bench.scoring.tasks import Task
 
 FAKE_ID = "ScoringFakeCorridor-v0"
 LENGTH = 8
@@ -67,13 +68,15 @@ class CorridorEnv(gymnasium.Env):
         return self._obs(0.0), float(terminated), terminated, truncated, info
 
 
-class CorridorTask(TaskProtocol):
+class CorridorTask(Task):
     name = "corridor"
 
+    def plan_horizon(self, env: gymnasium.Env) -> int:
+        return env.unwrapped.horizon
 
-if FAKE_ID not in gymnasium.registry:
-    gymnasium.register(FAKE_ID, entry_point=CorridorEnv, disable_env_checker=True)  # reuses its buffer on purpose
-register_task(FAKE_ID, CorridorTask())
+
+# disable_env_checker: it reuses its observation buffer on purpose
+register(FAKE_ID, CorridorEnv, task=CorridorTask(), disable_env_checker=True)
 
 
 @pytest.fixture

@@ -44,12 +44,20 @@ def test_context_using_agent_reaches_every_target(fake_id, agent_module, no_card
 
 
 ISOLATION = """
+import json, pathlib
 import gymnasium
 import numpy as np
 from pomdp_plan_bench.contract import Context
 from pomdp_plan_bench.scoring import Plan
 
-SEEN = []
+LOG = pathlib.Path(__file__).with_suffix(".log")
+
+class _Seen(list):
+    def append(self, item):
+        with LOG.open("a") as f:
+            f.write(json.dumps({k: sorted(v) if isinstance(v, set) else v for k, v in item.items()}) + "\\n")
+
+SEEN = _Seen()
 
 def _leaves(value):
     if isinstance(value, Context):
@@ -91,10 +99,11 @@ def test_agent_gets_only_readonly_copies_and_no_privileged_channel(fake_id, agen
     import spy_agent
 
     assert result.failed == 0, [e.reason for e in result.episodes]
-    assert len(spy_agent.SEEN) == 3
-    for seen in spy_agent.SEEN:
+    seen_all = [json.loads(line) for line in spy_agent.LOG.read_text().splitlines()]
+    assert len(seen_all) == 3
+    for seen in seen_all:
         assert "privileged" not in seen
-        assert seen["kinds"] <= {"ndarray", "NoneType"}
+        assert set(seen["kinds"]) <= {"ndarray", "NoneType"}
         assert not seen["writable"] and not seen["env_reachable"]
 
 
@@ -190,13 +199,15 @@ def make(task, checkpoint, seed):
 
 def test_closed_loop_replans_with_growing_context(fake_id, agent_module, no_cards):
     agent_module("stepper_agent", """
+import pathlib
 import numpy as np
 from pomdp_plan_bench.scoring import Plan
-LENGTHS = []
+LOG = pathlib.Path(__file__).with_suffix(".log")
 def make(task, checkpoint, seed):
     class A:
         def plan(self, context, observation, goal):
-            LENGTHS.append(len(context))
+            with LOG.open("a") as f:
+                f.write(f"{len(context)}\\n")
             target = int(np.asarray(context.observations)[0, 1])
             return Plan(actions=np.array([1 if observation[0] < target else 0], dtype=np.int64))
     return A()
@@ -205,7 +216,8 @@ def make(task, checkpoint, seed):
     import stepper_agent
 
     assert result.metrics["return"].mean == 1.0
-    first = stepper_agent.LENGTHS[: result.episodes[0].steps]
+    lengths = [int(n) for n in stepper_agent.LOG.read_text().split()]
+    first = lengths[: result.episodes[0].steps]
     assert first == list(range(3, 3 + result.episodes[0].steps))
     assert result.replan_every == 1
 
@@ -253,12 +265,12 @@ def test_json_result_schema(fake_id, agent_module, tmp_path, no_cards):
     ckpt = tmp_path / "w.ckpt"
     ckpt.write_bytes(b"weights")
     out = tmp_path / "out" / "result.json"
-    score_to_file(_cfg(fake_id, "walker2:make", episodes=2, checkpoint=str(ckpt), dataset_id="some/data-v0"), out)
+    score_to_file(_cfg(fake_id, "walker2:make", episodes=2, checkpoint=str(ckpt)), out)
     assert [p.name for p in out.parent.iterdir()] == ["result.json"]  # no temporary file left behind
     data = load_result(out)
     assert data["schema"] == SCHEMA
     for key, kind in {"env_id": str, "env_version": int, "env_kwargs": dict, "agent": str, "checkpoint_sha256": str,
-                      "dataset_id": str, "seed": int, "episode_seeds": list, "metrics": dict, "episodes": list,
+                      "seed": int, "episode_seeds": list, "metrics": dict, "episodes": list,
                       "failed": int, "package_version": str, "wall_time_s": float, "hardware": dict}.items():
         assert isinstance(data[key], kind), key
     import hashlib

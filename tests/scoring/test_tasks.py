@@ -3,14 +3,17 @@ import pytest
 
 from pomdp_plan_bench.errors import InvalidEnvArgument
 from pomdp_plan_bench.scoring.protocol import Plan
-from pomdp_plan_bench.scoring.tasks import EpisodeTrace, MazeTask, SMNISTTask, task_for
+from pomdp_plan_bench.envs.maze.task import MazeTask
+from pomdp_plan_bench.envs.smnist.task import SMNISTTask
+from pomdp_plan_bench.scoring.tasks import EpisodeTrace, task_for
 
 
-def _trace(views, plans, rewards, distance, exhausted=False):
+def _trace(views, plans, rewards, distance, exhausted=False, horizon=0, terminated=False):
     obs = [{"view": v, "goal": v} for v in views]
     return EpisodeTrace(env_id="MemoryMaze2D-9x9-v0", env_kwargs={}, seed=0, observations=obs,
                         actions=[0] * len(views), rewards=rewards, reset_info={}, final_info={"distance": distance},
-                        final_observation=obs[-1], plan_exhausted=exhausted, plans=plans)
+                        final_observation=obs[-1], plan_exhausted=exhausted, plans=plans, horizon=horizon,
+                        terminated=terminated)
 
 
 def test_maze_return_eq12_when_the_plan_runs_out():
@@ -48,6 +51,22 @@ def test_maze_mse_uses_only_the_steps_each_plan_played():
     assert out["maze_mse"] == pytest.approx(1 / 3)
 
 
+def test_maze_mse_counts_the_steps_a_short_plan_left_out():
+    task = MazeTask(9)
+    view = np.zeros((3, 3, 3), np.uint8)
+    # A 1-action plan that predicts the current view perfectly: 63 of the 64 planned steps missing.
+    one = Plan(np.zeros(1, np.int64), {"view": view[None]})
+    out = task.episode_metrics(_trace([view], [(0, one)], [0.0], 8, exhausted=True, horizon=64))
+    assert out["maze_mse"] == pytest.approx(63 / 64)
+    # The same plan that reached the goal in its one step: only that step counts.
+    done = task.episode_metrics(_trace([view], [(0, one)], [1.0], 0, horizon=64, terminated=True))
+    assert done["maze_mse"] == 0.0
+    # Predicting fewer views than it played: the unpredicted steps count as errors too.
+    partial = Plan(np.zeros(4, np.int64), {"view": np.stack([view] * 4)})
+    four = task.episode_metrics(_trace([view] * 4, [(0, partial)], [0.0] * 4, 3, exhausted=True, horizon=8))
+    assert four["maze_mse"] == pytest.approx(4 / 8)
+
+
 def test_failed_episode_scores_worst_values():
     assert MazeTask(15).failed_metrics() == {"distance": 30.0, "return": 0.0, "success": 0.0}
     assert SMNISTTask().failed_metrics() == {"mse": 4.0, "psnr": 0.0, "pair_accuracy": 0.0}
@@ -57,5 +76,7 @@ def test_task_lookup():
     assert task_for("MemoryMaze2D-15x15-v0").size == 15
     assert task_for("SMNIST-6.2k-v0").name == "smnist"
     assert task_for("BlindColorMatching-v0").primary == "success"
-    with pytest.raises(InvalidEnvArgument, match="no evaluation protocol"):
+    with pytest.raises(InvalidEnvArgument, match="no task spec"):
         task_for("CartPole-v1")
+    with pytest.raises(InvalidEnvArgument, match="not registered"):
+        task_for("NoSuchEnv-v0")

@@ -1,0 +1,295 @@
+"""The agent in its own process: the client the harness talks to, and the Python agent host.
+
+The harness starts ``python -m pomdp_plan_bench.scoring.agent_process`` (or any command that speaks
+the same protocol, e.g. an agent in another language or a container), writes one JSON message per
+line to its stdin and reads one reply per line from its stdout (``scoring.wire``). The host runs the
+agent's own code with stdout redirected to stderr, so a print cannot corrupt the stream. The env,
+the metrics code and the registry never enter this process; it gets copies of the context,
+observation and goal, and the task spec.
+
+Every request has a deadline (:class:`Limits`); an agent that overruns it, exits, or whose process
+dies is killed (with its process group) and the episode is recorded as failed with the reason.
+"""
+from __future__ import annotations
+
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from pomdp_plan_bench.contract import Context
+from pomdp_plan_bench.scoring import wire
+from pomdp_plan_bench.scoring.protocol import Plan, TaskSpec, readonly_copy
+
+MAX_MESSAGE_BYTES = 256 << 20  # a reply larger than this is a protocol error, not a memory hog
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Time and memory limits of an agent process (seconds; None: no limit)."""
+
+    plan_s: float = 60.0  # one plan() call
+    episode_s: float = 600.0  # all calls of one episode (reset and every plan)
+    startup_s: float = 300.0  # starting the process and building the agent (imports, checkpoint)
+    memory_mb: int | None = None  # the process's address-space limit (RLIMIT_AS); None: unlimited
+
+
+class AgentFailure(Exception):
+    """The agent process failed a request; `reason` says how (for the episode record)."""
+
+    def __init__(self, reason: str, fatal: bool) -> None:
+        super().__init__(reason)
+        self.reason = reason
+        self.fatal = fatal  # the process is gone or unusable: start a fresh one for the next episode
+
+
+class AgentClient:
+    """The harness's side of one agent process."""
+
+    def __init__(self, agent: str, factory: str, task: TaskSpec, checkpoint: str | None, seed: int,
+                 limits: Limits, references: dict[str, str] | None = None,
+                 command: list[str] | None = None) -> None:
+        self.agent, self.factory, self.task, self.checkpoint, self.seed = agent, factory, task, checkpoint, seed
+        self.limits, self.references = limits, dict(references or {})
+        self.command = command
+        self._proc: subprocess.Popen | None = None
+        self._buffer = b""
+        self.declared_replan_every: int | None = None  # what the agent's "ready" reply declared
+
+    # -- lifecycle -------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Start the process and build the agent; AgentFailure if either fails."""
+        env = dict(os.environ)
+        # The agent's module is found where the caller found its own (tests add folders to sys.path).
+        env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+        command = self.command or [sys.executable, "-m", "pomdp_plan_bench.scoring.agent_process"]
+        memory = self.limits.memory_mb
+
+        def limit() -> None:  # runs in the child before exec
+            if memory is not None:
+                import resource
+
+                resource.setrlimit(resource.RLIMIT_AS, (memory << 20, memory << 20))
+
+        self._proc = subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env,
+                                      start_new_session=True, preexec_fn=limit)
+        os.set_blocking(self._proc.stdin.fileno(), False)
+        os.set_blocking(self._proc.stdout.fileno(), False)
+        self._buffer = b""
+        try:
+            reply = self.request({"type": "init", "protocol": wire.PROTOCOL_VERSION, "agent": self.factory,
+                                  "name": self.agent, "checkpoint": self.checkpoint, "seed": int(self.seed),
+                                  "task": wire.encode_task(self.task, self.references)},
+                                 self.limits.startup_s, "starting")
+        except AgentFailure as e:
+            self.kill()
+            raise AgentFailure(e.reason.replace("starting raised", "building the agent raised"), True) from None
+        if reply["type"] != "ready":
+            self.kill()
+            raise AgentFailure(f"agent {self.agent!r} answered init with {reply['type']!r}, expected 'ready'.", True)
+        declared = reply.get("replan_every")
+        self.declared_replan_every = declared if isinstance(declared, int) and declared >= 1 else None
+
+    @property
+    def alive(self) -> bool:
+        return self._proc is not None and self._proc.poll() is None
+
+    def kill(self) -> None:
+        """Kill the process and everything it started."""
+        if self._proc is None:
+            return
+        try:
+            os.killpg(self._proc.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+        self._proc.wait()
+        for stream in (self._proc.stdin, self._proc.stdout):
+            try:
+                stream.close()
+            except OSError:
+                pass
+        self._proc = None
+
+    def close(self) -> None:
+        """Ask the agent to exit, then make sure it did."""
+        if self.alive:
+            try:
+                self._send({"type": "close"}, time.monotonic() + 1.0, "closing")
+                self._proc.wait(timeout=2.0)
+            except (AgentFailure, subprocess.TimeoutExpired):
+                pass
+        self.kill()
+
+    # -- requests --------------------------------------------------------------------------------
+    def reset(self, seed: int, deadline: float) -> None:
+        reply = self.request({"type": "reset", "seed": int(seed)}, deadline - time.monotonic(), "reset(seed)",
+                             episode_bound=True)
+        if reply["type"] != "ok":
+            raise AgentFailure(f"agent {self.agent!r} answered reset with {reply['type']!r}, expected 'ok'.", True)
+
+    def plan(self, context: Context, observation: Any, goal: Any, deadline: float) -> Plan:
+        per_plan = self.limits.plan_s if self.limits.plan_s is not None else np.inf
+        timeout = min(per_plan, deadline - time.monotonic())
+        reply = self.request(wire.encode_request(context, observation, goal), timeout, "plan()",
+                             episode_bound=timeout < per_plan)
+        if reply["type"] != "plan":
+            raise AgentFailure(f"agent {self.agent!r} answered a plan request with {reply['type']!r}.", True)
+        try:
+            return wire.decode_plan(reply)
+        except wire.WireError as e:
+            raise AgentFailure(f"agent {self.agent!r} sent a malformed plan: {e}", False) from None
+
+    def request(self, message: dict, timeout: float | None, what: str, episode_bound: bool = False) -> dict:
+        """Send `message`, wait for the reply; AgentFailure on a timeout, a death or an error reply."""
+        if not self.alive:
+            raise AgentFailure(f"agent {self.agent!r} is not running.", True)
+        deadline = time.monotonic() + (timeout if timeout is not None else 1e9)
+        self._send(message, deadline, what)
+        reply = self._receive(deadline, what, episode_bound)
+        if reply["type"] == "error":
+            raise AgentFailure(f"agent {self.agent!r}: {what} raised {reply.get('error', 'an error')}: "
+                               f"{reply.get('message', '')}", False)
+        return reply
+
+    def _timeout(self, what: str, deadline: float, episode_bound: bool) -> AgentFailure:
+        self.kill()
+        if what == "starting":
+            limit = f"the startup time limit ({self.limits.startup_s:g} s)"
+        elif episode_bound or self.limits.plan_s is None:
+            limit = f"the episode time limit ({self.limits.episode_s:g} s)"
+        else:
+            limit = f"the per-plan time limit ({self.limits.plan_s:g} s)"
+        return AgentFailure(f"agent {self.agent!r}: {what} exceeded {limit}; the agent process was killed.", True)
+
+    def _died(self, what: str) -> AgentFailure:
+        code = None
+        if self._proc is not None:
+            try:
+                code = self._proc.wait(timeout=2.0)
+            except subprocess.TimeoutExpired:
+                code = None
+        self.kill()
+        how = (f"was killed by signal {-code}" if code is not None and code < 0 else
+               f"exited with code {code}" if code is not None else "closed its output")
+        return AgentFailure(f"agent {self.agent!r}: the agent process {how} during {what}.", True)
+
+    def _send(self, message: dict, deadline: float, what: str) -> None:
+        data = memoryview(wire.dumps(message))
+        fd = self._proc.stdin.fileno()
+        while data:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise self._timeout(what, deadline, what != "starting")
+            _, ready, _ = select.select([], [fd], [], remaining)
+            if not ready:
+                continue
+            try:
+                n = os.write(fd, data)
+            except BrokenPipeError:
+                raise self._died(what) from None
+            except BlockingIOError:
+                continue
+            data = data[n:]
+
+    def _receive(self, deadline: float, what: str, episode_bound: bool) -> dict:
+        fd = self._proc.stdout.fileno()
+        while b"\n" not in self._buffer:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise self._timeout(what, deadline, episode_bound)
+            ready, _, _ = select.select([fd], [], [], remaining)
+            if not ready:
+                continue
+            try:
+                chunk = os.read(fd, 1 << 20)
+            except BlockingIOError:
+                continue
+            if not chunk:
+                raise self._died(what)
+            self._buffer += chunk
+            if len(self._buffer) > MAX_MESSAGE_BYTES:
+                self.kill()
+                raise AgentFailure(f"agent {self.agent!r}: a reply to {what} exceeded {MAX_MESSAGE_BYTES >> 20} MiB.", True)
+        line, _, self._buffer = self._buffer.partition(b"\n")
+        try:
+            return wire.loads(line)
+        except wire.WireError as e:
+            self.kill()
+            raise AgentFailure(f"agent {self.agent!r} broke the message protocol during {what}: {e}", True) from None
+
+
+# -- the Python agent host (the child process) --------------------------------------------------------
+def _error(e: BaseException) -> dict:
+    return {"type": "error", "error": type(e).__name__, "message": str(e)[:2000]}
+
+
+def _build(message: dict) -> Any:
+    from pathlib import Path
+
+    from pomdp_plan_bench.scoring.loading import build_agent
+
+    task = wire.decode_task(message["task"])
+    checkpoint = message.get("checkpoint")
+    return build_agent(str(message.get("name") or message["agent"]), str(message["agent"]), task,
+                       Path(checkpoint) if checkpoint is not None else None, int(message.get("seed", 0)))
+
+
+def _handle(agent: Any, message: dict) -> dict:
+    kind = message["type"]
+    if kind == "reset":
+        reset = getattr(agent, "reset", None)
+        if callable(reset):
+            reset(int(message["seed"]))
+        return {"type": "ok"}
+    if kind == "plan":
+        context, observation, goal = wire.decode_request(message)
+        plan = agent.plan(readonly_copy(context), readonly_copy(observation), readonly_copy(goal))
+        if not isinstance(plan, Plan):
+            return {"type": "error", "error": "AgentError",
+                    "message": f"plan() returned a {type(plan).__name__}, expected a pomdp_plan_bench.scoring.Plan."}
+        return wire.encode_plan(plan)
+    return {"type": "error", "error": "ProtocolError", "message": f"unknown message type {kind!r}"}
+
+
+def main() -> None:
+    """Serve one agent over stdin/stdout until "close" or end of input."""
+    out = os.fdopen(os.dup(1), "wb", buffering=0)
+    os.dup2(2, 1)  # the agent's prints go to stderr, never into the message stream
+    sys.stdout = sys.stderr
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C in the terminal stops the harness, which stops us
+    agent = None
+    for line in sys.stdin.buffer:
+        try:
+            message = wire.loads(line)
+        except wire.WireError as e:
+            out.write(wire.dumps(_error(e)))
+            continue
+        if message["type"] == "close":
+            break
+        try:
+            if message["type"] == "init":
+                agent = _build(message)
+                reply = {"type": "ready"}
+                declared = getattr(agent, "replan_every", None)
+                if isinstance(declared, int) and not isinstance(declared, bool) and declared >= 1:
+                    reply["replan_every"] = declared
+            elif agent is None:
+                reply = {"type": "error", "error": "ProtocolError", "message": "send 'init' first"}
+            else:
+                reply = _handle(agent, message)
+            data = wire.dumps(reply)
+        except BaseException as e:  # noqa: BLE001 (SystemExit, KeyboardInterrupt: the episode fails, we go on)
+            data = wire.dumps(_error(e))
+        out.write(data)
+    out.close()
+    os._exit(0)  # no atexit handlers of the agent's code
+
+
+if __name__ == "__main__":
+    main()

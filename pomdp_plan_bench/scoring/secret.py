@@ -1,0 +1,73 @@
+"""Hidden test seeds for leaderboard runs: episodes drawn from a stream only the secret's owner knows.
+
+``score --secret-seed S`` (or ``$POMDP_BENCH_SECRET_SEED``) hashes S into a SeedSequence entropy and
+draws one 63-bit reset seed per episode from it; no public code produces these. The task spec says
+how the env is made for them (the mazes: procedural maps, ``split=None``, instead of the 100 public
+test maps; SMNIST and BlindColorMatching: their test split, other seeds) and rejects any episode that
+is not disjoint from train and validation (the mazes: a wall layout of a train, validation or
+public test map). The result records only the sha256 of S, never S or the seeds.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+
+import gymnasium
+import numpy as np
+
+from pomdp_plan_bench.errors import InvalidEnvArgument
+from pomdp_plan_bench.scoring.tasks import Task
+
+SECRET_ENV = "POMDP_BENCH_SECRET_SEED"
+_MAX_REJECTS = 100  # per episode: a task that rejects this many candidates in a row is broken
+
+
+def secret_from_env(secret: str | None) -> str | None:
+    """The secret given, else the environment variable's, else None."""
+    if secret is not None:
+        return str(secret)
+    return os.environ.get(SECRET_ENV) or None
+
+
+def secret_digest(secret: str) -> str:
+    """What a result records about the secret."""
+    return hashlib.sha256(secret.encode()).hexdigest()
+
+
+def _uses_held_out(task: Task) -> bool:
+    return type(task).held_out is not Task.held_out
+
+
+def secret_episode_seeds(secret: str, episodes: int, task: Task, env_id: str, env_kwargs: dict,
+                         public: int) -> list[int]:
+    """`episodes` reset seeds from the secret stream, each held out from train and validation."""
+    if not secret:
+        raise InvalidEnvArgument("--secret-seed is empty; pass a long random string (e.g. `openssl rand -hex 16`).")
+    entropy = int.from_bytes(hashlib.sha256(b"pomdp-plan-bench/secret/" + secret.encode()).digest(), "big")
+    stream = np.random.SeedSequence(entropy)
+    check = gymnasium.make(env_id, **env_kwargs) if _uses_held_out(task) else None
+    seeds: list[int] = []
+    try:
+        block = 0
+        rejects = 0
+        while len(seeds) < episodes:
+            for value in stream.spawn(1)[0].generate_state(64, dtype=np.uint64):
+                seed = int(value >> np.uint64(1))
+                if seed < public:  # never a public test seed
+                    continue
+                if check is not None:
+                    check.reset(seed=seed)
+                    if not task.held_out(check, seed):
+                        rejects += 1
+                        if rejects > _MAX_REJECTS * episodes:
+                            raise InvalidEnvArgument(f"{env_id}: the task rejected {rejects} secret episodes as not held "
+                                                     f"out; its held_out check cannot be met.")
+                        continue
+                seeds.append(seed)
+                if len(seeds) == episodes:
+                    break
+            block += 1
+    finally:
+        if check is not None:
+            check.close()
+    return seeds
