@@ -124,27 +124,46 @@ def datasets_verify(dataset: str = typer.Argument(..., help="card name or datase
 
 @app.command("score")
 def score_cmd(
-    env_id: str = typer.Argument(..., help="registered env id, e.g. MemoryMaze2D-9x9-v0"),
+    env_id: str = typer.Argument(..., help="registered env id, e.g. MemoryMaze2D-9x9-v0 (a plug-in's: module:EnvId)"),
     agent: str = typer.Option(..., help="random | oracle | context-oracle | memoryless | walker, or module:factory"),
     checkpoint: str = typer.Option(None, help="checkpoint path handed to the agent factory"),
     episodes: int = typer.Option(100, help="test episodes; episode i is reset(seed=i)"),
     seed: int = typer.Option(0, help="run seed (the agent's per-episode seeds derive from it)"),
     workers: int = typer.Option(1, help="parallel worker processes (same numbers as 1)"),
-    replan_every: int = typer.Option(None, help="closed loop: re-plan every k steps (default: open loop)"),
-    dataset_id: str = typer.Option(None, help="training dataset id, recorded and checked against the test split"),
+    replan_every: int = typer.Option(None, help="closed loop: re-plan every k steps (default: the agent's declared "
+                                                "replan_every, else open loop)"),
+    dataset_id: str = typer.Option(None, help="training dataset id, checked with the checkpoint's own against the test split"),
     out: str = typer.Option(None, help="write the JSON result here (atomically)"),
     label: str = typer.Option(None, help="the method's name on the leaderboard (default: the agent string)"),
+    secret_seed: str = typer.Option(None, help="hidden test episodes from this secret (default: $POMDP_BENCH_SECRET_SEED; "
+                                               "unset: the public test seeds)", show_default=False),
+    plan_timeout: float = typer.Option(60.0, help="seconds one plan() may take"),
+    episode_timeout: float = typer.Option(600.0, help="seconds all of an episode's agent calls may take"),
+    startup_timeout: float = typer.Option(300.0, help="seconds to start the agent process and build the agent"),
+    agent_memory_mb: int = typer.Option(None, help="address-space limit of the agent process in MB (default: none)"),
+    allow_repeat: bool = typer.Option(False, "--allow-repeat", help="score more episodes than the public test split has"),
+    allow_other_env: bool = typer.Option(False, "--allow-other-env", help="score a checkpoint trained on another env id"),
+    agent_command: str = typer.Option(None, help="run this command as the agent process (it speaks the protocol of "
+                                                 "docs/agent_protocol.md; any language)"),
 ) -> None:
-    """Score an agent on the test episodes of ENV_ID; print a table, optionally write JSON."""
+    """Score an agent on the test episodes of ENV_ID; print a table, optionally write JSON. Exits 1 if any
+    episode failed (the agent raised, hung, died or planned badly)."""
+    import shlex
+
     from pomdp_plan_bench.errors import PomdpBenchError
     from pomdp_plan_bench.scoring.harness import (
         ScoreConfig,
+        failure_summary,
         format_table,
         score_to_file,
     )
 
     config = ScoreConfig(env_id=env_id, agent=agent, checkpoint=checkpoint, episodes=episodes, seed=seed,
-                         workers=workers, replan_every=replan_every, dataset_id=dataset_id, label=label)
+                         workers=workers, replan_every=replan_every, dataset_id=dataset_id, label=label,
+                         secret_seed=secret_seed, plan_timeout_s=plan_timeout, episode_timeout_s=episode_timeout,
+                         startup_timeout_s=startup_timeout, agent_memory_mb=agent_memory_mb,
+                         allow_repeat=allow_repeat, allow_other_env=allow_other_env,
+                         agent_command=tuple(shlex.split(agent_command)) if agent_command else None)
     try:
         result = score_to_file(config, out)
     except PomdpBenchError as e:
@@ -153,10 +172,8 @@ def score_cmd(
     if out:
         typer.echo(f"wrote {out}")
     if result.failed:
-        typer.echo(f"warning: {result.failed} of {len(result.episodes)} episodes failed (scored as worst); "
-                   f"see the reasons in the per-episode records.", err=True)
-        if result.failed == len(result.episodes):
-            raise typer.Exit(1)
+        typer.echo(f"error: {failure_summary(result)}", err=True)
+        raise typer.Exit(1)
 
 
 @app.command("leaderboard")
@@ -165,13 +182,15 @@ def leaderboard_cmd(
     markdown: str = typer.Option(None, help="write the Markdown leaderboard here"),
     csv: str = typer.Option(None, help="write the CSV (long format) here"),
     figure: str = typer.Option(None, help="write the PNG figure here"),
+    keep: Annotated[list[str], typer.Option(help="of two results for one method and env, show this file")] = None,
 ) -> None:
-    """Aggregate score results into a Markdown table (Table 1 layout), a CSV and a figure."""
+    """Aggregate score results into a Markdown table (Table 1 layout), a CSV and a figure; edited or
+    inconsistent result files are refused."""
     from pomdp_plan_bench.errors import PomdpBenchError
     from pomdp_plan_bench.scoring.leaderboard import write_leaderboard
 
     try:
-        typer.echo(write_leaderboard(results, markdown=markdown, csv_path=csv, figure=figure))
+        typer.echo(write_leaderboard(results, markdown=markdown, csv_path=csv, figure=figure, keep=keep or []))
     except PomdpBenchError as e:
         _fail(e)
 

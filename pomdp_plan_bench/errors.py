@@ -44,6 +44,10 @@ class TamperedResult(PomdpBenchError, ValueError):
     """A result file whose digest, signature or per-episode values do not match its numbers."""
 
 
+class LeaderboardError(PomdpBenchError, ValueError):
+    """Result files that cannot be put on one leaderboard (none given, or two for one method and env)."""
+
+
 class AgentFailed(PomdpBenchError, RuntimeError):
     """Scored episodes failed (the agent raised, hung, died or planned badly); the result records why."""
 

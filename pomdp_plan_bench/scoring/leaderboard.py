@@ -6,15 +6,15 @@ import csv
 import io
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from pomdp_plan_bench.scoring.results import load_result
+from pomdp_plan_bench.errors import LeaderboardError, TamperedResult
+from pomdp_plan_bench.scoring.results import SCHEMA, MetricSummary, load_result
 from pomdp_plan_bench.scoring.splits import check_same_version
 
-_LABELS = {"maze_mse": "Maze MSE", "distance": "Distance", "return": "Return", "mse": "MSE", "psnr": "PSNR",
-           "pair_accuracy": "Pair acc.", "success": "Success", "placed": "Cubes placed"}
 _ORDER = ("random", "memoryless", "walker", "context-oracle", "oracle")  # reference agents first, then the rest
+_TOLERANCE = 1e-9  # relative: a summary recomputed from the episodes must match the stored one
 
 
 @dataclass(frozen=True)
@@ -23,49 +23,109 @@ class Entry:
 
     method: str
     env_id: str
-    metrics: dict[str, dict]  # name -> {"mean", "stderr", "n"}
+    metrics: dict[str, dict]  # name -> {"mean", "stderr", "n"}, recomputed from the episodes
     directions: dict[str, bool]  # name -> higher is better
     primary: str
-    normalized: float | None
+    normalized: float | None  # recomputed from the per-episode values and the stored references
     episodes: int
     failed: int
     source: str
+    protocol: str = "public-test"  # "public-test", "secret", or "public-test (v1)" for a file without digest
+    family: str = ""
+    title: str = ""
+    labels: dict[str, str] = field(default_factory=dict)
 
 
-def load_entries(paths: list[str | Path]) -> list[Entry]:
-    """Read result files; a later file for the same (method, env) replaces an earlier one. A
-    closed-loop result (``--replan-every k``) is its own method, named with k.
+def _close(a: float | None, b: float | None) -> bool:
+    if a is None or b is None:
+        return a is None and b is None
+    return abs(a - b) <= _TOLERANCE * max(1.0, abs(a), abs(b))
+
+
+def _recompute(data: dict, path: str | Path) -> dict[str, dict]:
+    """The metric summaries of a result, recomputed from its per-episode values; TamperedResult if the
+    stored ones (or the failure count) differ."""
+    episodes = data.get("episodes")
+    if not isinstance(episodes, list) or not episodes:
+        raise TamperedResult(f"result file {path} has no per-episode records; it cannot be checked.")
+    failed = sum(e.get("status") != "ok" for e in episodes)
+    if failed != data.get("failed"):
+        raise TamperedResult(f"result file {path} says {data.get('failed')} episodes failed, its records show {failed}.")
+    out = {}
+    for name, stored in data["metrics"].items():
+        values = [e["metrics"][name] for e in episodes if name in e.get("metrics", {})]
+        s = MetricSummary.of(values)
+        mean, stderr = (None if math.isnan(s.mean) else s.mean), (None if math.isnan(s.stderr) else s.stderr)
+        if not (_close(mean, stored.get("mean")) and _close(stderr, stored.get("stderr")) and s.n == stored.get("n")):
+            raise TamperedResult(f"result file {path}: its {name!r} summary ({stored}) does not follow from its "
+                                 f"{len(episodes)} per-episode values (mean {mean}, n {s.n}); it was edited.")
+        out[name] = {"mean": mean, "stderr": stderr, "n": s.n}
+    return out
+
+
+def load_entries(paths: list[str | Path], keep: list[str | Path] | None = None) -> list[Entry]:
+    """Read and check result files. Each file's digest (schema v2) and its summaries against its own
+    per-episode values are checked, and the normalized score is recomputed, never read. Two files
+    for the same (method, env, protocol) are refused unless `keep` names the one to use. A
+    closed-loop result (``--replan-every k``) is its own method, named with k; a secret-seed result
+    is marked [secret].
 
     Results of two versions of one env, or of a version that is no longer registered, are refused
     (EnvVersionMismatch): they are not comparable."""
     import gymnasium
 
+    from pomdp_plan_bench.errors import EnvVersionMismatch, InvalidEnvArgument
+    from pomdp_plan_bench.scoring.references import normalized_score
+    from pomdp_plan_bench.scoring.tasks import resolve_spec, task_for
+
+    kept = {str(Path(k).resolve()) for k in keep or []}
     found: dict[tuple[str, str], Entry] = {}
     for path in paths:
         data = load_result(path)
         try:
-            current = gymnasium.spec(data["env_id"]).id
-        except gymnasium.error.Error as exc:  # DeprecatedEnv, VersionNotFound, NameNotFound
-            from pomdp_plan_bench.errors import EnvVersionMismatch
-
+            spec = resolve_spec(data.get("env_import") or data["env_id"])
+        except (gymnasium.error.Error, InvalidEnvArgument) as exc:
             raise EnvVersionMismatch(f"result {path} was scored on {data['env_id']}, which is not a registered env "
                                      f"version ({exc}); score the agent again on the current version.") from exc
+        current = spec.id
         for other in found.values():
             check_same_version(current, other.env_id, f"result {other.source}")
+        metrics = _recompute(data, path)
+        try:
+            task = task_for(current)
+        except InvalidEnvArgument:
+            task = None
+        if task is not None and data["primary_metric"] != task.primary:
+            raise TamperedResult(f"result file {path} ranks by {data['primary_metric']!r}, but the task of {current} "
+                                 f"ranks by {task.primary!r}.")
+        directions = ({m.name: m.higher_is_better for m in task.metrics} if task is not None
+                      else data.get("metric_directions", {}))
+        labels = ({m.name: m.label for m in task.metrics} if task is not None else data.get("metric_labels", {}))
+        protocol = data.get("protocol", "public-test") if data["schema"] == SCHEMA else "public-test (v1)"
         method = data.get("label") or data["agent"]
         if data.get("replan_every") is not None:  # a closed-loop number must never pass for an open-loop one
             method = f"{method} (closed loop, k={data['replan_every']})"
-        normalized = data.get("normalized_score")
-        if normalized is None:  # scored before the references were stored: use them now
-            from pomdp_plan_bench.scoring.references import normalized_score
-
-            mean = data["metrics"].get(data["primary_metric"], {}).get("mean")
-            normalized = normalized_score(data["env_id"], mean, data["primary_metric"]) if mean is not None else None
-        entry = Entry(method=method, env_id=data["env_id"], metrics=data["metrics"],
-                      directions=data.get("metric_directions", {}), primary=data["primary_metric"],
-                      normalized=normalized, episodes=len(data["episodes"]),
-                      failed=data["failed"], source=str(path))
-        found[(method, entry.env_id)] = entry
+        if protocol == "secret":
+            method = f"{method} [secret]"
+        mean = metrics.get(data["primary_metric"], {}).get("mean")
+        normalized = normalized_score(current, mean, data["primary_metric"]) if mean is not None else None
+        entry = Entry(method=method, env_id=current, metrics=metrics, directions=directions,
+                      primary=data["primary_metric"], normalized=normalized, episodes=len(data["episodes"]),
+                      failed=data["failed"], source=str(path), protocol=protocol,
+                      family=task.name if task is not None else data.get("task", current),
+                      title=(task.title if task is not None else data.get("task_title")) or data.get("task", current),
+                      labels=labels)
+        key = (method, entry.env_id)
+        if key in found:
+            earlier = found[key]
+            mine, theirs = str(Path(path).resolve()) in kept, str(Path(earlier.source).resolve()) in kept
+            if mine == theirs:
+                raise LeaderboardError(
+                    f"results {earlier.source} and {path} are both {method!r} on {entry.env_id}; give them different "
+                    f"--label values when scoring, or pass --keep FILE to say which one the leaderboard shows.")
+            if theirs:
+                continue
+        found[key] = entry
     return list(found.values())
 
 
@@ -100,19 +160,8 @@ def _fmt(summary: dict | None) -> str:
     return f"{summary['mean']:.4g} ± {summary.get('stderr') or 0.0:.2g}"
 
 
-def _family(env_id: str) -> str:
-    import gymnasium
-
-    from pomdp_plan_bench.errors import InvalidEnvArgument
-    from pomdp_plan_bench.scoring.tasks import task_for
-
-    try:
-        return task_for(env_id).name
-    except (gymnasium.error.Error, InvalidEnvArgument, ImportError):  # not registered here: its own family
-        return env_id
-
-
-_FAMILY_TITLES = {"maze": "2D Memory Maze", "smnist": "Superimposed MNIST", "bcm": "Blind Color Matching"}
+def _label(entries: list[Entry], env_id: str, name: str) -> str:
+    return next((e.labels[name] for e in entries if e.env_id == env_id and name in e.labels), name)
 
 
 def to_markdown(entries: list[Entry]) -> str:
@@ -121,13 +170,16 @@ def to_markdown(entries: list[Entry]) -> str:
     index = {(e.method, e.env_id): e for e in entries}
     envs, methods = _envs(entries), _methods(entries)
     families: dict[str, list[str]] = {}
+    titles: dict[str, str] = {}
     for env_id in envs:
-        families.setdefault(_family(env_id), []).append(env_id)
+        first = next(e for e in entries if e.env_id == env_id)
+        families.setdefault(first.family, []).append(env_id)
+        titles.setdefault(first.family, first.title)
     out = []
     for family, fam_envs in families.items():
         cols = [(env_id, name, up) for env_id in fam_envs for name, up in _columns(entries, env_id)]
-        out.append(f"### {_FAMILY_TITLES.get(family, family)}\n")
-        head = ["Method"] + [f"{env_id}<br>{_LABELS.get(n, n)} ({'↑' if up else '↓'})" for env_id, n, up in cols]
+        out.append(f"### {titles[family]}\n")
+        head = ["Method"] + [f"{env_id}<br>{_label(entries, env_id, n)} ({'↑' if up else '↓'})" for env_id, n, up in cols]
         out.append("| " + " | ".join(head) + " |")
         out.append("|" + "|".join(["---"] + ["---:"] * len(cols)) + "|")
         for method in methods:
@@ -139,7 +191,9 @@ def to_markdown(entries: list[Entry]) -> str:
         out.append("")
     out.append("### Normalized score\n")
     out.append("100 × (score − random) / (oracle − random) on each env's primary metric "
-               "(Return, pair identification accuracy, Success); episodes scored in brackets, failed episodes marked.\n")
+               "(Return, pair identification accuracy, Success), recomputed from the per-episode values; episodes "
+               "scored in brackets, failed episodes and the test protocol marked (public: test seeds 0..n-1; "
+               "secret: hidden seeds; v1: a file written before results carried a digest).\n")
     out.append("| Method | " + " | ".join(envs) + " |")
     out.append("|" + "|".join(["---"] + ["---:"] * len(envs)) + "|")
     for method in methods:
@@ -150,7 +204,8 @@ def to_markdown(entries: list[Entry]) -> str:
                 cells.append("–")
                 continue
             norm = "–" if e.normalized is None else f"{round(e.normalized, 1) + 0.0:.1f}"  # + 0.0: no "-0.0"
-            cells.append(f"{norm} ({e.episodes}{f', {e.failed} failed' if e.failed else ''})")
+            proto = {"public-test": "public", "secret": "secret"}.get(e.protocol, "public, v1")
+            cells.append(f"{norm} ({e.episodes}, {proto}{f', {e.failed} failed' if e.failed else ''})")
         out.append("| " + " | ".join([f"`{method}`"] + cells) + " |")
     out.append("")
     return "\n".join(out)
@@ -192,7 +247,7 @@ def to_figure(entries: list[Entry], path: str | Path) -> Path:
         ax.bar(range(len(present)), means, yerr=errs, color=[f"C{methods.index(m)}" for m in present], capsize=3)
         ax.set_xticks(range(len(present)), present, rotation=30, ha="right", fontsize=7)
         up = index[(present[0], env_id)].directions.get(primary, True)
-        ax.set_title(f"{env_id}\n{_LABELS.get(primary, primary)} ({'higher' if up else 'lower'} is better)", fontsize=8)
+        ax.set_title(f"{env_id}\n{_label(entries, env_id, primary)} ({'higher' if up else 'lower'} is better)", fontsize=8)
         ax.tick_params(axis="y", labelsize=7)
     for ax in axes.ravel()[len(envs):]:
         ax.set_visible(False)
@@ -214,11 +269,12 @@ def _write(path: Path, text: str) -> None:
 
 
 def write_leaderboard(results: list[str | Path], markdown: str | Path | None = None, csv_path: str | Path | None = None,
-                      figure: str | Path | None = None, title: str = "Leaderboard") -> str:
+                      figure: str | Path | None = None, title: str = "Leaderboard",
+                      keep: list[str | Path] | None = None) -> str:
     """Aggregate `results` and write whichever outputs are given; return the Markdown."""
-    entries = load_entries(results)
+    entries = load_entries(results, keep)
     if not entries:
-        raise ValueError("leaderboard: no result files given; pass the JSON files `pomdp-bench score --out` wrote.")
+        raise LeaderboardError("leaderboard: no result files given; pass the JSON files `pomdp-bench score --out` wrote.")
     md = to_markdown(entries)
     if markdown is not None:
         intro = (f"# {title}\n\nGenerated by `pomdp-bench leaderboard` from {len(entries)} result file(s); "

@@ -5,6 +5,7 @@ import pytest
 
 from pomdp_plan_bench.scoring.harness import ScoreConfig, format_table, score_to_file
 from pomdp_plan_bench.scoring.leaderboard import write_leaderboard
+from pomdp_plan_bench.scoring.results import seal
 
 
 @pytest.fixture
@@ -31,7 +32,7 @@ def test_leaderboard_outputs(results, tmp_path):
     assert rows[-1].split("|")[2:5] == [" 0 ± 0 ", " 0 ± 0 ", " 1 ± 0 "]  # the oracle: MSE 0, distance 0, return 1
     norm = md.split("### Normalized score")[1]
     oracle = next(line for line in norm.splitlines() if line.startswith("| `oracle`"))
-    assert "100.0 (4)" in oracle  # normalized with the stored references
+    assert "100.0 (4, public)" in oracle  # normalized with the stored references
     assert "![leaderboard](board.png)" in md_path.read_text()
     table = list(csv.DictReader(io.StringIO(csv_path.read_text())))
     assert {(r["method"], r["env_id"], r["metric"]) for r in table} >= {
@@ -91,7 +92,7 @@ def test_leaderboard_refuses_results_of_another_env_version(results, tmp_path):
     stale = json.loads(results[0].read_text())
     stale["env_id"] = "MemoryMaze2D-9x9-v7"  # not registered: as if scored on a removed version
     path = tmp_path / "stale.json"
-    path.write_text(json.dumps(stale))
+    path.write_text(json.dumps(seal(stale)))
     with pytest.raises(EnvVersionMismatch, match="v7"):
         write_leaderboard([results[0], path])
 
@@ -114,3 +115,87 @@ def test_closed_loop_results_are_their_own_rows(tmp_path, no_cards):
         paths.append(path)
     md = write_leaderboard(paths)
     assert "| `walker` |" in md and "| `walker (closed loop, k=1)` |" in md
+
+
+def _edit(path, tmp_path, name, change, reseal):
+    import json
+
+    data = json.loads(path.read_text())
+    change(data)
+    out = tmp_path / name
+    out.write_text(json.dumps(seal(data) if reseal else data))
+    return out
+
+
+def test_edited_results_are_refused_naming_the_file(results, tmp_path):
+    from pomdp_plan_bench.errors import TamperedResult
+
+    random_json = results[0]
+
+    def boost(d):
+        d["normalized_score"] = 1e9
+
+    def mean(d):
+        d["metrics"]["return"]["mean"] = 0.99
+
+    def episodes(d):
+        for e in d["episodes"]:
+            e["metrics"]["return"] = 1.0
+
+    def primary(d):
+        d["primary_metric"] = "distance"
+
+    # Any edit without recomputing the digest is caught by it.
+    for change in (boost, mean, episodes):
+        bad = _edit(random_json, tmp_path, f"{change.__name__}.json", change, reseal=False)
+        with pytest.raises(TamperedResult, match=f"{bad.name}.*edited"):
+            write_leaderboard([bad])
+    # With the digest recomputed: a summary that does not follow from the episodes is refused, and an
+    # edited normalized score is never read (it is recomputed from the per-episode values).
+    with pytest.raises(TamperedResult, match="mean.json.*'return' summary"):
+        write_leaderboard([_edit(random_json, tmp_path, "mean.json", mean, reseal=True)])
+    with pytest.raises(TamperedResult, match="ranks by 'distance'"):
+        write_leaderboard([_edit(random_json, tmp_path, "primary.json", primary, reseal=True)])
+    md = write_leaderboard([_edit(random_json, tmp_path, "boost.json", boost, reseal=True)])
+    assert "1000000000" not in md and "1e+09" not in md
+
+
+def test_a_signing_key_rejects_unsigned_files(results, tmp_path, monkeypatch):
+    from pomdp_plan_bench.errors import TamperedResult
+
+    monkeypatch.setenv("POMDP_BENCH_RESULT_KEY", "leaderboard-key")
+    with pytest.raises(TamperedResult, match="not signed"):
+        write_leaderboard([results[0]])
+    signed = tmp_path / "signed.json"
+    score_to_file(ScoreConfig(env_id="MemoryMaze2D-9x9-v0", agent="random", episodes=2), signed)
+    assert "`random`" in write_leaderboard([signed])
+
+
+def test_duplicate_labels_need_keep(results, tmp_path, no_cards):
+    from pomdp_plan_bench.errors import LeaderboardError
+
+    again = tmp_path / "random-again.json"
+    score_to_file(ScoreConfig(env_id="MemoryMaze2D-9x9-v0", agent="random", episodes=3), again)
+    with pytest.raises(LeaderboardError, match="both 'random' on MemoryMaze2D-9x9-v0.*--keep"):
+        write_leaderboard([results[0], again])
+    md = write_leaderboard([results[0], again], keep=[again])
+    assert "(3, public)" in md and "(4, public)" not in md
+
+
+def test_v1_results_load_checked_and_marked(results, tmp_path):
+    from pomdp_plan_bench.errors import TamperedResult
+
+    def v1(d):
+        d["schema"] = "pomdp-plan-bench/score/v1"
+        for key in ("digest", "protocol", "secret_sha256", "env_import", "task_title", "metric_labels", "limits"):
+            d.pop(key, None)
+
+    md = write_leaderboard([_edit(results[1], tmp_path, "old.json", v1, reseal=False)])
+    assert "100.0 (4, public, v1)" in md
+
+    def v1_edited(d):
+        v1(d)
+        d["metrics"]["return"]["mean"] = 0.5
+
+    with pytest.raises(TamperedResult, match="old-edited.json"):
+        write_leaderboard([_edit(results[1], tmp_path, "old-edited.json", v1_edited, reseal=False)])
