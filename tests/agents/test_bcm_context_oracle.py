@@ -42,7 +42,9 @@ def test_scored_through_the_harness_it_beats_memoryless_and_never_sees_the_env(m
         return real_plan(self, context, observation, goal)
 
     monkeypatch.setattr(BCMContextOracle, "plan", spy)
-    context = score(ScoreConfig(env_id=BCM, agent="context-oracle", episodes=3))
+    # In this process (isolate=False), so the spy sees the calls; `score` gives the agent the same copies
+    # through its own process by default.
+    context = score(ScoreConfig(env_id=BCM, agent="context-oracle", episodes=3, isolate=False))
     memoryless = score(ScoreConfig(env_id=BCM, agent="memoryless", episodes=3))
     assert context.failed == 0 and len(calls) == 3
     for ctx_type, observation, goal, writeable, attribute_types in calls:

@@ -1,0 +1,171 @@
+"""Secret test seeds, provenance read from the checkpoint, and the bad inputs of `score`."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from pomdp_plan_bench.cli import app
+from pomdp_plan_bench.errors import AgentError, DatasetCardError, InvalidEnvArgument, SplitLeak
+from pomdp_plan_bench.scoring.harness import ScoreConfig, score, score_to_file
+
+MAZE = "MemoryMaze2D-9x9-v0"
+CARDS = Path(__file__).resolve().parents[2] / "datasets"
+
+
+def test_secret_seeds_are_hidden_reproducible_and_held_out(no_cards, monkeypatch):
+    from pomdp_plan_bench.envs.maze.splits import SPLIT_SIZES, split_map
+    from pomdp_plan_bench.scoring.secret import secret_episode_seeds
+    from pomdp_plan_bench.scoring.tasks import task_for
+
+    a = score(ScoreConfig(env_id=MAZE, agent="context-oracle", episodes=6, secret_seed="s3cret")).to_dict()
+    assert a["protocol"] == "secret" and a["episode_seeds"] is None
+    assert {e["seed"] for e in a["episodes"]} == {-1} and "s3cret" not in str(a)
+    monkeypatch.setenv("POMDP_BENCH_SECRET_SEED", "s3cret")  # the same secret from the environment
+    b = score(ScoreConfig(env_id=MAZE, agent="context-oracle", episodes=6)).to_dict()
+    assert b["episodes"] == a["episodes"] and b["secret_sha256"] == a["secret_sha256"]
+    monkeypatch.delenv("POMDP_BENCH_SECRET_SEED")
+    c = score(ScoreConfig(env_id=MAZE, agent="context-oracle", episodes=6, secret_seed="other")).to_dict()
+    assert c["episodes"] != a["episodes"]
+    # Every secret maze is a procedural map whose walls are no train, validation or public test map's.
+    task = task_for(MAZE)
+    kwargs = {"size": 9, "split": None, "mode": "plan"}
+    seeds = secret_episode_seeds("s3cret", 20, task, MAZE, kwargs, public=100)
+    seen = {split_map(s, 9, i).walls.tobytes() for s in ("train", "validation") for i in range(SPLIT_SIZES[s])}
+    env = gymnasium.make(MAZE, **kwargs)
+    for s in seeds:
+        env.reset(seed=s)
+        assert env.unwrapped.layout.walls.tobytes() not in seen
+    assert len(set(seeds)) == 20 and min(seeds) >= 100
+
+
+def test_secret_smnist_draws_other_pairs(no_cards):
+    public = score(ScoreConfig(env_id="SMNIST-v0", agent="context-oracle", episodes=2))
+    secret = score(ScoreConfig(env_id="SMNIST-v0", agent="context-oracle", episodes=2, secret_seed="x"))
+    assert secret.env_kwargs["split"] == "test" and secret.metrics["pair_accuracy"].mean == 1.0
+    assert public.protocol == "public-test" and public.episode_seeds == [0, 1]
+
+
+def _checkpoint(tmp_path: Path, dataset: str) -> Path:
+    torch = pytest.importorskip("torch")
+    path = tmp_path / f"{dataset}.pt"
+    torch.save({"experiment": {"data": {"dataset": dataset}}}, path)
+    return path
+
+
+IGNORES_CHECKPOINT = """
+import numpy as np
+from pomdp_plan_bench.scoring import Plan
+def make(task, checkpoint, seed):
+    class A:
+        def plan(self, context, observation, goal):
+            return Plan(actions=np.zeros(1, dtype=np.int64))
+    return A()
+"""
+
+
+def test_the_checkpoint_names_its_training_data_and_it_is_checked(tmp_path, agent_module):
+    agent_module("any_ckpt", IGNORES_CHECKPOINT)
+    base = {"env_id": MAZE, "agent": "any_ckpt:make", "episodes": 1, "cards_dir": str(CARDS)}
+    # Trained on the test dataset: a SplitLeak with no --dataset-id given.
+    with pytest.raises(SplitLeak, match="memorymaze2d-9x9-mini-test"):
+        score(ScoreConfig(**base, checkpoint=str(_checkpoint(tmp_path, "memorymaze2d-9x9-mini-test"))))
+    # Trained for another env: refused unless the transfer is asked for.
+    other = str(_checkpoint(tmp_path, "memorymaze2d-15x15-mini"))
+    with pytest.raises(AgentError, match="MemoryMaze2D-15x15-v0, but is scored on MemoryMaze2D-9x9-v0"):
+        score(ScoreConfig(**base, checkpoint=other))
+    assert score(ScoreConfig(**base, checkpoint=other, allow_other_env=True)).failed == 0
+    # A checkpoint of a training dataset: recorded by its dataset id.
+    ok = score(ScoreConfig(**base, checkpoint=str(_checkpoint(tmp_path, "memorymaze2d-9x9-mini"))))
+    assert ok.dataset_id == "pomdp-plan-bench/memorymaze2d-9x9/expert-mini-v0"
+    with pytest.raises(DatasetCardError, match="'no/such-v0' has no card"):
+        score(ScoreConfig(**base, dataset_id="no/such-v0"))
+
+
+def test_episodes_beyond_the_public_test_maps_need_allow_repeat(no_cards):
+    with pytest.raises(InvalidEnvArgument, match="holds 100 distinct episodes.*--allow-repeat"):
+        score(ScoreConfig(env_id=MAZE, agent="random", episodes=101))
+    assert len(score(ScoreConfig(env_id=MAZE, agent="random", episodes=101, allow_repeat=True)).episodes) == 101
+    with pytest.raises(InvalidEnvArgument, match="holds 32"):
+        score(ScoreConfig(env_id="BlindColorMatching-v0", agent="random", episodes=33))
+
+
+@pytest.mark.parametrize("args, match", [
+    (["NoSuchEnv-v0", "--agent", "random"], "'NoSuchEnv-v0' is not registered"),
+    (["no_such_pkg_xyz:Env-v0", "--agent", "random"], "does not import"),
+    ([MAZE, "--agent", "random", "--episodes", "150"], "--allow-repeat"),
+    ([MAZE, "--agent", "random", "--plan-timeout", "0"], "plan_timeout_s=0"),
+    ([MAZE, "--agent", "random", "--dataset-id", "nope-v0"], "has no card"),
+])
+def test_bad_score_input_is_one_line_and_exit_2(args, match, no_cards):
+    res = CliRunner().invoke(app, ["score", *args, "--episodes", "2"] if "--episodes" not in args else ["score", *args])
+    assert res.exit_code == 2, res.output
+    assert match in res.output and "Traceback" not in res.output
+
+
+def test_out_as_a_directory_is_an_error_and_leaves_nothing(tmp_path, no_cards):
+    from pomdp_plan_bench.errors import DataSourceError
+
+    folder = tmp_path / "outdir"
+    folder.mkdir()
+    with pytest.raises(DataSourceError, match="is a directory"):
+        score_to_file(ScoreConfig(env_id=MAZE, agent="random", episodes=1), folder)
+    assert list(folder.iterdir()) == [] and sorted(p.name for p in tmp_path.iterdir()) == ["no_cards", "outdir"]
+    res = CliRunner().invoke(app, ["score", MAZE, "--agent", "random", "--episodes", "1", "--out", str(folder)])
+    assert res.exit_code == 2 and "is a directory" in res.output
+
+
+def test_workers_give_identical_json_for_a_user_agent(fake_id, agent_module, no_cards):
+    agent_module("seeded_user", """
+import numpy as np
+from pomdp_plan_bench.scoring import Plan
+class A:
+    def reset(self, seed):
+        self.rng = np.random.default_rng(seed)
+    def plan(self, context, observation, goal):
+        return Plan(actions=self.rng.integers(0, 3, size=6).astype(np.int64))
+def make(task, checkpoint, seed):
+    return A()
+""")
+    one = score(ScoreConfig(env_id=fake_id, agent="seeded_user:make", episodes=6, workers=1)).to_dict()
+    two = score(ScoreConfig(env_id=fake_id, agent="seeded_user:make", episodes=6, workers=2)).to_dict()
+    assert one["episodes"] == two["episodes"] and one["metrics"] == two["metrics"]
+
+
+def test_the_agent_declares_closed_loop(fake_id, agent_module, no_cards):
+    agent_module("declares_k", """
+import numpy as np
+from pomdp_plan_bench.scoring import Plan
+class A:
+    replan_every = 1
+    def plan(self, context, observation, goal):
+        target = int(np.asarray(context.observations)[0, 1])
+        return Plan(actions=np.array([1 if observation[0] < target else 0], dtype=np.int64))
+def make(task, checkpoint, seed):
+    return A()
+""")
+    result = score(ScoreConfig(env_id=fake_id, agent="declares_k:make", episodes=3))
+    assert result.replan_every == 1 and result.metrics["return"].mean == 1.0
+    assert score(ScoreConfig(env_id=fake_id, agent="declares_k:make", episodes=1, replan_every=2)).replan_every == 2
+
+
+def test_the_wire_format_round_trips():
+    from pomdp_plan_bench.contract import Context
+    from pomdp_plan_bench.scoring import wire
+    from pomdp_plan_bench.scoring.harness import make_task_spec
+
+    spec = make_task_spec(MAZE)
+    back = wire.decode_task(wire.encode_task(spec))
+    assert back.observation_space == spec.observation_space and back.action_space == spec.action_space
+    assert (back.horizon, back.has_goal, back.family, back.env_kwargs) == (spec.horizon, True, "maze", {"size": 9})
+    ctx = Context(observations={"view": np.arange(54, dtype=np.uint8).reshape(2, 3, 3, 3)}, actions=np.array([1, 2]))
+    msg = wire.loads(wire.dumps(wire.encode_request(ctx, {"view": np.zeros((3, 3, 3), np.uint8)}, None)))
+    c, o, g = wire.decode_request(msg)
+    assert np.array_equal(c.observations["view"], ctx.observations["view"]) and g is None
+    with pytest.raises(wire.WireError, match="cannot hold"):
+        wire.decode({"__ndarray__": "AAAA", "dtype": "<f8", "shape": [4]})
+    with pytest.raises(wire.WireError, match="not bool, int"):
+        wire.decode({"__ndarray__": "", "dtype": "|O", "shape": [0]})
