@@ -1,9 +1,11 @@
-"""How fast `pomdp-bench score` runs: episodes per second per env and agent, 1 vs N workers.
+"""How fast `pomdp-bench score` runs: episodes per second per env and agent, 1 vs N workers, with the
+agent in its own process (what `score` does) and, side by side, in the harness's process (the
+harness before agents were isolated; kept as `ScoreConfig(isolate=False)` for this comparison only).
 
-    python benchmarks/score_speed.py [--episodes 100] [--workers 2] [IDS...]
+    python benchmarks/score_speed.py [--episodes 100] [--workers 2] [--agents random,context-oracle] [IDS...]
 
-Prints one line per (env, agent, workers): wall time and episodes/s. The figures depend on the
-machine; compare runs made on the same one.
+Prints one line per (env, agent, workers, isolation): wall time and episodes/s, and the isolated /
+in-process ratio. The figures depend on the machine; compare runs made on the same one.
 """
 from __future__ import annotations
 
@@ -15,25 +17,31 @@ import time
 from pomdp_plan_bench.scoring.harness import ScoreConfig, score
 
 
+def _rate(env_id: str, agent: str, episodes: int, workers: int, isolate: bool) -> tuple[float, float]:
+    start = time.perf_counter()
+    result = score(ScoreConfig(env_id=env_id, agent=agent, episodes=episodes, workers=workers, isolate=isolate))
+    wall = time.perf_counter() - start
+    return wall, len(result.episodes) / wall
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("ids", nargs="*", default=["MemoryMaze2D-9x9-v0", "MemoryMaze2D-15x15-v0", "SMNIST-v0"])
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--agents", default="random,oracle,context-oracle")
+    parser.add_argument("--agents", default="random,context-oracle,memoryless")
     args = parser.parse_args()
     # The benchmark measures the harness, not the split check: point it at an empty cards folder.
     os.environ.setdefault("POMDP_BENCH_CARDS", tempfile.mkdtemp())
-    print(f"{'env':<34}{'agent':<16}{'workers':>8}{'wall s':>9}{'ep/s':>9}")
+    print(f"{'env':<30}{'agent':<16}{'workers':>8}{'in-process ep/s':>17}{'isolated ep/s':>15}{'ratio':>8}")
     for env_id in args.ids:
         # Warm-up: the first run pays for imports and the per-map table caches; do not time it.
-        score(ScoreConfig(env_id=env_id, agent="random", episodes=args.episodes))
+        score(ScoreConfig(env_id=env_id, agent="random", episodes=args.episodes, isolate=False))
         for agent in args.agents.split(","):
             for workers in sorted({1, args.workers}):
-                start = time.perf_counter()
-                result = score(ScoreConfig(env_id=env_id, agent=agent, episodes=args.episodes, workers=workers))
-                wall = time.perf_counter() - start
-                print(f"{env_id:<34}{agent:<16}{workers:>8}{wall:>9.2f}{len(result.episodes) / wall:>9.1f}")
+                _, before = _rate(env_id, agent, args.episodes, workers, isolate=False)
+                _, after = _rate(env_id, agent, args.episodes, workers, isolate=True)
+                print(f"{env_id:<30}{agent:<16}{workers:>8}{before:>17.1f}{after:>15.1f}{after / before:>8.2f}")
 
 
 if __name__ == "__main__":

@@ -80,7 +80,9 @@ class ScoreConfig:
     allow_repeat: bool = False  # score more episodes than the public test split has distinct ones
     allow_other_env: bool = False  # score a checkpoint trained on another env id
     agent_command: tuple[str, ...] | None = None  # run this command as the agent process (any language)
-    isolate: bool = True  # False: run a module:factory agent in this process (benchmarks only; never for results)
+    # False: run the agent in this process (quick checks while developing, the overhead benchmark); the
+    # result records it (limits.isolated) and the leaderboard marks it "in-process". The CLI never does.
+    isolate: bool = True
 
     @property
     def limits(self) -> Limits:

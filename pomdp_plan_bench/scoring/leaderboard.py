@@ -102,6 +102,8 @@ def load_entries(paths: list[str | Path], keep: list[str | Path] | None = None) 
                       else data.get("metric_directions", {}))
         labels = ({m.name: m.label for m in task.metrics} if task is not None else data.get("metric_labels", {}))
         protocol = data.get("protocol", "public-test") if data["schema"] == SCHEMA else "public-test (v1)"
+        if data["schema"] == SCHEMA and data.get("limits", {}).get("isolated") is False and data["agent"] != "oracle":
+            protocol += " (in-process)"  # a development run: the agent shared the harness's process
         method = data.get("label") or data["agent"]
         if data.get("replan_every") is not None:  # a closed-loop number must never pass for an open-loop one
             method = f"{method} (closed loop, k={data['replan_every']})"
@@ -204,7 +206,8 @@ def to_markdown(entries: list[Entry]) -> str:
                 cells.append("–")
                 continue
             norm = "–" if e.normalized is None else f"{round(e.normalized, 1) + 0.0:.1f}"  # + 0.0: no "-0.0"
-            proto = {"public-test": "public", "secret": "secret"}.get(e.protocol, "public, v1")
+            proto = (e.protocol.replace("public-test", "public").replace(" (v1)", ", v1")
+                     .replace(" (in-process)", ", in-process"))
             cells.append(f"{norm} ({e.episodes}, {proto}{f', {e.failed} failed' if e.failed else ''})")
         out.append("| " + " | ".join([f"`{method}`"] + cells) + " |")
     out.append("")
