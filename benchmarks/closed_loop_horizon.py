@@ -13,8 +13,8 @@ import argparse
 import os
 import tempfile
 
-import gymnasium
 
+from pomdp_plan_bench.registration import register
 from pomdp_plan_bench.scoring.harness import ScoreConfig, score
 
 AGENTS: tuple[tuple[str, int | None], ...] = (("walker", 1), ("context-oracle", 1), ("oracle", None))
@@ -30,11 +30,11 @@ def main() -> None:
     print(f"{'horizon':>7}  {'agent':<16}{'replan':>7}  {'success':>15}  {'return':>17}  {'distance':>15}")
     for h in args.horizons:
         env_id = f"MemoryMaze2D-9x9-H{h}-v0"
-        if env_id not in gymnasium.registry:
-            gymnasium.register(env_id, entry_point="pomdp_plan_bench.envs.maze.env:MemoryMaze2DEnv",
-                               kwargs={"size": 9, "horizon": h})
+        register(env_id, "pomdp_plan_bench.envs.maze.env:MemoryMaze2DEnv", task="pomdp_plan_bench.envs.maze.task:make_task",
+                 kwargs={"size": 9, "horizon": h})
         for agent, k in AGENTS:
-            m = score(ScoreConfig(env_id=env_id, agent=agent, episodes=args.episodes, replan_every=k)).metrics
+            m = score(ScoreConfig(env_id=env_id, agent=agent, episodes=args.episodes, replan_every=k,
+                                  allow_repeat=True)).metrics
             cells = [f"{m[n].mean:.4f} ± {m[n].stderr:.4f}" for n in ("success", "return", "distance")]
             print(f"{h:>7}  {agent:<16}{k or '-':>7}  {cells[0]:>15}  {cells[1]:>17}  {cells[2]:>15}", flush=True)
 

@@ -61,10 +61,13 @@ class AgentClient:
         self._proc: subprocess.Popen | None = None
         self._buffer = b""
         self.declared_replan_every: int | None = None  # what the agent's "ready" reply declared
+        self._pending_reset = False  # a reset was sent whose "ok" is not read yet
 
     # -- lifecycle -------------------------------------------------------------------------------
-    def start(self) -> None:
-        """Start the process and build the agent; AgentFailure if either fails."""
+    def spawn(self) -> None:
+        """Start the process (its imports run while the harness prepares the run); `start` then builds the agent."""
+        if self.alive:
+            return
         env = dict(os.environ)
         # The agent's module is found where the caller found its own (tests add folders to sys.path).
         env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
@@ -72,6 +75,11 @@ class AgentClient:
         memory = self.limits.memory_mb
 
         def limit() -> None:  # runs in the child before exec
+            if sys.platform.startswith("linux"):
+                import ctypes
+
+                # PR_SET_PDEATHSIG = 1: the agent dies with the harness, even mid-plan (no orphans).
+                ctypes.CDLL(None).prctl(1, signal.SIGKILL)
             if memory is not None:
                 import resource
 
@@ -82,6 +90,11 @@ class AgentClient:
         os.set_blocking(self._proc.stdin.fileno(), False)
         os.set_blocking(self._proc.stdout.fileno(), False)
         self._buffer = b""
+        self._pending_reset = False
+
+    def start(self) -> None:
+        """Start the process (unless spawned) and build the agent; AgentFailure if either fails."""
+        self.spawn()
         try:
             reply = self.request({"type": "init", "protocol": wire.PROTOCOL_VERSION, "agent": self.factory,
                                   "name": self.agent, "checkpoint": self.checkpoint, "seed": int(self.seed),
@@ -128,12 +141,25 @@ class AgentClient:
 
     # -- requests --------------------------------------------------------------------------------
     def reset(self, seed: int, deadline: float) -> None:
-        reply = self.request({"type": "reset", "seed": int(seed)}, deadline - time.monotonic(), "reset(seed)",
-                             episode_bound=True)
+        """Send the episode's reset; its reply is read before the next plan's (one round trip saved)."""
+        if not self.alive:
+            raise AgentFailure(f"agent {self.agent!r} is not running.", True)
+        self._send({"type": "reset", "seed": int(seed)}, deadline, "reset(seed)")
+        self._pending_reset = True
+
+    def _finish_reset(self, deadline: float) -> None:
+        if not self._pending_reset:
+            return
+        self._pending_reset = False
+        reply = self._receive(deadline, "reset(seed)", True)
+        if reply["type"] == "error":
+            raise AgentFailure(f"agent {self.agent!r}: reset(seed) raised {reply.get('error', 'an error')}: "
+                               f"{reply.get('message', '')}", False)
         if reply["type"] != "ok":
             raise AgentFailure(f"agent {self.agent!r} answered reset with {reply['type']!r}, expected 'ok'.", True)
 
     def plan(self, context: Context, observation: Any, goal: Any, deadline: float) -> Plan:
+        self._finish_reset(deadline)
         per_plan = self.limits.plan_s if self.limits.plan_s is not None else np.inf
         timeout = min(per_plan, deadline - time.monotonic())
         reply = self.request(wire.encode_request(context, observation, goal), timeout, "plan()",

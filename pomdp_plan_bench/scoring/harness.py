@@ -212,13 +212,30 @@ def _declared_replan_every(agent: Any) -> int | None:
 
 def score(config: ScoreConfig) -> ScoreResult:
     """Score `config.agent` on `config.episodes` test episodes of `config.env_id`."""
-    from pomdp_plan_bench.scoring.references import normalized_score
-
     start = time.perf_counter()
     _check_settings(config)
     env_import = config.env_id
     spec = resolve_spec(config.env_id)
     task = task_for(spec.id)
+    target, privileged = resolve_agent(config.agent, task)
+    early = None
+    if config.isolate and not privileged:
+        # Spawned first: the interpreter starts and imports while the harness checks and prepares the run.
+        early = AgentClient(config.agent, target, None, config.checkpoint, config.seed, config.limits,
+                            command=list(config.agent_command) if config.agent_command else None)
+        early.spawn()
+    try:
+        return _score(config, start, env_import, spec, task, target, privileged, early)
+    except BaseException:
+        if early is not None:
+            early.kill()
+        raise
+
+
+def _score(config: ScoreConfig, start: float, env_import: str, spec: gymnasium.envs.registration.EnvSpec,
+           task: Task, target: str, privileged: bool, early: AgentClient | None) -> ScoreResult:
+    from pomdp_plan_bench.scoring.references import normalized_score
+
     secret = secret_from_env(config.secret_seed)
     # Provenance: the checkpoint's own training datasets are checked, with or without --dataset-id.
     named = [config.dataset_id] if config.dataset_id else []
@@ -226,7 +243,6 @@ def score(config: ScoreConfig) -> ScoreResult:
         check_checkpoint(config.agent, config.checkpoint)
         named = list(checkpoint_provenance(config.checkpoint).datasets) + named
     dataset_ids = check_provenance(spec.id, named, config.cards_dir, config.allow_other_env)
-    target, privileged = resolve_agent(config.agent, task)
     registered = _registered_kwargs(spec)
     scoring = scoring_env_kwargs(privileged)
     if secret is not None:
@@ -242,7 +258,11 @@ def score(config: ScoreConfig) -> ScoreResult:
                secret=secret is not None)
     # Fail fast on a bad agent string, factory or checkpoint, before any episode (and learn what the
     # agent declares about re-planning).
-    planner = _planner(job)
+    if early is not None:
+        early.task, early.references = agent_spec, references
+        planner: Planner = ProcessPlanner(early)
+    else:
+        planner = _planner(job)
     try:
         if isinstance(planner, ProcessPlanner):
             planner.client.start()

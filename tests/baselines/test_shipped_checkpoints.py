@@ -26,8 +26,17 @@ def test_a_shipped_checkpoint_reproduces_its_first_episodes(card_path):
     first = card["first_episodes"]
     result = score(ScoreConfig(env_id=card["env_id"], agent="pomdiffuser.agent:load", checkpoint=str(checkpoint),
                                episodes=len(first), seed=card["seed"], replan_every=card["replan_every"]))
+    horizon = 64  # MemoryMaze2D-9x9-v0's plan horizon
     for want, got in zip(first, result.episodes):
         assert got.seed == want["seed"] and got.status == "ok"
-        assert got.metrics == pytest.approx(want["metrics"], abs=1e-9), f"episode {got.seed}"
+        old_mse = want["metrics"].get("maze_mse")
+        rest = {k: v for k, v in want["metrics"].items() if k != "maze_mse"}
+        assert {k: v for k, v in got.metrics.items() if k != "maze_mse"} == pytest.approx(rest, abs=1e-9), f"episode {got.seed}"
+        if old_mse is not None:
+            # The card predates Maze MSE over the planned steps: a plan that ran out before the
+            # horizon now also counts its missing steps as 1.0 each.
+            s = got.steps
+            assert got.metrics["maze_mse"] == pytest.approx(old_mse, abs=1e-9) or got.metrics["maze_mse"] == pytest.approx(
+                (old_mse * s + (horizon - s)) / horizon, abs=1e-9), f"episode {got.seed}"
     for name in ("return", "distance"):
         assert name in card["metrics"] and card["metrics"][name]["n"] >= 500

@@ -228,3 +228,40 @@ def make(task, checkpoint, seed):
 """)
     result = score(ScoreConfig(env_id="SMNIST-v0", agent="smnist_gc:make", episodes=3))
     assert result.failed == 0 and result.metrics["pair_accuracy"].mean == 0.0
+
+
+def test_the_agent_process_dies_with_the_harness(fake_id, agent_module, tmp_path, no_cards):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    pid_file = tmp_path / "agent.pid"
+    agent_module("pid_sleeper", f"""
+import os, time
+def make(task, checkpoint, seed):
+    open({str(pid_file)!r}, "w").write(str(os.getpid()))
+    class A:
+        def plan(self, context, observation, goal):
+            time.sleep(60)
+    return A()
+""")
+    code = (f"from pomdp_plan_bench.scoring.harness import ScoreConfig, score; "
+            f"score(ScoreConfig(env_id={fake_id!r}, agent='pid_sleeper:make', episodes=1))")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    harness = subprocess.Popen([sys.executable, "-c", "import tests.scoring.conftest; " + code], env=env,
+                               cwd=str(__import__("pathlib").Path(__file__).resolve().parents[2]))
+    deadline = time.monotonic() + 60
+    while not pid_file.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    agent_pid = int(pid_file.read_text())
+    harness.send_signal(signal.SIGKILL)
+    harness.wait()
+    for _ in range(50):
+        try:
+            os.kill(agent_pid, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"agent process {agent_pid} outlived the harness")
