@@ -91,7 +91,8 @@ def agents_table() -> str:
     """The built-in reference agents."""
     from pomdp_plan_bench.agents import REFERENCE_AGENTS
 
-    rows = [[f"`{a.name}`", f"`{a.factory}`", "yes" if a.privileged else "no", a.summary]
+    rows = [[f"`{a.name}`", f"`{a.factory}`" if a.factory else "named by each family's task spec",
+             "yes" if a.privileged else "no", a.summary]
             for a in REFERENCE_AGENTS.values()]
     return _table(["--agent", "factory", "privileged", "what it does"], rows)
 

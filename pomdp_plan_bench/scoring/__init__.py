@@ -7,5 +7,7 @@ from pomdp_plan_bench.scoring.protocol import (
     TaskSpec,
 )
 from pomdp_plan_bench.scoring.references import normalized_score, reference_scores
+from pomdp_plan_bench.scoring.tasks import MetricDef, Task
 
-__all__ = ["Agent", "AgentFactory", "Plan", "Privileged", "TaskSpec", "normalized_score", "reference_scores"]
+__all__ = ["Agent", "AgentFactory", "MetricDef", "Plan", "Privileged", "Task", "TaskSpec", "normalized_score",
+           "reference_scores"]

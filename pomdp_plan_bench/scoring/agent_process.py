@@ -111,6 +111,7 @@ class AgentClient:
 
     @property
     def alive(self) -> bool:
+        """Whether the process runs."""
         return self._proc is not None and self._proc.poll() is None
 
     def kill(self) -> None:
@@ -159,6 +160,7 @@ class AgentClient:
             raise AgentFailure(f"agent {self.agent!r} answered reset with {reply['type']!r}, expected 'ok'.", True)
 
     def plan(self, context: Context, observation: Any, goal: Any, deadline: float) -> Plan:
+        """One plan (unvalidated), within the per-plan limit and `deadline` (the episode's)."""
         self._finish_reset(deadline)
         per_plan = self.limits.plan_s if self.limits.plan_s is not None else np.inf
         timeout = min(per_plan, deadline - time.monotonic())

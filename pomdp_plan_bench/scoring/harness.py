@@ -54,8 +54,8 @@ from pomdp_plan_bench.scoring.secret import secret_digest, secret_episode_seeds,
 from pomdp_plan_bench.scoring.splits import SCORE_SPLIT
 from pomdp_plan_bench.scoring.tasks import Task, resolve_spec, task_for
 
-__all__ = ["ScoreConfig", "episode_agent_seed", "failure_summary", "format_table", "make_task_spec", "run_episode",
-           "score", "score_to_file", "scoring_env_kwargs", "validate_plan"]
+__all__ = ["ScoreConfig", "episode_agent_seed", "failure_summary", "format_table", "load_agent", "make_task_spec",
+           "run_episode", "score", "score_to_file", "scoring_env_kwargs", "validate_plan"]
 
 
 @dataclass(frozen=True)
@@ -86,6 +86,7 @@ class ScoreConfig:
 
     @property
     def limits(self) -> Limits:
+        """The agent process's limits."""
         return Limits(plan_s=self.plan_timeout_s, episode_s=self.episode_timeout_s,
                       startup_s=self.startup_timeout_s, memory_mb=self.agent_memory_mb)
 
@@ -320,6 +321,3 @@ def score_to_file(config: ScoreConfig, out: str | Path | None) -> ScoreResult:
         result.write(Path(out))
     return result
 
-
-# Kept importable from here for callers of the earlier single-module harness.
-_ = (load_agent,)
