@@ -144,7 +144,7 @@ def score_cmd(
     allow_repeat: bool = typer.Option(False, "--allow-repeat", help="score more episodes than the public test split has"),
     allow_other_env: bool = typer.Option(False, "--allow-other-env", help="score a checkpoint trained on another env id"),
     agent_command: str = typer.Option(None, help="run this command as the agent process (it speaks the protocol of "
-                                                 "docs/agent_protocol.md; any language)"),
+                                                 "docs/agent_protocol.md; any language); --agent then only names it"),
 ) -> None:
     """Score an agent on the test episodes of ENV_ID; print a table, optionally write JSON. Exits 1 if any
     episode failed (the agent raised, hung, died or planned badly)."""

@@ -218,7 +218,10 @@ def score(config: ScoreConfig) -> ScoreResult:
     env_import = config.env_id
     spec = resolve_spec(config.env_id)
     task = task_for(spec.id)
-    target, privileged = resolve_agent(config.agent, task)
+    if config.agent_command:  # the command is the agent; --agent only names it
+        target, privileged = config.agent, False
+    else:
+        target, privileged = resolve_agent(config.agent, task)
     early = None
     if config.isolate and not privileged:
         # Spawned first: the interpreter starts and imports while the harness checks and prepares the run.

@@ -169,3 +169,40 @@ def test_the_wire_format_round_trips():
         wire.decode({"__ndarray__": "AAAA", "dtype": "<f8", "shape": [4]})
     with pytest.raises(wire.WireError, match="not bool, int"):
         wire.decode({"__ndarray__": "", "dtype": "|O", "shape": [0]})
+
+
+BARE_AGENT = r'''
+# An agent that speaks the documented protocol with the standard library only (no pomdp_plan_bench,
+# no numpy): what an agent in another language would do. It walks forward as far as the beacon says.
+import base64, json, struct, sys
+
+def array(values):
+    return {"__ndarray__": base64.b64encode(struct.pack("<%dq" % len(values), *values)).decode(),
+            "dtype": "<i8", "shape": [len(values)]}
+
+for line in sys.stdin:
+    msg = json.loads(line)
+    if msg["type"] == "init":
+        assert msg["task"]["action_space"] == {"type": "Discrete", "n": 3, "start": 0}
+        reply = {"type": "ready"}
+    elif msg["type"] == "reset":
+        reply = {"type": "ok"}
+    elif msg["type"] == "plan":
+        obs = msg["context"]["observations"]
+        raw = base64.b64decode(obs["__ndarray__"])
+        target = int(struct.unpack("<%df" % (len(raw) // 4), raw)[1])  # context step 0: (position, beacon)
+        reply = {"type": "plan", "actions": array([1] * target), "observations": None}
+    else:
+        break
+    sys.stdout.write(json.dumps(reply) + "\n")
+    sys.stdout.flush()
+'''
+
+
+def test_an_agent_command_that_speaks_the_protocol_without_the_package(fake_id, tmp_path, no_cards):
+    import sys
+
+    script = tmp_path / "bare_agent.py"
+    script.write_text(BARE_AGENT)
+    result = score(ScoreConfig(env_id=fake_id, agent="bare", episodes=4, agent_command=(sys.executable, str(script))))
+    assert result.failed == 0 and result.metrics["return"].mean == 1.0
