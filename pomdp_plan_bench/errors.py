@@ -48,10 +48,6 @@ class LeaderboardError(PomdpBenchError, ValueError):
     """Result files that cannot be put on one leaderboard (none given, or two for one method and env)."""
 
 
-class AgentFailed(PomdpBenchError, RuntimeError):
-    """Scored episodes failed (the agent raised, hung, died or planned badly); the result records why."""
-
-
 class SplitLeak(PomdpBenchError, ValueError):
     """A training dataset card uses the split that scoring evaluates on."""
 
