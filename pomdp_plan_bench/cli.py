@@ -57,8 +57,9 @@ def collect_cmd(
                f"sha256={r.sha256} size_bytes={r.size_bytes} seconds={r.seconds:.1f} steps_per_s={r.steps_per_second:.0f} "
                f"shards_built={r.shards_built} shards_reused={r.shards_reused} card={match}{' card-updated' if r.card_updated else ''}")
     if r.matches_card is False and not r.card_updated:
-        typer.echo(f"error: the build differs from the card's canonical checksum; the env or the writer changed. "
-                   f"Bump the env's version, or refresh the card with --update-card.", err=True)
+        # collect() publishes only a build whose merged file holds the card's episodes, so this one finished cleanly.
+        typer.echo(f"error: this build finished cleanly but differs from the card's canonical checksum; the env or the "
+                   f"writer changed. Bump the env's version, or refresh the card with --update-card.", err=True)
         raise typer.Exit(1)
 
 
@@ -68,8 +69,9 @@ app.add_typer(datasets_app, name="datasets")
 
 @datasets_app.command("list")
 def datasets_list() -> None:
-    """Print every dataset card, and whether its dataset is built here."""
-    from pomdp_plan_bench.data import dataset_dir, list_cards
+    """Print every dataset card, and whether its dataset is built here ("-", building, broken (why), built)."""
+    from pomdp_plan_bench.data import list_cards
+    from pomdp_plan_bench.data.checks import dataset_status
     from pomdp_plan_bench.errors import PomdpBenchError
 
     try:
@@ -77,7 +79,7 @@ def datasets_list() -> None:
     except PomdpBenchError as e:
         _fail(e)
     for c in cards:
-        built = "built" if (dataset_dir(c.dataset_id) / "data").exists() else "-"
+        built = dataset_status(c)
         canon = "checksum" if c.sha256 else "no-checksum"
         typer.echo(f"{c.name:<34} {c.dataset_id:<52} {c.split:<10} {c.num_episodes}x{c.episode_length} {canon} {built}")
 
@@ -88,6 +90,7 @@ def datasets_show(dataset: str = typer.Argument(..., help="card name or dataset 
     from dataclasses import asdict
 
     from pomdp_plan_bench.data import dataset_dir, find_card
+    from pomdp_plan_bench.data.checks import dataset_status
     from pomdp_plan_bench.data.storage import read_metadata
     from pomdp_plan_bench.errors import PomdpBenchError
 
@@ -97,13 +100,14 @@ def datasets_show(dataset: str = typer.Argument(..., help="card name or dataset 
         _fail(e)
     for key, value in asdict(card).items():
         typer.echo(f"{key} = {value}")
-    data = dataset_dir(card.dataset_id) / "data"
-    if data.exists():
+    status = dataset_status(card)
+    if status == "built":
+        data = dataset_dir(card.dataset_id) / "data"
         meta = read_metadata(data)
         typer.echo(f"built = {data.parent}  total_episodes={meta['total_episodes']} total_steps={meta['total_steps']} "
                    f"sha256={meta['pomdp_plan_bench']['checksum']['sha256']}")
     else:
-        typer.echo("built = no")
+        typer.echo(f"built = {'no' if status == '-' else status}")
 
 
 @datasets_app.command("verify")

@@ -36,6 +36,14 @@ class DatasetVerificationError(PomdpBenchError, ValueError):
     """A built dataset fails `verify`: checksum, spaces, episode boundaries or split overlap."""
 
 
+class DatasetBusyError(PomdpBenchError, RuntimeError):
+    """Another process holds the build lock of this dataset id."""
+
+
+class DatasetWriteError(PomdpBenchError, OSError):
+    """Writing a dataset failed (disk full, no permission, read-only folder)."""
+
+
 class AgentError(PomdpBenchError, ValueError):
     """An agent string that does not resolve, a factory or checkpoint that fails, or a bad plan."""
 

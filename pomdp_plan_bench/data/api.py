@@ -7,7 +7,7 @@ from pomdp_plan_bench.data.cards import DatasetCard, find_card
 from pomdp_plan_bench.data.collector import collect, dataset_dir
 from pomdp_plan_bench.data.stats import NormalizationStats
 from pomdp_plan_bench.data.storage import read_metadata
-from pomdp_plan_bench.errors import DatasetCardError, DataSourceError
+from pomdp_plan_bench.errors import DatasetCardError, DatasetExistsError, DataSourceError
 
 
 def _card_or_none(name_or_id: str) -> DatasetCard | None:
@@ -17,9 +17,10 @@ def _card_or_none(name_or_id: str) -> DatasetCard | None:
         return None
 
 
-def _dataset_id(name_or_id: str) -> str:
-    card = _card_or_none(name_or_id)
-    return card.dataset_id if card is not None else name_or_id
+def _damaged(dataset_id: str, problem: str, card: DatasetCard | None) -> DataSourceError:
+    name = card.name if card is not None else dataset_id
+    return DataSourceError(f"dataset {dataset_id} is damaged: {problem}; see `pomdp-bench datasets verify {name}` and "
+                           f"rebuild it with `pomdp-bench collect {name} --overwrite`.")
 
 
 def load(name_or_id: str, build_mini: bool = True, verify: bool = False) -> Any:
@@ -27,15 +28,22 @@ def load(name_or_id: str, build_mini: bool = True, verify: bool = False) -> Any:
 
     A dataset that is not built yet is collected first if its card is a `-mini` card and
     `build_mini` is True (seconds); a full dataset must be collected explicitly (`pomdp-bench collect`).
+    A damaged dataset (files missing, metadata that fails its checksum, fewer episodes than recorded)
+    raises DataSourceError; it is never returned in part.
     verify: run `pomdp_plan_bench.data.verify` first and raise DatasetVerificationError on a failure.
     """
     import minari
 
+    from pomdp_plan_bench.data.checks import dataset_problem
+
     card = _card_or_none(name_or_id)
     dataset_id = card.dataset_id if card is not None else name_or_id
-    if not (dataset_dir(dataset_id) / "data").exists():
+    if not dataset_dir(dataset_id).exists():
         if card is not None and card.is_mini and build_mini:
-            collect(card, progress=False)
+            try:
+                collect(card, progress=False, wait=True)  # another process building it: wait for that build
+            except DatasetExistsError:
+                pass  # the build we waited for published it
         else:
             how = f"run `pomdp-bench collect {card.name}`" if card is not None else "see `pomdp-bench datasets list` for the cards"
             raise DataSourceError(f"dataset {dataset_id} is not built under {dataset_dir(dataset_id).parent}; {how}.")
@@ -45,18 +53,30 @@ def load(name_or_id: str, build_mini: bool = True, verify: bool = False) -> Any:
         from pomdp_plan_bench.data.checks import verify as run_checks
 
         run_checks(card).raise_if_failed()
-    return minari.load_dataset(dataset_id)
+    problem = dataset_problem(dataset_id, card.num_episodes if card is not None else None)
+    if problem:
+        raise _damaged(dataset_id, problem, card)
+    try:
+        return minari.load_dataset(dataset_id)
+    except Exception as e:  # noqa: BLE001 — Minari's reader fails in many ways on damaged files
+        raise _damaged(dataset_id, f"Minari cannot read it ({type(e).__name__}: {e})", card) from None
 
 
 def load_stats(name_or_id: str) -> NormalizationStats:
-    """The normalization statistics stored with a built dataset."""
-    dataset_id = _dataset_id(name_or_id)
+    """The normalization statistics stored with a built dataset (refused if metadata.json fails its checksum)."""
+    from pomdp_plan_bench.data.storage import metadata_checksum_problem
+
+    card = _card_or_none(name_or_id)
+    dataset_id = card.dataset_id if card is not None else name_or_id
     data = dataset_dir(dataset_id) / "data"
-    if not data.exists():
+    if not dataset_dir(dataset_id).exists():
         raise DataSourceError(f"dataset {dataset_id} is not built; run `pomdp-bench collect` for its card first.")
     meta = read_metadata(data)
+    problem = metadata_checksum_problem(data)
+    if problem:
+        raise _damaged(dataset_id, f"metadata.json: {problem}", card)
     try:
         return NormalizationStats.from_summary(meta["pomdp_plan_bench"]["normalization"])
-    except KeyError:
-        raise DataSourceError(f"dataset {dataset_id} has no normalization statistics in its metadata.json; "
-                              "it was not built by `pomdp-bench collect`; rebuild it.") from None
+    except (KeyError, TypeError, ValueError) as e:
+        raise DataSourceError(f"dataset {dataset_id} has no readable normalization statistics in its metadata.json "
+                              f"({type(e).__name__}: {e}); it was not built by `pomdp-bench collect`; rebuild it.") from None

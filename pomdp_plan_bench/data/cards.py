@@ -140,11 +140,16 @@ def parse_card(path: Path) -> DatasetCard:
     """Read and validate one card file; raise DatasetCardError naming what is wrong."""
     path = Path(path)
     try:
-        raw = tomllib.loads(path.read_text())
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise DatasetCardError(f"dataset card {path} does not exist; see `pomdp-bench datasets list` for the cards.") from None
+    except UnicodeDecodeError as e:
+        raise DatasetCardError(f"dataset card {path} is not UTF-8 text (byte {e.start}: {e.reason}); "
+                               "save it as UTF-8 or remove it from the cards folder.") from None
     except tomllib.TOMLDecodeError as e:
-        raise DatasetCardError(f"dataset card {path} is not valid TOML: {e}.") from None
+        raise DatasetCardError(f"dataset card {path} is not valid TOML: {e}; fix it or remove it from the cards folder.") from None
+    except OSError as e:
+        raise DatasetCardError(f"dataset card {path} cannot be read ({e.strerror or e}).") from None
     return card_from_dict(raw, path)
 
 

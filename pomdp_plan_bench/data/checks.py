@@ -1,8 +1,11 @@
 """`pomdp-bench datasets verify`: is a built dataset the one its card describes, whole and well-formed?
 
-Checks, each reported by name:
-* checksum: sha256 of data/main_data.hdf5 equals the one recorded at build time (metadata.json)
-  and the card's canonical one (where the card has it);
+Checks, each reported by name; a damaged dataset gives FAIL lines, never an exception:
+* files: data/main_data.hdf5 and data/metadata.json exist;
+* checksum (metadata): metadata.json (normalization statistics included) matches its own
+  `metadata_sha256`; its spaces are the env's and its statistics are whole and finite;
+* checksum (build), checksum (card): sha256 and size of data/main_data.hdf5 equal the ones recorded
+  at build time (metadata.json) and the card's canonical ones (where the card has them);
 * counts: episodes and steps match the card and metadata.json;
 * episodes: ids 0..E-1 in order, seed = card.seed + i, T+1 observations for T actions/rewards/flags,
   the episode ends (terminated or truncated) at its last step and only there, T <= episode_length;
@@ -20,10 +23,22 @@ import gymnasium as gym
 import h5py
 import numpy as np
 
+from collections.abc import Callable
+from pathlib import Path
+
 from pomdp_plan_bench.data.cards import DatasetCard, list_cards
-from pomdp_plan_bench.data.collector import dataset_dir
-from pomdp_plan_bench.data.storage import MAIN_FILE, file_sha256, read_metadata
-from pomdp_plan_bench.errors import DatasetVerificationError, DataSourceError
+from pomdp_plan_bench.data.collector import collection_spec, dataset_dir
+from pomdp_plan_bench.data.stats import NormalizationStats
+from pomdp_plan_bench.data.storage import (
+    MAIN_FILE,
+    METADATA_FILE,
+    file_sha256,
+    metadata_checksum_problem,
+    metadata_checksum_recorded,
+    read_metadata,
+    space_json,
+)
+from pomdp_plan_bench.errors import DatasetCardError, DatasetVerificationError, DataSourceError
 
 
 @dataclass
@@ -85,6 +100,20 @@ def _check_tree(node: h5py.Group | h5py.Dataset, space: gym.Space, rows: int, wh
     return errors
 
 
+def _why(e: BaseException) -> str:
+    return f"{type(e).__name__}: {e}"
+
+
+def _guarded(report: VerifyReport, name: str, check: Callable[[], tuple[bool, str]]) -> bool:
+    """Run one check; whatever a damaged file makes it raise becomes its FAIL line."""
+    try:
+        ok, detail = check()
+    except Exception as e:  # noqa: BLE001 — h5py/json raise many types on damaged bytes; each is a failure to report
+        ok, detail = False, f"could not be checked: {_why(e)}"
+    report.add(name, ok, detail)
+    return ok
+
+
 def _level_ids(card: DatasetCard) -> set[str] | None:
     """Fingerprints of the levels a built dataset plays: sha1 of the `layout_key` state keys at step 0."""
     path = dataset_dir(card.dataset_id) / "data" / MAIN_FILE
@@ -99,45 +128,79 @@ def _level_ids(card: DatasetCard) -> set[str] | None:
     return levels
 
 
-def verify(card: DatasetCard, cards: list[DatasetCard] | None = None) -> VerifyReport:
-    """Run every check on `card`'s built dataset; `cards` are the other cards for the split check."""
-    from minari.dataset.minari_storage import MinariStorage
-
-    report = VerifyReport(card.dataset_id)
-    data = dataset_dir(card.dataset_id) / "data"
-    main = data / MAIN_FILE
-    if not main.exists():
-        raise DataSourceError(f"dataset {card.dataset_id} is not built (no {main}); run `pomdp-bench collect {card.name}`.")
+def _check_metadata(card: DatasetCard, data: Path, env: gym.Env) -> tuple[bool, str]:
+    problem = metadata_checksum_problem(data)
+    if problem:
+        return False, f"{METADATA_FILE}: {problem}"
     meta = read_metadata(data)
+    problems = []
+    for key, space in (("observation_space", env.observation_space), ("action_space", env.action_space)):
+        if meta.get(key) != space_json(space):
+            problems.append(f"{key} differs from the env's")
     ours = meta.get("pomdp_plan_bench", {})
-    digest = file_sha256(main)
-    recorded = ours.get("checksum", {}).get("sha256", "")
-    report.add("checksum (build)", digest == recorded, f"sha256 {digest} vs recorded at build {recorded or '-'}")
-    if card.sha256:
-        report.add("checksum (card)", digest == card.sha256 and main.stat().st_size == card.size_bytes,
-                   f"sha256 {digest} / {main.stat().st_size} bytes vs card {card.sha256} / {card.size_bytes} bytes")
-    else:
-        report.add("checksum (card)", True, "the card has no canonical checksum yet (collect --update-card fills it)")
+    stats = NormalizationStats.from_summary(ours["normalization"])
+    count = ours["normalization"]["observations"]["count"]
+    if count != meta["total_steps"] + meta["total_episodes"]:
+        problems.append(f"statistics count {count} observations, the data {meta['total_steps'] + meta['total_episodes']}")
+    arrays = [a for a in (stats.obs_mean, stats.obs_std, stats.obs_min, stats.obs_max, stats.action_mean, stats.action_std,
+                          stats.action_frequency) if a is not None]
+    if not all(np.isfinite(a).all() for a in arrays) or (stats.obs_std < 0).any():
+        problems.append("normalization statistics are not finite (or a std is negative)")
+    if problems:
+        return False, "; ".join(problems)
+    if not metadata_checksum_recorded(meta):
+        return True, f"{METADATA_FILE} has no checksum of its own (built before metadata checksums); rebuild to cover it"
+    return True, f"{METADATA_FILE} matches its metadata_sha256; spaces and statistics consistent"
 
-    storage = MinariStorage.read(data)
-    obs_space, act_space = storage.observation_space, storage.action_space
+
+_DIGESTS: dict[tuple, str] = {}
+
+
+def _digest(main: Path) -> tuple[str, int]:
+    """sha256 and size of `main`, hashed once per (path, size, mtime) within a verify."""
+    st = main.stat()
+    key = (str(main), st.st_size, st.st_mtime_ns, st.st_ino)
+    if key not in _DIGESTS:
+        _DIGESTS.clear()
+        _DIGESTS[key] = file_sha256(main)
+    return _DIGESTS[key], st.st_size
+
+
+def _build_checksum_check(main: Path, meta: dict | None) -> tuple[bool, str]:
+    digest, size = _digest(main)
+    if meta is None:
+        return False, f"sha256 {digest} / {size} bytes, and no readable {METADATA_FILE} recording the build's"
+    checksum = meta.get("pomdp_plan_bench", {}).get("checksum", {})
+    recorded, recorded_size = checksum.get("sha256", "-"), checksum.get("size_bytes", "-")
+    return (digest == recorded and size == recorded_size,
+            f"sha256 {digest} / {size} bytes vs recorded at build {recorded} / {recorded_size} bytes")
+
+
+def _card_checksum_check(card: DatasetCard, main: Path) -> tuple[bool, str]:
+    digest, size = _digest(main)
+    return (digest == card.sha256 and size == card.size_bytes,
+            f"sha256 {digest} / {size} bytes vs card {card.sha256} / {card.size_bytes} bytes")
+
+
+def _scan_episodes(card: DatasetCard, main: Path, env: gym.Env) -> tuple[list[str], int, list[str]]:
+    """(episode group names, total steps, problems) of the main file."""
+    obs_space, act_space = env.observation_space, env.action_space
     errors: list[str] = []
-    names: list[str] = []
     total_steps = 0
-    try:
-        with h5py.File(main, "r") as f:
-            names = list(f)
-            expected = [f"episode_{i}" for i in range(len(names))]
-            if sorted(names, key=lambda s: int(s.split("_")[1])) != expected:
-                errors.append(f"episode groups {names[:3]}... are not episode_0..episode_{len(names) - 1}")
-            for i in range(len(names)):
-                g = f[f"episode_{i}"]
+    with h5py.File(main, "r") as f:
+        names = list(f)
+        expected = [f"episode_{i}" for i in range(len(names))]
+        if sorted(names) != sorted(expected):
+            errors.append(f"episode groups {names[:3]}... are not episode_0..episode_{len(names) - 1}")
+        for i in range(len(names)):
+            where = f"episode_{i}"
+            try:
+                g = f[where]
                 T = int(g["rewards"].shape[0])
                 total_steps += T
-                where = f"episode_{i}"
-                if int(g.attrs["id"]) != i or int(g.attrs["seed"]) != card.episode_seed(i) or int(g.attrs["total_steps"]) != T:
-                    errors.append(f"{where}: attrs id={g.attrs['id']} seed={g.attrs['seed']} total_steps={g.attrs['total_steps']}, "
-                                  f"expected {i}, {card.episode_seed(i)}, {T}")
+                attrs = (int(g.attrs["id"]), int(g.attrs["seed"]), int(g.attrs["total_steps"]))
+                if attrs != (i, card.episode_seed(i), T):
+                    errors.append(f"{where}: attrs id, seed, total_steps = {attrs}, expected {(i, card.episode_seed(i), T)}")
                 if not 1 <= T <= card.episode_length:
                     errors.append(f"{where}: {T} steps, expected 1..{card.episode_length}")
                 ends = g["terminations"][()] | g["truncations"][()]
@@ -149,33 +212,129 @@ def verify(card: DatasetCard, cards: list[DatasetCard] | None = None) -> VerifyR
                     for key, ds in g["infos"]["state"].items():
                         if len(ds) != T + 1:
                             errors.append(f"{where}/infos/state/{key}: {len(ds)} rows, expected {T + 1}")
-    except (OSError, KeyError, ValueError) as e:  # a corrupted file fails to decode
-        errors.append(f"reading {main} failed: {e}")
-    count_ok = len(names) == card.num_episodes == meta["total_episodes"] and total_steps == meta["total_steps"]
-    report.add("counts", count_ok, f"{len(names)} episodes / {total_steps} steps in the file, {meta['total_episodes']} / "
-                                   f"{meta['total_steps']} in metadata.json, {card.num_episodes} episodes in the card")
-    report.add("episodes and spaces", not errors, "; ".join(errors[:5]) + (f" (+{len(errors) - 5} more)" if len(errors) > 5 else "") or
-               "boundaries consistent; every observation and action in its space")
-    _check_splits(card, cards, report)
+            except Exception as e:  # noqa: BLE001 — a damaged episode must not hide the others
+                errors.append(f"{where}: unreadable ({_why(e)})")
+    return names, total_steps, errors
+
+
+def dataset_problem(dataset_id: str, num_episodes: int | None = None) -> str | None:
+    """A quick check (no hashing of the data) of a built dataset: None if whole, else what is broken.
+
+    Files present, metadata.json readable and matching its own checksum, the data file's size as
+    recorded, and episode groups episode_0..E-1 with E the metadata's (and `num_episodes`, if given).
+    """
+    data = dataset_dir(dataset_id) / "data"
+    main = data / MAIN_FILE
+    for path in (main, data / METADATA_FILE):
+        if not path.is_file():
+            return f"{path} is missing"
+    try:
+        problem = metadata_checksum_problem(data)
+        if problem:
+            return f"{data / METADATA_FILE}: {problem}"
+        meta = read_metadata(data)
+        episodes = meta["total_episodes"]
+        recorded_size = meta["pomdp_plan_bench"]["checksum"]["size_bytes"]
+        if main.stat().st_size != recorded_size:
+            return f"{main} has {main.stat().st_size} bytes, {recorded_size} recorded at build"
+        if num_episodes is not None and episodes != num_episodes:
+            return f"metadata.json says {episodes} episodes, the card {num_episodes}"
+        with h5py.File(main, "r") as f:
+            names = set(f)
+        if names != {f"episode_{i}" for i in range(episodes)}:
+            return f"{main} holds {len(names)} episode groups, not episode_0..episode_{episodes - 1}"
+    except Exception as e:  # noqa: BLE001 — any failure to read is the answer: the dataset is broken
+        return f"{data} cannot be read ({_why(e)})"
+    return None
+
+
+def dataset_status(card: DatasetCard) -> str:
+    """'-' (not built), 'building' (a build holds its lock), 'broken (why)' or 'built'."""
+    from pomdp_plan_bench.data.lock import is_locked
+
+    root = dataset_dir(card.dataset_id)
+    if not root.exists():
+        return "building" if is_locked(root) else "-"
+    problem = dataset_problem(card.dataset_id, card.num_episodes)
+    return f"broken ({problem})" if problem else "built"
+
+
+def verify(card: DatasetCard, cards: list[DatasetCard] | None = None) -> VerifyReport:
+    """Run every check on `card`'s built dataset; `cards` are the other cards for the split check."""
+    report = VerifyReport(card.dataset_id)
+    root = dataset_dir(card.dataset_id)
+    data = root / "data"
+    main, meta_path = data / MAIN_FILE, data / METADATA_FILE
+    if not root.exists():
+        raise DataSourceError(f"dataset {card.dataset_id} is not built (no {root}); run `pomdp-bench collect {card.name}`.")
+    missing = [str(p) for p in (main, meta_path) if not p.is_file()]
+    report.add("files", not missing, f"missing: {', '.join(missing)}" if missing else f"{MAIN_FILE} and {METADATA_FILE} present")
+    meta: dict | None = None
+    if meta_path.is_file():
+        try:
+            meta = read_metadata(data)
+        except DataSourceError as e:
+            report.add("checksum (metadata)", False, str(e))
+    env = gym.make(collection_spec(card), disable_env_checker=True)
+    try:
+        if meta is not None:
+            _guarded(report, "checksum (metadata)", lambda: _check_metadata(card, data, env))
+        if main.is_file():
+            _guarded(report, "checksum (build)", lambda: _build_checksum_check(main, meta))
+            if card.sha256:
+                _guarded(report, "checksum (card)", lambda: _card_checksum_check(card, main))
+            else:
+                report.add("checksum (card)", True, "the card has no canonical checksum yet (collect --update-card fills it)")
+            scan: list = []
+            _guarded(report, "episodes and spaces", lambda: _episodes_check(card, main, env, scan))
+            _guarded(report, "counts", lambda: _counts_check(card, meta, scan))
+    finally:
+        env.close()
+    _guarded(report, "splits", lambda: _check_splits(card, cards))
     return report
 
 
-def _check_splits(card: DatasetCard, cards: list[DatasetCard] | None, report: VerifyReport) -> None:
+def _episodes_check(card: DatasetCard, main: Path, env: gym.Env, scan: list) -> tuple[bool, str]:
+    names, steps, errors = _scan_episodes(card, main, env)
+    scan += [names, steps]
+    more = f" (+{len(errors) - 5} more)" if len(errors) > 5 else ""
+    return not errors, "; ".join(errors[:5]) + more or "boundaries consistent; every observation and action in its space"
+
+
+def _counts_check(card: DatasetCard, meta: dict | None, scan: list) -> tuple[bool, str]:
+    if not scan:
+        return False, f"the episodes of {MAIN_FILE} could not be counted"
+    names, steps = scan
+    m_eps = (meta or {}).get("total_episodes", "-")
+    m_steps = (meta or {}).get("total_steps", "-")
+    ok = len(names) == card.num_episodes == m_eps and steps == m_steps
+    return ok, (f"{len(names)} episodes / {steps} steps in the file, {m_eps} / {m_steps} in metadata.json, "
+                f"{card.num_episodes} episodes in the card")
+
+
+def _check_splits(card: DatasetCard, cards: list[DatasetCard] | None) -> tuple[bool, str]:
     if cards is None:
         try:
             cards = list_cards(card.path.parent)
-        except Exception:  # noqa: BLE001 — a broken sibling card must not hide this dataset's checks
-            cards = []
+        except DatasetCardError as e:  # a broken sibling card must fail this check, never switch it off
+            return False, f"cannot compare with the other cards: {e}"
     others = [c for c in cards if c.env_id == card.env_id and c.split != card.split]
     problems, notes = [], []
     mine = set(range(card.seed, card.seed + card.num_episodes))
-    my_levels = _level_ids(card)
+    try:
+        my_levels = _level_ids(card)
+    except Exception as e:  # noqa: BLE001 — a damaged file is reported by the other checks; say why here too
+        return False, f"cannot read this dataset's levels ({_why(e)})"
     for other in others:
         same_kwarg = card.env_kwargs.get("split") == other.env_kwargs.get("split")
         shared = mine & set(range(other.seed, other.seed + other.num_episodes))
         if same_kwarg and shared:
             problems.append(f"{other.name} ({other.split}) plays the same split kwarg with {len(shared)} shared seeds")
-        levels = _level_ids(other) if other.layout_key == card.layout_key else None
+        try:
+            levels = _level_ids(other) if other.layout_key == card.layout_key else None
+        except Exception as e:  # noqa: BLE001 — another dataset's damage blocks the level comparison
+            problems.append(f"cannot read the levels of {other.name} ({_why(e)}); run `pomdp-bench datasets verify {other.name}`")
+            continue
         if my_levels is not None and levels is not None:
             common = my_levels & levels
             if common:
@@ -183,5 +342,4 @@ def _check_splits(card: DatasetCard, cards: list[DatasetCard] | None, report: Ve
             notes.append(f"{other.name}: levels disjoint ({len(my_levels)} vs {len(levels)} distinct)")
         else:
             notes.append(f"{other.name}: card seeds/splits disjoint")
-    detail = "; ".join(problems) if problems else ("; ".join(notes) or "no other split of this env has a card")
-    report.add("splits", not problems, detail)
+    return not problems, "; ".join(problems) if problems else ("; ".join(notes) or "no other split of this env has a card")

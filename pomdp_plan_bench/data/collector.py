@@ -13,15 +13,26 @@ How a build runs:
 
 An interrupted build (Ctrl-C, kill) leaves the finished shards; the next call with the same card
 reuses them (the `.partial/build.json` fingerprint must match the card, else they are discarded).
+
+Concurrency: a build holds the dataset id's lock (`data/lock.py`) from start to publish, so a
+second build of the same id fails at once with DatasetBusyError (or waits, with `wait=True`).
+The merged file is checked (episode count and steps against the card and the shards) before it is
+published, and an existing dataset is swapped out in one atomic rename where the system allows.
+Pool workers die with the build: they ask the kernel for SIGKILL when their parent dies, and watch
+their parent's pid where the kernel cannot.
 """
 from __future__ import annotations
 
+import ctypes
+import errno
 import importlib
 import json
 import os
 import shutil
+import signal
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -38,6 +49,7 @@ from pomdp_plan_bench.data.cards import (
     update_card_checksum,
 )
 from pomdp_plan_bench.data.episodes import rollout
+from pomdp_plan_bench.data.lock import close_inherited_locks, dataset_lock, publish
 from pomdp_plan_bench.data.stats import ShardStats
 from pomdp_plan_bench.data.storage import (
     MAIN_FILE,
@@ -48,7 +60,14 @@ from pomdp_plan_bench.data.storage import (
     write_episode,
     write_metadata,
 )
-from pomdp_plan_bench.errors import DatasetExistsError, InvalidEnvArgument
+from pomdp_plan_bench.errors import (
+    DatasetCardError,
+    DatasetExistsError,
+    DatasetVerificationError,
+    DatasetWriteError,
+    InvalidEnvArgument,
+    PomdpBenchError,
+)
 from pomdp_plan_bench.experts.base import Expert, make_expert
 
 EXECUTORS: tuple[str, ...] = ("process", "ray")
@@ -88,6 +107,11 @@ def datasets_root() -> Path:
     return Path(get_dataset_path())
 
 
+def datasets_root_hint() -> str:
+    """The datasets folder as configured, without creating it (for messages)."""
+    return os.environ.get("MINARI_DATASETS_PATH") or str(Path("~/.minari/datasets").expanduser())
+
+
 def dataset_dir(dataset_id: str) -> Path:
     """The folder Minari loads `dataset_id` from (it holds data/)."""
     return datasets_root() / dataset_id
@@ -114,7 +138,46 @@ def _expert_for(card: DatasetCard, env: gym.Env) -> Expert:
     if card.expert == "default":
         return make_expert(env)
     module, _, name = card.expert.partition(":")
-    return getattr(importlib.import_module(module), name)()
+    try:
+        return getattr(importlib.import_module(module), name)()
+    except (ImportError, AttributeError, TypeError) as e:
+        raise DatasetCardError(f"card {card.path}: expert={card.expert!r} cannot be made ({type(e).__name__}: {e}); "
+                               "name an importable 'module:Class' whose constructor takes no arguments.") from None
+
+
+def _check_env_and_expert(card: DatasetCard, spec: EnvSpec) -> None:
+    """Make the collection env and its expert once, so a bad card fails before any work, with its name."""
+    try:
+        env = gym.make(spec, disable_env_checker=True)
+    except PomdpBenchError:
+        raise
+    except Exception as e:  # noqa: BLE001 — any failure here is the card's kwargs; say so in one line
+        raise DatasetCardError(f"card {card.path}: the collection env {card.env_id} with env_kwargs={card.env_kwargs} "
+                               f"cannot be made ({type(e).__name__}: {e}); fix [env_kwargs].") from None
+    try:
+        _expert_for(card, env)
+    finally:
+        env.close()
+
+
+def _die_with_parent(parent: int) -> None:
+    """Pool initializer: exit when the build's process dies, however it dies; drop its lock copies."""
+    close_inherited_locks()
+    if sys.platform.startswith("linux"):
+        try:
+            pr_set_pdeathsig = 1
+            ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:  # the parent died before the request above took effect
+        os._exit(1)
+
+    def watch() -> None:  # where prctl is missing (or the forking thread ends first), poll the parent
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="watch-parent").start()
 
 
 def build_shard(card: DatasetCard, spec: EnvSpec, shard: int, out: Path) -> ShardResult:
@@ -229,7 +292,8 @@ def _run_shards(card: DatasetCard, spec: EnvSpec, partial: Path, todo: list[int]
             on_done(build_shard(card, spec, shard, _shard_path(partial, shard)))
         return
     # fork: children inherit the parent's gymnasium registry (test envs included) and start at once.
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork")) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork"), initializer=_die_with_parent,
+                             initargs=(os.getpid(),)) as pool:
         pending: set[Future] = {pool.submit(build_shard, card, spec, s, _shard_path(partial, s)) for s in todo}
         try:
             while pending:
@@ -267,7 +331,8 @@ def _run_shards_ray(card: DatasetCard, spec: EnvSpec, partial: Path, todo: list[
 
 
 def collect(card: DatasetCard, workers: int = 1, overwrite: bool = False, executor: str = "process",
-            address: str | None = None, update_card: bool = False, progress: bool | None = None) -> CollectResult:
+            address: str | None = None, update_card: bool = False, progress: bool | None = None,
+            wait: bool = False) -> CollectResult:
     """Build `card`'s dataset under $MINARI_DATASETS_PATH; see the module docstring for how.
 
     workers: parallel shard builders; the bytes do not depend on it.
@@ -275,24 +340,49 @@ def collect(card: DatasetCard, workers: int = 1, overwrite: bool = False, execut
     executor: "process" (local processes) or "ray" (`address` of a Ray cluster, local if None).
     update_card: write the build's checksum and size into the card's [canonical] table.
     progress: a tqdm bar (steps/s, ETA); None shows it only on a terminal.
+    wait: if another process is building this id, wait for it (else DatasetBusyError at once).
     """
     if workers < 1:
         raise InvalidEnvArgument(f"workers={workers} must be >= 1.")
     if executor not in EXECUTORS:
         raise InvalidEnvArgument(f"executor={executor!r} is not one of {EXECUTORS}.")
-    target = dataset_dir(card.dataset_id)
+    spec = collection_spec(card)
+    _check_env_and_expert(card, spec)
+    try:
+        target = dataset_dir(card.dataset_id)
+        _refuse_existing(card, target, overwrite)
+        with dataset_lock(target, card.dataset_id, wait=wait):
+            _refuse_existing(card, target, overwrite)  # built by the holder we waited for
+            return _collect_locked(card, spec, target, workers, overwrite, executor, address, update_card, progress)
+    except OSError as e:
+        if isinstance(e, PomdpBenchError):
+            raise
+        if e.errno in (errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOTDIR, errno.EEXIST):
+            raise DatasetWriteError(
+                f"cannot write dataset {card.dataset_id} under {datasets_root_hint()}: {e.strerror} ({e.filename or e}); "
+                "free space or fix the permissions of $MINARI_DATASETS_PATH, then run the same command again "
+                "(finished shards are kept).") from None
+        raise
+
+
+def _refuse_existing(card: DatasetCard, target: Path, overwrite: bool) -> None:
     if target.exists() and not overwrite:
         raise DatasetExistsError(
             f"dataset {card.dataset_id} already exists at {target}; pass --overwrite (overwrite=True) to rebuild it, "
             f"or check it with `pomdp-bench datasets verify {card.name}`.")
+
+
+def _collect_locked(card: DatasetCard, spec: EnvSpec, target: Path, workers: int, overwrite: bool, executor: str,
+                    address: str | None, update_card: bool, progress: bool | None) -> CollectResult:
     start = time.perf_counter()
-    spec = collection_spec(card)
     partial = _partial_dir(card.dataset_id)
     fingerprint = _fingerprint(card, spec)
     build_json = partial / "build.json"
-    if partial.exists() and (not build_json.exists() or json.loads(build_json.read_text()) != fingerprint):
-        shutil.rmtree(partial)  # left by a build of another card version: its shards are not ours
+    if partial.exists() and _read_json(build_json) != fingerprint:
+        shutil.rmtree(partial)  # left by a build of another card version (or damaged): its shards are not ours
     (partial / "shards").mkdir(parents=True, exist_ok=True)
+    for stale in (partial / "shards").glob("*.tmp"):  # half-written by a killed build; we hold the lock
+        stale.unlink()
     if not build_json.exists():
         tmp = build_json.with_name("build.json.tmp")
         tmp.write_text(json.dumps(fingerprint))
@@ -324,14 +414,38 @@ def collect(card: DatasetCard, workers: int = 1, overwrite: bool = False, execut
                          len(todo), reused, matches, update_card)
 
 
+def _read_json(path: Path) -> object:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _shard_summary(card: DatasetCard, path: Path) -> tuple[ShardStats, int, int]:
+    """(stats, steps, episodes) of a finished shard; a damaged one is deleted so the next run rebuilds it."""
+    try:
+        with open_h5(path, "r") as f:
+            stats = ShardStats.from_json(json.loads(f.attrs["stats"]))
+            steps = int(sum(int(f[g].attrs["total_steps"]) for g in f))
+            episodes = len(f)
+    except Exception as e:  # noqa: BLE001 — whatever h5py raises on a damaged file, the shard is unusable
+        path.unlink(missing_ok=True)
+        raise DatasetVerificationError(f"shard {path} of {card.dataset_id} is damaged ({type(e).__name__}: {e}); "
+                                       "it was deleted: run the same command again to rebuild it.") from None
+    return stats, steps, episodes
+
+
 def _assemble(card: DatasetCard, spec: EnvSpec, partial: Path, target: Path, overwrite: bool) -> tuple[str, int, int, int]:
     shard_files = [_shard_path(partial, s) for s in range(card.num_shards)]
     stats = None
     num_steps = 0
-    for path in shard_files:
-        with open_h5(path, "r") as f:
-            s = ShardStats.from_json(json.loads(f.attrs["stats"]))
-            num_steps += int(sum(int(f[g].attrs["total_steps"]) for g in f))
+    for shard, path in enumerate(shard_files):
+        s, steps, episodes = _shard_summary(card, path)
+        if episodes != len(card.shard_range(shard)):
+            path.unlink()
+            raise DatasetVerificationError(f"shard {path} holds {episodes} episodes, the card's shard {shard} has "
+                                           f"{len(card.shard_range(shard))}; it was deleted: run the command again.")
+        num_steps += steps
         stats = s if stats is None else stats.merge(s)
     assembled = partial / "dataset"
     if assembled.exists():
@@ -342,6 +456,14 @@ def _assemble(card: DatasetCard, spec: EnvSpec, partial: Path, target: Path, ove
     tmp_main = data_dir / (MAIN_FILE + ".tmp")
     num_episodes = merge_shards(shard_files, tmp_main)
     os.replace(tmp_main, main)
+    # The merged file must hold exactly the card's episodes before anything is published or advised.
+    with open_h5(main, "r") as f:
+        merged_steps = int(sum(int(f[g].attrs["total_steps"]) for g in f))
+        merged_episodes = len(f)
+    if not merged_episodes == num_episodes == card.num_episodes or merged_steps != num_steps:
+        raise DatasetVerificationError(
+            f"the merged {main} holds {merged_episodes} episodes / {merged_steps} steps, expected {card.num_episodes} / "
+            f"{num_steps}; nothing was published. Delete {partial} and run the command again.")
     sha256, size_bytes = file_sha256(main), main.stat().st_size
     env = gym.make(spec, disable_env_checker=True)
     try:
@@ -349,15 +471,11 @@ def _assemble(card: DatasetCard, spec: EnvSpec, partial: Path, target: Path, ove
     finally:
         env.close()
     _ensure_namespace(card.dataset_id)
-    old = None
-    if target.exists():
-        if not overwrite:  # created by someone else while we were building
-            raise DatasetExistsError(f"dataset {card.dataset_id} appeared at {target} during the build; pass --overwrite to replace it.")
-        old = target.parent / f".{target.name}.old-{os.getpid()}"
-        os.replace(target, old)
+    if target.exists() and not overwrite:  # created without the lock (by hand, or an older version of this package)
+        raise DatasetExistsError(f"dataset {card.dataset_id} appeared at {target} during the build; pass --overwrite to replace it.")
     target.parent.mkdir(parents=True, exist_ok=True)
-    os.replace(assembled, target)
-    if old is not None:
+    old = publish(assembled, target)
+    if old is not None and old.exists():
         shutil.rmtree(old)
     shutil.rmtree(partial)
     return sha256, size_bytes, num_episodes, num_steps

@@ -108,7 +108,16 @@ def load_arrays(source: Any, episodes: range | list[int] | None = None, goal_key
     from minari.dataset.minari_storage import MinariStorage
 
     data = _data_path(source)
-    storage = MinariStorage.read(data)
+    try:
+        return _load_arrays(data, MinariStorage.read(data), episodes, goal_key)
+    except (DataSourceError, InvalidEnvArgument, MemoryError):
+        raise
+    except Exception as e:  # noqa: BLE001 — Minari/h5py fail in many ways on a damaged dataset; name it once
+        raise DataSourceError(f"the dataset at {data.parent} cannot be read ({type(e).__name__}: {e}); check it with "
+                              "`pomdp-bench datasets verify NAME` and rebuild it with `pomdp-bench collect NAME --overwrite`.") from None
+
+
+def _load_arrays(data: Path, storage: Any, episodes: range | list[int] | None, goal_key: str) -> EpisodeArrays:
     obs_space, act_space = storage.observation_space, storage.action_space
     keys = obs_keys(obs_space)
     dtype = common_dtype(obs_space)

@@ -13,8 +13,13 @@ no filter), about 4-30x larger than needed here; h5py filters (gzip/lzf) are rea
 by Minari's reader. Determinism: no timestamps (track_times=False), fixed creation order
 (track_order=True, as Minari), a pinned file-format version (libver), fixed chunk shapes, and
 episodes are copied from the shard files into the main file in episode order, so the bytes do
-not depend on how many workers built the shards. The checksum is sha256 over the bytes of
-`main_data.hdf5` only (metadata.json carries the checksum and a size in MB, so it is not hashed).
+not depend on how many workers built the shards.
+
+Checksums: `pomdp_plan_bench.checksum.sha256` in metadata.json is the sha256 of the bytes of
+`main_data.hdf5` (the number a card's `[canonical]` table records). `metadata_sha256` is the
+sha256 of metadata.json's own bytes with that field's value written as 64 zeros, so every byte of
+the metadata (the normalization statistics included) is covered too. It is not in the cards: it
+also hashes the Minari version and the serialized spaces, which vary with the installed libraries.
 """
 from __future__ import annotations
 
@@ -29,6 +34,7 @@ import h5py
 import numpy as np
 
 from pomdp_plan_bench.data.episodes import Episode
+from pomdp_plan_bench.errors import DataSourceError
 
 MAIN_FILE = "main_data.hdf5"
 METADATA_FILE = "metadata.json"
@@ -112,15 +118,77 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+_ZEROS = "0" * 64
+
+
+def _metadata_field(digest: str) -> bytes:
+    # Unescaped quotes around the key: inside a JSON string they would be escaped, so this text is only the field.
+    return f'"metadata_sha256": "{digest}"'.encode()
+
+
 def write_metadata(data_dir: Path, metadata: dict) -> None:
-    """Write metadata.json (temporary name, then rename)."""
+    """Write metadata.json with its own checksum (`metadata_sha256`); temporary name, then rename."""
+    metadata["pomdp_plan_bench"]["checksum"]["metadata_sha256"] = _ZEROS
+    raw = json.dumps(metadata, sort_keys=False).encode()
+    raw = raw.replace(_metadata_field(_ZEROS), _metadata_field(hashlib.sha256(raw).hexdigest()), 1)
     tmp = data_dir / (METADATA_FILE + ".tmp")
-    tmp.write_text(json.dumps(metadata, sort_keys=False))
+    tmp.write_bytes(raw)
     os.replace(tmp, data_dir / METADATA_FILE)
 
 
+def metadata_checksum_problem(data_dir: Path) -> str | None:
+    """None if metadata.json matches its own `metadata_sha256`, else what is wrong.
+
+    A dataset built before metadata checksums (no such field, the older checksum keys exactly)
+    gives None; `metadata_checksum_recorded` tells the two apart.
+    """
+    path = Path(data_dir) / METADATA_FILE
+    raw = _read_bytes(path)
+    meta = _parse_metadata(raw, path)
+    checksum = meta.get("pomdp_plan_bench", {}).get("checksum", {}) if isinstance(meta.get("pomdp_plan_bench"), dict) else {}
+    if not isinstance(checksum, dict):
+        return "pomdp_plan_bench.checksum is not a table"
+    if "metadata_sha256" not in checksum:
+        if set(checksum) == {"algorithm", "file", "sha256", "size_bytes"}:
+            return None
+        return f"the checksum record has keys {sorted(checksum)}, without metadata_sha256"
+    digest = checksum["metadata_sha256"]
+    if not isinstance(digest, str) or len(digest) != 64 or raw.count(_metadata_field(digest)) != 1:
+        return f"metadata_sha256={digest!r} is not a 64-digit hex checksum written by the build"
+    actual = hashlib.sha256(raw.replace(_metadata_field(digest), _metadata_field(_ZEROS))).hexdigest()
+    return None if actual == digest else f"sha256 of metadata.json is {actual}, recorded {digest}"
+
+
+def metadata_checksum_recorded(meta: dict) -> bool:
+    """Whether metadata.json carries its own checksum (builds since metadata checksums)."""
+    ours = meta.get("pomdp_plan_bench")
+    return isinstance(ours, dict) and isinstance(ours.get("checksum"), dict) and "metadata_sha256" in ours["checksum"]
+
+
+def _parse_metadata(raw: bytes, path: Path) -> dict:
+    try:
+        meta = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as e:
+        raise DataSourceError(f"{path} is not valid JSON ({e}); the dataset is damaged: rebuild it with "
+                              "`pomdp-bench collect NAME --overwrite`.") from None
+    if not isinstance(meta, dict):
+        raise DataSourceError(f"{path} holds a {type(meta).__name__}, not a JSON object; the dataset is damaged: "
+                              "rebuild it with `pomdp-bench collect NAME --overwrite`.")
+    return meta
+
+
+def _read_bytes(path: Path) -> bytes:
+    try:
+        return path.read_bytes()
+    except OSError as e:
+        raise DataSourceError(f"cannot read {path} ({e.strerror or e}); the dataset is incomplete or damaged: "
+                              "rebuild it with `pomdp-bench collect NAME --overwrite`.") from None
+
+
 def read_metadata(data_dir: Path) -> dict:
-    return json.loads((Path(data_dir) / METADATA_FILE).read_text())
+    """metadata.json as a dict; DataSourceError (naming the file) if it is missing or not a JSON object."""
+    path = Path(data_dir) / METADATA_FILE
+    return _parse_metadata(_read_bytes(path), path)
 
 
 def space_json(space: gym.Space) -> str:
