@@ -75,11 +75,10 @@ def datasets_list() -> None:
     from pomdp_plan_bench.errors import PomdpBenchError
 
     try:
-        cards = list_cards()
+        rows = [(c, dataset_status(c)) for c in list_cards()]
     except PomdpBenchError as e:
         _fail(e)
-    for c in cards:
-        built = dataset_status(c)
+    for c, built in rows:
         canon = "checksum" if c.sha256 else "no-checksum"
         typer.echo(f"{c.name:<34} {c.dataset_id:<52} {c.split:<10} {c.num_episodes}x{c.episode_length} {canon} {built}")
 
@@ -96,14 +95,14 @@ def datasets_show(dataset: str = typer.Argument(..., help="card name or dataset 
 
     try:
         card = find_card(dataset)
+        status = dataset_status(card)
+        data = dataset_dir(card.dataset_id) / "data"
+        meta = read_metadata(data) if status == "built" else {}
     except PomdpBenchError as e:
         _fail(e)
     for key, value in asdict(card).items():
         typer.echo(f"{key} = {value}")
-    status = dataset_status(card)
     if status == "built":
-        data = dataset_dir(card.dataset_id) / "data"
-        meta = read_metadata(data)
         typer.echo(f"built = {data.parent}  total_episodes={meta['total_episodes']} total_steps={meta['total_steps']} "
                    f"sha256={meta['pomdp_plan_bench']['checksum']['sha256']}")
     else:

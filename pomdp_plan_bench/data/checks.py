@@ -7,6 +7,7 @@ Checks, each reported by name; a damaged dataset gives FAIL lines, never an exce
 * checksum (build), checksum (card): sha256 and size of data/main_data.hdf5 equal the ones recorded
   at build time (metadata.json) and the card's canonical ones (where the card has them);
 * counts: episodes and steps match the card and metadata.json;
+* statistics: the normalization statistics in metadata.json equal those recomputed from the data;
 * episodes: ids 0..E-1 in order, seed = card.seed + i, T+1 observations for T actions/rewards/flags,
   the episode ends (terminated or truncated) at its last step and only there, T <= episode_length;
 * spaces: every observation and action lies in its space (dtype, shape, bounds), vectorized per array;
@@ -28,7 +29,8 @@ from pathlib import Path
 
 from pomdp_plan_bench.data.cards import DatasetCard, list_cards
 from pomdp_plan_bench.data.collector import collection_spec, dataset_dir
-from pomdp_plan_bench.data.stats import NormalizationStats
+from pomdp_plan_bench.data.episodes import Episode
+from pomdp_plan_bench.data.stats import NormalizationStats, ShardStats
 from pomdp_plan_bench.data.storage import (
     MAIN_FILE,
     METADATA_FILE,
@@ -149,7 +151,8 @@ def _check_metadata(card: DatasetCard, data: Path, env: gym.Env) -> tuple[bool, 
     if problems:
         return False, "; ".join(problems)
     if not metadata_checksum_recorded(meta):
-        return True, f"{METADATA_FILE} has no checksum of its own (built before metadata checksums); rebuild to cover it"
+        return True, (f"{METADATA_FILE} has no checksum of its own (built before metadata checksums; its statistics are "
+                      "checked against the data); rebuild to cover every byte")
     return True, f"{METADATA_FILE} matches its metadata_sha256; spaces and statistics consistent"
 
 
@@ -182,11 +185,19 @@ def _card_checksum_check(card: DatasetCard, main: Path) -> tuple[bool, str]:
             f"sha256 {digest} / {size} bytes vs card {card.sha256} / {card.size_bytes} bytes")
 
 
-def _scan_episodes(card: DatasetCard, main: Path, env: gym.Env) -> tuple[list[str], int, list[str]]:
-    """(episode group names, total steps, problems) of the main file."""
+def _read_tree(node: h5py.Group | h5py.Dataset) -> object:
+    if isinstance(node, h5py.Group):
+        return {k: _read_tree(node[k]) for k in node}
+    return node[()]
+
+
+def _scan_episodes(card: DatasetCard, main: Path, env: gym.Env) -> tuple[list[str], int, list[str], ShardStats | None]:
+    """(episode group names, total steps, problems, statistics recomputed as the build merges them) of the main file."""
     obs_space, act_space = env.observation_space, env.action_space
     errors: list[str] = []
     total_steps = 0
+    stats: ShardStats | None = None
+    shard: ShardStats | None = None
     with h5py.File(main, "r") as f:
         names = list(f)
         expected = [f"episode_{i}" for i in range(len(names))]
@@ -212,9 +223,40 @@ def _scan_episodes(card: DatasetCard, main: Path, env: gym.Env) -> tuple[list[st
                     for key, ds in g["infos"]["state"].items():
                         if len(ds) != T + 1:
                             errors.append(f"{where}/infos/state/{key}: {len(ds)} rows, expected {T + 1}")
+                if not errors:
+                    # Merged per episode within a shard, then shard by shard: the build's order, so the sums agree.
+                    episode = Episode(i, _read_tree(g["observations"]), g["actions"][()], np.zeros(0), np.zeros(0, bool),
+                                      np.zeros(0, bool), {})
+                    e_stats = ShardStats.of_episodes([episode], obs_space, act_space)
+                    shard = e_stats if i % card.shard_size == 0 or shard is None else shard.merge(e_stats)
+                    if (i + 1) % card.shard_size == 0 or i == len(names) - 1:
+                        stats = shard if stats is None else stats.merge(shard)
             except Exception as e:  # noqa: BLE001 — a damaged episode must not hide the others
                 errors.append(f"{where}: unreadable ({_why(e)})")
-    return names, total_steps, errors
+    return names, total_steps, errors, None if errors else stats
+
+
+def _same_numbers(a: object, b: object) -> bool:
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_same_numbers(a[k], b[k]) for k in a)
+    if isinstance(a, str) or isinstance(b, str):
+        return a == b
+    try:
+        x, y = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    except (TypeError, ValueError):
+        return False
+    return x.shape == y.shape and bool(np.allclose(x, y, rtol=1e-9, atol=1e-12))
+
+
+def _stats_check(meta: dict | None, scan: list) -> tuple[bool, str]:
+    if not scan or scan[2] is None:
+        return False, "not recomputed: the episodes could not all be read"
+    stored = (meta or {}).get("pomdp_plan_bench", {}).get("normalization")
+    if stored is None:
+        return False, f"{METADATA_FILE} holds no normalization statistics"
+    if not _same_numbers(stored, scan[2].summary()):
+        return False, f"the normalization statistics in {METADATA_FILE} are not those of the data; rebuild the dataset"
+    return True, "normalization statistics equal those recomputed from the data"
 
 
 def dataset_problem(dataset_id: str, num_episodes: int | None = None) -> str | None:
@@ -288,6 +330,7 @@ def verify(card: DatasetCard, cards: list[DatasetCard] | None = None) -> VerifyR
             scan: list = []
             _guarded(report, "episodes and spaces", lambda: _episodes_check(card, main, env, scan))
             _guarded(report, "counts", lambda: _counts_check(card, meta, scan))
+            _guarded(report, "statistics", lambda: _stats_check(meta, scan))
     finally:
         env.close()
     _guarded(report, "splits", lambda: _check_splits(card, cards))
@@ -295,8 +338,8 @@ def verify(card: DatasetCard, cards: list[DatasetCard] | None = None) -> VerifyR
 
 
 def _episodes_check(card: DatasetCard, main: Path, env: gym.Env, scan: list) -> tuple[bool, str]:
-    names, steps, errors = _scan_episodes(card, main, env)
-    scan += [names, steps]
+    names, steps, errors, stats = _scan_episodes(card, main, env)
+    scan += [names, steps, stats]
     more = f" (+{len(errors) - 5} more)" if len(errors) > 5 else ""
     return not errors, "; ".join(errors[:5]) + more or "boundaries consistent; every observation and action in its space"
 
@@ -304,7 +347,7 @@ def _episodes_check(card: DatasetCard, main: Path, env: gym.Env, scan: list) -> 
 def _counts_check(card: DatasetCard, meta: dict | None, scan: list) -> tuple[bool, str]:
     if not scan:
         return False, f"the episodes of {MAIN_FILE} could not be counted"
-    names, steps = scan
+    names, steps, _ = scan
     m_eps = (meta or {}).get("total_episodes", "-")
     m_steps = (meta or {}).get("total_steps", "-")
     ok = len(names) == card.num_episodes == m_eps and steps == m_steps

@@ -104,7 +104,12 @@ def datasets_root() -> Path:
     """$MINARI_DATASETS_PATH, else ~/.minari/datasets (Minari's own rule)."""
     from minari.storage.datasets_root_dir import get_dataset_path
 
-    return Path(get_dataset_path())
+    try:
+        return Path(get_dataset_path())  # creates the folder
+    except OSError as e:
+        why = "it is not a folder" if os.path.exists(datasets_root_hint()) else e.strerror or str(e)
+        raise DatasetWriteError(f"the datasets folder {datasets_root_hint()} cannot be used ({why}); point "
+                                "$MINARI_DATASETS_PATH at a folder you can write.") from None
 
 
 def datasets_root_hint() -> str:

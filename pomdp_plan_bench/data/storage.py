@@ -15,11 +15,13 @@ by Minari's reader. Determinism: no timestamps (track_times=False), fixed creati
 episodes are copied from the shard files into the main file in episode order, so the bytes do
 not depend on how many workers built the shards.
 
-Checksums: `pomdp_plan_bench.checksum.sha256` in metadata.json is the sha256 of the bytes of
-`main_data.hdf5` (the number a card's `[canonical]` table records). `metadata_sha256` is the
+Checksums (`pomdp_plan_bench.checksum` in metadata.json, `scheme` 2): `sha256` is the sha256 of the
+bytes of `main_data.hdf5` (the number a card's `[canonical]` table records). `metadata_sha256` is the
 sha256 of metadata.json's own bytes with that field's value written as 64 zeros, so every byte of
 the metadata (the normalization statistics included) is covered too. It is not in the cards: it
 also hashes the Minari version and the serialized spaces, which vary with the installed libraries.
+A dataset built before scheme 2 (no `scheme` key) still verifies; its statistics are checked by
+recomputing them from the data.
 """
 from __future__ import annotations
 
@@ -119,6 +121,8 @@ def file_sha256(path: Path) -> str:
 
 
 _ZEROS = "0" * 64
+CHECKSUM_SCHEME = 2  # 1: main_data.hdf5 only (no `scheme` key); 2: also metadata.json, by metadata_sha256
+_SCHEME_1_KEYS = {"algorithm", "file", "sha256", "size_bytes"}
 
 
 def _metadata_field(digest: str) -> bytes:
@@ -128,7 +132,7 @@ def _metadata_field(digest: str) -> bytes:
 
 def write_metadata(data_dir: Path, metadata: dict) -> None:
     """Write metadata.json with its own checksum (`metadata_sha256`); temporary name, then rename."""
-    metadata["pomdp_plan_bench"]["checksum"]["metadata_sha256"] = _ZEROS
+    metadata["pomdp_plan_bench"]["checksum"].update(scheme=CHECKSUM_SCHEME, metadata_sha256=_ZEROS)
     raw = json.dumps(metadata, sort_keys=False).encode()
     raw = raw.replace(_metadata_field(_ZEROS), _metadata_field(hashlib.sha256(raw).hexdigest()), 1)
     tmp = data_dir / (METADATA_FILE + ".tmp")
@@ -148,10 +152,10 @@ def metadata_checksum_problem(data_dir: Path) -> str | None:
     checksum = meta.get("pomdp_plan_bench", {}).get("checksum", {}) if isinstance(meta.get("pomdp_plan_bench"), dict) else {}
     if not isinstance(checksum, dict):
         return "pomdp_plan_bench.checksum is not a table"
-    if "metadata_sha256" not in checksum:
-        if set(checksum) == {"algorithm", "file", "sha256", "size_bytes"}:
-            return None
-        return f"the checksum record has keys {sorted(checksum)}, without metadata_sha256"
+    if set(checksum) == _SCHEME_1_KEYS:
+        return None  # built before metadata checksums
+    if checksum.get("scheme") != CHECKSUM_SCHEME or "metadata_sha256" not in checksum:
+        return f"the checksum record {sorted(checksum)} is neither scheme 1 nor scheme {CHECKSUM_SCHEME} (with metadata_sha256)"
     digest = checksum["metadata_sha256"]
     if not isinstance(digest, str) or len(digest) != 64 or raw.count(_metadata_field(digest)) != 1:
         return f"metadata_sha256={digest!r} is not a 64-digit hex checksum written by the build"
@@ -162,7 +166,7 @@ def metadata_checksum_problem(data_dir: Path) -> str | None:
 def metadata_checksum_recorded(meta: dict) -> bool:
     """Whether metadata.json carries its own checksum (builds since metadata checksums)."""
     ours = meta.get("pomdp_plan_bench")
-    return isinstance(ours, dict) and isinstance(ours.get("checksum"), dict) and "metadata_sha256" in ours["checksum"]
+    return isinstance(ours, dict) and isinstance(ours.get("checksum"), dict) and set(ours["checksum"]) != _SCHEME_1_KEYS
 
 
 def _parse_metadata(raw: bytes, path: Path) -> dict:
