@@ -87,12 +87,17 @@ def _in_space(x: np.ndarray, space: gym.Space) -> str | None:
     return None  # other spaces: not checked element-wise
 
 
-def _check_tree(node: h5py.Group | h5py.Dataset, space: gym.Space, rows: int, where: str) -> list[str]:
+def _check_tree(node: h5py.Group | h5py.Dataset, space: gym.Space, rows: int, where: str,
+                read: dict | None = None, key: str = "") -> list[str]:
+    """Problems of `node` against `space`; the arrays read are kept in `read` (by key path) for the statistics."""
     if isinstance(space, gym.spaces.Dict):
         if not isinstance(node, h5py.Group) or set(node) != set(space.spaces):
             return [f"{where}: keys {sorted(node) if isinstance(node, h5py.Group) else '-'} != {sorted(space.spaces)}"]
-        return [e for k in space.spaces for e in _check_tree(node[k], space.spaces[k], rows, f"{where}/{k}")]
+        return [e for k in space.spaces
+                for e in _check_tree(node[k], space.spaces[k], rows, f"{where}/{k}", read, f"{key}/{k}")]
     x = node[()]
+    if read is not None:
+        read[key] = x
     errors = []
     if len(x) != rows:
         errors.append(f"{where}: {len(x)} rows, expected {rows}")
@@ -185,12 +190,6 @@ def _card_checksum_check(card: DatasetCard, main: Path) -> tuple[bool, str]:
             f"sha256 {digest} / {size} bytes vs card {card.sha256} / {card.size_bytes} bytes")
 
 
-def _read_tree(node: h5py.Group | h5py.Dataset) -> object:
-    if isinstance(node, h5py.Group):
-        return {k: _read_tree(node[k]) for k in node}
-    return node[()]
-
-
 def _scan_episodes(card: DatasetCard, main: Path, env: gym.Env) -> tuple[list[str], int, list[str], ShardStats | None]:
     """(episode group names, total steps, problems, statistics recomputed as the build merges them) of the main file."""
     obs_space, act_space = env.observation_space, env.action_space
@@ -217,16 +216,18 @@ def _scan_episodes(card: DatasetCard, main: Path, env: gym.Env) -> tuple[list[st
                 ends = g["terminations"][()] | g["truncations"][()]
                 if len(ends) != T or not ends[-1] or ends[:-1].any():
                     errors.append(f"{where}: the episode must end (terminated or truncated) at its last step and only there")
-                errors += _check_tree(g["observations"], obs_space, T + 1, f"{where}/observations")
-                errors += _check_tree(g["actions"], act_space, T, f"{where}/actions")
+                obs: dict = {}
+                errors += _check_tree(g["observations"], obs_space, T + 1, f"{where}/observations", obs)
+                acts: dict = {}
+                errors += _check_tree(g["actions"], act_space, T, f"{where}/actions", acts)
                 if "infos" in g:
                     for key, ds in g["infos"]["state"].items():
                         if len(ds) != T + 1:
                             errors.append(f"{where}/infos/state/{key}: {len(ds)} rows, expected {T + 1}")
                 if not errors:
                     # Merged per episode within a shard, then shard by shard: the build's order, so the sums agree.
-                    episode = Episode(i, _read_tree(g["observations"]), g["actions"][()], np.zeros(0), np.zeros(0, bool),
-                                      np.zeros(0, bool), {})
+                    observations = {k[1:]: v for k, v in obs.items()} if isinstance(obs_space, gym.spaces.Dict) else obs[""]
+                    episode = Episode(i, observations, acts[""], np.zeros(0), np.zeros(0, bool), np.zeros(0, bool), {})
                     e_stats = ShardStats.of_episodes([episode], obs_space, act_space)
                     shard = e_stats if i % card.shard_size == 0 or shard is None else shard.merge(e_stats)
                     if (i + 1) % card.shard_size == 0 or i == len(names) - 1:

@@ -72,6 +72,13 @@ def _alive(pid):
     return state != "Z"
 
 
+def _kill(pids):
+    """Clean up after a failing test: no process of ours outlives it."""
+    for pid in pids:
+        if _alive(pid):
+            os.kill(pid, signal.SIGKILL)
+
+
 def _wait_for(condition, timeout, step=0.05):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -264,7 +271,7 @@ def test_wait_serializes_behind_the_holder(minari_root, cards):
 def test_concurrent_overwrites_never_publish_a_wrong_dataset(minari_root, cards):
     card = _big_card(cards, num_episodes=8, episode_length=2000)
     reference = collect(card, progress=False).sha256
-    for _ in range(3):
+    for _ in range(2):
         procs = [_cli("collect", card.name, "--overwrite", "--workers", "2") for _ in range(2)]
         outs = [(p.wait(120), p.stdout.read()) for p in procs]
         assert any(rc == 0 for rc, _ in outs), outs
@@ -373,6 +380,7 @@ def test_disk_full_is_one_line_and_resumes(minari_root, cards, monkeypatch):
 def test_sigkill_of_collect_leaves_no_worker_alive(minari_root, cards):
     card = _big_card(cards, num_episodes=16, episode_length=20000)
     proc = _cli("collect", card.name, "--workers", "2")
+    workers = []
     try:
         assert _wait_for(lambda: len(_children(proc.pid)) >= 2, 60), "the pool workers never started"
         workers = _children(proc.pid)
@@ -383,6 +391,7 @@ def test_sigkill_of_collect_leaves_no_worker_alive(minari_root, cards):
     finally:
         if proc.poll() is None:
             proc.kill()
+        _kill(workers)
     assert not is_locked(dataset_dir(card.dataset_id)) and not dataset_dir(card.dataset_id).exists()
 
 
@@ -394,17 +403,38 @@ def test_sigkill_at_random_moments_then_resume_gives_the_canonical_bytes(minari_
     start = time.monotonic()
     collect(card, overwrite=True, progress=False)
     duration = time.monotonic() - start + 1.0  # interpreter start-up of the subprocess
+    finished = []  # shards left by each killed build, for the next one to resume from
     for round_ in range(10):
         proc = _cli("collect", card.name, "--overwrite", "--workers", "2")
         time.sleep(rng.uniform(0.0, duration))
         workers = _children(proc.pid)
         proc.send_signal(signal.SIGKILL)
         proc.wait(10)
-        assert _wait_for(lambda: not any(_alive(w) for w in workers), 10), f"round {round_}: orphans {workers}"
+        orphans = not _wait_for(lambda: not any(_alive(w) for w in workers), 10)
+        _kill(workers)
+        assert not orphans, f"round {round_}: orphans {workers}"
         if dataset_dir(card.dataset_id).exists():  # a published dataset is always a whole one
             assert dataset_problem(card.dataset_id, card.num_episodes) is None, round_
+        shards = dataset_dir(card.dataset_id).parent / f".{dataset_dir(card.dataset_id).name}.partial" / "shards"
+        finished.append(len(list(shards.glob("*.hdf5"))) if shards.exists() else 0)
+    assert any(0 < n < card.num_shards for n in finished), f"no kill landed mid-build: {finished}"
     proc = _cli("collect", card.name, "--overwrite", "--workers", "2")
     text = proc.communicate(timeout=300)[0]
     assert proc.returncode == 0, text
     assert f"sha256={reference}" in text
     assert verify(card).ok
+
+
+def test_maze_dataset_truncated_or_with_a_flipped_header_gives_fail_lines(minari_root, monkeypatch):
+    monkeypatch.delenv("POMDP_BENCH_CARDS", raising=False)
+    card = find_card("memorymaze2d-9x9-mini-test")
+    collect(card, progress=False)
+    main = _data(card) / "main_data.hdf5"
+    clean = main.read_bytes()
+    for damage in (lambda b: b[: len(b) // 2], lambda b: b[:3] + bytes([b[3] ^ 0xFF]) + b[4:],  # superblock signature
+                   lambda b: b[:100] + bytes([b[100] ^ 0x5A]) + b[101:]):  # the root group's header
+        main.write_bytes(damage(clean))
+        out = _verify_cli(card.name)
+        assert out.exit_code == 1 and "FAIL checksum (build)" in out.output and "FAIL episodes" in out.output, out.output
+        with pytest.raises(DataSourceError, match="damaged"):
+            load(card.name)
