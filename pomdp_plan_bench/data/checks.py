@@ -28,7 +28,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from pomdp_plan_bench.data.cards import DatasetCard, list_cards
-from pomdp_plan_bench.data.collector import collection_spec, dataset_dir
+from pomdp_plan_bench.data.collector import dataset_dir, make_collection_env
 from pomdp_plan_bench.data.episodes import Episode
 from pomdp_plan_bench.data.stats import NormalizationStats, ShardStats
 from pomdp_plan_bench.data.storage import (
@@ -318,7 +318,7 @@ def verify(card: DatasetCard, cards: list[DatasetCard] | None = None) -> VerifyR
             meta = read_metadata(data)
         except DataSourceError as e:
             report.add("checksum (metadata)", False, str(e))
-    env = gym.make(collection_spec(card), disable_env_checker=True)
+    env = make_collection_env(card)
     try:
         if meta is not None:
             _guarded(report, "checksum (metadata)", lambda: _check_metadata(card, data, env))

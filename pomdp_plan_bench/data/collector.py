@@ -150,15 +150,20 @@ def _expert_for(card: DatasetCard, env: gym.Env) -> Expert:
                                "name an importable 'module:Class' whose constructor takes no arguments.") from None
 
 
-def _check_env_and_expert(card: DatasetCard, spec: EnvSpec) -> None:
-    """Make the collection env and its expert once, so a bad card fails before any work, with its name."""
+def make_collection_env(card: DatasetCard) -> gym.Env:
+    """The card's collection env; DatasetCardError naming the card if its kwargs cannot make it."""
     try:
-        env = gym.make(spec, disable_env_checker=True)
+        return gym.make(collection_spec(card), disable_env_checker=True)
     except PomdpBenchError:
         raise
     except Exception as e:  # noqa: BLE001 — any failure here is the card's kwargs; say so in one line
         raise DatasetCardError(f"card {card.path}: the collection env {card.env_id} with env_kwargs={card.env_kwargs} "
                                f"cannot be made ({type(e).__name__}: {e}); fix [env_kwargs].") from None
+
+
+def _check_env_and_expert(card: DatasetCard) -> None:
+    """Make the collection env and its expert once, so a bad card fails before any work, with its name."""
+    env = make_collection_env(card)
     try:
         _expert_for(card, env)
     finally:
@@ -352,7 +357,7 @@ def collect(card: DatasetCard, workers: int = 1, overwrite: bool = False, execut
     if executor not in EXECUTORS:
         raise InvalidEnvArgument(f"executor={executor!r} is not one of {EXECUTORS}.")
     spec = collection_spec(card)
-    _check_env_and_expert(card, spec)
+    _check_env_and_expert(card)
     try:
         target = dataset_dir(card.dataset_id)
         _refuse_existing(card, target, overwrite)

@@ -315,6 +315,12 @@ def _bad_kwargs_card(cards):
     return "bad-kwargs"
 
 
+def _bad_kwargs_dataset(cards):
+    name = _bad_kwargs_card(cards)
+    (dataset_dir(find_card(name).dataset_id) / "data").mkdir(parents=True)
+    return name
+
+
 def _bad_expert_card(cards):
     text = FAKE_CARD.format(split="train", num_episodes=2, episode_length=5, seed=0, shard_size=1)
     (cards / "bad-expert.toml").write_text(text.replace('expert = "default"', 'expert = "no_such_module:Expert"'))
@@ -337,6 +343,7 @@ def _latin1_card(cards):
     (["datasets", "verify", "nope"], "no dataset card named"),
     (["datasets", "verify", "fake-test"], "is not built.*pomdp-bench collect fake-test"),
     (["datasets", "show", "nope"], "no dataset card named"),
+    (["datasets", "verify", _bad_kwargs_dataset], "cannot be made.*fix \\[env_kwargs\\]"),
 ])
 def test_bad_input_is_one_line_and_exit_2(minari_root, cards, args, match):
     args = [a(cards) if callable(a) else a for a in args]
