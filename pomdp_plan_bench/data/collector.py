@@ -182,7 +182,7 @@ def _die_with_parent(parent: int) -> None:
     if os.getppid() != parent:  # the parent died before the request above took effect
         os._exit(1)
 
-    def watch() -> None:  # where prctl is missing (or the forking thread ends first), poll the parent
+    def watch() -> None:  # where prctl is missing (not Linux), poll the parent
         while os.getppid() == parent:
             time.sleep(0.5)
         os._exit(1)
