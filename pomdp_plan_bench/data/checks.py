@@ -161,21 +161,15 @@ def _check_metadata(card: DatasetCard, data: Path, env: gym.Env) -> tuple[bool, 
     return True, f"{METADATA_FILE} matches its metadata_sha256; spaces and statistics consistent"
 
 
-_DIGESTS: dict[tuple, str] = {}
+def _digest(main: Path, memo: dict) -> tuple[str, int]:
+    """sha256 and size of `main`, hashed once per verify (`memo` lives for one call)."""
+    if "sha256" not in memo:
+        memo["sha256"], memo["size"] = file_sha256(main), main.stat().st_size
+    return memo["sha256"], memo["size"]
 
 
-def _digest(main: Path) -> tuple[str, int]:
-    """sha256 and size of `main`, hashed once per (path, size, mtime) within a verify."""
-    st = main.stat()
-    key = (str(main), st.st_size, st.st_mtime_ns, st.st_ino)
-    if key not in _DIGESTS:
-        _DIGESTS.clear()
-        _DIGESTS[key] = file_sha256(main)
-    return _DIGESTS[key], st.st_size
-
-
-def _build_checksum_check(main: Path, meta: dict | None) -> tuple[bool, str]:
-    digest, size = _digest(main)
+def _build_checksum_check(main: Path, meta: dict | None, memo: dict) -> tuple[bool, str]:
+    digest, size = _digest(main, memo)
     if meta is None:
         return False, f"sha256 {digest} / {size} bytes, and no readable {METADATA_FILE} recording the build's"
     checksum = meta.get("pomdp_plan_bench", {}).get("checksum", {})
@@ -184,8 +178,8 @@ def _build_checksum_check(main: Path, meta: dict | None) -> tuple[bool, str]:
             f"sha256 {digest} / {size} bytes vs recorded at build {recorded} / {recorded_size} bytes")
 
 
-def _card_checksum_check(card: DatasetCard, main: Path) -> tuple[bool, str]:
-    digest, size = _digest(main)
+def _card_checksum_check(card: DatasetCard, main: Path, memo: dict) -> tuple[bool, str]:
+    digest, size = _digest(main, memo)
     return (digest == card.sha256 and size == card.size_bytes,
             f"sha256 {digest} / {size} bytes vs card {card.sha256} / {card.size_bytes} bytes")
 
@@ -272,14 +266,15 @@ def dataset_problem(dataset_id: str, num_episodes: int | None = None) -> str | N
         if not path.is_file():
             return f"{path} is missing"
     try:
-        problem = metadata_checksum_problem(data)
-        if problem:
-            return f"{data / METADATA_FILE}: {problem}"
         meta = read_metadata(data)
         episodes = meta["total_episodes"]
-        recorded_size = meta["pomdp_plan_bench"]["checksum"]["size_bytes"]
-        if main.stat().st_size != recorded_size:
-            return f"{main} has {main.stat().st_size} bytes, {recorded_size} recorded at build"
+        if "pomdp_plan_bench" in meta:  # else a Minari dataset written by another tool: only Minari's fields to check
+            problem = metadata_checksum_problem(data)
+            if problem:
+                return f"{data / METADATA_FILE}: {problem}"
+            recorded_size = meta["pomdp_plan_bench"]["checksum"]["size_bytes"]
+            if main.stat().st_size != recorded_size:
+                return f"{main} has {main.stat().st_size} bytes, {recorded_size} recorded at build"
         if num_episodes is not None and episodes != num_episodes:
             return f"metadata.json says {episodes} episodes, the card {num_episodes}"
         with h5py.File(main, "r") as f:
@@ -323,9 +318,10 @@ def verify(card: DatasetCard, cards: list[DatasetCard] | None = None) -> VerifyR
         if meta is not None:
             _guarded(report, "checksum (metadata)", lambda: _check_metadata(card, data, env))
         if main.is_file():
-            _guarded(report, "checksum (build)", lambda: _build_checksum_check(main, meta))
+            memo: dict = {}
+            _guarded(report, "checksum (build)", lambda: _build_checksum_check(main, meta, memo))
             if card.sha256:
-                _guarded(report, "checksum (card)", lambda: _card_checksum_check(card, main))
+                _guarded(report, "checksum (card)", lambda: _card_checksum_check(card, main, memo))
             else:
                 report.add("checksum (card)", True, "the card has no canonical checksum yet (collect --update-card fills it)")
             scan: list = []

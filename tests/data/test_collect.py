@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import pomdp_plan_bench.data.collector as collect_mod
-from pomdp_plan_bench.data import collect, dataset_dir, find_card, load_stats
+from pomdp_plan_bench.data import collect, dataset_dir, find_card, load, load_stats
 from pomdp_plan_bench.data.collector import build_shard, collection_spec
 from pomdp_plan_bench.data.episodes import rollout
 from pomdp_plan_bench.errors import DatasetExistsError
@@ -70,6 +70,8 @@ def test_compressed_layout_matches_minari_writer(minari_root, cards):
         np.testing.assert_array_equal(a.terminations, b.terminations)
         np.testing.assert_array_equal(a.truncations, b.truncations)
         np.testing.assert_array_equal(a.infos["state"]["goal"], b.infos["state"]["goal"])
+    # A Minari dataset written by another tool loads through data.load too (it has no checksums of ours).
+    assert load("pomdp-plan-bench-test/fakecorridor/reference-v0").total_episodes == 3
 
 
 def test_byte_identical_for_any_number_of_workers(minari_root, cards):
