@@ -139,6 +139,11 @@ def cards_dir() -> Path:
 def parse_card(path: Path) -> DatasetCard:
     """Read and validate one card file; raise DatasetCardError naming what is wrong."""
     path = Path(path)
+    return card_from_dict(read_card_toml(path), path)
+
+
+def read_card_toml(path: Path) -> dict:
+    """The raw TOML table of a card file; DatasetCardError names the file if it cannot be read."""
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -150,7 +155,7 @@ def parse_card(path: Path) -> DatasetCard:
         raise DatasetCardError(f"dataset card {path} is not valid TOML: {e}; fix it or remove it from the cards folder.") from None
     except OSError as e:
         raise DatasetCardError(f"dataset card {path} cannot be read ({e.strerror or e}).") from None
-    return card_from_dict(raw, path)
+    return raw
 
 
 def card_from_dict(raw: dict, path: Path) -> DatasetCard:

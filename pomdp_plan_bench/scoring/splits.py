@@ -5,7 +5,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import gymnasium
-import tomllib
 
 from gymnasium.envs.registration import parse_env_id
 
@@ -29,16 +28,16 @@ def read_card_splits(directory: Path) -> list[CardSplit]:
     """The split fields of every *.toml card in `directory` (none if the folder does not exist).
 
     Read directly from the TOML so that one card the datasets module would reject for an unrelated
-    field does not stop scoring; a card that is not TOML at all is skipped too.
+    field does not stop scoring; a card that is not TOML (or not UTF-8) at all is a DatasetCardError
+    naming it, never skipped: a skipped card could be the one that collected on the test split.
     """
+    from pomdp_plan_bench.data.cards import read_card_toml
+
     if not directory.is_dir():
         return []
     out = []
     for path in sorted(directory.glob("*.toml")):
-        try:
-            raw = tomllib.loads(path.read_text())
-        except (OSError, tomllib.TOMLDecodeError):
-            continue
+        raw = read_card_toml(path)
         kwargs = raw.get("env_kwargs", {}) if isinstance(raw.get("env_kwargs", {}), dict) else {}
         out.append(CardSplit(path=path, dataset_id=str(raw.get("dataset_id", path.stem)),
                              env_id=str(raw.get("env_id", "")), role=str(raw.get("split", "")),

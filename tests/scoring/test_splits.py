@@ -29,8 +29,17 @@ def test_no_folder_and_clean_cards_pass(tmp_path):
     check_test_split_unused("MemoryMaze2D-9x9-v0", directory=tmp_path / "absent")
     _card(tmp_path, "maze-train")
     _card(tmp_path, "maze-test", role="test", collected="test")  # a test dataset is fine
-    (tmp_path / "broken.toml").write_text("this is [not toml")  # skipped, not fatal
     check_test_split_unused("MemoryMaze2D-9x9-v0", directory=tmp_path)
+
+
+@pytest.mark.parametrize("content", [b"x = = [", b"split = '\xff\xfe'"])
+def test_an_unreadable_card_is_an_error_naming_it_never_a_skipped_check(tmp_path, content):
+    from pomdp_plan_bench.errors import DatasetCardError
+
+    _card(tmp_path, "maze-leak", collected="test")
+    (tmp_path / "aa-broken.toml").write_bytes(content)  # sorts first: it must not hide the leak silently
+    with pytest.raises(DatasetCardError, match="aa-broken.toml"):
+        check_test_split_unused("MemoryMaze2D-9x9-v0", directory=tmp_path)
 
 
 def test_training_card_on_the_test_split_is_an_error(tmp_path):
