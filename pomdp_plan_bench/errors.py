@@ -64,6 +64,10 @@ class InvalidTrainConfig(PomdpBenchError, ValueError):
     """A training / probing config file (baselines/configs/*.toml) is missing, malformed or has a bad key."""
 
 
+class DistributedTrainingError(PomdpBenchError, RuntimeError):
+    """A data-parallel training run failed: a rank died or timed out, or a resume changed the world size."""
+
+
 def reject_unknown_kwargs(env_name: str, unknown: dict) -> None:
     """Raise InvalidEnvArgument naming every unknown kwarg."""
     if unknown:

@@ -30,8 +30,14 @@ class TorchBatch:
         return TorchBatch(**{f.name: None if getattr(self, f.name) is None else getattr(self, f.name)[rows]
                              for f in fields(self)})
 
-    def to(self, device: torch.device | str) -> TorchBatch:
-        return TorchBatch(**{f.name: None if getattr(self, f.name) is None else getattr(self, f.name).to(device)
+    def to(self, device: torch.device | str, non_blocking: bool = False) -> TorchBatch:
+        """Every field on `device` (`non_blocking` overlaps the copy from pinned memory with compute)."""
+        return TorchBatch(**{f.name: None if getattr(self, f.name) is None
+                             else getattr(self, f.name).to(device, non_blocking=non_blocking) for f in fields(self)})
+
+    def pin_memory(self) -> TorchBatch:
+        """A copy in page-locked host memory (the DataLoader calls this with `pin_memory=True`)."""
+        return TorchBatch(**{f.name: None if getattr(self, f.name) is None else getattr(self, f.name).pin_memory()
                              for f in fields(self)})
 
 

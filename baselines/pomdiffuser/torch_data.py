@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from torch.utils.data import DataLoader, IterableDataset, get_worker_info
 
+from pomdiffuser.batch import TorchBatch, to_torch
 from pomdp_plan_bench.data.sampler import EpisodeArrays, WindowSampler
 from pomdp_plan_bench.data.windows import WindowBatch
 
@@ -51,9 +52,18 @@ def _identity(batch: WindowBatch) -> WindowBatch:
     return batch
 
 
-def window_loader(dataset: WindowDataset, num_workers: int = 0) -> DataLoader:
-    """A DataLoader over whole batches (no collation; `pomdiffuser.to_torch` moves them to a device)."""
-    return DataLoader(dataset, batch_size=None, collate_fn=_identity, num_workers=num_workers,
+def _host_tensors(batch: WindowBatch) -> TorchBatch:
+    return to_torch(batch, "cpu")
+
+
+def window_loader(dataset: WindowDataset, num_workers: int = 0, pin_memory: bool = False) -> DataLoader:
+    """A DataLoader over whole batches (no collation; `pomdiffuser.to_torch` moves them to a device).
+
+    pin_memory: yield `TorchBatch`es on the CPU in page-locked memory instead, for fast
+    non-blocking copies to a GPU (`batch.to(device, non_blocking=True)`).
+    """
+    return DataLoader(dataset, batch_size=None, collate_fn=_host_tensors if pin_memory else _identity,
+                      num_workers=num_workers, pin_memory=pin_memory,
                       persistent_workers=num_workers > 0, prefetch_factor=4 if num_workers > 0 else None)
 
 

@@ -10,9 +10,13 @@ compute the same recurrence:
   pass than indexing x[:, t]);
 * "parallel": a chunked log-space scan (Heinsen-style `logcumsumexp` inside chunks, a short loop
   over chunk boundaries); "auto" picks it off the CPU;
-* "mamba": the CUDA kernel of the optional `mamba-ssm` package, on a GPU. The kernel starts from a
-  zero state, so a forward that continues from a state, and any forward off a GPU (e.g. scoring a
-  GPU-trained checkpoint on CPU), runs the same recurrence with "fused" instead.
+* "mamba": the CUDA kernel of the optional `mamba-ssm` package, on a GPU; "auto" picks it on CUDA
+  where the package imports (else "parallel"). The kernel starts from a zero state, so a forward
+  that continues from a state, and any forward off a GPU (e.g. scoring a GPU-trained checkpoint on
+  CPU), runs the same recurrence with "fused" instead.
+
+Under autocast (bf16 training) the scan itself runs in float32: the recurrence multiplies L decays,
+which bf16's 8-bit mantissa would round away.
 
 `step` is the O(1) belief update; it carries the conv window in its state, so
 prefill (forward) then step equals one forward over the whole sequence.
@@ -21,7 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import partial
+from functools import cache, partial
 from typing import NamedTuple
 
 import torch
@@ -88,6 +92,25 @@ def scan_parallel(
     return hs, h
 
 
+@cache
+def mamba_available() -> bool:
+    """Whether the optional mamba-ssm CUDA kernel imports (checked once per process)."""
+    try:
+        from mamba_ssm.ops.selective_scan_interface import selective_scan_fn  # noqa: F401
+    except Exception:  # an ImportError, or a build of the package that fails to load its CUDA library
+        return False
+    return True
+
+
+def auto_backend(device: torch.device) -> str:
+    """The scan "auto" runs on `device`: fused on CPU, mamba-ssm's kernel on CUDA where it imports, else parallel."""
+    if device.type == "cpu":
+        return "fused"
+    if device.type == "cuda" and mamba_available():
+        return "mamba"
+    return "parallel"
+
+
 def mamba_selective_scan(u: torch.Tensor, delta: torch.Tensor, a: torch.Tensor, b: torch.Tensor, c: torch.Tensor
                          ) -> tuple[torch.Tensor, torch.Tensor]:
     """The scan from a zero state with mamba-ssm's CUDA kernel: (y (B, L, d), h_L (B, d, N))."""
@@ -151,7 +174,7 @@ class SelectiveSSM(nn.Module):
 
     def _resolve_backend(self, device: torch.device) -> str:
         if self.backend == "auto":
-            return "fused" if device.type == "cpu" else "parallel"
+            return auto_backend(device)
         if self.backend == "mamba" and device.type != "cuda":
             return "fused"
         return self.backend
@@ -183,21 +206,29 @@ class SelectiveSSM(nn.Module):
         if mask is not None:  # Δ = 0: exp(0·A) = 1 and Δ·B·u = 0, the state passes through unchanged
             delta = delta * mask[..., None]
         a = -torch.exp(self.A_log)  # (d, N)
-        backend = self._resolve_backend(x.device)
-        if backend == "mamba" and bool(state.ssm.any()):
-            backend = "fused"  # the kernel has no initial-state input
-        if backend == "mamba":
-            y, h = mamba_selective_scan(u, delta, a, b, c)
-        elif backend == "fused":
-            y, h = selective_scan(u, delta, a, b, c, state.ssm, chunk=self.chunk)
-        else:
-            log_a = delta[..., None] * a  # (B, L, d, N)
-            bu = delta[..., None] * b[:, :, None, :] * u[..., None]
-            scan = scan_sequential if backend == "sequential" else partial(scan_parallel, chunk=self.chunk)
-            hs, h = scan(log_a, bu, state.ssm)
-            y = torch.einsum("bldn,bln->bld", hs, c)
+        y, h = self._scan(u, delta, a, b, c, state.ssm)
         y = y + self.D * u
         return self.out_proj(y * F.silu(z)), SSMState(conv_state, h)
+
+    def _scan(self, u: torch.Tensor, delta: torch.Tensor, a: torch.Tensor, b: torch.Tensor, c: torch.Tensor,
+              h0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The selective scan with the resolved backend, in float32 also under autocast."""
+        device_type = u.device.type
+        if torch.is_autocast_enabled(device_type):
+            with torch.autocast(device_type, enabled=False):
+                return self._scan(u.float(), delta.float(), a.float(), b.float(), c.float(), h0.float())
+        backend = self._resolve_backend(u.device)
+        if backend == "mamba" and bool(h0.any()):
+            backend = "fused"  # the kernel has no initial-state input
+        if backend == "mamba":
+            return mamba_selective_scan(u, delta, a, b, c)
+        if backend == "fused":
+            return selective_scan(u, delta, a, b, c, h0, chunk=self.chunk)
+        log_a = delta[..., None] * a  # (B, L, d, N)
+        bu = delta[..., None] * b[:, :, None, :] * u[..., None]
+        scan = scan_sequential if backend == "sequential" else partial(scan_parallel, chunk=self.chunk)
+        hs, h = scan(log_a, bu, h0)
+        return torch.einsum("bldn,bln->bld", hs, c), h
 
     def step(self, x: torch.Tensor, state: SSMState) -> tuple[torch.Tensor, SSMState]:
         """One time step x (B, E) -> (y (B, E), new state), in O(1) of the sequence length."""
@@ -233,7 +264,7 @@ class SSMMemoryConfig:
     d_state: int = 16
     expand: int = 2
     d_conv: int = 4  # 0 disables the causal conv
-    backend: str = "auto"  # "fused", "sequential", "parallel", "mamba" (CUDA kernel) or "auto" (fused on CPU, parallel elsewhere)
+    backend: str = "auto"  # "fused", "sequential", "parallel", "mamba" (CUDA kernel) or "auto" (fused on CPU, mamba on CUDA where it imports, else parallel)
     chunk: int = 64  # chunk length of the parallel scan, and of the fused scan's recomputation
     dt_min: float = 1e-3  # Δ is initialized log-uniform in [dt_min, dt_max] (Mamba's defaults)
     dt_max: float = 1e-1

@@ -44,6 +44,8 @@ PLANNERS: tuple[str, ...] = ("transformer", "unet")
 GOALS: tuple[str, ...] = ("dataset", "hindsight", "none")
 PLAN_STARTS: tuple[str, ...] = ("any", "new_goal")
 DEVICES: tuple[str, ...] = ("auto", "cpu", "cuda", "mps")
+PRECISIONS: tuple[str, ...] = ("auto", "fp32", "bf16")
+ARRAYS: tuple[str, ...] = ("auto", "memory", "mmap")
 
 
 @dataclass(frozen=True)
@@ -66,9 +68,15 @@ class DataConfig:
     # only windows whose expert reaches the goal within the plan (needs stop_at_goal, "new_goal"
     # starts): then the last plan step is the goal observation, which `inpaint_goal` fixes
     plan_reaches_goal: bool = False
+    # where the flat training arrays live: "memory" (read into each process), "mmap" (a cached
+    # flat copy, memory-mapped, so the ranks of one machine share one page cache), "auto" (mmap
+    # when several ranks train, else memory)
+    arrays: str = "auto"
 
     def __post_init__(self) -> None:
         _positive(self, "context_length", "horizon")
+        if self.arrays not in ARRAYS:
+            _bad("data", "arrays", self.arrays, f"one of {ARRAYS}")
         if self.goal not in GOALS:
             _bad("data", "goal", self.goal, f"one of {GOALS}")
         if not 0 <= self.min_context <= self.context_length:
@@ -149,9 +157,20 @@ class TrainConfig:
     checkpoint_every: int = 1000
     tensorboard: bool = False  # also log to TensorBoard (if the package is installed)
     out_dir: str = ""  # default runs/NAME
+    # the global batch (`batch_size`) is split over ranks x micro_batches window streams; a rank
+    # accumulates its micro-batches' gradients, so one process with micro_batches = N computes
+    # the step N ranks compute
+    micro_batches: int = 1
+    precision: str = "auto"  # "auto": bf16 autocast (and TF32 matmuls) on CUDA, fp32 elsewhere; "fp32"; "bf16"
+    compile: bool = False  # torch.compile the training loss (the first steps compile)
+    dist_timeout_minutes: float = 10.0  # a collective waiting longer (a dead or stuck rank) fails the run
 
     def __post_init__(self) -> None:
-        _positive(self, "steps", "batch_size", "log_every", "checkpoint_every")
+        _positive(self, "steps", "batch_size", "log_every", "checkpoint_every", "micro_batches")
+        if self.precision not in PRECISIONS:
+            _bad("train", "precision", self.precision, f"one of {PRECISIONS}")
+        if self.dist_timeout_minutes <= 0:
+            _bad("train", "dist_timeout_minutes", self.dist_timeout_minutes, "a positive number of minutes")
         if self.lr <= 0:
             _bad("train", "lr", self.lr, "a positive learning rate")
         if not 0 <= self.ema_decay < 1:

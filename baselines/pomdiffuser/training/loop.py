@@ -1,20 +1,29 @@
-"""The training loop, CleanRL style: one function, read top to bottom.
+"""The training loop, CleanRL style: `train` reads top to bottom, one helper per stage of it.
 
     from pomdiffuser.training import load_config, train
     result = train(load_config("baselines/configs/memorymaze2d-9x9-ssm-cpu.toml"))
+
+The same function is every rank of a data-parallel run (`distributed.py`): under torchrun it joins
+the process group, each rank draws its own windows, DDP averages the gradients, and rank 0 alone
+writes the files below. The global batch is `[train] batch_size`, cut into ranks x micro_batches
+*window streams* of equal size; stream s draws its windows and its diffusion noise from seeds of
+its own (stream 0 from `seed` itself), so a run is reproducible for a given number of streams, and
+one process with `micro_batches = N` computes the same steps as N ranks.
 
 Files in the run's out dir:
 
 * ``model.pt``: the EMA weights as an agent checkpoint (`pomdiffuser.agent:load` reads it), with
   the model config, the experiment config, the dataset id, env id and observation layout.
 * ``train_state.pt``: everything to resume exactly (raw and EMA weights, AdamW and LR-schedule
-  state, the sampler's and torch's RNG states, the step). Running `train` again on the same out
-  dir continues from it; a resumed run equals an uninterrupted one (CPU, `num_workers = 0`).
+  state, every stream's sampler and noise RNG states, torch's RNG state, the step). Running `train`
+  again on the same out dir continues from it, with the same number of window streams; a resumed
+  run equals an uninterrupted one (CPU, `num_workers = 0`).
 * ``log.csv``: one row every `log_every` steps (step, loss terms, lr, grad norm, steps/s, seconds).
 * ``config.toml``-equivalent ``config.json``: the resolved experiment config.
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import csv
 import json
@@ -22,19 +31,27 @@ import math
 import os
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
+import torch.distributed as dist
+from torch import nn
+from torch.nn.parallel import DistributedDataParallel
 
-from pomdiffuser.batch import to_torch
+from pomdiffuser.batch import TorchBatch, to_torch
 from pomdiffuser.config_io import config_to_dict
 from pomdiffuser.model_base import PlanningModel
 from pomdiffuser.torch_data import WindowDataset, infinite, window_loader
 from pomdiffuser.training.build import build_model
-from pomdiffuser.training.config import DataConfig, ExperimentConfig, ModelConfig
+from pomdiffuser.training.config import DataConfig, ExperimentConfig, ModelConfig, TrainConfig
 from pomdiffuser.training.data import TrainingData, load_training_data
+from pomdiffuser.training.distributed import Ranks, rank_device, start_process_group
+from pomdp_plan_bench.data.windows import WindowBatch
+from pomdp_plan_bench.errors import DistributedTrainingError, InvalidTrainConfig
 
 MODEL_FILE = "model.pt"
 STATE_FILE = "train_state.pt"
@@ -58,6 +75,95 @@ def resolve_device(name: str) -> torch.device:
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     return torch.device(name)
+
+
+def autocast_dtype(device: torch.device, precision: str) -> torch.dtype | None:
+    """The autocast dtype of `precision` on `device` (None: plain fp32); on CUDA also turns TF32 matmuls on.
+
+    "auto" is bf16 on CUDA and fp32 elsewhere; "bf16" autocasts on any device (CPU too, slowly).
+    """
+    if precision == "fp32" or (precision == "auto" and device.type != "cuda"):
+        return None
+    if device.type == "cuda":
+        # the fp32 work that autocast leaves (reductions, the SSM scan) may use TF32 tensor cores
+        if hasattr(torch.backends.cuda.matmul, "fp32_precision"):
+            torch.backends.cuda.matmul.fp32_precision = "tf32"
+            torch.backends.cudnn.conv.fp32_precision = "tf32"
+        else:
+            torch.backends.cuda.matmul.allow_tf32 = True
+            torch.backends.cudnn.allow_tf32 = True
+    return torch.bfloat16
+
+
+def stream_seeds(seed: int, stream: int) -> tuple[int, int]:
+    """(window seed, noise seed) of window stream `stream`; stream 0 keeps a one-process run's (seed, seed + 1)."""
+    if stream == 0:
+        return seed, seed + 1
+    a, b = np.random.SeedSequence([seed, stream]).generate_state(2)
+    return int(a), int(b)
+
+
+@dataclass
+class WindowStream:
+    """One of the global batch's shares: its windows and the generator of its diffusion noise."""
+
+    index: int  # 0 .. ranks x micro_batches - 1
+    dataset: WindowDataset
+    noise: torch.Generator
+    batches: Iterator[WindowBatch | TorchBatch]
+
+
+def window_streams(cfg: ExperimentConfig, data: TrainingData, ranks: Ranks, device: torch.device) -> list[WindowStream]:
+    """This rank's micro_batches streams, each of batch_size / (ranks x micro_batches) windows."""
+    tc, dc = cfg.train, cfg.data
+    total = ranks.world_size * tc.micro_batches
+    if tc.batch_size % total:
+        raise InvalidTrainConfig(
+            f"[train] batch_size = {tc.batch_size} does not split over {ranks.world_size} rank(s) x micro_batches = "
+            f"{tc.micro_batches}; use a batch_size divisible by {total}.")
+    pin = device.type == "cuda"  # page-locked host batches, copied to the GPU without blocking
+    streams = []
+    for index in range(ranks.rank * tc.micro_batches, (ranks.rank + 1) * tc.micro_batches):
+        window_seed, noise_seed = stream_seeds(tc.seed, index)
+        dataset = WindowDataset(data.arrays, dc.context_length, dc.horizon, tc.batch_size // total, seed=window_seed,
+                                goal=dc.goal, min_context=dc.min_context, stop_at_goal=dc.stop_at_goal,
+                                plan_starts=dc.plan_starts, plan_reaches_goal=dc.plan_reaches_goal)
+        noise = torch.Generator(device=device).manual_seed(noise_seed)
+        streams.append(WindowStream(index, dataset, noise, infinite(window_loader(dataset, tc.num_workers, pin))))
+    return streams
+
+
+def _on_device(batch: WindowBatch | TorchBatch, device: torch.device) -> TorchBatch:
+    if isinstance(batch, TorchBatch):  # pinned host tensors
+        return batch.to(device, non_blocking=True)
+    return to_torch(batch, device)
+
+
+class Objective(nn.Module):
+    """The model's training loss as `forward`, so that DDP (and torch.compile) see the call."""
+
+    def __init__(self, model: PlanningModel, autoencoder_stage: bool) -> None:
+        super().__init__()
+        self.model = model
+        self.autoencoder_stage = autoencoder_stage
+
+    def forward(self, batch: TorchBatch, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+        if self.autoencoder_stage:  # stage 1 of latent planning: the plan autoencoder alone
+            return {"autoencoder": self.model.autoencoder_loss(batch)}
+        return self.model.loss_terms(batch, generator=generator)
+
+
+def objective_for(model: PlanningModel, autoencoder_stage: bool, tc: TrainConfig, ranks: Ranks,
+                  device: torch.device) -> nn.Module:
+    """The loss module one step calls: wrapped in DDP across ranks, compiled if asked."""
+    objective: nn.Module = Objective(model, autoencoder_stage)
+    if ranks.distributed:
+        # stage 1 leaves the planner without gradients; DDP must be told to expect that
+        objective = DistributedDataParallel(objective, device_ids=[device.index] if device.type == "cuda" else None,
+                                            find_unused_parameters=autoencoder_stage)
+    if tc.compile:
+        objective = torch.compile(objective)
+    return objective
 
 
 def lr_factor(step: int, warmup: int, total: int, min_ratio: float) -> float:
@@ -95,6 +201,15 @@ def agent_checkpoint(model: PlanningModel, cfg: ExperimentConfig, data: Training
         "goal_std": torch.from_numpy(goal_std),
         "step": step,
     }
+
+
+def _gather(obj: Any, ranks: Ranks) -> list:
+    """Every rank's `obj`, in rank order (a collective: every rank calls it)."""
+    if not ranks.distributed:
+        return [obj]
+    out: list = [None] * ranks.world_size
+    dist.all_gather_object(out, obj)
+    return out
 
 
 def _save(blob: dict, path: Path) -> None:
@@ -142,26 +257,35 @@ def train(cfg: ExperimentConfig, progress: bool = True, stop_after: int | None =
 
     stop_after: end this call after that many steps in total (a simulated interruption; the
     schedule still runs to `cfg.train.steps`). `data`: an already loaded dataset (tests, quickstart).
+    Under torchrun this is one rank of a data-parallel run (module docstring).
     """
     t0 = time.perf_counter()
+    ranks = Ranks.from_env()
+    device = rank_device(cfg.train.device, ranks)
+    own_group = start_process_group(ranks, device, cfg.train.dist_timeout_minutes)
+    try:
+        return _train(cfg, ranks, device, t0, progress, stop_after, data)
+    finally:
+        if own_group:
+            dist.destroy_process_group()
+
+
+def _train(cfg: ExperimentConfig, ranks: Ranks, device: torch.device, t0: float, progress: bool,
+           stop_after: int | None, data: TrainingData | None) -> TrainResult:
     tc = cfg.train
     out = cfg.out_dir
     out.mkdir(parents=True, exist_ok=True)
     if tc.torch_threads > 0:
         torch.set_num_threads(tc.torch_threads)
-    device = resolve_device(tc.device)
+    amp_dtype = autocast_dtype(device, tc.precision)
 
-    # --- seeding: numpy for the windows, one torch generator for the diffusion noise ---------------
+    # --- seeding: numpy for the windows, one torch generator per window stream for the noise -----
     torch.manual_seed(tc.seed)
     np.random.seed(tc.seed)
-    noise_gen = torch.Generator(device=device).manual_seed(tc.seed + 1)
 
-    # --- data ------------------------------------------------------------------------------------
-    data = data if data is not None else load_training_data(cfg.data, progress=progress)
-    dataset = WindowDataset(data.arrays, cfg.data.context_length, cfg.data.horizon, tc.batch_size,
-                            seed=tc.seed, goal=cfg.data.goal, min_context=cfg.data.min_context,
-                            stop_at_goal=cfg.data.stop_at_goal, plan_starts=cfg.data.plan_starts,
-                            plan_reaches_goal=cfg.data.plan_reaches_goal)
+    # --- data: the local rank 0 builds what is missing (dataset, flat copy) before the others read it
+    data = data if data is not None else _load_in_turn(cfg.data, ranks, progress)
+    streams = window_streams(cfg, data, ranks, device)
 
     # --- model, EMA, optimizer, schedule ---------------------------------------------------------
     model = model_for_data(cfg.model, cfg.data, data).to(device)
@@ -173,91 +297,71 @@ def train(cfg: ExperimentConfig, progress: bool = True, stop_after: int | None =
     ae_steps = cfg.model.autoencoder_steps if latent else 0
 
     # --- resume ----------------------------------------------------------------------------------
-    step = 0
     state_path = out / STATE_FILE
-    if state_path.exists():
-        st = torch.load(state_path, map_location=device, weights_only=False)
-        model.load_state_dict(st["model"])
-        ema.load_state_dict(st["ema"])
-        opt.load_state_dict(st["optimizer"])
-        sched.load_state_dict(st["scheduler"])
-        dataset.set_state(st["sampler"])
-        torch.set_rng_state(st["torch_rng"])
-        noise_gen.set_state(st["noise_rng"].to("cpu") if device.type == "cpu" else st["noise_rng"])
-        step = int(st["step"])
+    step = _resume(state_path, model, ema, opt, sched, streams, ranks, device) if state_path.exists() else 0
     if latent and step >= ae_steps:
         model.autoencoder.requires_grad_(False)
-    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
+    objective = objective_for(model, step < ae_steps, tc, ranks, device)
+    if ranks.is_main:
+        (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
 
-    def save_all() -> None:
+    def save_all() -> None:  # a collective: every rank hands rank 0 its streams' RNG states
+        states = _gather({"sampler": {s.index: s.dataset.state() for s in streams},
+                          "noise_rng": {s.index: s.noise.get_state() for s in streams},
+                          "torch_rng": torch.get_rng_state()}, ranks)
+        if not ranks.is_main:
+            return
+        n = len(states) * tc.micro_batches
+        sampler = [next(st["sampler"][i] for st in states if i in st["sampler"]) for i in range(n)]
+        noise = [next(st["noise_rng"][i] for st in states if i in st["noise_rng"]) for i in range(n)]
         _save({"step": step, "model": model.state_dict(), "ema": ema.state_dict(), "optimizer": opt.state_dict(),
-               "scheduler": sched.state_dict(), "sampler": dataset.state(), "torch_rng": torch.get_rng_state(),
-               "noise_rng": noise_gen.get_state(), "experiment": cfg.to_dict()}, state_path)
+               "scheduler": sched.state_dict(), "sampler": sampler, "noise_rng": noise,
+               "torch_rng": [st["torch_rng"] for st in states], "world_size": ranks.world_size,
+               "micro_batches": tc.micro_batches, "experiment": cfg.to_dict()}, state_path)
         _save(agent_checkpoint(ema if tc.ema_decay > 0 else model, cfg, data, step), out / MODEL_FILE)
 
-    rows = _read_log(out / LOG_FILE, step)
-    writer = None
-    if tc.tensorboard:
-        try:
-            from torch.utils.tensorboard import SummaryWriter
-
-            writer = SummaryWriter(str(out / "tensorboard"))
-        except ImportError:
-            print("tensorboard is not installed; logging to log.csv only (pip install tensorboard)")
-
+    logger = _Logger(out, step, tc, ranks)
     from tqdm.auto import tqdm
 
     end = min(tc.steps, stop_after) if stop_after is not None else tc.steps
     # Off a terminal (nohup, CI logs) redraw rarely, so the log does not fill with carriage returns.
-    bar = tqdm(total=tc.steps, initial=step, disable=not progress, desc=cfg.name, dynamic_ncols=True,
-               mininterval=0.1 if sys.stderr.isatty() else 60.0)
-    batches = infinite(window_loader(dataset, tc.num_workers))
-    sums: dict[str, float] = {}
+    bar = tqdm(total=tc.steps, initial=step, disable=not (progress and ranks.is_main), desc=cfg.name,
+               dynamic_ncols=True, mininterval=0.1 if sys.stderr.isatty() else 60.0)
+    sums: dict[str, torch.Tensor] = {}
     count, last_loss, tick, stopped = 0, float("nan"), time.perf_counter(), False
     model.train()
     while step < end:
-        if tc.max_minutes > 0 and time.perf_counter() - t0 > 60 * tc.max_minutes:
+        if _out_of_time(t0, tc, ranks, device, step):
             stopped = True
             break
-        batch = to_torch(next(batches), device)
 
-        # --- one gradient step --------------------------------------------------------------------
-        if step < ae_steps:  # stage 1 of latent planning: the plan autoencoder alone
-            terms = {"autoencoder": model.autoencoder_loss(batch)}
-        else:
-            terms = model.loss_terms(batch, generator=noise_gen)
-        loss = sum(terms.values())
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip if tc.grad_clip > 0 else float("inf"))
-        opt.step()
+        # --- one gradient step over this rank's streams (DDP averages it over the ranks) ----------
+        terms, grad_norm, last_batch = _gradient_step(objective, streams, model, opt, tc, device, amp_dtype)
         sched.step()
         step += 1
         if tc.ema_decay > 0:
             ema_update(ema, model, 0.0 if step <= tc.ema_start else tc.ema_decay)
         if latent and step == ae_steps:  # stage 1 done: freeze the autoencoder, scale its latents
             model.autoencoder.requires_grad_(False)
-            model.fit_latent_scale(batch.plan_obs)
+            model.fit_latent_scale(last_batch.plan_obs)
+            if ranks.distributed:  # one scale for all: rank 0's
+                for buf in model.buffers():
+                    dist.broadcast(buf, 0)
             ema.load_state_dict(model.state_dict())  # the EMA planner starts from the frozen autoencoder
+            objective = objective_for(model, False, tc, ranks, device)
 
         # --- logging and checkpoints --------------------------------------------------------------
         for k, v in terms.items():
-            sums[k] = sums.get(k, 0.0) + float(v.detach())
-        sums["grad_norm"] = sums.get("grad_norm", 0.0) + float(grad_norm)
+            sums[k] = sums[k] + v if k in sums else v
+        sums["grad_norm"] = sums["grad_norm"] + grad_norm if "grad_norm" in sums else grad_norm
         count += 1
         bar.update(1)
         if step % tc.log_every == 0 or step == end:
             now = time.perf_counter()
-            row = {"step": step, "loss": sum(v for k, v in sums.items() if k != "grad_norm") / count}
-            row.update({k: v / count for k, v in sums.items()})
-            row.update({"lr": sched.get_last_lr()[0], "steps_per_s": count / max(now - tick, 1e-9),
-                        "seconds": now - t0})
-            rows.append({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
-            _write_log(out / LOG_FILE, rows)
-            if writer is not None:
-                for k, v in row.items():
-                    if k != "step":
-                        writer.add_scalar(k, v, step)
+            means = _mean_over_ranks({k: v / count for k, v in sums.items()}, ranks)
+            row = {"step": step, "loss": sum(v for k, v in means.items() if k != "grad_norm"), **means,
+                   "lr": sched.get_last_lr()[0], "steps_per_s": count / max(now - tick, 1e-9), "seconds": now - t0}
+            logger.write(row)
             last_loss = row["loss"]
             bar.set_postfix(loss=f"{last_loss:.4f}")
             sums, count, tick = {}, 0, now
@@ -265,7 +369,124 @@ def train(cfg: ExperimentConfig, progress: bool = True, stop_after: int | None =
             save_all()
     bar.close()
     save_all()
-    if writer is not None:
-        writer.close()
+    logger.close()
+    if ranks.distributed:  # the files exist for every rank once it returns
+        dist.barrier()
     return TrainResult(out_dir=out, checkpoint=out / MODEL_FILE, step=step, loss=last_loss,
                        seconds=time.perf_counter() - t0, stopped_early=stopped or step < tc.steps)
+
+
+def _load_in_turn(cfg: DataConfig, ranks: Ranks, progress: bool) -> TrainingData:
+    """The training data; across ranks, each machine's local rank 0 first (it builds what is missing)."""
+    mmap = cfg.arrays == "mmap" or (cfg.arrays == "auto" and ranks.local_world_size > 1)
+    if not ranks.distributed:
+        return load_training_data(cfg, progress=progress, mmap=mmap)
+    first = ranks.local_rank == 0
+    data = load_training_data(cfg, progress=progress and first, mmap=mmap) if first else None
+    dist.barrier()
+    return data if data is not None else load_training_data(cfg, progress=False, mmap=mmap)
+
+
+def _resume(path: Path, model: PlanningModel, ema: PlanningModel, opt: torch.optim.Optimizer,
+            sched: torch.optim.lr_scheduler.LRScheduler, streams: list[WindowStream], ranks: Ranks,
+            device: torch.device) -> int:
+    """Load a run's train_state.pt into this rank's objects; the step it had reached."""
+    st = torch.load(path, map_location=device, weights_only=False)
+    # a one-stream file of before the streams: one state, not a list of them
+    sampler = st["sampler"] if isinstance(st["sampler"], list) else [st["sampler"]]
+    noise = st["noise_rng"] if isinstance(st["noise_rng"], list) else [st["noise_rng"]]
+    torch_rng = st["torch_rng"] if isinstance(st["torch_rng"], list) else [st["torch_rng"]]
+    total = ranks.world_size * (len(streams))
+    if len(sampler) != total:
+        world, micro = st.get("world_size", 1), st.get("micro_batches", 1)
+        raise DistributedTrainingError(
+            f"{path} holds a run of {world} rank(s) x {micro} micro-batch(es) = {len(sampler)} window streams, but this "
+            f"run has {ranks.world_size} x {len(streams)} = {total}; resume it with the same --nproc (or a "
+            f"[train] micro_batches that keeps ranks x micro_batches = {len(sampler)}), or train into a fresh --out.")
+    model.load_state_dict(st["model"])
+    ema.load_state_dict(st["ema"])
+    opt.load_state_dict(st["optimizer"])
+    sched.load_state_dict(st["scheduler"])
+    for s in streams:
+        s.dataset.set_state(sampler[s.index])
+        s.noise.set_state(noise[s.index].to("cpu"))
+    torch.set_rng_state(torch_rng[ranks.rank if ranks.rank < len(torch_rng) else 0].to("cpu"))
+    return int(st["step"])
+
+
+def _gradient_step(objective: nn.Module, streams: list[WindowStream], model: PlanningModel, opt: torch.optim.Optimizer,
+                   tc: TrainConfig, device: torch.device, amp_dtype: torch.dtype | None
+                   ) -> tuple[dict[str, torch.Tensor], torch.Tensor, TorchBatch]:
+    """Accumulate the gradient of this rank's micro-batches, clip, step AdamW; the mean (detached) terms."""
+    opt.zero_grad(set_to_none=True)
+    terms: dict[str, torch.Tensor] = {}
+    n = len(streams)
+    for i, s in enumerate(streams):
+        batch = _on_device(next(s.batches), device)
+        # DDP all-reduces on the last micro-batch's backward only
+        no_sync = getattr(objective, "no_sync", None) if i < n - 1 else None
+        with no_sync() if no_sync is not None else contextlib.nullcontext():
+            with torch.autocast(device.type, dtype=amp_dtype or torch.float32, enabled=amp_dtype is not None):
+                parts = objective(batch, s.noise)
+            loss = sum(parts.values())
+            (loss / n if n > 1 else loss).backward()
+        for k, v in parts.items():
+            terms[k] = terms[k] + v.detach().float() / n if k in terms else v.detach().float() / n
+    grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip if tc.grad_clip > 0 else float("inf"))
+    opt.step()
+    return terms, grad_norm.detach(), batch
+
+
+def _out_of_time(t0: float, tc: TrainConfig, ranks: Ranks, device: torch.device, step: int) -> bool:
+    """Whether the `max_minutes` budget is spent; ranks agree on it at logging steps (one collective)."""
+    if tc.max_minutes <= 0:
+        return False
+    late = time.perf_counter() - t0 > 60 * tc.max_minutes
+    if not ranks.distributed:
+        return late
+    if step % tc.log_every:
+        return False
+    flag = torch.tensor([float(late)], device=device)
+    dist.all_reduce(flag, op=dist.ReduceOp.MAX)
+    return bool(flag.item())
+
+
+def _mean_over_ranks(values: dict[str, torch.Tensor], ranks: Ranks) -> dict[str, float]:
+    """The ranks' mean of each logged value (a collective across ranks), as floats."""
+    keys = list(values)
+    stacked = torch.stack([values[k].float().reshape(()) for k in keys])
+    if ranks.distributed:
+        dist.all_reduce(stacked)
+        stacked = stacked / ranks.world_size
+    return dict(zip(keys, stacked.tolist()))
+
+
+class _Logger:
+    """log.csv (and TensorBoard) rows, written by rank 0 alone."""
+
+    def __init__(self, out: Path, step: int, tc: TrainConfig, ranks: Ranks) -> None:
+        self.path = out / LOG_FILE
+        self.active = ranks.is_main
+        self.rows = _read_log(self.path, step) if self.active else []
+        self.writer = None
+        if tc.tensorboard and self.active:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+
+                self.writer = SummaryWriter(str(out / "tensorboard"))
+            except ImportError:
+                print("tensorboard is not installed; logging to log.csv only (pip install tensorboard)")
+
+    def write(self, row: dict) -> None:
+        if not self.active:
+            return
+        self.rows.append({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+        _write_log(self.path, self.rows)
+        if self.writer is not None:
+            for k, v in row.items():
+                if k != "step":
+                    self.writer.add_scalar(k, v, row["step"])
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()

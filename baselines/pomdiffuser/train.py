@@ -1,0 +1,63 @@
+"""`python -m pomdiffuser.train CONFIG [options]`: what torchrun starts on every rank (and one process alone).
+
+    torchrun --standalone --nproc-per-node 2 -m pomdiffuser.train baselines/configs/memorymaze2d-9x9-ssm.toml
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from pomdp_plan_bench.errors import PomdpBenchError
+
+
+def parser() -> argparse.ArgumentParser:
+    """The options of one rank: the config file and the `pomdp-bench train` overrides."""
+    p = argparse.ArgumentParser(prog="python -m pomdiffuser.train", description=__doc__.splitlines()[0])
+    p.add_argument("config", help="experiment config (TOML)")
+    p.add_argument("--out", help="output folder (default: [train] out_dir, else runs/NAME); resumes if it holds a run")
+    p.add_argument("--steps", type=int, help="override [train] steps")
+    p.add_argument("--minutes", type=float, help="override [train] max_minutes")
+    p.add_argument("--device", help="override [train] device (auto | cpu | cuda)")
+    p.add_argument("--seed", type=int, help="override [train] seed")
+    p.add_argument("--micro-batches", type=int, help="override [train] micro_batches")
+    p.add_argument("--precision", help="override [train] precision (auto | fp32 | bf16)")
+    p.add_argument("--compile", action=argparse.BooleanOptionalAction, default=None, help="override [train] compile")
+    p.add_argument("--stop-after", type=int, help="end after this many steps in total (a simulated interruption)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def overrides(out: str | None = None, steps: int | None = None, minutes: float | None = None, device: str | None = None,
+              seed: int | None = None, micro_batches: int | None = None, precision: str | None = None,
+              compile: bool | None = None) -> dict:
+    """The [train] keys the command-line options replace (the options left unset keep the config's)."""
+    values = {"out_dir": out, "steps": steps, "max_minutes": minutes, "device": device, "seed": seed,
+              "micro_batches": micro_batches, "precision": precision, "compile": compile}
+    return {k: v for k, v in values.items() if v is not None}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Train one rank's share of the run; a package error prints one line (naming the rank) and exits 2."""
+    a = parser().parse_args(argv)
+    from pomdiffuser.training import load_config, train
+    from pomdiffuser.training.distributed import Ranks
+
+    try:
+        ranks = Ranks.from_env()
+        cfg = load_config(a.config)
+        tr = overrides(a.out, a.steps, a.minutes, a.device, a.seed, a.micro_batches, a.precision, a.compile)
+        result = train(cfg.with_overrides(train=tr) if tr else cfg, progress=not a.quiet, stop_after=a.stop_after)
+    except PomdpBenchError as e:
+        where = f" (rank {ranks.rank} of {ranks.world_size})" if "ranks" in locals() and ranks.distributed else ""
+        print(f"error{where}: {e}", file=sys.stderr)
+        return 2
+    if ranks.is_main:
+        print(f"trained {cfg.name}: step={result.step} loss={result.loss:.4f} seconds={result.seconds:.0f} "
+              f"ranks={ranks.world_size} checkpoint={result.checkpoint}"
+              f"{' (stopped early; run again to resume)' if result.stopped_early else ''}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
