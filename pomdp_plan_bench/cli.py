@@ -229,17 +229,24 @@ def train_cmd(
     minutes: float = typer.Option(None, help="override [train] max_minutes (stop and checkpoint after this budget)"),
     device: str = typer.Option(None, help="override [train] device (auto | cpu | cuda)"),
     seed: int = typer.Option(None, help="override [train] seed (a training seed; use a fresh --out per seed)"),
+    nproc: int = typer.Option(1, help="data-parallel ranks on this machine (torchrun; one per GPU, gloo on CPU)"),
+    precision: str = typer.Option(None, help="override [train] precision (auto | fp32 | bf16)"),
+    compile: bool = typer.Option(None, "--compile/--no-compile", help="override [train] compile (torch.compile)"),
 ) -> None:
     """Train a baseline from a TOML config; writes model.pt, train_state.pt and log.csv."""
     from pomdp_plan_bench.errors import PomdpBenchError
 
     try:
+        from pomdiffuser.train import overrides as train_overrides
         from pomdiffuser.training import load_config, train
 
         cfg = load_config(config)
-        overrides = {k: v for k, v in {"out_dir": out, "steps": steps, "max_minutes": minutes, "device": device,
-                                          "seed": seed}.items()
-                     if v is not None}
+        overrides = train_overrides(out, steps, minutes, device, seed, precision=precision, compile=compile)
+        if nproc != 1:  # the same training, one torchrun rank per process; rank 0 prints the summary
+            from pomdiffuser.training.distributed import launch, rank_options
+
+            launch(config, nproc, rank_options(overrides))
+            return
         result = train(cfg.with_overrides(train=overrides) if overrides else cfg)
     except PomdpBenchError as e:
         _fail(e)

@@ -93,6 +93,23 @@ def start_process_group(ranks: Ranks, device: torch.device, timeout_minutes: flo
     return True
 
 
+_OPTIONS = {"out_dir": "--out", "steps": "--steps", "max_minutes": "--minutes", "device": "--device", "seed": "--seed",
+            "micro_batches": "--micro-batches", "precision": "--precision"}
+
+
+def rank_options(train_overrides: dict) -> list[str]:
+    """`python -m pomdiffuser.train` options for [train] overrides (the inverse of `pomdiffuser.train.overrides`)."""
+    args: list[str] = []
+    for key, value in train_overrides.items():
+        if key == "compile":
+            args.append("--compile" if value else "--no-compile")
+        elif key in _OPTIONS:
+            args += [_OPTIONS[key], str(value)]
+        else:
+            raise InvalidTrainConfig(f"[train] {key} has no `python -m {TRAIN_MODULE}` option; set it in the config.")
+    return args
+
+
 def torchrun_command(config: str | Path, nproc: int, args: Sequence[str] = (),
                      entry: Sequence[str] = ("-m", TRAIN_MODULE)) -> list[str]:
     """The torchrun command line that trains `config` on `nproc` ranks of this machine."""
@@ -120,4 +137,4 @@ def launch(config: str | Path, nproc: int, args: Sequence[str] = (), timeout_s: 
             "printed above. Run it again to resume from its last checkpoint, with the same --nproc.")
 
 
-__all__ = ["TRAIN_MODULE", "Ranks", "launch", "rank_device", "start_process_group", "torchrun_command"]
+__all__ = ["TRAIN_MODULE", "Ranks", "launch", "rank_device", "rank_options", "start_process_group", "torchrun_command"]

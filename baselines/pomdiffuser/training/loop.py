@@ -265,6 +265,12 @@ def train(cfg: ExperimentConfig, progress: bool = True, stop_after: int | None =
     own_group = start_process_group(ranks, device, cfg.train.dist_timeout_minutes)
     try:
         return _train(cfg, ranks, device, t0, progress, stop_after, data)
+    except (dist.DistError, RuntimeError) as e:
+        if not ranks.distributed or not _is_collective_failure(e):
+            raise
+        raise DistributedTrainingError(
+            f"a collective failed ({str(e).splitlines()[0][:200]}): another rank died, or stalled "
+            f"longer than [train] dist_timeout_minutes = {cfg.train.dist_timeout_minutes}.") from e
     finally:
         if own_group:
             dist.destroy_process_group()
@@ -374,6 +380,14 @@ def _train(cfg: ExperimentConfig, ranks: Ranks, device: torch.device, t0: float,
         dist.barrier()
     return TrainResult(out_dir=out, checkpoint=out / MODEL_FILE, step=step, loss=last_loss,
                        seconds=time.perf_counter() - t0, stopped_early=stopped or step < tc.steps)
+
+
+def _is_collective_failure(e: BaseException) -> bool:
+    """A torch.distributed error, or the RuntimeError gloo raises when a peer is gone or late."""
+    if isinstance(e, dist.DistError):
+        return True
+    text = str(e)
+    return any(s in text for s in ("gloo", "Gloo", "NCCL", "Timed out", "Connection closed by peer", "Connection reset"))
 
 
 def _load_in_turn(cfg: DataConfig, ranks: Ranks, progress: bool) -> TrainingData:
