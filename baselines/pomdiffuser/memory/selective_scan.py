@@ -95,6 +95,7 @@ def _backward_loop(u: torch.Tensor, delta: torch.Tensor, a: torch.Tensor, b: tor
     return stack(g_du), stack(g_delta_decay), g_a, stack(g_b), stack(g_c), g_h
 
 
+@torch.compiler.disable  # a hand-written autograd node: torch.compile would unroll its L-step loop, for nothing
 def selective_scan(u: torch.Tensor, delta: torch.Tensor, a: torch.Tensor, b: torch.Tensor, c: torch.Tensor,
                    h0: torch.Tensor, chunk: int = 64) -> tuple[torch.Tensor, torch.Tensor]:
     """y (B, L, d) and the last state (B, d, N) of the selective scan (module docstring).

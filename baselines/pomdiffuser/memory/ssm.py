@@ -111,6 +111,7 @@ def auto_backend(device: torch.device) -> str:
     return "parallel"
 
 
+@torch.compiler.disable  # an opaque CUDA kernel: torch.compile runs it as it is
 def mamba_selective_scan(u: torch.Tensor, delta: torch.Tensor, a: torch.Tensor, b: torch.Tensor, c: torch.Tensor
                          ) -> tuple[torch.Tensor, torch.Tensor]:
     """The scan from a zero state with mamba-ssm's CUDA kernel: (y (B, L, d), h_L (B, d, N))."""
