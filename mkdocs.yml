@@ -69,6 +69,7 @@ nav:
   - Agent protocol: agent_protocol.md
   - Leaderboard: leaderboard.md
   - Baselines: baselines.md
+  - Training at scale: training-at-scale.md
   - CPU-scale results: results.md
   - Play and render: play.md
   - Performance: performance.md

@@ -19,9 +19,12 @@ import torch
 sys.path.insert(0, os.path.dirname(__file__))
 from training_fixtures import TINY_TOML, minari_session_root, tiny_config  # noqa: E402,F401
 
+from typer.testing import CliRunner  # noqa: E402
+
 from pomdiffuser.training import train  # noqa: E402
 from pomdiffuser.training.data import load_training_data  # noqa: E402
 from pomdiffuser.training.distributed import launch, rank_options, torchrun_command  # noqa: E402
+from pomdp_plan_bench.cli import app  # noqa: E402
 from pomdp_plan_bench.errors import DistributedTrainingError, InvalidTrainConfig  # noqa: E402
 
 TOL = 1e-5
@@ -47,7 +50,8 @@ def runs(tmp_path_factory, minari_session_root):  # noqa: F811
     load_training_data(tiny_config(root / "unused").data)  # build the dataset once, before the ranks start
     launch(config, 2, ["--quiet", "--stop-after", "2"], timeout_s=300)
     shutil.copytree(root / "two", root / "two-at-2")
-    launch(config, 2, ["--quiet"], timeout_s=300)
+    resumed = CliRunner().invoke(app, ["train", str(config), "--nproc", "2"])  # the command launches the same ranks
+    assert resumed.exit_code == 0, resumed.output
     one = root / "one"
     train(tiny_config(one, steps=STEPS).with_overrides(train={"micro_batches": 2}), progress=False)
     yield {"root": root, "config": config, "two": root / "two", "two_at_2": root / "two-at-2", "one": one}
@@ -118,6 +122,11 @@ def test_rank_options_round_trip_through_the_rank_parser():
 def test_a_bad_rank_count_is_a_config_error():
     with pytest.raises(InvalidTrainConfig, match="--nproc 0"):
         torchrun_command("cfg.toml", 0)
+
+
+def test_the_train_command_reports_a_bad_rank_count_in_one_line(runs):
+    result = CliRunner().invoke(app, ["train", str(runs["config"]), "--nproc", "0"])
+    assert result.exit_code == 2 and "--nproc 0 is invalid" in result.output and "Traceback" not in result.output
 
 
 def test_a_batch_that_does_not_split_over_the_streams_names_the_fix(tmp_path, minari_session_root):  # noqa: F811
