@@ -6,11 +6,12 @@
 It builds the mini 9x9 card into a fresh temporary Minari folder (64 maps x 1,000 steps; the GPU
 machine has no network and no datasets), then trains `baselines/configs/memorymaze2d-9x9-ssm.toml`
 (batch 256, L = 100, H = 64; the paper-scale model) on it, once per variant, each for at most
-`--steps` steps or `--minutes` / (number of variants) minutes:
+`--steps` steps or its share of `--minutes` (the compiled variant two shares, the others one):
 
 * fp32: no autocast, no TF32;
 * bf16: bf16 autocast with TF32 matmuls (the config's "auto" on CUDA);
-* bf16-compile: the same under `torch.compile`.
+* bf16-compile: the same under `torch.compile`; last, since the budget is checked between steps
+  and a long compilation can outlast it (the lines before it are printed and reported by then).
 
 Per variant it prints steps/s and windows/s over the steps after the first logging interval
 (warm-up and compilation excluded), the peak GPU memory (torch.cuda.max_memory_allocated), the
@@ -30,6 +31,10 @@ import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pomdiffuser.training import ExperimentConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "baselines" / "configs" / "memorymaze2d-9x9-ssm.toml"
@@ -57,7 +62,7 @@ class Speed:
     ssm_backend: str
 
 
-def check_config(tiny: bool, out: Path, steps: int, minutes: float, variant: str, device: str):  # noqa: ANN201
+def check_config(tiny: bool, out: Path, steps: int, minutes: float, variant: str, device: str) -> ExperimentConfig:
     """The paper-scale 9x9 SSM config on the mini card (or the tiny model), for one variant."""
     from pomdiffuser.training import load_config
 
@@ -96,13 +101,16 @@ def run_variants(a: argparse.Namespace, tmp: Path) -> list[Speed]:
     from pomdiffuser.training.distributed import Ranks, rank_device
 
     device = rank_device(a.device, Ranks())
+    # compilation takes the first step: the compiled variant gets two shares of the budget
+    weight = {v: 2 if VARIANTS[v]["compile"] else 1 for v in a.variants}
     minutes = a.minutes / len(a.variants)
     t = time.perf_counter()
     data = load_training_data(check_config(a.tiny, tmp, a.steps, minutes, a.variants[0], a.device).data, progress=False)
     print(f"data: {data.dataset_id}, {len(data.arrays.obs):,} observations, ready in {time.perf_counter() - t:.0f} s", flush=True)
     out = []
     for variant in a.variants:
-        cfg = check_config(a.tiny, tmp / variant, a.steps, minutes, variant, a.device)
+        share = a.minutes * weight[variant] / sum(weight.values())
+        cfg = check_config(a.tiny, tmp / variant, a.steps, share, variant, a.device)
         if torch.cuda.is_available():
             torch.cuda.reset_peak_memory_stats()
         train(cfg, progress=False, data=data)
@@ -174,8 +182,13 @@ def main(argv: list[str] | None = None) -> None:
         gpus = torch.cuda.device_count()
         name = torch.cuda.get_device_name(0) if gpus else "no GPU"
         print(f"torch {torch.__version__}, {gpus} GPU(s): {name}; config {CONFIG.name}{' (tiny)' if a.tiny else ''}", flush=True)
+        ddp = a.ddp == "on" or (a.ddp == "auto" and gpus >= 2)
+        total = a.minutes
+        shares = sum(2 if VARIANTS[v]["compile"] else 1 for v in a.variants) + ddp  # the DDP check: one share
+        a.minutes = total * (shares - ddp) / shares
         run_variants(a, Path(tmp))
-        if a.ddp == "on" or (a.ddp == "auto" and gpus >= 2):
+        if ddp:
+            a.minutes = total / shares
             report(run_ddp(a, Path(tmp)), None)
 
 

@@ -78,7 +78,7 @@ def rank_device(name: str, ranks: Ranks) -> torch.device:
                 f"local rank {ranks.local_rank} has no GPU: this machine has {torch.cuda.device_count()}; "
                 "start at most that many ranks per node (--nproc-per-node).")
         device = torch.device("cuda", ranks.local_rank)
-    if device.type == "cuda":
+    if device.type == "cuda" and device.index is not None:  # NCCL and the CUDA generators use the current device
         torch.cuda.set_device(device)
     return device
 

@@ -278,6 +278,7 @@ def train(cfg: ExperimentConfig, progress: bool = True, stop_after: int | None =
 
 def _train(cfg: ExperimentConfig, ranks: Ranks, device: torch.device, t0: float, progress: bool,
            stop_after: int | None, data: TrainingData | None) -> TrainResult:
+    """The run itself, once this rank has its device and its process group (see `train`)."""
     tc = cfg.train
     out = cfg.out_dir
     out.mkdir(parents=True, exist_ok=True)
@@ -440,7 +441,7 @@ def _gradient_step(objective: nn.Module, streams: list[WindowStream], model: Pla
         # DDP all-reduces on the last micro-batch's backward only
         no_sync = getattr(objective, "no_sync", None) if i < n - 1 else None
         with no_sync() if no_sync is not None else contextlib.nullcontext():
-            with torch.autocast(device.type, dtype=amp_dtype or torch.float32, enabled=amp_dtype is not None):
+            with torch.autocast(device.type, dtype=amp_dtype) if amp_dtype is not None else contextlib.nullcontext():
                 parts = objective(batch, s.noise)
             loss = sum(parts.values())
             (loss / n if n > 1 else loss).backward()
