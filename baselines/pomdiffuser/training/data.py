@@ -23,10 +23,12 @@ import pomdp_plan_bench.data as D
 from pomdiffuser.layers import ActionSpec
 from pomdiffuser.training.config import DataConfig
 from pomdp_plan_bench.data.cards import DatasetCard, find_card
+from pomdp_plan_bench.data.api import load as load_dataset
 from pomdp_plan_bench.data.collector import collect, dataset_dir
 from pomdp_plan_bench.data.flat import common_dtype, flatten_observations, obs_keys
 from pomdp_plan_bench.errors import (
     DatasetCardError,
+    DatasetExistsError,
     DataSourceError,
     InvalidTrainConfig,
 )
@@ -179,14 +181,15 @@ def load_training_data(cfg: DataConfig, progress: bool = False, mmap: bool | Non
     dataset_id = card.dataset_id if card is not None else cfg.dataset
     if not (dataset_dir(dataset_id) / "data").exists():
         if card is not None and (card.is_mini or cfg.build):
-            collect(card, progress=progress)
+            try:
+                collect(card, progress=progress, wait=True)  # another run building it: wait for that build
+            except DatasetExistsError:
+                pass  # the build we waited for published it
         else:
             how = (f"set [data] build = true to collect it ({card.num_episodes} episodes), or run `pomdp-bench collect {card.name}`"
                    if card is not None else "see `pomdp-bench datasets list` for the cards")
             raise DataSourceError(f"dataset {dataset_id} is not built; {how}.")
-    import minari
-
-    ds = minari.load_dataset(dataset_id)
+    ds = load_dataset(dataset_id, build_mini=False)  # refuses a damaged dataset with one clear error
     layout = ObsLayout.of(ds.observation_space, cfg.goal)
     mapped = cfg.arrays == "mmap" if mmap is None else mmap
     arrays = mapped_arrays(dataset_id) if mapped else D.load_arrays(ds)
