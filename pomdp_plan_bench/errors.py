@@ -20,6 +20,10 @@ class EpisodeFinished(PomdpBenchError, gymnasium.error.ResetNeeded):
     """`step` was called after the episode terminated or was truncated."""
 
 
+class EnvClosed(PomdpBenchError, RuntimeError):
+    """`reset`, `step` or `render` on an env after its `close()`."""
+
+
 class DataSourceError(PomdpBenchError, FileNotFoundError):
     """A data file (MNIST folder, dataset) is missing or malformed."""
 

@@ -1,6 +1,7 @@
 """BlindColorMatchingEnv: API, blind sensing, grasping, errors, determinism, plan mode, render."""
 import copy
 import hashlib
+import os
 import pickle
 import subprocess
 import sys
@@ -18,7 +19,8 @@ from pomdp_plan_bench.envs.bcm.configurations import enumerate_configurations, s
 from pomdp_plan_bench.envs.bcm.env import BlindColorMatchingEnv
 from pomdp_plan_bench.envs.bcm.kinematics import JOINT_LIMITS, SPOT_AZIMUTHS, SPOT_XY, tool_down_ik
 from pomdp_plan_bench.envs.bcm.scene import CUBE_JITTER_XY
-from pomdp_plan_bench.errors import EpisodeFinished, InvalidAction, InvalidEnvArgument
+from pomdp_plan_bench.envs.bcm import scene as scenemod
+from pomdp_plan_bench.errors import EnvClosed, EpisodeFinished, InvalidAction, InvalidEnvArgument
 from pomdp_plan_bench.experts.bcm_expert import BcmExpert
 
 WRAPPED_NOTICE = "different from the unwrapped version"
@@ -93,7 +95,8 @@ def test_bad_kwargs_raise_naming_the_argument(kwargs, word):
         BlindColorMatchingEnv(**kwargs)
 
 
-@pytest.mark.parametrize("action", [np.zeros(7), np.zeros((1, 8)), np.full(8, np.nan), np.full(8, 1.5), "go", [0] * 9])
+@pytest.mark.parametrize("action", [np.zeros(7), np.zeros((1, 8)), np.full(8, np.nan), np.full(8, 1.5), "go", [0] * 9,
+                                    "0.5", ["0.5"] * 8, np.zeros(8, complex), np.ones(8, bool), [True] * 8, None])
 def test_bad_actions_raise_invalid_action(explore_env, action):
     explore_env.reset(seed=0)
     with pytest.raises(InvalidAction):
@@ -299,11 +302,66 @@ def test_render_rgb_array(explore_env):
     env.close()
 
 
-def test_pickle_and_deepcopy_fail_clearly_and_close_is_idempotent():
-    env = BlindColorMatchingEnv(mode="explore")
-    with pytest.raises(TypeError, match="PyBullet"):
-        pickle.dumps(env)
-    with pytest.raises(TypeError, match="PyBullet"):
-        copy.deepcopy(env)
+def _rss() -> int:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+def _play(env, actions):
+    """Observations and hidden states of `actions` played from where `env` is."""
+    out = [env.step(a) for a in actions]
+    return np.stack([o[0] for o in out]), [o[4]["state"]["cube_pos"] for o in out]
+
+
+@pytest.mark.parametrize("mode, steps", [("explore", 300), pytest.param("plan", 60, marks=pytest.mark.slow)])
+def test_pickle_and_deepcopy_replay_the_episode_exactly(mode, steps):
+    env = gym.make("BlindColorMatching-v0", mode=mode, expose_state=True)
+    obs, info = env.reset(seed=7)
+    expert = BcmExpert()
+    expert.reset(env.unwrapped, seed=7)
+    for _ in range(steps):  # mid-episode; in explore mode past the first grasp
+        obs, _, _, _, info = env.step(expert.act(obs, info))
+    copies = [copy.deepcopy(env), pickle.loads(pickle.dumps(env))]
+    assert all(c.unwrapped is not env.unwrapped and c.unwrapped._scene.client is not env.unwrapped._scene.client
+               for c in copies)
+    actions = np.random.default_rng(0).uniform(-1, 1, (30, 8)).astype(np.float32)
+    expected, states = _play(env, actions)
+    for c in copies:
+        got, got_states = _play(c, actions)
+        np.testing.assert_array_equal(got, expected)
+        np.testing.assert_array_equal(np.stack(got_states), np.stack(states))
+    # The generator was copied too: a seedless reset draws the same episode.
+    np.testing.assert_array_equal(copies[0].reset()[0], env.reset()[0])
+    for e in (env, *copies):
+        e.close()
+
+
+def test_close_then_reset_step_render_raise_env_closed_and_close_is_idempotent():
+    env = BlindColorMatchingEnv(mode="explore", render_mode="rgb_array")
+    with pytest.raises(EpisodeFinished, match="before the first reset"):
+        env.render()
+    env.reset(seed=0)
     env.close()
+    env.close()
+    for call in (lambda: env.reset(seed=0), lambda: env.step(np.zeros(8, np.float32)), env.render):
+        with pytest.raises(EnvClosed, match="close"):
+            call()
+    copied = pickle.loads(pickle.dumps(env))  # a closed env copies as a closed env
+    with pytest.raises(EnvClosed):
+        copied.reset(seed=0)
+
+
+def test_rss_stays_bounded_over_thousands_of_resets(monkeypatch):
+    # Bullet keeps a record per body made; the scene is renewed every SCENE_RENEW_LAYOUTS layouts.
+    monkeypatch.setattr(scenemod, "SCENE_RENEW_LAYOUTS", 100)
+    env = BlindColorMatchingEnv(mode="explore")
+    first = env.reset(seed=3)[0]
+    for i in range(500):
+        env.reset(seed=i)
+    before = _rss()
+    for i in range(2000):
+        env.reset(seed=i)
+    growth = _rss() - before
+    assert growth < 1_500_000, f"RSS grew {growth} bytes over 2,000 resets"  # ~5 MB without the renewal
+    np.testing.assert_array_equal(env.reset(seed=3)[0], first)
     env.close()

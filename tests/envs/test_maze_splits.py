@@ -2,8 +2,13 @@
 import numpy as np
 import pytest
 
-from pomdp_plan_bench.envs.maze.generator import generate_maze
+import gymnasium as gym
+
+import pomdp_plan_bench  # noqa: F401  (registers the ids)
+from pomdp_plan_bench.envs.maze import splits
+from pomdp_plan_bench.envs.maze.generator import MAX_SIZE, generate_maze
 from pomdp_plan_bench.envs.maze.splits import (
+    MIN_EVAL_SIZE,
     SPLIT_SIZES,
     map_index_for_seed,
     map_seed,
@@ -47,3 +52,46 @@ def test_bad_split_and_index_raise():
         map_seed("test", 9, 100)
     with pytest.raises(InvalidEnvArgument):
         split_size(None)
+
+
+@pytest.mark.parametrize("size", [5, 7])
+@pytest.mark.parametrize("split", ["validation", "test"])
+def test_eval_split_of_a_too_small_maze_fails_fast_naming_the_fix(size, split):
+    # 5x5 has a single wall layout, so no test map can avoid the training maps: this looped forever.
+    with pytest.raises(InvalidEnvArgument, match=f"size >= {MIN_EVAL_SIZE}"):
+        gym.make("pomdp_plan_bench:MemoryMaze2D-9x9-v0", size=size, split=split)
+    with pytest.raises(InvalidEnvArgument, match=f"size >= {MIN_EVAL_SIZE}"):
+        gym.make_vec("MemoryMaze2D-9x9-v0", num_envs=2, vectorization_mode="vector_entry_point", size=size, split=split)
+    with pytest.raises(InvalidEnvArgument, match=f"size >= {MIN_EVAL_SIZE}"):
+        map_seed(split, size, 0)
+    for ok in ("train", None):  # the training split and procedural maps still work at this size
+        gym.make("MemoryMaze2D-9x9-v0", size=size, split=ok).reset(seed=0)
+
+
+def test_redraws_are_bounded(monkeypatch):
+    # Every candidate is a training layout: map_seed gives up after MAX_REDRAWS instead of looping.
+    monkeypatch.setattr(splits, "_train_walls", lambda size: _AllLayouts())
+    monkeypatch.setattr(splits, "MAX_REDRAWS", 5)
+    splits.map_seed.cache_clear()
+    try:
+        with pytest.raises(InvalidEnvArgument, match="5 redraws"):
+            map_seed("test", 9, 3)
+    finally:
+        splits.map_seed.cache_clear()
+
+
+class _AllLayouts:
+    def __contains__(self, item: object) -> bool:
+        return True
+
+
+@pytest.mark.parametrize("size", [MAX_SIZE + 2, 101, 10_001])
+def test_sizes_above_the_documented_maximum_raise(size):
+    with pytest.raises(InvalidEnvArgument, match=f"size={size}.*{MAX_SIZE}"):
+        gym.make("MemoryMaze2D-9x9-v0", size=size, split=None)
+
+
+def test_the_largest_size_resets():
+    env = gym.make("MemoryMaze2D-9x9-v0", size=MAX_SIZE, split=None, burn_in=10)
+    obs, _ = env.reset(seed=0)
+    assert obs["view"].shape == (3, 3, 3)

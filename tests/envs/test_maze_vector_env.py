@@ -96,6 +96,20 @@ def test_disabled_autoreset_needs_masked_reset():
     env.step(np.zeros(3, dtype=np.int64))
 
 
+def test_step_before_reset_raises_like_the_single_env():
+    env = MemoryMaze2DVectorEnv(num_envs=3)
+    with pytest.raises(EpisodeFinished, match="reset"):
+        env.step(np.zeros(3, dtype=np.int64))
+    env.reset(seed=0, options={"reset_mask": np.array([True, False, True])})
+    with pytest.raises(EpisodeFinished, match="reset"):  # env 1 never started
+        env.step(np.zeros(3, dtype=np.int64))
+    env.reset(seed=0)
+    env.step(np.zeros(3, dtype=np.int64))
+    with pytest.raises(EpisodeFinished, match="reset"):
+        gym.make_vec("MemoryMaze2D-9x9-v0", num_envs=2, vectorization_mode="vector_entry_point").step(
+            np.zeros(2, dtype=np.int64))
+
+
 def test_make_vec_256_native_runs_and_spaces_match():
     env = gym.make_vec("MemoryMaze2D-9x9-v0", num_envs=256, vectorization_mode="vector_entry_point", mode="explore")
     assert isinstance(env.unwrapped, MemoryMaze2DVectorEnv) and env.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP

@@ -208,7 +208,8 @@ def test_invalid_actions_rejected():
     env = gym.make("SMNIST-v0").unwrapped
     env.reset(seed=0)
     for bad in (np.array([np.nan], np.float32), np.array([1.5], np.float32), np.array([-0.1], np.float32),
-                np.zeros(2, np.float32), "x", None):
+                np.zeros(2, np.float32), "x", None, "0.5", 0.5 + 0j, np.array([0.5 + 0j]), True, np.array([True]),
+                [[0.5], [0.5, 1]]):
         with pytest.raises(InvalidAction):
             env.step(bad)
     env.step(0.5)  # a scalar is accepted

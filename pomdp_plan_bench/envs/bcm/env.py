@@ -10,6 +10,7 @@ import numpy as np
 
 from pomdp_plan_bench.contract import Context, check_mode
 from pomdp_plan_bench.envs.bcm import observation as obsmod
+from pomdp_plan_bench.envs.bcm import scene as scenemod
 from pomdp_plan_bench.envs.bcm.configurations import N_SPOTS, Configuration, enumerate_configurations, split_indices
 from pomdp_plan_bench.envs.bcm.kinematics import JOINT_LIMITS, SPOT_XY
 from pomdp_plan_bench.envs.bcm.scene import (
@@ -23,7 +24,7 @@ from pomdp_plan_bench.envs.bcm.scene import (
     Scene,
     Snapshot,
 )
-from pomdp_plan_bench.errors import EpisodeFinished, InvalidAction, InvalidEnvArgument, reject_unknown_kwargs
+from pomdp_plan_bench.errors import EnvClosed, EpisodeFinished, InvalidAction, InvalidEnvArgument, reject_unknown_kwargs
 
 OBSERVATIONS: tuple[str, ...] = ("pomdp", "mdp")
 DEFAULT_HORIZON = 192  # the paper's planning length (appendix D)
@@ -59,7 +60,8 @@ class BlindColorMatchingEnv(gym.Env):
 
     The grasp is a fixed constraint made only when the signal is on, nothing is held and link 7
     is within 0.01 m of a cube (closest points); it keeps the cube's pose relative to link 7.
-    An action of the wrong shape, with NaN or outside [-1, 1] raises ``InvalidAction``.
+    An action of the wrong shape or dtype (strings, bools, complex), with NaN or outside [-1, 1]
+    raises ``InvalidAction``.
 
     ## Observation Space
 
@@ -113,7 +115,14 @@ class BlindColorMatchingEnv(gym.Env):
       tile colours, spots and positions, held cube, tip).
 
     Physics: 60 Hz control, 4 substeps at 240 Hz. Runs are bit-identical across fresh clients,
-    soft resets and processes.
+    soft resets and processes. Every 1,000 resets the env makes a new PyBullet client (~30 ms), since
+    Bullet keeps a record of every body it made until its client goes: this bounds the memory.
+
+    ``pickle`` and ``copy.deepcopy`` work at any point of an episode: the copy makes its own client,
+    redoes the last reset from the same generator state and replays the episode's actions, so it is
+    bit for bit the original (a plan-mode copy reruns the expert once: seconds). After ``close()``,
+    ``reset``, ``step`` and ``render`` raise ``EnvClosed``; ``render`` before the first reset raises
+    ``EpisodeFinished``.
 
     ## Registered Configurations
 
@@ -133,6 +142,12 @@ class BlindColorMatchingEnv(gym.Env):
                  render_mode: str | None = None, expose_state: bool = False, **unknown: Any) -> None:
         name = type(self).__name__
         reject_unknown_kwargs(name, unknown)
+        # What a copy is remade from (__getstate__): the kwargs, then the last reset and its actions.
+        self._kwargs = {"mode": mode, "observation": observation, "split": split, "horizon": horizon,
+                        "max_episode_steps": max_episode_steps, "render_mode": render_mode, "expose_state": expose_state}
+        self._episode_rng: dict | None = None  # np_random's state at the start of the last reset
+        self._episode_seed: int | None = None
+        self._episode_actions: list[np.ndarray] = []
         self.mode = check_mode(name, mode)
         if observation not in OBSERVATIONS:
             raise InvalidEnvArgument(f"{name}: observation={observation!r} is not one of {OBSERVATIONS}; use 'pomdp' (the blind 22-dim task observation) or 'mdp' (the 43-dim full state).")
@@ -176,7 +191,17 @@ class BlindColorMatchingEnv(gym.Env):
 
     # --- gymnasium API ----------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        self._require_scene("reset")
         super().reset(seed=seed)
+        if self._scene.layouts_set >= scenemod.SCENE_RENEW_LAYOUTS:
+            self._renew_scene()
+        self._episode_rng = self.np_random.bit_generator.state
+        self._episode_seed = seed
+        self._episode_actions = []
+        return self._begin(seed)
+
+    def _begin(self, seed: int | None) -> tuple[np.ndarray, dict]:
+        """The body of reset after seeding: draw the episode from np_random, set the scene up."""
         n = len(self._indices)
         k = seed % n if seed is not None else int(self.np_random.integers(n))
         self._config_index = self._indices[k]
@@ -213,8 +238,12 @@ class BlindColorMatchingEnv(gym.Env):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         if self._finished:
-            raise EpisodeFinished("BlindColorMatching: step() after the episode ended; call reset() first.")
-        self._control(self._check_action(action))
+            self._require_scene("step")
+            when = "before the first reset" if self._layout is None else "after the episode ended"
+            raise EpisodeFinished(f"BlindColorMatching: step() {when}; call reset() first.")
+        a = self._check_action(action)
+        self._episode_actions.append(a)
+        self._control(a)
         self._t += 1
         self._observe()
         terminated = self._placed == 3
@@ -225,6 +254,9 @@ class BlindColorMatchingEnv(gym.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
+        self._require_scene("render")
+        if self._layout is None:
+            raise EpisodeFinished("BlindColorMatching: render() before the first reset; call reset() first.")
         return self._scene.render()
 
     def close(self) -> None:
@@ -232,16 +264,47 @@ class BlindColorMatchingEnv(gym.Env):
         if scene is not None:
             scene.close()
         self._scene = None  # type: ignore[assignment]
+        self._finished = True
 
     def __del__(self) -> None:
         self.close()
 
     def __getstate__(self) -> dict:
-        raise TypeError("BlindColorMatchingEnv holds a live PyBullet client and cannot be pickled or deep-copied; "
-                        "make another env (gymnasium.make) and reset it with the same seed instead.")
+        """What a copy is remade from: the kwargs, the last reset's seed and generator state, its actions.
 
-    def __deepcopy__(self, memo: dict) -> BlindColorMatchingEnv:
-        return self.__getstate__()  # type: ignore[return-value]
+        The PyBullet client itself cannot be copied; the physics is deterministic, so a new scene
+        that replays the episode is bit for bit the same (``pickle`` and ``copy.deepcopy`` both use this).
+        """
+        return {"kwargs": dict(self._kwargs), "spec": self.spec, "closed": self._scene is None,
+                "np_random_seed": getattr(self, "_np_random_seed", None), "episode_rng": self._episode_rng,
+                "episode_seed": self._episode_seed, "episode_actions": [a.copy() for a in self._episode_actions]}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(**state["kwargs"])
+        self.spec = state["spec"]
+        if state["episode_rng"] is not None:
+            rng_state = state["episode_rng"]
+            self._np_random = np.random.Generator(getattr(np.random, rng_state["bit_generator"])())
+            self._np_random.bit_generator.state = rng_state
+            self._np_random_seed = state["np_random_seed"]
+            self._episode_rng, self._episode_seed = rng_state, state["episode_seed"]
+            self._begin(state["episode_seed"])
+            for a in state["episode_actions"]:
+                self.step(a)
+        if state["closed"]:
+            self.close()
+
+    def _require_scene(self, what: str) -> None:
+        if getattr(self, "_scene", None) is None:
+            raise EnvClosed(f"BlindColorMatching: {what}() after close(); the PyBullet client is gone. "
+                            "Make a new env (gymnasium.make) instead.")
+
+    def _renew_scene(self) -> None:
+        """A new PyBullet client for the old one (bounds Bullet's per-body memory; runs stay bit-identical)."""
+        self._scene.close()
+        self._scene = Scene()
+        self._expert_runs.clear()  # their checkpoints lived in the old client
+        self._run = None
 
     def expert_actions(self) -> np.ndarray:
         """(T, 8) float32: the whole expert run behind this plan-mode episode (the context's actions,
@@ -283,9 +346,14 @@ class BlindColorMatchingEnv(gym.Env):
 
     def _check_action(self, action: Any) -> np.ndarray:
         try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
+            raw = np.asarray(action)
+        except (TypeError, ValueError) as exc:  # ragged nested sequences
             raise InvalidAction(f"BlindColorMatching: action {action!r} is not numeric; expected a float array of shape (8,).") from exc
+        # numpy would parse "0.5", drop an imaginary part and read True as 1.0: only real numbers pass.
+        if raw.dtype.kind not in "fiu":
+            raise InvalidAction(f"BlindColorMatching: action {action!r} is not a real number array (dtype {raw.dtype}); "
+                                "expected a float array of shape (8,).")
+        a = raw.astype(np.float64, copy=False)
         if a.shape != (8,):
             raise InvalidAction(f"BlindColorMatching: action has shape {a.shape}, expected (8,) (7 joint targets in rad, then the suction signal).")
         if not np.all(np.isfinite(a)):

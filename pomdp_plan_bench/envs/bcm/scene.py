@@ -26,6 +26,9 @@ from pomdp_plan_bench.envs.bcm.configurations import N_SPOTS, Configuration
 from pomdp_plan_bench.envs.bcm.kinematics import SPOT_XY, TIP_OFFSET, tool_down_ik
 
 CONTROL_HZ = 60
+# Layouts (episodes) a scene serves before the env makes a new one (~30 ms): without it RSS grows
+# ~2.5 KB a reset; with it, it levels off (tests/envs/test_bcm_env.py).
+SCENE_RENEW_LAYOUTS = 1000
 SUBSTEPS = 4  # physics steps of 1/240 s per control step
 PHYSICS_DT = 1.0 / (CONTROL_HZ * SUBSTEPS)
 CUBE_HALF = 0.025  # m; 5 cm cubes
@@ -149,6 +152,7 @@ class Scene:
         self.attached = -1
         self.grip: Grip | None = None
         self.layout: Layout | None = None
+        self.layouts_set = 0  # Bullet keeps ~0.8 KB per body made, freed only with the client (see set_layout)
         # functools.partials bound once: BulletClient.__getattr__ builds a new one on every call
         self._step_sim = c.stepSimulation
         self._motors = c.setJointMotorControlArray
@@ -167,6 +171,8 @@ class Scene:
         # object arrays keep their order: Bullet keeps contact manifolds (and their warm-start
         # impulses) across resetBasePositionAndOrientation, and removing a body is what drops them,
         # so an episode never depends on the one before (tested bit for bit against a fresh client).
+        # Bullet's server keeps a record of every body it made (removeBody does not free it), so the
+        # env renews the whole scene every SCENE_RENEW_LAYOUTS layouts to bound its memory.
         for cube in reversed(self.cubes):
             c.removeBody(cube)
         config = layout.config
@@ -181,6 +187,7 @@ class Scene:
             c.resetBasePositionAndOrientation(tile, [*SPOT_XY[config.tile_spots[i]], 0.001], [0.0, 0.0, 0.0, 1.0])
             c.changeVisualShape(tile, -1, rgbaColor=list(RGBA[config.tile_colors[i]]))
         self.layout = layout
+        self.layouts_set += 1
 
     # --- control --------------------------------------------------------------------------------
     def control(self, q_target: np.ndarray, grasp: bool) -> None:

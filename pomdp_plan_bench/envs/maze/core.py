@@ -21,7 +21,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 from pomdp_plan_bench.contract import Context, check_mode
 from pomdp_plan_bench.envs.maze.generator import MazeLayout, check_size, generate_maze
-from pomdp_plan_bench.envs.maze.splits import check_split, split_map, split_size
+from pomdp_plan_bench.envs.maze.splits import check_split, check_split_size, split_map, split_size
 from pomdp_plan_bench.errors import InvalidEnvArgument
 from pomdp_plan_bench.experts.maze_bfs import ACTION_DELTAS, bfs_distances, greedy_action
 
@@ -94,8 +94,9 @@ def make_params(env_name: str, size: object, view_size: object, burn_in: object,
         ("episode_length", episode_length, 1, "explore-mode steps before truncation"),
     ):
         values[name] = defaults[name] if value is None else _check_int(env_name, name, value, low, hint)
-    return MazeParams(size=size, view_size=view_size, mode=check_mode(env_name, mode),
-                      split=check_split(split, env_name), **values)
+    split = check_split(split, env_name)
+    check_split_size(split, size, env_name)
+    return MazeParams(size=size, view_size=view_size, mode=check_mode(env_name, mode), split=split, **values)
 
 
 @lru_cache(maxsize=16)

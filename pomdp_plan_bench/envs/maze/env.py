@@ -88,7 +88,9 @@ class MemoryMaze2DEnv(gym.Env):
 
     The map: with a split, `reset(seed=s)` uses map `s % n_maps` of that split (train 5,000,
     validation 100, test 100; see `pomdp_plan_bench.envs.maze.splits`); with `split=None` the maze is
-    generated from the seed. The start cell, burn-in targets and goal always come from the seed.
+    generated from the seed. The maps are distinct as (walls, colors); as wall layouts alone the 5,000
+    9x9 training maps hold 4,488 (larger sizes: all distinct), and no validation or test map has a
+    training map's wall layout. The start cell, burn-in targets and goal always come from the seed.
     In `mode="explore"` the agent starts on a random floor cell with a goal at L1 distance above
     `goal_threshold`. In `mode="plan"` (default) `reset` first runs the BFS expert in explore
     dynamics for `burn_in` steps (walking shortest paths to random far goals) and returns them as
@@ -112,7 +114,9 @@ class MemoryMaze2DEnv(gym.Env):
 
     ## Arguments
 
-    * `size` (int, odd, >= 5; default 9): maze side including the outer walls.
+    * `size` (int, odd, 5 .. 31; default 9): maze side including the outer walls. Memory and reset time
+      grow as size**4 (about 100 MB at 31). The validation and test splits need size >= 9 (a 5x5 maze has
+      one wall layout, a 7x7 a few hundred, so eval maps outside the training maps cannot be drawn).
     * `view_size` (int, odd; default 3): side of the square view.
     * `burn_in` (int >= 0): plan-mode context length (default 100 for 9x9, 300 for 15x15).
     * `goal_threshold` (int >= 0): goals are drawn at L1 distance > this (default 8 for 9x9, 12 for 15x15).

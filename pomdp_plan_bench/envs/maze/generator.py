@@ -32,6 +32,9 @@ WALL_PALETTE: np.ndarray = np.array(
     dtype=np.uint8,
 )
 MIN_SIZE = 5
+# Largest size: the per-maze tables grow as size**4 (an L1 matrix and goal candidates over cell pairs),
+# about 100 MB and seconds per reset at 31x31, 400 MB and half a minute at 51x51.
+MAX_SIZE = 31
 # Fraction of the walls left between two rooms after carving that are knocked out to make loops.
 LOOP_FRACTION = 0.25
 
@@ -62,10 +65,11 @@ class MazeLayout:
 
 
 def check_size(size: object, env_name: str = "MemoryMaze2D") -> int:
-    """Return `size` if it is an odd int >= MIN_SIZE, else raise InvalidEnvArgument."""
-    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < MIN_SIZE or size % 2 == 0:
+    """Return `size` if it is an odd int in [MIN_SIZE, MAX_SIZE], else raise InvalidEnvArgument."""
+    if (isinstance(size, bool) or not isinstance(size, (int, np.integer)) or not MIN_SIZE <= size <= MAX_SIZE
+            or size % 2 == 0):
         raise InvalidEnvArgument(
-            f"{env_name}: size={size!r} is not a valid maze size; expected an odd int >= {MIN_SIZE} "
+            f"{env_name}: size={size!r} is not a valid maze size; expected an odd int in [{MIN_SIZE}, {MAX_SIZE}] "
             f"(the outer walls are included, e.g. 9 or 15)."
         )
     return int(size)

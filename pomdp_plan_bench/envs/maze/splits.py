@@ -22,6 +22,12 @@ SPLIT_SIZES: dict[str, int] = {"train": 5000, "validation": 100, "test": 100}
 # The suite's fixed root entropy; changing it changes every map of every split (a new version).
 SUITE_ENTROPY = 0x2D_4D454D4F5259_4D415A45  # "2D MEMORY MAZE"
 _SPLIT_KEY = {"train": 0, "validation": 1, "test": 2}
+# Smallest size with validation / test maps: 5x5 has one wall layout and 7x7 a few hundred, so the
+# training maps hold (nearly) all of them and no eval map outside them can be drawn.
+MIN_EVAL_SIZE = 9
+# Redraws of an eval map before giving up; the suite's 9x9..15x15 maps need at most 2
+# (benchmarks/maze_layouts.py), so this bound changes none of them.
+MAX_REDRAWS = 100
 
 
 def check_split(split: object, env_name: str = "MemoryMaze2D") -> str | None:
@@ -32,6 +38,16 @@ def check_split(split: object, env_name: str = "MemoryMaze2D") -> str | None:
             f"'validation', 'test', or None for unrestricted procedural maps from the seed."
         )
     return split  # type: ignore[return-value]
+
+
+def check_split_size(split: str | None, size: int, env_name: str = "MemoryMaze2D") -> None:
+    """Raise InvalidEnvArgument if `split` has no maps of `size` (eval splits need size >= MIN_EVAL_SIZE)."""
+    if split in ("validation", "test") and size < MIN_EVAL_SIZE:
+        raise InvalidEnvArgument(
+            f"{env_name}: split={split!r} has no maps of size={size}; a {size}x{size} maze has too few distinct "
+            f"wall layouts for {split} maps that are not training maps. Use size >= {MIN_EVAL_SIZE}, or "
+            f"split='train' or split=None at this size."
+        )
 
 
 def split_size(split: str) -> int:
@@ -70,13 +86,15 @@ def map_seed(split: str, size: int, index: int) -> np.random.SeedSequence:
     index = int(index)
     if split == "train":
         return _candidate_seed(split, size, index, 0)
+    check_split_size(split, size, "map_seed")
     train = _train_walls(size)
-    attempt = 0
-    while True:
+    for attempt in range(MAX_REDRAWS + 1):
         seed = _candidate_seed(split, size, index, attempt)
         if generate_maze(np.random.default_rng(seed), size).walls.tobytes() not in train:
             return seed
-        attempt += 1
+    raise InvalidEnvArgument(f"map_seed: {split} map {index} of size {size} still had a training map's wall layout "
+                             f"after {MAX_REDRAWS} redraws; this size has too few distinct layouts for a {split} "
+                             f"split. Use split=None at this size.")
 
 
 def map_seeds(split: str, size: int) -> list[np.random.SeedSequence]:

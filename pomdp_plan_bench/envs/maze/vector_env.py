@@ -32,6 +32,7 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
     info in `info["final_obs"]` / `info["final_info"]`; `DISABLED` leaves resets to the caller
     (`reset(options={"reset_mask": mask})`). Observations are `{"view": (B,v,v,3), "goal": (B,v,v,3)}`
     uint8, fresh arrays each call; infos follow `VectorEnv._add_info` (each key with a `_key` mask).
+    A `step` before every sub-env has been reset once raises `EpisodeFinished`, as the single env does.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 10, "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -88,6 +89,7 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
         self._uptr = np.zeros(n, dtype=np.int64)
         self._map_index = np.full(n, -1, dtype=np.int64)
         self._needs_reset = np.ones(n, dtype=bool)
+        self._started = False  # step before the first reset raises, as in MemoryMaze2DEnv
         self._tables: list[core.MazeTables | None] = [None] * n
         self._rngs: list[np.random.Generator | None] = [None] * n
 
@@ -148,6 +150,7 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
         infos: dict[str, Any] = {}
         for i in np.flatnonzero(mask).tolist():
             infos = self._add_info(infos, self._reset_one(i, seeds[i]), i)
+        self._started = all(tables is not None for tables in self._tables)
         return self._observations(self._pos), infos
 
     # --- step: numpy over the batch ---
@@ -163,6 +166,9 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
         return a
 
     def step(self, actions: Any) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        if not self._started:
+            raise EpisodeFinished(f"{type(self).__name__}.step called before every env was reset; call reset() "
+                                  "(without a reset_mask) to start the episodes.")
         a = self._check_actions(actions)
         p = self.params
         pending = self._needs_reset

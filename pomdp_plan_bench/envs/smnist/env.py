@@ -63,8 +63,8 @@ class SMNISTEnv(gym.Env):
     | context | t = 0 .. L-1           | ignored (must still lie in the space; experts send 0) |
     | plan    | t = L .. L+783         | y[t - L] / 2, the target in raster order, halved       |
 
-    A scalar or any array of one element is accepted; NaN, values outside [0, 1] or other shapes
-    raise ``InvalidAction``.
+    A real scalar or any real array of one element is accepted; NaN, values outside [0, 1], other
+    shapes, and strings, bools or complex numbers raise ``InvalidAction``.
 
     ## Observation Space
     ``Dict`` with
@@ -314,14 +314,17 @@ class SMNISTEnv(gym.Env):
 
     def _action_value(self, action: Any) -> float:
         """The action as a float32-rounded Python float in [0, 1], or InvalidAction."""
-        # Fast path for what agents and the checker send: a (1,) numpy array.
-        if isinstance(action, np.ndarray) and action.shape == (1,):
+        # Fast path for what agents and the checker send: a (1,) real numpy array.
+        if isinstance(action, np.ndarray) and action.shape == (1,) and action.dtype.kind in "fiu":
             value = action[0]
         else:
+            # numpy would parse "0.5", drop an imaginary part and read True as 1.0: only real numbers pass.
             try:
-                arr = np.asarray(action, dtype=np.float32)
-            except (TypeError, ValueError) as e:
+                arr = np.asarray(action)
+            except (TypeError, ValueError) as e:  # ragged nested sequences
                 raise InvalidAction(f"{_NAME}: action {action!r} is not a number; expected a (1,) float32 array in [0, 1].") from e
+            if arr.dtype.kind not in "fiu":
+                raise InvalidAction(f"{_NAME}: action {action!r} is not a real number (dtype {arr.dtype}); expected a (1,) float32 array in [0, 1].")
             if arr.size != 1 or arr.ndim > 1:
                 raise InvalidAction(f"{_NAME}: action of shape {arr.shape}; expected shape (1,) (one value in [0, 1]).")
             value = arr.reshape(-1)[0]
