@@ -24,6 +24,14 @@ class EnvClosed(PomdpBenchError, RuntimeError):
     """`reset`, `step` or `render` on an env after its `close()`."""
 
 
+class InvalidArgument(PomdpBenchError, ValueError):
+    """A command or function argument out of range: a negative seed, fps 0, an output path that is a folder."""
+
+
+class RunFolderError(PomdpBenchError, ValueError):
+    """A training out dir that holds another model's run, a model.pt without its train_state.pt, or a bad state file."""
+
+
 class DataSourceError(PomdpBenchError, FileNotFoundError):
     """A data file (MNIST folder, dataset) is missing or malformed."""
 

@@ -22,7 +22,7 @@ from typing import Any, TextIO
 import gymnasium
 import numpy as np
 
-from pomdp_plan_bench.errors import InvalidEnvArgument, TerminalRequired
+from pomdp_plan_bench.errors import InvalidArgument, InvalidEnvArgument, TerminalRequired
 
 UP, DOWN, LEFT, RIGHT = "\x1b[A", "\x1b[B", "\x1b[D", "\x1b[C"
 QUIT = "q"
@@ -138,6 +138,22 @@ def terminal_keys(fd: int) -> Iterator[str]:
         yield from tokenize(chunk)
 
 
+def check_seed(seed: object) -> int:
+    """Return `seed` if it is an int >= 0 (what `env.reset(seed=...)` takes), else raise InvalidArgument."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InvalidArgument(f"seed={seed!r}: an episode seed is an int >= 0 (episode i of `score` is seed i).")
+    return int(seed)
+
+
+def env_spec(env_id: str) -> gymnasium.envs.registration.EnvSpec:
+    """The spec of a registered env id, or InvalidArgument naming `pomdp-bench list`."""
+    try:
+        return gymnasium.spec(env_id)
+    except gymnasium.error.Error as e:
+        raise InvalidArgument(f"{env_id!r} is not a registered env id ({e}); `pomdp-bench list` prints them, "
+                              "e.g. MemoryMaze2D-9x9-v0.") from None
+
+
 def play(env_id: str, seed: int = 0, keys: Iterable[str] | None = None, show_map: bool = False,
          mode: str = "plan", split: str = "test", out: TextIO | None = None, stdin: TextIO | None = None,
          context_delay: float | None = None) -> PlayResult:
@@ -146,6 +162,10 @@ def play(env_id: str, seed: int = 0, keys: Iterable[str] | None = None, show_map
     `context_delay` is the seconds each burn-in step is shown for in plan mode (default 0.03 on a
     terminal, 0, i.e. not replayed, with scripted keys).
     """
+    check_seed(seed)
+    env_spec(env_id)
+    if context_delay is not None and not context_delay >= 0:
+        raise InvalidArgument(f"context_delay={context_delay!r}: seconds per burn-in step must be >= 0 (0 skips the replay).")
     out = sys.stdout if out is None else out
     stdin = sys.stdin if stdin is None else stdin
     interactive = keys is None

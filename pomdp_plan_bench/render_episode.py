@@ -17,6 +17,7 @@ What is drawn beside the env's own ``rgb_array`` frame:
 """
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 from dataclasses import dataclass, field
@@ -26,7 +27,8 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from pomdp_plan_bench.errors import InvalidEnvArgument
+from pomdp_plan_bench.errors import InvalidArgument, InvalidEnvArgument
+from pomdp_plan_bench.play import check_seed, env_spec
 from pomdp_plan_bench.scoring.harness import episode_agent_seed, make_task_spec, validate_plan
 from pomdp_plan_bench.scoring.loading import load_agent
 from pomdp_plan_bench.scoring.protocol import Plan, Privileged, readonly_copy
@@ -106,10 +108,19 @@ def labeled(image: np.ndarray, text: str) -> np.ndarray:
     return out
 
 
+def check_gif_args(path: str | Path, fps: float) -> None:
+    """Raise InvalidArgument for a GIF path that is a folder or fps that is not > 0."""
+    if not (isinstance(fps, (int, float, np.number)) and not isinstance(fps, bool) and math.isfinite(fps) and fps > 0):
+        raise InvalidArgument(f"fps={fps!r}: GIF frames per second must be a number > 0 (e.g. --fps 8).")
+    if Path(path).is_dir():
+        raise InvalidArgument(f"--out {path} is a folder; name the GIF file to write, e.g. {Path(path) / 'episode.gif'}.")
+
+
 def save_gif(frames: list[np.ndarray], path: str | Path, fps: float = 8.0) -> Path:
     """Write `frames` as a looping GIF at `fps`, atomically (temporary name, then rename)."""
     from PIL import Image
 
+    check_gif_args(path, fps)
     if not frames:
         raise InvalidEnvArgument(f"save_gif: no frames to write to {path}; record at least one step.")
     path = Path(path)
@@ -208,7 +219,10 @@ def record_episode(env_id: str, seed: int = 0, agent: str = "oracle", checkpoint
     """
     if every < 1:
         raise InvalidEnvArgument(f"every={every}: keep a frame every k >= 1 steps.")
-    spec = gymnasium.spec(env_id)
+    check_seed(seed)
+    if max_frames is not None and (isinstance(max_frames, bool) or max_frames < 1):
+        raise InvalidArgument(f"max_frames={max_frames}: keep at least 1 frame (e.g. --max-frames 300).")
+    spec = env_spec(env_id)
     task = make_task_spec(spec.id)
     loaded = load_agent(agent, task, checkpoint, run_seed)
     env_kwargs = {"split": split, "mode": "plan", "expose_state": True}
@@ -268,6 +282,7 @@ def render_episode(env_id: str, out: str | Path, seed: int = 0, agent: str = "or
                    checkpoint: str | None = None, every: int = 1, fps: float = 8.0,
                    max_frames: int | None = 300, split: str = "test") -> RecordedEpisode:
     """Record episode `seed` of `env_id` played by `agent` and write it to the GIF `out`."""
+    check_gif_args(out, fps)  # before the episode runs: a bad path or fps should not cost an episode
     rec = record_episode(env_id, seed=seed, agent=agent, checkpoint=checkpoint, split=split, every=every,
                          max_frames=max_frames)
     save_gif(rec.frames, out, fps=fps)

@@ -32,8 +32,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from pomdp_plan_bench.envs.maze.splits import map_index_for_seed, split_map
-from pomdp_plan_bench.errors import InvalidTrainConfig
+from pomdp_plan_bench.envs.maze.splits import map_index_for_seed, split_map, split_size
+from pomdp_plan_bench.errors import AgentError, InvalidArgument, InvalidTrainConfig, PomdpBenchError
 from pomdiffuser.agent import load_agent_checkpoint
 from pomdiffuser.model_base import PlanningModel
 from pomdiffuser.torch_data import WindowDataset
@@ -202,7 +202,20 @@ def probe(checkpoint: str | Path, steps: int = 2000, train_windows: int = 4096, 
     """Freeze the checkpoint's memory, fit a layout decoder on its beliefs, score it on the test maps."""
     if decoder not in PROBE_DECODERS:
         raise InvalidTrainConfig(f"probe decoder {decoder!r} is unknown; expected one of {PROBE_DECODERS}.")
-    model, blob = load_agent_checkpoint(checkpoint, device)
+    n_test = split_size("test")
+    for name, value, low, high in (("test_maps", test_maps, 1, n_test), ("train_windows", train_windows, 1, None),
+                                   ("steps", steps, 1, None)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < low or (high is not None and value > high):
+            bound = f"in [{low}, {high}]" if high is not None else f">= {low}"
+            why = f" (the test split has {n_test} maps; more would repeat them)" if high is not None else ""
+            raise InvalidArgument(f"probe: {name}={value!r} must be an int {bound}{why}.")
+    try:
+        model, blob = load_agent_checkpoint(checkpoint, device)
+    except PomdpBenchError:
+        raise
+    except Exception as e:  # a file that is not a checkpoint: torch raises pickle, zip or runtime errors
+        raise AgentError(f"{checkpoint} is not a checkpoint written by `pomdp-bench train` (reading it raised {type(e).__name__}); "
+                         "pass a runs/NAME/model.pt.") from None
     model.eval().requires_grad_(False)
     cfg = config_from_mapping(blob["experiment"], str(checkpoint))
     layout = ObsLayout.from_dict(blob["layout"])

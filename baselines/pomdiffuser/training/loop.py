@@ -35,6 +35,7 @@ from pomdiffuser.torch_data import WindowDataset, infinite, window_loader
 from pomdiffuser.training.build import build_model
 from pomdiffuser.training.config import DataConfig, ExperimentConfig, ModelConfig
 from pomdiffuser.training.data import TrainingData, load_training_data
+from pomdiffuser.training.run_folder import check_run_start
 
 MODEL_FILE = "model.pt"
 STATE_FILE = "train_state.pt"
@@ -143,6 +144,7 @@ def train(cfg: ExperimentConfig, progress: bool = True, stop_after: int | None =
     stop_after: end this call after that many steps in total (a simulated interruption; the
     schedule still runs to `cfg.train.steps`). `data`: an already loaded dataset (tests, quickstart).
     """
+    check_run_start(cfg, data)
     t0 = time.perf_counter()
     tc = cfg.train
     out = cfg.out_dir

@@ -1,0 +1,49 @@
+"""`play`, `render` and `probe` turn bad input into one line naming the problem and the fix (exit 2)."""
+from __future__ import annotations
+
+import pytest
+from typer.testing import CliRunner
+
+from pomdp_plan_bench.cli import app
+
+CHECKPOINT = "baselines/checkpoints/memorymaze2d-9x9-null-x0.pt"
+
+
+def _fails_cleanly(args: list[str], *words: str) -> str:
+    result = CliRunner().invoke(app, args)
+    text = result.output.strip()
+    assert result.exit_code == 2, text
+    assert "Traceback" not in text and len(text.splitlines()) == 1 and text.startswith("error:"), text
+    for word in words:
+        assert word in text, text
+    return text
+
+
+@pytest.mark.parametrize("args, words", [
+    (["play", "--seed", "-3", "--keys", "w"], ["seed=-3", ">= 0"]),
+    (["play", "Nope-v0", "--keys", "w"], ["Nope-v0", "pomdp-bench list"]),
+    (["play", "--keys", "w", "--context-delay", "-1"], ["context_delay", ">= 0"]),
+    (["render", "MemoryMaze2D-9x9-v0", "--seed", "-3"], ["seed=-3"]),
+    (["render", "MemoryMaze2D-9x9-v0", "--fps", "0"], ["fps=0", "> 0"]),
+    (["render", "MemoryMaze2D-9x9-v0", "--max-frames", "0"], ["max_frames=0", "at least 1"]),
+    (["render", "Nope-v0"], ["Nope-v0", "pomdp-bench list"]),
+])
+def test_play_and_render_reject_bad_arguments(tmp_path, args, words):
+    _fails_cleanly([*args, *(["--out", str(tmp_path / "e.gif")] if args[0] == "render" else [])], *words)
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_render_out_a_folder_fails_before_the_episode(tmp_path):
+    _fails_cleanly(["render", "MemoryMaze2D-9x9-v0", "--out", str(tmp_path)], "is a folder", "episode.gif")
+    assert not list(tmp_path.iterdir())  # no stray temporary file
+
+
+@pytest.mark.parametrize("maps", ["0", "1000", "-1"])
+def test_probe_test_maps_outside_the_test_split(maps):
+    _fails_cleanly(["probe", "--checkpoint", CHECKPOINT, "--test-maps", maps], f"test_maps={maps}", "[1, 100]")
+
+
+def test_probe_garbage_checkpoint(tmp_path):
+    path = tmp_path / "model.pt"
+    path.write_bytes(b"\x00garbage" * 300)
+    _fails_cleanly(["probe", "--checkpoint", str(path)], str(path), "not a checkpoint", "model.pt")
