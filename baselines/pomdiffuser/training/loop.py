@@ -50,6 +50,7 @@ from pomdiffuser.training.build import build_model
 from pomdiffuser.training.config import DataConfig, ExperimentConfig, ModelConfig, TrainConfig
 from pomdiffuser.training.data import TrainingData, load_training_data
 from pomdiffuser.training.distributed import Ranks, rank_device, start_process_group
+from pomdiffuser.training.run_folder import check_run_start
 from pomdp_plan_bench.data.windows import WindowBatch
 from pomdp_plan_bench.errors import DistributedTrainingError, InvalidTrainConfig
 
@@ -259,6 +260,7 @@ def train(cfg: ExperimentConfig, progress: bool = True, stop_after: int | None =
     schedule still runs to `cfg.train.steps`). `data`: an already loaded dataset (tests, quickstart).
     Under torchrun this is one rank of a data-parallel run (module docstring).
     """
+    check_run_start(cfg, data)
     t0 = time.perf_counter()
     ranks = Ranks.from_env()
     device = rank_device(cfg.train.device, ranks)
