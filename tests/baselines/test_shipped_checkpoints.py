@@ -29,5 +29,4 @@ def test_a_shipped_checkpoint_reproduces_its_first_episodes(card_path):
     for want, got in zip(first, result.episodes):
         assert got.seed == want["seed"] and got.status == "ok"
         assert got.metrics == pytest.approx(want["metrics"], abs=1e-9), f"episode {got.seed}"
-    for name in ("return", "distance"):
-        assert name in card["metrics"] and card["metrics"][name]["n"] >= 500
+    assert card["metrics"] and all(m["n"] >= 500 for m in card["metrics"].values()), "a card's row has 500 episodes"
