@@ -4,9 +4,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import gymnasium
 import pytest
 
 from pomdp_plan_bench.scoring.harness import ScoreConfig, score
+from pomdp_plan_bench.scoring.tasks import task_for
 from pomdp_plan_bench.scoring.loading import file_sha256
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -26,7 +28,9 @@ def test_a_shipped_checkpoint_reproduces_its_first_episodes(card_path):
     first = card["first_episodes"]
     result = score(ScoreConfig(env_id=card["env_id"], agent="pomdiffuser.agent:load", checkpoint=str(checkpoint),
                                episodes=len(first), seed=card["seed"], replan_every=card["replan_every"]))
-    horizon = 64  # MemoryMaze2D-9x9-v0's plan horizon
+    env = gymnasium.make(f"pomdp_plan_bench:{card['env_id']}")
+    horizon = task_for(card["env_id"]).plan_horizon(env)
+    env.close()
     for want, got in zip(first, result.episodes):
         assert got.seed == want["seed"] and got.status == "ok"
         old_mse = want["metrics"].get("maze_mse")
@@ -38,5 +42,4 @@ def test_a_shipped_checkpoint_reproduces_its_first_episodes(card_path):
             s = got.steps
             assert got.metrics["maze_mse"] == pytest.approx(old_mse, abs=1e-9) or got.metrics["maze_mse"] == pytest.approx(
                 (old_mse * s + (horizon - s)) / horizon, abs=1e-9), f"episode {got.seed}"
-    for name in ("return", "distance"):
-        assert name in card["metrics"] and card["metrics"][name]["n"] >= 500
+    assert card["metrics"] and all(m["n"] >= 500 for m in card["metrics"].values()), "a card's row has 500 episodes"
