@@ -17,4 +17,14 @@ except PackageNotFoundError:  # running from a source tree that was not installe
 
 register_envs()
 
-__all__ = ["Context", "ENTRIES", "MODES", "__version__", "register_envs"]
+
+def __getattr__(name: str):
+    """`FlattenMazeObservation`, imported on first use (importing the package loads no env module)."""
+    if name == "FlattenMazeObservation":
+        from pomdp_plan_bench.envs.maze.env import FlattenMazeObservation
+
+        return FlattenMazeObservation
+    raise AttributeError(f"module 'pomdp_plan_bench' has no attribute {name!r}")
+
+
+__all__ = ["Context", "ENTRIES", "FlattenMazeObservation", "MODES", "__version__", "register_envs"]

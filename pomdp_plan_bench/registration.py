@@ -2,7 +2,10 @@
 
 Entry points are strings, so registering imports none of the env modules (pybullet, MNIST loading)
 until an env is made. Truncation is the env's own business (it differs between `mode="plan"` and
-`mode="explore"`), so no id sets `max_episode_steps`.
+`mode="explore"`); each id's `max_episode_steps` is the longest episode its defaults allow (the
+explore-mode length: the plan-mode episode is shorter), for tools that read the spec (d3rlpy, SB3
+wrappers). A `max_episode_steps` passed to `gymnasium.make` that would cut a plan-mode episode raises
+`InvalidEnvArgument` at `reset` (`pomdp_plan_bench.envs.limits`).
 """
 from __future__ import annotations
 
@@ -25,25 +28,26 @@ class EnvEntry:
     kwargs: dict = field(default_factory=dict)
     vector_entry_point: str | None = None
     summary: str = ""
+    max_episode_steps: int | None = None  # the explore-mode episode length of the defaults
 
 
 ENTRIES: tuple[EnvEntry, ...] = (
     EnvEntry("MemoryMaze2D-9x9-v0", _MAZE, {"size": 9}, _MAZE_VEC,
-             "9x9 procedural maze, 3x3 RGB view, 100-step burn-in, goal L1 > 8"),
+             "9x9 procedural maze, 3x3 RGB view, 100-step burn-in, goal L1 > 8", max_episode_steps=5000),
     EnvEntry("MemoryMaze2D-15x15-v0", _MAZE, {"size": 15}, _MAZE_VEC,
-             "15x15 procedural maze, 3x3 RGB view, 300-step burn-in, goal L1 > 12"),
+             "15x15 procedural maze, 3x3 RGB view, 300-step burn-in, goal L1 > 12", max_episode_steps=10000),
     EnvEntry("MemoryMaze2D-9x9-LongHorizon-v0", _MAZE, {"size": 9, "goal_threshold": 5, "horizon": 256}, _MAZE_VEC,
-             "9x9 maze with a long planning horizon, goal L1 > 5"),
+             "9x9 maze with a long planning horizon, goal L1 > 5", max_episode_steps=5000),
     EnvEntry("SMNIST-v0", _SMNIST, {"resolution": 28}, None,
-             "superimposed MNIST, 28x28 inputs, 1,568-step context, 784-step plan"),
+             "superimposed MNIST, 28x28 inputs, 1,568-step context, 784-step plan", max_episode_steps=2352),
     EnvEntry("SMNIST-3.5k-v0", _SMNIST, {"resolution": 42}, None,
-             "superimposed MNIST, inputs upscaled to 42x42, 3,528-step context, 784-step plan"),
+             "superimposed MNIST, inputs upscaled to 42x42, 3,528-step context, 784-step plan", max_episode_steps=4312),
     EnvEntry("SMNIST-6.2k-v0", _SMNIST, {"resolution": 56}, None,
-             "superimposed MNIST, inputs upscaled to 56x56, 6,272-step context, 784-step plan"),
+             "superimposed MNIST, inputs upscaled to 56x56, 6,272-step context, 784-step plan", max_episode_steps=7056),
     EnvEntry("BlindColorMatching-v0", _BCM, {}, None,
-             "PyBullet KUKA iiwa, 3 cubes onto 3 tiles by color, 22-dim blind observation"),
+             "PyBullet KUKA iiwa, 3 cubes onto 3 tiles by color, 22-dim blind observation", max_episode_steps=3000),
     EnvEntry("BlindColorMatching-MDP-v0", _BCM, {"observation": "mdp"}, None,
-             "BlindColorMatching with the full 43-dim state (oracle and debugging use)"),
+             "BlindColorMatching with the full 43-dim state (oracle and debugging use)", max_episode_steps=3000),
 )
 
 
@@ -57,4 +61,5 @@ def register_envs() -> None:
             entry_point=entry.entry_point,
             vector_entry_point=entry.vector_entry_point,
             kwargs=dict(entry.kwargs),
+            max_episode_steps=entry.max_episode_steps,
         )

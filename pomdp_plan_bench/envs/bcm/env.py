@@ -12,6 +12,7 @@ from pomdp_plan_bench.contract import Context, check_mode
 from pomdp_plan_bench.envs.bcm import observation as obsmod
 from pomdp_plan_bench.envs.bcm.configurations import N_SPOTS, Configuration, enumerate_configurations, split_indices
 from pomdp_plan_bench.envs.bcm.kinematics import JOINT_LIMITS, SPOT_XY
+from pomdp_plan_bench.envs.limits import check_plan_time_limit
 from pomdp_plan_bench.envs.bcm.scene import (
     CONTROL_HZ,
     PLACED_HEIGHT,
@@ -177,6 +178,8 @@ class BlindColorMatchingEnv(gym.Env):
     # --- gymnasium API ----------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
+        if self.plan_step_limit is not None:
+            check_plan_time_limit(self, self.plan_step_limit)
         n = len(self._indices)
         k = seed % n if seed is not None else int(self.np_random.integers(n))
         self._config_index = self._indices[k]
@@ -221,6 +224,11 @@ class BlindColorMatchingEnv(gym.Env):
         truncated = not terminated and self._t >= self._limit
         self._finished = terminated or truncated
         return self._obs.copy(), (1.0 if terminated else 0.0), terminated, truncated, self._info()
+
+    @property
+    def plan_step_limit(self) -> int | None:
+        """The most steps a plan-mode episode lasts after reset (the horizon); None in explore mode."""
+        return self.horizon if self.mode == "plan" else None
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":

@@ -1,23 +1,51 @@
 """`MemoryMaze2DEnv`: goal-conditioned navigation in a procedural grid maze seen through a 3x3 window."""
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any, ClassVar, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
 
+from pomdp_plan_bench.contract import Context
 from pomdp_plan_bench.envs.maze import core
+from pomdp_plan_bench.envs.limits import check_plan_time_limit
 from pomdp_plan_bench.envs.maze.generator import MazeLayout
 from pomdp_plan_bench.envs.maze.render import render_ansi, render_rgb
 from pomdp_plan_bench.errors import EpisodeFinished, InvalidAction, InvalidEnvArgument, reject_unknown_kwargs
 
 RENDER_MODES: tuple[str, ...] = ("rgb_array", "ansi")
+# "image": (v, v, 3) uint8; "flat": the paper's (v*v*3,) uint8 vectors; "flat_float": those scaled to
+# float32 in [0, 1]. The flat ones are what RL libraries take as vectors (SB3 reads a (3, 3, 3) uint8 Box
+# as an image, and its CNN cannot take a 3x3 one).
+OBS_FORMATS: tuple[str, ...] = ("image", "flat", "flat_float")
 
 
-def observation_space(view_size: int = 3) -> gym.spaces.Dict:
-    """The Dict observation space of a MemoryMaze2D env with views of `view_size`."""
-    box = gym.spaces.Box(0, 255, (view_size, view_size, 3), np.uint8)
+def observation_space(view_size: int = 3, obs_format: str = "image") -> gym.spaces.Dict:
+    """The Dict observation space of a MemoryMaze2D env with views of `view_size` in `obs_format`."""
+    if obs_format == "image":
+        box = gym.spaces.Box(0, 255, (view_size, view_size, 3), np.uint8)
+    elif obs_format == "flat":
+        box = gym.spaces.Box(0, 255, (view_size * view_size * 3,), np.uint8)
+    else:
+        box = gym.spaces.Box(0.0, 1.0, (view_size * view_size * 3,), np.float32)
     return gym.spaces.Dict({"view": box, "goal": box})
+
+
+def check_obs_format(name: str, obs_format: Any) -> str:
+    """`obs_format` if it is one of OBS_FORMATS, else InvalidEnvArgument naming them."""
+    if not isinstance(obs_format, str) or obs_format not in OBS_FORMATS:
+        raise InvalidEnvArgument(f"{name}: obs_format={obs_format!r} is not one of {OBS_FORMATS}; use 'flat' or "
+                                 "'flat_float' for RL libraries that take vectors (SB3), 'image' for (v, v, 3) views.")
+    return obs_format
+
+
+def format_views(views: np.ndarray, obs_format: str) -> np.ndarray:
+    """(..., v, v, 3) uint8 views in `obs_format`: unchanged, (..., v*v*3) uint8, or that / 255 as float32."""
+    if obs_format == "image":
+        return views
+    flat = views.reshape(*views.shape[:-3], -1)
+    return flat if obs_format == "flat" else flat.astype(np.float32) * np.float32(1 / 255)
 
 
 def flatten_observation(observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -27,6 +55,18 @@ def flatten_observation(observation: dict[str, np.ndarray]) -> dict[str, np.ndar
     single observation, a batch from the vector env, and ``Context.observations`` alike.
     """
     return {key: value.reshape(*value.shape[:-3], -1) for key, value in observation.items()}
+
+
+def format_observation(observation: dict[str, np.ndarray], obs_format: str) -> dict[str, np.ndarray]:
+    """An "image"-format observation (or a batch of them) in `obs_format`."""
+    return {key: format_views(np.asarray(value), obs_format) for key, value in observation.items()}
+
+
+def format_context(context: Context, obs_format: str) -> Context:
+    """A burn-in `Context` whose views are in `obs_format`, like the env's observations."""
+    if obs_format == "image":
+        return context
+    return replace(context, observations=format_observation(context.observations, obs_format))
 
 
 class FlattenMazeObservation(gym.ObservationWrapper):
@@ -74,9 +114,13 @@ class MemoryMaze2DEnv(gym.Env):
     the centre is the agent's own cell and shows the floor color, black; the agent is not drawn),
     `goal` is the 3x3 view at the goal cell, so `view == goal` exactly when the agent stands on the
     goal. Walls have one of 8 colors, chosen per wall cell from the seed. With `view_size > 3`, cells
-    beyond the map show gray (96, 96, 96). The paper's flat (27,) layout is
-    `flatten_observation(obs)` or the `FlattenMazeObservation` wrapper. The hidden state is never
-    in the observation.
+    beyond the map show gray (96, 96, 96). The hidden state is never in the observation.
+
+    `obs_format="flat"` gives the paper's flat layout, `{"view": Box(0, 255, (27,), uint8), "goal": ...}`
+    (cell (0,0) RGB, cell (0,1) RGB, ...; also `flatten_observation(obs)` or the
+    `FlattenMazeObservation` wrapper), and `obs_format="flat_float"` the same vectors as float32 in
+    [0, 1]: vectors that RL libraries such as Stable-Baselines3 take with their default policy (SB3
+    mistakes a (3, 3, 3) uint8 Box for an image). The context's views follow `obs_format`.
 
     ## Rewards
 
@@ -123,6 +167,7 @@ class MemoryMaze2DEnv(gym.Env):
     * `episode_length` (int >= 1): explore-mode episode length (default 5,000 for 9x9, 10,000 for 15x15).
     * `expose_state` (bool; default False): put the hidden state in `info["state"]`.
     * `render_mode` (None, "rgb_array" or "ansi").
+    * `obs_format` ("image", "flat" or "flat_float"; default "image"): the layout of the views.
 
     Other sizes scale the defaults between the 9x9 and 15x15 values (`core.default_params`).
 
@@ -146,17 +191,18 @@ class MemoryMaze2DEnv(gym.Env):
     def __init__(self, size: int = 9, view_size: int = 3, burn_in: int | None = None,
                  goal_threshold: int | None = None, horizon: int | None = None, mode: str = "plan",
                  split: str | None = "train", episode_length: int | None = None, expose_state: bool = False,
-                 render_mode: str | None = None, **unknown: Any) -> None:
+                 render_mode: str | None = None, obs_format: str = "image", **unknown: Any) -> None:
         name = type(self).__name__
         reject_unknown_kwargs(name, unknown)
         self.params = core.make_params(name, size, view_size, burn_in, goal_threshold, horizon, mode, split,
                                        episode_length)
+        self.obs_format = check_obs_format(name, obs_format)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise InvalidEnvArgument(f"{name}: render_mode={render_mode!r} is not one of {RENDER_MODES} or None.")
         if not isinstance(expose_state, (bool, np.bool_)):
             raise InvalidEnvArgument(f"{name}: expose_state={expose_state!r} is not a bool; pass True or False.")
         self.render_mode = render_mode
-        self.observation_space = observation_space(self.params.view_size)
+        self.observation_space = observation_space(self.params.view_size, self.obs_format)
         self.action_space = gym.spaces.Discrete(4)
         self._expose_state = bool(expose_state)
         self._explore = self.params.mode == "explore"
@@ -210,6 +256,8 @@ class MemoryMaze2DEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
+        if self.plan_step_limit is not None:
+            check_plan_time_limit(self, self.plan_step_limit)
         if options:
             raise InvalidEnvArgument(f"{type(self).__name__}.reset: unknown option(s) {sorted(options)}; "
                                      "this env takes no reset options.")
@@ -217,6 +265,8 @@ class MemoryMaze2DEnv(gym.Env):
         self._tables = start.tables
         self._rows = start.tables.next_rows
         self._views = start.tables.view_list
+        if self.obs_format != "image":  # per-cell views converted once a reset; steps stay one lookup
+            self._views = [format_views(view, self.obs_format) for view in self._views]
         self._stream = start.stream
         self._cell, self._goal, self._map_index = start.cell, start.goal, start.map_index
         self._goal_view = self._views[start.goal]
@@ -224,7 +274,7 @@ class MemoryMaze2DEnv(gym.Env):
         self._done = False
         info: dict[str, Any] = {"distance": self._l1[self._goal][self._cell]}
         if not self._explore:
-            info["context"] = core.make_context(start)
+            info["context"] = format_context(core.make_context(start), self.obs_format)
         if self._expose_state:
             info["state"] = core.hidden_state(self._tables, self._cell, self._goal, self._map_index)
         return {"view": self._views[self._cell].copy(), "goal": self._goal_view.copy()}, info
@@ -278,6 +328,15 @@ class MemoryMaze2DEnv(gym.Env):
             raise InvalidAction(f"{type(self).__name__}: action={action!r} is invalid; expected an int in "
                                 "[0, 4): 0 up, 1 down, 2 left, 3 right.")
         return int(value)
+
+    @property
+    def plan_step_limit(self) -> int | None:
+        """The most steps a plan-mode episode lasts after reset (the horizon); None in explore mode."""
+        return None if self._explore else self.params.horizon
+
+    def get_keys_to_action(self) -> dict[tuple[str, ...], int]:
+        """w/s/a/d for `gymnasium.utils.play`; play with `wait_on_player=True`, the maze has no no-op."""
+        return {("w",): 0, ("s",): 1, ("a",): 2, ("d",): 3}
 
     def render(self) -> np.ndarray | str | None:
         if self.render_mode is None:

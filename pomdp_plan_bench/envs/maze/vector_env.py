@@ -17,7 +17,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from pomdp_plan_bench.envs.maze import core
-from pomdp_plan_bench.envs.maze.env import RENDER_MODES, observation_space
+from pomdp_plan_bench.envs.maze.env import RENDER_MODES, check_obs_format, format_context, format_views, observation_space
 from pomdp_plan_bench.envs.maze.render import render_ansi, render_rgb
 from pomdp_plan_bench.errors import EpisodeFinished, InvalidAction, InvalidEnvArgument, reject_unknown_kwargs
 
@@ -31,7 +31,8 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
     `info["context"]`, is merged in). `SAME_STEP` resets at once and puts the last observation and
     info in `info["final_obs"]` / `info["final_info"]`; `DISABLED` leaves resets to the caller
     (`reset(options={"reset_mask": mask})`). Observations are `{"view": (B,v,v,3), "goal": (B,v,v,3)}`
-    uint8, fresh arrays each call; infos follow `VectorEnv._add_info` (each key with a `_key` mask).
+    uint8 (or (B, v*v*3) with `obs_format`), fresh arrays each call; `max_episode_steps` (which
+    `make_vec` passes from the spec) truncates explore episodes as the single env's TimeLimit does; infos follow `VectorEnv._add_info` (each key with a `_key` mask).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 10, "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -41,9 +42,10 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
                  goal_threshold: int | None = None, horizon: int | None = None, mode: str = "plan",
                  split: str | None = "train", episode_length: int | None = None, expose_state: bool = False,
                  render_mode: str | None = None, autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-                 **unknown: Any) -> None:
+                 obs_format: str = "image", max_episode_steps: int | None = None, **unknown: Any) -> None:
         name = type(self).__name__
         reject_unknown_kwargs(name, unknown)
+        self.obs_format = check_obs_format(name, obs_format)
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise InvalidEnvArgument(f"{name}: num_envs={num_envs!r} is invalid; expected an int >= 1.")
         self.params = p = core.make_params(name, size, view_size, burn_in, goal_threshold, horizon, mode, split,
@@ -60,13 +62,22 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
         self.num_envs = n = int(num_envs)
         self.render_mode = render_mode
-        self.single_observation_space = observation_space(p.view_size)
+        self.single_observation_space = observation_space(p.view_size, self.obs_format)
         self.single_action_space = gym.spaces.Discrete(4)
         self.observation_space = batch_space(self.single_observation_space, n)
         self.action_space = batch_space(self.single_action_space, n)
         self._expose_state = bool(expose_state)
         self._explore = p.mode == "explore"
         self._limit = p.episode_length if self._explore else p.horizon
+        # make_vec passes the spec's max_episode_steps: the single env's TimeLimit, applied here.
+        if max_episode_steps is not None:
+            if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1:
+                raise InvalidEnvArgument(f"{name}: max_episode_steps={max_episode_steps!r} is not an int >= 1.")
+            if not self._explore and max_episode_steps < p.horizon:
+                raise InvalidEnvArgument(f"{name}: max_episode_steps={max_episode_steps} would cut plan-mode episodes, "
+                                         f"which last up to {p.horizon} steps after reset (the scored task); drop it, "
+                                         f"pass one >= {p.horizon}, or use mode='explore'.")
+            self._limit = min(self._limit, int(max_episode_steps))
         cells, v = p.cells, p.view_size
         self._l1 = core.l1_matrix(p.size).ravel()  # (cells * cells,)
         # Candidate goals per cell are padded to the most a maze of this size can have.
@@ -113,12 +124,15 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
         self._needs_reset[i] = False
         info: dict[str, Any] = {"distance": int(self._l1[start.goal * p.cells + start.cell])}
         if not self._explore:
-            info["context"] = core.make_context(start)
+            info["context"] = format_context(core.make_context(start), self.obs_format)
         if self._expose_state:
             info["state"] = core.hidden_state(tables, start.cell, start.goal, start.map_index)
         return info
 
     def _observations(self, cells: np.ndarray) -> dict[str, np.ndarray]:
+        if self.obs_format != "image":
+            return {"view": format_views(self._views[self._base + cells], self.obs_format),
+                    "goal": format_views(self._goal_view, self.obs_format).copy()}
         return {"view": self._views[self._base + cells], "goal": self._goal_view.copy()}
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None

@@ -10,6 +10,7 @@ from gymnasium import spaces
 
 from pomdp_plan_bench.contract import Context, check_mode
 from pomdp_plan_bench.envs.smnist import metrics
+from pomdp_plan_bench.envs.limits import check_plan_time_limit
 from pomdp_plan_bench.envs.smnist.mnist_source import SPLITS, load_split
 from pomdp_plan_bench.envs.smnist.pairs import (
     DEFAULT_SUBSET_SEED,
@@ -216,6 +217,8 @@ class SMNISTEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         super().reset(seed=seed)
+        if self.plan_step_limit is not None:
+            check_plan_time_limit(self, self.plan_step_limit)
         ep = generate_episode(self.np_random, self._data.images, self._data.labels, self.resolution,
                               self.subset, self._matrix)
         for array in (ep.indices, ep.labels, ep.stream, ep.target, ep.distractor_pairs):
@@ -254,6 +257,11 @@ class SMNISTEnv(gym.Env):
         if self.expose_state:
             info["state"] = self._state()
         return self._obs(self._t), reward, terminated, False, info
+
+    @property
+    def plan_step_limit(self) -> int | None:
+        """The most steps a plan-mode episode lasts after reset (784); None in explore mode."""
+        return self.plan_length if self.mode == "plan" else None
 
     def render(self) -> np.ndarray | None:
         """(112, 4 * 112 + 3 * 4, 3) uint8: x1 and x2 as observed, the target, the plan so far."""

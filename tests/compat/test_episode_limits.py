@@ -1,0 +1,56 @@
+"""Every id declares max_episode_steps; no TimeLimit may cut a plan-mode episode."""
+from __future__ import annotations
+
+import gymnasium as gym
+import pytest
+
+import pomdp_plan_bench
+from pomdp_plan_bench.errors import InvalidEnvArgument
+
+MAZE = "MemoryMaze2D-9x9-v0"
+
+
+@pytest.mark.parametrize("entry", pomdp_plan_bench.ENTRIES, ids=lambda e: e.id)
+def test_every_id_sets_max_episode_steps(entry) -> None:
+    steps = gym.spec(entry.id).max_episode_steps
+    assert isinstance(steps, int) and steps > 0
+
+
+@pytest.mark.parametrize("env_id", ["MemoryMaze2D-9x9-v0", "MemoryMaze2D-15x15-v0", "SMNIST-v0"])
+def test_registered_limit_is_the_longest_default_episode(env_id: str) -> None:
+    """The spec's limit is the explore-mode length, so the TimeLimit never ends an episode early."""
+    env = gym.make(env_id, mode="explore")
+    limit = gym.spec(env_id).max_episode_steps
+    base = env.unwrapped
+    own = base.params.episode_length if hasattr(base, "params") else base.total_steps
+    assert limit == own
+    assert gym.make(env_id).unwrapped.plan_step_limit < limit
+
+
+@pytest.mark.parametrize(("env_id", "needed"), [(MAZE, 64), ("SMNIST-v0", 784)])
+def test_a_short_time_limit_on_plan_mode_is_refused(env_id: str, needed: int) -> None:
+    env = gym.make(env_id, max_episode_steps=needed - 1)
+    with pytest.raises(InvalidEnvArgument, match=f"max_episode_steps={needed - 1}.*{needed}"):
+        env.reset(seed=0)
+    gym.make(env_id, max_episode_steps=needed).reset(seed=0)  # long enough: accepted
+
+
+def test_a_short_time_limit_is_fine_in_explore_mode() -> None:
+    env = gym.make(MAZE, mode="explore", max_episode_steps=3)
+    env.reset(seed=0)
+    truncated = [env.step(0)[3] for _ in range(3)]
+    assert truncated == [False, False, True]
+
+
+def test_vector_envs_refuse_a_short_plan_limit_too() -> None:
+    with pytest.raises(InvalidEnvArgument, match="max_episode_steps=5"):
+        gym.make_vec(MAZE, 2, vectorization_mode="vector_entry_point", max_episode_steps=5)
+    with pytest.raises(InvalidEnvArgument, match="max_episode_steps=5"):
+        gym.make_vec(MAZE, 2, vectorization_mode="sync", max_episode_steps=5).reset(seed=0)
+
+
+def test_vector_env_truncates_explore_episodes_at_max_episode_steps() -> None:
+    vec = gym.make_vec(MAZE, 2, vectorization_mode="vector_entry_point", mode="explore", max_episode_steps=3)
+    vec.reset(seed=0)
+    truncated = [bool(vec.step([0, 0])[3].all()) for _ in range(3)]
+    assert truncated == [False, False, True]
