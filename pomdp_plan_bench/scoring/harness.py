@@ -296,6 +296,13 @@ def score(config: ScoreConfig) -> ScoreResult:
     protocol = task_for(spec.id)
     # Fail fast on a bad agent string or checkpoint, before spawning workers.
     loaded = load_agent(config.agent, task, config.checkpoint, config.seed)
+    # An agent may declare its loop (`replan_every = 1`: closed loop); a --replan-every given wins.
+    declared = getattr(loaded.agent, "replan_every", None)
+    if config.replan_every is None and declared is not None:
+        if isinstance(declared, bool) or not isinstance(declared, (int, np.integer)) or declared < 1:
+            raise AgentError(f"agent {config.agent!r} declares replan_every={declared!r}; declare an int >= 1 "
+                             "(1: closed loop) or None (open loop).")
+        config = dataclasses.replace(config, replan_every=int(declared))
     items = [(i, i) for i in range(config.episodes)]  # episode i: reset(seed=i), test map i
     workers = min(config.workers, len(items))
     if workers == 1:

@@ -1,0 +1,110 @@
+"""Score a closed-loop recurrent policy (an RL agent) on the plan-mode task.
+
+`RecurrentPolicyAgent` turns anything with ``act(observation, state) -> (action, state)`` into a
+scoring agent: before its first action it feeds the burn-in context through the policy's memory,
+one observation at a time (the actions the policy answers are dropped: the expert acted then), and
+from then on it returns one-action plans. It declares ``replan_every = 1``, so the harness plays it
+closed loop without a ``--replan-every`` flag. `SB3Policy` wraps a Stable-Baselines3 model
+(``RecurrentPPO`` or any other) and `CleanRLPolicy` a CleanRL-style LSTM module in that interface.
+
+    def make(task, checkpoint, seed):  # pomdp-bench score ... --agent my_module:make
+        return RecurrentPolicyAgent(SB3Policy(RecurrentPPO.load(checkpoint)))
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import numpy as np
+
+from pomdp_plan_bench.contract import Context
+from pomdp_plan_bench.scoring.protocol import Plan
+
+
+class RecurrentPolicy(Protocol):
+    """A closed-loop policy with memory; `state` is None at the start of an episode."""
+
+    def act(self, observation: Any, state: Any) -> tuple[Any, Any]:
+        """The action for `observation` and the memory after it."""
+
+
+def observation_at(observations: Any, i: int) -> Any:
+    """Step `i` of a context's observations (a dict of (L, ...) arrays, or one (L, ...) array)."""
+    if isinstance(observations, dict):
+        return {key: value[i] for key, value in observations.items()}
+    return observations[i]
+
+
+class RecurrentPolicyAgent:
+    """An `Agent` that plays `policy` closed loop, its memory first fed the burn-in context.
+
+    `preprocess` maps the env's observation to the one the policy was trained on (e.g.
+    ``lambda o: format_observation(o, "flat_float")`` for a maze policy trained with that
+    `obs_format`); it is applied to context and live observations alike. With
+    ``feed_context=False`` the policy starts from an empty memory at the first plan observation.
+    """
+
+    replan_every = 1  # closed loop: the harness asks for one action at a time
+
+    def __init__(self, policy: RecurrentPolicy, preprocess: Callable[[Any], Any] | None = None,
+                 feed_context: bool = True) -> None:
+        self.policy = policy
+        self.preprocess = preprocess if preprocess is not None else (lambda observation: observation)
+        self.feed_context = feed_context
+        self.reset(0)
+
+    def reset(self, seed: int) -> None:
+        """Start an episode: empty memory, nothing of the context fed yet."""
+        self._state: Any = None
+        self._fed = 0  # context steps already through the policy's memory
+
+    def plan(self, context: Context, observation: Any, goal: Any | None) -> Plan:
+        """One action: the context's new steps go through the memory, then the policy acts."""
+        if not self.feed_context and self._fed == 0:
+            self._fed = len(context)
+        # Closed loop, the harness appends each played step to the context; the policy saw those already.
+        for i in range(self._fed, len(context)):
+            _, self._state = self.policy.act(self.preprocess(observation_at(context.observations, i)), self._state)
+        action, self._state = self.policy.act(self.preprocess(observation), self._state)
+        self._fed = len(context) + 1
+        return Plan(actions=np.asarray(action)[None])
+
+
+class SB3Policy:
+    """A Stable-Baselines3 model as a `RecurrentPolicy` (`predict` with its LSTM state, if any)."""
+
+    def __init__(self, model: Any, deterministic: bool = True) -> None:
+        self.model = model
+        self.deterministic = deterministic
+
+    def act(self, observation: Any, state: Any) -> tuple[Any, Any]:
+        """`model.predict` on one observation; `state` None marks the episode start."""
+        start = np.array([state is None])
+        action, state_out = self.model.predict(observation, state=state, episode_start=start,
+                                               deterministic=self.deterministic)
+        # A memoryless model returns no state; a marker keeps later steps from counting as starts.
+        return action, (state_out if state_out is not None else ())
+
+
+class CleanRLPolicy:
+    """A CleanRL-style LSTM agent (``get_action_and_value(x, lstm_state, done)``) as a `RecurrentPolicy`.
+
+    `initial_state` is the (h, c) pair for one env, e.g. two ``torch.zeros(num_layers, 1, hidden)``;
+    `to_tensor` maps an observation to the (1, ...) float tensor the module takes.
+    """
+
+    def __init__(self, module: Any, initial_state: Any, to_tensor: Callable[[Any], Any]) -> None:
+        self.module = module
+        self.initial_state = initial_state
+        self.to_tensor = to_tensor
+
+    def act(self, observation: Any, state: Any) -> tuple[Any, Any]:
+        """One `get_action_and_value` step, without gradients."""
+        import torch
+
+        start = state is None
+        state = self.initial_state if start else state
+        with torch.no_grad():
+            done = torch.tensor([float(start)])
+            action, *_, state = self.module.get_action_and_value(self.to_tensor(observation), state, done)
+        return action[0].cpu().numpy(), state
