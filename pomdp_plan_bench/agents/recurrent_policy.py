@@ -6,19 +6,24 @@ one observation at a time (the actions the policy answers are dropped: the exper
 from then on it returns one-action plans. It declares ``replan_every = 1``, so the harness plays it
 closed loop without a ``--replan-every`` flag. `SB3Policy` wraps a Stable-Baselines3 model
 (``RecurrentPPO`` or any other) and `CleanRLPolicy` a CleanRL-style LSTM module in that interface.
+`sb3_recurrent_ppo` and `sb3_ppo` are ready factories for a saved SB3 model:
 
-    def make(task, checkpoint, seed):  # pomdp-bench score ... --agent my_module:make
-        return RecurrentPolicyAgent(SB3Policy(RecurrentPPO.load(checkpoint)))
+    pomdp-bench score MemoryMaze2D-9x9-v0 --checkpoint rppo.zip \
+        --agent pomdp_plan_bench.agents.recurrent_policy:sb3_recurrent_ppo
 """
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
+from pathlib import Path
 from typing import Any, Protocol
 
+import gymnasium as gym
 import numpy as np
 
 from pomdp_plan_bench.contract import Context
-from pomdp_plan_bench.scoring.protocol import Plan
+from pomdp_plan_bench.errors import AgentError
+from pomdp_plan_bench.scoring.protocol import Plan, TaskSpec
 
 
 class RecurrentPolicy(Protocol):
@@ -80,6 +85,11 @@ class SB3Policy:
     def act(self, observation: Any, state: Any) -> tuple[Any, Any]:
         """`model.predict` on one observation; `state` None marks the episode start."""
         start = np.array([state is None])
+        # Writable copies: torch warns on (and cannot share) the read-only arrays the harness hands out.
+        if isinstance(observation, dict):
+            observation = {key: np.array(value) for key, value in observation.items()}
+        else:
+            observation = np.array(observation)
         action, state_out = self.model.predict(observation, state=state, episode_start=start,
                                                deterministic=self.deterministic)
         # A memoryless model returns no state; a marker keeps later steps from counting as starts.
@@ -108,3 +118,47 @@ class CleanRLPolicy:
             done = torch.tensor([float(start)])
             action, *_, state = self.module.get_action_and_value(self.to_tensor(observation), state, done)
         return action[0].cpu().numpy(), state
+
+
+def preprocess_for(space: gym.Space, task: TaskSpec) -> Callable[[Any], Any] | None:
+    """The map from the scored env's observations to a policy's `space`: None where they agree, else
+    the maze `obs_format` whose space is `space`; AgentError where neither fits."""
+    from pomdp_plan_bench.envs.maze.env import OBS_FORMATS, format_observation, observation_space
+
+    if space == task.observation_space:
+        return None
+    scored = task.observation_space
+    if isinstance(scored, gym.spaces.Dict) and "view" in scored.spaces:
+        view_size = scored["view"].shape[0]
+        if scored == observation_space(view_size, "image"):
+            for obs_format in OBS_FORMATS:
+                if space == observation_space(view_size, obs_format):
+                    return partial(format_observation, obs_format=obs_format)
+    raise AgentError(f"the policy takes observations in {space}, but {task.env_id} is scored with {scored}; "
+                     "train on the registered env (a maze may use any obs_format), or wrap the policy in "
+                     "RecurrentPolicyAgent with a preprocess function.")
+
+
+def _sb3_agent(algorithm: str, task: TaskSpec, checkpoint: Path | None) -> RecurrentPolicyAgent:
+    if checkpoint is None:
+        raise AgentError(f"agent sb3_{algorithm.lower()} needs --checkpoint MODEL.zip (a model saved with model.save).")
+    try:
+        if algorithm == "RecurrentPPO":
+            from sb3_contrib import RecurrentPPO as algo
+        else:
+            from stable_baselines3 import PPO as algo
+    except ImportError as e:
+        raise AgentError(f"agent sb3_{algorithm.lower()} needs Stable-Baselines3 ({e}); "
+                         'install it with pip install -e ".[sb3]".') from e
+    model = algo.load(checkpoint, device="cpu")
+    return RecurrentPolicyAgent(SB3Policy(model), preprocess=preprocess_for(model.observation_space, task))
+
+
+def sb3_recurrent_ppo(task: TaskSpec, checkpoint: Path | None, seed: int) -> RecurrentPolicyAgent:
+    """Factory: a saved sb3-contrib `RecurrentPPO` model (`--checkpoint model.zip`), closed loop."""
+    return _sb3_agent("RecurrentPPO", task, checkpoint)
+
+
+def sb3_ppo(task: TaskSpec, checkpoint: Path | None, seed: int) -> RecurrentPolicyAgent:
+    """Factory: a saved Stable-Baselines3 `PPO` model (`--checkpoint model.zip`), closed loop."""
+    return _sb3_agent("PPO", task, checkpoint)

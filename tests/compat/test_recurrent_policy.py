@@ -84,10 +84,26 @@ def test_sb3_recurrent_ppo_is_scored_on_the_test_split(tmp_path: Path, monkeypat
     model.learn(64)
     model.save(tmp_path / "rppo.zip")
     monkeypatch.syspath_prepend(str(HERE))
-    result = score(ScoreConfig(env_id=MAZE, agent="compat_agents:recurrent_ppo", checkpoint=str(tmp_path / "rppo.zip"),
-                               episodes=2))
-    assert result.failed == 0 and result.replan_every == 1
-    assert all(r.steps >= 1 for r in result.episodes)
+    for agent in ("compat_agents:recurrent_ppo", "pomdp_plan_bench.agents.recurrent_policy:sb3_recurrent_ppo"):
+        result = score(ScoreConfig(env_id=MAZE, agent=agent, checkpoint=str(tmp_path / "rppo.zip"), episodes=2))
+        assert result.failed == 0 and result.replan_every == 1
+        assert all(r.steps >= 1 for r in result.episodes)
+
+
+def test_sb3_factory_refuses_a_model_of_another_space(tmp_path: Path) -> None:
+    sb3 = pytest.importorskip("stable_baselines3")
+    import gymnasium as gym
+
+    model = sb3.PPO("MlpPolicy", gym.make("BlindColorMatching-v0", mode="explore"), n_steps=64, batch_size=64, device="cpu")
+    model.save(tmp_path / "bcm.zip")
+    with pytest.raises(AgentError, match="scored with"):
+        score(ScoreConfig(env_id=MAZE, agent="pomdp_plan_bench.agents.recurrent_policy:sb3_ppo",
+                          checkpoint=str(tmp_path / "bcm.zip"), episodes=1))
+
+
+def test_sb3_factory_needs_a_checkpoint() -> None:
+    with pytest.raises(AgentError, match="--checkpoint"):
+        score(ScoreConfig(env_id=MAZE, agent="pomdp_plan_bench.agents.recurrent_policy:sb3_ppo", episodes=1))
 
 
 def test_sb3_policy_keeps_the_lstm_state_between_steps() -> None:
