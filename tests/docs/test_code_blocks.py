@@ -1,10 +1,12 @@
 """The code blocks of README.md and docs/ run as tests, so the documented commands cannot rot.
 
-A ```python block is executed; a ```bash block's lines that start with `pomdp-bench` are run.
+A ```python block is executed; a ```bash block's lines that start with `pomdp-bench` are run (a
+`*` in an argument expands as the shell would, against the files earlier lines wrote).
 A block right after the line `<!-- no-test -->` is skipped (install commands, multi-hour builds).
 """
 from __future__ import annotations
 
+import glob
 import re
 import shlex
 import subprocess
@@ -38,6 +40,22 @@ def test_documented_code_runs(lang: str, body: str, tmp_path: Path, monkeypatch)
     for line in body.splitlines():
         line = line.strip()
         if line.startswith("pomdp-bench"):
-            args = shlex.split(line)
+            args = [match for arg in shlex.split(line) for match in (sorted(glob.glob(arg)) if "*" in arg else [arg])]
             subprocess.run([sys.executable, "-m", "pomdp_plan_bench.cli", *args[1:]], check=True,
                            cwd=tmp_path, timeout=300)
+
+
+def test_readme_set_up_installs_what_its_test_command_needs() -> None:
+    """The README's set-up installs the `test` extra, and that extra holds pytest and the compat libraries."""
+    import tomllib
+
+    readme = (ROOT / "README.md").read_text()
+    setup = readme.split("## Set-up", 1)[1]
+    commands = [body for _, lang, body in BLOCK.findall(setup) if lang == "bash"]
+    assert 'pip install -e ".[test]"' in commands[0]
+    assert commands[1].strip() == "python -m pytest -q"
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]["test"]
+    names = {re.split(r"[<>=\[ ]", e, maxsplit=1)[0] for e in extras}
+    assert {"pytest", "stable-baselines3", "sb3-contrib", "mkdocs-material"} <= names
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert 'pip install --quiet -e ".[test]"' in ci and "python -m pytest -q" in ci
