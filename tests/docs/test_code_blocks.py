@@ -34,6 +34,8 @@ def _blocks() -> list:
 def test_documented_code_runs(lang: str, body: str, tmp_path: Path, monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    # One torch thread: the snippets' toy models run many times slower with threads fighting over shared cores.
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
     if lang == "python":
         subprocess.run([sys.executable, "-c", body], check=True, cwd=tmp_path, timeout=300)
         return
