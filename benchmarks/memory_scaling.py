@@ -192,20 +192,24 @@ def plot(results: dict, out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 4, figsize=(18, 4))
+    # A 2x2 grid at the docs' text width (7 in at 100 dpi), so its text shows at full size there.
+    fig, axes = plt.subplots(2, 2, figsize=(7.0, 6.4))
     panels = [("train", "train step (s)"), ("mem", "saved activations (MB)"), ("belief", "belief update (s)"), ("plan", "plan sampling (s)")]
-    for ax, (key, label) in zip(axes, panels):
-        for name, r in results.items():
+    for ax, (key, label) in zip(axes.ravel(), panels):
+        for i, (name, r) in enumerate(results.items()):
             if r[key]:
                 xs = sorted(r[key])
-                ax.plot(xs, [r[key][x] for x in xs], marker="o", label=name)
+                ax.plot(xs, [r[key][x] for x in xs], marker="o", color=f"C{i}", label=name)
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")
-        ax.set_xlabel("context length L")
-        ax.set_title(label)
+        ax.set_xlabel("context length L", fontsize=10)
+        ax.set_title(label, fontsize=11)
+        ax.tick_params(labelsize=9)
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=8)
-    fig.tight_layout()
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=9, frameon=False)
+    fig.subplots_adjust(bottom=0.2)
+    fig.tight_layout(rect=(0, 0.1, 1, 1))  # room for the shared legend below
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.stem + ".tmp" + out.suffix)
     fig.savefig(tmp, dpi=100)

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import csv
 import io
-import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from pomdp_plan_bench.scoring.formatting import mean_se
 from pomdp_plan_bench.scoring.results import load_result
 from pomdp_plan_bench.scoring.splits import check_same_version
 
@@ -95,9 +95,9 @@ def _columns(entries: list[Entry], env_id: str) -> list[tuple[str, bool]]:
 
 
 def _fmt(summary: dict | None) -> str:
-    if summary is None or summary.get("mean") is None:
+    if summary is None:
         return "–"
-    return f"{summary['mean']:.4g} ± {summary.get('stderr') or 0.0:.2g}"
+    return mean_se(summary.get("mean"), summary.get("stderr"))
 
 
 def _family(env_id: str) -> str:
@@ -116,8 +116,8 @@ _FAMILY_TITLES = {"maze": "2D Memory Maze", "smnist": "Superimposed MNIST", "bcm
 
 
 def to_markdown(entries: list[Entry]) -> str:
-    """Table 1's layout per task family (rows: methods; columns: env x metric, with the direction
-    each metric is better in), then one table of normalized scores (methods x envs)."""
+    """Table 1's content per task family, one table per env (rows: methods; columns: metrics, with
+    the direction each is better in), then one table of normalized scores (methods x envs)."""
     index = {(e.method, e.env_id): e for e in entries}
     envs, methods = _envs(entries), _methods(entries)
     families: dict[str, list[str]] = {}
@@ -125,18 +125,19 @@ def to_markdown(entries: list[Entry]) -> str:
         families.setdefault(_family(env_id), []).append(env_id)
     out = []
     for family, fam_envs in families.items():
-        cols = [(env_id, name, up) for env_id in fam_envs for name, up in _columns(entries, env_id)]
         out.append(f"### {_FAMILY_TITLES.get(family, family)}\n")
-        head = ["Method"] + [f"{env_id}<br>{_LABELS.get(n, n)} ({'↑' if up else '↓'})" for env_id, n, up in cols]
-        out.append("| " + " | ".join(head) + " |")
-        out.append("|" + "|".join(["---"] + ["---:"] * len(cols)) + "|")
-        for method in methods:
-            if not any((method, env_id) in index for env_id in fam_envs):
-                continue
-            cells = [_fmt(index[(method, env_id)].metrics.get(n)) if (method, env_id) in index else "–"
-                     for env_id, n, _ in cols]
-            out.append("| " + " | ".join([f"`{method}`"] + cells) + " |")
-        out.append("")
+        for env_id in fam_envs:  # one table per env, so a table is a few columns wide
+            cols = _columns(entries, env_id)
+            if len(fam_envs) > 1:
+                out.append(f"#### {env_id}\n")
+            head = ["Method"] + [f"{_LABELS.get(n, n)} ({'↑' if up else '↓'})" for n, up in cols]
+            out.append("| " + " | ".join(head) + " |")
+            out.append("|" + "|".join(["---"] + ["---:"] * len(cols)) + "|")
+            for method in methods:
+                if (method, env_id) in index:
+                    cells = [_fmt(index[(method, env_id)].metrics.get(n)) for n, _ in cols]
+                    out.append("| " + " | ".join([f"`{method}`"] + cells) + " |")
+            out.append("")
     out.append("### Normalized score\n")
     out.append("100 × (score − random) / (oracle − random) on each env's primary metric "
                "(Return, pair identification accuracy, Success); episodes scored in brackets, failed episodes marked.\n")
@@ -173,7 +174,7 @@ def to_csv(entries: list[Entry]) -> str:
 
 
 def to_figure(entries: list[Entry], path: str | Path) -> Path:
-    """A PNG: one panel per env, a bar per method of its primary metric with standard-error bars."""
+    """A PNG: one panel per env, a labelled bar per method of its primary metric (± standard error)."""
     import matplotlib
 
     matplotlib.use("Agg")  # no display needed; must precede pyplot
@@ -181,26 +182,33 @@ def to_figure(entries: list[Entry], path: str | Path) -> Path:
 
     envs, methods = _envs(entries), _methods(entries)
     index = {(e.method, e.env_id): e for e in entries}
-    cols = min(len(envs), 4)
-    rows = math.ceil(len(envs) / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.8 * rows), squeeze=False)
+    # One panel a row, drawn at the docs' text width (7 in at 100 dpi), so its text shows at full size there.
+    rows = len(envs)
+    height = 0.9 + 0.3 * len(methods)
+    fig, axes = plt.subplots(rows, 1, figsize=(7.0, height * rows), squeeze=False)
     for ax, env_id in zip(axes.ravel(), envs):
         present = [m for m in methods if (m, env_id) in index]
         primary = index[(present[0], env_id)].primary
-        means = [index[(m, env_id)].metrics[primary]["mean"] or 0.0 for m in present]
-        errs = [index[(m, env_id)].metrics[primary]["stderr"] or 0.0 for m in present]
-        ax.bar(range(len(present)), means, yerr=errs, color=[f"C{methods.index(m)}" for m in present], capsize=3)
-        ax.set_xticks(range(len(present)), present, rotation=30, ha="right", fontsize=7)
+        summaries = [index[(m, env_id)].metrics[primary] for m in present]
+        means = [s["mean"] or 0.0 for s in summaries]
+        errs = [s["stderr"] or 0.0 for s in summaries]
+        y = range(len(present))
+        ax.barh(y, means, xerr=errs, color=[f"C{methods.index(m)}" for m in present], capsize=3)
+        ax.set_yticks(y, present, fontsize=10)
+        ax.invert_yaxis()  # the table's order, top to bottom
+        span = max([abs(m) + e for m, e in zip(means, errs)] + [1e-12])
+        for i, (s, m, e) in enumerate(zip(summaries, means, errs)):  # the value, so a zero bar reads "0"
+            ax.text(max(m + e, 0) + 0.02 * span, i, mean_se(s["mean"], s["stderr"]), va="center", fontsize=9)
+        ax.set_xlim(min(0.0, min(means)) * 1.1, span * 1.45)
         up = index[(present[0], env_id)].directions.get(primary, True)
-        ax.set_title(f"{env_id}\n{_LABELS.get(primary, primary)} ({'higher' if up else 'lower'} is better)", fontsize=8)
-        ax.tick_params(axis="y", labelsize=7)
-    for ax in axes.ravel()[len(envs):]:
-        ax.set_visible(False)
+        ax.set_title(f"{env_id}: {_LABELS.get(primary, primary)} ({'higher' if up else 'lower'} is better)",
+                     fontsize=11, loc="left")
+        ax.tick_params(axis="x", labelsize=9)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=90)
+    fig.savefig(tmp, dpi=100)
     plt.close(fig)
     os.replace(tmp, path)
     return path
