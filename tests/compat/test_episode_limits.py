@@ -27,12 +27,16 @@ def test_registered_limit_is_the_longest_default_episode(env_id: str) -> None:
     assert gym.make(env_id).unwrapped.plan_step_limit < limit
 
 
-@pytest.mark.parametrize(("env_id", "needed"), [(MAZE, 64), ("SMNIST-v0", 784)])
+@pytest.mark.parametrize(("env_id", "needed"), [(MAZE, 64), ("SMNIST-v0", 784), ("BlindColorMatching-v0", 192)])
 def test_a_short_time_limit_on_plan_mode_is_refused(env_id: str, needed: int) -> None:
     env = gym.make(env_id, max_episode_steps=needed - 1)
     with pytest.raises(InvalidEnvArgument, match=f"max_episode_steps={needed - 1}.*{needed}"):
         env.reset(seed=0)
-    gym.make(env_id, max_episode_steps=needed).reset(seed=0)  # long enough: accepted
+
+
+@pytest.mark.parametrize(("env_id", "needed"), [(MAZE, 64), ("SMNIST-v0", 784)])
+def test_a_long_enough_time_limit_is_accepted(env_id: str, needed: int) -> None:
+    gym.make(env_id, max_episode_steps=needed).reset(seed=0)
 
 
 def test_a_short_time_limit_is_fine_in_explore_mode() -> None:
