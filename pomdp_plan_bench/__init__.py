@@ -19,12 +19,16 @@ register_envs()
 
 
 def __getattr__(name: str):
-    """`FlattenMazeObservation`, imported on first use (importing the package loads no env module)."""
+    """The public wrappers, imported on first use (importing the package loads no env module)."""
     if name == "FlattenMazeObservation":
         from pomdp_plan_bench.envs.maze.env import FlattenMazeObservation
 
         return FlattenMazeObservation
+    if name == "ContextStream":
+        from pomdp_plan_bench.envs.context_stream import ContextStream
+
+        return ContextStream
     raise AttributeError(f"module 'pomdp_plan_bench' has no attribute {name!r}")
 
 
-__all__ = ["Context", "ENTRIES", "FlattenMazeObservation", "MODES", "__version__", "register_envs"]
+__all__ = ["Context", "ContextStream", "ENTRIES", "FlattenMazeObservation", "MODES", "__version__", "register_envs"]

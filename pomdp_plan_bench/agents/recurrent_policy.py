@@ -22,6 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 from pomdp_plan_bench.contract import Context
+from pomdp_plan_bench.envs.context_stream import observation_at
 from pomdp_plan_bench.errors import AgentError
 from pomdp_plan_bench.scoring.protocol import Plan, TaskSpec
 
@@ -31,13 +32,6 @@ class RecurrentPolicy(Protocol):
 
     def act(self, observation: Any, state: Any) -> tuple[Any, Any]:
         """The action for `observation` and the memory after it."""
-
-
-def observation_at(observations: Any, i: int) -> Any:
-    """Step `i` of a context's observations (a dict of (L, ...) arrays, or one (L, ...) array)."""
-    if isinstance(observations, dict):
-        return {key: value[i] for key, value in observations.items()}
-    return observations[i]
 
 
 class RecurrentPolicyAgent:
