@@ -3,8 +3,9 @@
 Entry points are strings, so registering imports none of the env modules (pybullet, MNIST loading)
 until an env is made. Truncation is the env's own business (it differs between `mode="plan"` and
 `mode="explore"`); each id's `max_episode_steps` is the longest episode its defaults allow (the
-explore-mode length: the plan-mode episode is shorter), for tools that read the spec (d3rlpy, SB3
-wrappers). A `max_episode_steps` passed to `gymnasium.make` that would cut a plan-mode episode raises
+explore-mode length, plus one where that last step can terminate the episode; the plan-mode
+episode is shorter), for tools that read the spec (d3rlpy, SB3 wrappers): the TimeLimit never ends
+an episode before the env does. A `max_episode_steps` passed to `gymnasium.make` that would cut a plan-mode episode raises
 `InvalidEnvArgument` at `reset` (`pomdp_plan_bench.envs.limits`).
 """
 from __future__ import annotations
@@ -28,7 +29,9 @@ class EnvEntry:
     kwargs: dict = field(default_factory=dict)
     vector_entry_point: str | None = None
     summary: str = ""
-    max_episode_steps: int | None = None  # the explore-mode episode length of the defaults
+    # The explore-mode episode length of the defaults; one more where the env may terminate on that
+    # last step (SMNIST always does, the arm can), so the TimeLimit never also marks it truncated.
+    max_episode_steps: int | None = None
 
 
 ENTRIES: tuple[EnvEntry, ...] = (
@@ -39,15 +42,15 @@ ENTRIES: tuple[EnvEntry, ...] = (
     EnvEntry("MemoryMaze2D-9x9-LongHorizon-v0", _MAZE, {"size": 9, "goal_threshold": 5, "horizon": 256}, _MAZE_VEC,
              "9x9 maze with a long planning horizon, goal L1 > 5", max_episode_steps=5000),
     EnvEntry("SMNIST-v0", _SMNIST, {"resolution": 28}, None,
-             "superimposed MNIST, 28x28 inputs, 1,568-step context, 784-step plan", max_episode_steps=2352),
+             "superimposed MNIST, 28x28 inputs, 1,568-step context, 784-step plan", max_episode_steps=2353),
     EnvEntry("SMNIST-3.5k-v0", _SMNIST, {"resolution": 42}, None,
-             "superimposed MNIST, inputs upscaled to 42x42, 3,528-step context, 784-step plan", max_episode_steps=4312),
+             "superimposed MNIST, inputs upscaled to 42x42, 3,528-step context, 784-step plan", max_episode_steps=4313),
     EnvEntry("SMNIST-6.2k-v0", _SMNIST, {"resolution": 56}, None,
-             "superimposed MNIST, inputs upscaled to 56x56, 6,272-step context, 784-step plan", max_episode_steps=7056),
+             "superimposed MNIST, inputs upscaled to 56x56, 6,272-step context, 784-step plan", max_episode_steps=7057),
     EnvEntry("BlindColorMatching-v0", _BCM, {}, None,
-             "PyBullet KUKA iiwa, 3 cubes onto 3 tiles by color, 22-dim blind observation", max_episode_steps=3000),
+             "PyBullet KUKA iiwa, 3 cubes onto 3 tiles by color, 22-dim blind observation", max_episode_steps=3001),
     EnvEntry("BlindColorMatching-MDP-v0", _BCM, {"observation": "mdp"}, None,
-             "BlindColorMatching with the full 43-dim state (oracle and debugging use)", max_episode_steps=3000),
+             "BlindColorMatching with the full 43-dim state (oracle and debugging use)", max_episode_steps=3001),
 )
 
 

@@ -22,7 +22,8 @@ def test_registered_limit_is_the_longest_default_episode(env_id: str) -> None:
     env = gym.make(env_id, mode="explore")
     limit = gym.spec(env_id).max_episode_steps
     base = env.unwrapped
-    own = base.params.episode_length if hasattr(base, "params") else base.total_steps
+    # SMNIST terminates on its last step: one more, so the TimeLimit never marks it truncated too.
+    own = base.params.episode_length if hasattr(base, "params") else base.total_steps + 1
     assert limit == own
     assert gym.make(env_id).unwrapped.plan_step_limit < limit
 
@@ -37,6 +38,16 @@ def test_a_short_time_limit_on_plan_mode_is_refused(env_id: str, needed: int) ->
 @pytest.mark.parametrize(("env_id", "needed"), [(MAZE, 64), ("SMNIST-v0", 784)])
 def test_a_long_enough_time_limit_is_accepted(env_id: str, needed: int) -> None:
     gym.make(env_id, max_episode_steps=needed).reset(seed=0)
+
+
+def test_the_registered_limit_leaves_a_terminated_episode_untruncated() -> None:
+    env = gym.make("SMNIST-v0", mode="explore")
+    env.reset(seed=0)
+    action = env.action_space.low
+    for _ in range(env.unwrapped.total_steps - 1):
+        env.step(action)
+    _, _, terminated, truncated, _ = env.step(action)
+    assert terminated and not truncated
 
 
 def test_a_short_time_limit_is_fine_in_explore_mode() -> None:
