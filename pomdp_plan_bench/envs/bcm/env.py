@@ -13,6 +13,7 @@ from pomdp_plan_bench.envs.bcm import observation as obsmod
 from pomdp_plan_bench.envs.bcm import scene as scenemod
 from pomdp_plan_bench.envs.bcm.configurations import N_SPOTS, Configuration, enumerate_configurations, split_indices
 from pomdp_plan_bench.envs.bcm.kinematics import JOINT_LIMITS, SPOT_XY
+from pomdp_plan_bench.envs.limits import check_plan_time_limit
 from pomdp_plan_bench.envs.bcm.scene import (
     CONTROL_HZ,
     PLACED_HEIGHT,
@@ -193,6 +194,8 @@ class BlindColorMatchingEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         self._require_scene("reset")
         super().reset(seed=seed)
+        if self.plan_step_limit is not None:
+            check_plan_time_limit(self, self.plan_step_limit)
         if self._scene.layouts_set >= scenemod.SCENE_RENEW_LAYOUTS:
             self._renew_scene()
         self._episode_rng = self.np_random.bit_generator.state
@@ -250,6 +253,11 @@ class BlindColorMatchingEnv(gym.Env):
         truncated = not terminated and self._t >= self._limit
         self._finished = terminated or truncated
         return self._obs.copy(), (1.0 if terminated else 0.0), terminated, truncated, self._info()
+
+    @property
+    def plan_step_limit(self) -> int | None:
+        """The most steps a plan-mode episode lasts after reset (the horizon); None in explore mode."""
+        return self.horizon if self.mode == "plan" else None
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
