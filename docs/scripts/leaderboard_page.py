@@ -7,6 +7,7 @@ Seconds, no scoring: ``python docs/scripts/leaderboard_page.py``.
 from __future__ import annotations
 
 import csv
+import re
 from collections import defaultdict
 from pathlib import Path
 
@@ -36,7 +37,8 @@ def entries_from_csv(path: Path) -> list[Entry]:
         entries.append(Entry(method=method, env_id=env_id, metrics=found,
                              directions={m.name: m.higher_is_better for m in task.metrics},  # as a result file has
                              primary=primary, normalized=normalized[(method, env_id)],
-                             episodes=found[primary]["n"], failed=0, source=str(path)))
+                             episodes=found[primary]["n"], failed=0, source=str(path), family=task.name,
+                             title=task.title or task.name, labels={m.name: m.label for m in task.metrics}))
     return entries
 
 
@@ -47,7 +49,7 @@ def main() -> None:
     intro = head.split("### ", 1)[0]  # the title, the provenance line and the figure
     entries = entries_from_csv(CSV)
     to_figure(entries, FIGURE)
-    text = trained.split("| Method", 1)[0]
+    text = re.split(r"\n(?=#### |\| Method)", trained, maxsplit=1)[0] + "\n"  # the hand-written text only
     trained_md = to_markdown(load_entries(TRAINED)).replace("### ", "#### ")
     PAGE.write_text(intro + to_markdown(entries) + "\n" + TRAINED_MARK + text + trained_md)
     print(f"wrote {PAGE.relative_to(ROOT)} and {FIGURE.relative_to(ROOT)}")
