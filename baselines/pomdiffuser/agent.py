@@ -113,9 +113,17 @@ def load_agent_checkpoint(path: str | Path, device: str = "cpu") -> tuple[Planni
 
 
 def load(task: TaskSpec | None, checkpoint: Path | None, seed: int, device: str = "cpu") -> PomdiffuserAgent:
-    """The agent factory of `--agent pomdiffuser.agent:load --checkpoint PATH`."""
+    """The agent factory of `--agent pomdiffuser.agent:load --checkpoint PATH`.
+
+    On the CPU the agent plans on one torch thread: a CPU kernel's result can change in the last
+    bits with the thread count, so a score reproduces on any machine, and `score --workers N` runs
+    N agents without their threads contending (on 2 loaded cores 2 threads per agent ran a
+    planning call up to 15x slower than 1).
+    """
     if checkpoint is None:
         raise AgentError("pomdiffuser.agent:load needs --checkpoint PATH (a runs/NAME/model.pt written by `pomdp-bench train`).")
+    if resolve_device(device).type == "cpu":
+        torch.set_num_threads(1)
     model, blob = load_agent_checkpoint(checkpoint, device)
     cfg = config_from_mapping(blob["experiment"], str(checkpoint))
     layout = ObsLayout.from_dict(blob["layout"])
