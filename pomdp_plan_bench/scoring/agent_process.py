@@ -25,7 +25,8 @@ import numpy as np
 
 from pomdp_plan_bench.contract import Context
 from pomdp_plan_bench.scoring import wire
-from pomdp_plan_bench.scoring.protocol import Plan, TaskSpec, readonly_copy
+from pomdp_plan_bench.errors import AgentError
+from pomdp_plan_bench.scoring.protocol import Plan, TaskSpec, declared_replan_every, readonly_copy
 
 MAX_MESSAGE_BYTES = 256 << 20  # a reply larger than this is a protocol error, not a memory hog
 
@@ -106,8 +107,11 @@ class AgentClient:
         if reply["type"] != "ready":
             self.kill()
             raise AgentFailure(f"agent {self.agent!r} answered init with {reply['type']!r}, expected 'ready'.", True)
-        declared = reply.get("replan_every")
-        self.declared_replan_every = declared if isinstance(declared, int) and declared >= 1 else None
+        try:
+            self.declared_replan_every = declared_replan_every(reply.get("replan_every"), self.agent)
+        except AgentError as e:
+            self.kill()
+            raise AgentFailure(str(e), True) from None
 
     @property
     def alive(self) -> bool:
@@ -305,8 +309,8 @@ def main() -> None:
                 agent = _build(message)
                 reply = {"type": "ready"}
                 declared = getattr(agent, "replan_every", None)
-                if isinstance(declared, int) and not isinstance(declared, bool) and declared >= 1:
-                    reply["replan_every"] = declared
+                if declared is not None:  # the harness checks it (protocol.declared_replan_every)
+                    reply["replan_every"] = declared if isinstance(declared, (int, float, str, bool)) else repr(declared)
             elif agent is None:
                 reply = {"type": "error", "error": "ProtocolError", "message": "send 'init' first"}
             else:

@@ -46,7 +46,7 @@ from pomdp_plan_bench.scoring.loading import (
     load_agent,
     resolve_agent,
 )
-from pomdp_plan_bench.scoring.protocol import TaskSpec, validate_plan
+from pomdp_plan_bench.scoring.protocol import TaskSpec, declared_replan_every, validate_plan
 from pomdp_plan_bench.scoring.provenance import check_provenance, checkpoint_provenance
 from pomdp_plan_bench.scoring.report import failure_summary, format_table
 from pomdp_plan_bench.scoring.results import EpisodeRecord, ScoreResult
@@ -206,9 +206,6 @@ def _episode_seeds(config: ScoreConfig, task: Task, spec_id: str, env_kwargs: di
     return list(range(config.episodes))
 
 
-def _declared_replan_every(agent: Any) -> int | None:
-    value = getattr(agent, "replan_every", None)
-    return int(value) if isinstance(value, int) and not isinstance(value, bool) and value >= 1 else None
 
 
 def score(config: ScoreConfig) -> ScoreResult:
@@ -272,7 +269,7 @@ def _score(config: ScoreConfig, start: float, env_import: str, spec: gymnasium.e
             planner.client.start()
             declared = planner.client.declared_replan_every
         else:
-            declared = _declared_replan_every(planner.loaded.agent)
+            declared = declared_replan_every(getattr(planner.loaded.agent, "replan_every", None), config.agent)
     except AgentFailure as e:
         planner.close()
         raise AgentError(e.reason) from None

@@ -18,6 +18,7 @@ import gymnasium
 import numpy as np
 
 from pomdp_plan_bench.contract import Context
+from pomdp_plan_bench.errors import AgentError
 
 
 @dataclass(frozen=True)
@@ -172,3 +173,15 @@ def _validate_predicted(observations: Any, task: TaskSpec, horizon: int, where: 
             raise AgentError(f"{where}: plan {key} have shape {arr.shape}, expected {(horizon, *sub.shape)} (one per plan action).")
         if not np.issubdtype(arr.dtype, np.number) or not np.isfinite(arr).all():
             raise AgentError(f"{where}: plan {key} must be finite numbers (dtype {arr.dtype}).")
+
+
+def declared_replan_every(value: Any, agent: str) -> int | None:
+    """What an agent's `replan_every` attribute declares (None: open loop); AgentError if it is not
+    None or an int >= 1, since a silently ignored declaration would score a closed-loop agent open loop."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise AgentError(f"agent {agent!r} declares replan_every={value!r}; declare an int >= 1 (1: closed loop) "
+                         "or None (open loop).")
+    return int(value)
+

@@ -28,5 +28,5 @@ def test_a_plugin_task_is_scored_and_ranked_through_the_cli(tmp_path, monkeypatc
     assert results["random"]["task"] == "toycount" and results["random"]["env_import"] == "toy_task:ToyCount-v0"
     res = runner.invoke(app, ["leaderboard", *map(str, paths), "--markdown", str(tmp_path / "lb.md")])
     assert res.exit_code == 0, res.output
-    assert "### Toy counting" in res.output and "ToyCount-v0<br>Accuracy (↑)" in res.output
+    assert "### Toy counting" in res.output and "| Method | Accuracy (↑) |" in res.output
     assert "`context-oracle` | 1 ± 0" in res.output
