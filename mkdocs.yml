@@ -67,6 +67,7 @@ nav:
   - Datasets: datasets.md
   - Scoring: scoring.md
   - Agent protocol: agent_protocol.md
+  - Architecture: architecture.md
   - Use with…: use-with.md
   - Leaderboard: leaderboard.md
   - Baselines: baselines.md
