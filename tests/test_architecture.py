@@ -170,3 +170,11 @@ def test_the_contract_and_the_errors_import_nothing_above_them() -> None:
             if _within(i.module, "pomdp_plan_bench")} == set()
     assert {i.module for i in imports_of(MODULES["pomdp_plan_bench.contract"])
             if _within(i.module, "pomdp_plan_bench")} <= {"pomdp_plan_bench.errors"}
+
+
+def test_registration_names_env_modules_only_as_strings() -> None:
+    # `import pomdp_plan_bench` registers every id without importing an env module (pybullet, MNIST).
+    for name in ("pomdp_plan_bench", "pomdp_plan_bench.registration"):
+        eager = [f"{name}:{i.line} imports {i.module}" for i in imports_of(MODULES[name])
+                 if i.top_level and _within(i.module, "pomdp_plan_bench.envs")]
+        assert eager == []
