@@ -19,7 +19,8 @@ from pomdp_plan_bench.scoring.harness import ScoreConfig, score
 
 def _rate(env_id: str, agent: str, episodes: int, workers: int, isolate: bool) -> tuple[float, float]:
     start = time.perf_counter()
-    result = score(ScoreConfig(env_id=env_id, agent=agent, episodes=episodes, workers=workers, isolate=isolate))
+    result = score(ScoreConfig(env_id=env_id, agent=agent, episodes=episodes, workers=workers, isolate=isolate,
+                               allow_repeat=True))
     wall = time.perf_counter() - start
     return wall, len(result.episodes) / wall
 
@@ -36,7 +37,7 @@ def main() -> None:
     print(f"{'env':<30}{'agent':<16}{'workers':>8}{'in-process ep/s':>17}{'isolated ep/s':>15}{'ratio':>8}")
     for env_id in args.ids:
         # Warm-up: the first run pays for imports and the per-map table caches; do not time it.
-        score(ScoreConfig(env_id=env_id, agent="random", episodes=args.episodes, isolate=False))
+        score(ScoreConfig(env_id=env_id, agent="random", episodes=args.episodes, isolate=False, allow_repeat=True))
         for agent in args.agents.split(","):
             for workers in sorted({1, args.workers}):
                 _, before = _rate(env_id, agent, args.episodes, workers, isolate=False)
