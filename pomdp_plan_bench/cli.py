@@ -132,7 +132,10 @@ def score_cmd(
     checkpoint: str = typer.Option(None, help="checkpoint path handed to the agent factory"),
     episodes: int = typer.Option(100, help="test episodes; episode i is reset(seed=i)"),
     seed: int = typer.Option(0, help="run seed (the agent's per-episode seeds derive from it)"),
-    workers: int = typer.Option(1, help="parallel worker processes (same numbers as 1)"),
+    workers: int = typer.Option(1, help="parallel worker processes, or Ray tasks with --executor ray (same numbers as 1)"),
+    executor: str = typer.Option("process", "--executor", help="process (local workers) | ray (one Ray task per worker)"),
+    address: str = typer.Option(None, "--address", help="Ray cluster address, e.g. auto or HOST:6379 (with --executor "
+                                                        "ray; default: start a local Ray)"),
     replan_every: int = typer.Option(None, help="closed loop: re-plan every k steps (default: the agent's declared "
                                                 "replan_every, else open loop)"),
     dataset_id: str = typer.Option(None, help="training dataset id, checked with the checkpoint's own against the test split"),
@@ -162,7 +165,7 @@ def score_cmd(
     )
 
     config = ScoreConfig(env_id=env_id, agent=agent, checkpoint=checkpoint, episodes=episodes, seed=seed,
-                         workers=workers, replan_every=replan_every, dataset_id=dataset_id, label=label,
+                         workers=workers, executor=executor, address=address, replan_every=replan_every, dataset_id=dataset_id, label=label,
                          secret_seed=secret_seed, plan_timeout_s=plan_timeout, episode_timeout_s=episode_timeout,
                          startup_timeout_s=startup_timeout, agent_memory_mb=agent_memory_mb,
                          allow_repeat=allow_repeat, allow_other_env=allow_other_env,

@@ -96,6 +96,10 @@ class DistributedTrainingError(PomdpBenchError, RuntimeError):
     """A data-parallel training run failed: a rank died or timed out, or a resume changed the world size."""
 
 
+class ExecutorError(PomdpBenchError, RuntimeError):
+    """A distributed executor (Ray) is not installed, cannot be reached, or lost a task of the run."""
+
+
 def reject_unknown_kwargs(env_name: str, unknown: dict) -> None:
     """Raise InvalidEnvArgument naming every unknown kwarg."""
     if unknown:

@@ -48,6 +48,7 @@ from pomdp_plan_bench.scoring.loading import (
 )
 from pomdp_plan_bench.scoring.protocol import TaskSpec, validate_plan
 from pomdp_plan_bench.scoring.provenance import check_provenance, checkpoint_provenance
+from pomdp_plan_bench.scoring.ray_executor import EXECUTORS, check_reachable, import_ray, run_on_ray
 from pomdp_plan_bench.scoring.report import failure_summary, format_table
 from pomdp_plan_bench.scoring.results import EpisodeRecord, ScoreResult
 from pomdp_plan_bench.scoring.secret import secret_digest, secret_episode_seeds, secret_from_env
@@ -67,7 +68,9 @@ class ScoreConfig:
     checkpoint: str | None = None
     episodes: int = 100
     seed: int = 0
-    workers: int = 1
+    workers: int = 1  # parallel chunks of episodes: local processes, or Ray tasks with executor="ray"
+    executor: str = "process"  # "process" (local worker processes) or "ray" (one Ray task per chunk)
+    address: str | None = None  # Ray cluster address with executor="ray" (None: start a local Ray)
     replan_every: int | None = None  # None: the agent's declared `replan_every`, else open loop
     dataset_id: str | None = None
     cards_dir: str | None = None  # folder of dataset cards for the split check (default: datasets/)
@@ -138,6 +141,7 @@ class _Job:
     command: tuple[str, ...] | None
     isolate: bool
     secret: bool
+    env_import: str  # the env id as given ("module:EnvId" imports a plug-in's envs in a Ray worker)
 
 
 def _planner(job: _Job) -> Planner:
@@ -165,6 +169,16 @@ def _run_chunk(job: _Job, items: list[tuple[int, int]], planner: Planner | None 
         planner.close()
 
 
+def _run_remote_chunk(job: _Job, items: list[tuple[int, int]]) -> list[EpisodeRecord]:
+    """`_run_chunk` in a fresh interpreter (a Ray worker), which registers the env's module first."""
+    try:
+        resolve_spec(job.env_import)
+    except InvalidEnvArgument as e:
+        raise InvalidEnvArgument(f"in a Ray worker: {e} An env registered only in the harness's process cannot be "
+                                 "made there: register it on import of a module and score 'module:EnvId'.") from None
+    return _run_chunk(job, items)
+
+
 def hardware() -> dict[str, Any]:
     """Where the run happened: platform, python, CPU count, and torch's version and device when the
     harness process imported torch (to read a checkpoint's provenance)."""
@@ -183,6 +197,10 @@ def _check_settings(config: ScoreConfig) -> None:
         raise InvalidEnvArgument(f"episodes={config.episodes}: score at least 1 episode.")
     if config.workers < 1:
         raise InvalidEnvArgument(f"workers={config.workers}: use 1 or more worker processes.")
+    if config.executor not in EXECUTORS:
+        raise InvalidEnvArgument(f"executor={config.executor!r}: use one of {', '.join(EXECUTORS)}.")
+    if config.address is not None and config.executor != "ray":
+        raise InvalidEnvArgument(f"address={config.address!r} is a Ray cluster address: add --executor ray (executor='ray').")
     if config.replan_every is not None and config.replan_every < 1:
         raise InvalidEnvArgument(f"replan_every={config.replan_every}: re-plan every k >= 1 steps, or leave it unset for open loop.")
     for name in ("plan_timeout_s", "episode_timeout_s", "startup_timeout_s"):
@@ -215,6 +233,10 @@ def score(config: ScoreConfig) -> ScoreResult:
     """Score `config.agent` on `config.episodes` test episodes of `config.env_id`."""
     start = time.perf_counter()
     _check_settings(config)
+    if config.executor == "ray":
+        import_ray()  # a missing Ray or a wrong address fails before any agent starts
+        if config.address:
+            check_reachable(config.address)
     env_import = config.env_id
     spec = resolve_spec(config.env_id)
     task = task_for(spec.id)
@@ -259,7 +281,7 @@ def _score(config: ScoreConfig, start: float, env_import: str, spec: gymnasium.e
                seed=config.seed, spec=agent_spec, env_kwargs=env_kwargs, replan_every=config.replan_every,
                limits=config.limits, references=references,
                command=tuple(config.agent_command) if config.agent_command else None, isolate=config.isolate,
-               secret=secret is not None)
+               secret=secret is not None, env_import=env_import)
     # Fail fast on a bad agent string, factory or checkpoint, before any episode (and learn what the
     # agent declares about re-planning).
     if early is not None:
@@ -280,16 +302,20 @@ def _score(config: ScoreConfig, start: float, env_import: str, spec: gymnasium.e
         job = dataclasses.replace(job, replan_every=declared)
     items = list(enumerate(seeds))
     workers = min(config.workers, len(items))
-    if workers == 1:
-        records = _run_chunk(job, items, planner)
+    # Episode i goes to chunk i % workers whatever runs the chunks; the records are put back in order.
+    chunks = [items[w::workers] for w in range(workers)]
+    if config.executor == "ray":
+        planner.close()  # each Ray task starts its own agent, on whichever node runs it
+        parts = run_on_ray(_run_remote_chunk, job, chunks, config.address)
+    elif workers == 1:
+        parts = [_run_chunk(job, items, planner)]
     else:
         planner.close()  # each worker starts its own
-        chunks = [items[w::workers] for w in range(workers)]
         # fork keeps envs registered by the caller (plug-ins, tests) visible in the workers.
         method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
         with multiprocessing.get_context(method).Pool(workers) as pool:
             parts = pool.starmap(_run_chunk, [(job, c) for c in chunks])
-        records = sorted((r for part in parts for r in part), key=lambda r: r.index)
+    records = sorted((r for part in parts for r in part), key=lambda r: r.index)
     summaries = summarize((r.metrics for r in records), task.metrics)
     primary = summaries[task.primary].mean
     result_kwargs = {k: v for k, v in env_kwargs.items() if k != "expose_state"}
