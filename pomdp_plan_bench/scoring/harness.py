@@ -10,7 +10,8 @@ The agent runs in its own process (``scoring.agent_process``) and gets copies of
 observation and goal, and the task spec; the env, the task's metrics and the registry stay here.
 Only the privileged reference oracle runs inside the harness. The jobs are split by module: plan
 validation in ``protocol``, one episode in ``episodes``, the mean and standard error in
-``aggregate``, the terminal table in ``report``; this module wires them into a run.
+``aggregate``, the terminal table in ``report``, chunks run as Ray tasks in ``ray_executor``; this
+module wires them into a run.
 """
 from __future__ import annotations
 
