@@ -3,9 +3,25 @@ from __future__ import annotations
 
 from typing import Annotated
 
+import click
 import typer
+from typer.core import TyperGroup
+
+class _OneLineErrors(TyperGroup):
+    """Every command's package errors, in one place: one clear line on stderr (no traceback), exit 2."""
+
+    def invoke(self, ctx: click.Context) -> object:
+        from pomdp_plan_bench.errors import PomdpBenchError
+
+        try:
+            return super().invoke(ctx)
+        except PomdpBenchError as error:
+            typer.echo(f"error: {error}", err=True)
+            raise typer.Exit(2) from None
+
 
 app = typer.Typer(
+    cls=_OneLineErrors,
     help="pomdp-plan-bench: envs, datasets, scoring and baselines for long-memory planning in POMDPs.",
     no_args_is_help=True,
     add_completion=False,
@@ -29,12 +45,6 @@ def list_envs() -> None:
         typer.echo(f"{'':<{width}}  entry_point={entry.entry_point} kwargs={entry.kwargs}")
 
 
-def _fail(error: Exception) -> None:
-    """Print a package error as one clear line (no traceback) and exit 2."""
-    typer.echo(f"error: {error}", err=True)
-    raise typer.Exit(2)
-
-
 @app.command("collect")
 def collect_cmd(
     dataset: str = typer.Argument(..., help="card name (datasets/NAME.toml) or dataset id"),
@@ -46,12 +56,8 @@ def collect_cmd(
 ) -> None:
     """Build a Minari dataset from its card; resumes an interrupted build."""
     from pomdp_plan_bench.data import collect, find_card
-    from pomdp_plan_bench.errors import PomdpBenchError
 
-    try:
-        r = collect(find_card(dataset), workers=workers, overwrite=overwrite, executor=executor, address=address, update_card=update_card)
-    except PomdpBenchError as e:
-        _fail(e)
+    r = collect(find_card(dataset), workers=workers, overwrite=overwrite, executor=executor, address=address, update_card=update_card)
     match = {None: "no-canonical-checksum", True: "matches-card", False: "DIFFERS-FROM-CARD"}[r.matches_card]
     typer.echo(f"dataset_id={r.dataset_id} path={r.path} episodes={r.num_episodes} steps={r.num_steps} "
                f"sha256={r.sha256} size_bytes={r.size_bytes} seconds={r.seconds:.1f} steps_per_s={r.steps_per_second:.0f} "
@@ -72,12 +78,8 @@ def datasets_list() -> None:
     """Print every dataset card, and whether its dataset is built here ("-", building, broken (why), built)."""
     from pomdp_plan_bench.data import list_cards
     from pomdp_plan_bench.data.checks import dataset_status
-    from pomdp_plan_bench.errors import PomdpBenchError
 
-    try:
-        rows = [(c, dataset_status(c)) for c in list_cards()]
-    except PomdpBenchError as e:
-        _fail(e)
+    rows = [(c, dataset_status(c)) for c in list_cards()]
     for c, built in rows:
         canon = "checksum" if c.sha256 else "no-checksum"
         typer.echo(f"{c.name:<34} {c.dataset_id:<52} {c.split:<10} {c.num_episodes}x{c.episode_length} {canon} {built}")
@@ -91,15 +93,11 @@ def datasets_show(dataset: str = typer.Argument(..., help="card name or dataset 
     from pomdp_plan_bench.data import dataset_dir, find_card
     from pomdp_plan_bench.data.checks import dataset_status
     from pomdp_plan_bench.data.storage import read_metadata
-    from pomdp_plan_bench.errors import PomdpBenchError
 
-    try:
-        card = find_card(dataset)
-        status = dataset_status(card)
-        data = dataset_dir(card.dataset_id) / "data"
-        meta = read_metadata(data) if status == "built" else {}
-    except PomdpBenchError as e:
-        _fail(e)
+    card = find_card(dataset)
+    status = dataset_status(card)
+    data = dataset_dir(card.dataset_id) / "data"
+    meta = read_metadata(data) if status == "built" else {}
     for key, value in asdict(card).items():
         typer.echo(f"{key} = {value}")
     if status == "built":
@@ -113,12 +111,8 @@ def datasets_show(dataset: str = typer.Argument(..., help="card name or dataset 
 def datasets_verify(dataset: str = typer.Argument(..., help="card name or dataset id")) -> None:
     """Recompute checksums and check spaces, episode boundaries and split overlap; exit 1 on failure."""
     from pomdp_plan_bench.data import find_card, verify
-    from pomdp_plan_bench.errors import PomdpBenchError
 
-    try:
-        report = verify(find_card(dataset))
-    except PomdpBenchError as e:
-        _fail(e)
+    report = verify(find_card(dataset))
     for c in report.checks:
         typer.echo(f"{'ok  ' if c.ok else 'FAIL'} {c.name}: {c.detail}")
     if not report.ok:
@@ -156,7 +150,6 @@ def score_cmd(
     episode failed (the agent raised, hung, died or planned badly)."""
     import shlex
 
-    from pomdp_plan_bench.errors import PomdpBenchError
     from pomdp_plan_bench.scoring.harness import (
         ScoreConfig,
         failure_summary,
@@ -170,10 +163,7 @@ def score_cmd(
                          startup_timeout_s=startup_timeout, agent_memory_mb=agent_memory_mb,
                          allow_repeat=allow_repeat, allow_other_env=allow_other_env,
                          agent_command=tuple(shlex.split(agent_command)) if agent_command else None)
-    try:
-        result = score_to_file(config, out)
-    except PomdpBenchError as e:
-        _fail(e)
+    result = score_to_file(config, out)
     typer.echo(format_table(result))
     if out:
         typer.echo(f"wrote {out}")
@@ -192,13 +182,9 @@ def leaderboard_cmd(
 ) -> None:
     """Aggregate score results into a Markdown table (Table 1 layout), a CSV and a figure; edited or
     inconsistent result files are refused."""
-    from pomdp_plan_bench.errors import PomdpBenchError
     from pomdp_plan_bench.scoring.leaderboard import write_leaderboard
 
-    try:
-        typer.echo(write_leaderboard(results, markdown=markdown, csv_path=csv, figure=figure, keep=keep or []))
-    except PomdpBenchError as e:
-        _fail(e)
+    typer.echo(write_leaderboard(results, markdown=markdown, csv_path=csv, figure=figure, keep=keep or []))
 
 
 @app.command("play")
@@ -212,14 +198,10 @@ def play_cmd(
     context_delay: float = typer.Option(None, help="seconds per replayed burn-in step (0 skips the replay)"),
 ) -> None:
     """Play a maze yourself: arrow keys or WASD move, q quits; prints the return at the end."""
-    from pomdp_plan_bench.errors import PomdpBenchError
     from pomdp_plan_bench.play import play, tokenize
 
-    try:
-        play(env_id, seed=seed, keys=None if keys is None else tokenize(keys), show_map=show_map, mode=mode,
-             split=split, context_delay=context_delay)
-    except PomdpBenchError as e:
-        _fail(e)
+    play(env_id, seed=seed, keys=None if keys is None else tokenize(keys), show_map=show_map, mode=mode,
+         split=split, context_delay=context_delay)
 
 
 @app.command("render")
@@ -234,14 +216,10 @@ def render_cmd(
     max_frames: int = typer.Option(300, help="at most this many frames"),
 ) -> None:
     """Write a GIF of AGENT's episode on ENV_ID, with the plan it imagined beside what happened."""
-    from pomdp_plan_bench.errors import PomdpBenchError
     from pomdp_plan_bench.render_episode import render_episode
 
-    try:
-        rec = render_episode(env_id, out, seed=seed, agent=agent, checkpoint=checkpoint, every=every, fps=fps,
-                             max_frames=max_frames)
-    except PomdpBenchError as e:
-        _fail(e)
+    rec = render_episode(env_id, out, seed=seed, agent=agent, checkpoint=checkpoint, every=every, fps=fps,
+                         max_frames=max_frames)
     typer.echo(f"wrote {out}: {len(rec.frames)} frames, {rec.steps} steps, return {rec.total_return:.3f}, "
                f"plan length {rec.plan_length}")
 
@@ -259,22 +237,18 @@ def train_cmd(
     compile: bool = typer.Option(None, "--compile/--no-compile", help="override [train] compile (torch.compile)"),
 ) -> None:
     """Train a baseline from a TOML config; writes model.pt, train_state.pt and log.csv."""
-    from pomdp_plan_bench.errors import PomdpBenchError
 
-    try:
-        from pomdiffuser.train import overrides as train_overrides
-        from pomdiffuser.training import load_config, train
+    from pomdiffuser.train import overrides as train_overrides
+    from pomdiffuser.training import load_config, train
 
-        cfg = load_config(config)
-        overrides = train_overrides(out, steps, minutes, device, seed, precision=precision, compile=compile)
-        if nproc != 1:  # the same training, one torchrun rank per process; rank 0 prints the summary
-            from pomdiffuser.training.distributed import launch, rank_options
+    cfg = load_config(config)
+    overrides = train_overrides(out, steps, minutes, device, seed, precision=precision, compile=compile)
+    if nproc != 1:  # the same training, one torchrun rank per process; rank 0 prints the summary
+        from pomdiffuser.training.distributed import launch, rank_options
 
-            launch(config, nproc, rank_options(overrides))
-            return
-        result = train(cfg.with_overrides(train=overrides) if overrides else cfg)
-    except PomdpBenchError as e:
-        _fail(e)
+        launch(config, nproc, rank_options(overrides))
+        return
+    result = train(cfg.with_overrides(train=overrides) if overrides else cfg)
     typer.echo(f"trained {cfg.name}: step={result.step} loss={result.loss:.4f} seconds={result.seconds:.0f} "
                f"checkpoint={result.checkpoint}{' (stopped early; run again to resume)' if result.stopped_early else ''}")
 
@@ -288,14 +262,10 @@ def quickstart_cmd(
     tiny: bool = typer.Option(False, "--tiny", help="a seconds-long smoke run (tiny model, few steps and episodes)"),
 ) -> None:
     """Build the mini maze dataset, train SSM-POMDiffuser on CPU, score it against the references."""
-    from pomdp_plan_bench.errors import PomdpBenchError
 
-    try:
-        from pomdiffuser.quickstart import quickstart
+    from pomdiffuser.quickstart import quickstart
 
-        result = quickstart(out=out, minutes=minutes, steps=steps, episodes=episodes, tiny=tiny)
-    except PomdpBenchError as e:
-        _fail(e)
+    result = quickstart(out=out, minutes=minutes, steps=steps, episodes=episodes, tiny=tiny)
     typer.echo(result.leaderboard)
     typer.echo(f"figure: {result.figure}\ncheckpoint: {result.checkpoint}")
 
@@ -311,15 +281,11 @@ def probe_cmd(
     out: str = typer.Option(None, help="write the JSON result here"),
 ) -> None:
     """Belief probing (paper 5.6 / appendix C): decode the maze layout from the frozen memory."""
-    from pomdp_plan_bench.errors import PomdpBenchError
 
-    try:
-        from pomdiffuser.probing import probe
+    from pomdiffuser.probing import probe
 
-        result = probe(checkpoint, steps=steps, train_windows=train_windows, test_maps=test_maps, seed=seed,
-                       decoder=decoder, out=out)
-    except PomdpBenchError as e:
-        _fail(e)
+    result = probe(checkpoint, steps=steps, train_windows=train_windows, test_maps=test_maps, seed=seed,
+                   decoder=decoder, out=out)
     typer.echo(result.summary())
 
 

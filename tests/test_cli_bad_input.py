@@ -47,3 +47,26 @@ def test_probe_garbage_checkpoint(tmp_path):
     path = tmp_path / "model.pt"
     path.write_bytes(b"\x00garbage" * 300)
     _fails_cleanly(["probe", "--checkpoint", str(path)], str(path), "not a checkpoint", "model.pt")
+
+
+def test_package_errors_are_mapped_to_one_line_in_one_place():
+    import typer
+    from typer.testing import CliRunner
+
+    from pomdp_plan_bench.cli import _OneLineErrors
+    from pomdp_plan_bench.errors import DatasetCardError
+
+    app = typer.Typer(cls=_OneLineErrors)
+
+    @app.command("boom")
+    def boom() -> None:
+        raise DatasetCardError("card x.toml is broken; fix it")
+
+    @app.command("other")
+    def other() -> None:
+        raise ValueError("a bug stays a traceback")
+
+    result = CliRunner().invoke(app, ["boom"])
+    assert result.exit_code == 2 and result.output.strip() == "error: card x.toml is broken; fix it"
+    result = CliRunner().invoke(app, ["other"])
+    assert result.exit_code == 1 and isinstance(result.exception, ValueError)
