@@ -16,7 +16,7 @@ from pomdiffuser.memory.base import Memory, MemoryTokens
 from pomdiffuser.memory.gru import GRUMemory, GRUMemoryConfig
 from pomdiffuser.memory.ssm import SelectiveSSM, SSMMemory, SSMMemoryConfig
 from pomdiffuser.memory.transformer import TransformerMemory, TransformerMemoryConfig
-from pomdiffuser.model_base import Plan, PlanningModel, load_checkpoint, save_checkpoint
+from pomdiffuser.model_base import PlanningModel, SampledPlan, load_checkpoint, save_checkpoint
 from pomdiffuser.null_diffuser import NullDiffuser
 from pomdiffuser.planner.denoiser import TransformerDenoiser, TransformerDenoiserConfig
 from pomdiffuser.planner.unet1d import UNet1D, UNet1DConfig
@@ -33,7 +33,7 @@ __all__ = [
     "ActionSpec", "AutoencoderConfig", "AutoregressiveConfig", "AutoregressiveTransformer", "DiffusionConfig",
     "GRUMemory", "GRUMemoryConfig", "GaussianDiffusion", "HomogeneousDiffuser", "HomogeneousDiffuserConfig",
     "InverseDynamics", "InverseDynamicsConfig", "Memory", "MemoryInputs", "MemoryTokens", "NullDiffuser",
-    "POMDiffuser", "POMDiffuserConfig", "Plan", "PlanAutoencoder", "PlanningModel", "SSMMemory", "SSMMemoryConfig",
+    "POMDiffuser", "POMDiffuserConfig", "PlanAutoencoder", "PlanningModel", "SampledPlan", "SSMMemory", "SSMMemoryConfig",
     "SelectiveSSM", "TorchBatch", "TransformerDenoiser", "TransformerDenoiserConfig", "TransformerMemory",
     "TransformerMemoryConfig", "UNet1D", "UNet1DConfig", "build_memory", "config_from_dict", "config_to_dict",
     "load_checkpoint", "memory_inputs", "register_config", "save_checkpoint", "to_torch",

@@ -70,13 +70,13 @@ class PomdiffuserAgent:
     def plan(self, context: Context, observation: Any, goal: Any | None) -> Plan:
         x = self.inputs(context, observation, goal)
         s = self.sampling
-        result = self.model.plan(x["context_obs"], x["context_actions"], x["mask"], x["current_obs"], x["goal"],
+        sampled = self.model.plan(x["context_obs"], x["context_actions"], x["mask"], x["current_obs"], x["goal"],
                                  method=s.method, steps=s.steps, eta=s.eta, temperature=s.temperature,
                                  generator=self.generator)
-        if result.actions is None:
+        if sampled.actions is None:
             raise AgentError("this checkpoint has no inverse dynamics (use_inverse_dynamics = false), so it cannot act.")
-        actions = result.actions[0].cpu().numpy()
-        obs = result.obs[0].cpu().numpy()  # (H, D) raw units
+        actions = sampled.actions[0].cpu().numpy()
+        obs = sampled.obs[0].cpu().numpy()  # (H, D) raw units
         if self.horizon is not None:
             actions, obs = actions[: self.horizon], obs[: self.horizon]
         if actions.dtype.kind == "i":

@@ -17,7 +17,7 @@ from pomdiffuser.layers import (
     attention_block_mask,
     sinusoidal_embedding,
 )
-from pomdiffuser.model_base import Plan, PlanningModel
+from pomdiffuser.model_base import PlanningModel, SampledPlan
 
 
 @dataclass(frozen=True)
@@ -101,7 +101,7 @@ class AutoregressiveTransformer(PlanningModel):
         current_obs: torch.Tensor,
         goal: torch.Tensor | None = None,
         **unused: Any,
-    ) -> Plan:
+    ) -> SampledPlan:
         """Roll out H - 1 predicted observations after the current one (deterministic; sampling options ignored)."""
         ctx = self.normalize(context_obs)
         goal = goal if self.goal_token is not None else None
@@ -110,4 +110,4 @@ class AutoregressiveTransformer(PlanningModel):
             nxt = self._next_obs(ctx, context_actions, mask, plan, goal)[:, -1:]
             plan = torch.cat([plan, nxt], dim=1)
         obs = self.unnormalize(plan)
-        return Plan(obs=obs, actions=self.actions_for(obs))
+        return SampledPlan(obs=obs, actions=self.actions_for(obs))

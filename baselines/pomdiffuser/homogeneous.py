@@ -23,7 +23,7 @@ from pomdiffuser.layers import (
     StepEmbedding,
     sinusoidal_embedding,
 )
-from pomdiffuser.model_base import Plan, PlanningModel, checked_static_columns
+from pomdiffuser.model_base import PlanningModel, SampledPlan, checked_static_columns
 
 
 @dataclass(frozen=True)
@@ -139,7 +139,7 @@ class HomogeneousDiffuser(PlanningModel):
         current_obs: torch.Tensor,
         goal: torch.Tensor | None = None,
         **sampling: Any,
-    ) -> Plan:
+    ) -> SampledPlan:
         """Sample the plan part of the sequence with the context inpainted (sampling options as POMDiffuser.plan)."""
         ctx_obs, ctx_act, mask = self._window(context_obs, context_actions, mask)
         c = self._conditioning(ctx_obs, ctx_act, mask, current_obs)
@@ -150,4 +150,4 @@ class HomogeneousDiffuser(PlanningModel):
             known=(c["known"], c["values"]), x0_range=self.normalized_range(), **sampling,
         )
         obs = self.unnormalize(x[:, t - self.config.horizon:])
-        return Plan(obs=obs, actions=self.actions_for(obs))
+        return SampledPlan(obs=obs, actions=self.actions_for(obs))

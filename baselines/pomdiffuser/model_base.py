@@ -1,5 +1,5 @@
 """What every planner of the family shares: the observation normalizer, inverse dynamics, the
-`loss(batch)` / `plan(...)` interface, the `Plan` record and checkpoints (state_dict + config)."""
+`loss(batch)` / `plan(...)` interface, the `SampledPlan` record and checkpoints (state_dict + config)."""
 from __future__ import annotations
 
 import math
@@ -19,15 +19,15 @@ from pomdp_plan_bench.errors import InvalidModelConfig
 
 
 @dataclass(frozen=True)
-class Plan:
-    """A sampled plan: the observation trajectory and the actions inverse dynamics reads off it."""
+class SampledPlan:
+    """A batch of sampled plans in torch: observation trajectories and the actions read off them."""
 
     obs: torch.Tensor  # (B, H, D), in observation units (de-normalized)
     actions: torch.Tensor | None  # (B, H) int64 or (B, H, A) float32; None without inverse dynamics
 
 
 class PlanningModel(nn.Module):
-    """Base class: `loss_terms(batch) -> dict`, `loss(batch) -> scalar`, `plan(...) -> Plan`.
+    """Base class: `loss_terms(batch) -> dict`, `loss(batch) -> scalar`, `plan(...) -> SampledPlan`.
 
     Observations and goals are normalized inside the model ((o - mean) / std, buffers set by
     `set_normalizer` / `set_goal_normalizer`, identity by default) so callers always pass raw
@@ -111,11 +111,11 @@ class PlanningModel(nn.Module):
             return None
         return self.inverse_dynamics.predict(self.normalize(plan_obs))
 
-    def plan_batch(self, batch: TorchBatch, **sampling: Any) -> Plan:
+    def plan_batch(self, batch: TorchBatch, **sampling: Any) -> SampledPlan:
         """`plan` on the context, current observation and goal of a training-style batch."""
         return self.plan(batch.context_obs, batch.context_actions, batch.mask, batch.plan_obs[:, 0], batch.goal, **sampling)
 
-    def plan(self, *args: Any, **kwargs: Any) -> Plan:
+    def plan(self, *args: Any, **kwargs: Any) -> SampledPlan:
         raise NotImplementedError
 
 

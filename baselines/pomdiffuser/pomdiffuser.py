@@ -27,7 +27,7 @@ from pomdiffuser.memory.base import Memory, MemoryTokens
 from pomdiffuser.memory.gru import GRUMemory, GRUMemoryConfig
 from pomdiffuser.memory.ssm import SSMMemory, SSMMemoryConfig
 from pomdiffuser.memory.transformer import TransformerMemory, TransformerMemoryConfig
-from pomdiffuser.model_base import Plan, PlanningModel, checked_static_columns
+from pomdiffuser.model_base import PlanningModel, SampledPlan, checked_static_columns
 from pomdiffuser.planner.denoiser import TransformerDenoiser, TransformerDenoiserConfig
 from pomdiffuser.planner.unet1d import UNet1D, UNet1DConfig
 from pomdp_plan_bench.errors import InvalidModelConfig
@@ -257,7 +257,7 @@ class POMDiffuser(PlanningModel):
         eta: float = 0.0,
         temperature: float = 1.0,
         generator: torch.Generator | None = None,
-    ) -> Plan:
+    ) -> SampledPlan:
         """Sample a plan given memory tokens (e.g. from `belief_step`) and the current observation."""
         cond = self.with_goal(tokens, goal)
         b = current_obs.shape[0]
@@ -271,7 +271,7 @@ class POMDiffuser(PlanningModel):
             x0_range=self._plan_range(),
         )
         obs = self.from_plan_space(x, current_obs)
-        return Plan(obs=obs, actions=self.actions_for(obs))
+        return SampledPlan(obs=obs, actions=self.actions_for(obs))
 
     @torch.no_grad()
     def plan(
@@ -282,7 +282,7 @@ class POMDiffuser(PlanningModel):
         current_obs: torch.Tensor,
         goal: torch.Tensor | None = None,
         **sampling: Any,
-    ) -> Plan:
+    ) -> SampledPlan:
         """Sample a plan (B, H, D) and its actions from a context window, the current obs and the goal.
 
         `sampling`: method ("ddim" | "ddpm"), steps, eta, temperature, generator (see GaussianDiffusion.sample).
