@@ -8,13 +8,15 @@ the single env, one fancy-indexing gather over all envs in the vector env). The 
 vector rollout equals the single-env rollout under the same seeds.
 
 Cells are flat indices ``row * size + col``. Actions: 0 up, 1 down, 2 left, 3 right.
-Goal draws use uniforms from a :class:`UniformStream` (chunks of 64 from the env's generator), so
-the vector env can draw for many envs at once from a (num_envs, 64) buffer and stay bit-identical.
+The step rule is written once here: the move is the `next_cell` table, a reached goal is replaced by
+a :class:`GoalDraw`, and :func:`plan_outcome` gives the plan-mode reward and episode end for Python
+scalars and numpy batches alike. The single env, the vector env and the burn-in all use them.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -201,7 +203,11 @@ def split_tables(split: str, size: int, index: int, view_size: int) -> MazeTable
 
 
 class UniformStream:
-    """Uniform [0, 1) draws for goal selection, taken from `rng` in chunks of UNIFORM_CHUNK."""
+    """Uniform [0, 1) draws for goal selection, taken from `rng` in chunks of UNIFORM_CHUNK.
+
+    The chunks are part of the canonical numbers: an unseeded reset continues the same generator,
+    so drawing one uniform at a time would change every later episode (and the datasets' checksums).
+    """
 
     __slots__ = ("buffer", "position", "rng")
 
@@ -210,22 +216,46 @@ class UniformStream:
         self.buffer = rng.random(UNIFORM_CHUNK)  # (UNIFORM_CHUNK,) float64
         self.position = 0
 
-    def refill(self) -> None:
-        self.buffer = self.rng.random(UNIFORM_CHUNK)
-        self.position = 0
-
     def next(self) -> float:
+        """The next uniform; refills the chunk from the generator when it is used up."""
         if self.position == UNIFORM_CHUNK:
-            self.refill()
+            self.buffer = self.rng.random(UNIFORM_CHUNK)
+            self.position = 0
         u = float(self.buffer[self.position])
         self.position += 1
         return u
 
 
-def draw_goal(tables: MazeTables, threshold: int, cell: int, u: float) -> int:
-    """The goal for an agent at `cell` given the uniform `u` (scalar form of the vector env's draw)."""
-    cand, counts = tables.far_cells(threshold)
-    return int(cand[cell, int(u * int(counts[cell]))])
+class GoalDraw:
+    """An episode's far-goal draws: a uniform picks one of the candidates of `MazeTables.far_cells`."""
+
+    __slots__ = ("candidates", "counts", "stream")
+
+    def __init__(self, tables: MazeTables, threshold: int, stream: UniformStream) -> None:
+        self.candidates, self.counts = tables.far_cells(threshold)
+        self.stream = stream
+
+    def __call__(self, cell: int) -> int:
+        """A new goal for an agent at `cell`."""
+        return int(self.candidates[cell, int(self.stream.next() * int(self.counts[cell]))])
+
+
+def explore_step(rows: list[tuple[int, ...]], draw: GoalDraw, cell: int, goal: int, action: int) -> tuple[int, int]:
+    """Explore dynamics: (next cell, goal after it); a wall keeps the agent in place, a reached goal is redrawn."""
+    nxt = rows[cell][action]
+    return nxt, (draw(nxt) if nxt == goal else goal)
+
+
+def plan_outcome(reached: Any, bumped: Any, timed_out: Any, distance: Any, size: int) -> tuple[Any, Any, Any]:
+    """Plan-mode (reward, terminated, truncated) for Python bools or numpy bool arrays alike.
+
+    Reaching the goal pays 1 and terminates; walking into a wall terminates and running past the
+    horizon truncates, both paying eq. 12 at the final distance; any other step pays 0.
+    """
+    terminated = reached | bumped
+    truncated = timed_out > terminated  # timed out and not already ended (`>` is "and not" on bools)
+    reward = 1.0 * reached + ((terminated | truncated) > reached) * partial_reward(distance, size)
+    return reward, terminated, truncated
 
 
 @dataclass
@@ -236,7 +266,7 @@ class EpisodeStart:
     map_index: int  # -1 for split=None
     cell: int
     goal: int
-    stream: UniformStream
+    draw: GoalDraw  # the episode's later goal draws continue its uniform stream
     context_cells: np.ndarray  # (N,) int64 agent cell at each context step
     context_goals: np.ndarray  # (N,) int64 goal cell at each context step
     context_actions: np.ndarray  # (N,) int64
@@ -256,9 +286,8 @@ def start_episode(rng: np.random.Generator, params: MazeParams, seed: int | None
         map_index = int(seed) % n if seed is not None else int(rng.integers(n))
         tables = split_tables(params.split, params.size, map_index, params.view_size)
     cell = int(tables.floor[rng.integers(len(tables.floor))])
-    stream = UniformStream(rng)
-    thr = params.goal_threshold
-    goal = draw_goal(tables, thr, cell, stream.next())
+    draw = GoalDraw(tables, params.goal_threshold, UniformStream(rng))
+    goal = draw(cell)
     n_ctx = params.burn_in if params.mode == "plan" else 0
     cells = np.empty(n_ctx, dtype=np.int64)
     goals = np.empty(n_ctx, dtype=np.int64)
@@ -270,12 +299,12 @@ def start_episode(rng: np.random.Generator, params: MazeParams, seed: int | None
         for t in range(n_ctx):
             a = greedy_action(rows, dist, cell)
             cells[t], goals[t], actions[t] = cell, goal, a
-            cell = rows[cell][a]
-            if cell == goal:
-                goal = draw_goal(tables, thr, cell, stream.next())
+            cell, next_goal = explore_step(rows, draw, cell, goal, a)
+            if next_goal != goal:
+                goal = next_goal
                 dist = bfs_distances(rows, goal)
-        goal = draw_goal(tables, thr, cell, stream.next())  # the goal the agent must plan for
-    return EpisodeStart(tables=tables, map_index=map_index, cell=cell, goal=goal, stream=stream,
+        goal = draw(cell)  # the goal the agent must plan for
+    return EpisodeStart(tables=tables, map_index=map_index, cell=cell, goal=goal, draw=draw,
                         context_cells=cells, context_goals=goals, context_actions=actions)
 
 

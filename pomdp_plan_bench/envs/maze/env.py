@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from functools import partial
 from typing import Any, ClassVar, SupportsFloat
 
 import gymnasium as gym
@@ -271,7 +272,7 @@ class MemoryMaze2DEnv(gym.Env):
         self._views = start.tables.view_list
         if self.obs_format != "image":  # per-cell views converted once a reset; steps stay one lookup
             self._views = [format_views(view, self.obs_format) for view in self._views]
-        self._stream = start.stream
+        self._explore_step = partial(core.explore_step, self._rows, start.draw)  # (cell, goal, action)
         self._cell, self._goal, self._map_index = start.cell, start.goal, start.map_index
         self._goal_view = self._views[start.goal]
         self._t = 0
@@ -290,34 +291,24 @@ class MemoryMaze2DEnv(gym.Env):
         if self._done:
             when = "before the first reset" if self._tables is None else "after the episode ended (terminated or truncated)"
             raise EpisodeFinished(f"{type(self).__name__}.step called {when}; call reset() to start a new episode.")
-        cell = self._cell
-        nxt = self._rows[cell][action]
+        cell, goal = self._cell, self._goal
         t = self._t = self._t + 1
-        goal = self._goal
         if self._explore:
-            terminated = False
-            if nxt == goal:
+            nxt, goal = self._explore_step(cell, goal, action)
+            if goal != self._goal:  # reached: a reached goal is always replaced by another cell
                 reward = 1.0
-                goal = self._goal = core.draw_goal(self._tables, self.params.goal_threshold, nxt, self._stream.next())
-                self._goal_view = self._views[goal]
+                self._goal, self._goal_view = goal, self._views[goal]
             else:
                 reward = 0.0
-            truncated = t >= self._limit
+            terminated = False
+            truncated = self._done = t >= self._limit
             distance = self._l1[goal][nxt]
         else:
+            nxt = self._rows[cell][action]
             distance = self._l1[goal][nxt]
-            terminated = truncated = False
-            if nxt == goal:
-                reward, terminated = 1.0, True
-            elif nxt == cell:  # walked into a wall: the open-loop plan failed
-                reward, terminated = core.partial_reward(distance, self.params.size), True
-            elif t >= self._limit:
-                reward, truncated = core.partial_reward(distance, self.params.size), True
-            else:
-                reward = 0.0
+            reward, terminated, truncated = core.plan_outcome(nxt == goal, nxt == cell, t >= self._limit, distance,
+                                                              self.params.size)
             self._done = terminated or truncated
-        if truncated:
-            self._done = True
         self._cell = nxt
         info: dict[str, Any] = {"distance": distance}
         if self._expose_state:

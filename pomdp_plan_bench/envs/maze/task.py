@@ -6,6 +6,7 @@ from functools import lru_cache
 import gymnasium
 import numpy as np
 
+from pomdp_plan_bench.envs.maze.core import partial_reward
 from pomdp_plan_bench.scoring.tasks import EpisodeTrace, MetricDef, Task
 
 # The per-step error of a planned step the plan did not predict: the largest MSE of [0, 1] views.
@@ -53,7 +54,7 @@ class MazeTask(Task):
     def episode_metrics(self, trace: EpisodeTrace) -> dict[str, float]:
         distance = float(_info_distance(trace.final_info))
         if trace.plan_exhausted:
-            ret = (2 * self.size - distance) / (2 * self.size)  # eq. 12 (the env did not end it)
+            ret = partial_reward(distance, self.size)  # the env did not end it
         else:
             ret = float(np.sum(trace.rewards))
         # Stepping onto the goal ends the episode, so distance 0 at the end is reaching the goal.

@@ -4,7 +4,8 @@ Every sub-env owns a `np.random.Generator` seeded exactly as a single `MemoryMaz
 (`reset(seed=s)` gives env i the seed s + i, as `SyncVectorEnv` does), and resets go through the same
 `core.start_episode`, so rollouts equal the single env's (and `make_vec(..., "sync")`'s) under the
 same seeds, infos included. Resets (maze generation, the plan-mode burn-in) loop in Python over the
-envs being reset; a step is a fixed number of numpy operations over the whole batch.
+envs being reset; a step is a fixed number of numpy operations over the whole batch, plus one
+`core.GoalDraw` call for each explore-mode env that reached its goal.
 """
 from __future__ import annotations
 
@@ -81,28 +82,21 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
             self._limit = min(self._limit, int(max_episode_steps))
         cells, v = p.cells, p.view_size
         self._l1 = core.l1_matrix(p.size).ravel()  # (cells * cells,)
-        # Candidate goals per cell are padded to the most a maze of this size can have.
-        self._k = (p.size - 2) ** 2
         self._next = np.zeros((n, cells, 4), dtype=np.int64)
         self._views = np.zeros((n * cells, v, v, 3), dtype=np.uint8)
-        self._cand = np.zeros((n, cells, self._k), dtype=np.int16)
-        self._count = np.ones((n, cells), dtype=np.int64)
         self._next_flat = self._next.reshape(-1)
-        self._cand_flat = self._cand.reshape(-1)
-        self._count_flat = self._count.reshape(-1)
         self._base4 = np.arange(n, dtype=np.int64) * (cells * 4)
         self._base = np.arange(n, dtype=np.int64) * cells
         self._pos = np.zeros(n, dtype=np.int64)
         self._goal = np.zeros(n, dtype=np.int64)
         self._goal_view = np.zeros((n, v, v, 3), dtype=np.uint8)
         self._t = np.zeros(n, dtype=np.int64)
-        self._ubuf = np.zeros((n, core.UNIFORM_CHUNK), dtype=np.float64)
-        self._uptr = np.zeros(n, dtype=np.int64)
         self._map_index = np.full(n, -1, dtype=np.int64)
         self._needs_reset = np.ones(n, dtype=bool)
         self._started = False  # step before the first reset raises, as in MemoryMaze2DEnv
         self._tables: list[core.MazeTables | None] = [None] * n
         self._rngs: list[np.random.Generator | None] = [None] * n
+        self._draws: list[core.GoalDraw | None] = [None] * n
 
     # --- resets: a Python loop over the envs being reset ---
     def _reset_one(self, i: int, seed: int | None) -> dict[str, Any]:
@@ -115,14 +109,10 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
         self._tables[i] = tables
         self._next[i] = tables.next_cell
         self._views[i * p.cells:(i + 1) * p.cells] = tables.views
-        cand, count = tables.far_cells(p.goal_threshold)
-        self._cand[i, :, :cand.shape[1]] = cand
-        self._count[i] = np.maximum(count, 1)  # wall rows are never used; 1 keeps the draw in range
         self._pos[i], self._goal[i], self._map_index[i] = start.cell, start.goal, start.map_index
         self._goal_view[i] = tables.views[start.goal]
         self._t[i] = 0
-        self._ubuf[i] = start.stream.buffer
-        self._uptr[i] = start.stream.position
+        self._draws[i] = start.draw
         self._needs_reset[i] = False
         info: dict[str, Any] = {"distance": int(self._l1[start.goal * p.cells + start.cell])}
         if not self._explore:
@@ -205,22 +195,20 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
         if resetting:
             t[resetting] = 0
         reached = nxt == self._goal
+        timed_out = t >= self._limit
         if self._explore:
             rewards = reached.astype(np.float64)
             if reached.any():
                 self._redraw_goals(np.flatnonzero(reached), nxt)
             dist = self._l1[self._goal * p.cells + nxt]
             terminations = np.zeros(self.num_envs, dtype=bool)
-            truncations = t >= self._limit
+            truncations = timed_out
         else:
             dist = self._l1[self._goal * p.cells + nxt]
             bump = nxt == pos
             if resetting:
                 bump[resetting] = False
-            terminations = reached | bump
-            truncations = (t >= self._limit) & ~terminations
-            rewards = np.where(reached, 1.0, np.where(terminations | truncations,
-                                                      core.partial_reward(dist, p.size), 0.0))
+            rewards, terminations, truncations = core.plan_outcome(reached, bump, timed_out, dist, p.size)
         self._pos = nxt
         if resetting:
             rewards[resetting] = 0.0  # already 0: the reset env did not move; kept explicit
@@ -237,19 +225,12 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
         return obs, rewards, terminations, truncations, infos
 
     def _redraw_goals(self, rows: np.ndarray, cells: np.ndarray) -> None:
-        """New far goals for the envs `rows` that just reached theirs (the vector form of core.draw_goal)."""
+        """New far goals for the envs `rows` that just reached theirs (a few a step: a Python loop)."""
         p = self.params
-        empty = rows[self._uptr[rows] == core.UNIFORM_CHUNK]
-        for i in empty.tolist():  # one env in UNIFORM_CHUNK goals: refill from its generator
-            self._ubuf[i] = self._rngs[i].random(core.UNIFORM_CHUNK)
-            self._uptr[i] = 0
-        u = self._ubuf[rows, self._uptr[rows]]
-        self._uptr[rows] += 1
-        at = rows * p.cells + cells[rows]
-        k = (u * self._count_flat[at]).astype(np.int64)
-        goals = self._cand_flat[at * self._k + k].astype(np.int64)
-        self._goal[rows] = goals
-        self._goal_view[rows] = self._views[rows * p.cells + goals]
+        for i in rows.tolist():
+            goal = self._draws[i](int(cells[i]))
+            self._goal[i] = goal
+            self._goal_view[i] = self._views[i * p.cells + goal]
 
     def _add_state(self, infos: dict[str, Any]) -> None:
         p, n = self.params, self.num_envs
