@@ -4,6 +4,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+from gymnasium.utils import seeding
 
 from pomdp_plan_bench.envs.maze import core
 
@@ -33,3 +34,18 @@ def test_explore_step_redraws_a_reached_goal_only() -> None:
     assert core.explore_step(rows, start.draw, cell, other, action) == (nxt, other)
     nxt2, goal = core.explore_step(rows, start.draw, cell, nxt, action)
     assert nxt2 == nxt and goal != nxt and core.l1_matrix(9)[nxt, goal] > 8
+
+
+def test_the_single_env_steps_as_explore_step() -> None:
+    """MemoryMaze2DEnv inlines core.explore_step for speed; its explore rollout is the function's."""
+    from pomdp_plan_bench.envs.maze.env import MemoryMaze2DEnv
+
+    env = MemoryMaze2DEnv(mode="explore")
+    env.reset(seed=3)
+    start = core.start_episode(seeding.np_random(3)[0], env.params, 3)  # the generator reset(seed=3) makes
+    assert (start.cell, start.goal) == (env.agent_cell, env.goal_cell)
+    cell, goal = start.cell, start.goal
+    for action in np.random.default_rng(1).integers(0, 4, 3000).tolist():
+        env.step(action)
+        cell, goal = core.explore_step(start.tables.next_rows, start.draw, cell, goal, action)
+        assert (cell, goal) == (env.agent_cell, env.goal_cell)

@@ -10,7 +10,8 @@ vector rollout equals the single-env rollout under the same seeds.
 Cells are flat indices ``row * size + col``. Actions: 0 up, 1 down, 2 left, 3 right.
 The step rule is written once here: the move is the `next_cell` table, a reached goal is replaced by
 a :class:`GoalDraw`, and :func:`plan_outcome` gives the plan-mode reward and episode end for Python
-scalars and numpy batches alike. The single env, the vector env and the burn-in all use them.
+scalars and numpy batches alike. The single env, the vector env and the burn-in all use them (the
+single env inlines `explore_step`'s two lines for speed; a test holds it to the function).
 """
 from __future__ import annotations
 

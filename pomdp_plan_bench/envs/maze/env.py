@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 from dataclasses import replace
-from functools import partial
 from typing import Any, ClassVar, SupportsFloat
 
 import gymnasium as gym
@@ -272,7 +271,7 @@ class MemoryMaze2DEnv(gym.Env):
         self._views = start.tables.view_list
         if self.obs_format != "image":  # per-cell views converted once a reset; steps stay one lookup
             self._views = [format_views(view, self.obs_format) for view in self._views]
-        self._explore_step = partial(core.explore_step, self._rows, start.draw)  # (cell, goal, action)
+        self._draw = start.draw
         self._cell, self._goal, self._map_index = start.cell, start.goal, start.map_index
         self._goal_view = self._views[start.goal]
         self._t = 0
@@ -294,10 +293,12 @@ class MemoryMaze2DEnv(gym.Env):
         cell, goal = self._cell, self._goal
         t = self._t = self._t + 1
         if self._explore:
-            nxt, goal = self._explore_step(cell, goal, action)
-            if goal != self._goal:  # reached: a reached goal is always replaced by another cell
+            # core.explore_step, inlined: the call alone costs ~8% of a step through gym.make.
+            nxt = self._rows[cell][action]
+            if nxt == goal:
                 reward = 1.0
-                self._goal, self._goal_view = goal, self._views[goal]
+                goal = self._goal = self._draw(nxt)
+                self._goal_view = self._views[goal]
             else:
                 reward = 0.0
             terminated = False
