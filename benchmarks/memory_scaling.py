@@ -212,7 +212,7 @@ def plot(results: dict, out: Path) -> None:
     fig.tight_layout(rect=(0, 0.1, 1, 1))  # room for the shared legend below
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.stem + ".tmp" + out.suffix)
-    fig.savefig(tmp, dpi=100)
+    fig.savefig(tmp, dpi=100, format=out.suffix.lstrip(".") or "png")
     os.replace(tmp, out)
     print(f"plot saved to {out}")
 
