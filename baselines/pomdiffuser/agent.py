@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from pomdiffuser import plan_selection as sel
 from pomdiffuser.model_base import GOAL_BUFFERS, PlanningModel, load_checkpoint
 from pomdiffuser.training.config import PlanConfig, config_from_mapping
 from pomdiffuser.training.data import ObsLayout
@@ -70,13 +71,16 @@ class PomdiffuserAgent:
     def plan(self, context: Context, observation: Any, goal: Any | None) -> Plan:
         x = self.inputs(context, observation, goal)
         s = self.sampling
-        sampled = self.model.plan(x["context_obs"], x["context_actions"], x["mask"], x["current_obs"], x["goal"],
-                                 method=s.method, steps=s.steps, eta=s.eta, temperature=s.temperature,
-                                 generator=self.generator)
+        n = s.samples
+        batch = {k: (v.expand(n, *v.shape[1:]) if v is not None else None) for k, v in x.items()}
+        sampled = self.model.plan(batch["context_obs"], batch["context_actions"], batch["mask"], batch["current_obs"],
+                                  batch["goal"], method=s.method, steps=s.steps, eta=s.eta, temperature=s.temperature,
+                                  generator=self.generator)
         if sampled.actions is None:
             raise AgentError("this checkpoint has no inverse dynamics (use_inverse_dynamics = false), so it cannot act.")
-        actions = sampled.actions[0].cpu().numpy()
-        obs = sampled.obs[0].cpu().numpy()  # (H, D) raw units
+        pick = self._select(x, sampled.obs, sampled.actions) if s.select == "consistent" and n > 1 else 0
+        actions = sampled.actions[pick].cpu().numpy()
+        obs = sampled.obs[pick].cpu().numpy()  # (H, D) raw units
         if self.horizon is not None:
             actions, obs = actions[: self.horizon], obs[: self.horizon]
         if actions.dtype.kind == "i":
@@ -84,6 +88,29 @@ class PomdiffuserAgent:
         elif self.action_bounds is not None:  # regressed Box actions may overshoot the space by a little
             actions = np.clip(actions, *self.action_bounds).astype(np.float32)
         return Plan(actions=actions, observations=self._predicted(obs))
+
+    def _select(self, x: dict[str, torch.Tensor], plan_obs: torch.Tensor, plan_actions: torch.Tensor) -> int:
+        """The sample the context contradicts least (pomdiffuser/plan_selection.py)."""
+        displacement = np.asarray(self.sampling.odometry, dtype=np.float64)
+        mask = x["mask"][0].cpu().numpy()
+        norm = self.model.normalize
+        context = norm(x["context_obs"][0][x["mask"][0]]).cpu().numpy()
+        current = norm(x["current_obs"]).cpu().numpy()
+        positions = sel.positions_before_present(x["context_actions"][0].cpu().numpy()[mask], displacement)
+        # the goal key changes with every goal the burn-in reached: compare the other columns only
+        keep = np.setdiff1d(np.arange(self.layout.obs_dim), np.asarray(self.layout.static_columns, dtype=np.int64))
+        seen = sel.seen_at(np.concatenate([context, current])[:, keep],
+                           np.concatenate([positions, np.zeros((1, positions.shape[1]))]))
+        reached = np.asarray(self.layout.reached_goal_columns, dtype=np.int64)
+        goal = None
+        if x["goal"] is not None and len(reached):
+            cols = torch.as_tensor(reached, device=self.device)
+            goal = ((x["goal"][0] - self.model.obs_mean[cols]) / self.model.obs_std[cols]).cpu().numpy()
+        goal_columns = np.searchsorted(keep, reached)  # their places among the compared columns
+        checks = sel.check_plans(norm(plan_obs).cpu().numpy()[..., keep],
+                                 sel.plan_positions(plan_actions.cpu().numpy(), displacement),
+                                 seen, goal, goal_columns, self.sampling.tolerance)
+        return sel.best_plan(checks)
 
     def _predicted(self, obs: np.ndarray) -> Any:
         """Predicted observations in the observation space's structure and range (uint8 keys clipped to 0..255)."""

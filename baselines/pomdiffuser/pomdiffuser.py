@@ -20,6 +20,7 @@ from torch import nn
 
 from pomdiffuser.autoencoder import AutoencoderConfig, PlanAutoencoder
 from pomdiffuser.batch import TorchBatch, memory_inputs
+from pomdiffuser.belief_readout import BeliefReadout, belief_loss
 from pomdiffuser.diffusion import DiffusionConfig, GaussianDiffusion
 from pomdiffuser.inverse_dynamics import InverseDynamicsConfig
 from pomdiffuser.layers import ActionSpec
@@ -58,6 +59,11 @@ class POMDiffuserConfig:
     # plan's last step is inpainted with the goal there, as Diffuser inpaints its goal state. Its
     # training windows must end on the goal (`plan_reaches_goal`), or the fixed step is false.
     goal_inpaint_columns: tuple[int, ...] = ()
+    # The auxiliary belief loss (pomdiffuser/belief_readout.py): > 0 adds this weight times the MSE of
+    # the observations read from the memory tokens at `belief_queries` random context offsets per
+    # window. Needs a memory with odometry (the offsets are dead-reckoned).
+    belief_loss_weight: float = 0.0
+    belief_queries: int = 16
 
 
 def build_memory(obs_dim: int, action: ActionSpec, config: MemoryConfig) -> Memory:
@@ -114,7 +120,21 @@ class POMDiffuser(PlanningModel):
             self.plan_len, self.plan_dim = config.horizon, len(keep)
         self.planner = build_planner(self.plan_dim, e, config.planner)
         self.diffusion = GaussianDiffusion(config.diffusion)
+        self.belief_readout = self._belief_readout(e, len(keep))
         self._check_goal_inpainting(set(keep))
+
+    def _belief_readout(self, d_model: int, out_dim: int) -> BeliefReadout | None:
+        cfg = self.config
+        if cfg.belief_loss_weight < 0 or cfg.belief_queries < 1:
+            raise InvalidModelConfig(f"belief_loss_weight must be >= 0 and belief_queries >= 1, got "
+                                     f"{cfg.belief_loss_weight} and {cfg.belief_queries}.")
+        if cfg.belief_loss_weight == 0:
+            return None
+        displacement = getattr(self.memory, "displacement", None)
+        if displacement is None or displacement.numel() == 0:
+            raise InvalidModelConfig("belief_loss_weight needs a memory with odometry (its offsets are dead-reckoned); "
+                                     "set [model.memory_args] odometry, or belief_loss_weight = 0.")
+        return BeliefReadout(d_model, out_dim)
 
     def _check_goal_inpainting(self, planned: set[int]) -> None:
         cols = self.config.goal_inpaint_columns
@@ -232,7 +252,8 @@ class POMDiffuser(PlanningModel):
     # ----- training -----------------------------------------------------------------------------
     def loss_terms(self, batch: TorchBatch, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
         current = batch.plan_obs[:, 0]
-        tokens = self.with_goal(self.encode_memory(batch.context_obs, batch.context_actions, batch.mask, current), batch.goal)
+        memory_tokens = self.encode_memory(batch.context_obs, batch.context_actions, batch.mask, current)
+        tokens = self.with_goal(memory_tokens, batch.goal)
         x0 = self.to_plan_space(batch.plan_obs)
         known = self._known(current, batch.goal)
         weight = (~known[0]).float() if known is not None else None
@@ -242,6 +263,11 @@ class POMDiffuser(PlanningModel):
 
         terms = {"diffusion": self.diffusion.training_loss(denoiser, x0, weight=weight, known=known, generator=generator)}
         terms.update(self.inverse_dynamics_terms(batch))
+        if self.belief_readout is not None:
+            m = memory_inputs(self.normalize(batch.context_obs), batch.context_actions, batch.mask, self.normalize(current))
+            loss = belief_loss(self.belief_readout, memory_tokens, m, m.obs[..., self.plan_columns],
+                               self.memory.displacement, self.config.belief_queries, generator)
+            terms["belief"] = self.config.belief_loss_weight * loss
         return terms
 
     # ----- planning -----------------------------------------------------------------------------

@@ -192,3 +192,45 @@ def test_an_ssm_memory_with_odometry_carries_the_position_in_its_state():
     assert not torch.allclose(mem(obs, other, mask).tokens, mem(obs, acts, mask).tokens)
     with pytest.raises(InvalidModelConfig, match="odometry"):
         SSMMemory(D, ActionSpec(False, 2), cfg)
+
+
+def test_an_ssm_map_files_each_step_under_its_position_and_steps_like_one_pass():
+    from pomdp_plan_bench.errors import InvalidModelConfig
+
+    moves = [[-1, 0], [1, 0], [0, -1], [0, 1]]
+    torch.manual_seed(0)
+    cfg = SSMMemoryConfig(d_model=E, num_layers=1, d_state=4, backend="sequential", odometry=moves, map_size=7)
+    mem = SSMMemory(D, ActionSpec(True, 4), cfg).eval()
+    obs, acts, mask = inputs(ActionSpec(True, 4), b=2, l=15)
+    mask[1, :4] = False  # left padding writes nothing
+    full = mem(obs, acts, mask)
+    assert full.tokens.shape == (2, 1 + 49, E)
+    out, state = mem.sequence(obs, acts, mask)
+    # every visited cell holds the output of the last real step that stood there
+    from pomdiffuser.batch import prev_action_valid
+    from pomdiffuser.memory.odometry import position_from_start
+
+    pos = position_from_start(acts, prev_action_valid(mask), torch.tensor(moves, dtype=torch.float32))
+    for b in range(2):
+        last = {}
+        for t in range(15):
+            if mask[b, t]:
+                r, c = (int(v) % 7 for v in pos[b, t])
+                last[r + 7 * c] = t
+        assert set(torch.nonzero(state.visited[b]).flatten().tolist()) == set(last)
+        for cell, t in last.items():
+            torch.testing.assert_close(state.map[b, cell], out[b, t])
+    # prefill then step equals one pass over the whole sequence, map tokens included
+    tok, st = mem.prefill(obs[:, :9], acts[:, :9], mask[:, :9])
+    for t in range(9, 15):
+        tok, st = mem.step(obs[:, t], acts[:, t], st)
+    assert torch.equal(tok.mask, full.mask)
+    torch.testing.assert_close(tok.tokens[full.mask], full.tokens[full.mask], atol=1e-5, rtol=1e-5)
+    # cell tokens carry their offset from the present: moving the agent changes them
+    other = acts.clone()
+    other[:, -1] = (acts[:, -1] + 1) % 4
+    assert not torch.allclose(mem(obs, other, mask).tokens[:, 1:][full.mask[:, 1:]], full.tokens[:, 1:][full.mask[:, 1:]])
+    with pytest.raises(InvalidModelConfig, match="map_size needs odometry"):
+        SSMMemoryConfig(map_size=7)
+    with pytest.raises(InvalidModelConfig, match="4,096"):
+        SSMMemoryConfig(map_size=100, odometry=moves)

@@ -432,3 +432,40 @@ def test_the_x0_objective_overfits_plans_that_need_memory():
     own = (plan.obs - eight.plan_obs).abs().mean(dim=(1, 2))
     other = (plan.obs - eight.plan_obs.roll(1, 0)).abs().mean(dim=(1, 2))
     assert (own < other).all() and own.max() < 0.1, own.tolist()
+
+
+def test_the_belief_loss_trains_the_memory_to_tell_what_was_seen_where():
+    moves = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))
+    memory = SSMMemoryConfig(d_model=16, num_layers=1, d_state=4, odometry=moves, state_tokens=True)
+    torch.manual_seed(0)
+    model = POMDiffuser(pomdiffuser_config(memory, belief_loss_weight=1.0, belief_queries=8))
+    # a world where what is seen depends on where: obs = world[position] along random walks
+    g = torch.Generator().manual_seed(1)
+    world = torch.randn(2 * L + 1, 2 * L + 1, D, generator=g)
+    acts = torch.randint(0, 4, (8, L + 1), generator=g)
+    step = torch.tensor(moves).long()[acts]  # action t moves from obs t to obs t+1
+    pos = torch.cat([torch.zeros(8, 1, 2, dtype=torch.long), step.cumsum(1)], dim=1) + L
+    seen = world[pos[..., 0], pos[..., 1]]  # (8, L + 2, D)
+    base = random_batch(b=8)
+    batch = dataclasses.replace(base, context_obs=seen[:, :L], context_actions=acts[:, :L],
+                                plan_obs=torch.cat([seen[:, L:L + 1], base.plan_obs[:, 1:]], dim=1),
+                                mask=torch.ones(8, L, dtype=torch.bool))
+    terms = model.loss_terms(batch, generator=torch.Generator().manual_seed(0))
+    assert set(terms) == {"diffusion", "inverse_dynamics", "belief"} and torch.isfinite(terms["belief"])
+    # its gradient reaches the memory, and training on it lowers it
+    terms["belief"].backward()
+    assert model.memory.embed.obs[0].weight.grad.abs().sum() > 0
+    opt = torch.optim.Adam([p for n, p in model.named_parameters() if n.startswith(("memory", "belief"))], lr=3e-3)
+    first = None
+    for i in range(100):
+        loss = model.loss_terms(batch, generator=torch.Generator().manual_seed(i))["belief"]
+        first = loss.item() if first is None else first
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert loss.item() < 0.7 * first
+    with pytest.raises(InvalidModelConfig, match="odometry"):
+        POMDiffuser(pomdiffuser_config(MEMORIES["ssm"], belief_loss_weight=1.0))
+    with pytest.raises(InvalidModelConfig, match="belief_queries"):
+        POMDiffuser(pomdiffuser_config(memory, belief_loss_weight=1.0, belief_queries=0))
+    assert POMDiffuser(pomdiffuser_config(memory)).belief_readout is None  # off by default: no extra weights

@@ -279,21 +279,39 @@ class SSMMemoryConfig:
     # step's input also carries its position dead-reckoned from where the sequence began, so the
     # state can file what it sees by where; the state carries the position on (`SSMMemoryState`).
     odometry: tuple[tuple[float, ...], ...] = ()
+    # A position-keyed map (needs odometry): S > 0 adds a second state of S^P cells, one per position
+    # modulo S, and each step's output is written into the cell of its dead-reckoned position,
+    # replacing what was there: h_t = (1 - w_t) h_{t-1} + w_t y_t with w_t the one-hot of the cell, a
+    # linear recurrence whose input-dependent gate is the position instead of a learned Δ. The
+    # visited cells are tokens, each with its offset from the present. S must be at least twice the
+    # extent of the world (17 for a 9x9 maze), so that two cells never share a slot. 0 = no map.
+    map_size: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "odometry", odometry_rows(self.odometry))
+        if self.map_size < 0:
+            raise InvalidModelConfig(f"map_size must be >= 0 (0 = no map), got {self.map_size}.")
+        if self.map_size and not self.odometry:
+            raise InvalidModelConfig("map_size needs odometry: the map files each step by its dead-reckoned position; "
+                                     "set odometry (one displacement per action) or map_size = 0.")
+        if self.map_size and self.map_size ** len(self.odometry[0]) > 4096:
+            raise InvalidModelConfig(f"map_size {self.map_size} gives {self.map_size ** len(self.odometry[0])} cells "
+                                     f"in {len(self.odometry[0])} axes; keep it at 4,096 or fewer.")
 
 
 class SSMMemoryState(NamedTuple):
-    """What `step` continues from: each block's state, and where the last step was (odometry)."""
+    """What `step` continues from: each block's state, where the last step was (odometry), and the map."""
 
     blocks: list[SSMState]
     position: torch.Tensor  # (B, P): the last step's dead-reckoned position; P = 0 without odometry
+    map: torch.Tensor  # (B, S^P, E): the last output filed under each cell; (B, 0, E) without a map
+    visited: torch.Tensor  # (B, S^P) bool: cells written at least once
 
 
 class SSMMemory(Memory):
     """A stack of pre-norm residual selective-SSM blocks; its tokens are the output at the last step
-    (M = 1) and, with `state_tokens`, the last block's state as d_state tokens."""
+    (M = 1), with `state_tokens` the last block's state as d_state tokens, and with `map_size` the
+    visited cells of the position-keyed map."""
 
     recurrent = True
 
@@ -322,13 +340,45 @@ class SSMMemory(Memory):
             self.state_proj = nn.Sequential(nn.Linear(d_inner, config.d_model), RMSNorm(config.d_model))
         displacement = check_odometry(config.odometry, action) if config.odometry else torch.zeros(0, 0)
         self.register_buffer("displacement", displacement, persistent=False)
+        if config.map_size:
+            self.map_proj = nn.Sequential(nn.Linear(config.d_model, config.d_model), RMSNorm(config.d_model))
+            axes = displacement.shape[1]
+            # cell index -> its coordinates (S^P, P), each in [0, S)
+            grid = torch.cartesian_prod(*[torch.arange(config.map_size)] * axes).reshape(-1, axes).flip(-1)
+            self.register_buffer("map_cells", grid.float(), persistent=False)
+            self.register_buffer("map_strides", config.map_size ** torch.arange(axes), persistent=False)
 
     def _tokens(self, out: torch.Tensor, state: SSMMemoryState) -> MemoryTokens:
-        """The belief tokens from the last output (B, 1, E) and the blocks' states."""
+        """The belief tokens from the last output (B, 1, E), the blocks' states and the map."""
+        mask = torch.ones(out.shape[:2], dtype=torch.bool, device=out.device)
         if self.config.state_tokens:
             # (B, d_inner, d_state) -> d_state tokens of width d_inner -> E
             out = torch.cat([out, self.state_proj(state.blocks[-1].ssm.transpose(1, 2))], dim=1)
-        return MemoryTokens(out, torch.ones(out.shape[:2], dtype=torch.bool, device=out.device))
+            mask = torch.ones(out.shape[:2], dtype=torch.bool, device=out.device)
+        if self.config.map_size:
+            s = self.config.map_size
+            # each cell's offset from the present, wrapped into [-S/2, S/2)
+            here = torch.remainder(state.position, s)
+            offset = torch.remainder(self.map_cells[None] - here[:, None] + s // 2, s) - s // 2  # (B, S^P, P)
+            cells = self.map_proj(state.map) + position_embedding(offset, self.d_model)
+            out = torch.cat([out, cells], dim=1)
+            mask = torch.cat([mask, state.visited], dim=1)
+        return MemoryTokens(out, mask)
+
+    def _cell(self, pos: torch.Tensor) -> torch.Tensor:
+        """(..., P) positions -> (...,) the index of their map cell."""
+        return (torch.remainder(pos.round().long(), self.config.map_size) * self.map_strides).sum(-1)
+
+    def _write_map(self, state: SSMMemoryState, out: torch.Tensor, pos: torch.Tensor, mask: torch.Tensor
+                   ) -> tuple[torch.Tensor, torch.Tensor]:
+        """File each real step's output (B, L, E) under its cell; the last write to a cell wins."""
+        cells = self.map_cells.shape[0]
+        hit = F.one_hot(self._cell(pos), cells).to(out.dtype) * mask[..., None].to(out.dtype)  # (B, L, S^P)
+        later = hit.flip(1).cumsum(1).flip(1) - hit  # writes to the same cell after step t
+        last = hit * (later == 0).to(out.dtype)
+        written = hit.amax(1)  # (B, S^P)
+        new_map = state.map * (1 - written)[..., None] + torch.einsum("blg,ble->bge", last, out)
+        return new_map, state.visited | written.bool()
 
     def prefill(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> tuple[MemoryTokens, SSMMemoryState]:
         out, state = self.sequence(obs, prev_actions, mask)
@@ -336,7 +386,10 @@ class SSMMemory(Memory):
 
     def initial_state(self, batch_size: int, device: torch.device | str) -> SSMMemoryState:
         position = torch.zeros(batch_size, self.displacement.shape[1], device=device)
-        return SSMMemoryState([m.initial_state(batch_size, device) for m in self.mixers], position)
+        cells = self.map_cells.shape[0] if self.config.map_size else 0
+        return SSMMemoryState([m.initial_state(batch_size, device) for m in self.mixers], position,
+                              torch.zeros(batch_size, cells, self.d_model, device=device),
+                              torch.zeros(batch_size, cells, dtype=torch.bool, device=device))
 
     def _embed(self, obs: torch.Tensor, prev_actions: torch.Tensor, valid_prev: torch.Tensor,
                start: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor | None]:
@@ -358,7 +411,10 @@ class SSMMemory(Memory):
             x = x + y
             new_blocks.append(s)
         position = state.position if pos is None else pos[:, -1]
-        return self.norm_out(x), SSMMemoryState(new_blocks, position)
+        out = self.norm_out(x)
+        new_map, visited = (self._write_map(state, out, pos, mask) if self.config.map_size
+                            else (state.map, state.visited))
+        return out, SSMMemoryState(new_blocks, position, new_map, visited)
 
     def forward(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> MemoryTokens:
         return self.prefill(obs, prev_actions, mask)[0]
@@ -375,5 +431,9 @@ class SSMMemory(Memory):
             y, s = mixer.step(norm(x), s)
             x = x + y
             new_blocks.append(s)
-        new = SSMMemoryState(new_blocks, state.position if pos is None else pos[:, 0])
-        return self._tokens(self.norm_out(x)[:, None], new), new
+        out = self.norm_out(x)[:, None]
+        new_map, visited = state.map, state.visited
+        if self.config.map_size:
+            new_map, visited = self._write_map(state, out, pos, torch.ones(b, 1, dtype=torch.bool, device=out.device))
+        new = SSMMemoryState(new_blocks, state.position if pos is None else pos[:, 0], new_map, visited)
+        return self._tokens(out, new), new

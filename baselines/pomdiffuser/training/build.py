@@ -66,6 +66,7 @@ def build_model(cfg: ModelConfig, obs_dim: int, action: ActionSpec, goal_dim: in
                 token_dim=extra.token_dim,
                 static_columns=static_goal_columns,
                 goal_inpaint_columns=tuple(int(c) for c in goal_columns) if cfg.inpaint_goal else (),
+                belief_loss_weight=extra.belief_loss_weight, belief_queries=extra.belief_queries,
             )
             return POMDiffuser(config) if cfg.kind == "pomdiffuser" else NullDiffuser(config)
         common = dict(obs_dim=obs_dim, action=action, horizon=horizon, goal_dim=goal_dim, inverse_dynamics=inv,
@@ -84,3 +85,5 @@ class _Extra:
     """[model.args] of a pomdiffuser / null model: POMDiffuserConfig fields not covered by a sub-table."""
 
     token_dim: int = 64
+    belief_loss_weight: float = 0.0  # the auxiliary belief loss (pomdiffuser/belief_readout.py); needs odometry
+    belief_queries: int = 16

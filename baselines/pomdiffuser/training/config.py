@@ -36,7 +36,8 @@ from typing import Any, get_type_hints
 
 import tomllib
 
-from pomdp_plan_bench.errors import InvalidTrainConfig
+from pomdiffuser.memory.odometry import odometry_rows
+from pomdp_plan_bench.errors import InvalidModelConfig, InvalidTrainConfig
 
 MODEL_KINDS: tuple[str, ...] = ("pomdiffuser", "null", "homogeneous", "autoregressive")
 MEMORIES: tuple[str, ...] = ("ssm", "gru", "transformer")
@@ -192,11 +193,29 @@ class PlanConfig:
     steps: int = 20  # denoising steps (<= the model's diffusion num_steps)
     eta: float = 0.0
     temperature: float = 1.0
+    # Best-of-N (pomdiffuser/plan_selection.py): sample `samples` plans and play the one the agent's
+    # own context contradicts least ("consistent"; needs `odometry`, one displacement per action),
+    # or the first ("first", plain sampling).
+    samples: int = 1
+    select: str = "first"
+    odometry: tuple[tuple[float, ...], ...] = ()
+    tolerance: float = 0.5  # RMS difference, in normalized units, below which two observations match
 
     def __post_init__(self) -> None:
         if self.method not in ("ddim", "ddpm"):
             _bad("plan", "method", self.method, "'ddim' or 'ddpm'")
-        _positive(self, "steps")
+        _positive(self, "steps", "samples")
+        if self.select not in ("first", "consistent"):
+            _bad("plan", "select", self.select, "'first' or 'consistent'")
+        try:
+            object.__setattr__(self, "odometry", odometry_rows(self.odometry))
+        except (TypeError, ValueError, InvalidModelConfig) as e:
+            _bad("plan", "odometry", self.odometry, f"rows of numbers, one per discrete action ({e})")
+        if self.select == "consistent" and not self.odometry:
+            _bad("plan", "odometry", self.odometry, "one displacement per discrete action when select = 'consistent' "
+                 "(the maze's [[-1, 0], [1, 0], [0, -1], [0, 1]])")
+        if not self.tolerance > 0:
+            _bad("plan", "tolerance", self.tolerance, "a positive number")
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,87 @@
+"""Best-of-N planning: plans are checked against the agent's own context, and the least risky one is played."""
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from training_fixtures import minari_session_root, tiny_config  # noqa: E402,F401
+
+from pomdiffuser import plan_selection as sel  # noqa: E402
+from pomdiffuser.agent import load  # noqa: E402
+from pomdiffuser.training import train  # noqa: E402
+from pomdiffuser.training.config import PlanConfig  # noqa: E402
+from pomdp_plan_bench.errors import InvalidTrainConfig  # noqa: E402
+from pomdp_plan_bench.scoring.harness import make_task_spec  # noqa: E402
+
+MOVES = np.array([[-1, 0], [1, 0], [0, -1], [0, 1]], dtype=float)  # up, down, left, right
+
+
+def test_positions_are_dead_reckoned_from_the_present():
+    # context: obs 0 -right-> obs 1 -down-> obs 2 -down-> present
+    np.testing.assert_array_equal(sel.positions_before_present(np.array([3, 1, 1]), MOVES), [[-2, -1], [-2, 0], [-1, 0]])
+    # a plan's action k leads from step k to k+1; the last action leads nowhere
+    np.testing.assert_array_equal(sel.plan_positions(np.array([[0, 3, 2, 1]]), MOVES)[0], [[0, 0], [-1, 0], [-1, 1], [-1, 0]])
+
+
+def test_the_plan_the_context_confirms_wins():
+    # a corridor seen at (0, 1), (0, 2) and the goal view at (0, 3); nothing seen upwards
+    a, b, goal = np.full(2, 1.0), np.full(2, 2.0), np.full(2, 9.0)
+    seen = sel.seen_at(np.stack([a, b, goal]), np.array([[0, 1], [0, 2], [0, 3]]))
+    right = np.stack([a * 0, a, b, goal])  # walks the seen corridor to the goal
+    up = np.stack([a * 0, a * 5, a * 6, goal])  # invents a route through unseen cells
+    wrong = np.stack([a * 0, b, b, goal])  # right, but the planned view at (0, 1) contradicts what was seen
+    plans = np.stack([up, wrong, right])
+    positions = np.stack([sel.plan_positions(np.array([[0, 0, 0, 0]]), MOVES)[0],
+                          sel.plan_positions(np.array([[3, 3, 3, 3]]), MOVES)[0],
+                          sel.plan_positions(np.array([[3, 3, 3, 3]]), MOVES)[0]])
+    checks = sel.check_plans(plans, positions, seen, goal, np.array([0, 1]), tolerance=0.5)
+    assert [(c.contradictions, c.unverified, c.reaches_goal, c.steps_to_goal) for c in checks] == \
+        [(0, 3, True, 3), (1, 0, True, 3), (0, 0, True, 3)]
+    assert sel.best_plan(checks) == 2
+    # a plan that never reaches the goal loses to one that does, however safe
+    pacing = sel.plan_positions(np.array([[0, 1, 0, 1]]), MOVES)  # up and down beside the start
+    stay = sel.check_plans(np.stack([np.stack([a * 0, a, a * 0, a])]), pacing, seen, goal, np.array([0, 1]), 0.5)[0]
+    assert not stay.reaches_goal and sel.best_plan([stay, dataclasses.replace(checks[0], index=1)]) == 1
+    # ties keep the sample order, so one sample is plain sampling
+    assert sel.best_plan([dataclasses.replace(checks[2], index=i) for i in (0, 1)]) == 0
+
+
+def test_plan_settings_are_validated():
+    with pytest.raises(InvalidTrainConfig, match="odometry"):
+        PlanConfig(samples=4, select="consistent")
+    with pytest.raises(InvalidTrainConfig, match="select"):
+        PlanConfig(select="best")
+    with pytest.raises(InvalidTrainConfig, match="samples"):
+        PlanConfig(samples=0)
+    with pytest.raises(InvalidTrainConfig, match="tolerance"):
+        PlanConfig(tolerance=0.0)
+
+
+def test_an_agent_plays_the_best_of_n_and_stays_seeded(tmp_path, minari_session_root):
+    checkpoint = train(tiny_config(tmp_path / "run", steps=3), progress=False).checkpoint
+    task = make_task_spec("MemoryMaze2D-9x9-v0")
+    agent = load(task, checkpoint, seed=0)
+    env = gymnasium.make("MemoryMaze2D-9x9-v0", split="validation", mode="plan")
+    obs, info = env.reset(seed=1)
+    agent.sampling = dataclasses.replace(agent.sampling, samples=6, select="consistent", odometry=tuple(map(tuple, MOVES)))
+    agent.reset(5)
+    plan = agent.plan(info["context"], obs, obs["goal"])
+    agent.reset(5)
+    again = agent.plan(info["context"], obs, obs["goal"])
+    np.testing.assert_array_equal(plan.actions, again.actions)
+    # the kept plan is one of the N samples the same seed draws
+    agent.sampling = dataclasses.replace(agent.sampling, select="first")
+    x = agent.inputs(info["context"], obs, obs["goal"])
+    agent.reset(5)
+    batch = {k: (v.expand(6, *v.shape[1:]) if v is not None else None) for k, v in x.items()}
+    s = agent.sampling
+    sampled = agent.model.plan(batch["context_obs"], batch["context_actions"], batch["mask"], batch["current_obs"],
+                               batch["goal"], method=s.method, steps=s.steps, generator=agent.generator)
+    assert any(np.array_equal(plan.actions, a[: len(plan.actions)]) for a in sampled.actions.numpy())
+    env.close()
