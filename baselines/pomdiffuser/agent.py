@@ -36,6 +36,10 @@ class PomdiffuserAgent:
         self.device = torch.device(device)
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
         self.action_bounds: tuple[np.ndarray, np.ndarray] | None = None
+        spec = model.config.action
+        if plan.select == "consistent" and (not spec.discrete or len(plan.odometry) != spec.n):
+            raise AgentError(f"[plan] select = 'consistent' needs one odometry row per discrete action ({spec.n} "
+                             f"{'discrete' if spec.discrete else 'Box'} actions), got {len(plan.odometry)} rows.")
 
     def reset(self, seed: int) -> None:
         self.generator.manual_seed(int(seed))

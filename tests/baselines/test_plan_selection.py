@@ -85,3 +85,14 @@ def test_an_agent_plays_the_best_of_n_and_stays_seeded(tmp_path, minari_session_
                                batch["goal"], method=s.method, steps=s.steps, generator=agent.generator)
     assert any(np.array_equal(plan.actions, a[: len(plan.actions)]) for a in sampled.actions.numpy())
     env.close()
+
+
+def test_odometry_that_does_not_fit_the_actions_is_refused(tmp_path, minari_session_root):
+    from pomdiffuser.agent import PomdiffuserAgent
+    from pomdp_plan_bench.errors import AgentError
+
+    checkpoint = train(tiny_config(tmp_path / "run", steps=2), progress=False).checkpoint
+    agent = load(make_task_spec("MemoryMaze2D-9x9-v0"), checkpoint, seed=0)
+    bad = dataclasses.replace(agent.sampling, samples=4, select="consistent", odometry=((1.0, 0.0), (0.0, 1.0)))
+    with pytest.raises(AgentError, match="one odometry row per discrete action"):
+        PomdiffuserAgent(agent.model, agent.layout, agent.L, bad)
