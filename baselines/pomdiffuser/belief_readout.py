@@ -6,8 +6,12 @@ memory a reason to keep it. For K context steps drawn per window, a query made o
 dead-reckoned offset from the present (odometry) cross-attends to the memory tokens, and a small
 head predicts the (normalized) observation seen there; its MSE is added to the loss with
 `belief_loss_weight`. At a given offset the view is the same whichever visit is drawn, so the target
-is a function of the map and the path, which is what a belief should hold. It is a training signal
-only: planning never calls it.
+is a function of the map and the path, which is what a belief should hold.
+
+With `belief_token_radius` R > 0 the readout also serves the planner: its features at every offset
+within R of the agent become (2R + 1)^P extra planner tokens, so the planner reads "what is one
+step left of here" from one token whatever the memory's own token layout (the SSM's is 17 state
+tokens), as it does from the Transformer memory's odometry tokens.
 """
 from __future__ import annotations
 
@@ -30,10 +34,20 @@ class BeliefReadout(nn.Module):
         self.head = nn.Sequential(nn.LayerNorm(d_model), nn.Linear(d_model, 2 * d_model), nn.GELU(),
                                   nn.Linear(2 * d_model, out_dim))
 
-    def forward(self, tokens: MemoryTokens, offsets: torch.Tensor) -> torch.Tensor:
+    def features(self, tokens: MemoryTokens, offsets: torch.Tensor) -> torch.Tensor:
+        """(B, K, d_model): what the memory holds about each offset, before the observation head."""
         q = self.query(position_embedding(offsets, self.d_model))
         out, _ = self.attn(q, tokens.tokens, tokens.tokens, key_padding_mask=~tokens.mask, need_weights=False)
-        return self.head(out)
+        return out + q
+
+    def forward(self, tokens: MemoryTokens, offsets: torch.Tensor) -> torch.Tensor:
+        return self.head(self.features(tokens, offsets))
+
+
+def offset_grid(radius: int, axes: int) -> torch.Tensor:
+    """((2 radius + 1)^axes, axes) every offset with each coordinate in [-radius, radius]."""
+    side = torch.arange(-radius, radius + 1, dtype=torch.float32)
+    return torch.cartesian_prod(*[side] * axes).reshape(-1, axes)
 
 
 def belief_loss(readout: BeliefReadout, tokens: MemoryTokens, inputs: MemoryInputs, normalized_obs: torch.Tensor,

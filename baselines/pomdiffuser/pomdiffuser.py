@@ -20,7 +20,7 @@ from torch import nn
 
 from pomdiffuser.autoencoder import AutoencoderConfig, PlanAutoencoder
 from pomdiffuser.batch import TorchBatch, memory_inputs
-from pomdiffuser.belief_readout import BeliefReadout, belief_loss
+from pomdiffuser.belief_readout import BeliefReadout, belief_loss, offset_grid
 from pomdiffuser.diffusion import DiffusionConfig, GaussianDiffusion
 from pomdiffuser.inverse_dynamics import InverseDynamicsConfig
 from pomdiffuser.layers import ActionSpec
@@ -64,6 +64,8 @@ class POMDiffuserConfig:
     # window. Needs a memory with odometry (the offsets are dead-reckoned).
     belief_loss_weight: float = 0.0
     belief_queries: int = 16
+    # R > 0: the readout's features at every offset within R also become planner tokens (needs the loss).
+    belief_token_radius: int = 0
 
 
 def build_memory(obs_dim: int, action: ActionSpec, config: MemoryConfig) -> Memory:
@@ -128,12 +130,18 @@ class POMDiffuser(PlanningModel):
         if cfg.belief_loss_weight < 0 or cfg.belief_queries < 1:
             raise InvalidModelConfig(f"belief_loss_weight must be >= 0 and belief_queries >= 1, got "
                                      f"{cfg.belief_loss_weight} and {cfg.belief_queries}.")
+        if cfg.belief_token_radius < 0 or (cfg.belief_token_radius and cfg.belief_loss_weight == 0):
+            raise InvalidModelConfig(f"belief_token_radius must be >= 0 and needs belief_loss_weight > 0 (the loss trains "
+                                     f"the readout the tokens come from), got radius {cfg.belief_token_radius} and "
+                                     f"weight {cfg.belief_loss_weight}.")
         if cfg.belief_loss_weight == 0:
             return None
         displacement = getattr(self.memory, "displacement", None)
         if displacement is None or displacement.numel() == 0:
             raise InvalidModelConfig("belief_loss_weight needs a memory with odometry (its offsets are dead-reckoned); "
                                      "set [model.memory_args] odometry, or belief_loss_weight = 0.")
+        axes = displacement.shape[1]
+        self.register_buffer("belief_offsets", offset_grid(cfg.belief_token_radius, axes), persistent=False)
         return BeliefReadout(d_model, out_dim)
 
     def _check_goal_inpainting(self, planned: set[int]) -> None:
@@ -177,6 +185,10 @@ class POMDiffuser(PlanningModel):
         return self.memory.step(self.normalize(obs_t), prev_action, state)
 
     def with_goal(self, tokens: MemoryTokens, goal: torch.Tensor | None) -> MemoryTokens:
+        """The planner's conditioning: the memory tokens, the offset tokens read from them (if any), the goal token."""
+        if self.config.belief_token_radius:
+            offsets = self.belief_offsets.expand(tokens.tokens.shape[0], -1, -1)
+            tokens = tokens.append(self.belief_readout.features(tokens, offsets))
         if self.goal_token is None:
             return tokens
         if goal is None:

@@ -469,3 +469,20 @@ def test_the_belief_loss_trains_the_memory_to_tell_what_was_seen_where():
     with pytest.raises(InvalidModelConfig, match="belief_queries"):
         POMDiffuser(pomdiffuser_config(memory, belief_loss_weight=1.0, belief_queries=0))
     assert POMDiffuser(pomdiffuser_config(memory)).belief_readout is None  # off by default: no extra weights
+
+
+def test_belief_tokens_hand_the_planner_the_belief_read_at_every_offset_nearby():
+    moves = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))
+    memory = SSMMemoryConfig(d_model=16, num_layers=1, d_state=4, odometry=moves, state_tokens=True)
+    torch.manual_seed(0)
+    model = POMDiffuser(pomdiffuser_config(memory, belief_loss_weight=1.0, belief_token_radius=2)).eval()
+    batch = random_batch(b=3)
+    tokens = model.encode_memory(batch.context_obs, batch.context_actions, batch.mask, batch.plan_obs[:, 0])
+    cond = model.with_goal(tokens, batch.goal)
+    assert cond.tokens.shape[1] == tokens.tokens.shape[1] + 25 + 1  # 5 x 5 offsets, then the goal token
+    torch.testing.assert_close(cond.tokens[:, tokens.tokens.shape[1]:-1],
+                               model.belief_readout.features(tokens, model.belief_offsets.expand(3, -1, -1)))
+    plan = model.plan(batch.context_obs, batch.context_actions, batch.mask, batch.plan_obs[:, 0], batch.goal, steps=2)
+    assert plan.obs.shape == (3, H, D)
+    with pytest.raises(InvalidModelConfig, match="belief_token_radius"):
+        POMDiffuser(pomdiffuser_config(memory, belief_token_radius=2))

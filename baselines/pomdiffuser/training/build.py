@@ -67,6 +67,7 @@ def build_model(cfg: ModelConfig, obs_dim: int, action: ActionSpec, goal_dim: in
                 static_columns=static_goal_columns,
                 goal_inpaint_columns=tuple(int(c) for c in goal_columns) if cfg.inpaint_goal else (),
                 belief_loss_weight=extra.belief_loss_weight, belief_queries=extra.belief_queries,
+                belief_token_radius=extra.belief_token_radius,
             )
             return POMDiffuser(config) if cfg.kind == "pomdiffuser" else NullDiffuser(config)
         common = dict(obs_dim=obs_dim, action=action, horizon=horizon, goal_dim=goal_dim, inverse_dynamics=inv,
@@ -87,3 +88,4 @@ class _Extra:
     token_dim: int = 64
     belief_loss_weight: float = 0.0  # the auxiliary belief loss (pomdiffuser/belief_readout.py); needs odometry
     belief_queries: int = 16
+    belief_token_radius: int = 0  # > 0: the readout's features at offsets within it are planner tokens
