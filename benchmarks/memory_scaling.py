@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import time
 from pathlib import Path
 
@@ -42,6 +41,8 @@ from pomdiffuser import (
     TransformerDenoiserConfig,
     TransformerMemoryConfig,
 )
+
+from pomdp_plan_bench.fileio import atomic_path
 
 OBS_DIM, N_ACTIONS, HORIZON, D_MODEL = 27, 4, 32, 32  # a MemoryMaze-2D-like observation (3x3 RGB)
 
@@ -211,9 +212,8 @@ def plot(results: dict, out: Path) -> None:
     fig.subplots_adjust(bottom=0.2)
     fig.tight_layout(rect=(0, 0.1, 1, 1))  # room for the shared legend below
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.stem + ".tmp" + out.suffix)
-    fig.savefig(tmp, dpi=100, format=out.suffix.lstrip(".") or "png")
-    os.replace(tmp, out)
+    with atomic_path(out, keep_suffix=True) as tmp:
+        fig.savefig(tmp, dpi=100, format=out.suffix.lstrip(".") or "png")
     print(f"plot saved to {out}")
 
 

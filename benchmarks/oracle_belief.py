@@ -31,7 +31,6 @@ import argparse
 import copy
 import dataclasses
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -52,6 +51,7 @@ from pomdp_plan_bench.contract import Context
 from pomdp_plan_bench.data.collector import dataset_dir
 from pomdp_plan_bench.envs.maze.core import build_tables
 from pomdp_plan_bench.envs.maze.generator import MazeLayout
+from pomdp_plan_bench.fileio import atomic_write_text
 from pomdp_plan_bench.scoring.harness import make_task_spec, run_episode, scoring_env_kwargs
 from pomdp_plan_bench.scoring.loading import LoadedAgent
 from pomdp_plan_bench.scoring.protocol import Plan, Privileged
@@ -298,11 +298,8 @@ def main() -> None:
         dm, dse = mean_se(diff)
         print(f"  − {path}: {dm:+.4f} ± {dse:.4f} (paired over {len(diff)} episodes)")
     if args.out:
-        out = Path(args.out)
-        tmp = out.with_name(out.name + ".tmp")
-        tmp.write_text(json.dumps({"steps": args.steps, "seed": args.seed, "train_seconds": seconds,
-                                   "final_diffusion_loss": loss, "episodes": records}, indent=1))
-        os.replace(tmp, out)
+        atomic_write_text(args.out, json.dumps({"steps": args.steps, "seed": args.seed, "train_seconds": seconds,
+                                                "final_diffusion_loss": loss, "episodes": records}, indent=1))
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import torch
 
-from pomdp_plan_bench.scoring.loading import file_sha256
+from pomdp_plan_bench.fileio import file_sha256
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "baselines" / "checkpoints"

@@ -18,8 +18,6 @@ What is drawn beside the env's own ``rgb_array`` frame:
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,6 +26,7 @@ import gymnasium
 import numpy as np
 
 from pomdp_plan_bench.errors import InvalidArgument, InvalidEnvArgument
+from pomdp_plan_bench.fileio import atomic_path
 from pomdp_plan_bench.play import check_seed, env_spec
 from pomdp_plan_bench.scoring.harness import episode_agent_seed, make_task_spec, validate_plan
 from pomdp_plan_bench.scoring.loading import load_agent
@@ -126,16 +125,9 @@ def save_gif(frames: list[np.ndarray], path: str | Path, fps: float = 8.0) -> Pa
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:],
                        duration=max(20, round(1000 / fps)), loop=0, optimize=True)
-        os.chmod(tmp, 0o644)  # mkstemp makes files private; pictures are for sharing
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return path
 
 
@@ -145,15 +137,8 @@ def save_png(image: np.ndarray, path: str | Path) -> Path:
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         Image.fromarray(np.asarray(image, dtype=np.uint8)).save(tmp, format="PNG", optimize=True)
-        os.chmod(tmp, 0o644)  # mkstemp makes files private; pictures are for sharing
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return path
 
 

@@ -165,11 +165,12 @@ def test_the_agent_side_of_the_protocol_imports_no_env_harness_or_metric_code(na
     assert suite <= allowed, sorted(suite - allowed)
 
 
-def test_the_contract_and_the_errors_import_nothing_above_them() -> None:
+def test_the_contract_errors_and_file_primitives_import_nothing_above_them() -> None:
     assert {i.module for i in imports_of(MODULES["pomdp_plan_bench.errors"])
             if _within(i.module, "pomdp_plan_bench")} == set()
-    assert {i.module for i in imports_of(MODULES["pomdp_plan_bench.contract"])
-            if _within(i.module, "pomdp_plan_bench")} <= {"pomdp_plan_bench.errors"}
+    for name in ("pomdp_plan_bench.contract", "pomdp_plan_bench.fileio"):
+        assert {i.module for i in imports_of(MODULES[name])
+                if _within(i.module, "pomdp_plan_bench")} <= {"pomdp_plan_bench.errors"}, name
 
 
 def test_registration_names_env_modules_only_as_strings() -> None:

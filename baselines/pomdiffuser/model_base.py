@@ -16,6 +16,7 @@ from pomdiffuser.config_io import config_from_dict, config_to_dict
 from pomdiffuser.inverse_dynamics import InverseDynamics, InverseDynamicsConfig
 from pomdiffuser.layers import ActionSpec
 from pomdp_plan_bench.errors import InvalidModelConfig
+from pomdp_plan_bench.fileio import atomic_path
 
 
 @dataclass(frozen=True)
@@ -131,13 +132,11 @@ def checked_static_columns(columns: tuple[int, ...], obs_dim: int) -> list[int]:
 
 def save_checkpoint(model: PlanningModel, path: str | os.PathLike) -> None:
     """Write {class, config, state_dict} to `path` (via a temporary file, then rename)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(
-        {"class": type(model).__name__, "config": config_to_dict(model.config), "state_dict": model.state_dict()},
-        tmp,
-    )
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        torch.save(
+            {"class": type(model).__name__, "config": config_to_dict(model.config), "state_dict": model.state_dict()},
+            tmp,
+        )
 
 
 def load_checkpoint(path: str | os.PathLike, device: torch.device | str = "cpu") -> PlanningModel:

@@ -23,7 +23,6 @@ belief vector above to the wall grid.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -34,6 +33,7 @@ from torch import nn
 
 from pomdp_plan_bench.envs.maze.splits import map_index_for_seed, split_map, split_size
 from pomdp_plan_bench.errors import AgentError, InvalidArgument, InvalidTrainConfig, PomdpBenchError
+from pomdp_plan_bench.fileio import atomic_write_text
 from pomdiffuser.agent import load_agent_checkpoint
 from pomdiffuser.model_base import PlanningModel
 from pomdiffuser.torch_data import WindowDataset
@@ -258,9 +258,7 @@ def probe(checkpoint: str | Path, steps: int = 2000, train_windows: int = 4096, 
     if out is not None:
         path = Path(out)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(asdict(result), indent=2))
-        os.replace(tmp, path)
+        atomic_write_text(path, json.dumps(asdict(result), indent=2))
     return result
 
 

@@ -38,6 +38,7 @@ from typing import Any
 import tomllib
 
 from pomdp_plan_bench.errors import DatasetCardError
+from pomdp_plan_bench.fileio import atomic_write_text, read_toml
 
 FORMAT_VERSION = 1
 SPLITS: tuple[str, ...] = ("train", "validation", "test")
@@ -144,18 +145,8 @@ def parse_card(path: Path) -> DatasetCard:
 
 def read_card_toml(path: Path) -> dict:
     """The raw TOML table of a card file; DatasetCardError names the file if it cannot be read."""
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise DatasetCardError(f"dataset card {path} does not exist; see `pomdp-bench datasets list` for the cards.") from None
-    except UnicodeDecodeError as e:
-        raise DatasetCardError(f"dataset card {path} is not UTF-8 text (byte {e.start}: {e.reason}); "
-                               "save it as UTF-8 or remove it from the cards folder.") from None
-    except tomllib.TOMLDecodeError as e:
-        raise DatasetCardError(f"dataset card {path} is not valid TOML: {e}; fix it or remove it from the cards folder.") from None
-    except OSError as e:
-        raise DatasetCardError(f"dataset card {path} cannot be read ({e.strerror or e}).") from None
-    return raw
+    return read_toml(path, DatasetCardError, "dataset card", missing="see `pomdp-bench datasets list` for the cards",
+                     alternative="remove it from the cards folder")
 
 
 def card_from_dict(raw: dict, path: Path) -> DatasetCard:
@@ -265,6 +256,4 @@ def update_card_checksum(card: DatasetCard, sha256: str, size_bytes: int) -> Non
         text = text.rstrip("\n") + "\n\n" + table
     parse_check = card_from_dict(tomllib.loads(text), card.path)
     assert parse_check.sha256 == sha256
-    tmp = card.path.with_name(card.path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, card.path)
+    atomic_write_text(card.path, text)

@@ -34,13 +34,13 @@ from pomdp_plan_bench.data.stats import NormalizationStats, ShardStats
 from pomdp_plan_bench.data.storage import (
     MAIN_FILE,
     METADATA_FILE,
-    file_sha256,
     metadata_checksum_problem,
     metadata_checksum_recorded,
     read_metadata,
     space_json,
 )
 from pomdp_plan_bench.errors import DatasetCardError, DatasetVerificationError, DataSourceError
+from pomdp_plan_bench.fileio import file_sha256
 
 
 @dataclass

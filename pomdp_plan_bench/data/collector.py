@@ -4,9 +4,10 @@ How a build runs:
 
 1. The card fixes the shards: shard k holds episodes [k*shard_size, (k+1)*shard_size), episode i
    reset with seed `card.seed + i`. Workers only decide *who* builds a shard, never what is in it.
-2. Each shard is written to `<root>/<namespace>/.<name>-vN.partial/shards/shard-KKKKK.hdf5.PID.tmp`
+2. Each shard is written to a temporary file beside `<root>/<namespace>/.<name>-vN.partial/shards/shard-KKKKK.hdf5`
+   (`pomdp_plan_bench.fileio.atomic_path`: a hidden name ending in `.tmp`, unique to the writer)
    and renamed when complete, so a finished shard on disk is always whole. The `.partial` folder
-   is hidden, so Minari never lists it as a dataset. (`.tmp` names carry the writer's pid.)
+   is hidden, so Minari never lists it as a dataset.
 3. When every shard exists, the episodes are copied in order into `.partial/dataset/data/`
    (main_data.hdf5, then metadata.json), and that folder is renamed to the dataset's path. A
    dataset path therefore exists only for a complete dataset.
@@ -53,7 +54,6 @@ from pomdp_plan_bench.data.lock import close_inherited_locks, dataset_lock, publ
 from pomdp_plan_bench.data.stats import ShardStats
 from pomdp_plan_bench.data.storage import (
     MAIN_FILE,
-    file_sha256,
     merge_shards,
     open_h5,
     space_json,
@@ -69,6 +69,7 @@ from pomdp_plan_bench.errors import (
     PomdpBenchError,
 )
 from pomdp_plan_bench.experts.base import Expert, make_expert
+from pomdp_plan_bench.fileio import atomic_path, atomic_write_bytes, atomic_write_text, file_sha256
 
 EXECUTORS: tuple[str, ...] = ("process", "ray")
 
@@ -191,19 +192,19 @@ def _die_with_parent(parent: int) -> None:
 
 
 def build_shard(card: DatasetCard, spec: EnvSpec, shard: int, out: Path) -> ShardResult:
-    """Collect shard `shard` of `card` into the HDF5 file `out` (written as out.tmp, then renamed).
+    """Collect shard `shard` of `card` into the HDF5 file `out` (written atomically: a temporary file, then renamed).
 
     This is the one function every executor runs; its output depends only on (card, shard).
     """
     start = time.perf_counter()
     out = Path(out)
-    # The pid in the name: a worker orphaned by a killed build never writes into the file a resumed build writes.
-    tmp = out.with_name(f"{out.name}.{os.getpid()}.tmp")
     env = gym.make(spec, disable_env_checker=True)
     stats, steps = None, 0
+    # The temporary name is unique per write: a worker orphaned by a killed build never writes into
+    # the file a resumed build writes.
     try:
         expert = _expert_for(card, env)
-        with open_h5(tmp, "w") as f:
+        with atomic_path(out) as tmp, open_h5(tmp, "w") as f:
             for i in card.shard_range(shard):  # one episode in memory at a time
                 episode = rollout(env, expert, card.episode_seed(i), card.episode_length)
                 if card.state_keys:
@@ -221,7 +222,6 @@ def build_shard(card: DatasetCard, spec: EnvSpec, shard: int, out: Path) -> Shar
             f.attrs["stats"] = json.dumps(stats.to_json())  # type: ignore[union-attr]
     finally:
         env.close()
-    os.replace(tmp, out)
     return ShardResult(shard, steps, time.perf_counter() - start)
 
 
@@ -333,10 +333,7 @@ def _run_shards_ray(card: DatasetCard, spec: EnvSpec, partial: Path, todo: list[
     while pending:
         done, pending = ray.wait(pending, num_returns=1)
         result, data = ray.get(done[0])
-        out = _shard_path(partial, result.shard)
-        tmp = out.with_name(f"{out.name}.{os.getpid()}.tmp")
-        tmp.write_bytes(data)
-        os.replace(tmp, out)
+        atomic_write_bytes(_shard_path(partial, result.shard), data)
         on_done(result)
 
 
@@ -394,9 +391,7 @@ def _collect_locked(card: DatasetCard, spec: EnvSpec, target: Path, workers: int
     for stale in (partial / "shards").glob("*.tmp"):  # half-written by a killed build; we hold the lock
         stale.unlink()
     if not build_json.exists():
-        tmp = build_json.with_name("build.json.tmp")
-        tmp.write_text(json.dumps(fingerprint))
-        os.replace(tmp, build_json)
+        atomic_write_text(build_json, json.dumps(fingerprint))
 
     todo = [s for s in range(card.num_shards) if not _shard_path(partial, s).exists()]
     reused = card.num_shards - len(todo)
@@ -463,9 +458,8 @@ def _assemble(card: DatasetCard, spec: EnvSpec, partial: Path, target: Path, ove
     data_dir = assembled / "data"
     data_dir.mkdir(parents=True)
     main = data_dir / MAIN_FILE
-    tmp_main = data_dir / (MAIN_FILE + ".tmp")
-    num_episodes = merge_shards(shard_files, tmp_main)
-    os.replace(tmp_main, main)
+    with atomic_path(main) as tmp_main:
+        num_episodes = merge_shards(shard_files, tmp_main)
     # The merged file must hold exactly the card's episodes before anything is published or advised.
     with open_h5(main, "r") as f:
         merged_steps = int(sum(int(f[g].attrs["total_steps"]) for g in f))

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +36,7 @@ import numpy as np
 
 from pomdp_plan_bench.data.episodes import Episode
 from pomdp_plan_bench.errors import DataSourceError
+from pomdp_plan_bench.fileio import atomic_write_bytes
 
 MAIN_FILE = "main_data.hdf5"
 METADATA_FILE = "metadata.json"
@@ -111,15 +111,6 @@ def merge_shards(shard_files: list[Path], out: Path) -> int:
     return n
 
 
-def file_sha256(path: Path) -> str:
-    """sha256 (hex) of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 22), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 _ZEROS = "0" * 64
 CHECKSUM_SCHEME = 2  # 1: main_data.hdf5 only (no `scheme` key); 2: also metadata.json, by metadata_sha256
 _SCHEME_1_KEYS = {"algorithm", "file", "sha256", "size_bytes"}
@@ -135,9 +126,7 @@ def write_metadata(data_dir: Path, metadata: dict) -> None:
     metadata["pomdp_plan_bench"]["checksum"].update(scheme=CHECKSUM_SCHEME, metadata_sha256=_ZEROS)
     raw = json.dumps(metadata, sort_keys=False).encode()
     raw = raw.replace(_metadata_field(_ZEROS), _metadata_field(hashlib.sha256(raw).hexdigest()), 1)
-    tmp = data_dir / (METADATA_FILE + ".tmp")
-    tmp.write_bytes(raw)
-    os.replace(tmp, data_dir / METADATA_FILE)
+    atomic_write_bytes(data_dir / METADATA_FILE, raw)
 
 
 def metadata_checksum_problem(data_dir: Path) -> str | None:

@@ -30,6 +30,7 @@ import gymnasium
 
 import pomdp_plan_bench
 from pomdp_plan_bench.errors import AgentError, InvalidEnvArgument
+from pomdp_plan_bench.fileio import file_sha256
 from pomdp_plan_bench.scoring.agent_process import AgentClient, AgentFailure, Limits
 from pomdp_plan_bench.scoring.aggregate import summarize
 from pomdp_plan_bench.scoring.episodes import (
@@ -43,7 +44,6 @@ from pomdp_plan_bench.scoring.loading import (
     LoadedAgent,
     build_agent,
     check_checkpoint,
-    file_sha256,
     load_agent,
     resolve_agent,
 )

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pomdp_plan_bench.errors import LeaderboardError, TamperedResult
+from pomdp_plan_bench.fileio import atomic_path, atomic_write_text
 from pomdp_plan_bench.scoring.formatting import mean_se
 from pomdp_plan_bench.scoring.results import SCHEMA, MetricSummary, load_result
 from pomdp_plan_bench.scoring.splits import check_same_version
@@ -266,18 +267,17 @@ def to_figure(entries: list[Entry], path: str | Path) -> Path:
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        with atomic_path(path, keep_suffix=True) as tmp:
+            fig.savefig(tmp, dpi=100)
+    finally:
+        plt.close(fig)
     return path
 
 
 def _write(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    atomic_write_text(path, text)
 
 
 def write_leaderboard(results: list[str | Path], markdown: str | Path | None = None, csv_path: str | Path | None = None,

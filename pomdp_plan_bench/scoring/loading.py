@@ -1,7 +1,6 @@
 """Resolve an agent string (a reference name or "module:factory") into a ready agent."""
 from __future__ import annotations
 
-import hashlib
 import importlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -107,17 +106,3 @@ def _import_factory(agent: str, target: str):
     if not callable(factory):
         raise AgentError(f"agent {agent!r}: {target} is a {type(factory).__name__}, not a callable factory.")
     return factory
-
-
-def file_sha256(path: str | Path) -> str:
-    """sha256 of a file, or of a folder's files (relative paths and bytes, in sorted order)."""
-    path = Path(path)
-    h = hashlib.sha256()
-    files = [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
-    for f in files:
-        if path.is_dir():
-            h.update(str(f.relative_to(path)).encode() + b"\0")
-        with open(f, "rb") as fh:
-            for block in iter(lambda: fh.read(1 << 20), b""):
-                h.update(block)
-    return h.hexdigest()

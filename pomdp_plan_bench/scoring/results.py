@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from pomdp_plan_bench.errors import DataSourceError, TamperedResult
+from pomdp_plan_bench.fileio import atomic_write_text
 
 SCHEMA = "pomdp-plan-bench/score/v2"
 SCHEMA_V1 = "pomdp-plan-bench/score/v1"  # no digest, no protocol field: read, checked for consistency
@@ -98,13 +99,7 @@ class ScoreResult:
         if path.is_dir():
             raise DataSourceError(f"--out {path} is a directory; name a file, e.g. {path / 'result.json'}.")
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        try:
-            tmp.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
-        return path
+        return atomic_write_text(path, json.dumps(self.to_dict(), indent=2) + "\n")
 
 
 def _canonical(data: dict) -> bytes:

@@ -28,7 +28,6 @@ import copy
 import csv
 import json
 import math
-import os
 import sys
 import time
 from collections.abc import Iterator
@@ -53,6 +52,7 @@ from pomdiffuser.training.distributed import Ranks, rank_device, start_process_g
 from pomdiffuser.training.run_folder import check_run_start
 from pomdp_plan_bench.data.windows import WindowBatch
 from pomdp_plan_bench.errors import DistributedTrainingError, InvalidTrainConfig
+from pomdp_plan_bench.fileio import atomic_path
 
 MODEL_FILE = "model.pt"
 STATE_FILE = "train_state.pt"
@@ -214,9 +214,8 @@ def _gather(obj: Any, ranks: Ranks) -> list:
 
 
 def _save(blob: dict, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(blob, tmp)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        torch.save(blob, tmp)
 
 
 def _read_log(path: Path, upto: int) -> list[dict]:
@@ -233,12 +232,10 @@ def _write_log(path: Path, rows: list[dict]) -> None:
     fields = list(rows[0].keys())
     for r in rows:
         fields += [k for k in r if k not in fields]
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", newline="") as f:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields)
         w.writeheader()
         w.writerows(rows)
-    os.replace(tmp, path)
 
 
 def model_for_data(model_cfg: ModelConfig, data_cfg: DataConfig, data: TrainingData) -> PlanningModel:

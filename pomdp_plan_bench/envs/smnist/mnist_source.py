@@ -23,14 +23,14 @@ from __future__ import annotations
 import gzip
 import importlib.util
 import os
-import tempfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from pomdp_plan_bench.errors import DataSourceError, InvalidEnvArgument
+from pomdp_plan_bench.errors import DataSourceError, InvalidArgument, InvalidEnvArgument
+from pomdp_plan_bench.fileio import atomic_path, atomic_write_bytes
 
 SPLITS: tuple[str, ...] = ("train", "validation", "test")
 SPLIT_SEED = 20_250_101  # fixes the embedded train/test split and every validation carve-out
@@ -185,9 +185,10 @@ def _load_embedded(cache: Path) -> MnistData:
         images, labels = _parse_embedded_csv(csv)
         try:
             cache.mkdir(parents=True, exist_ok=True)
-            _save_npy_atomic(img_path, images)
-            _save_npy_atomic(lab_path, labels)
-        except OSError:
+            for path, array in ((img_path, images), (lab_path, labels)):
+                with atomic_path(path) as tmp, open(tmp, "wb") as f:
+                    np.save(f, array)
+        except (OSError, InvalidArgument):
             pass  # an unwritable cache only costs speed (0.1 s a load), never correctness
     test_idx, pool_idx = _stratified_take(labels, lambda n: EMBEDDED_TEST_PER_CLASS, salt=0)
     return MnistData(pool_images=images[pool_idx], pool_labels=labels[pool_idx],
@@ -210,19 +211,6 @@ def _parse_embedded_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
     labels = table[:, -1].astype(np.uint8)
     _check_digits(images, labels, path)
     return images, labels
-
-
-def _save_npy_atomic(path: Path, array: np.ndarray) -> None:
-    """np.save to a temporary name in the same folder, then rename (no half-written cache files)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.save(f, array)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a shared cache should be readable
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _check_digits(images: np.ndarray, labels: np.ndarray, path: Path) -> None:
@@ -283,7 +271,4 @@ def write_idx(path: Path, array: np.ndarray) -> None:
     """Write a uint8 array as an IDX file (gzipped if the name ends in .gz); used by tests and tools."""
     array = np.ascontiguousarray(array, dtype=np.uint8)
     blob = bytes([0, 0, 0x08, array.ndim]) + np.asarray(array.shape, dtype=">u4").tobytes() + array.tobytes()
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    with os.fdopen(fd, "wb") as f:
-        f.write(gzip.compress(blob) if path.suffix == ".gz" else blob)
-    os.replace(tmp, path)
+    atomic_write_bytes(path, gzip.compress(blob) if path.suffix == ".gz" else blob)
