@@ -16,7 +16,8 @@ class _OneLineErrors(TyperGroup):
         try:
             return super().invoke(ctx)
         except PomdpBenchError as error:
-            typer.echo(f"error: {error}", err=True)
+            line = " ".join(str(error).split()) or type(error).__name__  # a message written over lines stays one
+            typer.echo(f"error: {line}", err=True)
             raise typer.Exit(2) from None
 
 

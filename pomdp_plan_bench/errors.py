@@ -1,4 +1,8 @@
-"""The package's exception types. Messages name the bad value, what was expected and how to fix it."""
+"""The package's exception types. Messages name the bad value, what was expected and how to fix it.
+
+Each class names a domain (an env's arguments, a dataset, scoring, training, a command's
+arguments); raise the class of the domain the bad value belongs to, not the nearest existing one.
+"""
 from __future__ import annotations
 
 import gymnasium
@@ -9,7 +13,7 @@ class PomdpBenchError(Exception):
 
 
 class InvalidEnvArgument(PomdpBenchError, ValueError):
-    """An env kwarg has a bad value or is unknown."""
+    """An env kwarg has a bad value or is unknown, or an env id does not resolve to a registered env with a task."""
 
 
 class InvalidAction(PomdpBenchError, ValueError):
@@ -25,7 +29,19 @@ class EnvClosed(PomdpBenchError, RuntimeError):
 
 
 class InvalidArgument(PomdpBenchError, ValueError):
-    """A command or function argument out of range: a negative seed, fps 0, an output path that is a folder."""
+    """A command or function argument out of range: a negative seed, fps 0, an output path that is a folder,
+    no frames to write, a non-maze id for `play`."""
+
+
+class InvalidDataArgument(PomdpBenchError, ValueError):
+    """A data argument has a bad value: the window sampler's settings, `collect`'s workers or executor,
+    `offline_arrays`' episode count."""
+
+
+class InvalidScoreConfig(PomdpBenchError, ValueError):
+    """A scoring setting has a bad value: a `ScoreConfig` field or `pomdp-bench score` option (episodes,
+    workers, executor, address, time and memory limits, the secret seed), or more episodes than the
+    public test split holds without `allow_repeat`."""
 
 
 class RunFolderError(PomdpBenchError, ValueError):

@@ -22,7 +22,7 @@ from typing import Any, TextIO
 import gymnasium
 import numpy as np
 
-from pomdp_plan_bench.errors import InvalidArgument, InvalidEnvArgument, TerminalRequired
+from pomdp_plan_bench.errors import InvalidArgument, TerminalRequired
 
 UP, DOWN, LEFT, RIGHT = "\x1b[A", "\x1b[B", "\x1b[D", "\x1b[C"
 QUIT = "q"
@@ -106,7 +106,7 @@ def draw_frame(observation: dict, header: str, state: dict | None = None, show_m
     lines += _beside(color_blocks(view, big_w, big_h, centre), color_blocks(goal, big_w, big_h), v * big_w)
     if show_map:
         if state is None:
-            raise InvalidEnvArgument("draw_frame: show_map=True needs the hidden state (make the env with expose_state=True).")
+            raise InvalidArgument("draw_frame: show_map=True needs the hidden state (make the env with expose_state=True).")
         agent = tuple(int(x) for x in np.asarray(state["agent"]))
         target = tuple(int(x) for x in np.asarray(state["goal"]))
         lines += ["", "map (@ you, G goal)"]
@@ -177,8 +177,8 @@ def play(env_id: str, seed: int = 0, keys: Iterable[str] | None = None, show_map
     space = env.observation_space
     if not (isinstance(space, gymnasium.spaces.Dict) and set(space.spaces) == {"view", "goal"}):
         env.close()
-        raise InvalidEnvArgument(f"play: {env_id!r} is not a MemoryMaze2D id; play supports the mazes "
-                                 f"(e.g. MemoryMaze2D-9x9-v0), whose views can be drawn as blocks.")
+        raise InvalidArgument(f"play: {env_id!r} is not a MemoryMaze2D id; play supports the mazes "
+                              f"(e.g. MemoryMaze2D-9x9-v0), whose views can be drawn as blocks.")
     clear = _CLEAR if interactive else ""
     delay = (0.03 if interactive else 0.0) if context_delay is None else context_delay
     try:

@@ -25,7 +25,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from pomdp_plan_bench.errors import InvalidArgument, InvalidEnvArgument
+from pomdp_plan_bench.errors import InvalidArgument
 from pomdp_plan_bench.fileio import atomic_path
 from pomdp_plan_bench.play import check_seed, env_spec
 from pomdp_plan_bench.scoring.harness import episode_agent_seed, make_task_spec, validate_plan
@@ -121,7 +121,7 @@ def save_gif(frames: list[np.ndarray], path: str | Path, fps: float = 8.0) -> Pa
 
     check_gif_args(path, fps)
     if not frames:
-        raise InvalidEnvArgument(f"save_gif: no frames to write to {path}; record at least one step.")
+        raise InvalidArgument(f"save_gif: no frames to write to {path}; record at least one step.")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
@@ -203,7 +203,7 @@ def record_episode(env_id: str, seed: int = 0, agent: str = "oracle", checkpoint
     episode early (for quick pictures). The first frame is the observation after the context.
     """
     if every < 1:
-        raise InvalidEnvArgument(f"every={every}: keep a frame every k >= 1 steps.")
+        raise InvalidArgument(f"every={every}: keep a frame every k >= 1 steps.")
     check_seed(seed)
     if max_frames is not None and (isinstance(max_frames, bool) or max_frames < 1):
         raise InvalidArgument(f"max_frames={max_frames}: keep at least 1 frame (e.g. --max-frames 300).")

@@ -70,3 +70,33 @@ def test_package_errors_are_mapped_to_one_line_in_one_place():
     assert result.exit_code == 2 and result.output.strip() == "error: card x.toml is broken; fix it"
     result = CliRunner().invoke(app, ["other"])
     assert result.exit_code == 1 and isinstance(result.exception, ValueError)
+
+
+def _error_classes() -> list[type]:
+    from pomdp_plan_bench import errors
+
+    found = [c for c in vars(errors).values() if isinstance(c, type) and issubclass(c, errors.PomdpBenchError)]
+    assert {"InvalidEnvArgument", "InvalidDataArgument", "InvalidScoreConfig", "InvalidTrainConfig"} <= {
+        c.__name__ for c in found}
+    return found
+
+
+@pytest.mark.parametrize("error", _error_classes(), ids=lambda c: c.__name__)
+def test_every_domain_error_is_one_line_and_exit_2(error):
+    import typer
+
+    from pomdp_plan_bench.cli import _OneLineErrors
+
+    app = typer.Typer(cls=_OneLineErrors)
+
+    @app.command("boom")
+    def boom() -> None:
+        raise error(f"{error.__name__}: x=3 is bad;\n  use x=4")
+
+    @app.command("other")
+    def other() -> None:
+        pass
+
+    result = CliRunner().invoke(app, ["boom"])
+    assert result.exit_code == 2, result.output
+    assert result.output.strip() == f"error: {error.__name__}: x=3 is bad; use x=4"

@@ -65,7 +65,8 @@ from pomdp_plan_bench.errors import (
     DatasetExistsError,
     DatasetVerificationError,
     DatasetWriteError,
-    InvalidEnvArgument,
+    ExecutorError,
+    InvalidDataArgument,
     PomdpBenchError,
 )
 from pomdp_plan_bench.experts.base import Expert, make_expert
@@ -210,8 +211,8 @@ def build_shard(card: DatasetCard, spec: EnvSpec, shard: int, out: Path) -> Shar
                 if card.state_keys:
                     missing = set(card.state_keys) - set(episode.state)
                     if missing:
-                        raise InvalidEnvArgument(f"card {card.name}: state_keys {sorted(missing)} are not in the env's "
-                                                 f"info['state'] (it has {sorted(episode.state)}); fix state_keys.")
+                        raise DatasetCardError(f"card {card.name}: state_keys {sorted(missing)} are not in the env's "
+                                               f"info['state'] (it has {sorted(episode.state)}); fix state_keys.")
                     episode.state = {k: episode.state[k] for k in card.state_keys}
                 write_episode(f, i, episode, card.compression)
                 s = ShardStats.of_episodes([episode], env.observation_space, env.action_space)
@@ -321,7 +322,7 @@ def _run_shards_ray(card: DatasetCard, spec: EnvSpec, partial: Path, todo: list[
     try:
         import ray
     except ImportError:
-        raise InvalidEnvArgument("executor='ray' needs Ray: pip install 'pomdp-plan-bench[ray]'.") from None
+        raise ExecutorError("executor='ray' needs Ray: pip install 'pomdp-plan-bench[ray]'.") from None
     if not ray.is_initialized():
         if address:  # an existing cluster: it decides its own resources
             ray.init(address=address, log_to_driver=False)
@@ -350,9 +351,9 @@ def collect(card: DatasetCard, workers: int = 1, overwrite: bool = False, execut
     wait: if another process is building this id, wait for it (else DatasetBusyError at once).
     """
     if workers < 1:
-        raise InvalidEnvArgument(f"workers={workers} must be >= 1.")
+        raise InvalidDataArgument(f"workers={workers} must be >= 1.")
     if executor not in EXECUTORS:
-        raise InvalidEnvArgument(f"executor={executor!r} is not one of {EXECUTORS}.")
+        raise InvalidDataArgument(f"executor={executor!r} is not one of {EXECUTORS}.")
     spec = collection_spec(card)
     _check_env_and_expert(card)
     try:

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from pomdp_plan_bench.data.flat import flatten_observations, obs_keys
-from pomdp_plan_bench.errors import InvalidEnvArgument
+from pomdp_plan_bench.errors import InvalidDataArgument
 
 
 @dataclass(frozen=True)
@@ -48,8 +48,8 @@ def offline_arrays(dataset: Any, episodes: int | None = None, exclude: tuple[str
     total = dataset.total_episodes
     if episodes is not None and (isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer))
                                  or not 1 <= episodes <= total):
-        raise InvalidEnvArgument(f"offline_arrays: episodes={episodes!r} is not an int in [1, {total}]; "
-                                 f"{dataset.spec.dataset_id} holds {total} episodes (None takes them all).")
+        raise InvalidDataArgument(f"offline_arrays: episodes={episodes!r} is not an int in [1, {total}]; "
+                                  f"{dataset.spec.dataset_id} holds {total} episodes (None takes them all).")
     space = dataset.observation_space
     keys = obs_keys(space, exclude)
     indices = list(range(total if episodes is None else int(episodes)))

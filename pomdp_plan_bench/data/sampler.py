@@ -47,7 +47,7 @@ import numpy as np
 
 from pomdp_plan_bench.data.flat import common_dtype, flatten_observations, obs_keys
 from pomdp_plan_bench.data.windows import WindowBatch
-from pomdp_plan_bench.errors import DataSourceError, InvalidEnvArgument
+from pomdp_plan_bench.errors import DataSourceError, InvalidDataArgument, PomdpBenchError
 
 GOALS: tuple[str, ...] = ("hindsight", "dataset", "none")
 PLAN_STARTS: tuple[str, ...] = ("any", "new_goal")
@@ -110,7 +110,7 @@ def load_arrays(source: Any, episodes: range | list[int] | None = None, goal_key
     data = _data_path(source)
     try:
         return _load_arrays(data, MinariStorage.read(data), episodes, goal_key)
-    except (DataSourceError, InvalidEnvArgument, MemoryError):
+    except (PomdpBenchError, MemoryError):
         raise
     except Exception as e:  # noqa: BLE001 — Minari/h5py fail in many ways on a damaged dataset; name it once
         raise DataSourceError(f"the dataset at {data.parent} cannot be read ({type(e).__name__}: {e}); check it with "
@@ -158,23 +158,23 @@ class WindowSampler:
                  min_context: int = 1, goal: str = "hindsight", stop_at_goal: bool = False,
                  plan_starts: str = "any", plan_reaches_goal: bool = False) -> None:
         if context_length < 1 or plan_horizon < 1:
-            raise InvalidEnvArgument(f"context_length={context_length} and plan_horizon={plan_horizon} must be >= 1.")
+            raise InvalidDataArgument(f"context_length={context_length} and plan_horizon={plan_horizon} must be >= 1.")
         if not 0 <= min_context <= context_length:
-            raise InvalidEnvArgument(f"min_context={min_context} must lie in [0, context_length={context_length}].")
+            raise InvalidDataArgument(f"min_context={min_context} must lie in [0, context_length={context_length}].")
         if goal not in GOALS:
-            raise InvalidEnvArgument(f"goal={goal!r} is not one of {GOALS}.")
+            raise InvalidDataArgument(f"goal={goal!r} is not one of {GOALS}.")
         if goal == "dataset" and arrays.goal_field is None:
-            raise InvalidEnvArgument("goal='dataset' but the observations have no goal field; use goal='hindsight' or 'none'.")
+            raise InvalidDataArgument("goal='dataset' but the observations have no goal field; use goal='hindsight' or 'none'.")
         if stop_at_goal and (goal != "dataset" or arrays.goal_columns is None):
-            raise InvalidEnvArgument(
+            raise InvalidDataArgument(
                 f"stop_at_goal=True needs goal='dataset' and observations with a goal field (got goal={goal!r}); "
                 "it cuts plans where the dataset's goal field changes.")
         if plan_starts not in PLAN_STARTS:
-            raise InvalidEnvArgument(f"plan_starts={plan_starts!r} is not one of {PLAN_STARTS}.")
+            raise InvalidDataArgument(f"plan_starts={plan_starts!r} is not one of {PLAN_STARTS}.")
         if plan_starts == "new_goal" and arrays.goal_field is None:
-            raise InvalidEnvArgument("plan_starts='new_goal' needs observations with a goal field; use plan_starts='any'.")
+            raise InvalidDataArgument("plan_starts='new_goal' needs observations with a goal field; use plan_starts='any'.")
         if plan_reaches_goal and not (stop_at_goal and plan_starts == "new_goal"):
-            raise InvalidEnvArgument(
+            raise InvalidDataArgument(
                 "plan_reaches_goal=True needs stop_at_goal=True and plan_starts='new_goal' (it keeps the plans from a "
                 f"fresh goal that reach it); got stop_at_goal={stop_at_goal}, plan_starts={plan_starts!r}.")
         self.stop_at_goal, self.plan_starts, self.plan_reaches_goal = stop_at_goal, plan_starts, plan_reaches_goal
@@ -187,7 +187,7 @@ class WindowSampler:
         # plan_starts="new_goal": the valid (episode, p) pairs, listed once
         self._starts = self._new_goal_starts() if plan_starts == "new_goal" else None
         if self.num_windows == 0:
-            raise InvalidEnvArgument(
+            raise InvalidDataArgument(
                 f"no episode is long enough for plan_horizon={plan_horizon} with min_context={min_context} "
                 f"(longest episode: {int(arrays.lengths.max(initial=0))} steps) and plan_starts={plan_starts!r}; lower them.")
 

@@ -29,7 +29,7 @@ from typing import Any
 import gymnasium
 
 import pomdp_plan_bench
-from pomdp_plan_bench.errors import AgentError, InvalidEnvArgument
+from pomdp_plan_bench.errors import AgentError, InvalidEnvArgument, InvalidScoreConfig
 from pomdp_plan_bench.fileio import file_sha256
 from pomdp_plan_bench.scoring.agent_process import AgentClient, AgentFailure, Limits
 from pomdp_plan_bench.scoring.aggregate import summarize
@@ -195,21 +195,21 @@ def hardware() -> dict[str, Any]:
 
 def _check_settings(config: ScoreConfig) -> None:
     if config.episodes < 1:
-        raise InvalidEnvArgument(f"episodes={config.episodes}: score at least 1 episode.")
+        raise InvalidScoreConfig(f"episodes={config.episodes}: score at least 1 episode.")
     if config.workers < 1:
-        raise InvalidEnvArgument(f"workers={config.workers}: use 1 or more worker processes.")
+        raise InvalidScoreConfig(f"workers={config.workers}: use 1 or more worker processes.")
     if config.executor not in EXECUTORS:
-        raise InvalidEnvArgument(f"executor={config.executor!r}: use one of {', '.join(EXECUTORS)}.")
+        raise InvalidScoreConfig(f"executor={config.executor!r}: use one of {', '.join(EXECUTORS)}.")
     if config.address is not None and config.executor != "ray":
-        raise InvalidEnvArgument(f"address={config.address!r} is a Ray cluster address: add --executor ray (executor='ray').")
+        raise InvalidScoreConfig(f"address={config.address!r} is a Ray cluster address: add --executor ray (executor='ray').")
     if config.replan_every is not None and config.replan_every < 1:
-        raise InvalidEnvArgument(f"replan_every={config.replan_every}: re-plan every k >= 1 steps, or leave it unset for open loop.")
+        raise InvalidScoreConfig(f"replan_every={config.replan_every}: re-plan every k >= 1 steps, or leave it unset for open loop.")
     for name in ("plan_timeout_s", "episode_timeout_s", "startup_timeout_s"):
         value = getattr(config, name)
         if value is not None and not value > 0:
-            raise InvalidEnvArgument(f"{name}={value}: a time limit must be > 0 seconds (or None for none).")
+            raise InvalidScoreConfig(f"{name}={value}: a time limit must be > 0 seconds (or None for none).")
     if config.agent_memory_mb is not None and config.agent_memory_mb < 64:
-        raise InvalidEnvArgument(f"agent_memory_mb={config.agent_memory_mb}: give the agent at least 64 MB.")
+        raise InvalidScoreConfig(f"agent_memory_mb={config.agent_memory_mb}: give the agent at least 64 MB.")
 
 
 def _episode_seeds(config: ScoreConfig, task: Task, spec_id: str, env_kwargs: dict,
@@ -218,7 +218,7 @@ def _episode_seeds(config: ScoreConfig, task: Task, spec_id: str, env_kwargs: di
     if secret is not None:
         return secret_episode_seeds(secret, config.episodes, task, spec_id, env_kwargs, public or 0)
     if public is not None and config.episodes > public and not config.allow_repeat:
-        raise InvalidEnvArgument(
+        raise InvalidScoreConfig(
             f"episodes={config.episodes}, but the public test split of {spec_id} holds {public} distinct episodes "
             f"(episode i uses test map / configuration i % {public}); score at most {public}, pass --allow-repeat to "
             f"reuse them with other starts, or use --secret-seed for fresh ones.")

@@ -15,7 +15,7 @@ import os
 import gymnasium
 import numpy as np
 
-from pomdp_plan_bench.errors import InvalidEnvArgument
+from pomdp_plan_bench.errors import InvalidScoreConfig
 from pomdp_plan_bench.scoring.tasks import Task
 
 SECRET_ENV = "POMDP_BENCH_SECRET_SEED"
@@ -42,7 +42,7 @@ def secret_episode_seeds(secret: str, episodes: int, task: Task, env_id: str, en
                          public: int) -> list[int]:
     """`episodes` reset seeds from the secret stream, each held out from train and validation."""
     if not secret:
-        raise InvalidEnvArgument("--secret-seed is empty; pass a long random string (e.g. `openssl rand -hex 16`).")
+        raise InvalidScoreConfig("--secret-seed is empty; pass a long random string (e.g. `openssl rand -hex 16`).")
     entropy = int.from_bytes(hashlib.sha256(b"pomdp-plan-bench/secret/" + secret.encode()).digest(), "big")
     stream = np.random.SeedSequence(entropy)
     check = gymnasium.make(env_id, **env_kwargs) if _uses_held_out(task) else None
@@ -60,7 +60,7 @@ def secret_episode_seeds(secret: str, episodes: int, task: Task, env_id: str, en
                     if not task.held_out(check, seed):
                         rejects += 1
                         if rejects > _MAX_REJECTS * episodes:
-                            raise InvalidEnvArgument(f"{env_id}: the task rejected {rejects} secret episodes as not held "
+                            raise InvalidScoreConfig(f"{env_id}: the task rejected {rejects} secret episodes as not held "
                                                      f"out; its held_out check cannot be met.")
                         continue
                 seeds.append(seed)

@@ -9,7 +9,7 @@ import pytest
 import pomdp_plan_bench.data as D
 from pomdp_plan_bench.data.offline import offline_arrays
 from pomdp_plan_bench.envs.maze.env import flatten_observation
-from pomdp_plan_bench.errors import InvalidEnvArgument
+from pomdp_plan_bench.errors import InvalidDataArgument
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -60,5 +60,5 @@ def test_exclude_and_episodes(dataset) -> None:
 
 @pytest.mark.parametrize("bad", [0, 4, 1.5, True])
 def test_bad_episode_count_names_the_range(dataset, bad) -> None:
-    with pytest.raises(InvalidEnvArgument, match=r"episodes=.*\[1, 3\]"):
+    with pytest.raises(InvalidDataArgument, match=r"episodes=.*\[1, 3\]"):
         offline_arrays(dataset, episodes=bad)

@@ -1,5 +1,6 @@
 import json
 import os
+import sys
 
 import gymnasium as gym
 import minari
@@ -10,7 +11,7 @@ import pomdp_plan_bench.data.collector as collect_mod
 from pomdp_plan_bench.data import collect, dataset_dir, find_card, load, load_stats
 from pomdp_plan_bench.data.collector import build_shard, collection_spec
 from pomdp_plan_bench.data.episodes import rollout
-from pomdp_plan_bench.errors import DatasetExistsError
+from pomdp_plan_bench.errors import DatasetExistsError, ExecutorError
 from pomdp_plan_bench.experts.base import make_expert
 
 
@@ -186,3 +187,9 @@ def test_ray_executor_same_bytes(minari_root, cards, tmp_path):
     finally:
         ray.shutdown()
     assert result.sha256 == reference
+
+
+def test_collect_on_ray_without_ray_is_an_executor_error(cards, monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
+    with pytest.raises(ExecutorError, match=r"needs Ray: pip install 'pomdp-plan-bench\[ray\]'"):
+        collect_mod._run_shards_ray(find_card("fake-test"), None, tmp_path, [0], 1, None, lambda r: None)

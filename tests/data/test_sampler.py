@@ -11,7 +11,7 @@ from pomdp_plan_bench.data import (
     find_card,
     load_arrays,
 )
-from pomdp_plan_bench.errors import InvalidEnvArgument
+from pomdp_plan_bench.errors import InvalidDataArgument
 
 
 @pytest.fixture
@@ -82,11 +82,11 @@ def test_goal_options(arrays):
 
 
 def test_bad_arguments(arrays):
-    with pytest.raises(InvalidEnvArgument, match="plan_horizon=40"):
+    with pytest.raises(InvalidDataArgument, match="plan_horizon=40"):
         WindowSampler(arrays, 10, 40)
-    with pytest.raises(InvalidEnvArgument, match="goal='future'"):
+    with pytest.raises(InvalidDataArgument, match="goal='future'"):
         WindowSampler(arrays, 10, 4, goal="future")
-    with pytest.raises(InvalidEnvArgument, match="min_context=11"):
+    with pytest.raises(InvalidDataArgument, match="min_context=11"):
         WindowSampler(arrays, 10, 4, min_context=11)
 
 
@@ -178,19 +178,19 @@ def test_plan_reaches_goal_keeps_the_plans_that_end_on_their_goal():
     reached = WindowSampler(arrays, 4, 7, seed=0, min_context=0, plan_reaches_goal=True, **kw).window_starts(400)
     assert (1, 0) in set(zip(*(x.tolist() for x in both))) and (0, 0) in set(zip(*(x.tolist() for x in reached)))
     assert (1, 0) not in set(zip(*(x.tolist() for x in reached)))
-    with pytest.raises(InvalidEnvArgument, match="no episode is long enough"):
+    with pytest.raises(InvalidDataArgument, match="no episode is long enough"):
         WindowSampler(arrays, 4, 6, seed=0, plan_reaches_goal=True, **kw)  # 6 steps to each goal: none within 5
-    with pytest.raises(InvalidEnvArgument, match="plan_reaches_goal=True needs stop_at_goal=True"):
+    with pytest.raises(InvalidDataArgument, match="plan_reaches_goal=True needs stop_at_goal=True"):
         WindowSampler(arrays, 4, 7, goal="dataset", plan_starts="new_goal", plan_reaches_goal=True)
 
 
 def test_goal_window_options_need_a_goal_field(arrays):
-    with pytest.raises(InvalidEnvArgument, match="stop_at_goal=True needs goal='dataset'"):
+    with pytest.raises(InvalidDataArgument, match="stop_at_goal=True needs goal='dataset'"):
         WindowSampler(arrays, 10, 4, goal="hindsight", stop_at_goal=True)
-    with pytest.raises(InvalidEnvArgument, match="plan_starts='first'"):
+    with pytest.raises(InvalidDataArgument, match="plan_starts='first'"):
         WindowSampler(arrays, 10, 4, plan_starts="first")
     no_goal = dataclasses.replace(goal_arrays(), goal_field=None, goal_columns=None)
-    with pytest.raises(InvalidEnvArgument, match="plan_starts='new_goal' needs observations with a goal field"):
+    with pytest.raises(InvalidDataArgument, match="plan_starts='new_goal' needs observations with a goal field"):
         WindowSampler(no_goal, 4, 3, goal="none", plan_starts="new_goal")
 
 

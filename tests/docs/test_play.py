@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import pomdp_plan_bench  # noqa: F401
-from pomdp_plan_bench.errors import InvalidEnvArgument, TerminalRequired
+from pomdp_plan_bench.errors import InvalidArgument, TerminalRequired
 from pomdp_plan_bench.play import DOWN, LEFT, QUIT, RIGHT, UP, color_blocks, draw_frame, key_action, play, tokenize
 
 ENV = "MemoryMaze2D-9x9-v0"
@@ -75,7 +75,7 @@ def test_draw_frame_needs_state_for_the_map() -> None:
     env = gymnasium.make(ENV)
     obs, _ = env.reset(seed=0)
     assert "view" in draw_frame(obs, "header") and "map" not in draw_frame(obs, "header")
-    with pytest.raises(InvalidEnvArgument, match="expose_state"):
+    with pytest.raises(InvalidArgument, match="expose_state"):
         draw_frame(obs, "header", state=None, show_map=True)
 
 
@@ -88,7 +88,7 @@ def test_play_without_a_terminal_fails_clearly() -> None:
 
 
 def test_play_refuses_non_maze_ids() -> None:
-    with pytest.raises(InvalidEnvArgument, match="MemoryMaze2D"):
+    with pytest.raises(InvalidArgument, match="MemoryMaze2D"):
         play("SMNIST-v0", keys=[], out=io.StringIO())
 
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import pomdp_plan_bench  # noqa: F401
-from pomdp_plan_bench.errors import AgentError, InvalidEnvArgument
+from pomdp_plan_bench.errors import AgentError, InvalidArgument
 from pomdp_plan_bench.render_episode import record_episode, render_episode, save_gif
 from pomdp_plan_bench.scoring.harness import ScoreConfig, score
 
@@ -42,7 +42,7 @@ def test_every_and_max_frames() -> None:
     assert rec.steps == 784 and len(rec.frames) == 1 + 7 + 1  # step 0, every 100th, the last
     capped = record_episode("SMNIST-v0", seed=0, agent="oracle", every=100, max_frames=3)
     assert len(capped.frames) == 3 and capped.steps == 784
-    with pytest.raises(InvalidEnvArgument, match="every"):
+    with pytest.raises(InvalidArgument, match="every"):
         record_episode("SMNIST-v0", every=0)
 
 
@@ -73,7 +73,7 @@ def test_gif_is_written_atomically(tmp_path: Path) -> None:
     with Image.open(out) as im:
         assert im.format == "GIF" and im.n_frames == len(rec.frames)
     assert [p.name for p in out.parent.iterdir()] == ["ep.gif"]  # no temporary file left
-    with pytest.raises(InvalidEnvArgument, match="no frames"):
+    with pytest.raises(InvalidArgument, match="no frames"):
         save_gif([], tmp_path / "empty.gif")
 
 

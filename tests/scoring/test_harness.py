@@ -4,7 +4,7 @@ import gymnasium
 import numpy as np
 import pytest
 
-from pomdp_plan_bench.errors import AgentError, InvalidEnvArgument
+from pomdp_plan_bench.errors import AgentError, InvalidScoreConfig
 from pomdp_plan_bench.scoring.harness import (
     ScoreConfig,
     format_table,
@@ -256,7 +256,7 @@ def make(task, checkpoint, seed):
 
 def test_bad_run_settings(fake_id, no_cards):
     for kw in ({"episodes": 0}, {"workers": 0}, {"replan_every": 0}):
-        with pytest.raises(InvalidEnvArgument):
+        with pytest.raises(InvalidScoreConfig):
             score(_cfg(fake_id, "random", **kw))
 
 

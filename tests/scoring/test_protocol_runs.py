@@ -9,7 +9,7 @@ import pytest
 from typer.testing import CliRunner
 
 from pomdp_plan_bench.cli import app
-from pomdp_plan_bench.errors import AgentError, DatasetCardError, InvalidEnvArgument, SplitLeak
+from pomdp_plan_bench.errors import AgentError, DatasetCardError, InvalidScoreConfig, SplitLeak
 from pomdp_plan_bench.scoring.harness import ScoreConfig, score, score_to_file
 
 MAZE = "MemoryMaze2D-9x9-v0"
@@ -86,10 +86,10 @@ def test_the_checkpoint_names_its_training_data_and_it_is_checked(tmp_path, agen
 
 
 def test_episodes_beyond_the_public_test_maps_need_allow_repeat(no_cards):
-    with pytest.raises(InvalidEnvArgument, match="holds 100 distinct episodes.*--allow-repeat"):
+    with pytest.raises(InvalidScoreConfig, match="holds 100 distinct episodes.*--allow-repeat"):
         score(ScoreConfig(env_id=MAZE, agent="random", episodes=101))
     assert len(score(ScoreConfig(env_id=MAZE, agent="random", episodes=101, allow_repeat=True)).episodes) == 101
-    with pytest.raises(InvalidEnvArgument, match="holds 32"):
+    with pytest.raises(InvalidScoreConfig, match="holds 32"):
         score(ScoreConfig(env_id="BlindColorMatching-v0", agent="random", episodes=33))
 
 
