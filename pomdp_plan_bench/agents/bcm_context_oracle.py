@@ -286,7 +286,7 @@ class BCMContextOracle:
 
     def _continue(self, layout: Layout, actions: np.ndarray, current: np.ndarray, expert: BcmExpert,
                   feed: _Feed) -> np.ndarray:
-        if self._scene is None:  # one scene per agent, soft-reset per plan: making one costs ~30 ms
+        if self._scene is None:  # one scene per agent, soft-reset per plan: making one is slow
             self._scene = Scene()
         scene = self._scene
         scene.set_layout(layout)

@@ -74,17 +74,3 @@ def rollout(env: gym.Env, expert: Expert, seed: int, episode_length: int) -> Epi
         truncations=np.asarray(truncs, dtype=bool),
         state=_stack_state(states),
     )
-
-
-def episodes_equal(a: Episode, b: Episode) -> bool:
-    """Exact equality of two episodes (used to prove a fast path equals stepping the env)."""
-    def same(x: Any, y: Any) -> bool:
-        if isinstance(x, dict):
-            return isinstance(y, dict) and x.keys() == y.keys() and all(same(x[k], y[k]) for k in x)
-        x, y = np.asarray(x), np.asarray(y)
-        return x.shape == y.shape and x.dtype == y.dtype and bool(np.array_equal(x, y))
-
-    return a.seed == b.seed and all(
-        same(getattr(a, f), getattr(b, f))
-        for f in ("observations", "actions", "rewards", "terminations", "truncations", "state")
-    )

@@ -18,14 +18,6 @@ def obs_keys(space: gym.Space, exclude: tuple[str, ...] = ()) -> list[str | None
     return [None]
 
 
-def flat_dim(space: gym.Space, keys: list[str | None] | None = None) -> int:
-    """D, the length of a flattened observation made of `keys` (all keys by default)."""
-    keys = obs_keys(space) if keys is None else keys
-    if isinstance(space, gym.spaces.Dict):
-        return int(sum(np.prod(space.spaces[k].shape, dtype=int) for k in keys))
-    return int(np.prod(space.shape, dtype=int))
-
-
 def common_dtype(space: gym.Space, keys: list[str | None] | None = None) -> np.dtype:
     """The dtype that holds every flattened key without loss: uint8 stays uint8 (4x less memory)."""
     keys = obs_keys(space) if keys is None else keys

@@ -248,7 +248,7 @@ class WindowSampler:
         mask = rel_ctx >= 0  # (B, L)
         rel_ctx = np.maximum(rel_ctx, 0)
         rel_plan = p[:, None] + np.arange(self.H)  # (B, H)
-        # np.take, not a[idx]: about 3x faster for row gathers of a 2-d array.
+        # np.take, not a[idx]: the faster row gather of a 2-d array (benchmarks/sampler_speed.py).
         ctx_obs = np.take(a.obs, a.obs_offsets[episode][:, None] + rel_ctx, axis=0)  # (B, L, D) in the stored dtype
         ctx_act = np.take(a.actions, a.act_offsets[episode][:, None] + rel_ctx, axis=0)
         ctx_obs[~mask] = 0  # zero the padding before the float cast: cheaper on uint8
@@ -257,7 +257,7 @@ class WindowSampler:
         plan_act = np.take(a.actions, a.act_offsets[episode][:, None] + rel_plan, axis=0)
         if self.goal == "hindsight":
             # fancy indexing, not np.take: hindsight / goal_field are column views of `obs`, and np.take
-            # copies a strided view whole first (1.2 s for a 10 M-step dataset; measured)
+            # would copy the whole strided view first, on every batch
             goal = a.hindsight[a.obs_offsets[episode] + p + self.H]  # o_{p+H}
         elif self.goal == "dataset":
             goal = a.goal_field[a.obs_offsets[episode] + p]

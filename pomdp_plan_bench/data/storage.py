@@ -56,7 +56,7 @@ def _filters(compression: str, dtype: np.dtype) -> dict:
         return {}
     opts: dict[str, Any] = {"compression": compression}
     if compression == "gzip":
-        opts["compression_opts"] = 6  # zlib's default; level 4 is 2-3x larger on these repetitive arrays
+        opts["compression_opts"] = 6  # zlib's default, fixed: the bytes, and so the cards' checksums, depend on it
     if dtype.itemsize > 1:
         opts["shuffle"] = True  # byte-shuffle: the high bytes of small ints/floats compress away
     return opts
@@ -142,7 +142,7 @@ def metadata_checksum_problem(data_dir: Path) -> str | None:
     if not isinstance(checksum, dict):
         return "pomdp_plan_bench.checksum is not a table"
     if set(checksum) == _SCHEME_1_KEYS:
-        return None  # built before metadata checksums
+        return None  # scheme 1 records no metadata checksum
     if checksum.get("scheme") != CHECKSUM_SCHEME or "metadata_sha256" not in checksum:
         return f"the checksum record {sorted(checksum)} is neither scheme 1 nor scheme {CHECKSUM_SCHEME} (with metadata_sha256)"
     digest = checksum["metadata_sha256"]

@@ -114,8 +114,6 @@ class Task:
                 "walker": self.walker}.get(role)
 
 
-TaskProtocol = Task  # the earlier name, kept for user code
-
 TaskSource = Task | Callable[[dict], Task] | str
 _TASKS: dict[str, TaskSource] = {}
 

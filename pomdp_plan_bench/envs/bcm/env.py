@@ -431,10 +431,10 @@ class BlindColorMatchingEnv(gym.Env):
         observations = [self._obs]
         snapshots = [self._snap]
         actions = []
-        # saveState costs ~6 ms (it serialises the world), a step ~0.2 ms: a checkpoint about every
+        # saveState serialises the world, so it costs many steps: a checkpoint about every
         # CHECKPOINT_EVERY steps, and at reset a short replay from the last one before T - horizon.
-        # Not while a held cube is still near the floor: restoring such a state was seen to differ
-        # from the run in the last bits (Bullet's contact caches), which the check at reset catches.
+        # Not while a held cube is still near the floor: restoring such a state can differ from the
+        # run in the last bits (Bullet's contact caches), which the check at reset catches.
         checkpoints: list[tuple[int, Checkpoint]] = []
         due = 0
         solved = False

@@ -26,8 +26,9 @@ from pomdp_plan_bench.envs.bcm.configurations import N_SPOTS, Configuration
 from pomdp_plan_bench.envs.bcm.kinematics import SPOT_XY, TIP_OFFSET, tool_down_ik
 
 CONTROL_HZ = 60
-# Layouts (episodes) a scene serves before the env makes a new one (~30 ms): without it RSS grows
-# ~2.5 KB a reset; with it, it levels off (tests/envs/test_bcm_env.py).
+# Layouts (episodes) a scene serves before the env makes a new one (slow beside a reset): Bullet
+# frees the bodies a layout makes only with its client, so without renewal RSS grows with every
+# reset (tests/envs/test_bcm_env.py holds it level).
 SCENE_RENEW_LAYOUTS = 1000
 SUBSTEPS = 4  # physics steps of 1/240 s per control step
 PHYSICS_DT = 1.0 / (CONTROL_HZ * SUBSTEPS)
@@ -152,7 +153,7 @@ class Scene:
         self.attached = -1
         self.grip: Grip | None = None
         self.layout: Layout | None = None
-        self.layouts_set = 0  # Bullet keeps ~0.8 KB per body made, freed only with the client (see set_layout)
+        self.layouts_set = 0  # Bullet keeps memory per body made, freed only with the client (see set_layout)
         # functools.partials bound once: BulletClient.__getattr__ builds a new one on every call
         self._step_sim = c.stepSimulation
         self._motors = c.setJointMotorControlArray
@@ -239,7 +240,7 @@ class Scene:
 
     # --- checkpoints ----------------------------------------------------------------------------
     def checkpoint(self) -> Checkpoint:
-        """Save the dynamic state in memory (saveState serialises the world: ~6 ms)."""
+        """Save the dynamic state in memory (saveState serialises the world: slow beside a step)."""
         return Checkpoint(self.client.saveState(), self.grip)
 
     def restore(self, checkpoint: Checkpoint) -> None:

@@ -293,7 +293,7 @@ class MemoryMaze2DEnv(gym.Env):
         cell, goal = self._cell, self._goal
         t = self._t = self._t + 1
         if self._explore:
-            # core.explore_step, inlined: the call alone costs ~8% of a step through gym.make.
+            # core.explore_step, inlined: a function call is a sizeable share of so short a step.
             nxt = self._rows[cell][action]
             if nxt == goal:
                 reward = 1.0

@@ -189,7 +189,7 @@ def _load_embedded(cache: Path) -> MnistData:
                 with atomic_path(path) as tmp, open(tmp, "wb") as f:
                     np.save(f, array)
         except (OSError, InvalidArgument):
-            pass  # an unwritable cache only costs speed (0.1 s a load), never correctness
+            pass  # an unwritable cache only costs speed (the CSV is parsed on every load), never correctness
     test_idx, pool_idx = _stratified_take(labels, lambda n: EMBEDDED_TEST_PER_CLASS, salt=0)
     return MnistData(pool_images=images[pool_idx], pool_labels=labels[pool_idx],
                      test_images=images[test_idx], test_labels=labels[test_idx],
