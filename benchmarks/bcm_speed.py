@@ -53,7 +53,7 @@ def expert_rate(episodes: int) -> None:
         obs, info = env.reset(seed=seed)
         expert = BcmExpert()
         expert.reset(env, seed=seed)
-        for t in range(env.max_episode_steps):
+        for t in range(env.max_episode_steps):  # noqa: B007 (t is the episode's length after the loop)
             obs, reward, terminated, truncated, info = env.step(expert.act(obs, info))
             if terminated or truncated:
                 break

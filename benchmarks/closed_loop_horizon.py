@@ -13,7 +13,6 @@ import argparse
 import os
 import tempfile
 
-
 from pomdp_plan_bench.registration import register
 from pomdp_plan_bench.scoring.harness import ScoreConfig, score
 

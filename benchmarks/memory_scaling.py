@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 import torch
+
 from pomdiffuser import (
     ActionSpec,
     DiffusionConfig,
@@ -41,7 +42,6 @@ from pomdiffuser import (
     TransformerDenoiserConfig,
     TransformerMemoryConfig,
 )
-
 from pomdp_plan_bench.fileio import atomic_path
 
 OBS_DIM, N_ACTIONS, HORIZON, D_MODEL = 27, 4, 32, 32  # a MemoryMaze-2D-like observation (3x3 RGB)

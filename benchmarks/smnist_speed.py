@@ -32,12 +32,12 @@ def main() -> None:
     for env_id in ("SMNIST-v0", "SMNIST-3.5k-v0", "SMNIST-6.2k-v0"):
         plan_env = gym.make(env_id).unwrapped
         explore_env = gym.make(env_id, mode="explore").unwrapped
-        reset_plan = _per_call(lambda i: plan_env.reset(seed=i), 200)
-        reset_explore = _per_call(lambda i: explore_env.reset(seed=i), 200)
+        reset_plan = _per_call(lambda i, env=plan_env: env.reset(seed=i), 200)
+        reset_explore = _per_call(lambda i, env=explore_env: env.reset(seed=i), 200)
         action = np.zeros(1, dtype=np.float32)
         explore_env.reset(seed=0)
         n_steps = explore_env.total_steps
-        step = _per_call(lambda i: explore_env.step(action), n_steps)
+        step = _per_call(lambda i, env=explore_env, a=action: env.step(a), n_steps)
         print(f"{env_id:15s} L={plan_env.context_length:5d}  reset plan {reset_plan * 1e3:.3f} ms  "
               f"reset explore {reset_explore * 1e3:.3f} ms  step {step * 1e6:.2f} us "
               f"({1 / step:,.0f} steps/s, unwrapped)")

@@ -85,13 +85,16 @@ def main() -> None:
               f"{'sum PSS MB':>11}")
         for arrays in a.arrays:
             if arrays == "mmap":  # the flat copy is written once, here, outside the measured runs
-                from pomdiffuser.training.data import mapped_arrays, resolve_card
                 from pomdiffuser.training.config import DataConfig
+                from pomdiffuser.training.data import mapped_arrays, resolve_card
 
                 mapped_arrays(resolve_card(DataConfig(a.card, 1, 1)).dataset_id)
             for nproc in a.ranks:
                 rows = run(nproc, arrays, a.card, a.steps, Path(tmp))
-                fmt = lambda k: "/".join(f"{r[k]:.0f}" for r in rows)  # noqa: E731
+
+                def fmt(k: str, rows: list[dict] = rows) -> str:
+                    return "/".join(f"{r[k]:.0f}" for r in rows)
+
                 print(f"{nproc:>5} {arrays:>7} {fmt('peak_rss_mb'):>17} {fmt('pss_mb'):>12} {fmt('private_mb'):>16} "
                       f"{sum(r['pss_mb'] for r in rows):>11.0f}", flush=True)
 

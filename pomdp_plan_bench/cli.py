@@ -1,16 +1,16 @@
 """The `pomdp-bench` command line. Each command parses, calls one library function and prints."""
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
-import click
 import typer
 from typer.core import TyperGroup
+
 
 class _OneLineErrors(TyperGroup):
     """Every command's package errors, in one place: one clear line on stderr (no traceback), exit 2."""
 
-    def invoke(self, ctx: click.Context) -> object:
+    def invoke(self, ctx: Any) -> Any:  # a click Context: click's own, or the copy newer typers vendor
         from pomdp_plan_bench.errors import PomdpBenchError
 
         try:
@@ -65,8 +65,8 @@ def collect_cmd(
                f"shards_built={r.shards_built} shards_reused={r.shards_reused} card={match}{' card-updated' if r.card_updated else ''}")
     if r.matches_card is False and not r.card_updated:
         # collect() publishes only a build whose merged file holds the card's episodes, so this one finished cleanly.
-        typer.echo(f"error: this build finished cleanly but differs from the card's canonical checksum; the env or the "
-                   f"writer changed. Bump the env's version, or refresh the card with --update-card.", err=True)
+        typer.echo("error: this build finished cleanly but differs from the card's canonical checksum; the env or the "
+                   "writer changed. Bump the env's version, or refresh the card with --update-card.", err=True)
         raise typer.Exit(1)
 
 
@@ -179,7 +179,7 @@ def leaderboard_cmd(
     markdown: str = typer.Option(None, help="write the Markdown leaderboard here"),
     csv: str = typer.Option(None, help="write the CSV (long format) here"),
     figure: str = typer.Option(None, help="write the PNG figure here"),
-    keep: Annotated[list[str], typer.Option(help="of two results for one method and env, show this file")] = None,
+    keep: Annotated[list[str] | None, typer.Option(help="of two results for one method and env, show this file")] = None,
 ) -> None:
     """Aggregate score results into a Markdown table (Table 1 layout), a CSV and a figure; edited or
     inconsistent result files are refused."""

@@ -198,7 +198,7 @@ def play(env_id: str, seed: int = 0, keys: Iterable[str] | None = None, show_map
         screen()
         quit_ = True
         with (_cbreak(stdin.fileno()) if interactive else nullcontext()):
-            source = terminal_keys(stdin.fileno()) if interactive else iter(keys)
+            source = terminal_keys(stdin.fileno()) if interactive else iter(keys or ())
             try:
                 for key in source:
                     action = key_action(key)

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gymnasium
 import numpy as np
@@ -30,7 +30,7 @@ from pomdp_plan_bench.fileio import atomic_path
 from pomdp_plan_bench.play import check_seed, env_spec
 from pomdp_plan_bench.scoring.harness import episode_agent_seed, make_task_spec, validate_plan
 from pomdp_plan_bench.scoring.loading import load_agent
-from pomdp_plan_bench.scoring.protocol import Plan, Privileged, readonly_copy
+from pomdp_plan_bench.scoring.protocol import Plan, Privileged, PrivilegedAgent, readonly_copy
 
 BACKGROUND = np.array((24, 24, 32), dtype=np.uint8)
 TEXT = (230, 230, 230)
@@ -184,7 +184,8 @@ def _frame(env: gymnasium.Env, obs: Any, state: dict | None, plan: Plan | None, 
         predicted = None
         route: list[tuple[int, int]] = []
         if plan is not None and 0 <= k < len(plan):
-            route = _route(tuple(int(v) for v in np.asarray(state["agent"])), plan.actions[k:])
+            row, col = (int(v) for v in np.asarray(state["agent"]))
+            route = _route((row, col), plan.actions[k:])
             pred = plan.observations.get("view") if isinstance(plan.observations, dict) else None
             if pred is not None:
                 predicted = np.asarray(pred)[k]
@@ -210,7 +211,7 @@ def record_episode(env_id: str, seed: int = 0, agent: str = "oracle", checkpoint
     spec = env_spec(env_id)
     task = make_task_spec(spec.id)
     loaded = load_agent(agent, task, checkpoint, run_seed)
-    env_kwargs = {"split": split, "mode": "plan", "expose_state": True}
+    env_kwargs: dict[str, Any] = {"split": split, "mode": "plan", "expose_state": True}
     env = gymnasium.make(spec.id, render_mode="rgb_array", **env_kwargs)
     rec = RecordedEpisode(env_id=spec.id, seed=seed, agent=agent)
     try:
@@ -223,7 +224,7 @@ def record_episode(env_id: str, seed: int = 0, agent: str = "oracle", checkpoint
         if loaded.privileged:
             priv = Privileged(env_id=spec.id, env_kwargs=dict(env_kwargs), seed=seed,
                               state=readonly_copy(state) if state is not None else {})
-            plan = loaded.agent.plan_privileged(readonly_copy(context), readonly_copy(obs), goal, priv)
+            plan = cast(PrivilegedAgent, loaded.agent).plan_privileged(readonly_copy(context), readonly_copy(obs), goal, priv)
         else:
             plan = loaded.agent.plan(readonly_copy(context), readonly_copy(obs), goal)
         plan = validate_plan(plan, task, agent)

@@ -31,14 +31,14 @@ import numpy as np
 import torch
 from torch import nn
 
-from pomdp_plan_bench.envs.maze.splits import map_index_for_seed, split_map, split_size
-from pomdp_plan_bench.errors import AgentError, InvalidArgument, InvalidTrainConfig, PomdpBenchError
-from pomdp_plan_bench.fileio import atomic_write_text
 from pomdiffuser.agent import load_agent_checkpoint
 from pomdiffuser.model_base import PlanningModel
 from pomdiffuser.torch_data import WindowDataset
 from pomdiffuser.training.config import config_from_mapping
 from pomdiffuser.training.data import ObsLayout, load_training_data
+from pomdp_plan_bench.envs.maze.splits import map_index_for_seed, split_map, split_size
+from pomdp_plan_bench.errors import AgentError, InvalidArgument, InvalidTrainConfig, PomdpBenchError
+from pomdp_plan_bench.fileio import atomic_write_text
 
 
 @dataclass(frozen=True)
@@ -213,7 +213,7 @@ def probe(checkpoint: str | Path, steps: int = 2000, train_windows: int = 4096, 
         model, blob = load_agent_checkpoint(checkpoint, device)
     except PomdpBenchError:
         raise
-    except Exception as e:  # a file that is not a checkpoint: torch raises pickle, zip or runtime errors
+    except Exception as e:  # noqa: BLE001 — a file that is not a checkpoint: torch raises pickle, zip or runtime errors
         raise AgentError(f"{checkpoint} is not a checkpoint written by `pomdp-bench train` (reading it raised {type(e).__name__}); "
                          "pass a runs/NAME/model.pt.") from None
     model.eval().requires_grad_(False)

@@ -113,9 +113,9 @@ def quickstart_config(out: str | Path, minutes: float | None = None, steps: int 
 def quickstart(out: str | Path = "runs/quickstart", minutes: float = 10.0, steps: int | None = None,
                episodes: int = 100, tiny: bool = False, progress: bool = True) -> QuickstartResult:
     """Run the four stages (see the module docstring); return where everything went."""
+    from pomdiffuser.training.loop import train
     from pomdp_plan_bench.scoring.harness import ScoreConfig, format_table, score_to_file
     from pomdp_plan_bench.scoring.leaderboard import write_leaderboard
-    from pomdiffuser.training.loop import train
 
     out = Path(out)
     if tiny:

@@ -268,7 +268,7 @@ class BCMContextOracle:
         rebuilt = rebuild_expert(blind, actions)
         config = self._configuration(knowledge, rebuilt[0].moves if rebuilt else None)
         self.last_rebuilt = rebuilt is not None and config is not None
-        if not self.last_rebuilt:
+        if rebuilt is None or config is None:
             return self._hold(obs, knowledge)
         expert, feed, draws = rebuilt
         draws.free = np.random.default_rng(self._seed)  # draws the context did not reveal (none, usually)
@@ -303,7 +303,8 @@ class BCMContextOracle:
             plan[k] = expert.act(None, {})
             self._step(scene, plan[k])
             sensed = self._blind(scene, layout, tile_color)
-        low, high = self.task.action_space.low, self.task.action_space.high
+        space: Any = self.task.action_space  # a Box
+        low, high = space.low, space.high
         return np.clip(plan, low, high)
 
     @staticmethod
@@ -322,5 +323,6 @@ class BCMContextOracle:
         action = np.empty(8, dtype=np.float32)
         action[:7] = knowledge.q / JOINT_LIMITS
         action[7] = 1.0 if knowledge.holding else -1.0
-        action = np.clip(action, self.task.action_space.low, self.task.action_space.high)
+        space: Any = self.task.action_space  # a Box
+        action = np.clip(action, space.low, space.high)
         return Plan(actions=np.repeat(action[None], self.task.horizon, axis=0))

@@ -57,7 +57,8 @@ def paint(colors: dict[Cell, tuple[int, int, int]], view: np.ndarray, at: Cell) 
     h = view.shape[0] // 2
     for i in range(view.shape[0]):
         for j in range(view.shape[1]):
-            colors[(at[0] + i - h, at[1] + j - h)] = tuple(int(x) for x in view[i, j])
+            r, g, b = (int(x) for x in view[i, j])
+            colors[(at[0] + i - h, at[1] + j - h)] = (r, g, b)
 
 
 def reconstruct(views: np.ndarray, actions: np.ndarray, current_view: np.ndarray) -> RelativeMap:

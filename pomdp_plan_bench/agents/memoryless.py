@@ -67,7 +67,7 @@ class BCMMemoryless:
 
     def plan(self, context: Context, observation: Any, goal: Any | None) -> Plan:
         obs = np.asarray(observation, dtype=np.float32)
-        space = self.task.action_space
+        space: Any = self.task.action_space  # BlindColorMatching's Box
         action = np.empty(space.shape, dtype=np.float32)
         from pomdp_plan_bench.envs.bcm.kinematics import JOINT_LIMITS  # lazy: pulls in pybullet's module
 

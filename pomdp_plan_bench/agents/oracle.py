@@ -81,7 +81,8 @@ def replay_expert_tail(env: gymnasium.Env, obs: Any, info: dict, context: Contex
     the context; the expert bound mid-episode would start exploring afresh, so the oracle's
     plan is the rest of that same run (it solves the episode by construction).
     """
-    actions = env.unwrapped.expert_actions()  # (T, 8)
+    bcm: Any = env.unwrapped  # a BlindColorMatchingEnv
+    actions = bcm.expert_actions()  # (T, 8)
     start = len(context)
     tail = np.asarray(actions[start:start + horizon], dtype=_action_dtype(env.action_space))
     if len(tail) == 0:

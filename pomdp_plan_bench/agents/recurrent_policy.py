@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 import gymnasium as gym
 import numpy as np
@@ -123,7 +123,7 @@ def preprocess_for(space: gym.Space, task: TaskSpec) -> Callable[[Any], Any] | N
         return None
     scored = task.observation_space
     if isinstance(scored, gym.spaces.Dict) and "view" in scored.spaces:
-        view_size = scored["view"].shape[0]
+        view_size = cast("tuple[int, ...]", scored["view"].shape)[0]
         if scored == observation_space(view_size, "image"):
             for obs_format in OBS_FORMATS:
                 if space == observation_space(view_size, obs_format):

@@ -31,11 +31,10 @@ from __future__ import annotations
 
 import os
 import re
+import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
-
-import tomllib
 
 from pomdp_plan_bench.errors import DatasetCardError
 from pomdp_plan_bench.fileio import atomic_write_text, read_toml

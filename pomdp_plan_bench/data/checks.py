@@ -18,14 +18,13 @@ Checks, each reported by name; a damaged dataset gives FAIL lines, never an exce
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import gymnasium as gym
 import h5py
 import numpy as np
-
-from collections.abc import Callable
-from pathlib import Path
 
 from pomdp_plan_bench.data.cards import DatasetCard, list_cards
 from pomdp_plan_bench.data.collector import dataset_dir, make_collection_env

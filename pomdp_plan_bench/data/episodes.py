@@ -39,7 +39,7 @@ def _stack(items: list, space: gym.Space) -> Any:
     return np.asarray(np.stack([np.asarray(x) for x in items]), dtype=space.dtype)
 
 
-def _stack_state(states: list[dict]) -> dict:
+def _stack_state(states: list[Any]) -> dict:
     if not states or states[0] is None:
         return {}
     return {k: np.stack([np.asarray(s[k]) for s in states]) for k in sorted(states[0])}

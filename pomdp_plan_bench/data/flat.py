@@ -22,7 +22,7 @@ def common_dtype(space: gym.Space, keys: list[str | None] | None = None) -> np.d
     """The dtype that holds every flattened key without loss: uint8 stays uint8 (4x less memory)."""
     keys = obs_keys(space) if keys is None else keys
     if isinstance(space, gym.spaces.Dict):
-        dtypes = [np.dtype(space.spaces[k].dtype) for k in keys]
+        dtypes = [np.dtype(space.spaces[k].dtype) for k in keys if k is not None]
     else:
         dtypes = [np.dtype(space.dtype)]
     return np.dtype(np.uint8) if all(d == np.uint8 for d in dtypes) else np.dtype(np.float32)

@@ -36,10 +36,11 @@ step (`pomdiffuser`'s `inpaint_goal`) needs these windows for its training targe
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import h5py
@@ -138,14 +139,18 @@ def _load_arrays(data: Path, storage: Any, episodes: range | list[int] | None, g
     act_offsets = np.concatenate([[0], np.cumsum([len(a) for a in act_parts])]).astype(np.int64)
     if isinstance(obs_space, gym.spaces.Dict):
         # Column ranges of each key inside the flat observation, to cut the goal sources out of it.
-        widths = {k: int(np.prod(obs_space.spaces[k].shape, dtype=int)) for k in keys}
-        starts = dict(zip(keys, np.concatenate([[0], np.cumsum([widths[k] for k in keys])])))
-        hind_cols = np.concatenate([np.arange(starts[k], starts[k] + widths[k]) for k in hind_keys]) if hind_keys else np.zeros(0, int)
+        names = cast("list[str]", keys)  # a Dict space's keys are all names
+        widths = {k: math.prod(obs_space.spaces[k].shape or ()) for k in names}
+        starts = dict(zip(names, np.concatenate([[0], np.cumsum([widths[k] for k in names])])))
+        hind_cols = np.concatenate([np.arange(starts[k], starts[k] + widths[k]) for k in cast("list[str]", hind_keys)]) if hind_keys else np.zeros(0, int)
         contiguous = len(hind_cols) > 0 and np.array_equal(hind_cols, np.arange(hind_cols[0], hind_cols[0] + len(hind_cols)))
         # A column slice is a view (no copy of the whole dataset); the maze's "view" key is one.
         hindsight = obs[:, hind_cols[0]:hind_cols[0] + len(hind_cols)] if contiguous else obs[:, hind_cols]
-        goal_columns = np.arange(starts[goal_key], starts[goal_key] + widths[goal_key]) if has_goal else None
-        goal_field = obs[:, goal_columns[0]:goal_columns[-1] + 1] if has_goal else None
+        goal_columns: np.ndarray | None = None
+        goal_field: np.ndarray | None = None
+        if has_goal:
+            goal_columns = np.arange(starts[goal_key], starts[goal_key] + widths[goal_key])
+            goal_field = obs[:, goal_columns[0]:goal_columns[-1] + 1]
     else:
         hindsight, goal_field, goal_columns = obs, None, None
     return EpisodeArrays(obs, actions, obs_offsets, act_offsets, hindsight, goal_field, discrete, goal_columns)
@@ -195,7 +200,8 @@ class WindowSampler:
         """(episode, p) of every valid plan start where the goal field differs from the step before."""
         a = self.arrays
         gf = a.goal_field
-        new = np.zeros(len(gf), dtype=bool)  # new[i]: flat observation i has another goal than i - 1
+        assert gf is not None  # plan_starts="new_goal" needs a goal field (checked in __init__)
+        new = np.zeros(len(gf), dtype=np.bool_)  # new[i]: flat observation i has another goal than i - 1
         for lo in range(1, len(gf), chunk):  # chunks bound the (chunk, G) temporary
             hi = min(lo + chunk, len(gf))
             new[lo:hi] = (gf[lo:hi] != gf[lo - 1:hi - 1]).any(axis=1)
@@ -260,6 +266,7 @@ class WindowSampler:
             # would copy the whole strided view first, on every batch
             goal = a.hindsight[a.obs_offsets[episode] + p + self.H]  # o_{p+H}
         elif self.goal == "dataset":
+            assert a.goal_field is not None  # goal="dataset" needs a goal field (checked in __init__)
             goal = a.goal_field[a.obs_offsets[episode] + p]
         else:
             goal = np.zeros((len(p), 0))

@@ -7,6 +7,7 @@ same whatever the number of workers. They are stored in the dataset's metadata.j
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -118,7 +119,10 @@ class NormalizationStats:
     @classmethod
     def from_summary(cls, d: dict) -> NormalizationStats:
         o, a = d["observations"], d["actions"]
-        f32 = lambda v: np.asarray(v, dtype=np.float32)
+
+        def f32(v: Any) -> np.ndarray:
+            return np.asarray(v, dtype=np.float32)
+
         if a["kind"] == "discrete":
             return cls(f32(o["mean"]), f32(o["std"]), f32(o["min"]), f32(o["max"]), None, None, np.asarray(a["frequency"]))
         return cls(f32(o["mean"]), f32(o["std"]), f32(o["min"]), f32(o["max"]), f32(a["mean"]), f32(a["std"]), None)

@@ -8,7 +8,7 @@ recurrent policy trained on it sees exactly what `RecurrentPolicyAgent` feeds it
 """
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, SupportsFloat
 
 import gymnasium as gym
 
@@ -30,7 +30,8 @@ class ContextStream(gym.Wrapper):
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
-        if env.unwrapped.plan_step_limit is None:
+        suite_env: Any = env.unwrapped  # a suite env: it has plan_step_limit (None in mode='explore')
+        if suite_env.plan_step_limit is None:
             raise InvalidEnvArgument(f"ContextStream: {env.unwrapped.spec.id if env.unwrapped.spec else env} is in "
                                      "mode='explore', which has no context to stream; make it with mode='plan'.")
         self._context: Any = None
@@ -47,7 +48,7 @@ class ContextStream(gym.Wrapper):
         self._k = 1
         return observation_at(self._context.observations, 0), {"context_step": True}
 
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict]:
         if self._start is not None and self._k < len(self._context):
             self._k += 1
             return observation_at(self._context.observations, self._k - 1), 0.0, False, False, {"context_step": True}

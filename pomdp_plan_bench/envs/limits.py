@@ -8,6 +8,7 @@ among its callers (the frames above it on the stack) and raises if that limit is
 from __future__ import annotations
 
 import sys
+from types import FrameType
 
 import gymnasium as gym
 
@@ -16,7 +17,7 @@ from pomdp_plan_bench.errors import InvalidEnvArgument
 
 def calling_time_limit(env: gym.Env) -> int | None:
     """The smallest `max_episode_steps` of the TimeLimit wrappers around `env` on the call stack."""
-    frame = sys._getframe(1)
+    frame: FrameType | None = sys._getframe(1)
     limits = []
     while frame is not None:
         caller = frame.f_locals.get("self")

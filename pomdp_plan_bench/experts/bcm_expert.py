@@ -33,7 +33,13 @@ from pomdp_plan_bench.envs.bcm.configurations import (
     determined_moves,
     informative_spots,
 )
-from pomdp_plan_bench.envs.bcm.kinematics import JOINT_LIMITS, SPOT_AZIMUTHS, SPOT_DISTANCE, tip_cylindrical, tool_down_ik
+from pomdp_plan_bench.envs.bcm.kinematics import (
+    JOINT_LIMITS,
+    SPOT_AZIMUTHS,
+    SPOT_DISTANCE,
+    tip_cylindrical,
+    tool_down_ik,
+)
 from pomdp_plan_bench.envs.bcm.scene import CONTROL_HZ, CUBE_HALF, HOME_TIP
 
 TRAVEL_HEIGHT = 0.2  # m, tip height for moving between spots (a held cube's bottom is ~6 cm lower)
@@ -171,7 +177,7 @@ class BcmExpert:
     def _shortest_order(self, moves: tuple[tuple[int, int], ...]) -> tuple[tuple[int, int], ...]:
         """The order of the moves with the least azimuth travel from here (ties: the seed decides)."""
         orders = list(itertools.permutations(moves))
-        self._rng.shuffle(orders)  # type: ignore[arg-type]
+        self._rng.shuffle(orders)
 
         def travel(order: tuple[tuple[int, int], ...]) -> float:
             here, total = self._ref[0], 0.0

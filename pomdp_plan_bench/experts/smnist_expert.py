@@ -13,7 +13,7 @@ class SMNISTExpert:
     """Reads the target y from the env it is bound to (privileged) and emits it pixel by pixel."""
 
     def __init__(self) -> None:
-        self._env = None
+        self._env: Any = None  # the SMNISTEnv bound at reset
 
     def reset(self, env: gym.Env, seed: int | None = None) -> None:
         """Bind to `env` (right after its reset); the expert itself is deterministic, so `seed` is unused."""

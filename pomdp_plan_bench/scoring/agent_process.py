@@ -19,13 +19,13 @@ import subprocess
 import sys
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
 from pomdp_plan_bench.contract import Context
-from pomdp_plan_bench.scoring import wire
 from pomdp_plan_bench.errors import AgentError
+from pomdp_plan_bench.scoring import wire
 from pomdp_plan_bench.scoring.protocol import Plan, TaskSpec, declared_replan_every, readonly_copy
 
 MAX_MESSAGE_BYTES = 256 << 20  # a reply larger than this is a protocol error, not a memory hog
@@ -35,9 +35,9 @@ MAX_MESSAGE_BYTES = 256 << 20  # a reply larger than this is a protocol error, n
 class Limits:
     """Time and memory limits of an agent process (seconds; None: no limit)."""
 
-    plan_s: float = 60.0  # one plan() call
-    episode_s: float = 600.0  # all calls of one episode (reset and every plan)
-    startup_s: float = 300.0  # starting the process and building the agent (imports, checkpoint)
+    plan_s: float | None = 60.0  # one plan() call
+    episode_s: float | None = 600.0  # all calls of one episode (reset and every plan)
+    startup_s: float | None = 300.0  # starting the process and building the agent (imports, checkpoint)
     memory_mb: int | None = None  # the process's address-space limit (RLIMIT_AS); None: unlimited
 
 
@@ -53,7 +53,7 @@ class AgentFailure(Exception):
 class AgentClient:
     """The harness's side of one agent process."""
 
-    def __init__(self, agent: str, factory: str, task: TaskSpec, checkpoint: str | None, seed: int,
+    def __init__(self, agent: str, factory: str, task: TaskSpec | None, checkpoint: str | None, seed: int,
                  limits: Limits, references: dict[str, str] | None = None,
                  command: list[str] | None = None) -> None:
         self.agent, self.factory, self.task, self.checkpoint, self.seed = agent, factory, task, checkpoint, seed
@@ -88,14 +88,16 @@ class AgentClient:
 
         self._proc = subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env,
                                       start_new_session=True, preexec_fn=limit)
-        os.set_blocking(self._proc.stdin.fileno(), False)
-        os.set_blocking(self._proc.stdout.fileno(), False)
+        os.set_blocking(self._pipe("stdin").fileno(), False)
+        os.set_blocking(self._pipe("stdout").fileno(), False)
         self._buffer = b""
         self._pending_reset = False
 
     def start(self) -> None:
         """Start the process (unless spawned) and build the agent; AgentFailure if either fails."""
         self.spawn()
+        if self.task is None:
+            raise AgentFailure(f"agent {self.agent!r}: no task to start the agent with; set AgentClient.task first.", True)
         try:
             reply = self.request({"type": "init", "protocol": wire.PROTOCOL_VERSION, "agent": self.factory,
                                   "name": self.agent, "checkpoint": self.checkpoint, "seed": int(self.seed),
@@ -113,6 +115,13 @@ class AgentClient:
             self.kill()
             raise AgentFailure(str(e), True) from None
 
+    def _pipe(self, name: str) -> IO[bytes]:
+        """The running process's stdin or stdout."""
+        pipe = getattr(self._proc, name, None)
+        if pipe is None:
+            raise AgentFailure(f"agent {self.agent!r}: the agent process is not running.", True)
+        return pipe
+
     @property
     def alive(self) -> bool:
         """Whether the process runs."""
@@ -129,7 +138,8 @@ class AgentClient:
         self._proc.wait()
         for stream in (self._proc.stdin, self._proc.stdout):
             try:
-                stream.close()
+                if stream is not None:
+                    stream.close()
             except OSError:
                 pass
         self._proc = None
@@ -139,7 +149,8 @@ class AgentClient:
         if self.alive:
             try:
                 self._send({"type": "close"}, time.monotonic() + 1.0, "closing")
-                self._proc.wait(timeout=2.0)
+                if self._proc is not None:
+                    self._proc.wait(timeout=2.0)
             except (AgentFailure, subprocess.TimeoutExpired):
                 pass
         self.kill()
@@ -213,7 +224,7 @@ class AgentClient:
 
     def _send(self, message: dict, deadline: float, what: str) -> None:
         data = memoryview(wire.dumps(message))
-        fd = self._proc.stdin.fileno()
+        fd = self._pipe("stdin").fileno()
         while data:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
@@ -230,7 +241,7 @@ class AgentClient:
             data = data[n:]
 
     def _receive(self, deadline: float, what: str, episode_bound: bool) -> dict:
-        fd = self._proc.stdout.fileno()
+        fd = self._pipe("stdout").fileno()
         while b"\n" not in self._buffer:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
@@ -307,7 +318,7 @@ def main() -> None:
         try:
             if message["type"] == "init":
                 agent = _build(message)
-                reply = {"type": "ready"}
+                reply: dict[str, Any] = {"type": "ready"}
                 declared = getattr(agent, "replan_every", None)
                 if declared is not None:  # the harness checks it (protocol.declared_replan_every)
                     reply["replan_every"] = declared if isinstance(declared, (int, float, str, bool)) else repr(declared)

@@ -9,7 +9,7 @@ the agent plans again with the steps played so far appended to the context.
 from __future__ import annotations
 
 import time
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 import gymnasium
 import numpy as np
@@ -18,7 +18,7 @@ from pomdp_plan_bench.contract import Context
 from pomdp_plan_bench.errors import AgentError, InvalidAction
 from pomdp_plan_bench.scoring.agent_process import AgentClient, AgentFailure, Limits
 from pomdp_plan_bench.scoring.loading import LoadedAgent
-from pomdp_plan_bench.scoring.protocol import Plan, Privileged, TaskSpec, readonly_copy, validate_plan
+from pomdp_plan_bench.scoring.protocol import Plan, Privileged, PrivilegedAgent, TaskSpec, readonly_copy, validate_plan
 from pomdp_plan_bench.scoring.results import EpisodeRecord
 from pomdp_plan_bench.scoring.tasks import EpisodeTrace, Task
 
@@ -58,7 +58,7 @@ class InProcessPlanner:
              deadline: float) -> Plan:
         try:
             if privileged is not None:
-                return self.loaded.agent.plan_privileged(context, observation, goal, privileged)
+                return cast(PrivilegedAgent, self.loaded.agent).plan_privileged(context, observation, goal, privileged)
             return self.loaded.agent.plan(context, observation, goal)
         except Exception as e:  # whatever the agent's own code raises
             raise AgentFailure(f"agent {self.name!r} raised {type(e).__name__}: {e}", False) from e
@@ -98,6 +98,7 @@ def _stack_history(context: Context, observations: list, actions: list) -> Conte
     if not actions:
         return context
     acts = np.concatenate([np.asarray(context.actions), np.asarray(actions, dtype=np.asarray(context.actions).dtype)])
+    obs: Any
     if isinstance(context.observations, dict):
         obs = {k: np.concatenate([np.asarray(v), np.stack([o[k] for o in observations])]) for k, v in context.observations.items()}
     else:

@@ -24,7 +24,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gymnasium
 
@@ -274,7 +274,7 @@ def _score(config: ScoreConfig, start: float, env_import: str, spec: gymnasium.e
     env_kwargs = {**registered, **scoring}
     seeds = _episode_seeds(config, task, spec.id, env_kwargs, secret)
     agent_spec = make_task_spec(spec.id, scoring)
-    references = {role: task.reference(role) for role in ("context-oracle", "memoryless", "walker") if task.reference(role)}
+    references = {role: ref for role in ("context-oracle", "memoryless", "walker") if (ref := task.reference(role))}
     job = _Job(agent=config.agent, target=target, privileged=privileged, checkpoint=config.checkpoint,
                seed=config.seed, spec=agent_spec, env_kwargs=env_kwargs, replan_every=config.replan_every,
                limits=config.limits, references=references,
@@ -292,7 +292,8 @@ def _score(config: ScoreConfig, start: float, env_import: str, spec: gymnasium.e
             planner.client.start()
             declared = planner.client.declared_replan_every
         else:
-            declared = declared_replan_every(getattr(planner.loaded.agent, "replan_every", None), config.agent)
+            agent = cast(InProcessPlanner, planner).loaded.agent
+            declared = declared_replan_every(getattr(agent, "replan_every", None), config.agent)
     except AgentFailure as e:
         planner.close()
         raise AgentError(e.reason) from None

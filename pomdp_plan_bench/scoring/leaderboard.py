@@ -6,6 +6,7 @@ import csv
 import io
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -65,7 +66,7 @@ def _recompute(data: dict, path: str | Path) -> dict[str, dict]:
     return out
 
 
-def load_entries(paths: list[str | Path], keep: list[str | Path] | None = None) -> list[Entry]:
+def load_entries(paths: Sequence[str | Path], keep: Sequence[str | Path] | None = None) -> list[Entry]:
     """Read and check result files. Each file's digest (schema v2) and its summaries against its own
     per-episode values are checked, and the normalized score is recomputed, never read. Two files
     for the same (method, env, protocol) are refused unless `keep` names the one to use. A
@@ -280,9 +281,9 @@ def _write(path: Path, text: str) -> None:
     atomic_write_text(path, text)
 
 
-def write_leaderboard(results: list[str | Path], markdown: str | Path | None = None, csv_path: str | Path | None = None,
+def write_leaderboard(results: Sequence[str | Path], markdown: str | Path | None = None, csv_path: str | Path | None = None,
                       figure: str | Path | None = None, title: str = "Leaderboard",
-                      keep: list[str | Path] | None = None) -> str:
+                      keep: Sequence[str | Path] | None = None) -> str:
     """Aggregate `results` and write whichever outputs are given; return the Markdown."""
     entries = load_entries(results, keep)
     if not entries:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from pomdp_plan_bench.errors import AgentError
 from pomdp_plan_bench.scoring.protocol import Agent, TaskSpec
@@ -97,7 +97,7 @@ def _import_factory(agent: str, target: str):
     except Exception as e:
         raise AgentError(f"agent {agent!r}: module {module_name!r} does not import ({type(e).__name__}: {e}); "
                          f"check the spelling and that the package is installed or on PYTHONPATH.") from e
-    factory = module
+    factory: Any = module
     for part in attr.split("."):
         factory = getattr(factory, part, None)
         if factory is None:

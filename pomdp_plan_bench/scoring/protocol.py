@@ -169,8 +169,9 @@ def _validate_predicted(observations: Any, task: TaskSpec, horizon: int, where: 
         pairs.append(("observations", observations, space))
     for key, value, sub in pairs:
         arr = np.asarray(value)
-        if arr.shape != (horizon, *sub.shape):
-            raise AgentError(f"{where}: plan {key} have shape {arr.shape}, expected {(horizon, *sub.shape)} (one per plan action).")
+        expected = (horizon, *(sub.shape or ()))
+        if arr.shape != expected:
+            raise AgentError(f"{where}: plan {key} have shape {arr.shape}, expected {expected} (one per plan action).")
         if not np.issubdtype(arr.dtype, np.number) or not np.isfinite(arr).all():
             raise AgentError(f"{where}: plan {key} must be finite numbers (dtype {arr.dtype}).")
 

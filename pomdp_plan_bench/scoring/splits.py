@@ -5,7 +5,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import gymnasium
-
 from gymnasium.envs.registration import parse_env_id
 
 from pomdp_plan_bench.errors import EnvVersionMismatch, SplitLeak

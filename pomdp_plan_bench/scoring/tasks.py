@@ -16,7 +16,7 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import gymnasium
 import numpy as np
@@ -158,7 +158,7 @@ def task_for(env_id: str) -> Task:
         return source
     if isinstance(source, type) and issubclass(source, Task):
         return source()
-    task = source(dict(spec.kwargs))
+    task = cast("Callable[[dict], object]", source)(dict(spec.kwargs))
     if not isinstance(task, Task):
         raise InvalidEnvArgument(f"{env_id}: its task source returned a {type(task).__name__}, not a Task.")
     return task

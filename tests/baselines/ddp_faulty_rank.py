@@ -9,7 +9,7 @@ if os.environ.get("RANK") == "1":
     real_step = loop._gradient_step
     calls = []
 
-    def faulty_step(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+    def faulty_step(*args, **kwargs):
         calls.append(1)
         if len(calls) == 2:
             if os.environ["FAULT"] == "die":
@@ -19,6 +19,6 @@ if os.environ.get("RANK") == "1":
 
     loop._gradient_step = faulty_step
 
-from pomdiffuser.train import main  # noqa: E402
+from pomdiffuser.train import main
 
 sys.exit(main())

@@ -10,15 +10,15 @@ import pytest
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from training_fixtures import minari_session_root, tiny_config  # noqa: E402,F401
+from training_fixtures import minari_session_root, tiny_config  # noqa: F401
 
-from pomdp_plan_bench.errors import AgentError  # noqa: E402
-from pomdp_plan_bench.scoring.harness import make_task_spec  # noqa: E402
-from pomdp_plan_bench.scoring.loading import load_agent  # noqa: E402
-from pomdiffuser.agent import load  # noqa: E402
-from pomdiffuser.batch import to_torch  # noqa: E402
-from pomdiffuser.torch_data import WindowDataset  # noqa: E402
-from pomdiffuser.training import build_model, load_training_data, train  # noqa: E402
+from pomdiffuser.agent import load
+from pomdiffuser.batch import to_torch
+from pomdiffuser.torch_data import WindowDataset
+from pomdiffuser.training import build_model, load_training_data, train
+from pomdp_plan_bench.errors import AgentError
+from pomdp_plan_bench.scoring.harness import make_task_spec
+from pomdp_plan_bench.scoring.loading import load_agent
 
 ENV = "MemoryMaze2D-9x9-v0"
 

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 import torch
-from pomdiffuser.batch import batch_memory_inputs, to_torch
 
+from pomdiffuser.batch import batch_memory_inputs, to_torch
 from pomdp_plan_bench.data.windows import WindowBatch
 from pomdp_plan_bench.errors import InvalidBatch
 

@@ -3,8 +3,8 @@ import math
 
 import pytest
 import torch
-from pomdiffuser.diffusion import DiffusionConfig, GaussianDiffusion
 
+from pomdiffuser.diffusion import DiffusionConfig, GaussianDiffusion
 from pomdp_plan_bench.errors import InvalidModelConfig
 
 

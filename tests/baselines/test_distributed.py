@@ -17,15 +17,14 @@ import pytest
 import torch
 
 sys.path.insert(0, os.path.dirname(__file__))
-from training_fixtures import TINY_TOML, minari_session_root, tiny_config  # noqa: E402,F401
+from training_fixtures import TINY_TOML, minari_session_root, tiny_config  # noqa: F401
+from typer.testing import CliRunner
 
-from typer.testing import CliRunner  # noqa: E402
-
-from pomdiffuser.training import train  # noqa: E402
-from pomdiffuser.training.data import load_training_data  # noqa: E402
-from pomdiffuser.training.distributed import launch, rank_options, torchrun_command  # noqa: E402
-from pomdp_plan_bench.cli import app  # noqa: E402
-from pomdp_plan_bench.errors import DistributedTrainingError, InvalidTrainConfig  # noqa: E402
+from pomdiffuser.training import train
+from pomdiffuser.training.data import load_training_data
+from pomdiffuser.training.distributed import launch, rank_options, torchrun_command
+from pomdp_plan_bench.cli import app
+from pomdp_plan_bench.errors import DistributedTrainingError, InvalidTrainConfig
 
 TOL = 1e-5
 STEPS = 4
@@ -40,7 +39,7 @@ def _weights(out: Path) -> dict[str, torch.Tensor]:
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory, minari_session_root):  # noqa: F811
+def runs(tmp_path_factory, minari_session_root):
     """Two gloo ranks: 2 steps, interrupted (a copy kept), then resumed to STEPS; and the config file."""
     root = tmp_path_factory.mktemp("ddp")
     old_cache = os.environ.get("POMDP_BENCH_CACHE")
@@ -129,7 +128,7 @@ def test_the_train_command_reports_a_bad_rank_count_in_one_line(runs):
     assert result.exit_code == 2 and "--nproc 0 is invalid" in result.output and "Traceback" not in result.output
 
 
-def test_a_batch_that_does_not_split_over_the_streams_names_the_fix(tmp_path, minari_session_root):  # noqa: F811
+def test_a_batch_that_does_not_split_over_the_streams_names_the_fix(tmp_path, minari_session_root):
     cfg = tiny_config(tmp_path / "odd").with_overrides(train={"micro_batches": 3})  # batch_size 8
     with pytest.raises(InvalidTrainConfig, match="divisible by 3"):
         train(cfg, progress=False)

@@ -15,14 +15,14 @@ import pytest
 import torch
 
 sys.path.insert(0, os.path.dirname(__file__))
-from training_fixtures import minari_session_root, tiny_config  # noqa: E402,F401
+from training_fixtures import minari_session_root, tiny_config  # noqa: F401
 
-import pomdiffuser.memory.ssm as ssm  # noqa: E402
-from pomdiffuser.layers import ActionSpec  # noqa: E402
-from pomdiffuser.training import train  # noqa: E402
-from pomdiffuser.training.data import load_training_data  # noqa: E402
-from pomdiffuser.training.loop import autocast_dtype  # noqa: E402
-from pomdp_plan_bench.errors import InvalidTrainConfig  # noqa: E402
+import pomdiffuser.memory.ssm as ssm
+from pomdiffuser.layers import ActionSpec
+from pomdiffuser.training import train
+from pomdiffuser.training.data import load_training_data
+from pomdiffuser.training.loop import autocast_dtype
+from pomdp_plan_bench.errors import InvalidTrainConfig
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -33,7 +33,7 @@ def cache(tmp_path, monkeypatch):
     return tmp_path / "cache"
 
 
-def test_memory_mapped_arrays_equal_the_arrays_read_into_memory(tmp_path, minari_session_root, cache):  # noqa: F811
+def test_memory_mapped_arrays_equal_the_arrays_read_into_memory(tmp_path, minari_session_root, cache):
     cfg = tiny_config(tmp_path / "run").data
     ram = load_training_data(cfg, mmap=False).arrays
     mapped = load_training_data(cfg, mmap=True).arrays
@@ -49,7 +49,7 @@ def test_memory_mapped_arrays_equal_the_arrays_read_into_memory(tmp_path, minari
     assert not list((cache / "arrays").glob("*/.*.tmp"))
 
 
-def test_training_on_mapped_arrays_equals_training_in_memory(tmp_path, minari_session_root, cache):  # noqa: F811
+def test_training_on_mapped_arrays_equals_training_in_memory(tmp_path, minari_session_root, cache):
     ram = train(tiny_config(tmp_path / "ram", steps=2).with_overrides(data={"arrays": "memory"}), progress=False)
     mapped = train(tiny_config(tmp_path / "mmap", steps=2).with_overrides(data={"arrays": "mmap"}), progress=False)
     assert mapped.loss == ram.loss
@@ -61,7 +61,7 @@ def test_precision_auto_is_fp32_on_cpu_and_bf16_on_cuda():
     assert autocast_dtype(torch.device("cpu"), "fp32") is None
 
 
-def test_bf16_autocast_trains_on_cpu_close_to_fp32(tmp_path, minari_session_root):  # noqa: F811
+def test_bf16_autocast_trains_on_cpu_close_to_fp32(tmp_path, minari_session_root):
     fp32 = train(tiny_config(tmp_path / "fp32", steps=2), progress=False)
     bf16 = train(tiny_config(tmp_path / "bf16", steps=2).with_overrides(train={"precision": "bf16"}), progress=False)
     assert np.isfinite(bf16.loss) and bf16.loss != fp32.loss
@@ -73,7 +73,7 @@ def test_a_bad_precision_is_named():
         tiny_config(Path("unused")).with_overrides(train={"precision": "fp16"})
 
 
-def test_compile_wraps_the_training_loss(tmp_path, minari_session_root, monkeypatch):  # noqa: F811
+def test_compile_wraps_the_training_loss(tmp_path, minari_session_root, monkeypatch):
     compiled = []
 
     def fake_compile(module):  # inductor on CPU takes minutes; this checks what is compiled
@@ -89,7 +89,7 @@ def test_the_ssm_scan_runs_in_float32_under_autocast(monkeypatch):
     seen = []
     real = ssm.selective_scan
 
-    def spy(u, delta, a, b, c, h0, chunk=64):  # noqa: ANN001, ANN202
+    def spy(u, delta, a, b, c, h0, chunk=64):
         seen.append({t.dtype for t in (u, delta, a, b, c, h0)})
         return real(u, delta, a, b, c, h0, chunk=chunk)
 

@@ -10,15 +10,15 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from training_fixtures import minari_session_root, tiny_config  # noqa: E402,F401
+from training_fixtures import minari_session_root, tiny_config  # noqa: F401
 
-from pomdiffuser.batch import to_torch  # noqa: E402
-from pomdiffuser.torch_data import WindowDataset  # noqa: E402
-from pomdiffuser.training.data import load_training_data  # noqa: E402
-from pomdiffuser.training.loop import model_for_data  # noqa: E402
-from pomdp_plan_bench.data.collector import dataset_dir  # noqa: E402
-from pomdp_plan_bench.envs.maze.core import build_tables  # noqa: E402
-from pomdp_plan_bench.envs.maze.generator import MazeLayout  # noqa: E402
+from pomdiffuser.batch import to_torch
+from pomdiffuser.torch_data import WindowDataset
+from pomdiffuser.training.data import load_training_data
+from pomdiffuser.training.loop import model_for_data
+from pomdp_plan_bench.data.collector import dataset_dir
+from pomdp_plan_bench.envs.maze.core import build_tables
+from pomdp_plan_bench.envs.maze.generator import MazeLayout
 
 H = 16
 
@@ -44,7 +44,7 @@ def reaches_goal(walls: np.ndarray, start: tuple[int, int], goal: tuple[int, int
     return False
 
 
-def test_x0_overfits_8_maze_windows_until_every_plan_reaches_its_goal(tmp_path, minari_session_root):  # noqa: F811
+def test_x0_overfits_8_maze_windows_until_every_plan_reaches_its_goal(tmp_path, minari_session_root):
     torch.manual_seed(0)
     cfg = overfit_config(tmp_path, "x0")
     data = load_training_data(cfg.data)

@@ -1,6 +1,7 @@
 """Every memory encoder: shapes, causality, left padding that changes nothing, O(1) belief updates."""
 import pytest
 import torch
+
 from pomdiffuser.layers import ActionSpec
 from pomdiffuser.memory.gru import GRUMemory, GRUMemoryConfig
 from pomdiffuser.memory.ssm import SSMMemory, SSMMemoryConfig

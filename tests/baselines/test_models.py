@@ -3,6 +3,7 @@ import dataclasses
 
 import pytest
 import torch
+
 from pomdiffuser import (
     ActionSpec,
     AutoencoderConfig,
@@ -25,7 +26,6 @@ from pomdiffuser import (
     load_checkpoint,
     save_checkpoint,
 )
-
 from pomdp_plan_bench.errors import InvalidModelConfig
 
 D, H, L, G = 2, 8, 6, 2

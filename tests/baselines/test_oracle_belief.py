@@ -8,9 +8,9 @@ import gymnasium
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-from oracle_belief import oracle_context  # noqa: E402
+from oracle_belief import oracle_context
 
-from pomdiffuser.training.data import ObsLayout  # noqa: E402
+from pomdiffuser.training.data import ObsLayout
 
 
 def episode_of_a_test_map() -> tuple[dict, dict, ObsLayout]:

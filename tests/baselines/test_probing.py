@@ -10,11 +10,11 @@ import pytest
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from training_fixtures import minari_session_root, tiny_config  # noqa: E402,F401
+from training_fixtures import minari_session_root, tiny_config  # noqa: F401
 
-from pomdp_plan_bench.envs.maze.splits import split_map  # noqa: E402
-from pomdiffuser.probing import Beliefs, fit_probe, probe  # noqa: E402
-from pomdiffuser.training import train  # noqa: E402
+from pomdiffuser.probing import Beliefs, fit_probe, probe
+from pomdiffuser.training import train
+from pomdp_plan_bench.envs.maze.splits import split_map
 
 
 @pytest.mark.parametrize("decoder", ["transformer", "mlp"])

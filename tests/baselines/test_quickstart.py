@@ -6,12 +6,11 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from training_fixtures import minari_session_root  # noqa: E402,F401
+from training_fixtures import minari_session_root  # noqa: F401
+from typer.testing import CliRunner
 
-from typer.testing import CliRunner  # noqa: E402
-
-from pomdp_plan_bench.cli import app  # noqa: E402
-from pomdiffuser.quickstart import AGENT, LABEL, REFERENCES, quickstart_config  # noqa: E402
+from pomdiffuser.quickstart import AGENT, LABEL, REFERENCES, quickstart_config
+from pomdp_plan_bench.cli import app
 
 
 def test_quickstart_tiny_runs_end_to_end(tmp_path, minari_session_root):

@@ -9,9 +9,9 @@ import pytest
 from typer.testing import CliRunner
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from training_fixtures import TINY_TOML, minari_session_root  # noqa: E402,F401
+from training_fixtures import TINY_TOML, minari_session_root  # noqa: F401
 
-from pomdp_plan_bench.cli import app  # noqa: E402
+from pomdp_plan_bench.cli import app
 
 
 def _config(tmp_path: Path, name: str = "tiny.toml", **replace: str) -> Path:

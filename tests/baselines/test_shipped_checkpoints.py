@@ -7,9 +7,9 @@ from pathlib import Path
 import gymnasium
 import pytest
 
+from pomdp_plan_bench.fileio import file_sha256
 from pomdp_plan_bench.scoring.harness import ScoreConfig, score
 from pomdp_plan_bench.scoring.tasks import task_for
-from pomdp_plan_bench.fileio import file_sha256
 
 ROOT = Path(__file__).resolve().parents[2]
 CARDS = sorted((ROOT / "baselines" / "checkpoints").glob("*.json"))

@@ -1,7 +1,9 @@
 """The selective SSM: its scan backends agree, and prefill-then-step equals one full forward."""
 import pytest
 import torch
+
 from pomdiffuser.layers import ActionSpec
+from pomdiffuser.memory.selective_scan import selective_scan
 from pomdiffuser.memory.ssm import (
     SelectiveSSM,
     SSMMemory,
@@ -9,7 +11,6 @@ from pomdiffuser.memory.ssm import (
     scan_parallel,
     scan_sequential,
 )
-from pomdiffuser.memory.selective_scan import selective_scan
 from pomdp_plan_bench.errors import InvalidModelConfig
 
 

@@ -9,11 +9,11 @@ import pytest
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from training_fixtures import minari_session_root, tiny_config  # noqa: E402,F401
+from training_fixtures import minari_session_root, tiny_config  # noqa: F401
 
-from pomdp_plan_bench.errors import InvalidTrainConfig  # noqa: E402
-from pomdiffuser.layers import ActionSpec  # noqa: E402
-from pomdiffuser.training import build_model, load_config, lr_factor, parse_config, train  # noqa: E402
+from pomdiffuser.layers import ActionSpec
+from pomdiffuser.training import build_model, load_config, lr_factor, parse_config, train
+from pomdp_plan_bench.errors import InvalidTrainConfig
 
 CONFIGS = sorted((Path(__file__).resolve().parents[2] / "baselines" / "configs").glob("*.toml"))
 MINIMAL = '[data]\ndataset = "memorymaze2d-9x9-mini"\ncontext_length = 4\nhorizon = 4\n'
@@ -154,10 +154,10 @@ def test_tensorboard_missing_falls_back_to_csv(tmp_path, minari_session_root, mo
 def test_the_train_command_overrides_the_seed_and_steps(tmp_path, minari_session_root):
     import json
 
+    from training_fixtures import TINY_TOML
     from typer.testing import CliRunner
 
     from pomdp_plan_bench.cli import app
-    from training_fixtures import TINY_TOML
 
     path = tmp_path / "tiny.toml"
     path.write_text(TINY_TOML.format(kind="pomdiffuser", memory="ssm", steps=50, out=str(tmp_path / "unused")))

@@ -8,7 +8,7 @@ HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))  # so the fake env's entry point "data_fakes:..." imports, in workers too
 
-from data_fakes import FAKE_CARD
+from data_fakes import FAKE_CARD  # noqa: E402 (importable only after the sys.path line above)
 
 if "FakeCorridor-v0" not in gymnasium.registry:
     gymnasium.register("FakeCorridor-v0", entry_point="data_fakes:FakeCorridorEnv")

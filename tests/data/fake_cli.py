@@ -4,11 +4,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import gymnasium  # noqa: E402
+import gymnasium
 
 if "FakeCorridor-v0" not in gymnasium.registry:
     gymnasium.register("FakeCorridor-v0", entry_point="data_fakes:FakeCorridorEnv")
 
-from pomdp_plan_bench.cli import main  # noqa: E402
+from pomdp_plan_bench.cli import main
 
 main()

@@ -417,7 +417,7 @@ def test_sigkill_at_random_moments_then_resume_gives_the_canonical_bytes(minari_
         workers = _children(proc.pid)
         proc.send_signal(signal.SIGKILL)
         proc.wait(10)
-        orphans = not _wait_for(lambda: not any(_alive(w) for w in workers), 10)
+        orphans = not _wait_for(lambda workers=workers: not any(_alive(w) for w in workers), 10)
         _kill(workers)
         assert not orphans, f"round {round_}: orphans {workers}"
         if dataset_dir(card.dataset_id).exists():  # a published dataset is always a whole one

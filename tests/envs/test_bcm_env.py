@@ -15,11 +15,11 @@ from gymnasium.utils.env_checker import check_env
 import pomdp_plan_bench  # noqa: F401
 from pomdp_plan_bench.contract import Context
 from pomdp_plan_bench.envs.bcm import observation as obsmod
+from pomdp_plan_bench.envs.bcm import scene as scenemod
 from pomdp_plan_bench.envs.bcm.configurations import enumerate_configurations, split_indices
 from pomdp_plan_bench.envs.bcm.env import BlindColorMatchingEnv
 from pomdp_plan_bench.envs.bcm.kinematics import JOINT_LIMITS, SPOT_AZIMUTHS, SPOT_XY, tool_down_ik
 from pomdp_plan_bench.envs.bcm.scene import CUBE_JITTER_XY
-from pomdp_plan_bench.envs.bcm import scene as scenemod
 from pomdp_plan_bench.errors import EnvClosed, EpisodeFinished, InvalidAction, InvalidEnvArgument
 from pomdp_plan_bench.experts.bcm_expert import BcmExpert
 
@@ -263,7 +263,7 @@ def test_plan_mode_context_is_the_expert_run_and_its_tail_solves():
     np.testing.assert_array_equal(np.stack(actions[:length]), ctx.actions)
     np.testing.assert_array_equal(observations[length], obs)
     # Playing the expert's last 192 actions solves it on the last one.
-    for k, a in enumerate(actions[length:]):
+    for k, a in enumerate(actions[length:]):  # noqa: B007 (k is checked after the loop)
         obs, reward, terminated, truncated, info = env.step(a)
     assert (k, reward, terminated, truncated, info["placed"]) == (191, 1.0, True, False, 3)
     with pytest.raises(EpisodeFinished):
@@ -277,7 +277,7 @@ def test_plan_mode_context_is_the_expert_run_and_its_tail_solves():
     # A plan that does nothing is truncated after the horizon.
     obs, info = env.reset(seed=6)
     hold = np.append(obs[:7] / JOINT_LIMITS, -1.0).astype(np.float32)
-    for k in range(192):
+    for _ in range(192):
         _, reward, terminated, truncated, info = env.step(hold)
     assert (reward, terminated, truncated) == (0.0, False, True)
     with pytest.raises(InvalidEnvArgument, match="plan"):

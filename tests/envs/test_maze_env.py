@@ -222,7 +222,7 @@ def test_explore_wall_stays_goal_redraws_far_and_truncates():
         goals += 1
         assert r == 1.0
         dist = info["distance"]
-        far = core.l1_matrix(9)[env.agent_cell][env.unwrapped.layout.walls.ravel() == False].max()
+        far = core.l1_matrix(9)[env.agent_cell][np.logical_not(env.unwrapped.layout.walls.ravel())].max()
         assert dist > 8 or dist == far  # far goal, or the farthest cell when none is that far
     assert steps == 300 and goals >= 10
 

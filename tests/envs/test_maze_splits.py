@@ -1,8 +1,7 @@
 """The fixed maze splits: sizes, seeds, disjointness of eval maps from training maps."""
+import gymnasium as gym
 import numpy as np
 import pytest
-
-import gymnasium as gym
 
 import pomdp_plan_bench  # noqa: F401  (registers the ids)
 from pomdp_plan_bench.envs.maze import splits

@@ -145,7 +145,7 @@ def test_memoryless_mean_scores_far_below_a_perfect_plan():
         mean_psnr.append(final["plan_psnr"])
         mean_id.append(final["pair_identified"])
         env.reset(seed=seed)
-        _, final = _run_plan(env, lambda k: float(target[k]))
+        _, final = _run_plan(env, lambda k, target=target: float(target[k]))
         assert final["plan_mse"] == 0.0
         perfect_id.append(final["pair_identified"])
     # Measured on 200 test episodes: MSE 0.136, PSNR 14.8 dB, pair identification 1.5 % (chance 1 %).

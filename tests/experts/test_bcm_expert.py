@@ -17,7 +17,7 @@ def _solve(env: BlindColorMatchingEnv, seed: int, check_spaces: bool = False) ->
     obs, info = env.reset(seed=seed)
     expert = make_expert(env)
     expert.reset(env, seed=seed)
-    for t in range(env.max_episode_steps):
+    for t in range(env.max_episode_steps):  # noqa: B007 (t is the episode's length after the loop)
         action = expert.act(obs, info)
         obs, reward, terminated, truncated, info = env.step(action)
         if check_spaces:

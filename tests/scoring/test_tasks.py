@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from pomdp_plan_bench.errors import InvalidEnvArgument
-from pomdp_plan_bench.scoring.protocol import Plan
 from pomdp_plan_bench.envs.maze.task import MazeTask
 from pomdp_plan_bench.envs.smnist.task import SMNISTTask
+from pomdp_plan_bench.errors import InvalidEnvArgument
+from pomdp_plan_bench.scoring.protocol import Plan
 from pomdp_plan_bench.scoring.tasks import EpisodeTrace, task_for
 
 

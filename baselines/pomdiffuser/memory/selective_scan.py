@@ -49,7 +49,7 @@ class SelectiveScan(torch.autograd.Function):
     """(u, Δ (B, L, d); A (d, N); B, C (B, L, N); h0 (B, d, N)) -> (y (B, L, d), h_L (B, d, N))."""
 
     @staticmethod
-    def forward(ctx, u, delta, a, b, c, h0, chunk):  # noqa: ANN001, ANN205 (autograd.Function signature)
+    def forward(ctx, u, delta, a, b, c, h0, chunk):
         with gc_paused():  # L steps of new tensors: cyclic-GC passes would cost more as L grows
             ys, starts, h = _forward_loop(u, delta, a, b, c, h0, chunk)
         ctx.chunk = chunk
@@ -57,7 +57,7 @@ class SelectiveScan(torch.autograd.Function):
         return torch.stack(ys, dim=1), h
 
     @staticmethod
-    def backward(ctx, g_y, g_last):  # noqa: ANN001, ANN205
+    def backward(ctx, g_y, g_last):
         u, delta, a, b, c, *starts = ctx.saved_tensors
         g_y = torch.zeros_like(u) if g_y is None else g_y
         g_h = torch.zeros_like(starts[0]) if g_last is None else g_last.clone()

@@ -72,7 +72,7 @@ class UNet1D(nn.Module):
         mid = dims[-1]
         self.mid1 = ResidualTemporalBlock(mid, mid, cond, ks)
         self.mid2 = ResidualTemporalBlock(mid, mid, cond, ks)
-        for i, (cin, cout) in enumerate(reversed(list(zip(dims[1:-1], dims[2:])))):
+        for cin, cout in reversed(list(zip(dims[1:-1], dims[2:]))):
             self.ups.append(nn.ModuleList([
                 ResidualTemporalBlock(cout * 2, cin, cond, ks),
                 ResidualTemporalBlock(cin, cin, cond, ks),

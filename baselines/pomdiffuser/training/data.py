@@ -22,8 +22,8 @@ import numpy as np
 import pomdp_plan_bench.data as D
 from pomdiffuser.layers import ActionSpec
 from pomdiffuser.training.config import DataConfig
-from pomdp_plan_bench.data.cards import DatasetCard, find_card
 from pomdp_plan_bench.data.api import load as load_dataset
+from pomdp_plan_bench.data.cards import DatasetCard, find_card
 from pomdp_plan_bench.data.collector import collect, dataset_dir
 from pomdp_plan_bench.data.flat import common_dtype, flatten_observations, obs_keys
 from pomdp_plan_bench.errors import (

@@ -69,7 +69,7 @@ def check_run_folder(cfg: ExperimentConfig) -> None:
 def _load_state(path: Path) -> dict[str, Any]:
     try:
         state = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:  # a truncated or foreign file: torch raises pickle, zip or runtime errors
+    except Exception as e:  # noqa: BLE001 — a truncated or foreign file: torch raises pickle, zip or runtime errors
         raise RunFolderError(f"{path} is not a training state written by `pomdp-bench train` (reading it raised "
                              f"{type(e).__name__}); delete it to restart the run at step 0, or train into a fresh --out.") from None
     if not isinstance(state, dict) or any(k not in state for k in _STATE_KEYS):

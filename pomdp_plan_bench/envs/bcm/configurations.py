@@ -115,7 +115,7 @@ def _contents_table() -> np.ndarray:
     return np.array([c.contents for c in enumerate_configurations()], dtype=np.int8)  # (192, 6)
 
 
-def consistent_indices(facts: Mapping[int, int], among: Sequence[int] | None = None) -> np.ndarray:
+def consistent_indices(facts: Mapping[int, int], among: Sequence[int] | np.ndarray | None = None) -> np.ndarray:
     """Indices of the configurations whose content at each sensed spot equals `facts[spot]`."""
     table = _contents_table()
     idx = np.arange(len(table)) if among is None else np.asarray(among, dtype=np.int64)
@@ -132,7 +132,7 @@ def determined_moves(indices: Iterable[int]) -> tuple[tuple[int, int], ...] | No
     return next(iter(moves)) if len(moves) == 1 else None
 
 
-def informative_spots(indices: Sequence[int], visited: Iterable[int] = ()) -> list[int]:
+def informative_spots(indices: Sequence[int] | np.ndarray, visited: Iterable[int] = ()) -> list[int]:
     """Unvisited spots whose content still differs among the configurations in `indices`."""
     table = _contents_table()[np.asarray(indices, dtype=np.int64)]
     seen = set(visited)

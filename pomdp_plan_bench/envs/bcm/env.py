@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from collections import OrderedDict
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -13,7 +14,6 @@ from pomdp_plan_bench.envs.bcm import observation as obsmod
 from pomdp_plan_bench.envs.bcm import scene as scenemod
 from pomdp_plan_bench.envs.bcm.configurations import N_SPOTS, Configuration, enumerate_configurations, split_indices
 from pomdp_plan_bench.envs.bcm.kinematics import JOINT_LIMITS, SPOT_XY
-from pomdp_plan_bench.envs.limits import check_plan_time_limit
 from pomdp_plan_bench.envs.bcm.scene import (
     CONTROL_HZ,
     PLACED_HEIGHT,
@@ -25,6 +25,7 @@ from pomdp_plan_bench.envs.bcm.scene import (
     Scene,
     Snapshot,
 )
+from pomdp_plan_bench.envs.limits import check_plan_time_limit
 from pomdp_plan_bench.errors import EnvClosed, EpisodeFinished, InvalidAction, InvalidEnvArgument, reject_unknown_kwargs
 
 OBSERVATIONS: tuple[str, ...] = ("pomdp", "mdp")
@@ -146,7 +147,7 @@ class BlindColorMatchingEnv(gym.Env):
         # What a copy is remade from (__getstate__): the kwargs, then the last reset and its actions.
         self._kwargs = {"mode": mode, "observation": observation, "split": split, "horizon": horizon,
                         "max_episode_steps": max_episode_steps, "render_mode": render_mode, "expose_state": expose_state}
-        self._episode_rng: dict | None = None  # np_random's state at the start of the last reset
+        self._episode_rng: Mapping[str, Any] | None = None  # np_random's state at the start of the last reset
         self._episode_seed: int | None = None
         self._episode_actions: list[np.ndarray] = []
         self.mode = check_mode(name, mode)
@@ -288,7 +289,7 @@ class BlindColorMatchingEnv(gym.Env):
                 "episode_seed": self._episode_seed, "episode_actions": [a.copy() for a in self._episode_actions]}
 
     def __setstate__(self, state: dict) -> None:
-        self.__init__(**state["kwargs"])
+        type(self).__init__(self, **state["kwargs"])
         self.spec = state["spec"]
         if state["episode_rng"] is not None:
             rng_state = state["episode_rng"]
@@ -350,6 +351,7 @@ class BlindColorMatchingEnv(gym.Env):
         self._observe()
 
     def _reproduces(self, run: ExpertRun) -> bool:
+        assert self._snap is not None  # set by every _observe
         return np.array_equal(self._obs, run.observations[run.start]) and _same_snapshot(self._snap, run.snapshot)
 
     def _check_action(self, action: Any) -> np.ndarray:
@@ -377,6 +379,7 @@ class BlindColorMatchingEnv(gym.Env):
     def _observe(self) -> None:
         snap = self._scene.snapshot()
         self._snap = snap
+        assert self._layout is not None  # a scene is observed only once a layout is set
         colors = self._layout.config.cube_colors
         self._blind = obsmod.blind_observation(snap.q, snap.attached, snap.tip, snap.cube_pos, snap.cube_quat, colors,
                                                self._spot_tile_color, SENSE_RADIUS, self._blind_low, self._blind_high)
@@ -402,6 +405,7 @@ class BlindColorMatchingEnv(gym.Env):
         return info
 
     def _state(self) -> dict[str, Any]:
+        assert self._layout is not None and self._snap is not None  # called after a reset
         config = self._layout.config
         snap = self._snap
         return {
@@ -429,7 +433,8 @@ class BlindColorMatchingEnv(gym.Env):
         expert = BcmExpert()
         expert.reset(self, seed=expert_seed)
         observations = [self._obs]
-        snapshots = [self._snap]
+        assert self._snap is not None
+        snapshots: list[Snapshot] = [self._snap]
         actions = []
         # saveState serialises the world, so it costs many steps: a checkpoint about every
         # CHECKPOINT_EVERY steps, and at reset a short replay from the last one before T - horizon.
@@ -439,8 +444,10 @@ class BlindColorMatchingEnv(gym.Env):
         due = 0
         solved = False
         for t in range(self.max_episode_steps):
-            held = self._snap.attached
-            if t >= due and (held < 0 or self._snap.cube_pos[held, 2] > CHECKPOINT_MIN_HELD_HEIGHT):
+            snap = self._snap
+            assert snap is not None
+            held = snap.attached
+            if t >= due and (held < 0 or snap.cube_pos[held, 2] > CHECKPOINT_MIN_HELD_HEIGHT):
                 checkpoints.append((t, self._scene.checkpoint()))
                 due = t + CHECKPOINT_EVERY
             a = expert.act(self._obs, {})
@@ -448,6 +455,7 @@ class BlindColorMatchingEnv(gym.Env):
             self._control(self._check_action(a))
             self._observe()
             observations.append(self._obs)
+            assert self._snap is not None
             snapshots.append(self._snap)
             if self._placed == 3:
                 solved = True

@@ -290,4 +290,4 @@ class Scene:
         if client is not None and client._client >= 0:
             with contextlib.suppress(Exception):
                 client.disconnect()
-        self.client = None  # type: ignore[assignment]
+        self.client = None

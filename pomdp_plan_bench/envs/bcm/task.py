@@ -1,6 +1,8 @@
 """The task spec of BlindColorMatching (section 5.4): how `pomdp-bench score` scores an episode."""
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium
 import numpy as np
 
@@ -24,7 +26,8 @@ class BCMTask(Task):
     oracle = "pomdp_plan_bench.agents.oracle:replay_expert_tail"
 
     def plan_horizon(self, env: gymnasium.Env) -> int:
-        return int(env.unwrapped.horizon)
+        bcm: Any = env.unwrapped  # a BlindColorMatchingEnv
+        return int(bcm.horizon)
 
     def episode_metrics(self, trace: EpisodeTrace) -> dict[str, float]:
         placed = np.asarray(trace.final_info["placed"])

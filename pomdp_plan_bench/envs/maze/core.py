@@ -117,7 +117,7 @@ def l1_lists(size: int) -> list[list[int]]:
     return l1_matrix(size).tolist()
 
 
-def partial_reward(distance: int | np.ndarray, size: int) -> float | np.ndarray:
+def partial_reward(distance: float | np.ndarray, size: int) -> float | np.ndarray:
     """The paper's eq. 12 reward for an episode that ends away from the goal: (2*size - L1) / (2*size)."""
     return (2 * size - distance) / (2 * size)
 
@@ -316,7 +316,7 @@ def make_context(start: EpisodeStart) -> Context:
                    actions=start.context_actions.copy())
 
 
-def hidden_state(tables: MazeTables, cell: int, goal: int, map_index: int) -> dict[str, np.ndarray]:
+def hidden_state(tables: MazeTables, cell: int, goal: int, map_index: int) -> dict[str, Any]:
     """The privileged state for info["state"] (fresh arrays: callers may keep or modify them)."""
     size = tables.layout.size
     return {

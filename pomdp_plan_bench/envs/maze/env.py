@@ -2,14 +2,14 @@
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Any, ClassVar, SupportsFloat
+from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
 
 from pomdp_plan_bench.contract import Context
-from pomdp_plan_bench.envs.maze import core
 from pomdp_plan_bench.envs.limits import check_plan_time_limit
+from pomdp_plan_bench.envs.maze import core
 from pomdp_plan_bench.envs.maze.generator import MazeLayout
 from pomdp_plan_bench.envs.maze.render import render_ansi, render_rgb
 from pomdp_plan_bench.errors import EpisodeFinished, InvalidAction, InvalidEnvArgument, reject_unknown_kwargs
@@ -23,6 +23,7 @@ OBS_FORMATS: tuple[str, ...] = ("image", "flat", "flat_float")
 
 def observation_space(view_size: int = 3, obs_format: str = "image") -> gym.spaces.Dict:
     """The Dict observation space of a MemoryMaze2D env with views of `view_size` in `obs_format`."""
+    box: gym.spaces.Box
     if obs_format == "image":
         box = gym.spaces.Box(0, 255, (view_size, view_size, 3), np.uint8)
     elif obs_format == "flat":
@@ -74,7 +75,8 @@ class FlattenMazeObservation(gym.ObservationWrapper):
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
-        v = env.observation_space["view"].shape[0]
+        space: Any = env.observation_space  # a MemoryMaze2D Dict space
+        v = space["view"].shape[0]
         box = gym.spaces.Box(0, 255, (v * v * 3,), np.uint8)
         self.observation_space = gym.spaces.Dict({"view": box, "goal": box})
 
@@ -189,7 +191,7 @@ class MemoryMaze2DEnv(gym.Env):
     * v0: initial release.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 10}
+    metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 10}
     expert_entry_point = "pomdp_plan_bench.experts.maze_bfs:MazeBFSExpert"
 
     def __init__(self, size: int = 9, view_size: int = 3, burn_in: int | None = None,
@@ -313,6 +315,7 @@ class MemoryMaze2DEnv(gym.Env):
         self._cell = nxt
         info: dict[str, Any] = {"distance": distance}
         if self._expose_state:
+            assert self._tables is not None  # a reset made them
             info["state"] = core.hidden_state(self._tables, nxt, goal, self._map_index)
         return {"view": self._views[nxt].copy(), "goal": self._goal_view.copy()}, reward, terminated, truncated, info
 

@@ -37,7 +37,7 @@ def check_split(split: object, env_name: str = "MemoryMaze2D") -> str | None:
             f"{env_name}: split={split!r} is not one of {SPLITS} or None; use 'train' (default), "
             f"'validation', 'test', or None for unrestricted procedural maps from the seed."
         )
-    return split  # type: ignore[return-value]
+    return split
 
 
 def check_split_size(split: str | None, size: int, env_name: str = "MemoryMaze2D") -> None:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import Any
 
 import gymnasium
 import numpy as np
@@ -49,7 +50,8 @@ class MazeTask(Task):
         )
 
     def plan_horizon(self, env: gymnasium.Env) -> int:
-        return int(env.unwrapped.params.horizon)
+        maze: Any = env.unwrapped  # a MemoryMaze2DEnv
+        return int(maze.params.horizon)
 
     def episode_metrics(self, trace: EpisodeTrace) -> dict[str, float]:
         distance = float(_info_distance(trace.final_info))
@@ -74,7 +76,8 @@ class MazeTask(Task):
         return {**env_kwargs, "split": None}
 
     def held_out(self, env: gymnasium.Env, seed: int) -> bool:
-        walls = env.unwrapped.layout.walls.tobytes()
+        maze: Any = env.unwrapped
+        walls = maze.layout.walls.tobytes()
         return walls not in _seen_walls(self.size)
 
 

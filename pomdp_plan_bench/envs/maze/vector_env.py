@@ -9,7 +9,7 @@ envs being reset; a step is a fixed number of numpy operations over the whole ba
 """
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -18,7 +18,13 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from pomdp_plan_bench.envs.maze import core
-from pomdp_plan_bench.envs.maze.env import RENDER_MODES, check_obs_format, format_context, format_views, observation_space
+from pomdp_plan_bench.envs.maze.env import (
+    RENDER_MODES,
+    check_obs_format,
+    format_context,
+    format_views,
+    observation_space,
+)
 from pomdp_plan_bench.envs.maze.render import render_ansi, render_rgb
 from pomdp_plan_bench.errors import EpisodeFinished, InvalidAction, InvalidEnvArgument, reject_unknown_kwargs
 
@@ -37,7 +43,7 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
     A `step` before every sub-env has been reset once raises `EpisodeFinished`, as the single env does.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 10, "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 10, "autoreset_mode": AutoresetMode.NEXT_STEP}
     expert_entry_point = None  # the expert drives single envs (the collector uses those)
 
     def __init__(self, num_envs: int = 1, size: int = 9, view_size: int = 3, burn_in: int | None = None,
@@ -104,7 +110,9 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
         p = self.params
         if seed is not None or self._rngs[i] is None:
             self._rngs[i], _ = seeding.np_random(seed)
-        start = core.start_episode(self._rngs[i], p, seed)
+        rng = self._rngs[i]
+        assert rng is not None
+        start = core.start_episode(rng, p, seed)
         tables = start.tables
         self._tables[i] = tables
         self._next[i] = tables.next_cell
@@ -135,7 +143,7 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             seeds = [int(seed) + i for i in range(n)]
         else:
-            seeds = list(seed)
+            seeds = list(cast("list[int | None]", seed))
             if len(seeds) != n:
                 raise InvalidEnvArgument(f"{type(self).__name__}.reset: got {len(seeds)} seeds for {n} envs; "
                                          "pass one int, None, or a list of num_envs seeds.")

@@ -9,8 +9,8 @@ import numpy as np
 from gymnasium import spaces
 
 from pomdp_plan_bench.contract import Context, check_mode
-from pomdp_plan_bench.envs.smnist import metrics
 from pomdp_plan_bench.envs.limits import check_plan_time_limit
+from pomdp_plan_bench.envs.smnist import metrics
 from pomdp_plan_bench.envs.smnist.mnist_source import SPLITS, load_split
 from pomdp_plan_bench.envs.smnist.pairs import (
     DEFAULT_SUBSET_SEED,
@@ -246,6 +246,7 @@ class SMNISTEnv(gym.Env):
             k = t - self.context_length
             prediction = ACTION_SCALE * value
             self._plan[k] = prediction
+            assert self._episode is not None  # not finished: a reset made it
             err = prediction - float(self._episode.target[k])
             reward = -err * err
         self._t = t + 1
@@ -289,6 +290,7 @@ class SMNISTEnv(gym.Env):
 
     def _obs(self, t: int) -> dict:
         if t < self.context_length:
+            assert self._episode is not None
             pixel = self._episode.stream[t:t + 1].copy()  # a fresh (1,) array: callers keep observations
         else:
             pixel = np.zeros(1, dtype=np.float32)
@@ -305,11 +307,13 @@ class SMNISTEnv(gym.Env):
 
     def _state(self) -> dict:
         ep = self._episode
+        assert ep is not None
         # Copies: infos must not share arrays between steps (users keep them).
         return {"indices": ep.indices.copy(), "labels": ep.labels.copy(), "target": ep.target.copy()}
 
     def _final_info(self) -> dict:
         ep = self._episode
+        assert ep is not None
         plan = self._plan.copy()
         distractors = superpose(self._data.images, ep.distractor_pairs)  # (99, 784)
         return {

@@ -1,6 +1,8 @@
 """The task spec of SMNIST (section 5.2): how `pomdp-bench score` scores an SMNIST episode."""
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium
 
 from pomdp_plan_bench.scoring.tasks import EpisodeTrace, MetricDef, Task
@@ -31,7 +33,8 @@ class SMNISTTask(Task):
     PSNR_CAP = 100.0
 
     def plan_horizon(self, env: gymnasium.Env) -> int:
-        return int(env.unwrapped.plan_length)
+        smnist: Any = env.unwrapped  # an SMNISTEnv
+        return int(smnist.plan_length)
 
     def episode_metrics(self, trace: EpisodeTrace) -> dict[str, float]:
         info = trace.final_info
