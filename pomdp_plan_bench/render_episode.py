@@ -18,20 +18,19 @@ What is drawn beside the env's own ``rgb_array`` frame:
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gymnasium
 import numpy as np
 
-from pomdp_plan_bench.errors import InvalidArgument, InvalidEnvArgument
+from pomdp_plan_bench.errors import InvalidArgument
+from pomdp_plan_bench.fileio import atomic_path
 from pomdp_plan_bench.play import check_seed, env_spec
 from pomdp_plan_bench.scoring.harness import episode_agent_seed, make_task_spec, validate_plan
 from pomdp_plan_bench.scoring.loading import load_agent
-from pomdp_plan_bench.scoring.protocol import Plan, Privileged, readonly_copy
+from pomdp_plan_bench.scoring.protocol import Plan, Privileged, PrivilegedAgent, readonly_copy
 
 BACKGROUND = np.array((24, 24, 32), dtype=np.uint8)
 TEXT = (230, 230, 230)
@@ -122,20 +121,13 @@ def save_gif(frames: list[np.ndarray], path: str | Path, fps: float = 8.0) -> Pa
 
     check_gif_args(path, fps)
     if not frames:
-        raise InvalidEnvArgument(f"save_gif: no frames to write to {path}; record at least one step.")
+        raise InvalidArgument(f"save_gif: no frames to write to {path}; record at least one step.")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:],
                        duration=max(20, round(1000 / fps)), loop=0, optimize=True)
-        os.chmod(tmp, 0o644)  # mkstemp makes files private; pictures are for sharing
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return path
 
 
@@ -145,15 +137,8 @@ def save_png(image: np.ndarray, path: str | Path) -> Path:
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         Image.fromarray(np.asarray(image, dtype=np.uint8)).save(tmp, format="PNG", optimize=True)
-        os.chmod(tmp, 0o644)  # mkstemp makes files private; pictures are for sharing
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return path
 
 
@@ -199,7 +184,8 @@ def _frame(env: gymnasium.Env, obs: Any, state: dict | None, plan: Plan | None, 
         predicted = None
         route: list[tuple[int, int]] = []
         if plan is not None and 0 <= k < len(plan):
-            route = _route(tuple(int(v) for v in np.asarray(state["agent"])), plan.actions[k:])
+            row, col = (int(v) for v in np.asarray(state["agent"]))
+            route = _route((row, col), plan.actions[k:])
             pred = plan.observations.get("view") if isinstance(plan.observations, dict) else None
             if pred is not None:
                 predicted = np.asarray(pred)[k]
@@ -218,14 +204,14 @@ def record_episode(env_id: str, seed: int = 0, agent: str = "oracle", checkpoint
     episode early (for quick pictures). The first frame is the observation after the context.
     """
     if every < 1:
-        raise InvalidEnvArgument(f"every={every}: keep a frame every k >= 1 steps.")
+        raise InvalidArgument(f"every={every}: keep a frame every k >= 1 steps.")
     check_seed(seed)
     if max_frames is not None and (isinstance(max_frames, bool) or max_frames < 1):
         raise InvalidArgument(f"max_frames={max_frames}: keep at least 1 frame (e.g. --max-frames 300).")
     spec = env_spec(env_id)
     task = make_task_spec(spec.id)
     loaded = load_agent(agent, task, checkpoint, run_seed)
-    env_kwargs = {"split": split, "mode": "plan", "expose_state": True}
+    env_kwargs: dict[str, Any] = {"split": split, "mode": "plan", "expose_state": True}
     env = gymnasium.make(spec.id, render_mode="rgb_array", **env_kwargs)
     rec = RecordedEpisode(env_id=spec.id, seed=seed, agent=agent)
     try:
@@ -238,7 +224,7 @@ def record_episode(env_id: str, seed: int = 0, agent: str = "oracle", checkpoint
         if loaded.privileged:
             priv = Privileged(env_id=spec.id, env_kwargs=dict(env_kwargs), seed=seed,
                               state=readonly_copy(state) if state is not None else {})
-            plan = loaded.agent.plan_privileged(readonly_copy(context), readonly_copy(obs), goal, priv)
+            plan = cast(PrivilegedAgent, loaded.agent).plan_privileged(readonly_copy(context), readonly_copy(obs), goal, priv)
         else:
             plan = loaded.agent.plan(readonly_copy(context), readonly_copy(obs), goal)
         plan = validate_plan(plan, task, agent)

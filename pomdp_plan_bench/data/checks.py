@@ -18,14 +18,13 @@ Checks, each reported by name; a damaged dataset gives FAIL lines, never an exce
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import gymnasium as gym
 import h5py
 import numpy as np
-
-from collections.abc import Callable
-from pathlib import Path
 
 from pomdp_plan_bench.data.cards import DatasetCard, list_cards
 from pomdp_plan_bench.data.collector import dataset_dir, make_collection_env
@@ -34,13 +33,13 @@ from pomdp_plan_bench.data.stats import NormalizationStats, ShardStats
 from pomdp_plan_bench.data.storage import (
     MAIN_FILE,
     METADATA_FILE,
-    file_sha256,
     metadata_checksum_problem,
     metadata_checksum_recorded,
     read_metadata,
     space_json,
 )
 from pomdp_plan_bench.errors import DatasetCardError, DatasetVerificationError, DataSourceError
+from pomdp_plan_bench.fileio import file_sha256
 
 
 @dataclass

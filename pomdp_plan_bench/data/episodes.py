@@ -39,7 +39,7 @@ def _stack(items: list, space: gym.Space) -> Any:
     return np.asarray(np.stack([np.asarray(x) for x in items]), dtype=space.dtype)
 
 
-def _stack_state(states: list[dict]) -> dict:
+def _stack_state(states: list[Any]) -> dict:
     if not states or states[0] is None:
         return {}
     return {k: np.stack([np.asarray(s[k]) for s in states]) for k in sorted(states[0])}
@@ -73,18 +73,4 @@ def rollout(env: gym.Env, expert: Expert, seed: int, episode_length: int) -> Epi
         terminations=np.asarray(terms, dtype=bool),
         truncations=np.asarray(truncs, dtype=bool),
         state=_stack_state(states),
-    )
-
-
-def episodes_equal(a: Episode, b: Episode) -> bool:
-    """Exact equality of two episodes (used to prove a fast path equals stepping the env)."""
-    def same(x: Any, y: Any) -> bool:
-        if isinstance(x, dict):
-            return isinstance(y, dict) and x.keys() == y.keys() and all(same(x[k], y[k]) for k in x)
-        x, y = np.asarray(x), np.asarray(y)
-        return x.shape == y.shape and x.dtype == y.dtype and bool(np.array_equal(x, y))
-
-    return a.seed == b.seed and all(
-        same(getattr(a, f), getattr(b, f))
-        for f in ("observations", "actions", "rewards", "terminations", "truncations", "state")
     )

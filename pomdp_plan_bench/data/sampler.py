@@ -36,10 +36,11 @@ step (`pomdiffuser`'s `inpaint_goal`) needs these windows for its training targe
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import h5py
@@ -47,7 +48,7 @@ import numpy as np
 
 from pomdp_plan_bench.data.flat import common_dtype, flatten_observations, obs_keys
 from pomdp_plan_bench.data.windows import WindowBatch
-from pomdp_plan_bench.errors import DataSourceError, InvalidEnvArgument
+from pomdp_plan_bench.errors import DataSourceError, InvalidDataArgument, PomdpBenchError
 
 GOALS: tuple[str, ...] = ("hindsight", "dataset", "none")
 PLAN_STARTS: tuple[str, ...] = ("any", "new_goal")
@@ -110,7 +111,7 @@ def load_arrays(source: Any, episodes: range | list[int] | None = None, goal_key
     data = _data_path(source)
     try:
         return _load_arrays(data, MinariStorage.read(data), episodes, goal_key)
-    except (DataSourceError, InvalidEnvArgument, MemoryError):
+    except (PomdpBenchError, MemoryError):
         raise
     except Exception as e:  # noqa: BLE001 — Minari/h5py fail in many ways on a damaged dataset; name it once
         raise DataSourceError(f"the dataset at {data.parent} cannot be read ({type(e).__name__}: {e}); check it with "
@@ -138,14 +139,18 @@ def _load_arrays(data: Path, storage: Any, episodes: range | list[int] | None, g
     act_offsets = np.concatenate([[0], np.cumsum([len(a) for a in act_parts])]).astype(np.int64)
     if isinstance(obs_space, gym.spaces.Dict):
         # Column ranges of each key inside the flat observation, to cut the goal sources out of it.
-        widths = {k: int(np.prod(obs_space.spaces[k].shape, dtype=int)) for k in keys}
-        starts = dict(zip(keys, np.concatenate([[0], np.cumsum([widths[k] for k in keys])])))
-        hind_cols = np.concatenate([np.arange(starts[k], starts[k] + widths[k]) for k in hind_keys]) if hind_keys else np.zeros(0, int)
+        names = cast("list[str]", keys)  # a Dict space's keys are all names
+        widths = {k: math.prod(obs_space.spaces[k].shape or ()) for k in names}
+        starts = dict(zip(names, np.concatenate([[0], np.cumsum([widths[k] for k in names])])))
+        hind_cols = np.concatenate([np.arange(starts[k], starts[k] + widths[k]) for k in cast("list[str]", hind_keys)]) if hind_keys else np.zeros(0, int)
         contiguous = len(hind_cols) > 0 and np.array_equal(hind_cols, np.arange(hind_cols[0], hind_cols[0] + len(hind_cols)))
         # A column slice is a view (no copy of the whole dataset); the maze's "view" key is one.
         hindsight = obs[:, hind_cols[0]:hind_cols[0] + len(hind_cols)] if contiguous else obs[:, hind_cols]
-        goal_columns = np.arange(starts[goal_key], starts[goal_key] + widths[goal_key]) if has_goal else None
-        goal_field = obs[:, goal_columns[0]:goal_columns[-1] + 1] if has_goal else None
+        goal_columns: np.ndarray | None = None
+        goal_field: np.ndarray | None = None
+        if has_goal:
+            goal_columns = np.arange(starts[goal_key], starts[goal_key] + widths[goal_key])
+            goal_field = obs[:, goal_columns[0]:goal_columns[-1] + 1]
     else:
         hindsight, goal_field, goal_columns = obs, None, None
     return EpisodeArrays(obs, actions, obs_offsets, act_offsets, hindsight, goal_field, discrete, goal_columns)
@@ -158,23 +163,23 @@ class WindowSampler:
                  min_context: int = 1, goal: str = "hindsight", stop_at_goal: bool = False,
                  plan_starts: str = "any", plan_reaches_goal: bool = False) -> None:
         if context_length < 1 or plan_horizon < 1:
-            raise InvalidEnvArgument(f"context_length={context_length} and plan_horizon={plan_horizon} must be >= 1.")
+            raise InvalidDataArgument(f"context_length={context_length} and plan_horizon={plan_horizon} must be >= 1.")
         if not 0 <= min_context <= context_length:
-            raise InvalidEnvArgument(f"min_context={min_context} must lie in [0, context_length={context_length}].")
+            raise InvalidDataArgument(f"min_context={min_context} must lie in [0, context_length={context_length}].")
         if goal not in GOALS:
-            raise InvalidEnvArgument(f"goal={goal!r} is not one of {GOALS}.")
+            raise InvalidDataArgument(f"goal={goal!r} is not one of {GOALS}.")
         if goal == "dataset" and arrays.goal_field is None:
-            raise InvalidEnvArgument("goal='dataset' but the observations have no goal field; use goal='hindsight' or 'none'.")
+            raise InvalidDataArgument("goal='dataset' but the observations have no goal field; use goal='hindsight' or 'none'.")
         if stop_at_goal and (goal != "dataset" or arrays.goal_columns is None):
-            raise InvalidEnvArgument(
+            raise InvalidDataArgument(
                 f"stop_at_goal=True needs goal='dataset' and observations with a goal field (got goal={goal!r}); "
                 "it cuts plans where the dataset's goal field changes.")
         if plan_starts not in PLAN_STARTS:
-            raise InvalidEnvArgument(f"plan_starts={plan_starts!r} is not one of {PLAN_STARTS}.")
+            raise InvalidDataArgument(f"plan_starts={plan_starts!r} is not one of {PLAN_STARTS}.")
         if plan_starts == "new_goal" and arrays.goal_field is None:
-            raise InvalidEnvArgument("plan_starts='new_goal' needs observations with a goal field; use plan_starts='any'.")
+            raise InvalidDataArgument("plan_starts='new_goal' needs observations with a goal field; use plan_starts='any'.")
         if plan_reaches_goal and not (stop_at_goal and plan_starts == "new_goal"):
-            raise InvalidEnvArgument(
+            raise InvalidDataArgument(
                 "plan_reaches_goal=True needs stop_at_goal=True and plan_starts='new_goal' (it keeps the plans from a "
                 f"fresh goal that reach it); got stop_at_goal={stop_at_goal}, plan_starts={plan_starts!r}.")
         self.stop_at_goal, self.plan_starts, self.plan_reaches_goal = stop_at_goal, plan_starts, plan_reaches_goal
@@ -187,7 +192,7 @@ class WindowSampler:
         # plan_starts="new_goal": the valid (episode, p) pairs, listed once
         self._starts = self._new_goal_starts() if plan_starts == "new_goal" else None
         if self.num_windows == 0:
-            raise InvalidEnvArgument(
+            raise InvalidDataArgument(
                 f"no episode is long enough for plan_horizon={plan_horizon} with min_context={min_context} "
                 f"(longest episode: {int(arrays.lengths.max(initial=0))} steps) and plan_starts={plan_starts!r}; lower them.")
 
@@ -195,7 +200,8 @@ class WindowSampler:
         """(episode, p) of every valid plan start where the goal field differs from the step before."""
         a = self.arrays
         gf = a.goal_field
-        new = np.zeros(len(gf), dtype=bool)  # new[i]: flat observation i has another goal than i - 1
+        assert gf is not None  # plan_starts="new_goal" needs a goal field (checked in __init__)
+        new = np.zeros(len(gf), dtype=np.bool_)  # new[i]: flat observation i has another goal than i - 1
         for lo in range(1, len(gf), chunk):  # chunks bound the (chunk, G) temporary
             hi = min(lo + chunk, len(gf))
             new[lo:hi] = (gf[lo:hi] != gf[lo - 1:hi - 1]).any(axis=1)
@@ -248,7 +254,7 @@ class WindowSampler:
         mask = rel_ctx >= 0  # (B, L)
         rel_ctx = np.maximum(rel_ctx, 0)
         rel_plan = p[:, None] + np.arange(self.H)  # (B, H)
-        # np.take, not a[idx]: about 3x faster for row gathers of a 2-d array.
+        # np.take, not a[idx]: the faster row gather of a 2-d array (benchmarks/sampler_speed.py).
         ctx_obs = np.take(a.obs, a.obs_offsets[episode][:, None] + rel_ctx, axis=0)  # (B, L, D) in the stored dtype
         ctx_act = np.take(a.actions, a.act_offsets[episode][:, None] + rel_ctx, axis=0)
         ctx_obs[~mask] = 0  # zero the padding before the float cast: cheaper on uint8
@@ -257,9 +263,10 @@ class WindowSampler:
         plan_act = np.take(a.actions, a.act_offsets[episode][:, None] + rel_plan, axis=0)
         if self.goal == "hindsight":
             # fancy indexing, not np.take: hindsight / goal_field are column views of `obs`, and np.take
-            # copies a strided view whole first (1.2 s for a 10 M-step dataset; measured)
+            # would copy the whole strided view first, on every batch
             goal = a.hindsight[a.obs_offsets[episode] + p + self.H]  # o_{p+H}
         elif self.goal == "dataset":
+            assert a.goal_field is not None  # goal="dataset" needs a goal field (checked in __init__)
             goal = a.goal_field[a.obs_offsets[episode] + p]
         else:
             goal = np.zeros((len(p), 0))

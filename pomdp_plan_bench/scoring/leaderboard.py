@@ -6,10 +6,12 @@ import csv
 import io
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from pomdp_plan_bench.errors import LeaderboardError, TamperedResult
+from pomdp_plan_bench.fileio import atomic_path, atomic_write_text
 from pomdp_plan_bench.scoring.formatting import mean_se
 from pomdp_plan_bench.scoring.results import SCHEMA, MetricSummary, load_result
 from pomdp_plan_bench.scoring.splits import check_same_version
@@ -64,7 +66,7 @@ def _recompute(data: dict, path: str | Path) -> dict[str, dict]:
     return out
 
 
-def load_entries(paths: list[str | Path], keep: list[str | Path] | None = None) -> list[Entry]:
+def load_entries(paths: Sequence[str | Path], keep: Sequence[str | Path] | None = None) -> list[Entry]:
     """Read and check result files. Each file's digest (schema v2) and its summaries against its own
     per-episode values are checked, and the normalized score is recomputed, never read. Two files
     for the same (method, env, protocol) are refused unless `keep` names the one to use. A
@@ -266,23 +268,22 @@ def to_figure(entries: list[Entry], path: str | Path) -> Path:
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        with atomic_path(path, keep_suffix=True) as tmp:
+            fig.savefig(tmp, dpi=100)
+    finally:
+        plt.close(fig)
     return path
 
 
 def _write(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    atomic_write_text(path, text)
 
 
-def write_leaderboard(results: list[str | Path], markdown: str | Path | None = None, csv_path: str | Path | None = None,
+def write_leaderboard(results: Sequence[str | Path], markdown: str | Path | None = None, csv_path: str | Path | None = None,
                       figure: str | Path | None = None, title: str = "Leaderboard",
-                      keep: list[str | Path] | None = None) -> str:
+                      keep: Sequence[str | Path] | None = None) -> str:
     """Aggregate `results` and write whichever outputs are given; return the Markdown."""
     entries = load_entries(results, keep)
     if not entries:
