@@ -23,6 +23,7 @@ from pomdiffuser.training.data import ObsLayout
 from pomdiffuser.training.loop import resolve_device
 from pomdp_plan_bench.contract import Context
 from pomdp_plan_bench.errors import AgentError
+from pomdp_plan_bench.fileio import atomic_path
 from pomdp_plan_bench.scoring.protocol import Plan, TaskSpec
 
 
@@ -174,7 +175,6 @@ def with_plan(checkpoint: str | Path, out: str | Path, **plan: object) -> Path:
     config_from_mapping(experiment, str(checkpoint))  # validates the new settings
     blob["experiment"] = experiment
     out = Path(out)
-    tmp = out.with_name(out.name + ".tmp")
-    torch.save(blob, tmp)
-    tmp.replace(out)
+    with atomic_path(out) as tmp:
+        torch.save(blob, tmp)
     return out

@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from training_fixtures import minari_session_root, tiny_config  # noqa: E402,F401
+from training_fixtures import minari_session_root, tiny_config  # noqa: F401
 
-from pomdiffuser import plan_selection as sel  # noqa: E402
-from pomdiffuser.agent import load  # noqa: E402
-from pomdiffuser.training import train  # noqa: E402
-from pomdiffuser.training.config import PlanConfig  # noqa: E402
-from pomdp_plan_bench.errors import InvalidTrainConfig  # noqa: E402
-from pomdp_plan_bench.scoring.harness import make_task_spec  # noqa: E402
+from pomdiffuser import plan_selection as sel
+from pomdiffuser.agent import load
+from pomdiffuser.training import train
+from pomdiffuser.training.config import PlanConfig
+from pomdp_plan_bench.errors import InvalidTrainConfig
+from pomdp_plan_bench.scoring.harness import make_task_spec
 
 MOVES = np.array([[-1, 0], [1, 0], [0, -1], [0, 1]], dtype=float)  # up, down, left, right
 

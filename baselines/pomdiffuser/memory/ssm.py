@@ -98,7 +98,7 @@ def mamba_available() -> bool:
     """Whether the optional mamba-ssm CUDA kernel imports (checked once per process)."""
     try:
         from mamba_ssm.ops.selective_scan_interface import selective_scan_fn  # noqa: F401
-    except Exception:  # an ImportError, or a build of the package that fails to load its CUDA library
+    except Exception:  # noqa: BLE001  # an ImportError, or a build of the package that fails to load its CUDA library
         return False
     return True
 

@@ -30,14 +30,14 @@ table it is in and the keys that table accepts.
 from __future__ import annotations
 
 import dataclasses
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, get_type_hints
 
-import tomllib
-
 from pomdiffuser.memory.odometry import odometry_rows
 from pomdp_plan_bench.errors import InvalidModelConfig, InvalidTrainConfig
+from pomdp_plan_bench.fileio import read_toml
 
 MODEL_KINDS: tuple[str, ...] = ("pomdiffuser", "null", "homogeneous", "autoregressive")
 MEMORIES: tuple[str, ...] = ("ssm", "gru", "transformer")
@@ -342,13 +342,7 @@ def config_from_mapping(raw: dict, source: str = "<dict>") -> ExperimentConfig:
 
 def load_config(path: str | Path) -> ExperimentConfig:
     """Read and validate a TOML experiment config."""
-    path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise InvalidTrainConfig(f"config file {path} does not exist; see baselines/configs/ for the shipped configs.") from None
-    except tomllib.TOMLDecodeError as e:
-        raise InvalidTrainConfig(f"config file {path} is not valid TOML: {e}.") from None
+    raw = read_toml(path, InvalidTrainConfig, "config file", missing="see baselines/configs/ for the shipped configs")
     return config_from_mapping(raw, str(path))
 
 
