@@ -24,6 +24,11 @@ class EnvClosed(PomdpBenchError, RuntimeError):
     """`reset`, `step` or `render` on an env after its `close()`."""
 
 
+class MissingDependency(PomdpBenchError, gymnasium.error.DependencyNotInstalled):
+    """An optional package a feature needs is not installed (pygame for ``render_mode="human"``), or the
+    feature cannot run here (no display for its window); the message names the fix."""
+
+
 class InvalidArgument(PomdpBenchError, ValueError):
     """A command or function argument out of range: a negative seed, fps 0, an output path that is a folder."""
 

@@ -87,7 +87,7 @@ def test_check_env_plan_mode_without_warnings():
 @pytest.mark.parametrize("kwargs, word", [
     ({"mode": "train"}, "mode"), ({"observation": "rgb"}, "observation"), ({"split": "val"}, "split"),
     ({"horizon": 0}, "horizon"), ({"horizon": 3000}, "horizon"), ({"horizon": 1.5}, "horizon"),
-    ({"max_episode_steps": 1}, "max_episode_steps"), ({"render_mode": "human"}, "render_mode"),
+    ({"max_episode_steps": 1}, "max_episode_steps"), ({"render_mode": "video"}, "render_mode"),
     ({"expose_state": 1}, "expose_state"), ({"colour": "red"}, "colour"),
 ])
 def test_bad_kwargs_raise_naming_the_argument(kwargs, word):

@@ -233,7 +233,7 @@ def test_step_before_reset():
     ({"pixel_subset": True, "resolution": 28, "subset_size": 785}, "subset_size=785"),
     ({"pixel_subset": "yes"}, "pixel_subset='yes'"),
     ({"expose_state": 1}, "expose_state=1"),
-    ({"render_mode": "human"}, "render_mode='human'"),
+    ({"render_mode": "video"}, "render_mode='video'"),
     ({"mnist_dir": 5}, "mnist_dir=5"),
 ])
 def test_bad_kwargs_raise_clear_errors(kwargs, match):

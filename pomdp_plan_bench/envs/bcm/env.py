@@ -14,6 +14,7 @@ from pomdp_plan_bench.envs.bcm import scene as scenemod
 from pomdp_plan_bench.envs.bcm.configurations import N_SPOTS, Configuration, enumerate_configurations, split_indices
 from pomdp_plan_bench.envs.bcm.kinematics import JOINT_LIMITS, SPOT_XY
 from pomdp_plan_bench.envs.limits import check_plan_time_limit
+from pomdp_plan_bench.envs.window import HumanWindow
 from pomdp_plan_bench.envs.bcm.scene import (
     CONTROL_HZ,
     PLACED_HEIGHT,
@@ -111,7 +112,10 @@ class BlindColorMatchingEnv(gym.Env):
     * ``split``: ``"train"`` (default, 160 configurations), ``"test"`` (32, never in train) or ``"all"``.
     * ``horizon``: steps left to the agent in plan mode (default 192), 1 .. max_episode_steps - 1.
     * ``max_episode_steps``: explore-mode episode limit (default 3,000); also the expert's budget.
-    * ``render_mode``: ``None`` or ``"rgb_array"`` (128 x 128 TinyRenderer image).
+    * ``render_mode``: ``None``, ``"rgb_array"`` (128 x 128 TinyRenderer image, no GPU or display) or
+      ``"human"``: that image, scaled to 640 x 640, in a pygame window after every reset and step (at
+      most ``metadata["render_fps"]`` = 60 a second, the control rate; TinyRenderer takes tens of ms a
+      frame, so usually slower). Needs pygame: ``pip install "pomdp-plan-bench[human]"``.
     * ``expose_state``: put the hidden state in ``info["state"]`` (configuration index, cube and
       tile colours, spots and positions, held cube, tip).
 
@@ -135,7 +139,7 @@ class BlindColorMatchingEnv(gym.Env):
     * v0: first version.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ}
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": CONTROL_HZ}
     expert_entry_point = "pomdp_plan_bench.experts.bcm_expert:BcmExpert"
 
     def __init__(self, mode: str = "plan", observation: str = "pomdp", split: str = "train",
@@ -163,8 +167,9 @@ class BlindColorMatchingEnv(gym.Env):
             raise InvalidEnvArgument(f"{name}: horizon={horizon!r} must be an int in 1..{self.max_episode_steps - 1} (default {DEFAULT_HORIZON}, the paper's plan length).")
         self.horizon = int(horizon)
         if render_mode not in (None, *self.metadata["render_modes"]):
-            raise InvalidEnvArgument(f"{name}: render_mode={render_mode!r} is not supported; use None or 'rgb_array'.")
+            raise InvalidEnvArgument(f"{name}: render_mode={render_mode!r} is not supported; use None, 'rgb_array' or 'human'.")
         self.render_mode = render_mode
+        self._window = HumanWindow(name, self.metadata["render_fps"]) if render_mode == "human" else None
         if not isinstance(expose_state, bool):
             raise InvalidEnvArgument(f"{name}: expose_state={expose_state!r} must be True or False.")
         self.expose_state = expose_state
@@ -201,7 +206,10 @@ class BlindColorMatchingEnv(gym.Env):
         self._episode_rng = self.np_random.bit_generator.state
         self._episode_seed = seed
         self._episode_actions = []
-        return self._begin(seed)
+        result = self._begin(seed)
+        if self._window is not None:
+            self._show()
+        return result
 
     def _begin(self, seed: int | None) -> tuple[np.ndarray, dict]:
         """The body of reset after seeding: draw the episode from np_random, set the scene up."""
@@ -252,6 +260,8 @@ class BlindColorMatchingEnv(gym.Env):
         terminated = self._placed == 3
         truncated = not terminated and self._t >= self._limit
         self._finished = terminated or truncated
+        if self._window is not None:
+            self._show()
         return self._obs.copy(), (1.0 if terminated else 0.0), terminated, truncated, self._info()
 
     @property
@@ -260,12 +270,21 @@ class BlindColorMatchingEnv(gym.Env):
         return self.horizon if self.mode == "plan" else None
 
     def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array":
+        """The camera image ("rgb_array"); in "human" mode it redraws the window (reset and step
+        already do) and returns None."""
+        if self.render_mode is None:
             return None
         self._require_scene("render")
         if self._layout is None:
             raise EpisodeFinished("BlindColorMatching: render() before the first reset; call reset() first.")
+        if self.render_mode == "human":
+            self._show()
+            return None
         return self._scene.render()
+
+    def _show(self) -> None:
+        caption = self.spec.id if self.spec is not None else type(self).__name__
+        self._window.show(self._scene.render(), f"{caption}  step {self._t}  placed {self._placed}/3")
 
     def close(self) -> None:
         scene = getattr(self, "_scene", None)
@@ -273,6 +292,9 @@ class BlindColorMatchingEnv(gym.Env):
             scene.close()
         self._scene = None  # type: ignore[assignment]
         self._finished = True
+        window = getattr(self, "_window", None)
+        if window is not None:
+            window.close()
 
     def __del__(self) -> None:
         self.close()
@@ -290,6 +312,7 @@ class BlindColorMatchingEnv(gym.Env):
     def __setstate__(self, state: dict) -> None:
         self.__init__(**state["kwargs"])
         self.spec = state["spec"]
+        window, self._window = self._window, None  # a human-mode copy replays its episode undrawn
         if state["episode_rng"] is not None:
             rng_state = state["episode_rng"]
             self._np_random = np.random.Generator(getattr(np.random, rng_state["bit_generator"])())
@@ -299,6 +322,7 @@ class BlindColorMatchingEnv(gym.Env):
             self._begin(state["episode_seed"])
             for a in state["episode_actions"]:
                 self.step(a)
+        self._window = window
         if state["closed"]:
             self.close()
 

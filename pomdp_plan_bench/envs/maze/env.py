@@ -12,9 +12,12 @@ from pomdp_plan_bench.envs.maze import core
 from pomdp_plan_bench.envs.limits import check_plan_time_limit
 from pomdp_plan_bench.envs.maze.generator import MazeLayout
 from pomdp_plan_bench.envs.maze.render import render_ansi, render_rgb
+from pomdp_plan_bench.envs.window import HumanWindow
 from pomdp_plan_bench.errors import EpisodeFinished, InvalidAction, InvalidEnvArgument, reject_unknown_kwargs
 
-RENDER_MODES: tuple[str, ...] = ("rgb_array", "ansi")
+RENDER_MODES: tuple[str, ...] = ("human", "rgb_array", "ansi")
+# The native vector env draws no window (B mazes in one pygame display): frames or text only.
+VECTOR_RENDER_MODES: tuple[str, ...] = ("rgb_array", "ansi")
 # "image": (v, v, 3) uint8; "flat": the paper's (v*v*3,) uint8 vectors; "flat_float": those scaled to
 # float32 in [0, 1]. The flat ones are what RL libraries take as vectors (SB3 reads a (3, 3, 3) uint8 Box
 # as an image, and its CNN cannot take a 3x3 one).
@@ -170,7 +173,11 @@ class MemoryMaze2DEnv(gym.Env):
     * `split` ("train", "validation", "test" or None; default "train").
     * `episode_length` (int >= 1): explore-mode episode length (default 5,000 for 9x9, 10,000 for 15x15).
     * `expose_state` (bool; default False): put the hidden state in `info["state"]`.
-    * `render_mode` (None, "rgb_array" or "ansi").
+    * `render_mode` (None, "human", "rgb_array" or "ansi"): "rgb_array" is the whole map seen from
+      above, (16 * size, 16 * size, 3) uint8 (agent: white square, goal: white ring, the agent's view
+      outlined); "ansi" the map as text; "human" shows the "rgb_array" frame in a pygame window after
+      every reset and step, at `metadata["render_fps"]` (10) steps a second (needs pygame:
+      `pip install "pomdp-plan-bench[human]"`).
     * `obs_format` ("image", "flat" or "flat_float"; default "image"): the layout of the views.
 
     Other sizes scale the defaults between the 9x9 and 15x15 values (`core.default_params`).
@@ -206,6 +213,7 @@ class MemoryMaze2DEnv(gym.Env):
         if not isinstance(expose_state, (bool, np.bool_)):
             raise InvalidEnvArgument(f"{name}: expose_state={expose_state!r} is not a bool; pass True or False.")
         self.render_mode = render_mode
+        self._window = HumanWindow(name, self.metadata["render_fps"]) if render_mode == "human" else None
         self.observation_space = observation_space(self.params.view_size, self.obs_format)
         self.action_space = gym.spaces.Discrete(4)
         self._expose_state = bool(expose_state)
@@ -281,6 +289,8 @@ class MemoryMaze2DEnv(gym.Env):
             info["context"] = format_context(core.make_context(start), self.obs_format)
         if self._expose_state:
             info["state"] = core.hidden_state(self._tables, self._cell, self._goal, self._map_index)
+        if self._window is not None:
+            self._show()
         return {"view": self._views[self._cell].copy(), "goal": self._goal_view.copy()}, info
 
     def step(self, action: Any) -> tuple[dict[str, np.ndarray], SupportsFloat, bool, bool, dict[str, Any]]:
@@ -314,6 +324,8 @@ class MemoryMaze2DEnv(gym.Env):
         info: dict[str, Any] = {"distance": distance}
         if self._expose_state:
             info["state"] = core.hidden_state(self._tables, nxt, goal, self._map_index)
+        if self._window is not None:
+            self._show()
         return {"view": self._views[nxt].copy(), "goal": self._goal_view.copy()}, reward, terminated, truncated, info
 
     def _check_action(self, action: Any) -> int:
@@ -335,11 +347,28 @@ class MemoryMaze2DEnv(gym.Env):
         return {("w",): 0, ("s",): 1, ("a",): 2, ("d",): 3}
 
     def render(self) -> np.ndarray | str | None:
+        """The map as an RGB frame ("rgb_array") or text ("ansi"); in "human" mode it redraws the window
+        (reset and step already do) and returns None."""
         if self.render_mode is None:
             gym.logger.warn(f"{type(self).__name__}.render called without a render_mode; pass render_mode="
-                            f"'rgb_array' or 'ansi' to the constructor.")
+                            f"'rgb_array', 'ansi' or 'human' to the constructor.")
             return None
         layout = self.layout
         if self.render_mode == "ansi":
             return render_ansi(layout, self.agent_position, self.goal_position)
-        return render_rgb(layout, self.agent_position, self.goal_position, self.params.view_size)
+        if self.render_mode == "human":
+            self._show()
+            return None
+        return self._frame()
+
+    def _frame(self) -> np.ndarray:
+        return render_rgb(self.layout, self.agent_position, self.goal_position, self.params.view_size)
+
+    def _show(self) -> None:
+        caption = self.spec.id if self.spec is not None else type(self).__name__
+        self._window.show(self._frame(), f"{caption}  step {self._t}")
+
+    def close(self) -> None:
+        """Close the human-mode window, if one is open (the env itself holds nothing else to free)."""
+        if self._window is not None:
+            self._window.close()

@@ -18,7 +18,8 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from pomdp_plan_bench.envs.maze import core
-from pomdp_plan_bench.envs.maze.env import RENDER_MODES, check_obs_format, format_context, format_views, observation_space
+from pomdp_plan_bench.envs.maze.env import (VECTOR_RENDER_MODES, check_obs_format, format_context, format_views,
+                                            observation_space)
 from pomdp_plan_bench.envs.maze.render import render_ansi, render_rgb
 from pomdp_plan_bench.errors import EpisodeFinished, InvalidAction, InvalidEnvArgument, reject_unknown_kwargs
 
@@ -37,7 +38,7 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
     A `step` before every sub-env has been reset once raises `EpisodeFinished`, as the single env does.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 10, "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": list(VECTOR_RENDER_MODES), "render_fps": 10, "autoreset_mode": AutoresetMode.NEXT_STEP}
     expert_entry_point = None  # the expert drives single envs (the collector uses those)
 
     def __init__(self, num_envs: int = 1, size: int = 9, view_size: int = 3, burn_in: int | None = None,
@@ -52,8 +53,12 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
             raise InvalidEnvArgument(f"{name}: num_envs={num_envs!r} is invalid; expected an int >= 1.")
         self.params = p = core.make_params(name, size, view_size, burn_in, goal_threshold, horizon, mode, split,
                                            episode_length)
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise InvalidEnvArgument(f"{name}: render_mode={render_mode!r} is not one of {RENDER_MODES} or None.")
+        if render_mode == "human":
+            raise InvalidEnvArgument(f"{name}: render_mode='human' is not supported by the vector env (one window "
+                                     "cannot show a batch); watch a single env, gymnasium.make(id, render_mode='human'), "
+                                     "or take render_mode='rgb_array' frames, one per sub-env.")
+        if render_mode is not None and render_mode not in VECTOR_RENDER_MODES:
+            raise InvalidEnvArgument(f"{name}: render_mode={render_mode!r} is not one of {VECTOR_RENDER_MODES} or None.")
         if not isinstance(expose_state, (bool, np.bool_)):
             raise InvalidEnvArgument(f"{name}: expose_state={expose_state!r} is not a bool; pass True or False.")
         try:

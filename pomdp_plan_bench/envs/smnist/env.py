@@ -11,6 +11,7 @@ from gymnasium import spaces
 from pomdp_plan_bench.contract import Context, check_mode
 from pomdp_plan_bench.envs.smnist import metrics
 from pomdp_plan_bench.envs.limits import check_plan_time_limit
+from pomdp_plan_bench.envs.window import HumanWindow
 from pomdp_plan_bench.envs.smnist.mnist_source import SPLITS, load_split
 from pomdp_plan_bench.envs.smnist.pairs import (
     DEFAULT_SUBSET_SEED,
@@ -116,8 +117,10 @@ class SMNISTEnv(gym.Env):
     * ``expose_state`` (bool, default False): put the hidden state in ``info["state"]``:
       ``"indices"`` (2,) int64 (x1, x2 in the split), ``"labels"`` (2,) int64, ``"target"`` (784,)
       float32.
-    * ``render_mode`` (None | "rgb_array"): "rgb_array" renders x1, x2 (as observed), the target
-      and the plan so far side by side (pixels not emitted yet in dark blue).
+    * ``render_mode`` (None | "rgb_array" | "human"): "rgb_array" renders x1, x2 (as observed), the
+      target and the plan so far side by side (pixels not emitted yet in dark blue); "human" shows
+      that frame in a pygame window after every reset and step, at ``metadata["render_fps"]`` (60)
+      steps a second, so a plan is drawn in 13 s (needs pygame: ``pip install "pomdp-plan-bench[human]"``).
 
     ## Registered Configurations
     * ``SMNIST-v0``: resolution 28, context 1,568, plan 784.
@@ -129,7 +132,7 @@ class SMNISTEnv(gym.Env):
     * v0: initial release.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 60}
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 60}
     expert_entry_point = "pomdp_plan_bench.experts.smnist_expert:SMNISTExpert"
 
     def __init__(
@@ -157,7 +160,7 @@ class SMNISTEnv(gym.Env):
             if not isinstance(value, (bool, np.bool_)):
                 raise InvalidEnvArgument(f"{_NAME}: {name}={value!r} must be True or False.")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise InvalidEnvArgument(f"{_NAME}: render_mode={render_mode!r} is not supported; use None or 'rgb_array'.")
+            raise InvalidEnvArgument(f"{_NAME}: render_mode={render_mode!r} is not supported; use None, 'rgb_array' or 'human'.")
 
         n_pixels = self.resolution * self.resolution
         if pixel_subset:
@@ -176,6 +179,7 @@ class SMNISTEnv(gym.Env):
         self.split_name = split
         self.expose_state = bool(expose_state)
         self.render_mode = render_mode
+        self._window = HumanWindow(_NAME, self.metadata["render_fps"]) if render_mode == "human" else None
         self._data = load_split(split, mnist_dir)
         if len(self._data) < 3:
             raise InvalidEnvArgument(f"{_NAME}: split {split!r} of {self._data.source} holds {len(self._data)} digits; SMNIST needs at least 3.")
@@ -234,6 +238,8 @@ class SMNISTEnv(gym.Env):
             self._t = 0
         if self.expose_state:
             info["state"] = self._state()
+        if self._window is not None:
+            self._show()
         return self._obs(self._t), info
 
     def step(self, action: Any) -> tuple[dict, float, bool, bool, dict]:
@@ -256,6 +262,8 @@ class SMNISTEnv(gym.Env):
             info.update(self._final_info())
         if self.expose_state:
             info["state"] = self._state()
+        if self._window is not None:
+            self._show()
         return self._obs(self._t), reward, terminated, False, info
 
     @property
@@ -264,10 +272,28 @@ class SMNISTEnv(gym.Env):
         return self.plan_length if self.mode == "plan" else None
 
     def render(self) -> np.ndarray | None:
-        """(112, 4 * 112 + 3 * 4, 3) uint8: x1 and x2 as observed, the target, the plan so far."""
+        """(112, 4 * 112 + 3 * 4, 3) uint8: x1 and x2 as observed, the target, the plan so far; in
+        "human" mode it redraws the window (reset and step already do) and returns None."""
         if self.render_mode is None:
-            gym.logger.warn(f"{_NAME}: render() called without render_mode; make the env with render_mode='rgb_array'.")
+            gym.logger.warn(f"{_NAME}: render() called without render_mode; make the env with render_mode='rgb_array' "
+                            "(or 'human' for a window).")
             return None
+        if self.render_mode == "human":
+            self._show()
+            return None
+        return self._frame()
+
+    def close(self) -> None:
+        """Close the human-mode window, if one is open."""
+        if self._window is not None:
+            self._window.close()
+
+    def _show(self) -> None:
+        caption = self.spec.id if self.spec is not None else _NAME
+        phase = "context" if self._t < self.context_length else "plan"
+        self._window.show(self._frame(), f"{caption}  step {self._t} ({phase})")
+
+    def _frame(self) -> np.ndarray:
         ep = self._require_episode()
         r = self.resolution
         if self.subset is None:
