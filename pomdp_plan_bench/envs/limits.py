@@ -1,9 +1,25 @@
 """No `TimeLimit` may silently cut a plan-mode episode (the scored task) short.
 
-`gymnasium.make(id, max_episode_steps=N)` puts a `TimeLimit` around the env and tells the env
-nothing, and a spec's additional wrapper would make `gymnasium.make_vec(...,
-vectorization_mode="vector_entry_point")` refuse the id; so a plan-mode `reset` looks for a TimeLimit around itself
-among its callers (the frames above it on the stack) and raises if that limit is too short.
+A plan-mode `reset` looks for `gymnasium.wrappers.TimeLimit` wrappers of this env among its callers
+(the frames above it on the stack) and raises InvalidEnvArgument if one would end the episode
+before its `plan_step_limit`. The call stack is the only place an env can see them, because
+Gymnasium never tells the env (checked against gymnasium 1.4's `envs/registration.py`):
+
+* `gymnasium.make(id, max_episode_steps=N)` builds the env first, then sets
+  `env.unwrapped.spec = EnvSpec(..., max_episode_steps=None)` (None on purpose, whatever N or the
+  registered limit is; Gymnasium issues #615 and #871), then wraps PassiveEnvChecker, OrderEnforcing
+  and the TimeLimit around it. Only the outer wrapper's `spec` has N, and no wrapper holds a link
+  from the env outwards; so neither `self.spec` at the first `reset` nor a look at "the wrapper
+  stack" from inside the env can find the limit.
+* An `EnvSpec.additional_wrappers` entry (a check wrapper put outside the TimeLimit by `make`) makes
+  `gymnasium.make_vec(id, vectorization_mode="vector_entry_point")` refuse the id, and would not see
+  a TimeLimit a user wraps around the env (or around `gymnasium.make`'s env) themselves.
+* The stack does see every TimeLimit of this env that is running this `reset`: `gymnasium.make`'s
+  and `make_vec`'s ("sync" and "async" make their sub-envs with `make`), and a user's own TimeLimit
+  around a directly constructed env or around any other wrapper, in whatever order. A directly
+  constructed env with no TimeLimit has nothing to check.
+  The native maze vector env gets `max_episode_steps` as a keyword from `make_vec` and checks it
+  in its constructor (`envs/maze/vector_env.py`).
 """
 from __future__ import annotations
 

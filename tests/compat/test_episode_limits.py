@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 import pytest
+from gymnasium.envs.registration import load_env_creator
 
 import pomdp_plan_bench
 from pomdp_plan_bench.errors import InvalidEnvArgument
@@ -69,3 +70,59 @@ def test_vector_env_truncates_explore_episodes_at_max_episode_steps() -> None:
     vec.reset(seed=0)
     truncated = [bool(vec.step([0, 0])[3].all()) for _ in range(3)]
     assert truncated == [False, False, True]
+
+
+def _direct(env_id: str) -> gym.Env:
+    """The env class of `env_id` constructed directly, with the id's kwargs (no gymnasium.make, no wrapper)."""
+    spec = gym.spec(env_id)
+    return load_env_creator(spec.entry_point)(**spec.kwargs)
+
+
+@pytest.mark.parametrize(("env_id", "needed"), [(MAZE, 64), ("SMNIST-v0", 784), ("BlindColorMatching-v0", 192)])
+def test_a_users_own_time_limit_is_checked_however_it_is_wrapped(env_id: str, needed: int) -> None:
+    """The env never learns of a TimeLimit (gymnasium.make's or a user's): the plan-mode reset finds it."""
+    short = f"max_episode_steps={needed - 1}.*{needed}"
+    for wrap in (lambda: gym.wrappers.TimeLimit(_direct(env_id), needed - 1),  # around the bare env
+                 lambda: gym.wrappers.TimeLimit(gym.make(env_id), needed - 1),  # around make's own stack
+                 lambda: gym.wrappers.RecordEpisodeStatistics(gym.wrappers.TimeLimit(_direct(env_id), needed - 1))):
+        env = wrap()
+        with pytest.raises(InvalidEnvArgument, match=short):
+            env.reset(seed=0)
+        env.close()
+    # The spec's own TimeLimit and a second, longer one of the user's: the shortest counts.
+    env = gym.wrappers.TimeLimit(gym.make(env_id, max_episode_steps=needed - 1), 10 * needed)
+    with pytest.raises(InvalidEnvArgument, match=short):
+        env.reset(seed=0)
+    env.close()
+
+
+def test_a_long_enough_or_absent_time_limit_passes_however_the_env_is_made() -> None:
+    _direct(MAZE).reset(seed=0)  # constructed directly: no TimeLimit, nothing to check
+    gym.wrappers.TimeLimit(_direct(MAZE), 64).reset(seed=0)
+    env = gym.wrappers.TimeLimit(_direct(MAZE), 3)  # wrapping checks nothing: the check is at reset
+    env.unwrapped.reset(seed=0)  # and a reset that the TimeLimit does not run is not cut by it
+
+
+def test_a_time_limit_of_another_env_on_the_stack_does_not_count() -> None:
+    """A plan-mode env reset inside another env's reset (an oracle's twin) is not cut by that env's TimeLimit."""
+
+    class ResetsAPlanEnvToo(gym.Wrapper):
+        def __init__(self, env: gym.Env, other: gym.Env) -> None:
+            super().__init__(env)
+            self.other = other
+
+        def reset(self, **kwargs):
+            self.other.reset(seed=0)
+            return super().reset(**kwargs)
+
+    explore = gym.make(MAZE, mode="explore", max_episode_steps=-1).unwrapped
+    gym.wrappers.TimeLimit(ResetsAPlanEnvToo(explore, _direct(MAZE)), 5).reset(seed=0)
+
+
+def test_async_vector_envs_refuse_a_short_plan_limit_too() -> None:
+    vec = gym.make_vec(MAZE, 2, vectorization_mode="async", max_episode_steps=5)
+    try:
+        with pytest.raises(InvalidEnvArgument, match="max_episode_steps=5"):
+            vec.reset(seed=0)
+    finally:
+        vec.close(terminate=True)
