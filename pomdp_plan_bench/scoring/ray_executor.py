@@ -5,17 +5,23 @@ process, with the same limits), and returns the same episode records; the harnes
 episode index, so the numbers equal `--workers 1`. An agent that crashes or hangs fails its episode
 inside the task; only a task that itself fails (its worker died, the env could not be made) fails
 the run.
+
+A local Ray that the run starts (no `--address`, no session of the caller's) is gone when the run
+is: `ray.shutdown()` when it ends, and when the scoring process is killed (SIGKILL included) a
+watchdog process (`ray_reaper`) kills what Ray itself would leave running for a minute.
 """
 from __future__ import annotations
 
 import os
 import socket
+import subprocess
 import sys
 from collections.abc import Callable, Sequence
 from types import ModuleType
 from typing import Any
 
 from pomdp_plan_bench.errors import ExecutorError, PomdpBenchError
+from pomdp_plan_bench.scoring import ray_reaper
 
 EXECUTORS: tuple[str, ...] = ("process", "ray")
 RAY_INSTALL = 'pip install "pomdp-plan-bench[ray]" (in a checkout: pip install -e ".[ray]")'
@@ -30,21 +36,64 @@ def import_ray() -> ModuleType:
     return ray
 
 
-def _connect(ray: ModuleType, workers: int, address: str | None) -> bool:
-    """Join the Ray session: the caller's if one is up, else `address`, else a new local one; True if we began it."""
+class LocalRayReaper:
+    """The watchdog of a local Ray this process starts (see `ray_reaper`): `start()` just before
+    `ray.init`, `stop()` after `ray.shutdown()`. Should this process die first, the watchdog's
+    stdin pipe closes without the word `stop`, and it kills that Ray's processes."""
+
+    def __init__(self) -> None:
+        self._proc: subprocess.Popen | None = None
+
+    def start(self) -> None:
+        if not sys.platform.startswith("linux"):  # it reads /proc; elsewhere Ray's own clean-up is all there is
+            return
+        spare = ",".join(map(str, sorted(ray_reaper.children(os.getpid()))))  # this process's own, not Ray's
+        # Its own session: a Ctrl-C or hang-up sent to the terminal's process group does not end it first.
+        self._proc = subprocess.Popen([sys.executable, "-I", ray_reaper.__file__, str(os.getpid()), spare],
+                                      stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                      start_new_session=True)
+
+    def stop(self, kill: bool = False, timeout_s: float = 30.0) -> None:
+        """Let the watchdog go, after `ray.shutdown()`; with `kill`, have it kill the local Ray's
+        processes first (what a failed `ray.init` left). Waits for it to exit."""
+        if self._proc is None:
+            return
+        proc, self._proc = self._proc, None
+        try:
+            if not kill:
+                proc.stdin.write(b"stop\n")
+            proc.stdin.close()
+            proc.wait(timeout_s)
+        except (OSError, subprocess.TimeoutExpired):
+            proc.kill()
+            proc.wait()
+
+
+def _connect(ray: ModuleType, workers: int, address: str | None) -> tuple[bool, LocalRayReaper | None]:
+    """Join the Ray session: the caller's if one is up, else `address`, else a new local one.
+
+    Whether this call began the session (and so must shut it down), and for a local Ray the
+    watchdog that kills it should this process die."""
     if ray.is_initialized():  # the caller's session (a notebook, the tests) is used as it is
-        return False
+        return False, None
     if address:
         check_reachable(address)
+    reaper = None if address else LocalRayReaper()
     try:
         if address:  # an existing cluster decides its own resources
             ray.init(address=address, log_to_driver=False)
         else:
+            reaper.start()
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-    except Exception as e:  # noqa: BLE001 — Ray raises ConnectionError, RuntimeError, ValueError...: one line
+    except BaseException as e:
+        if reaper is not None:
+            reaper.stop(kill=True)  # whatever a failed or interrupted start left running
+        if not isinstance(e, Exception):  # Ctrl-C
+            raise
+        # Ray raises ConnectionError, RuntimeError, ValueError...: one line
         where = f"the Ray cluster at {address!r}" if address else "a local Ray instance"
         raise ExecutorError(f"cannot start or join {where}: {type(e).__name__}: {e}") from None
-    return True
+    return True, reaper
 
 
 def check_reachable(address: str) -> None:
@@ -76,7 +125,7 @@ def _task(fn: Callable[[Any, list], list], job: Any, items: list, paths: Sequenc
 def run_on_ray(fn: Callable[[Any, list], list], job: Any, chunks: list[list], address: str | None) -> list[list]:
     """`fn(job, chunk)` for every chunk, one Ray task each; the results in chunk order."""
     ray = import_ray()
-    began = _connect(ray, len(chunks), address)
+    began, reaper = _connect(ray, len(chunks), address)
     refs: list = []
     try:
         # One CPU per task: the env steps in the task, the agent process mostly waits on it or plans.
@@ -104,7 +153,11 @@ def run_on_ray(fn: Callable[[Any, list], list], job: Any, chunks: list[list], ad
         raise
     finally:
         if began:
-            ray.shutdown()
+            try:
+                ray.shutdown()
+            finally:
+                if reaper is not None:
+                    reaper.stop()
 
 
 def _first_line(error: BaseException) -> str:

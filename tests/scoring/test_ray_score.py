@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -117,3 +118,117 @@ def test_missing_ray_names_the_install_command(monkeypatch, no_cards):
         score(ScoreConfig(env_id=MAZE, agent="random", episodes=1, executor="ray"))
     res = CliRunner().invoke(app, ["score", MAZE, "--agent", "random", "--episodes", "1", "--executor", "ray"])
     assert res.exit_code == 2 and len(res.output.strip().splitlines()) == 1 and "[ray]" in res.output
+
+
+RAY_START_TIMEOUT = "The current node timed out during startup"
+SLEEPER = """
+import os, time
+
+def make(task, checkpoint, seed):
+    class A:
+        def plan(self, context, observation, goal):
+            open(os.path.join({folder!r}, f"planning.{{os.getpid()}}"), "w").close()
+            time.sleep(600)
+    return A()
+"""
+
+
+def _process_table() -> dict[int, tuple[int, int, str]]:
+    """pid -> (parent pid, start time, command line) of every live process."""
+    table = {}
+    for name in os.listdir("/proc"):
+        if not name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{name}/stat") as f:
+                fields = f.read().rpartition(")")[2].split()
+            with open(f"/proc/{name}/cmdline", "rb") as f:
+                cmd = f.read().replace(b"\0", b" ").decode(errors="replace").strip()
+        except OSError:
+            continue
+        if fields[0] != "Z":
+            table[int(name)] = (int(fields[1]), int(fields[19]), cmd)
+    return table
+
+
+def _descendants(root: int) -> dict[int, tuple[int, str]]:
+    table = _process_table()
+    found, todo = {}, [root]
+    while todo:
+        parent = todo.pop()
+        for pid, (ppid, start, cmd) in table.items():
+            if ppid == parent and pid not in found:
+                found[pid] = (start, cmd)
+                todo.append(pid)
+    return found
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_killed_ray_score_leaves_no_process_behind(tmp_path, no_cards, request):
+    """SIGKILL `score --executor ray` (a local Ray of its own) while its agents plan: nothing it started lives on.
+
+    Measured without the watchdog (ray 2.61): the GCS, the raylet and its monitors died at once, the task
+    workers and the agent processes within 3 s, but ray::DashboardAgent and ray::RuntimeEnvAgent lived
+    on for 60 s more. With it, every process is gone within a second or so.
+    """
+    import signal
+    import tempfile
+    import time
+
+    short = tempfile.mkdtemp(prefix="rk", dir="/tmp")  # Ray's socket paths must fit in 107 bytes
+    request.addfinalizer(lambda: shutil.rmtree(short, ignore_errors=True))
+    (tmp_path / "ray_sleeper.py").write_text(textwrap.dedent(SLEEPER.format(folder=short)))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *(p for p in sys.path if p)]),
+           "RAY_TMPDIR": short}  # this run's Ray files apart from any other Ray on the machine
+    cmd = [sys.executable, "-m", "pomdp_plan_bench.cli", "score", MAZE, "--agent", "ray_sleeper:make", "--episodes", "2",
+           "--workers", "2", "--executor", "ray", "--plan-timeout", "600", "--episode-timeout", "900"]
+    log = tmp_path / "score.log"
+    for attempt in range(3):  # Ray gives its raylet 30 s to start, which a busy machine can miss
+        with open(log, "w") as out:
+            score_proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 300
+        while len([p for p in os.listdir(short) if p.startswith("planning.")]) < 2 and score_proc.poll() is None:
+            assert time.monotonic() < deadline, "the agents never started planning: " + log.read_text()[-3000:]
+            time.sleep(0.5)
+        if score_proc.poll() is None or RAY_START_TIMEOUT not in log.read_text():
+            break
+    assert score_proc.poll() is None, log.read_text()[-3000:]
+    try:
+        time.sleep(1.0)  # the watchdog notes processes every 0.5 s
+        started = _descendants(score_proc.pid)
+        names = " | ".join(cmd for _, cmd in started.values())
+        for part in ("gcs_server", "raylet", "ray::DashboardAgent", "ray::RuntimeEnvAgent", "ray::_task",
+                     "pomdp_plan_bench.scoring.agent_process", "ray_reaper.py"):
+            assert part in names, f"{part} is not among the processes of the run: {names}"
+    finally:
+        score_proc.send_signal(signal.SIGKILL)
+        score_proc.wait()
+    end = time.monotonic() + 20
+    while True:
+        table = _process_table()
+        alive = {pid: cmd for pid, (start, cmd) in started.items() if table.get(pid, (0, -1))[1] == start}
+        if not alive or time.monotonic() > end:
+            break
+        time.sleep(0.2)
+    assert not alive, f"still running 20 s after the SIGKILL: {alive}"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_finished_ray_score_leaves_no_process_behind(tmp_path, no_cards, request):
+    """A run that starts its own local Ray and ends normally takes its Ray and its watchdog with it."""
+    import tempfile
+
+    short = tempfile.mkdtemp(prefix="rk", dir="/tmp")
+    request.addfinalizer(lambda: shutil.rmtree(short, ignore_errors=True))
+    env = {**os.environ, "RAY_TMPDIR": short}
+    for attempt in range(3):  # Ray gives its raylet 30 s to start, which a busy machine can miss
+        run = subprocess.run([sys.executable, "-m", "pomdp_plan_bench.cli", "score", MAZE, "--agent", "random",
+                              "--episodes", "2", "--workers", "2", "--executor", "ray"],
+                             capture_output=True, text=True, timeout=600, env=env)
+        if RAY_START_TIMEOUT not in run.stderr:
+            break
+    assert run.returncode == 0, run.stderr[-3000:]
+    left = {pid: cmd for pid, (_, _, cmd) in _process_table().items() if short in cmd or "ray_reaper.py" in cmd}
+    assert not left, left
