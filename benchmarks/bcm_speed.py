@@ -8,6 +8,7 @@ Prints wall and CPU time (CPU time is the robust figure on a machine shared with
 steps per episode and success, (3) a plan-mode reset, new (the expert runs) and cached, and
 (4) the soft reset against a new client loading the world.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -35,13 +36,17 @@ def step_rate(steps: int) -> None:
     obs, _ = env.reset(seed=0)
     rng = np.random.default_rng(0)
     # small random joint targets around the start pose, so the arm moves and nothing is grasped
-    actions = np.clip(np.append(obs[:7] / JOINT_LIMITS, -1.0) + rng.normal(0.0, 0.02, (steps, 8)), -1, 1).astype(np.float32)
+    actions = np.clip(np.append(obs[:7] / JOINT_LIMITS, -1.0) + rng.normal(0.0, 0.02, (steps, 8)), -1, 1).astype(
+        np.float32
+    )
     actions[:, 7] = -1.0
     start = _clock()
     for a in actions:
         env.step(a)
     wall, cpu = _since(start)
-    print(f"env.step: {steps / wall:8.0f} steps/s wall, {steps / cpu:8.0f} steps/s CPU ({1e6 * cpu / steps:.0f} us CPU per step)")
+    print(
+        f"env.step: {steps / wall:8.0f} steps/s wall, {steps / cpu:8.0f} steps/s CPU ({1e6 * cpu / steps:.0f} us CPU per step)"
+    )
     env.close()
 
 
@@ -60,9 +65,11 @@ def expert_rate(episodes: int) -> None:
         lengths.append(t + 1)
         solved += int(terminated)
     wall, cpu = _since(start)
-    print(f"expert:   {episodes / wall:8.2f} episodes/s wall, {cpu / episodes:.2f} s CPU per episode, "
-          f"{sum(lengths) / cpu:.0f} steps/s CPU; solved {solved}/{episodes}; "
-          f"steps per episode mean {np.mean(lengths):.0f}, min {min(lengths)}, max {max(lengths)}")
+    print(
+        f"expert:   {episodes / wall:8.2f} episodes/s wall, {cpu / episodes:.2f} s CPU per episode, "
+        f"{sum(lengths) / cpu:.0f} steps/s CPU; solved {solved}/{episodes}; "
+        f"steps per episode mean {np.mean(lengths):.0f}, min {min(lengths)}, max {max(lengths)}"
+    )
     env.close()
 
 
@@ -76,8 +83,10 @@ def plan_reset(resets: int) -> None:
     for seed in range(resets):
         env.reset(seed=seed)
     hit_wall, hit_cpu = _since(start)
-    print(f"plan reset: new {new_wall / resets:.2f} s wall / {new_cpu / resets:.2f} s CPU; "
-          f"cached {1e3 * hit_wall / resets:.0f} ms wall / {1e3 * hit_cpu / resets:.0f} ms CPU")
+    print(
+        f"plan reset: new {new_wall / resets:.2f} s wall / {new_cpu / resets:.2f} s CPU; "
+        f"cached {1e3 * hit_wall / resets:.0f} ms wall / {1e3 * hit_cpu / resets:.0f} ms CPU"
+    )
     env.close()
 
 

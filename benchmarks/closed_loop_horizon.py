@@ -7,6 +7,7 @@ only; everything else about the episodes is the same: start, goal and burn-in co
 and scores ``walker`` and ``context-oracle`` closed loop (``--replan-every 1``) and ``oracle``
 open loop on the first test episodes. Prints one line per (horizon, agent).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -29,11 +30,16 @@ def main() -> None:
     print(f"{'horizon':>7}  {'agent':<16}{'replan':>7}  {'success':>15}  {'return':>17}  {'distance':>15}")
     for h in args.horizons:
         env_id = f"MemoryMaze2D-9x9-H{h}-v0"
-        register(env_id, "pomdp_plan_bench.envs.maze.env:MemoryMaze2DEnv", task="pomdp_plan_bench.envs.maze.task:make_task",
-                 kwargs={"size": 9, "horizon": h})
+        register(
+            env_id,
+            "pomdp_plan_bench.envs.maze.env:MemoryMaze2DEnv",
+            task="pomdp_plan_bench.envs.maze.task:make_task",
+            kwargs={"size": 9, "horizon": h},
+        )
         for agent, k in AGENTS:
-            m = score(ScoreConfig(env_id=env_id, agent=agent, episodes=args.episodes, replan_every=k,
-                                  allow_repeat=True)).metrics
+            m = score(
+                ScoreConfig(env_id=env_id, agent=agent, episodes=args.episodes, replan_every=k, allow_repeat=True)
+            ).metrics
             cells = [f"{m[n].mean:.4f} ± {m[n].stderr:.4f}" for n in ("success", "return", "distance")]
             print(f"{h:>7}  {agent:<16}{k or '-':>7}  {cells[0]:>15}  {cells[1]:>17}  {cells[2]:>15}", flush=True)
 

@@ -9,6 +9,7 @@ For each card it prints (1) the rollout rate (env + expert, stepping in Python),
 machine shared with other jobs), and (4) the full card's build time with 2 workers, extrapolated
 from (3) as full steps / (2 x CPU rate). Figures, not assertions.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -24,8 +25,14 @@ from pomdp_plan_bench.data.episodes import rollout
 from pomdp_plan_bench.experts.base import make_expert
 
 # card -> episodes used for the measurement (enough for 4 shards where cheap)
-DEFAULT = {"memorymaze2d-9x9": 100, "memorymaze2d-9x9-longhorizon": 100, "memorymaze2d-15x15": 50,
-           "smnist-1.5k": 200, "smnist-6.2k": 100, "blindcolormatching": 8}
+DEFAULT = {
+    "memorymaze2d-9x9": 100,
+    "memorymaze2d-9x9-longhorizon": 100,
+    "memorymaze2d-15x15": 50,
+    "smnist-1.5k": 200,
+    "smnist-6.2k": 100,
+    "blindcolormatching": 8,
+}
 
 
 def rollout_rate(card: D.DatasetCard, episodes: int) -> float:
@@ -42,8 +49,10 @@ def main() -> None:
     parser.add_argument("--only", nargs="*", default=list(DEFAULT), help="card names")
     parser.add_argument("--episodes", type=int, default=None, help="episodes measured per card (default: per card)")
     args = parser.parse_args()
-    print(f"{'card':<30} {'rollout/s':>10} {'collect/s w1':>12} {'collect/s w2':>12} {'per CPU-s w1':>12} "
-          f"{'full steps':>12} {'full build w2':>14}")
+    print(
+        f"{'card':<30} {'rollout/s':>10} {'collect/s w1':>12} {'collect/s w2':>12} {'per CPU-s w1':>12} "
+        f"{'full steps':>12} {'full build w2':>14}"
+    )
     for name in args.only:
         card = D.find_card(name)
         n = args.episodes or DEFAULT.get(name, 16)
@@ -60,8 +69,10 @@ def main() -> None:
                     cpu_rate = result.num_steps / (time.process_time() - cpu)
         full = card.num_episodes * card.episode_length  # an upper bound where episodes end early (BCM)
         eta = full / (2 * cpu_rate)
-        print(f"{name:<30} {rate:>10,.0f} {rates[1]:>12,.0f} {rates[2]:>12,.0f} {cpu_rate:>12,.0f} {full:>12,} {eta / 60:>11.1f} min"
-              f"   ({sub.num_episodes} episodes measured)")
+        print(
+            f"{name:<30} {rate:>10,.0f} {rates[1]:>12,.0f} {rates[2]:>12,.0f} {cpu_rate:>12,.0f} {full:>12,} {eta / 60:>11.1f} min"
+            f"   ({sub.num_episodes} episodes measured)"
+        )
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ next to MiniGrid's MiniGrid-MemoryS13-v0, measured in the same run, random actio
 Targets (issue 2): single env >= 30x MiniGrid's single-env steps/s; native vector env
 >= 5 million env-steps/s at 256 envs on one core. Resets are included in every figure.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -84,8 +85,10 @@ def main() -> None:
         print(f"{name:<{width}}  {rate:>12,.0f}  {rate / mg_single:>10.1f}")
     plan_resets = reset_rate(gym.make(env_id), 300)
     print(f"{env_id} plan-mode resets/s (burn-in included): {plan_resets:,.0f}")
-    print(f"targets: single (make) >= 30x MiniGrid -> {'met' if ours_single >= 30 * mg_single else 'NOT met'}; "
-          f"vector >= 5,000,000 -> {'met' if ours_vec >= 5e6 else 'NOT met'}")
+    print(
+        f"targets: single (make) >= 30x MiniGrid -> {'met' if ours_single >= 30 * mg_single else 'NOT met'}; "
+        f"vector >= 5,000,000 -> {'met' if ours_vec >= 5e6 else 'NOT met'}"
+    )
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ last logged loss, and which SSM scan ran ("mamba" where mamba-ssm imports, else 
 two or more GPUs (or `--ddp on`) it also trains 2 ranks under torchrun (NCCL; gloo on CPU) and prints
 their steps/s. Figures, not assertions; the lines are also written to `--report` as JSON.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -38,13 +39,19 @@ if TYPE_CHECKING:
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "baselines" / "configs" / "memorymaze2d-9x9-ssm.toml"
-VARIANTS = {"fp32": {"precision": "fp32", "compile": False},
-            "bf16": {"precision": "bf16", "compile": False},
-            "bf16-compile": {"precision": "bf16", "compile": True}}
+VARIANTS = {
+    "fp32": {"precision": "fp32", "compile": False},
+    "bf16": {"precision": "bf16", "compile": False},
+    "bf16-compile": {"precision": "bf16", "compile": True},
+}
 LOG_EVERY = 25
 # --tiny: a model of a few thousand weights on 2 episodes, so the whole check runs in seconds on CPU
-TINY_MODEL = {"memory_args": {"d_model": 16, "num_layers": 1, "d_state": 4}, "planner_args": {"d_model": 32, "num_layers": 1,
-              "num_heads": 2}, "diffusion": {"num_steps": 10}, "inverse_dynamics": {"d_model": 16, "num_layers": 1, "num_heads": 2}}
+TINY_MODEL = {
+    "memory_args": {"d_model": 16, "num_layers": 1, "d_state": 4},
+    "planner_args": {"d_model": 32, "num_layers": 1, "num_heads": 2},
+    "diffusion": {"num_steps": 10},
+    "inverse_dynamics": {"d_model": 16, "num_layers": 1, "num_heads": 2},
+}
 
 
 @dataclass(frozen=True)
@@ -68,8 +75,15 @@ def check_config(tiny: bool, out: Path, steps: int, minutes: float, variant: str
 
     cfg = load_config(CONFIG)
     data = {"dataset": "memorymaze2d-9x9-mini"}
-    train = {"steps": steps, "max_minutes": minutes, "log_every": LOG_EVERY, "checkpoint_every": 10**9,
-             "out_dir": str(out), "device": device, **VARIANTS[variant]}
+    train = {
+        "steps": steps,
+        "max_minutes": minutes,
+        "log_every": LOG_EVERY,
+        "checkpoint_every": 10**9,
+        "out_dir": str(out),
+        "device": device,
+        **VARIANTS[variant],
+    }
     if tiny:
         data.update(episodes=2, context_length=12, horizon=8)
         train.update(batch_size=8, num_workers=0, torch_threads=1, log_every=2, warmup_steps=2)
@@ -106,7 +120,10 @@ def run_variants(a: argparse.Namespace, tmp: Path) -> list[Speed]:
     minutes = a.minutes / len(a.variants)
     t = time.perf_counter()
     data = load_training_data(check_config(a.tiny, tmp, a.steps, minutes, a.variants[0], a.device).data, progress=False)
-    print(f"data: {data.dataset_id}, {len(data.arrays.obs):,} observations, ready in {time.perf_counter() - t:.0f} s", flush=True)
+    print(
+        f"data: {data.dataset_id}, {len(data.arrays.obs):,} observations, ready in {time.perf_counter() - t:.0f} s",
+        flush=True,
+    )
     out = []
     for variant in a.variants:
         share = a.minutes * weight[variant] / sum(weight.values())
@@ -122,9 +139,26 @@ def run_variants(a: argparse.Namespace, tmp: Path) -> list[Speed]:
 
 def run_ddp(a: argparse.Namespace, tmp: Path) -> Speed:
     """Two ranks under torchrun (this script as each rank), bf16 on CUDA; rank 0 reports."""
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node=2", __file__, "--rank",
-           "--out", str(tmp / "ddp"), "--steps", str(a.steps), "--minutes", str(a.minutes), "--device", a.device,
-           "--report", a.report or str(tmp / "ddp.jsonl"), *(["--tiny"] if a.tiny else [])]
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--standalone",
+        "--nproc-per-node=2",
+        __file__,
+        "--rank",
+        "--out",
+        str(tmp / "ddp"),
+        "--steps",
+        str(a.steps),
+        "--minutes",
+        str(a.minutes),
+        "--device",
+        a.device,
+        "--report",
+        a.report or str(tmp / "ddp.jsonl"),
+        *(["--tiny"] if a.tiny else []),
+    ]
     env = {**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
     subprocess.run(cmd, check=True, env=env, timeout=60 * a.minutes + 300)
     line = Path(a.report or tmp / "ddp.jsonl").read_text().splitlines()[-1]
@@ -143,16 +177,24 @@ def rank_main(a: argparse.Namespace) -> None:
     cfg = check_config(a.tiny, Path(a.out), a.steps, a.minutes, variant, a.device)
     train(cfg, progress=False)
     if ranks.is_main:
-        report(speed_of(Path(a.out), f"ddp-{variant}", ranks.world_size, cfg.train.batch_size, device.type,
-                        auto_backend(device)), a.report, echo=False)
+        report(
+            speed_of(
+                Path(a.out), f"ddp-{variant}", ranks.world_size, cfg.train.batch_size, device.type, auto_backend(device)
+            ),
+            a.report,
+            echo=False,
+        )
 
 
 def report(speed: Speed, path: str | None, echo: bool = True) -> None:
     """Print one result line (if `echo`) and append it to `path` as JSON."""
     if echo:
-        print(f"{speed.variant:>13} {speed.device:>7} ranks={speed.ranks} steps={speed.steps:>5} "
-          f"{speed.steps_per_s:8.2f} steps/s {speed.windows_per_s:10.0f} windows/s "
-              f"peak GPU {speed.peak_gpu_mb:8.0f} MB loss {speed.loss:.4f} scan={speed.ssm_backend}", flush=True)
+        print(
+            f"{speed.variant:>13} {speed.device:>7} ranks={speed.ranks} steps={speed.steps:>5} "
+            f"{speed.steps_per_s:8.2f} steps/s {speed.windows_per_s:10.0f} windows/s "
+            f"peak GPU {speed.peak_gpu_mb:8.0f} MB loss {speed.loss:.4f} scan={speed.ssm_backend}",
+            flush=True,
+        )
     if path:
         with open(path, "a") as f:
             f.write(json.dumps(asdict(speed)) + "\n")
@@ -181,7 +223,10 @@ def main(argv: list[str] | None = None) -> None:
         os.environ.setdefault("POMDP_BENCH_CACHE", str(Path(tmp) / "cache"))
         gpus = torch.cuda.device_count()
         name = torch.cuda.get_device_name(0) if gpus else "no GPU"
-        print(f"torch {torch.__version__}, {gpus} GPU(s): {name}; config {CONFIG.name}{' (tiny)' if a.tiny else ''}", flush=True)
+        print(
+            f"torch {torch.__version__}, {gpus} GPU(s): {name}; config {CONFIG.name}{' (tiny)' if a.tiny else ''}",
+            flush=True,
+        )
         ddp = a.ddp == "on" or (a.ddp == "auto" and gpus >= 2)
         total = a.minutes
         shares = sum(2 if VARIANTS[v]["compile"] else 1 for v in a.variants) + ddp  # the DDP check: one share

@@ -7,6 +7,7 @@ but not all as wall layouts (docs/versions.md). A validation / test map whose wa
 training map's is redrawn (`splits.map_seed`); the redraw column is the most any map of the split
 took (splits.MAX_REDRAWS bounds it). Prints a Markdown table.
 """
+
 from __future__ import annotations
 
 import argparse

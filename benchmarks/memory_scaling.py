@@ -20,6 +20,7 @@ memory and the homogeneous model super-linear. Prints a table and the ratios, sa
     python benchmarks/memory_scaling.py            # L in 256..4096, a few minutes on 2 cores
     python benchmarks/memory_scaling.py --quick    # L up to 2048, one repetition
 """
+
 from __future__ import annotations
 
 import argparse
@@ -51,8 +52,13 @@ def build_models(max_len: int) -> dict[str, torch.nn.Module]:
     action = ActionSpec(True, N_ACTIONS)
     planner = TransformerDenoiserConfig(d_model=D_MODEL, num_layers=2, num_heads=4)
     base = POMDiffuserConfig(
-        obs_dim=OBS_DIM, action=action, horizon=HORIZON, memory=None, planner=planner,
-        diffusion=DiffusionConfig(num_steps=20, clip_sample=3.0), inverse_dynamics=None,
+        obs_dim=OBS_DIM,
+        action=action,
+        horizon=HORIZON,
+        memory=None,
+        planner=planner,
+        diffusion=DiffusionConfig(num_steps=20, clip_sample=3.0),
+        inverse_dynamics=None,
     )
     mems = {
         "GRU": GRUMemoryConfig(d_model=D_MODEL, num_layers=1),
@@ -64,8 +70,14 @@ def build_models(max_len: int) -> dict[str, torch.nn.Module]:
     models: dict[str, torch.nn.Module] = {k: POMDiffuser(dataclasses.replace(base, memory=m)) for k, m in mems.items()}
     models["Homogeneous"] = HomogeneousDiffuser(
         HomogeneousDiffuserConfig(
-            OBS_DIM, action, HORIZON, d_model=D_MODEL, num_layers=2, num_heads=4,
-            diffusion=DiffusionConfig(num_steps=20, clip_sample=3.0), inverse_dynamics=None,
+            OBS_DIM,
+            action,
+            HORIZON,
+            d_model=D_MODEL,
+            num_layers=2,
+            num_heads=4,
+            diffusion=DiffusionConfig(num_steps=20, clip_sample=3.0),
+            inverse_dynamics=None,
         )
     )
     return models
@@ -157,8 +169,12 @@ def main() -> None:
     device = torch.device(args.device)
     torch.manual_seed(0)
     models = {k: m.to(device) for k, m in build_models(max(lengths)).items() if args.only is None or k in args.only}
-    print(f"device={device} threads={args.threads} batch={args.batch} H={HORIZON} D={OBS_DIM} d_model={D_MODEL} reps={reps}")
-    results: dict[str, dict[str, dict[int, float]]] = {k: {"train": {}, "mem": {}, "belief": {}, "plan": {}} for k in models}
+    print(
+        f"device={device} threads={args.threads} batch={args.batch} H={HORIZON} D={OBS_DIM} d_model={D_MODEL} reps={reps}"
+    )
+    results: dict[str, dict[str, dict[int, float]]] = {
+        k: {"train": {}, "mem": {}, "belief": {}, "plan": {}} for k in models
+    }
     header = f"{'model':<20} {'L':>5} {'train step s':>12} {'act MB':>8} {'belief ms':>10} {'plan s':>8}"
     print(header)
     print("-" * len(header))
@@ -180,10 +196,14 @@ def main() -> None:
             bel_s = f"{bel * 1e3:10.2f}" if bel is not None else f"{'-':>10}"
             print(f"{name:<20} {length:>5} {t:12.3f} {mem:8.1f} {bel_s} {pl:8.3f}", flush=True)
     lo, hi = (512, max(lengths)) if 512 in lengths else (min(lengths), max(lengths))
-    print(f"\nratios time(L={hi}) / time(L={lo})  (L ratio {hi / lo:.0f}; linear = {hi / lo:.0f}, quadratic = {(hi / lo) ** 2:.0f})")
+    print(
+        f"\nratios time(L={hi}) / time(L={lo})  (L ratio {hi / lo:.0f}; linear = {hi / lo:.0f}, quadratic = {(hi / lo) ** 2:.0f})"
+    )
     print(f"{'model':<20} {'train':>6} {'act mem':>8} {'belief':>7} {'plan':>6}")
     for name, r in results.items():
-        print(f"{name:<20} {ratio(r['train'], hi, lo)} {ratio(r['mem'], hi, lo):>8} {ratio(r['belief'], hi, lo):>7} {ratio(r['plan'], hi, lo)}")
+        print(
+            f"{name:<20} {ratio(r['train'], hi, lo)} {ratio(r['mem'], hi, lo):>8} {ratio(r['belief'], hi, lo):>7} {ratio(r['plan'], hi, lo)}"
+        )
     plot(results, args.out)
 
 
@@ -195,7 +215,12 @@ def plot(results: dict, out: Path) -> None:
 
     # A 2x2 grid at the docs' text width (7 in at 100 dpi), so its text shows at full size there.
     fig, axes = plt.subplots(2, 2, figsize=(7.0, 6.4))
-    panels = [("train", "train step (s)"), ("mem", "saved activations (MB)"), ("belief", "belief update (s)"), ("plan", "plan sampling (s)")]
+    panels = [
+        ("train", "train step (s)"),
+        ("mem", "saved activations (MB)"),
+        ("belief", "belief update (s)"),
+        ("plan", "plan sampling (s)"),
+    ]
     for ax, (key, label) in zip(axes.ravel(), panels):
         for i, (name, r) in enumerate(results.items()):
             if r[key]:

@@ -25,6 +25,7 @@ Prints the training time, Return ± standard error, successes, and (with --paire
 to another score file of the same episodes. Needs the 9x9 train card built (`pomdp-bench collect
 memorymaze2d-9x9`).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -62,8 +63,9 @@ CONFIG = Path(__file__).resolve().parents[1] / "baselines" / "configs" / "memory
 ENV_ID = "MemoryMaze2D-9x9-v0"
 
 
-def oracle_context(walls: np.ndarray, colors: np.ndarray, agent: np.ndarray, goal: np.ndarray,
-                   layout: ObsLayout) -> np.ndarray:
+def oracle_context(
+    walls: np.ndarray, colors: np.ndarray, agent: np.ndarray, goal: np.ndarray, layout: ObsLayout
+) -> np.ndarray:
     """(B, S, S) walls, (B, S, S, 3) colors, (B, 2) agent and goal cells -> (B, S*S, D) pseudo-observations.
 
     Each cell becomes one context step whose first 12 `view` columns hold [wall, r, g, b, agent here,
@@ -103,18 +105,30 @@ def oracle_walk(agent: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray, n
     end_r, end_c = divmod(snake[-1], size)
     longest = len(snake) - 1 + end_r + end_c
     b = len(agent)
-    cells, moves, mask = np.zeros((b, longest), np.int64), np.zeros((b, longest), np.int64), np.zeros((b, longest), bool)
+    cells, moves, mask = (
+        np.zeros((b, longest), np.int64),
+        np.zeros((b, longest), np.int64),
+        np.zeros((b, longest), bool),
+    )
     for i, (r, c) in enumerate(np.asarray(agent)):
         path = list(snake)
         row, col = end_r, end_c
         while row != r or col != c:  # up (action 0) or down (1), then left (2) or right (3)
-            row, col = (row - 1, col) if row > r else (row + 1, col) if row < r else (row, col - 1) if col > c else (row, col + 1)
+            row, col = (
+                (row - 1, col)
+                if row > r
+                else (row + 1, col)
+                if row < r
+                else (row, col - 1)
+                if col > c
+                else (row, col + 1)
+            )
             path.append(row * size + col)
         steps = np.array(path[:-1])
         delta = np.diff(np.array(path))
         action = np.select([delta == -size, delta == size, delta == -1], [0, 1, 2], default=3)
         n = len(steps)
-        cells[i, longest - n:], moves[i, longest - n:], mask[i, longest - n:] = steps, action, True
+        cells[i, longest - n :], moves[i, longest - n :], mask[i, longest - n :] = steps, action, True
     return cells, moves, mask
 
 
@@ -129,8 +143,9 @@ def view_context(walls: np.ndarray, colors: np.ndarray, layout: ObsLayout) -> np
     return out
 
 
-def odometry_context(walls: np.ndarray, colors: np.ndarray, agent: np.ndarray, goal: np.ndarray,
-                     layout: ObsLayout, views: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def odometry_context(
+    walls: np.ndarray, colors: np.ndarray, agent: np.ndarray, goal: np.ndarray, layout: ObsLayout, views: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The map tokens of `oracle_context` (or, with `views`, of `view_context`) in the order of
     `oracle_walk`: (B, T, D), moves (B, T), mask (B, T)."""
     feats = view_context(walls, colors, layout) if views else oracle_context(walls, colors, agent, goal, layout)
@@ -164,8 +179,13 @@ class OracleBeliefAgent(PomdiffuserAgent):
 
     def plan_privileged(self, context: Context, observation: Any, goal: Any | None, privileged: Privileged) -> Plan:
         st = privileged.state
-        args = (np.asarray(st["walls"])[None], np.asarray(st["colors"])[None], np.asarray(st["agent"])[None],
-                np.asarray(st["goal"])[None], self.layout)
+        args = (
+            np.asarray(st["walls"])[None],
+            np.asarray(st["colors"])[None],
+            np.asarray(st["agent"])[None],
+            np.asarray(st["goal"])[None],
+            self.layout,
+        )
         if self.odometry:
             obs, moves, mask = (x[0] for x in odometry_context(*args, views=self.views))
             cells, actions = obs[mask], moves[mask]
@@ -176,12 +196,15 @@ class OracleBeliefAgent(PomdiffuserAgent):
         return super().plan(fake, observation, goal)
 
 
-def train_oracle(steps: int, seed: int, planner: dict[str, int], odometry: bool = False, views: bool = False
-                 ) -> tuple[torch.nn.Module, Any, float, float]:
+def train_oracle(
+    steps: int, seed: int, planner: dict[str, int], odometry: bool = False, views: bool = False
+) -> tuple[torch.nn.Module, Any, float, float]:
     cfg = load_config(CONFIG)
     cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, steps=steps, seed=seed))
     if planner:  # a larger denoiser than the config's (e.g. d_model, num_layers)
-        cfg = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, planner_args={**cfg.model.planner_args, **planner}))
+        cfg = dataclasses.replace(
+            cfg, model=dataclasses.replace(cfg.model, planner_args={**cfg.model.planner_args, **planner})
+        )
     tc = cfg.train
     torch.set_num_threads(max(tc.torch_threads, 1))
     torch.manual_seed(tc.seed)
@@ -191,16 +214,26 @@ def train_oracle(steps: int, seed: int, planner: dict[str, int], odometry: bool 
     size = states["walls"].shape[1]
     memory_args = {**cfg.model.memory_args, "max_len": size * size + 1, "causal": False}
     if odometry:  # the walk's moves give every token its offset from the agent
-        memory_args.update(max_len=oracle_walk(np.zeros((1, 2), np.int64), size)[0].shape[1] + 1,
-                           odometry=[[-1, 0], [1, 0], [0, -1], [0, 1]])
+        memory_args.update(
+            max_len=oracle_walk(np.zeros((1, 2), np.int64), size)[0].shape[1] + 1,
+            odometry=[[-1, 0], [1, 0], [0, -1], [0, 1]],
+        )
     model_cfg = dataclasses.replace(cfg.model, memory_args=memory_args)
     model = model_for_data(model_cfg, cfg.data, data)
     ema = copy.deepcopy(model).requires_grad_(False)
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, betas=tc.betas, weight_decay=tc.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, tc.warmup_steps, tc.steps, tc.min_lr_ratio))
-    sampler = WindowDataset(data.arrays, cfg.data.context_length, cfg.data.horizon, tc.batch_size, seed=tc.seed,
-                            goal=cfg.data.goal, min_context=cfg.data.min_context, stop_at_goal=cfg.data.stop_at_goal,
-                            plan_starts=cfg.data.plan_starts).sampler
+    sampler = WindowDataset(
+        data.arrays,
+        cfg.data.context_length,
+        cfg.data.horizon,
+        tc.batch_size,
+        seed=tc.seed,
+        goal=cfg.data.goal,
+        min_context=cfg.data.min_context,
+        stop_at_goal=cfg.data.stop_at_goal,
+        plan_starts=cfg.data.plan_starts,
+    ).sampler
     noise = torch.Generator().manual_seed(tc.seed + 1)
     checked = False
     t0 = time.perf_counter()
@@ -213,12 +246,13 @@ def train_oracle(steps: int, seed: int, planner: dict[str, int], odometry: bool 
         cells = oracle_context(states["walls"][episode], states["colors"][episode], agent, goal, data.layout)
         if not checked:  # the states line up with the windows: the walls around the agent are the view's
             view = wb.plan_obs[:, 0, data.layout.columns("view")].reshape(-1, 3, 3, 3).sum(-1) > 0
-            around = np.stack([states["walls"][e, r - 1:r + 2, c - 1:c + 2] for e, (r, c) in zip(episode, agent)])
+            around = np.stack([states["walls"][e, r - 1 : r + 2, c - 1 : c + 2] for e, (r, c) in zip(episode, agent)])
             assert (view == around).all() and not states["walls"][episode, goal[:, 0], goal[:, 1]].any()
             checked = True
         if odometry:
-            cells, moves, mask = odometry_context(states["walls"][episode], states["colors"][episode], agent, goal,
-                                                  data.layout, views=views)
+            cells, moves, mask = odometry_context(
+                states["walls"][episode], states["colors"][episode], agent, goal, data.layout, views=views
+            )
         else:
             n = cells.shape[1]
             moves, mask = np.zeros((len(episode), n), np.int64), np.ones((len(episode), n), bool)
@@ -234,12 +268,15 @@ def train_oracle(steps: int, seed: int, planner: dict[str, int], odometry: bool 
         ema_update(ema, model, 0.0 if step + 1 <= tc.ema_start else tc.ema_decay)
         loss = float(terms["diffusion"].detach())
         if (step + 1) % 250 == 0:
-            print(f"step {step + 1}/{tc.steps}: diffusion loss {loss:.4f} ({time.perf_counter() - t0:.0f} s)", flush=True)
+            print(
+                f"step {step + 1}/{tc.steps}: diffusion loss {loss:.4f} ({time.perf_counter() - t0:.0f} s)", flush=True
+            )
     return ema.eval(), (cfg, data.layout), time.perf_counter() - t0, loss
 
 
-def score_oracle(model: torch.nn.Module, cfg: Any, layout: ObsLayout, episodes: int, odometry: bool = False,
-                 views: bool = False) -> list[dict]:
+def score_oracle(
+    model: torch.nn.Module, cfg: Any, layout: ObsLayout, episodes: int, odometry: bool = False, views: bool = False
+) -> list[dict]:
     task = make_task_spec(ENV_ID)
     protocol = task_for(ENV_ID)
     kwargs = scoring_env_kwargs(privileged=True)
@@ -250,8 +287,9 @@ def score_oracle(model: torch.nn.Module, cfg: Any, layout: ObsLayout, episodes: 
     records = []
     try:
         for i in range(episodes):  # episode i: reset(seed=i), as `pomdp-bench score` plays them
-            rec = run_episode(env, loaded, task, protocol, index=i, env_seed=i, run_seed=0, replan_every=None,
-                              env_kwargs=kwargs)
+            rec = run_episode(
+                env, loaded, task, protocol, index=i, env_seed=i, run_seed=0, replan_every=None, env_kwargs=kwargs
+            )
             if rec.status != "ok":
                 raise RuntimeError(f"episode {i} failed: {rec.reason}")
             records.append({"seed": i, "metrics": rec.metrics, "steps": rec.steps})
@@ -272,11 +310,19 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=500)
     ap.add_argument("--planner-width", type=int, help="denoiser d_model (default: the config's 64)")
     ap.add_argument("--planner-layers", type=int, help="denoiser layers (default: the config's 2)")
-    ap.add_argument("--positions", choices=["features", "odometry"], default="features",
-                    help="cell coordinates as token features (default), or the tokens in a walk order read by the "
-                         "Transformer memory's odometry (sinusoidal offsets from the agent)")
-    ap.add_argument("--tokens", choices=["cells", "views"], default="cells",
-                    help="a cell's token holds its features (default), or the 3x3 view seen from it (needs --positions odometry)")
+    ap.add_argument(
+        "--positions",
+        choices=["features", "odometry"],
+        default="features",
+        help="cell coordinates as token features (default), or the tokens in a walk order read by the "
+        "Transformer memory's odometry (sinusoidal offsets from the agent)",
+    )
+    ap.add_argument(
+        "--tokens",
+        choices=["cells", "views"],
+        default="cells",
+        help="a cell's token holds its features (default), or the 3x3 view seen from it (needs --positions odometry)",
+    )
     ap.add_argument("--paired", action="append", default=[], help="a score JSON of the same episodes to compare with")
     ap.add_argument("--out", help="write the per-episode results here (JSON)")
     args = ap.parse_args()
@@ -289,17 +335,32 @@ def main() -> None:
     returns = [r["metrics"]["return"] for r in records]
     m, se = mean_se(returns)
     steps = [r["steps"] for r in records]
-    print(f"oracle-belief planner ({args.steps} steps, seed {args.seed}, positions {args.positions}, tokens {args.tokens}, planner {cfg.model.planner_args}): trained in {seconds:.0f} s, final diffusion loss {loss:.4f}")
-    print(f"Return over {len(returns)} episodes: {m:.4f} ± {se:.4f}; successes {sum(r == 1.0 for r in returns)}; "
-          f"mean steps played {sum(steps) / len(steps):.2f}")
+    print(
+        f"oracle-belief planner ({args.steps} steps, seed {args.seed}, positions {args.positions}, tokens {args.tokens}, planner {cfg.model.planner_args}): trained in {seconds:.0f} s, final diffusion loss {loss:.4f}"
+    )
+    print(
+        f"Return over {len(returns)} episodes: {m:.4f} ± {se:.4f}; successes {sum(r == 1.0 for r in returns)}; "
+        f"mean steps played {sum(steps) / len(steps):.2f}"
+    )
     for path in args.paired:
         other = {e["seed"]: e["metrics"]["return"] for e in json.loads(Path(path).read_text())["episodes"]}
         diff = [r - other[s] for r, s in zip(returns, (r["seed"] for r in records)) if s in other]
         dm, dse = mean_se(diff)
         print(f"  − {path}: {dm:+.4f} ± {dse:.4f} (paired over {len(diff)} episodes)")
     if args.out:
-        atomic_write_text(args.out, json.dumps({"steps": args.steps, "seed": args.seed, "train_seconds": seconds,
-                                                "final_diffusion_loss": loss, "episodes": records}, indent=1))
+        atomic_write_text(
+            args.out,
+            json.dumps(
+                {
+                    "steps": args.steps,
+                    "seed": args.seed,
+                    "train_seconds": seconds,
+                    "final_diffusion_loss": loss,
+                    "episodes": records,
+                },
+                indent=1,
+            ),
+        )
 
 
 if __name__ == "__main__":

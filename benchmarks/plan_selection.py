@@ -9,6 +9,7 @@ Return with standard errors and the paired success difference to the first setti
 chosen here, never on the test split. `--write` copies the checkpoint with the chosen [plan]
 settings (the last --samples and --tolerance), which `pomdp-bench score` then scores on test.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -48,9 +49,18 @@ def any_succeeds(env: gymnasium.Env, agent: object, seed: int, n: int) -> float:
     x = agent.inputs(info["context"], obs, obs["goal"])
     batch = {k: (v.expand(n, *v.shape[1:]) if v is not None else None) for k, v in x.items()}
     s = agent.sampling
-    sampled = agent.model.plan(batch["context_obs"], batch["context_actions"], batch["mask"], batch["current_obs"],
-                               batch["goal"], method=s.method, steps=s.steps, eta=s.eta, temperature=s.temperature,
-                               generator=agent.generator)
+    sampled = agent.model.plan(
+        batch["context_obs"],
+        batch["context_actions"],
+        batch["mask"],
+        batch["current_obs"],
+        batch["goal"],
+        method=s.method,
+        steps=s.steps,
+        eta=s.eta,
+        temperature=s.temperature,
+        generator=agent.generator,
+    )
     for actions in sampled.actions.numpy():
         env.reset(seed=seed)
         for action in actions[: agent.horizon]:
@@ -68,13 +78,22 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--samples", type=int, nargs="+", default=[1, 4, 16])
     parser.add_argument("--tolerance", type=float, nargs="+", default=[0.5])
-    parser.add_argument("--any", action="store_true",
-                        help="also print the share of episodes where any of the N samples reaches the goal (the most a chooser can get)")
+    parser.add_argument(
+        "--any",
+        action="store_true",
+        help="also print the share of episodes where any of the N samples reaches the goal (the most a chooser can get)",
+    )
     parser.add_argument("--write", help="write a copy of CHECKPOINT that plans best-of-N with these settings, and stop")
     args = parser.parse_args()
     if args.write:
-        out = with_plan(args.checkpoint, args.write, samples=args.samples[-1], select="consistent",
-                        odometry=[list(m) for m in MOVES], tolerance=args.tolerance[-1])
+        out = with_plan(
+            args.checkpoint,
+            args.write,
+            samples=args.samples[-1],
+            select="consistent",
+            odometry=[list(m) for m in MOVES],
+            tolerance=args.tolerance[-1],
+        )
         print(f"wrote {out}: best of {args.samples[-1]} by consistency, tolerance {args.tolerance[-1]}")
         return
     task = make_task_spec(ENV_ID)
@@ -83,10 +102,13 @@ def main() -> None:
     base = agent.sampling
     settings = [(1, base.tolerance)] + [(n, t) for n in args.samples if n > 1 for t in args.tolerance]
     first = None
-    print(f"{'samples':>7} {'tolerance':>9}  {'success %':>12}  {'return':>15}  {'Δ success vs N=1':>17}  {'s/plan':>6}")
+    print(
+        f"{'samples':>7} {'tolerance':>9}  {'success %':>12}  {'return':>15}  {'Δ success vs N=1':>17}  {'s/plan':>6}"
+    )
     for n, tol in settings:
-        agent.sampling = dataclasses.replace(base, samples=n, select="consistent" if n > 1 else "first",
-                                             odometry=MOVES, tolerance=tol)
+        agent.sampling = dataclasses.replace(
+            base, samples=n, select="consistent" if n > 1 else "first", odometry=MOVES, tolerance=tol
+        )
         t0 = time.perf_counter()
         res = np.array([play(env, agent, i) for i in range(args.episodes)])
         per = (time.perf_counter() - t0) / args.episodes
@@ -94,12 +116,17 @@ def main() -> None:
         first = s if first is None else first
         d = s - first
         se = lambda x: x.std(ddof=1) / np.sqrt(len(x))  # noqa: E731
-        print(f"{n:>7} {tol:>9.2f}  {100 * s.mean():>5.1f} ± {100 * se(s):>4.1f}  {r.mean():.3f} ± {se(r):.3f}"
-              f"  {100 * d.mean():>+6.1f} ± {100 * se(d):>4.1f}     {per:>6.2f}", flush=True)
+        print(
+            f"{n:>7} {tol:>9.2f}  {100 * s.mean():>5.1f} ± {100 * se(s):>4.1f}  {r.mean():.3f} ± {se(r):.3f}"
+            f"  {100 * d.mean():>+6.1f} ± {100 * se(d):>4.1f}     {per:>6.2f}",
+            flush=True,
+        )
         if args.any and n > 1:
             hit = np.array([any_succeeds(env, agent, i, n) for i in range(args.episodes)])
-            print(f"{'':>7} {'':>9}  any of {n} samples reaches the goal: {100 * hit.mean():.1f} ± {100 * se(hit):.1f} %",
-                  flush=True)
+            print(
+                f"{'':>7} {'':>9}  any of {n} samples reaches the goal: {100 * hit.mean():.1f} ± {100 * se(hit):.1f} %",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ metric existed give the same figure. With --paired, every row also gets its diff
 and Return to that file over the episodes both played (the same test seeds), with the standard
 error of the per-episode differences.
 """
+
 from __future__ import annotations
 
 import argparse

@@ -8,6 +8,7 @@
 Builds the card's first episodes in a temporary folder, loads them into memory (load_arrays) and
 times `WindowSampler.sample`. Figures, not assertions.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -47,18 +48,30 @@ def main() -> None:
             os.environ["MINARI_DATASETS_PATH"] = root
             D.collect(sub, workers=2, progress=False)
             arrays, load_s = timed_load(sub.dataset_id)
-    sampler = D.WindowSampler(arrays, args.context, args.horizon, seed=0, goal=args.goal, stop_at_goal=args.stop_at_goal)
+    sampler = D.WindowSampler(
+        arrays, args.context, args.horizon, seed=0, goal=args.goal, stop_at_goal=args.stop_at_goal
+    )
     sampler.sample(args.batch)  # warm-up
     start = time.perf_counter()
     for _ in range(args.batches):
         batch = sampler.sample(args.batch)
     seconds = time.perf_counter() - start
     windows = args.batch * args.batches
-    mb = sum(getattr(batch, f).nbytes for f in ("context_obs", "context_actions", "plan_obs", "plan_actions", "goal", "mask")) / 1e6
-    print(f"{name}: {arrays.obs.shape[0]:,} observations of D={arrays.obs.shape[1]} ({arrays.obs.dtype}) in memory, "
-          f"loaded in {load_s:.1f} s")
-    print(f"L={args.context} H={args.horizon} batch={args.batch} goal={args.goal} stop_at_goal={args.stop_at_goal}: {windows / seconds:,.0f} windows/s "
-          f"({seconds / args.batches * 1e3:.1f} ms a batch of {mb:.0f} MB)")
+    mb = (
+        sum(
+            getattr(batch, f).nbytes
+            for f in ("context_obs", "context_actions", "plan_obs", "plan_actions", "goal", "mask")
+        )
+        / 1e6
+    )
+    print(
+        f"{name}: {arrays.obs.shape[0]:,} observations of D={arrays.obs.shape[1]} ({arrays.obs.dtype}) in memory, "
+        f"loaded in {load_s:.1f} s"
+    )
+    print(
+        f"L={args.context} H={args.horizon} batch={args.batch} goal={args.goal} stop_at_goal={args.stop_at_goal}: {windows / seconds:,.0f} windows/s "
+        f"({seconds / args.batches * 1e3:.1f} ms a batch of {mb:.0f} MB)"
+    )
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ harness before agents were isolated; kept as `ScoreConfig(isolate=False)` for th
 Prints one line per (env, agent, workers, isolation): wall time and episodes/s, and the isolated /
 in-process ratio. The figures depend on the machine; compare runs made on the same one.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -19,8 +20,9 @@ from pomdp_plan_bench.scoring.harness import ScoreConfig, score
 
 def _rate(env_id: str, agent: str, episodes: int, workers: int, isolate: bool) -> tuple[float, float]:
     start = time.perf_counter()
-    result = score(ScoreConfig(env_id=env_id, agent=agent, episodes=episodes, workers=workers, isolate=isolate,
-                               allow_repeat=True))
+    result = score(
+        ScoreConfig(env_id=env_id, agent=agent, episodes=episodes, workers=workers, isolate=isolate, allow_repeat=True)
+    )
     wall = time.perf_counter() - start
     return wall, len(result.episodes) / wall
 

@@ -9,6 +9,7 @@ to reproduce the row: the training command, config, dataset, steps, training min
 the scoring command and its metrics with standard errors, and the first episodes' per-episode
 metrics, which `tests/baselines/test_shipped_checkpoints.py` re-scores and compares exactly.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -28,7 +29,9 @@ CHECKED_EPISODES = 5  # the first episodes the test re-scores
 
 
 def git_commit() -> str:
-    return subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
+    return subprocess.run(
+        ["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.strip()
 
 
 def train_minutes(run: Path) -> float | None:
@@ -56,9 +59,11 @@ def card(run: Path, score: dict, name: str, command: str, note: str, commit: str
         "train_command": command,
         "experiment": blob["experiment"],
         "commit": commit,
-        "score_command": (f"pomdp-bench score {score['env_id']} --agent pomdiffuser.agent:load "
-                          f"--checkpoint baselines/checkpoints/{name}.pt --episodes {len(score['episodes'])} "
-                          f"--seed {score['seed']}{replan}"),
+        "score_command": (
+            f"pomdp-bench score {score['env_id']} --agent pomdiffuser.agent:load "
+            f"--checkpoint baselines/checkpoints/{name}.pt --episodes {len(score['episodes'])} "
+            f"--seed {score['seed']}{replan}"
+        ),
         "metrics": score["metrics"],
         "seed": score["seed"],
         "replan_every": score.get("replan_every"),

@@ -8,6 +8,7 @@ Episode i is the env's test episode `reset(seed=i)`, the i-th episode `pomdp-ben
 each agent plans once from the burn-in and its plan is played open loop. The panels are the env's
 own `render()` (x1, x2, target, plan); the caption row names the columns.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -37,7 +38,7 @@ def play(env: gym.Env, agent, seed: int) -> np.ndarray:
 
 
 def panel(frame: np.ndarray, k: int) -> np.ndarray:
-    return frame[:, k * (PANEL + GAP): k * (PANEL + GAP) + PANEL]
+    return frame[:, k * (PANEL + GAP) : k * (PANEL + GAP) + PANEL]
 
 
 def main() -> None:

@@ -2,6 +2,7 @@
 
 Run: python benchmarks/smnist_speed.py
 """
+
 from __future__ import annotations
 
 import tempfile
@@ -28,7 +29,9 @@ def main() -> None:
         cold = _per_call(lambda i: ms.load_mnist(cache_dir=tmp), 1)
         ms.clear_memo()
         warm = _per_call(lambda i: ms.load_mnist(cache_dir=tmp), 1)
-    print(f"embedded MNIST load: cold (parse CSV + write cache) {cold * 1e3:.0f} ms, from the .npy cache {warm * 1e3:.1f} ms")
+    print(
+        f"embedded MNIST load: cold (parse CSV + write cache) {cold * 1e3:.0f} ms, from the .npy cache {warm * 1e3:.1f} ms"
+    )
     for env_id in ("SMNIST-v0", "SMNIST-3.5k-v0", "SMNIST-6.2k-v0"):
         plan_env = gym.make(env_id).unwrapped
         explore_env = gym.make(env_id, mode="explore").unwrapped
@@ -38,9 +41,11 @@ def main() -> None:
         explore_env.reset(seed=0)
         n_steps = explore_env.total_steps
         step = _per_call(lambda i, env=explore_env, a=action: env.step(a), n_steps)
-        print(f"{env_id:15s} L={plan_env.context_length:5d}  reset plan {reset_plan * 1e3:.3f} ms  "
-              f"reset explore {reset_explore * 1e3:.3f} ms  step {step * 1e6:.2f} us "
-              f"({1 / step:,.0f} steps/s, unwrapped)")
+        print(
+            f"{env_id:15s} L={plan_env.context_length:5d}  reset plan {reset_plan * 1e3:.3f} ms  "
+            f"reset explore {reset_explore * 1e3:.3f} ms  step {step * 1e6:.2f} us "
+            f"({1 / step:,.0f} steps/s, unwrapped)"
+        )
 
 
 if __name__ == "__main__":

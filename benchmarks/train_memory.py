@@ -11,6 +11,7 @@ $POMDP_BENCH_CACHE, deleted afterwards), so the ranks share its pages. RSS count
 every process that touched it; the machine's cost is the sum of PSS. Figures, not assertions.
 The dataset is only read: the card must be built (`pomdp-bench collect NAME`).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -33,8 +34,11 @@ def memory_now() -> dict[str, float]:
         key, value = line.split(":", 1)
         rollup[key] = int(value.split()[0])
     kb = 1024
-    return {"peak_rss_mb": int(status["VmHWM"].split()[0]) / kb, "pss_mb": rollup["Pss"] / kb,
-            "private_mb": (rollup["Private_Clean"] + rollup["Private_Dirty"]) / kb}
+    return {
+        "peak_rss_mb": int(status["VmHWM"].split()[0]) / kb,
+        "pss_mb": rollup["Pss"] / kb,
+        "private_mb": (rollup["Private_Clean"] + rollup["Private_Dirty"]) / kb,
+    }
 
 
 def rank_main(card: str, arrays: str, steps: int, out: str, report: str) -> None:
@@ -46,8 +50,16 @@ def rank_main(card: str, arrays: str, steps: int, out: str, report: str) -> None
     torch.set_num_threads(1)
     cfg = load_config(CONFIG).with_overrides(
         data={"dataset": card, "build": False, "arrays": arrays},
-        train={"steps": steps, "batch_size": 32, "log_every": steps, "checkpoint_every": 10**9, "device": "cpu",
-               "out_dir": out, "torch_threads": 1})
+        train={
+            "steps": steps,
+            "batch_size": 32,
+            "log_every": steps,
+            "checkpoint_every": 10**9,
+            "device": "cpu",
+            "out_dir": out,
+            "torch_threads": 1,
+        },
+    )
     train(cfg, progress=False)
     row = {"rank": int(os.environ.get("RANK", "0")), **memory_now()}
     with open(report, "a") as f:  # one short line per rank: appends of a few bytes do not interleave
@@ -57,8 +69,20 @@ def rank_main(card: str, arrays: str, steps: int, out: str, report: str) -> None
 def run(nproc: int, arrays: str, card: str, steps: int, tmp: Path) -> list[dict]:
     """The per-rank figures of one (ranks, arrays) run."""
     report = tmp / f"report-{nproc}-{arrays}.jsonl"
-    args = [__file__, "--rank", "--card", card, "--arrays", arrays, "--steps", str(steps),
-            "--out", str(tmp / f"run-{nproc}-{arrays}"), "--report", str(report)]
+    args = [
+        __file__,
+        "--rank",
+        "--card",
+        card,
+        "--arrays",
+        arrays,
+        "--steps",
+        str(steps),
+        "--out",
+        str(tmp / f"run-{nproc}-{arrays}"),
+        "--report",
+        str(report),
+    ]
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc-per-node={nproc}", *args]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}  # set, so torchrun does not print its banner
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, env=env)
@@ -81,8 +105,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="train-memory-") as tmp:
         os.environ["POMDP_BENCH_CACHE"] = str(Path(tmp) / "cache")
         print(f"card {a.card}, {a.steps} steps of {CONFIG.name} (batch 32) per run, gloo on CPU")
-        print(f"{'ranks':>5} {'arrays':>7} {'peak RSS/rank MB':>17} {'PSS/rank MB':>12} {'private/rank MB':>16} "
-              f"{'sum PSS MB':>11}")
+        print(
+            f"{'ranks':>5} {'arrays':>7} {'peak RSS/rank MB':>17} {'PSS/rank MB':>12} {'private/rank MB':>16} "
+            f"{'sum PSS MB':>11}"
+        )
         for arrays in a.arrays:
             if arrays == "mmap":  # the flat copy is written once, here, outside the measured runs
                 from pomdiffuser.training.config import DataConfig
@@ -95,8 +121,11 @@ def main() -> None:
                 def fmt(k: str, rows: list[dict] = rows) -> str:
                     return "/".join(f"{r[k]:.0f}" for r in rows)
 
-                print(f"{nproc:>5} {arrays:>7} {fmt('peak_rss_mb'):>17} {fmt('pss_mb'):>12} {fmt('private_mb'):>16} "
-                      f"{sum(r['pss_mb'] for r in rows):>11.0f}", flush=True)
+                print(
+                    f"{nproc:>5} {arrays:>7} {fmt('peak_rss_mb'):>17} {fmt('pss_mb'):>12} {fmt('private_mb'):>16} "
+                    f"{sum(r['pss_mb'] for r in rows):>11.0f}",
+                    flush=True,
+                )
 
 
 if __name__ == "__main__":

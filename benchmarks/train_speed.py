@@ -16,6 +16,7 @@ smaller), runs `--warmup` untimed gradient steps, then times `--steps` steps of 
 Figures, not assertions. The ratio columns compare each variant with `base` of the same config,
 measured in the same process, one after the other.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -54,9 +55,18 @@ def time_config(name: str, variant: str, steps: int, warmup: int) -> Speed:
     torch.set_num_threads(2 if variant == "threads2" else max(cfg.train.torch_threads, 1))
     torch.manual_seed(0)
     data = load_training_data(data_cfg)
-    sampler = WindowDataset(data.arrays, data_cfg.context_length, data_cfg.horizon, batch, seed=0, goal=data_cfg.goal,
-                            min_context=data_cfg.min_context, stop_at_goal=data_cfg.stop_at_goal,
-                            plan_starts=data_cfg.plan_starts, plan_reaches_goal=data_cfg.plan_reaches_goal).sampler
+    sampler = WindowDataset(
+        data.arrays,
+        data_cfg.context_length,
+        data_cfg.horizon,
+        batch,
+        seed=0,
+        goal=data_cfg.goal,
+        min_context=data_cfg.min_context,
+        stop_at_goal=data_cfg.stop_at_goal,
+        plan_starts=data_cfg.plan_starts,
+        plan_reaches_goal=data_cfg.plan_reaches_goal,
+    ).sampler
     model = model_for_data(cfg.model, data_cfg, data)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.train.lr)
     noise = torch.Generator().manual_seed(1)
@@ -89,8 +99,10 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--warmup", type=int, default=3)
     args = ap.parse_args()
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads available; {args.steps} timed steps "
-          f"after {args.warmup} warm-up steps, mini 9x9 card")
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads available; {args.steps} timed steps "
+        f"after {args.warmup} warm-up steps, mini 9x9 card"
+    )
     print(f"{'config':12s} {'variant':9s} {'batch':>5s} {'steps/s':>8s} {'windows/s':>10s} {'x base':>7s}")
     for name in args.configs:
         base = None
@@ -98,8 +110,10 @@ def main() -> None:
             s = time_config(name, variant, args.steps, args.warmup + (5 if variant == "compile" else 0))
             base = s if variant == "base" else base
             ratio = s.windows_per_s / base.windows_per_s if base is not None else float("nan")
-            print(f"{s.config:12s} {s.variant:9s} {s.batch:5d} {s.steps_per_s:8.2f} {s.windows_per_s:10.1f} {ratio:7.2f}",
-                  flush=True)
+            print(
+                f"{s.config:12s} {s.variant:9s} {s.batch:5d} {s.steps_per_s:8.2f} {s.windows_per_s:10.1f} {ratio:7.2f}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

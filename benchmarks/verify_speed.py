@@ -9,6 +9,7 @@ recomputes the statistics), `dataset_problem` (the quick check: files, metadata 
 episode groups; no hashing of the data) and `data.load` (the quick check plus Minari's open).
 Figures, not assertions.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -45,9 +46,11 @@ def main() -> None:
     print(f"{card.name}: {card.num_episodes} episodes, {steps} steps, {size / 1e6:.1f} MB")
     report = D.verify(card)
     assert report.ok, [c for c in report.checks if not c.ok]
-    for name, fn in (("verify", lambda: D.verify(card)),
-                     ("dataset_problem", lambda: dataset_problem(card.dataset_id, card.num_episodes)),
-                     ("load", lambda: D.load(card.name, build_mini=False))):
+    for name, fn in (
+        ("verify", lambda: D.verify(card)),
+        ("dataset_problem", lambda: dataset_problem(card.dataset_id, card.num_episodes)),
+        ("load", lambda: D.load(card.name, build_mini=False)),
+    ):
         print(f"{name:<16} {_best(fn, args.repeat):8.3f} s")
 
 

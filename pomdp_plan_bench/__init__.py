@@ -5,6 +5,7 @@ Importing the package registers every env with gymnasium (the ale_py convention)
 ``gymnasium.make("pomdp_plan_bench:MemoryMaze2D-9x9-v0")`` works without a prior import and
 ``gymnasium.register_envs(pomdp_plan_bench)`` keeps linters quiet about an unused import.
 """
+
 from importlib.metadata import PackageNotFoundError, version
 
 from pomdp_plan_bench.contract import MODES, Context

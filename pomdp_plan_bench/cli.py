@@ -1,4 +1,5 @@
 """The `pomdp-bench` command line. Each command parses, calls one library function and prints."""
+
 from __future__ import annotations
 
 from typing import Annotated, Any
@@ -58,15 +59,27 @@ def collect_cmd(
     """Build a Minari dataset from its card; resumes an interrupted build."""
     from pomdp_plan_bench.data import collect, find_card
 
-    r = collect(find_card(dataset), workers=workers, overwrite=overwrite, executor=executor, address=address, update_card=update_card)
+    r = collect(
+        find_card(dataset),
+        workers=workers,
+        overwrite=overwrite,
+        executor=executor,
+        address=address,
+        update_card=update_card,
+    )
     match = {None: "no-canonical-checksum", True: "matches-card", False: "DIFFERS-FROM-CARD"}[r.matches_card]
-    typer.echo(f"dataset_id={r.dataset_id} path={r.path} episodes={r.num_episodes} steps={r.num_steps} "
-               f"sha256={r.sha256} size_bytes={r.size_bytes} seconds={r.seconds:.1f} steps_per_s={r.steps_per_second:.0f} "
-               f"shards_built={r.shards_built} shards_reused={r.shards_reused} card={match}{' card-updated' if r.card_updated else ''}")
+    typer.echo(
+        f"dataset_id={r.dataset_id} path={r.path} episodes={r.num_episodes} steps={r.num_steps} "
+        f"sha256={r.sha256} size_bytes={r.size_bytes} seconds={r.seconds:.1f} steps_per_s={r.steps_per_second:.0f} "
+        f"shards_built={r.shards_built} shards_reused={r.shards_reused} card={match}{' card-updated' if r.card_updated else ''}"
+    )
     if r.matches_card is False and not r.card_updated:
         # collect() publishes only a build whose merged file holds the card's episodes, so this one finished cleanly.
-        typer.echo("error: this build finished cleanly but differs from the card's canonical checksum; the env or the "
-                   "writer changed. Bump the env's version, or refresh the card with --update-card.", err=True)
+        typer.echo(
+            "error: this build finished cleanly but differs from the card's canonical checksum; the env or the "
+            "writer changed. Bump the env's version, or refresh the card with --update-card.",
+            err=True,
+        )
         raise typer.Exit(1)
 
 
@@ -102,8 +115,10 @@ def datasets_show(dataset: str = typer.Argument(..., help="card name or dataset 
     for key, value in asdict(card).items():
         typer.echo(f"{key} = {value}")
     if status == "built":
-        typer.echo(f"built = {data.parent}  total_episodes={meta['total_episodes']} total_steps={meta['total_steps']} "
-                   f"sha256={meta['pomdp_plan_bench']['checksum']['sha256']}")
+        typer.echo(
+            f"built = {data.parent}  total_episodes={meta['total_episodes']} total_steps={meta['total_steps']} "
+            f"sha256={meta['pomdp_plan_bench']['checksum']['sha256']}"
+        )
     else:
         typer.echo(f"built = {'no' if status == '-' else status}")
 
@@ -127,25 +142,45 @@ def score_cmd(
     checkpoint: str = typer.Option(None, help="checkpoint path handed to the agent factory"),
     episodes: int = typer.Option(100, help="test episodes; episode i is reset(seed=i)"),
     seed: int = typer.Option(0, help="run seed (the agent's per-episode seeds derive from it)"),
-    workers: int = typer.Option(1, help="parallel worker processes, or Ray tasks with --executor ray (same numbers as 1)"),
-    executor: str = typer.Option("process", "--executor", help="process (local workers) | ray (one Ray task per worker)"),
-    address: str = typer.Option(None, "--address", help="Ray cluster address, e.g. auto or HOST:6379 (with --executor "
-                                                        "ray; default: start a local Ray)"),
-    replan_every: int = typer.Option(None, help="closed loop: re-plan every k steps (default: the agent's declared "
-                                                "replan_every, else open loop)"),
-    dataset_id: str = typer.Option(None, help="training dataset id, checked with the checkpoint's own against the test split"),
+    workers: int = typer.Option(
+        1, help="parallel worker processes, or Ray tasks with --executor ray (same numbers as 1)"
+    ),
+    executor: str = typer.Option(
+        "process", "--executor", help="process (local workers) | ray (one Ray task per worker)"
+    ),
+    address: str = typer.Option(
+        None,
+        "--address",
+        help="Ray cluster address, e.g. auto or HOST:6379 (with --executor ray; default: start a local Ray)",
+    ),
+    replan_every: int = typer.Option(
+        None, help="closed loop: re-plan every k steps (default: the agent's declared replan_every, else open loop)"
+    ),
+    dataset_id: str = typer.Option(
+        None, help="training dataset id, checked with the checkpoint's own against the test split"
+    ),
     out: str = typer.Option(None, help="write the JSON result here (atomically)"),
     label: str = typer.Option(None, help="the method's name on the leaderboard (default: the agent string)"),
-    secret_seed: str = typer.Option(None, help="hidden test episodes from this secret (default: $POMDP_BENCH_SECRET_SEED; "
-                                               "unset: the public test seeds)", show_default=False),
+    secret_seed: str = typer.Option(
+        None,
+        help="hidden test episodes from this secret (default: $POMDP_BENCH_SECRET_SEED; unset: the public test seeds)",
+        show_default=False,
+    ),
     plan_timeout: float = typer.Option(60.0, help="seconds one plan() may take"),
     episode_timeout: float = typer.Option(600.0, help="seconds all of an episode's agent calls may take"),
     startup_timeout: float = typer.Option(300.0, help="seconds to start the agent process and build the agent"),
     agent_memory_mb: int = typer.Option(None, help="address-space limit of the agent process in MB (default: none)"),
-    allow_repeat: bool = typer.Option(False, "--allow-repeat", help="score more episodes than the public test split has"),
-    allow_other_env: bool = typer.Option(False, "--allow-other-env", help="score a checkpoint trained on another env id"),
-    agent_command: str = typer.Option(None, help="run this command as the agent process (it speaks the protocol of "
-                                                 "docs/agent_protocol.md; any language); --agent then only names it"),
+    allow_repeat: bool = typer.Option(
+        False, "--allow-repeat", help="score more episodes than the public test split has"
+    ),
+    allow_other_env: bool = typer.Option(
+        False, "--allow-other-env", help="score a checkpoint trained on another env id"
+    ),
+    agent_command: str = typer.Option(
+        None,
+        help="run this command as the agent process (it speaks the protocol of "
+        "docs/agent_protocol.md; any language); --agent then only names it",
+    ),
 ) -> None:
     """Score an agent on the test episodes of ENV_ID; print a table, optionally write JSON. Exits 1 if any
     episode failed (the agent raised, hung, died or planned badly)."""
@@ -158,12 +193,27 @@ def score_cmd(
         score_to_file,
     )
 
-    config = ScoreConfig(env_id=env_id, agent=agent, checkpoint=checkpoint, episodes=episodes, seed=seed,
-                         workers=workers, executor=executor, address=address, replan_every=replan_every, dataset_id=dataset_id, label=label,
-                         secret_seed=secret_seed, plan_timeout_s=plan_timeout, episode_timeout_s=episode_timeout,
-                         startup_timeout_s=startup_timeout, agent_memory_mb=agent_memory_mb,
-                         allow_repeat=allow_repeat, allow_other_env=allow_other_env,
-                         agent_command=tuple(shlex.split(agent_command)) if agent_command else None)
+    config = ScoreConfig(
+        env_id=env_id,
+        agent=agent,
+        checkpoint=checkpoint,
+        episodes=episodes,
+        seed=seed,
+        workers=workers,
+        executor=executor,
+        address=address,
+        replan_every=replan_every,
+        dataset_id=dataset_id,
+        label=label,
+        secret_seed=secret_seed,
+        plan_timeout_s=plan_timeout,
+        episode_timeout_s=episode_timeout,
+        startup_timeout_s=startup_timeout,
+        agent_memory_mb=agent_memory_mb,
+        allow_repeat=allow_repeat,
+        allow_other_env=allow_other_env,
+        agent_command=tuple(shlex.split(agent_command)) if agent_command else None,
+    )
     result = score_to_file(config, out)
     typer.echo(format_table(result))
     if out:
@@ -179,7 +229,9 @@ def leaderboard_cmd(
     markdown: str = typer.Option(None, help="write the Markdown leaderboard here"),
     csv: str = typer.Option(None, help="write the CSV (long format) here"),
     figure: str = typer.Option(None, help="write the PNG figure here"),
-    keep: Annotated[list[str] | None, typer.Option(help="of two results for one method and env, show this file")] = None,
+    keep: Annotated[
+        list[str] | None, typer.Option(help="of two results for one method and env, show this file")
+    ] = None,
 ) -> None:
     """Aggregate score results into a Markdown table (Table 1 layout), a CSV and a figure; edited or
     inconsistent result files are refused."""
@@ -201,15 +253,24 @@ def play_cmd(
     """Play a maze yourself: arrow keys or WASD move, q quits; prints the return at the end."""
     from pomdp_plan_bench.play import play, tokenize
 
-    play(env_id, seed=seed, keys=None if keys is None else tokenize(keys), show_map=show_map, mode=mode,
-         split=split, context_delay=context_delay)
+    play(
+        env_id,
+        seed=seed,
+        keys=None if keys is None else tokenize(keys),
+        show_map=show_map,
+        mode=mode,
+        split=split,
+        context_delay=context_delay,
+    )
 
 
 @app.command("render")
 def render_cmd(
     env_id: str = typer.Argument(..., help="registered env id, e.g. MemoryMaze2D-9x9-v0"),
     seed: int = typer.Option(0, help="episode seed (episode SEED of `pomdp-bench score`)"),
-    agent: str = typer.Option("oracle", help="random | oracle | context-oracle | memoryless | walker, or module:factory"),
+    agent: str = typer.Option(
+        "oracle", help="random | oracle | context-oracle | memoryless | walker, or module:factory"
+    ),
     checkpoint: str = typer.Option(None, help="checkpoint path handed to the agent factory"),
     out: str = typer.Option("episode.gif", help="the GIF to write"),
     every: int = typer.Option(1, help="keep a frame every k steps"),
@@ -219,16 +280,21 @@ def render_cmd(
     """Write a GIF of AGENT's episode on ENV_ID, with the plan it imagined beside what happened."""
     from pomdp_plan_bench.render_episode import render_episode
 
-    rec = render_episode(env_id, out, seed=seed, agent=agent, checkpoint=checkpoint, every=every, fps=fps,
-                         max_frames=max_frames)
-    typer.echo(f"wrote {out}: {len(rec.frames)} frames, {rec.steps} steps, return {rec.total_return:.3f}, "
-               f"plan length {rec.plan_length}")
+    rec = render_episode(
+        env_id, out, seed=seed, agent=agent, checkpoint=checkpoint, every=every, fps=fps, max_frames=max_frames
+    )
+    typer.echo(
+        f"wrote {out}: {len(rec.frames)} frames, {rec.steps} steps, return {rec.total_return:.3f}, "
+        f"plan length {rec.plan_length}"
+    )
 
 
 @app.command("train")
 def train_cmd(
     config: str = typer.Argument(..., help="experiment config, e.g. baselines/configs/memorymaze2d-9x9-ssm-cpu.toml"),
-    out: str = typer.Option(None, help="output folder (default: [train] out_dir, else runs/NAME); resumes if it holds a run"),
+    out: str = typer.Option(
+        None, help="output folder (default: [train] out_dir, else runs/NAME); resumes if it holds a run"
+    ),
     steps: int = typer.Option(None, help="override [train] steps"),
     minutes: float = typer.Option(None, help="override [train] max_minutes (stop and checkpoint after this budget)"),
     device: str = typer.Option(None, help="override [train] device (auto | cpu | cuda)"),
@@ -250,8 +316,10 @@ def train_cmd(
         launch(config, nproc, rank_options(overrides))
         return
     result = train(cfg.with_overrides(train=overrides) if overrides else cfg)
-    typer.echo(f"trained {cfg.name}: step={result.step} loss={result.loss:.4f} seconds={result.seconds:.0f} "
-               f"checkpoint={result.checkpoint}{' (stopped early; run again to resume)' if result.stopped_early else ''}")
+    typer.echo(
+        f"trained {cfg.name}: step={result.step} loss={result.loss:.4f} seconds={result.seconds:.0f} "
+        f"checkpoint={result.checkpoint}{' (stopped early; run again to resume)' if result.stopped_early else ''}"
+    )
 
 
 @app.command("quickstart")
@@ -285,8 +353,9 @@ def probe_cmd(
 
     from pomdiffuser.probing import probe
 
-    result = probe(checkpoint, steps=steps, train_windows=train_windows, test_maps=test_maps, seed=seed,
-                   decoder=decoder, out=out)
+    result = probe(
+        checkpoint, steps=steps, train_windows=train_windows, test_maps=test_maps, seed=seed, decoder=decoder, out=out
+    )
     typer.echo(result.summary())
 
 

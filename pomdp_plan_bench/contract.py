@@ -10,6 +10,7 @@
 Context layout (the same as a Minari episode, cut before its last observation):
 ``observations[t]`` is o_t and ``actions[t]`` is the action taken at o_t, for t = 0..L-1.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -26,7 +27,9 @@ MODES: tuple[str, ...] = ("plan", "explore")
 def check_mode(env_name: str, mode: str) -> Mode:
     """Return `mode` if it is one of MODES, else raise InvalidEnvArgument."""
     if mode not in MODES:
-        raise InvalidEnvArgument(f"{env_name}: mode={mode!r} is not one of {MODES}; use mode='plan' (the task) or mode='explore' (collection, online RL).")
+        raise InvalidEnvArgument(
+            f"{env_name}: mode={mode!r} is not one of {MODES}; use mode='plan' (the task) or mode='explore' (collection, online RL)."
+        )
     return mode  # type: ignore[return-value]
 
 

@@ -3,6 +3,7 @@
 Each class names a domain (an env's arguments, a dataset, scoring, training, a command's
 arguments); raise the class of the domain the bad value belongs to, not the nearest existing one.
 """
+
 from __future__ import annotations
 
 import gymnasium
@@ -126,6 +127,5 @@ def reject_unknown_kwargs(env_name: str, unknown: dict) -> None:
     if unknown:
         names = ", ".join(sorted(unknown))
         raise InvalidEnvArgument(
-            f"{env_name} got unknown keyword argument(s): {names}. "
-            f"See help({env_name}) for the accepted arguments."
+            f"{env_name} got unknown keyword argument(s): {names}. See help({env_name}) for the accepted arguments."
         )

@@ -7,6 +7,7 @@ never half of one, and a failed write leaves neither a damaged destination nor a
 file. The temporary name is hidden (`.NAME.PID.RANDOM.tmp`) and unique per write, so two writers
 (or a writer orphaned by a killed build and its successor) never share one.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -108,8 +109,9 @@ def file_sha256(path: str | os.PathLike[str]) -> str:
     return h.hexdigest()
 
 
-def read_toml(path: str | os.PathLike[str], error: type[PomdpBenchError], what: str, missing: str,
-              alternative: str = "") -> dict[str, Any]:
+def read_toml(
+    path: str | os.PathLike[str], error: type[PomdpBenchError], what: str, missing: str, alternative: str = ""
+) -> dict[str, Any]:
     """The table of a TOML file; every way it cannot be read is an `error` naming the file.
 
     what: the kind of file, for the message ("dataset card"); missing: what to do when it does

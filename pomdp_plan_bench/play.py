@@ -9,6 +9,7 @@ The parts are testable without a terminal: `tokenize` splits a key string into k
 `key_action` maps a key to an action, `draw_frame` returns the text of one screen and
 `play` takes any key iterator (``--keys`` feeds a scripted sequence).
 """
+
 from __future__ import annotations
 
 import os
@@ -28,9 +29,22 @@ UP, DOWN, LEFT, RIGHT = "\x1b[A", "\x1b[B", "\x1b[D", "\x1b[C"
 QUIT = "q"
 # Action numbers of the maze's action table (MemoryMaze2DEnv): 0 up, 1 down, 2 left, 3 right.
 KEY_ACTIONS: dict[str, int] = {
-    UP: 0, DOWN: 1, LEFT: 2, RIGHT: 3,
-    "\x1bOA": 0, "\x1bOB": 1, "\x1bOD": 2, "\x1bOC": 3,  # arrows in the terminal's "application" mode
-    "w": 0, "s": 1, "a": 2, "d": 3, "W": 0, "S": 1, "A": 2, "D": 3,
+    UP: 0,
+    DOWN: 1,
+    LEFT: 2,
+    RIGHT: 3,
+    "\x1bOA": 0,
+    "\x1bOB": 1,
+    "\x1bOD": 2,
+    "\x1bOC": 3,  # arrows in the terminal's "application" mode
+    "w": 0,
+    "s": 1,
+    "a": 2,
+    "d": 3,
+    "W": 0,
+    "S": 1,
+    "A": 2,
+    "D": 3,
 }
 _RESET = "\x1b[0m"
 _CLEAR = "\x1b[H\x1b[2J"
@@ -54,7 +68,7 @@ def tokenize(keys: str) -> list[str]:
     i = 0
     while i < len(keys):
         if keys[i] == "\x1b" and i + 2 < len(keys) and keys[i + 1] in "[O":
-            out.append(keys[i:i + 3])
+            out.append(keys[i : i + 3])
             i += 3
         else:
             out.append(keys[i])
@@ -106,7 +120,9 @@ def draw_frame(observation: dict, header: str, state: dict | None = None, show_m
     lines += _beside(color_blocks(view, big_w, big_h, centre), color_blocks(goal, big_w, big_h), v * big_w)
     if show_map:
         if state is None:
-            raise InvalidArgument("draw_frame: show_map=True needs the hidden state (make the env with expose_state=True).")
+            raise InvalidArgument(
+                "draw_frame: show_map=True needs the hidden state (make the env with expose_state=True)."
+            )
         agent = tuple(int(x) for x in np.asarray(state["agent"]))
         target = tuple(int(x) for x in np.asarray(state["goal"]))
         lines += ["", "map (@ you, G goal)"]
@@ -150,13 +166,22 @@ def env_spec(env_id: str) -> gymnasium.envs.registration.EnvSpec:
     try:
         return gymnasium.spec(env_id)
     except gymnasium.error.Error as e:
-        raise InvalidArgument(f"{env_id!r} is not a registered env id ({e}); `pomdp-bench list` prints them, "
-                              "e.g. MemoryMaze2D-9x9-v0.") from None
+        raise InvalidArgument(
+            f"{env_id!r} is not a registered env id ({e}); `pomdp-bench list` prints them, e.g. MemoryMaze2D-9x9-v0."
+        ) from None
 
 
-def play(env_id: str, seed: int = 0, keys: Iterable[str] | None = None, show_map: bool = False,
-         mode: str = "plan", split: str = "test", out: TextIO | None = None, stdin: TextIO | None = None,
-         context_delay: float | None = None) -> PlayResult:
+def play(
+    env_id: str,
+    seed: int = 0,
+    keys: Iterable[str] | None = None,
+    show_map: bool = False,
+    mode: str = "plan",
+    split: str = "test",
+    out: TextIO | None = None,
+    stdin: TextIO | None = None,
+    context_delay: float | None = None,
+) -> PlayResult:
     """Play one episode of the maze `env_id` with keys from `keys` (tokens) or, if None, the terminal.
 
     `context_delay` is the seconds each burn-in step is shown for in plan mode (default 0.03 on a
@@ -165,20 +190,25 @@ def play(env_id: str, seed: int = 0, keys: Iterable[str] | None = None, show_map
     check_seed(seed)
     env_spec(env_id)
     if context_delay is not None and not context_delay >= 0:
-        raise InvalidArgument(f"context_delay={context_delay!r}: seconds per burn-in step must be >= 0 (0 skips the replay).")
+        raise InvalidArgument(
+            f"context_delay={context_delay!r}: seconds per burn-in step must be >= 0 (0 skips the replay)."
+        )
     out = sys.stdout if out is None else out
     stdin = sys.stdin if stdin is None else stdin
     interactive = keys is None
     if interactive and not _isatty(stdin):
         raise TerminalRequired(
             "pomdp-bench play reads the arrow keys from a terminal, but stdin is not one (a pipe or a file); "
-            "run it in a terminal, or pass a scripted key sequence, e.g. --keys wwdds.")
+            "run it in a terminal, or pass a scripted key sequence, e.g. --keys wwdds."
+        )
     env = gymnasium.make(env_id, mode=mode, split=split, expose_state=True)
     space = env.observation_space
     if not (isinstance(space, gymnasium.spaces.Dict) and set(space.spaces) == {"view", "goal"}):
         env.close()
-        raise InvalidArgument(f"play: {env_id!r} is not a MemoryMaze2D id; play supports the mazes "
-                              f"(e.g. MemoryMaze2D-9x9-v0), whose views can be drawn as blocks.")
+        raise InvalidArgument(
+            f"play: {env_id!r} is not a MemoryMaze2D id; play supports the mazes "
+            f"(e.g. MemoryMaze2D-9x9-v0), whose views can be drawn as blocks."
+        )
     clear = _CLEAR if interactive else ""
     delay = (0.03 if interactive else 0.0) if context_delay is None else context_delay
     try:
@@ -197,7 +227,7 @@ def play(env_id: str, seed: int = 0, keys: Iterable[str] | None = None, show_map
 
         screen()
         quit_ = True
-        with (_cbreak(stdin.fileno()) if interactive else nullcontext()):
+        with _cbreak(stdin.fileno()) if interactive else nullcontext():
             source = terminal_keys(stdin.fileno()) if interactive else iter(keys or ())
             try:
                 for key in source:
@@ -212,8 +242,13 @@ def play(env_id: str, seed: int = 0, keys: Iterable[str] | None = None, show_map
                     steps += 1
                     if terminated or truncated:
                         quit_ = False
-                        screen("  (goal reached)" if reward == 1.0 else "  (walked into a wall)" if terminated
-                               else "  (out of steps)")
+                        screen(
+                            "  (goal reached)"
+                            if reward == 1.0
+                            else "  (walked into a wall)"
+                            if terminated
+                            else "  (out of steps)"
+                        )
                         break
                     screen()
             except KeyboardInterrupt:  # Ctrl-C (cbreak mode keeps signals) quits like q
@@ -221,7 +256,7 @@ def play(env_id: str, seed: int = 0, keys: Iterable[str] | None = None, show_map
         result = PlayResult(total_return=total, steps=steps, terminated=terminated, truncated=truncated, quit=quit_)
     finally:
         env.close()
-    how = ("quit" if result.quit else "terminated" if result.terminated else "truncated")
+    how = "quit" if result.quit else "terminated" if result.terminated else "truncated"
     out.write(f"return {result.total_return:.3f} after {result.steps} steps ({how})\n")
     out.flush()
     return result

@@ -13,6 +13,7 @@ family), which is how scoring finds it. A third-party package registers its own 
 
     pomdp_plan_bench.registration.register("MyTask-v0", "my_pkg.env:MyEnv", task=MyTask())
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -45,30 +46,78 @@ class EnvEntry:
 
 
 ENTRIES: tuple[EnvEntry, ...] = (
-    EnvEntry("MemoryMaze2D-9x9-v0", _MAZE, {"size": 9}, _MAZE_VEC,
-             "9x9 procedural maze, 3x3 RGB view, 100-step burn-in, goal L1 > 8", _MAZE_TASK,
-             max_episode_steps=5000),
-    EnvEntry("MemoryMaze2D-15x15-v0", _MAZE, {"size": 15}, _MAZE_VEC,
-             "15x15 procedural maze, 3x3 RGB view, 300-step burn-in, goal L1 > 12", _MAZE_TASK,
-             max_episode_steps=10000),
-    EnvEntry("MemoryMaze2D-9x9-LongHorizon-v0", _MAZE, {"size": 9, "goal_threshold": 5, "horizon": 256}, _MAZE_VEC,
-             "9x9 maze with a long planning horizon, goal L1 > 5", _MAZE_TASK,
-             max_episode_steps=5000),
-    EnvEntry("SMNIST-v0", _SMNIST, {"resolution": 28}, None,
-             "superimposed MNIST, 28x28 inputs, 1,568-step context, 784-step plan", _SMNIST_TASK,
-             max_episode_steps=2353),
-    EnvEntry("SMNIST-3.5k-v0", _SMNIST, {"resolution": 42}, None,
-             "superimposed MNIST, inputs upscaled to 42x42, 3,528-step context, 784-step plan", _SMNIST_TASK,
-             max_episode_steps=4313),
-    EnvEntry("SMNIST-6.2k-v0", _SMNIST, {"resolution": 56}, None,
-             "superimposed MNIST, inputs upscaled to 56x56, 6,272-step context, 784-step plan", _SMNIST_TASK,
-             max_episode_steps=7057),
-    EnvEntry("BlindColorMatching-v0", _BCM, {}, None,
-             "PyBullet KUKA iiwa, 3 cubes onto 3 tiles by color, 22-dim blind observation", _BCM_TASK,
-             max_episode_steps=3001),
-    EnvEntry("BlindColorMatching-MDP-v0", _BCM, {"observation": "mdp"}, None,
-             "BlindColorMatching with the full 43-dim state (oracle and debugging use)", _BCM_TASK,
-             max_episode_steps=3001),
+    EnvEntry(
+        "MemoryMaze2D-9x9-v0",
+        _MAZE,
+        {"size": 9},
+        _MAZE_VEC,
+        "9x9 procedural maze, 3x3 RGB view, 100-step burn-in, goal L1 > 8",
+        _MAZE_TASK,
+        max_episode_steps=5000,
+    ),
+    EnvEntry(
+        "MemoryMaze2D-15x15-v0",
+        _MAZE,
+        {"size": 15},
+        _MAZE_VEC,
+        "15x15 procedural maze, 3x3 RGB view, 300-step burn-in, goal L1 > 12",
+        _MAZE_TASK,
+        max_episode_steps=10000,
+    ),
+    EnvEntry(
+        "MemoryMaze2D-9x9-LongHorizon-v0",
+        _MAZE,
+        {"size": 9, "goal_threshold": 5, "horizon": 256},
+        _MAZE_VEC,
+        "9x9 maze with a long planning horizon, goal L1 > 5",
+        _MAZE_TASK,
+        max_episode_steps=5000,
+    ),
+    EnvEntry(
+        "SMNIST-v0",
+        _SMNIST,
+        {"resolution": 28},
+        None,
+        "superimposed MNIST, 28x28 inputs, 1,568-step context, 784-step plan",
+        _SMNIST_TASK,
+        max_episode_steps=2353,
+    ),
+    EnvEntry(
+        "SMNIST-3.5k-v0",
+        _SMNIST,
+        {"resolution": 42},
+        None,
+        "superimposed MNIST, inputs upscaled to 42x42, 3,528-step context, 784-step plan",
+        _SMNIST_TASK,
+        max_episode_steps=4313,
+    ),
+    EnvEntry(
+        "SMNIST-6.2k-v0",
+        _SMNIST,
+        {"resolution": 56},
+        None,
+        "superimposed MNIST, inputs upscaled to 56x56, 6,272-step context, 784-step plan",
+        _SMNIST_TASK,
+        max_episode_steps=7057,
+    ),
+    EnvEntry(
+        "BlindColorMatching-v0",
+        _BCM,
+        {},
+        None,
+        "PyBullet KUKA iiwa, 3 cubes onto 3 tiles by color, 22-dim blind observation",
+        _BCM_TASK,
+        max_episode_steps=3001,
+    ),
+    EnvEntry(
+        "BlindColorMatching-MDP-v0",
+        _BCM,
+        {"observation": "mdp"},
+        None,
+        "BlindColorMatching with the full 43-dim state (oracle and debugging use)",
+        _BCM_TASK,
+        max_episode_steps=3001,
+    ),
 )
 
 
@@ -86,5 +135,11 @@ def register(id: str, entry_point: Any, task: Any, **kwargs: Any) -> None:
 def register_envs() -> None:
     """Register every id of the suite; safe to call more than once."""
     for entry in ENTRIES:
-        register(entry.id, entry.entry_point, entry.task, vector_entry_point=entry.vector_entry_point,
-                 kwargs=dict(entry.kwargs), max_episode_steps=entry.max_episode_steps)
+        register(
+            entry.id,
+            entry.entry_point,
+            entry.task,
+            vector_entry_point=entry.vector_entry_point,
+            kwargs=dict(entry.kwargs),
+            max_episode_steps=entry.max_episode_steps,
+        )

@@ -15,6 +15,7 @@ What is drawn beside the env's own ``rgb_array`` frame:
 * SMNIST: the env's frame already shows x1, x2, the target and the plan drawn so far.
 * BlindColorMatching: the camera frame; its plans carry no observations to compare.
 """
+
 from __future__ import annotations
 
 import math
@@ -65,7 +66,7 @@ def pad_to(image: np.ndarray, height: int, width: int) -> np.ndarray:
     """`image` on a background canvas of (height, width), top-left aligned."""
     canvas = np.empty((height, width, 3), dtype=np.uint8)
     canvas[:] = BACKGROUND
-    canvas[:image.shape[0], :image.shape[1]] = image
+    canvas[: image.shape[0], : image.shape[1]] = image
     return canvas
 
 
@@ -103,7 +104,7 @@ def labeled(image: np.ndarray, text: str) -> np.ndarray:
     for i, line in enumerate(lines):
         draw.text((2, 1 + i * _HEADER_PX), line, fill=TEXT)
     out = np.asarray(canvas).copy()
-    out[top:top + image.shape[0], :image.shape[1]] = image
+    out[top : top + image.shape[0], : image.shape[1]] = image
     return out
 
 
@@ -112,7 +113,9 @@ def check_gif_args(path: str | Path, fps: float) -> None:
     if not (isinstance(fps, (int, float, np.number)) and not isinstance(fps, bool) and math.isfinite(fps) and fps > 0):
         raise InvalidArgument(f"fps={fps!r}: GIF frames per second must be a number > 0 (e.g. --fps 8).")
     if Path(path).is_dir():
-        raise InvalidArgument(f"--out {path} is a folder; name the GIF file to write, e.g. {Path(path) / 'episode.gif'}.")
+        raise InvalidArgument(
+            f"--out {path} is a folder; name the GIF file to write, e.g. {Path(path) / 'episode.gif'}."
+        )
 
 
 def save_gif(frames: list[np.ndarray], path: str | Path, fps: float = 8.0) -> Path:
@@ -126,8 +129,15 @@ def save_gif(frames: list[np.ndarray], path: str | Path, fps: float = 8.0) -> Pa
     path.parent.mkdir(parents=True, exist_ok=True)
     images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
     with atomic_path(path) as tmp:
-        images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:],
-                       duration=max(20, round(1000 / fps)), loop=0, optimize=True)
+        images[0].save(
+            tmp,
+            format="GIF",
+            save_all=True,
+            append_images=images[1:],
+            duration=max(20, round(1000 / fps)),
+            loop=0,
+            optimize=True,
+        )
     return path
 
 
@@ -147,8 +157,14 @@ def _is_maze(env: gymnasium.Env) -> bool:
     return isinstance(space, gymnasium.spaces.Dict) and set(space.spaces) == {"view", "goal"}
 
 
-def maze_panel(frame: np.ndarray, view: np.ndarray, goal: np.ndarray, predicted: np.ndarray | None,
-               route: list[tuple[int, int]], cell_px: int) -> np.ndarray:
+def maze_panel(
+    frame: np.ndarray,
+    view: np.ndarray,
+    goal: np.ndarray,
+    predicted: np.ndarray | None,
+    route: list[tuple[int, int]],
+    cell_px: int,
+) -> np.ndarray:
     """The maze map with the imagined `route` (cells) dotted, beside the actual, predicted and goal views."""
     frame = np.array(frame, copy=True)
     size = frame.shape[0] // cell_px
@@ -156,7 +172,7 @@ def maze_panel(frame: np.ndarray, view: np.ndarray, goal: np.ndarray, predicted:
     for r, c in route:
         if 0 <= r < size and 0 <= c < size:
             y, x = r * cell_px + cell_px // 2, c * cell_px + cell_px // 2
-            frame[y - d // 2:y - d // 2 + d, x - d // 2:x - d // 2 + d] = PATH_DOT
+            frame[y - d // 2 : y - d // 2 + d, x - d // 2 : x - d // 2 + d] = PATH_DOT
     views = [labeled(upscale(view, cell_px), "view")]
     if predicted is not None:
         views.append(labeled(upscale(np.clip(np.rint(predicted), 0, 255).astype(np.uint8), cell_px), "predicted"))
@@ -175,8 +191,9 @@ def _route(start: tuple[int, int], actions: np.ndarray) -> list[tuple[int, int]]
     return cells
 
 
-def _frame(env: gymnasium.Env, obs: Any, state: dict | None, plan: Plan | None, plan_start: int, step: int,
-           header: str) -> np.ndarray:
+def _frame(
+    env: gymnasium.Env, obs: Any, state: dict | None, plan: Plan | None, plan_start: int, step: int, header: str
+) -> np.ndarray:
     rgb = np.asarray(env.render(), dtype=np.uint8)
     if _is_maze(env) and state is not None:
         cell_px = rgb.shape[0] // int(np.asarray(state["walls"]).shape[0])
@@ -195,9 +212,17 @@ def _frame(env: gymnasium.Env, obs: Any, state: dict | None, plan: Plan | None, 
     return labeled(body, header)
 
 
-def record_episode(env_id: str, seed: int = 0, agent: str = "oracle", checkpoint: str | None = None,
-                   run_seed: int = 0, split: str = "test", every: int = 1, max_frames: int | None = None,
-                   max_steps: int | None = None) -> RecordedEpisode:
+def record_episode(
+    env_id: str,
+    seed: int = 0,
+    agent: str = "oracle",
+    checkpoint: str | None = None,
+    run_seed: int = 0,
+    split: str = "test",
+    every: int = 1,
+    max_frames: int | None = None,
+    max_steps: int | None = None,
+) -> RecordedEpisode:
     """Play scored episode `seed` of `env_id` with `agent` (open loop) and keep a frame every `every` steps.
 
     `max_frames` caps the frames kept (the episode still runs to its end); `max_steps` stops the
@@ -222,9 +247,15 @@ def record_episode(env_id: str, seed: int = 0, agent: str = "oracle", checkpoint
             reset(episode_agent_seed(run_seed, seed))
         goal = readonly_copy(obs["goal"]) if task.has_goal else None
         if loaded.privileged:
-            priv = Privileged(env_id=spec.id, env_kwargs=dict(env_kwargs), seed=seed,
-                              state=readonly_copy(state) if state is not None else {})
-            plan = cast(PrivilegedAgent, loaded.agent).plan_privileged(readonly_copy(context), readonly_copy(obs), goal, priv)
+            priv = Privileged(
+                env_id=spec.id,
+                env_kwargs=dict(env_kwargs),
+                seed=seed,
+                state=readonly_copy(state) if state is not None else {},
+            )
+            plan = cast(PrivilegedAgent, loaded.agent).plan_privileged(
+                readonly_copy(context), readonly_copy(obs), goal, priv
+            )
         else:
             plan = loaded.agent.plan(readonly_copy(context), readonly_copy(obs), goal)
         plan = validate_plan(plan, task, agent)
@@ -233,16 +264,21 @@ def record_episode(env_id: str, seed: int = 0, agent: str = "oracle", checkpoint
 
         def keep(step: int) -> None:
             if max_frames is None or len(rec.frames) < max_frames:
-                header = (f"{agent} on {spec.id}\nseed {seed}  step {step}/{len(plan)}  "
-                          f"return {rec.total_return:.3f}{caption}")
+                header = (
+                    f"{agent} on {spec.id}\nseed {seed}  step {step}/{len(plan)}  "
+                    f"return {rec.total_return:.3f}{caption}"
+                )
                 rec.frames.append(_frame(env, obs, state, plan, 0, step, header))
 
         keep(0)
         limit = len(plan) if max_steps is None else min(len(plan), max_steps)
         for k in range(limit):
             action = plan.actions[k]
-            action = np.int64(action) if isinstance(task.action_space, gymnasium.spaces.Discrete) \
+            action = (
+                np.int64(action)
+                if isinstance(task.action_space, gymnasium.spaces.Discrete)
                 else np.asarray(action, dtype=task.action_space.dtype)
+            )
             obs, reward, terminated, truncated, info = env.step(action)
             state = info.get("state", state)
             rec.total_return += float(reward)
@@ -264,12 +300,21 @@ def record_episode(env_id: str, seed: int = 0, agent: str = "oracle", checkpoint
     return rec
 
 
-def render_episode(env_id: str, out: str | Path, seed: int = 0, agent: str = "oracle",
-                   checkpoint: str | None = None, every: int = 1, fps: float = 8.0,
-                   max_frames: int | None = 300, split: str = "test") -> RecordedEpisode:
+def render_episode(
+    env_id: str,
+    out: str | Path,
+    seed: int = 0,
+    agent: str = "oracle",
+    checkpoint: str | None = None,
+    every: int = 1,
+    fps: float = 8.0,
+    max_frames: int | None = 300,
+    split: str = "test",
+) -> RecordedEpisode:
     """Record episode `seed` of `env_id` played by `agent` and write it to the GIF `out`."""
     check_gif_args(out, fps)  # before the episode runs: a bad path or fps should not cost an episode
-    rec = record_episode(env_id, seed=seed, agent=agent, checkpoint=checkpoint, split=split, every=every,
-                         max_frames=max_frames)
+    rec = record_episode(
+        env_id, seed=seed, agent=agent, checkpoint=checkpoint, split=split, every=every, max_frames=max_frames
+    )
     save_gif(rec.frames, out, fps=fps)
     return rec

@@ -4,6 +4,7 @@
 included, so without this the env checks would open windows (or fail where there is no display).
 Set SDL_VIDEODRIVER yourself (e.g. x11) to watch them.
 """
+
 import os
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")

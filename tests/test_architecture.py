@@ -4,6 +4,7 @@ Each module under pomdp_plan_bench/ is parsed (ast, nothing is imported) and eve
 collected, at module level or inside a function (a lazy import is still a dependency). The rules
 and their listed exceptions are the page's table; a change to one is a change to the other.
 """
+
 from __future__ import annotations
 
 import ast
@@ -69,8 +70,9 @@ def _within(name: str, prefix: str) -> bool:
     return name == prefix or name.startswith(prefix + ".")
 
 
-def violations(importer_prefix: str, forbidden: tuple[str, ...],
-               allowed: dict[str, tuple[str, ...]] | None = None) -> list[str]:
+def violations(
+    importer_prefix: str, forbidden: tuple[str, ...], allowed: dict[str, tuple[str, ...]] | None = None
+) -> list[str]:
     """'module:line imports X' for each module under `importer_prefix` that imports a forbidden module,
     unless `allowed` lists that (importer, imported prefix) pair as a known exception."""
     allowed = allowed or {}
@@ -87,8 +89,14 @@ def violations(importer_prefix: str, forbidden: tuple[str, ...],
     return out
 
 
-SUITE_LAYERS = ("pomdp_plan_bench.data", "pomdp_plan_bench.scoring", "pomdp_plan_bench.agents",
-                "pomdp_plan_bench.cli", "pomdp_plan_bench.play", "pomdp_plan_bench.render_episode")
+SUITE_LAYERS = (
+    "pomdp_plan_bench.data",
+    "pomdp_plan_bench.scoring",
+    "pomdp_plan_bench.agents",
+    "pomdp_plan_bench.cli",
+    "pomdp_plan_bench.play",
+    "pomdp_plan_bench.render_episode",
+)
 
 
 def test_the_parser_sees_every_module_and_the_imports_in_functions() -> None:
@@ -102,8 +110,9 @@ def test_the_parser_sees_every_module_and_the_imports_in_functions() -> None:
 def test_the_suite_never_imports_the_baselines_except_three_cli_commands() -> None:
     # `pomdp-bench train`, `quickstart` and `probe` run the baselines' code; they import it inside
     # the command, so importing the suite (or any other command) never imports pomdiffuser or torch.
-    assert violations("pomdp_plan_bench", ("pomdiffuser", "baselines"),
-                      {"pomdp_plan_bench.cli": ("pomdiffuser",)}) == []
+    assert (
+        violations("pomdp_plan_bench", ("pomdiffuser", "baselines"), {"pomdp_plan_bench.cli": ("pomdiffuser",)}) == []
+    )
     cli = [i for i in imports_of(MODULES["pomdp_plan_bench.cli"]) if _within(i.module, "pomdiffuser")]
     assert cli and not [i for i in cli if i.top_level], "cli.py may import pomdiffuser only inside a command"
 
@@ -111,18 +120,24 @@ def test_the_suite_never_imports_the_baselines_except_three_cli_commands() -> No
 def test_the_suite_imports_torch_only_inside_functions() -> None:
     # torch is not a dependency of the suite: the recurrent-policy adapter and the provenance reader
     # (scoring/provenance.py) import it where they are called, on a checkpoint or a torch policy.
-    top = [f"{name}:{i.line}" for name, path in MODULES.items() for i in imports_of(path)
-           if _within(i.module, "torch") and i.top_level]
+    top = [
+        f"{name}:{i.line}"
+        for name, path in MODULES.items()
+        for i in imports_of(path)
+        if _within(i.module, "torch") and i.top_level
+    ]
     assert top == []
 
 
 def test_envs_know_nothing_of_data_scoring_or_agents_except_the_task_base_class() -> None:
     # A family's task.py subclasses Task (pomdp_plan_bench.scoring.tasks); nothing else under envs
     # imports a layer above it.
-    allowed = {name: ("pomdp_plan_bench.scoring.tasks",) for name in MODULES
-               if _within(name, "pomdp_plan_bench.envs") and name.endswith(".task")}
-    assert violations("pomdp_plan_bench.envs", SUITE_LAYERS + ("pomdp_plan_bench.registration",),
-                      allowed) == []
+    allowed = {
+        name: ("pomdp_plan_bench.scoring.tasks",)
+        for name in MODULES
+        if _within(name, "pomdp_plan_bench.envs") and name.endswith(".task")
+    }
+    assert violations("pomdp_plan_bench.envs", SUITE_LAYERS + ("pomdp_plan_bench.registration",), allowed) == []
 
 
 def test_experts_know_only_envs() -> None:
@@ -130,52 +145,89 @@ def test_experts_know_only_envs() -> None:
 
 
 def test_data_reaches_envs_only_through_gymnasium_and_never_scoring() -> None:
-    assert violations("pomdp_plan_bench.data", ("pomdp_plan_bench.envs", "pomdp_plan_bench.scoring",
-                                                "pomdp_plan_bench.agents", "pomdp_plan_bench.cli")) == []
+    assert (
+        violations(
+            "pomdp_plan_bench.data",
+            ("pomdp_plan_bench.envs", "pomdp_plan_bench.scoring", "pomdp_plan_bench.agents", "pomdp_plan_bench.cli"),
+        )
+        == []
+    )
 
 
 def test_scoring_reaches_envs_only_through_registration_and_the_task_spec() -> None:
     # No env or expert module; of the agents, only the table of reference names (agents/__init__),
     # whose factories are "module:function" strings resolved at run time.
-    assert violations("pomdp_plan_bench.scoring", ("pomdp_plan_bench.envs", "pomdp_plan_bench.experts",
-                                                   "pomdp_plan_bench.cli", "pomdp_plan_bench.play",
-                                                   "pomdp_plan_bench.render_episode")) == []
-    agents = [f"{name}: {i.module}" for name, path in MODULES.items() if _within(name, "pomdp_plan_bench.scoring")
-              for i in imports_of(path) if _within(i.module, "pomdp_plan_bench.agents")
-              and i.module != "pomdp_plan_bench.agents"]
+    assert (
+        violations(
+            "pomdp_plan_bench.scoring",
+            (
+                "pomdp_plan_bench.envs",
+                "pomdp_plan_bench.experts",
+                "pomdp_plan_bench.cli",
+                "pomdp_plan_bench.play",
+                "pomdp_plan_bench.render_episode",
+            ),
+        )
+        == []
+    )
+    agents = [
+        f"{name}: {i.module}"
+        for name, path in MODULES.items()
+        if _within(name, "pomdp_plan_bench.scoring")
+        for i in imports_of(path)
+        if _within(i.module, "pomdp_plan_bench.agents") and i.module != "pomdp_plan_bench.agents"
+    ]
     assert agents == []
 
 
 def test_agents_use_only_the_protocol_and_the_task_spec_of_scoring() -> None:
     scoring_allowed = ("pomdp_plan_bench.scoring.protocol", "pomdp_plan_bench.scoring.tasks")
     allowed = {name: scoring_allowed for name in MODULES if _within(name, "pomdp_plan_bench.agents")}
-    assert violations("pomdp_plan_bench.agents", ("pomdp_plan_bench.scoring", "pomdp_plan_bench.data",
-                                                  "pomdp_plan_bench.cli"), allowed) == []
+    assert (
+        violations(
+            "pomdp_plan_bench.agents",
+            ("pomdp_plan_bench.scoring", "pomdp_plan_bench.data", "pomdp_plan_bench.cli"),
+            allowed,
+        )
+        == []
+    )
 
 
-@pytest.mark.parametrize("name", ["pomdp_plan_bench.scoring.agent_process", "pomdp_plan_bench.scoring.wire",
-                                  "pomdp_plan_bench.scoring.protocol"])
+@pytest.mark.parametrize(
+    "name",
+    ["pomdp_plan_bench.scoring.agent_process", "pomdp_plan_bench.scoring.wire", "pomdp_plan_bench.scoring.protocol"],
+)
 def test_the_agent_side_of_the_protocol_imports_no_env_harness_or_metric_code(name: str) -> None:
     # The agent process runs these modules; the episode, the harness and the metrics stay in the
     # harness process. (The package __init__ still registers the ids: see docs/architecture.md.)
     suite = {i.module for i in imports_of(MODULES[name]) if _within(i.module, "pomdp_plan_bench")}
-    allowed = {"pomdp_plan_bench.contract", "pomdp_plan_bench.errors", "pomdp_plan_bench.scoring",
-               "pomdp_plan_bench.scoring.wire", "pomdp_plan_bench.scoring.protocol",
-               "pomdp_plan_bench.scoring.loading"}
+    allowed = {
+        "pomdp_plan_bench.contract",
+        "pomdp_plan_bench.errors",
+        "pomdp_plan_bench.scoring",
+        "pomdp_plan_bench.scoring.wire",
+        "pomdp_plan_bench.scoring.protocol",
+        "pomdp_plan_bench.scoring.loading",
+    }
     assert suite <= allowed, sorted(suite - allowed)
 
 
 def test_the_contract_errors_and_file_primitives_import_nothing_above_them() -> None:
-    assert {i.module for i in imports_of(MODULES["pomdp_plan_bench.errors"])
-            if _within(i.module, "pomdp_plan_bench")} == set()
+    assert {
+        i.module for i in imports_of(MODULES["pomdp_plan_bench.errors"]) if _within(i.module, "pomdp_plan_bench")
+    } == set()
     for name in ("pomdp_plan_bench.contract", "pomdp_plan_bench.fileio"):
-        assert {i.module for i in imports_of(MODULES[name])
-                if _within(i.module, "pomdp_plan_bench")} <= {"pomdp_plan_bench.errors"}, name
+        assert {i.module for i in imports_of(MODULES[name]) if _within(i.module, "pomdp_plan_bench")} <= {
+            "pomdp_plan_bench.errors"
+        }, name
 
 
 def test_registration_names_env_modules_only_as_strings() -> None:
     # `import pomdp_plan_bench` registers every id without importing an env module (pybullet, MNIST).
     for name in ("pomdp_plan_bench", "pomdp_plan_bench.registration"):
-        eager = [f"{name}:{i.line} imports {i.module}" for i in imports_of(MODULES[name])
-                 if i.top_level and _within(i.module, "pomdp_plan_bench.envs")]
+        eager = [
+            f"{name}:{i.line} imports {i.module}"
+            for i in imports_of(MODULES[name])
+            if i.top_level and _within(i.module, "pomdp_plan_bench.envs")
+        ]
         assert eager == []

@@ -1,4 +1,5 @@
 """`play`, `render` and `probe` turn bad input into one line naming the problem and the fix (exit 2)."""
+
 from __future__ import annotations
 
 import pytest
@@ -19,15 +20,18 @@ def _fails_cleanly(args: list[str], *words: str) -> str:
     return text
 
 
-@pytest.mark.parametrize("args, words", [
-    (["play", "--seed", "-3", "--keys", "w"], ["seed=-3", ">= 0"]),
-    (["play", "Nope-v0", "--keys", "w"], ["Nope-v0", "pomdp-bench list"]),
-    (["play", "--keys", "w", "--context-delay", "-1"], ["context_delay", ">= 0"]),
-    (["render", "MemoryMaze2D-9x9-v0", "--seed", "-3"], ["seed=-3"]),
-    (["render", "MemoryMaze2D-9x9-v0", "--fps", "0"], ["fps=0", "> 0"]),
-    (["render", "MemoryMaze2D-9x9-v0", "--max-frames", "0"], ["max_frames=0", "at least 1"]),
-    (["render", "Nope-v0"], ["Nope-v0", "pomdp-bench list"]),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["play", "--seed", "-3", "--keys", "w"], ["seed=-3", ">= 0"]),
+        (["play", "Nope-v0", "--keys", "w"], ["Nope-v0", "pomdp-bench list"]),
+        (["play", "--keys", "w", "--context-delay", "-1"], ["context_delay", ">= 0"]),
+        (["render", "MemoryMaze2D-9x9-v0", "--seed", "-3"], ["seed=-3"]),
+        (["render", "MemoryMaze2D-9x9-v0", "--fps", "0"], ["fps=0", "> 0"]),
+        (["render", "MemoryMaze2D-9x9-v0", "--max-frames", "0"], ["max_frames=0", "at least 1"]),
+        (["render", "Nope-v0"], ["Nope-v0", "pomdp-bench list"]),
+    ],
+)
 def test_play_and_render_reject_bad_arguments(tmp_path, args, words):
     _fails_cleanly([*args, *(["--out", str(tmp_path / "e.gif")] if args[0] == "render" else [])], *words)
     assert not list(tmp_path.iterdir())  # nothing written
@@ -77,7 +81,8 @@ def _error_classes() -> list[type]:
 
     found = [c for c in vars(errors).values() if isinstance(c, type) and issubclass(c, errors.PomdpBenchError)]
     assert {"InvalidEnvArgument", "InvalidDataArgument", "InvalidScoreConfig", "InvalidTrainConfig"} <= {
-        c.__name__ for c in found}
+        c.__name__ for c in found
+    }
     return found
 
 

@@ -1,4 +1,5 @@
 """The suite's file primitives: atomic writes leave the old file or the new one and never a temporary file."""
+
 from __future__ import annotations
 
 import hashlib

@@ -29,8 +29,9 @@ def test_module_prefixed_id_resolves_without_prior_import():
 
 
 def test_cli_list_prints_every_id():
-    out = subprocess.run([sys.executable, "-m", "pomdp_plan_bench.cli", "list"], check=True,
-                         capture_output=True, text=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-m", "pomdp_plan_bench.cli", "list"], check=True, capture_output=True, text=True
+    ).stdout
     for entry in ENTRIES:
         assert entry.id in out
 

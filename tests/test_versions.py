@@ -3,6 +3,7 @@
 Gymnasium's rule: a change that can change results bumps the id's version, and the bump replaces
 the old registration, so `gymnasium.make(old id)` raises DeprecatedEnv naming the new id.
 """
+
 from __future__ import annotations
 
 import inspect
@@ -28,7 +29,7 @@ def parse_history(text: str) -> list[dict[str, str]]:
     start = next(i for i, line in enumerate(lines) if re.match(r"^\|\s*id\s*\|\s*version\s*\|", line))
     header = [c.strip() for c in lines[start].strip().strip("|").split("|")]
     rows = []
-    for line in lines[start + 2:]:
+    for line in lines[start + 2 :]:
         if not line.startswith("|"):
             break
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
@@ -64,7 +65,8 @@ def test_every_registered_id_is_the_latest_row_of_the_table(history) -> None:
         spec = gymnasium.spec(entry.id)
         assert spec.name in latest, f"{entry.id} is registered but missing from docs/versions.md"
         assert spec.version == latest[spec.name], (
-            f"{entry.id} is registered as v{spec.version} but docs/versions.md's newest {spec.name} is v{latest[spec.name]}")
+            f"{entry.id} is registered as v{spec.version} but docs/versions.md's newest {spec.name} is v{latest[spec.name]}"
+        )
 
 
 @pytest.mark.filterwarnings("ignore:.*out of date:DeprecationWarning")

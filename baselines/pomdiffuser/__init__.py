@@ -4,6 +4,7 @@ null / homogeneous / autoregressive baselines. Every model has `loss(batch)` and
 
 Import name `pomdiffuser` (the source lives under baselines/, which is not itself a package).
 """
+
 from pomdiffuser.autoencoder import AutoencoderConfig, PlanAutoencoder
 from pomdiffuser.autoregressive import AutoregressiveConfig, AutoregressiveTransformer
 from pomdiffuser.batch import MemoryInputs, TorchBatch, memory_inputs, to_torch
@@ -23,18 +24,59 @@ from pomdiffuser.planner.unet1d import UNet1D, UNet1DConfig
 from pomdiffuser.pomdiffuser import POMDiffuser, POMDiffuserConfig, build_memory
 
 for _cfg in (
-    ActionSpec, AutoencoderConfig, AutoregressiveConfig, DiffusionConfig, GRUMemoryConfig, HomogeneousDiffuserConfig,
-    InverseDynamicsConfig, POMDiffuserConfig, SSMMemoryConfig, TransformerDenoiserConfig, TransformerMemoryConfig,
+    ActionSpec,
+    AutoencoderConfig,
+    AutoregressiveConfig,
+    DiffusionConfig,
+    GRUMemoryConfig,
+    HomogeneousDiffuserConfig,
+    InverseDynamicsConfig,
+    POMDiffuserConfig,
+    SSMMemoryConfig,
+    TransformerDenoiserConfig,
+    TransformerMemoryConfig,
     UNet1DConfig,
 ):
     register_config(_cfg)
 
 __all__ = [
-    "ActionSpec", "AutoencoderConfig", "AutoregressiveConfig", "AutoregressiveTransformer", "DiffusionConfig",
-    "GRUMemory", "GRUMemoryConfig", "GaussianDiffusion", "HomogeneousDiffuser", "HomogeneousDiffuserConfig",
-    "InverseDynamics", "InverseDynamicsConfig", "Memory", "MemoryInputs", "MemoryTokens", "NullDiffuser",
-    "POMDiffuser", "POMDiffuserConfig", "PlanAutoencoder", "PlanningModel", "SampledPlan", "SSMMemory", "SSMMemoryConfig",
-    "SelectiveSSM", "TorchBatch", "TransformerDenoiser", "TransformerDenoiserConfig", "TransformerMemory",
-    "TransformerMemoryConfig", "UNet1D", "UNet1DConfig", "build_memory", "config_from_dict", "config_to_dict",
-    "load_checkpoint", "memory_inputs", "register_config", "save_checkpoint", "to_torch",
+    "ActionSpec",
+    "AutoencoderConfig",
+    "AutoregressiveConfig",
+    "AutoregressiveTransformer",
+    "DiffusionConfig",
+    "GRUMemory",
+    "GRUMemoryConfig",
+    "GaussianDiffusion",
+    "HomogeneousDiffuser",
+    "HomogeneousDiffuserConfig",
+    "InverseDynamics",
+    "InverseDynamicsConfig",
+    "Memory",
+    "MemoryInputs",
+    "MemoryTokens",
+    "NullDiffuser",
+    "POMDiffuser",
+    "POMDiffuserConfig",
+    "PlanAutoencoder",
+    "PlanningModel",
+    "SampledPlan",
+    "SSMMemory",
+    "SSMMemoryConfig",
+    "SelectiveSSM",
+    "TorchBatch",
+    "TransformerDenoiser",
+    "TransformerDenoiserConfig",
+    "TransformerMemory",
+    "TransformerMemoryConfig",
+    "UNet1D",
+    "UNet1DConfig",
+    "build_memory",
+    "config_from_dict",
+    "config_to_dict",
+    "load_checkpoint",
+    "memory_inputs",
+    "register_config",
+    "save_checkpoint",
+    "to_torch",
 ]

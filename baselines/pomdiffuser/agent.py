@@ -8,6 +8,7 @@ samples one plan with the checkpoint's [plan] settings, and returns its H action
 dynamics) with the predicted observations (the maze scores their "view" as Maze MSE).
 Planning is seeded per episode through `reset(seed)`.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -30,8 +31,16 @@ from pomdp_plan_bench.scoring.protocol import Plan, TaskSpec
 class PomdiffuserAgent:
     """Plans with a trained PlanningModel; see the module docstring."""
 
-    def __init__(self, model: PlanningModel, layout: ObsLayout, context_length: int, plan: PlanConfig,
-                 horizon: int | None = None, device: torch.device | str = "cpu", seed: int = 0) -> None:
+    def __init__(
+        self,
+        model: PlanningModel,
+        layout: ObsLayout,
+        context_length: int,
+        plan: PlanConfig,
+        horizon: int | None = None,
+        device: torch.device | str = "cpu",
+        seed: int = 0,
+    ) -> None:
         self.model = model.eval()  # it normalizes observations and the goal itself
         self.layout, self.L, self.sampling, self.horizon = layout, context_length, plan, horizon
         self.device = torch.device(device)
@@ -39,16 +48,18 @@ class PomdiffuserAgent:
         self.action_bounds: tuple[np.ndarray, np.ndarray] | None = None
         spec = model.config.action
         if plan.select == "consistent" and (not spec.discrete or len(plan.odometry) != spec.n):
-            raise AgentError(f"[plan] select = 'consistent' needs one odometry row per discrete action ({spec.n} "
-                             f"{'discrete' if spec.discrete else 'Box'} actions), got {len(plan.odometry)} rows.")
+            raise AgentError(
+                f"[plan] select = 'consistent' needs one odometry row per discrete action ({spec.n} "
+                f"{'discrete' if spec.discrete else 'Box'} actions), got {len(plan.odometry)} rows."
+            )
 
     def reset(self, seed: int) -> None:
         self.generator.manual_seed(int(seed))
 
     def inputs(self, context: Context, observation: Any, goal: Any | None) -> dict[str, torch.Tensor]:
         """The model's batch-of-one inputs: context (1, L, D), actions, mask (1, L), current (1, D), goal."""
-        obs = self.layout.flatten(context.observations)[-self.L:]  # (n, D)
-        acts = np.asarray(context.actions)[-self.L:]
+        obs = self.layout.flatten(context.observations)[-self.L :]  # (n, D)
+        acts = np.asarray(context.actions)[-self.L :]
         n = len(acts)
         pad = self.L - n
         ctx = np.zeros((self.L, self.layout.obs_dim), np.float32)
@@ -58,11 +69,17 @@ class PomdiffuserAgent:
         act[pad:] = acts.reshape(n, *act.shape[1:])
         mask = np.zeros(self.L, bool)
         mask[pad:] = True
-        single = {k: np.asarray(v)[None] for k, v in observation.items()} if isinstance(observation, dict) else np.asarray(observation)[None]
+        single = (
+            {k: np.asarray(v)[None] for k, v in observation.items()}
+            if isinstance(observation, dict)
+            else np.asarray(observation)[None]
+        )
         current = self.layout.flatten(single)  # (1, D)
         out = {
-            "context_obs": torch.from_numpy(ctx)[None], "context_actions": torch.from_numpy(act)[None],
-            "mask": torch.from_numpy(mask)[None], "current_obs": torch.from_numpy(current),
+            "context_obs": torch.from_numpy(ctx)[None],
+            "context_actions": torch.from_numpy(act)[None],
+            "mask": torch.from_numpy(mask)[None],
+            "current_obs": torch.from_numpy(current),
         }
         if self.layout.goal_dim > 0:
             if goal is None:
@@ -78,11 +95,22 @@ class PomdiffuserAgent:
         s = self.sampling
         n = s.samples
         batch = {k: (v.expand(n, *v.shape[1:]) if v is not None else None) for k, v in x.items()}
-        sampled = self.model.plan(batch["context_obs"], batch["context_actions"], batch["mask"], batch["current_obs"],
-                                  batch["goal"], method=s.method, steps=s.steps, eta=s.eta, temperature=s.temperature,
-                                  generator=self.generator)
+        sampled = self.model.plan(
+            batch["context_obs"],
+            batch["context_actions"],
+            batch["mask"],
+            batch["current_obs"],
+            batch["goal"],
+            method=s.method,
+            steps=s.steps,
+            eta=s.eta,
+            temperature=s.temperature,
+            generator=self.generator,
+        )
         if sampled.actions is None:
-            raise AgentError("this checkpoint has no inverse dynamics (use_inverse_dynamics = false), so it cannot act.")
+            raise AgentError(
+                "this checkpoint has no inverse dynamics (use_inverse_dynamics = false), so it cannot act."
+            )
         pick = self._select(x, sampled.obs, sampled.actions) if s.select == "consistent" and n > 1 else 0
         actions = sampled.actions[pick].cpu().numpy()
         obs = sampled.obs[pick].cpu().numpy()  # (H, D) raw units
@@ -104,17 +132,23 @@ class PomdiffuserAgent:
         positions = sel.positions_before_present(x["context_actions"][0].cpu().numpy()[mask], displacement)
         # the goal key changes with every goal the burn-in reached: compare the other columns only
         keep = np.setdiff1d(np.arange(self.layout.obs_dim), np.asarray(self.layout.static_columns, dtype=np.int64))
-        seen = sel.seen_at(np.concatenate([context, current])[:, keep],
-                           np.concatenate([positions, np.zeros((1, positions.shape[1]))]))
+        seen = sel.seen_at(
+            np.concatenate([context, current])[:, keep], np.concatenate([positions, np.zeros((1, positions.shape[1]))])
+        )
         reached = np.asarray(self.layout.reached_goal_columns, dtype=np.int64)
         goal = None
         if x["goal"] is not None and len(reached):
             cols = torch.as_tensor(reached, device=self.device)
             goal = ((x["goal"][0] - self.model.obs_mean[cols]) / self.model.obs_std[cols]).cpu().numpy()
         goal_columns = np.searchsorted(keep, reached)  # their places among the compared columns
-        checks = sel.check_plans(norm(plan_obs).cpu().numpy()[..., keep],
-                                 sel.plan_positions(plan_actions.cpu().numpy(), displacement),
-                                 seen, goal, goal_columns, self.sampling.tolerance)
+        checks = sel.check_plans(
+            norm(plan_obs).cpu().numpy()[..., keep],
+            sel.plan_positions(plan_actions.cpu().numpy(), displacement),
+            seen,
+            goal,
+            goal_columns,
+            self.sampling.tolerance,
+        )
         return sel.best_plan(checks)
 
     def _predicted(self, obs: np.ndarray) -> Any:
@@ -129,14 +163,17 @@ def load_agent_checkpoint(path: str | Path, device: str = "cpu") -> tuple[Planni
     """The model of a `model.pt` written by `pomdiffuser.training.train`, and the whole blob."""
     path = Path(path)
     if not path.is_file():
-        raise AgentError(f"checkpoint {path} does not exist; pass the model.pt that `pomdp-bench train` wrote "
-                         "(runs/NAME/model.pt).")
+        raise AgentError(
+            f"checkpoint {path} does not exist; pass the model.pt that `pomdp-bench train` wrote (runs/NAME/model.pt)."
+        )
     dev = resolve_device(device)
     blob = torch.load(path, map_location=dev, weights_only=True)
     for key in ("class", "config", "state_dict", "experiment", "layout", "goal_mean", "goal_std"):
         if key not in blob:
-            raise AgentError(f"{path} has no {key!r} entry: it is not a checkpoint written by `pomdp-bench train` "
-                             "(expected runs/NAME/model.pt).")
+            raise AgentError(
+                f"{path} has no {key!r} entry: it is not a checkpoint written by `pomdp-bench train` "
+                "(expected runs/NAME/model.pt)."
+            )
     model = load_checkpoint(path, dev)
     if not all(name in blob["state_dict"] for name in GOAL_BUFFERS):
         # written before the model normalized its goal: the statistics stored beside it are the ones it was trained with
@@ -153,14 +190,18 @@ def load(task: TaskSpec | None, checkpoint: Path | None, seed: int, device: str 
     planning call up to 15x slower than 1).
     """
     if checkpoint is None:
-        raise AgentError("pomdiffuser.agent:load needs --checkpoint PATH (a runs/NAME/model.pt written by `pomdp-bench train`).")
+        raise AgentError(
+            "pomdiffuser.agent:load needs --checkpoint PATH (a runs/NAME/model.pt written by `pomdp-bench train`)."
+        )
     if resolve_device(device).type == "cpu":
         torch.set_num_threads(1)
     model, blob = load_agent_checkpoint(checkpoint, device)
     cfg = config_from_mapping(blob["experiment"], str(checkpoint))
     layout = ObsLayout.from_dict(blob["layout"])
     horizon = task.horizon if task is not None else None
-    agent = PomdiffuserAgent(model, layout, cfg.data.context_length, cfg.plan, horizon=horizon, device=model.device, seed=seed)
+    agent = PomdiffuserAgent(
+        model, layout, cfg.data.context_length, cfg.plan, horizon=horizon, device=model.device, seed=seed
+    )
     space = task.action_space if task is not None else None
     if space is not None and hasattr(space, "low") and hasattr(space, "high"):
         agent.action_bounds = (np.asarray(space.low, np.float32), np.asarray(space.high, np.float32))

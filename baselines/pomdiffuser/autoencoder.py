@@ -4,6 +4,7 @@ A deterministic residual 1D-conv autoencoder with a bottleneck: the plan (B, H, 
 in time by 2^num_down to latents (B, H / 2^num_down, latent_dim), then decoded back. Train it first
 (`loss`), freeze it, then diffuse in its latent space (POMDiffuser with `autoencoder=` set).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -27,8 +28,12 @@ class ResBlock1d(nn.Module):
     def __init__(self, ch: int) -> None:
         super().__init__()
         self.net = nn.Sequential(
-            nn.GroupNorm(1, ch), nn.Mish(), nn.Conv1d(ch, ch, 3, padding=1),
-            nn.GroupNorm(1, ch), nn.Mish(), nn.Conv1d(ch, ch, 3, padding=1),
+            nn.GroupNorm(1, ch),
+            nn.Mish(),
+            nn.Conv1d(ch, ch, 3, padding=1),
+            nn.GroupNorm(1, ch),
+            nn.Mish(),
+            nn.Conv1d(ch, ch, 3, padding=1),
         )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -41,13 +46,15 @@ class PlanAutoencoder(nn.Module):
     def __init__(self, obs_dim: int, config: AutoencoderConfig = AutoencoderConfig()) -> None:
         super().__init__()
         self.config = config
-        self.factor = 2 ** config.num_down
+        self.factor = 2**config.num_down
         c = config.hidden
         enc: list[nn.Module] = [nn.Conv1d(obs_dim, c, 3, padding=1)]
         dec: list[nn.Module] = [nn.Conv1d(config.latent_dim, c, 3, padding=1)]
         for _ in range(config.num_down):
             enc += [ResBlock1d(c) for _ in range(config.blocks_per_level)] + [nn.Conv1d(c, c, 4, stride=2, padding=1)]
-            dec += [ResBlock1d(c) for _ in range(config.blocks_per_level)] + [nn.ConvTranspose1d(c, c, 4, stride=2, padding=1)]
+            dec += [ResBlock1d(c) for _ in range(config.blocks_per_level)] + [
+                nn.ConvTranspose1d(c, c, 4, stride=2, padding=1)
+            ]
         enc += [ResBlock1d(c), nn.GroupNorm(1, c), nn.Mish(), nn.Conv1d(c, config.latent_dim, 1)]
         dec += [ResBlock1d(c), nn.GroupNorm(1, c), nn.Mish(), nn.Conv1d(c, obs_dim, 1)]
         self.encoder = nn.Sequential(*enc)

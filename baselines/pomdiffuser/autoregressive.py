@@ -1,5 +1,6 @@
 """The autoregressive Transformer baseline: next-observation prediction, teacher-forced in training,
 rolled out one step at a time at inference (where its errors compound, section 5.2)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -50,7 +51,13 @@ class AutoregressiveTransformer(PlanningModel):
         self.act = ActionEmbedding(config.action, e)
         self.goal_token = nn.Linear(config.goal_dim, e) if config.goal_dim > 0 else None
         layer = nn.TransformerEncoderLayer(
-            e, config.num_heads, dim_feedforward=4 * e, dropout=0.0, activation="gelu", batch_first=True, norm_first=True
+            e,
+            config.num_heads,
+            dim_feedforward=4 * e,
+            dropout=0.0,
+            activation="gelu",
+            batch_first=True,
+            norm_first=True,
         )
         self.encoder = nn.TransformerEncoder(layer, config.num_layers, enable_nested_tensor=False)
         self.out = nn.Sequential(nn.LayerNorm(e), nn.Linear(e, config.obs_dim))

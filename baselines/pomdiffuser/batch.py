@@ -1,4 +1,5 @@
 """WindowBatch (numpy) -> torch tensors on a device, and the memory input sequence built from it."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
@@ -27,18 +28,29 @@ class TorchBatch:
 
     def __getitem__(self, rows: slice | torch.Tensor) -> TorchBatch:
         """The windows `rows` (a slice or an index tensor) of every field."""
-        return TorchBatch(**{f.name: None if getattr(self, f.name) is None else getattr(self, f.name)[rows]
-                             for f in fields(self)})
+        return TorchBatch(
+            **{f.name: None if getattr(self, f.name) is None else getattr(self, f.name)[rows] for f in fields(self)}
+        )
 
     def to(self, device: torch.device | str, non_blocking: bool = False) -> TorchBatch:
         """Every field on `device` (`non_blocking` overlaps the copy from pinned memory with compute)."""
-        return TorchBatch(**{f.name: None if getattr(self, f.name) is None
-                             else getattr(self, f.name).to(device, non_blocking=non_blocking) for f in fields(self)})
+        return TorchBatch(
+            **{
+                f.name: None
+                if getattr(self, f.name) is None
+                else getattr(self, f.name).to(device, non_blocking=non_blocking)
+                for f in fields(self)
+            }
+        )
 
     def pin_memory(self) -> TorchBatch:
         """A copy in page-locked host memory (the DataLoader calls this with `pin_memory=True`)."""
-        return TorchBatch(**{f.name: None if getattr(self, f.name) is None else getattr(self, f.name).pin_memory()
-                             for f in fields(self)})
+        return TorchBatch(
+            **{
+                f.name: None if getattr(self, f.name) is None else getattr(self, f.name).pin_memory()
+                for f in fields(self)
+            }
+        )
 
 
 def check_left_padded(mask: np.ndarray | torch.Tensor) -> None:

@@ -13,6 +13,7 @@ within R of the agent become (2R + 1)^P extra planner tokens, so the planner rea
 step left of here" from one token whatever the memory's own token layout (the SSM's is 17 state
 tokens), as it does from the Transformer memory's odometry tokens.
 """
+
 from __future__ import annotations
 
 import torch
@@ -31,8 +32,9 @@ class BeliefReadout(nn.Module):
         self.d_model = d_model
         self.query = nn.Sequential(nn.Linear(d_model, d_model), nn.GELU(), nn.Linear(d_model, d_model))
         self.attn = nn.MultiheadAttention(d_model, num_heads, batch_first=True)
-        self.head = nn.Sequential(nn.LayerNorm(d_model), nn.Linear(d_model, 2 * d_model), nn.GELU(),
-                                  nn.Linear(2 * d_model, out_dim))
+        self.head = nn.Sequential(
+            nn.LayerNorm(d_model), nn.Linear(d_model, 2 * d_model), nn.GELU(), nn.Linear(2 * d_model, out_dim)
+        )
 
     def features(self, tokens: MemoryTokens, offsets: torch.Tensor) -> torch.Tensor:
         """(B, K, d_model): what the memory holds about each offset, before the observation head."""
@@ -50,8 +52,15 @@ def offset_grid(radius: int, axes: int) -> torch.Tensor:
     return torch.cartesian_prod(*[side] * axes).reshape(-1, axes)
 
 
-def belief_loss(readout: BeliefReadout, tokens: MemoryTokens, inputs: MemoryInputs, normalized_obs: torch.Tensor,
-                displacement: torch.Tensor, queries: int, generator: torch.Generator | None = None) -> torch.Tensor:
+def belief_loss(
+    readout: BeliefReadout,
+    tokens: MemoryTokens,
+    inputs: MemoryInputs,
+    normalized_obs: torch.Tensor,
+    displacement: torch.Tensor,
+    queries: int,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
     """MSE of the observations read at `queries` random real steps of each window (normalized, the given columns).
 
     inputs: the memory sequence (context plus the current step); normalized_obs (B, L+1, C) its

@@ -1,4 +1,5 @@
 """Configs (nested frozen dataclasses) to plain dicts and back, for checkpoints and TOML/JSON files."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -37,7 +38,9 @@ def config_from_dict(d: Any) -> Any:
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - names - {"__kind__"}
         if unknown:
-            raise InvalidModelConfig(f"{kind} got unknown field(s) {sorted(unknown)}; expected some of {sorted(names)}.")
+            raise InvalidModelConfig(
+                f"{kind} got unknown field(s) {sorted(unknown)}; expected some of {sorted(names)}."
+            )
         kwargs = {k: config_from_dict(v) for k, v in d.items() if k != "__kind__"}
         kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in kwargs.items()}
         return cls(**kwargs)

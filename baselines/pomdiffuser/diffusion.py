@@ -8,6 +8,7 @@ objective. Why the objective matters: the ε loss weights the x_0 error by the S
 which under the cosine schedule with K = 50 is 571 at k = 0 and 1e-6 at k = 49, so the noise
 levels where a plan's shape is decided get almost no gradient; the x0 loss weights them equally.
 """
+
 from __future__ import annotations
 
 import math
@@ -115,7 +116,11 @@ class GaussianDiffusion(nn.Module):
         return ac.sqrt() * noise - (1 - ac).sqrt() * x0
 
     def predict_x0(
-        self, x: torch.Tensor, k: torch.Tensor, out: torch.Tensor, x0_range: tuple[torch.Tensor, torch.Tensor] | None = None
+        self,
+        x: torch.Tensor,
+        k: torch.Tensor,
+        out: torch.Tensor,
+        x0_range: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """x̂_0 from the network output, clamped to ±clip_sample and, if given, to the per-dimension `x0_range` (low, high) (D,)."""
         x0 = self.split_output(out, x, k)[0]
@@ -158,7 +163,12 @@ class GaussianDiffusion(nn.Module):
         return sorted(set(ks), reverse=True)
 
     def ddpm_step(
-        self, out: torch.Tensor, x: torch.Tensor, k: int, noise: torch.Tensor, temperature: float = 1.0,
+        self,
+        out: torch.Tensor,
+        x: torch.Tensor,
+        k: int,
+        noise: torch.Tensor,
+        temperature: float = 1.0,
         x0_range: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """Ancestral step x_k -> x_{k-1} ~ N(posterior mean, temperature² · β̃_k)."""
@@ -167,8 +177,15 @@ class GaussianDiffusion(nn.Module):
         return mean + (temperature * var.sqrt() * noise if k > 0 else 0.0)
 
     def ddim_step(
-        self, out: torch.Tensor, x: torch.Tensor, k: int, k_prev: int, noise: torch.Tensor,
-        eta: float = 0.0, temperature: float = 1.0, x0_range: tuple[torch.Tensor, torch.Tensor] | None = None,
+        self,
+        out: torch.Tensor,
+        x: torch.Tensor,
+        k: int,
+        k_prev: int,
+        noise: torch.Tensor,
+        eta: float = 0.0,
+        temperature: float = 1.0,
+        x0_range: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """DDIM step x_k -> x_{k_prev} (Song et al., 2021, eq. 12); k_prev = -1 means x_0."""
         kk = torch.full((x.shape[0],), k, device=x.device, dtype=torch.long)
@@ -224,8 +241,16 @@ class GaussianDiffusion(nn.Module):
             if method == "ddpm" and k_prev == k - 1:
                 x = self.ddpm_step(out, x, k, noise, temperature, x0_range=x0_range)
             else:
-                x = self.ddim_step(out, x, k, k_prev, noise, eta=1.0 if method == "ddpm" else eta, temperature=temperature,
-                                   x0_range=x0_range)
+                x = self.ddim_step(
+                    out,
+                    x,
+                    k,
+                    k_prev,
+                    noise,
+                    eta=1.0 if method == "ddpm" else eta,
+                    temperature=temperature,
+                    x0_range=x0_range,
+                )
             x = inpaint(x)
         return x
 

@@ -6,6 +6,7 @@ O((L + H)²), the complexity POMDiffuser's separate memory avoids. As in POMDiff
 (the maze's goal view) of the plan steps are copied from the current observation (inpainted, out
 of the loss) and every x̂_0 is clamped to the training observations' range.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -65,7 +66,13 @@ class HomogeneousDiffuser(PlanningModel):
         self.known_emb = nn.Embedding(2, e)
         self.goal_token = nn.Linear(config.goal_dim, e) if config.goal_dim > 0 else None
         layer = nn.TransformerEncoderLayer(
-            e, config.num_heads, dim_feedforward=4 * e, dropout=0.0, activation="gelu", batch_first=True, norm_first=True
+            e,
+            config.num_heads,
+            dim_feedforward=4 * e,
+            dropout=0.0,
+            activation="gelu",
+            batch_first=True,
+            norm_first=True,
         )
         self.encoder = nn.TransformerEncoder(layer, config.num_layers, enable_nested_tensor=False)
         self.out = nn.Sequential(nn.LayerNorm(e), nn.Linear(e, config.obs_dim))
@@ -101,7 +108,9 @@ class HomogeneousDiffuser(PlanningModel):
         cond = cond + self.known_emb(known_step.long())
         return {"known": known, "values": values, "valid": valid, "cond": cond}
 
-    def _denoise(self, x: torch.Tensor, k: torch.Tensor, c: dict[str, torch.Tensor], goal: torch.Tensor | None) -> torch.Tensor:
+    def _denoise(
+        self, x: torch.Tensor, k: torch.Tensor, c: dict[str, torch.Tensor], goal: torch.Tensor | None
+    ) -> torch.Tensor:
         b, t, _ = x.shape
         l = t - self.config.horizon
         pos = sinusoidal_embedding(torch.arange(t, device=x.device) - l, self.config.d_model)[None].expand(b, t, -1)
@@ -124,7 +133,11 @@ class HomogeneousDiffuser(PlanningModel):
         goal = batch.goal if self.goal_token is not None else None
         terms = {
             "diffusion": self.diffusion.training_loss(
-                lambda x, k: self._denoise(x, k, c, goal), x0, weight=weight, known=(c["known"], c["values"]), generator=generator
+                lambda x, k: self._denoise(x, k, c, goal),
+                x0,
+                weight=weight,
+                known=(c["known"], c["values"]),
+                generator=generator,
             )
         }
         terms.update(self.inverse_dynamics_terms(batch))
@@ -146,8 +159,12 @@ class HomogeneousDiffuser(PlanningModel):
         b, t = c["known"].shape[:2]
         goal = goal if self.goal_token is not None else None
         x = self.diffusion.sample(
-            lambda x, k: self._denoise(x, k, c, goal), (b, t, self.config.obs_dim), device=current_obs.device,
-            known=(c["known"], c["values"]), x0_range=self.normalized_range(), **sampling,
+            lambda x, k: self._denoise(x, k, c, goal),
+            (b, t, self.config.obs_dim),
+            device=current_obs.device,
+            known=(c["known"], c["values"]),
+            x0_range=self.normalized_range(),
+            **sampling,
         )
-        obs = self.unnormalize(x[:, t - self.config.horizon:])
+        obs = self.unnormalize(x[:, t - self.config.horizon :])
         return SampledPlan(obs=obs, actions=self.actions_for(obs))

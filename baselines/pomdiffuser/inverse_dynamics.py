@@ -1,4 +1,5 @@
 """Inverse dynamics (eq. 10): a Transformer encoder maps the whole planned trajectory to its actions."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -26,15 +27,22 @@ class InverseDynamics(nn.Module):
     cross-entropy loss; Box actions get a regression (B, H, n) and an MSE loss.
     """
 
-    def __init__(self, obs_dim: int, action: ActionSpec, config: InverseDynamicsConfig = InverseDynamicsConfig()) -> None:
+    def __init__(
+        self, obs_dim: int, action: ActionSpec, config: InverseDynamicsConfig = InverseDynamicsConfig()
+    ) -> None:
         super().__init__()
         self.config = config
         self.action = action
         e = config.d_model
         self.inp = nn.Sequential(nn.Linear(obs_dim, e), nn.GELU(), nn.Linear(e, e))
         layer = nn.TransformerEncoderLayer(
-            e, config.num_heads, dim_feedforward=4 * e, dropout=config.dropout,
-            activation="gelu", batch_first=True, norm_first=True,
+            e,
+            config.num_heads,
+            dim_feedforward=4 * e,
+            dropout=config.dropout,
+            activation="gelu",
+            batch_first=True,
+            norm_first=True,
         )
         self.encoder = nn.TransformerEncoder(layer, config.num_layers, enable_nested_tensor=False)
         self.head = nn.Sequential(nn.LayerNorm(e), nn.Linear(e, action.n))
@@ -45,7 +53,9 @@ class InverseDynamics(nn.Module):
         z = self.inp(plan_obs) + sinusoidal_embedding(torch.arange(h, device=plan_obs.device), self.config.d_model)
         return self.head(self.encoder(z))
 
-    def loss(self, plan_obs: torch.Tensor, plan_actions: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+    def loss(
+        self, plan_obs: torch.Tensor, plan_actions: torch.Tensor, mask: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """Mean loss over the plan steps, or over those where `mask` (B, H) is True."""
         out = self(plan_obs)
         if self.action.discrete:

@@ -1,4 +1,5 @@
 """Small building blocks shared by the models: action specs, embeddings, masked pooling."""
+
 from __future__ import annotations
 
 import gc

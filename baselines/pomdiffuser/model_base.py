@@ -1,5 +1,6 @@
 """What every planner of the family shares: the observation normalizer, inverse dynamics, the
 `loss(batch)` / `plan(...)` interface, the `SampledPlan` record and checkpoints (state_dict + config)."""
+
 from __future__ import annotations
 
 import math
@@ -114,7 +115,9 @@ class PlanningModel(nn.Module):
 
     def plan_batch(self, batch: TorchBatch, **sampling: Any) -> SampledPlan:
         """`plan` on the context, current observation and goal of a training-style batch."""
-        return self.plan(batch.context_obs, batch.context_actions, batch.mask, batch.plan_obs[:, 0], batch.goal, **sampling)
+        return self.plan(
+            batch.context_obs, batch.context_actions, batch.mask, batch.plan_obs[:, 0], batch.goal, **sampling
+        )
 
     def plan(self, *args: Any, **kwargs: Any) -> SampledPlan:
         raise NotImplementedError

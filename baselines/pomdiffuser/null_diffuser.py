@@ -2,6 +2,7 @@
 
 It is the memoryless baseline of Table 1: whatever it gets right, it gets without the context.
 """
+
 from __future__ import annotations
 
 from dataclasses import replace

@@ -18,6 +18,7 @@ Nothing here knows the maze: no walls, no view geometry, no privileged state. It
 the agent itself saw and did, so it is a planning-time search, and its rows say so in the docs.
 The key was chosen on the validation maps (`benchmarks/plan_selection.py`), never on test.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -62,8 +63,14 @@ def seen_at(context_obs: np.ndarray, positions: np.ndarray) -> dict[tuple[int, .
     return {tuple(int(v) for v in np.rint(p)): o for p, o in zip(positions, context_obs)}
 
 
-def check_plans(plan_obs: np.ndarray, positions: np.ndarray, seen: dict[tuple[int, ...], np.ndarray],
-                goal: np.ndarray | None, goal_columns: np.ndarray, tolerance: float) -> list[PlanCheck]:
+def check_plans(
+    plan_obs: np.ndarray,
+    positions: np.ndarray,
+    seen: dict[tuple[int, ...], np.ndarray],
+    goal: np.ndarray | None,
+    goal_columns: np.ndarray,
+    tolerance: float,
+) -> list[PlanCheck]:
     """Check each of N plans (N, H, D) normalized, at its (N, H, P) positions; see the module docstring."""
     checks = []
     horizon = plan_obs.shape[1]

@@ -10,6 +10,7 @@ Static columns (`static_columns`: the maze's goal view, which changes only when 
 and a plan-mode episode ends there) are not diffused: every plan step copies them from the current
 observation, and the goal token carries them.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -97,12 +98,16 @@ class POMDiffuser(PlanningModel):
     def __init__(self, config: POMDiffuserConfig) -> None:
         super().__init__()
         if config.horizon < 2:
-            raise InvalidModelConfig(f"horizon must be >= 2 (the current observation and one step), got {config.horizon}.")
+            raise InvalidModelConfig(
+                f"horizon must be >= 2 (the current observation and one step), got {config.horizon}."
+            )
         self.config = config
         self._init_common(config.obs_dim, config.action, config.inverse_dynamics, config.goal_dim)
         static = checked_static_columns(config.static_columns, config.obs_dim)
         if static and config.autoencoder is not None:
-            raise InvalidModelConfig("static_columns need an observation-space plan; unset them for latent planning (autoencoder).")
+            raise InvalidModelConfig(
+                "static_columns need an observation-space plan; unset them for latent planning (autoencoder)."
+            )
         # the diffused columns, as a buffer so that it follows .to(device); not in the state_dict
         keep = [c for c in range(config.obs_dim) if c not in set(static)]
         self.register_buffer("plan_columns", torch.tensor(keep, dtype=torch.long), persistent=False)
@@ -128,18 +133,24 @@ class POMDiffuser(PlanningModel):
     def _belief_readout(self, d_model: int, out_dim: int) -> BeliefReadout | None:
         cfg = self.config
         if cfg.belief_loss_weight < 0 or cfg.belief_queries < 1:
-            raise InvalidModelConfig(f"belief_loss_weight must be >= 0 and belief_queries >= 1, got "
-                                     f"{cfg.belief_loss_weight} and {cfg.belief_queries}.")
+            raise InvalidModelConfig(
+                f"belief_loss_weight must be >= 0 and belief_queries >= 1, got "
+                f"{cfg.belief_loss_weight} and {cfg.belief_queries}."
+            )
         if cfg.belief_token_radius < 0 or (cfg.belief_token_radius and cfg.belief_loss_weight == 0):
-            raise InvalidModelConfig(f"belief_token_radius must be >= 0 and needs belief_loss_weight > 0 (the loss trains "
-                                     f"the readout the tokens come from), got radius {cfg.belief_token_radius} and "
-                                     f"weight {cfg.belief_loss_weight}.")
+            raise InvalidModelConfig(
+                f"belief_token_radius must be >= 0 and needs belief_loss_weight > 0 (the loss trains "
+                f"the readout the tokens come from), got radius {cfg.belief_token_radius} and "
+                f"weight {cfg.belief_loss_weight}."
+            )
         if cfg.belief_loss_weight == 0:
             return None
         displacement = getattr(self.memory, "displacement", None)
         if displacement is None or displacement.numel() == 0:
-            raise InvalidModelConfig("belief_loss_weight needs a memory with odometry (its offsets are dead-reckoned); "
-                                     "set [model.memory_args] odometry, or belief_loss_weight = 0.")
+            raise InvalidModelConfig(
+                "belief_loss_weight needs a memory with odometry (its offsets are dead-reckoned); "
+                "set [model.memory_args] odometry, or belief_loss_weight = 0."
+            )
         axes = displacement.shape[1]
         self.register_buffer("belief_offsets", offset_grid(cfg.belief_token_radius, axes), persistent=False)
         return BeliefReadout(d_model, out_dim)
@@ -149,14 +160,19 @@ class POMDiffuser(PlanningModel):
         if not cols:
             return
         if self.latent:
-            raise InvalidModelConfig("goal_inpaint_columns need an observation-space plan; unset them for latent planning.")
+            raise InvalidModelConfig(
+                "goal_inpaint_columns need an observation-space plan; unset them for latent planning."
+            )
         if len(cols) != self.config.goal_dim or not set(cols) <= planned:
-            raise InvalidModelConfig(f"goal_inpaint_columns {cols} must be {self.config.goal_dim} planned (non-static) "
-                                     "columns, one per goal entry.")
+            raise InvalidModelConfig(
+                f"goal_inpaint_columns {cols} must be {self.config.goal_dim} planned (non-static) "
+                "columns, one per goal entry."
+            )
         # the goal entry i lands in position plan_position[i] of the diffused (plan-space) vector
         position = {c: i for i, c in enumerate(int(c) for c in self.plan_columns)}
-        self.register_buffer("goal_plan_positions", torch.tensor([position[c] for c in cols], dtype=torch.long),
-                             persistent=False)
+        self.register_buffer(
+            "goal_plan_positions", torch.tensor([position[c] for c in cols], dtype=torch.long), persistent=False
+        )
 
     @property
     def latent(self) -> bool:
@@ -180,7 +196,9 @@ class POMDiffuser(PlanningModel):
         m = memory_inputs(self.normalize(context_obs), context_actions, mask, self.normalize(current_obs))
         return self.memory.prefill(m.obs, m.prev_actions, m.mask)
 
-    def belief_step(self, obs_t: torch.Tensor, prev_action: torch.Tensor | None, state: Any) -> tuple[MemoryTokens, Any]:
+    def belief_step(
+        self, obs_t: torch.Tensor, prev_action: torch.Tensor | None, state: Any
+    ) -> tuple[MemoryTokens, Any]:
         """Recurrent memory: the O(1) belief update with a new (raw) observation and the action before it."""
         return self.memory.step(self.normalize(obs_t), prev_action, state)
 
@@ -192,7 +210,9 @@ class POMDiffuser(PlanningModel):
         if self.goal_token is None:
             return tokens
         if goal is None:
-            raise InvalidModelConfig(f"this model is goal-conditioned (goal_dim = {self.config.goal_dim}): plan() needs the goal.")
+            raise InvalidModelConfig(
+                f"this model is goal-conditioned (goal_dim = {self.config.goal_dim}): plan() needs the goal."
+            )
         return tokens.append(self.goal_token(self.normalize_goal(goal))[:, None])
 
     # ----- plan representation ------------------------------------------------------------------
@@ -212,7 +232,9 @@ class POMDiffuser(PlanningModel):
             x = self.autoencoder.decode(x / self.latent_scale)
         if self.config.static_columns:
             if current_obs is None:
-                raise InvalidModelConfig("this model has static_columns: from_plan_space needs the current observation.")
+                raise InvalidModelConfig(
+                    "this model has static_columns: from_plan_space needs the current observation."
+                )
             full = self.normalize(current_obs)[:, None].expand(-1, x.shape[1], -1).clone()
             full[..., self.plan_columns] = x
             x = full
@@ -239,7 +261,9 @@ class POMDiffuser(PlanningModel):
             low, high = low[self.plan_columns], high[self.plan_columns]
         return low, high
 
-    def _known(self, current_obs: torch.Tensor, goal: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor] | None:
+    def _known(
+        self, current_obs: torch.Tensor, goal: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor] | None:
         """Inpainting (mask, values) in plan space: step 0 is the current observation (observation-space
         plans only) and, with `goal_inpaint_columns`, the last step's goal columns are the goal."""
         if self.latent:
@@ -273,12 +297,23 @@ class POMDiffuser(PlanningModel):
         def denoiser(x: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
             return self.planner(x, k, tokens.tokens, tokens.mask)
 
-        terms = {"diffusion": self.diffusion.training_loss(denoiser, x0, weight=weight, known=known, generator=generator)}
+        terms = {
+            "diffusion": self.diffusion.training_loss(denoiser, x0, weight=weight, known=known, generator=generator)
+        }
         terms.update(self.inverse_dynamics_terms(batch))
         if self.belief_readout is not None:
-            m = memory_inputs(self.normalize(batch.context_obs), batch.context_actions, batch.mask, self.normalize(current))
-            loss = belief_loss(self.belief_readout, memory_tokens, m, m.obs[..., self.plan_columns],
-                               self.memory.displacement, self.config.belief_queries, generator)
+            m = memory_inputs(
+                self.normalize(batch.context_obs), batch.context_actions, batch.mask, self.normalize(current)
+            )
+            loss = belief_loss(
+                self.belief_readout,
+                memory_tokens,
+                m,
+                m.obs[..., self.plan_columns],
+                self.memory.displacement,
+                self.config.belief_queries,
+                generator,
+            )
             terms["belief"] = self.config.belief_loss_weight * loss
         return terms
 
@@ -304,8 +339,15 @@ class POMDiffuser(PlanningModel):
             return self.planner(x, k, cond.tokens, cond.mask)
 
         x = self.diffusion.sample(
-            denoiser, (b, self.plan_len, self.plan_dim), device=current_obs.device, method=method, steps=steps,
-            eta=eta, temperature=temperature, known=self._known(current_obs, goal), generator=generator,
+            denoiser,
+            (b, self.plan_len, self.plan_dim),
+            device=current_obs.device,
+            method=method,
+            steps=steps,
+            eta=eta,
+            temperature=temperature,
+            known=self._known(current_obs, goal),
+            generator=generator,
             x0_range=self._plan_range(),
         )
         obs = self.from_plan_space(x, current_obs)
@@ -327,4 +369,3 @@ class POMDiffuser(PlanningModel):
         """
         tokens = self.encode_memory(context_obs, context_actions, mask, current_obs)
         return self.plan_with_memory(tokens, current_obs, goal, **sampling)
-

@@ -20,6 +20,7 @@ Decoders (`decoder=`): "transformer" is the paper's (appendix C): one query per 
 from zero tokens plus a learned cell embedding, cross-attends to the belief's tokens; "mlp" maps the
 belief vector above to the wall grid.
 """
+
 from __future__ import annotations
 
 import json
@@ -59,11 +60,13 @@ class ProbeResult:
     decoder: str = "mlp"
 
     def summary(self) -> str:
-        lines = [f"belief probing of {self.checkpoint} ({self.model}, belief dim {self.belief_dim}); "
-                 f"{self.train_pairs} training pairs, {self.test_maps} test maps, {self.decoder} decoder, {self.steps} steps",
-                 f"{'wall-grid MSE on test maps':<34}{'interior':>10}{'full grid':>11}",
-                 f"{'probe (trained memory)':<34}{self.probe_mse:>10.4f}{self.probe_mse_full:>11.4f}",
-                 f"{'mean training layout (baseline)':<34}{self.mean_layout_mse:>10.4f}{self.mean_layout_mse_full:>11.4f}"]
+        lines = [
+            f"belief probing of {self.checkpoint} ({self.model}, belief dim {self.belief_dim}); "
+            f"{self.train_pairs} training pairs, {self.test_maps} test maps, {self.decoder} decoder, {self.steps} steps",
+            f"{'wall-grid MSE on test maps':<34}{'interior':>10}{'full grid':>11}",
+            f"{'probe (trained memory)':<34}{self.probe_mse:>10.4f}{self.probe_mse_full:>11.4f}",
+            f"{'mean training layout (baseline)':<34}{self.mean_layout_mse:>10.4f}{self.mean_layout_mse_full:>11.4f}",
+        ]
         if self.untrained_mse is not None:
             lines.append(f"{'probe (untrained memory, control)':<34}{self.untrained_mse:>10.4f}{'':>11}")
         return "\n".join(lines)
@@ -86,8 +89,14 @@ class LayoutProbe(nn.Module):
 
     def __init__(self, belief_dim: int, cells: int, hidden: int = 256) -> None:
         super().__init__()
-        self.net = nn.Sequential(nn.LayerNorm(belief_dim), nn.Linear(belief_dim, hidden), nn.GELU(),
-                                 nn.Linear(hidden, hidden), nn.GELU(), nn.Linear(hidden, cells))
+        self.net = nn.Sequential(
+            nn.LayerNorm(belief_dim),
+            nn.Linear(belief_dim, hidden),
+            nn.GELU(),
+            nn.Linear(hidden, hidden),
+            nn.GELU(),
+            nn.Linear(hidden, cells),
+        )
 
     def forward(self, b: Beliefs) -> torch.Tensor:
         return torch.sigmoid(self.net(b.vectors))
@@ -101,8 +110,15 @@ class TransformerLayoutProbe(nn.Module):
         super().__init__()
         self.cell = nn.Parameter(torch.randn(cells, d_model) * 0.02)
         self.memory = nn.Sequential(nn.LayerNorm(token_dim), nn.Linear(token_dim, d_model))
-        layer = nn.TransformerDecoderLayer(d_model, num_heads, dim_feedforward=4 * d_model, dropout=0.0,
-                                           activation="gelu", batch_first=True, norm_first=True)
+        layer = nn.TransformerDecoderLayer(
+            d_model,
+            num_heads,
+            dim_feedforward=4 * d_model,
+            dropout=0.0,
+            activation="gelu",
+            batch_first=True,
+            norm_first=True,
+        )
         self.decoder = nn.TransformerDecoder(layer, num_layers)
         self.out = nn.Sequential(nn.LayerNorm(d_model), nn.Linear(d_model, 1))
 
@@ -116,18 +132,30 @@ PROBE_DECODERS = ("transformer", "mlp")
 
 
 @torch.no_grad()
-def beliefs(model: PlanningModel, ctx_obs: np.ndarray, ctx_act: np.ndarray, mask: np.ndarray, current: np.ndarray,
-            batch: int = 256) -> Beliefs:
+def beliefs(
+    model: PlanningModel,
+    ctx_obs: np.ndarray,
+    ctx_act: np.ndarray,
+    mask: np.ndarray,
+    current: np.ndarray,
+    batch: int = 256,
+) -> Beliefs:
     """The memory tokens of N contexts (raw observations, as the model plans from them), and their vectors."""
     if not hasattr(model, "encode_memory"):
-        raise InvalidTrainConfig(f"{type(model).__name__} has no separate memory to probe; probing needs a "
-                                 "POMDiffuser or null-Diffuser checkpoint.")
+        raise InvalidTrainConfig(
+            f"{type(model).__name__} has no separate memory to probe; probing needs a "
+            "POMDiffuser or null-Diffuser checkpoint."
+        )
     tokens, masks = [], []
     dev = model.device
     for i in range(0, len(ctx_obs), batch):
         sl = slice(i, i + batch)
-        tok = model.encode_memory(torch.from_numpy(ctx_obs[sl]).to(dev), torch.from_numpy(ctx_act[sl]).to(dev),
-                                  torch.from_numpy(mask[sl]).to(dev), torch.from_numpy(current[sl]).to(dev))
+        tok = model.encode_memory(
+            torch.from_numpy(ctx_obs[sl]).to(dev),
+            torch.from_numpy(ctx_act[sl]).to(dev),
+            torch.from_numpy(mask[sl]).to(dev),
+            torch.from_numpy(current[sl]).to(dev),
+        )
         tokens.append(tok.tokens.cpu())
         masks.append(tok.mask.cpu())
     t, m = torch.cat(tokens), torch.cat(masks)
@@ -145,12 +173,24 @@ def _train_pairs(cfg, layout: ObsLayout, n: int, seed: int, size: int) -> tuple[
     if data.card is None:
         raise InvalidTrainConfig(f"probing needs the dataset card of {cfg.data.dataset} to know each episode's map.")
     split = data.card.env_kwargs.get("split", "train")
-    ds = WindowDataset(data.arrays, cfg.data.context_length, cfg.data.horizon, n, seed=seed,
-                       goal=cfg.data.goal, min_context=cfg.data.context_length)  # full contexts, as at test time
+    ds = WindowDataset(
+        data.arrays,
+        cfg.data.context_length,
+        cfg.data.horizon,
+        n,
+        seed=seed,
+        goal=cfg.data.goal,
+        min_context=cfg.data.context_length,
+    )  # full contexts, as at test time
     episode, p = ds.sampler.window_starts(n)
     wb = ds.sampler.gather(episode, p)
-    walls = np.stack([split_map(split, size, map_index_for_seed(split, data.card.episode_seed(int(e)))).walls
-                      for e in episode]).reshape(n, -1).astype(np.float32)
+    walls = (
+        np.stack(
+            [split_map(split, size, map_index_for_seed(split, data.card.episode_seed(int(e)))).walls for e in episode]
+        )
+        .reshape(n, -1)
+        .astype(np.float32)
+    )
     return (wb.context_obs, wb.context_actions, wb.mask, wb.plan_obs[:, 0]), walls
 
 
@@ -177,7 +217,9 @@ def _test_pairs(env_id: str, layout: ObsLayout, context_length: int, maps: int, 
     return (np.stack(obs_l), np.stack(act_l), np.stack(mask_l), np.stack(cur_l)), np.stack(walls).astype(np.float32)
 
 
-def fit_probe(h_train: Beliefs, y_train: torch.Tensor, steps: int, seed: int, decoder: str, batch: int = 256) -> nn.Module:
+def fit_probe(
+    h_train: Beliefs, y_train: torch.Tensor, steps: int, seed: int, decoder: str, batch: int = 256
+) -> nn.Module:
     gen = torch.Generator().manual_seed(seed)
     torch.manual_seed(seed)
     cells = y_train.shape[1]
@@ -196,15 +238,26 @@ def fit_probe(h_train: Beliefs, y_train: torch.Tensor, steps: int, seed: int, de
     return probe.eval()
 
 
-def probe(checkpoint: str | Path, steps: int = 2000, train_windows: int = 4096, test_maps: int = 100, seed: int = 0,
-          control: bool = True, out: str | Path | None = None, device: str = "cpu",
-          decoder: str = "transformer") -> ProbeResult:
+def probe(
+    checkpoint: str | Path,
+    steps: int = 2000,
+    train_windows: int = 4096,
+    test_maps: int = 100,
+    seed: int = 0,
+    control: bool = True,
+    out: str | Path | None = None,
+    device: str = "cpu",
+    decoder: str = "transformer",
+) -> ProbeResult:
     """Freeze the checkpoint's memory, fit a layout decoder on its beliefs, score it on the test maps."""
     if decoder not in PROBE_DECODERS:
         raise InvalidTrainConfig(f"probe decoder {decoder!r} is unknown; expected one of {PROBE_DECODERS}.")
     n_test = split_size("test")
-    for name, value, low, high in (("test_maps", test_maps, 1, n_test), ("train_windows", train_windows, 1, None),
-                                   ("steps", steps, 1, None)):
+    for name, value, low, high in (
+        ("test_maps", test_maps, 1, n_test),
+        ("train_windows", train_windows, 1, None),
+        ("steps", steps, 1, None),
+    ):
         if isinstance(value, bool) or not isinstance(value, int) or value < low or (high is not None and value > high):
             bound = f"in [{low}, {high}]" if high is not None else f">= {low}"
             why = f" (the test split has {n_test} maps; more would repeat them)" if high is not None else ""
@@ -214,15 +267,19 @@ def probe(checkpoint: str | Path, steps: int = 2000, train_windows: int = 4096, 
     except PomdpBenchError:
         raise
     except Exception as e:  # noqa: BLE001 — a file that is not a checkpoint: torch raises pickle, zip or runtime errors
-        raise AgentError(f"{checkpoint} is not a checkpoint written by `pomdp-bench train` (reading it raised {type(e).__name__}); "
-                         "pass a runs/NAME/model.pt.") from None
+        raise AgentError(
+            f"{checkpoint} is not a checkpoint written by `pomdp-bench train` (reading it raised {type(e).__name__}); "
+            "pass a runs/NAME/model.pt."
+        ) from None
     model.eval().requires_grad_(False)
     cfg = config_from_mapping(blob["experiment"], str(checkpoint))
     layout = ObsLayout.from_dict(blob["layout"])
     env_id = blob.get("env_id")
     if not env_id or not str(env_id).startswith("MemoryMaze2D"):
-        raise InvalidTrainConfig(f"belief probing predicts maze layouts; {checkpoint} was trained on {env_id!r} data, "
-                                 "not a MemoryMaze2D dataset.")
+        raise InvalidTrainConfig(
+            f"belief probing predicts maze layouts; {checkpoint} was trained on {env_id!r} data, "
+            "not a MemoryMaze2D dataset."
+        )
     size = int(gymnasium.spec(env_id).kwargs.get("size", 9))
     train_x, y_train = _train_pairs(cfg, layout, train_windows, seed, size)
     test_x, y_test = _test_pairs(env_id, layout, cfg.data.context_length, test_maps, size)
@@ -247,13 +304,23 @@ def probe(checkpoint: str | Path, steps: int = 2000, train_windows: int = 4096, 
     if control:
         torch.manual_seed(seed)
         fresh = type(model)(model.config).to(model.device)
-        fresh.load_state_dict({k: v for k, v in model.state_dict().items() if k in ("obs_mean", "obs_std")}, strict=False)
+        fresh.load_state_dict(
+            {k: v for k, v in model.state_dict().items() if k in ("obs_mean", "obs_std")}, strict=False
+        )
         untrained = mse(probe_of(fresh.eval().requires_grad_(False)), interior)
     result = ProbeResult(
-        checkpoint=str(checkpoint), model=type(model).__name__, probe_mse=mse(pred, interior),
-        mean_layout_mse=mse(mean_pred, interior), untrained_mse=untrained, probe_mse_full=mse(pred),
-        mean_layout_mse_full=mse(mean_pred), train_pairs=train_windows, test_maps=test_maps, steps=steps,
-        belief_dim=int(beliefs(model, *(x[:1] for x in test_x)).vectors.shape[1]), decoder=decoder,
+        checkpoint=str(checkpoint),
+        model=type(model).__name__,
+        probe_mse=mse(pred, interior),
+        mean_layout_mse=mse(mean_pred, interior),
+        untrained_mse=untrained,
+        probe_mse_full=mse(pred),
+        mean_layout_mse_full=mse(mean_pred),
+        train_pairs=train_windows,
+        test_maps=test_maps,
+        steps=steps,
+        belief_dim=int(beliefs(model, *(x[:1] for x in test_x)).vectors.shape[1]),
+        decoder=decoder,
     )
     if out is not None:
         path = Path(out)
@@ -262,4 +329,13 @@ def probe(checkpoint: str | Path, steps: int = 2000, train_windows: int = 4096, 
     return result
 
 
-__all__ = ["Beliefs", "LayoutProbe", "PROBE_DECODERS", "ProbeResult", "TransformerLayoutProbe", "beliefs", "fit_probe", "probe"]
+__all__ = [
+    "Beliefs",
+    "LayoutProbe",
+    "PROBE_DECODERS",
+    "ProbeResult",
+    "TransformerLayoutProbe",
+    "beliefs",
+    "fit_probe",
+    "probe",
+]

@@ -8,6 +8,7 @@
 
 `tiny=True` shrinks every stage (a 16-wide model, 30 steps, 3 episodes) for tests.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -74,9 +75,12 @@ steps = 10
 # --tiny: the same pipeline in seconds (a smoke test, not a result).
 TINY_OVERRIDES = {
     "data": {"context_length": 16, "horizon": 8},
-    "model": {"memory_args": {"d_model": 16, "num_layers": 1, "d_state": 4},
-              "planner_args": {"d_model": 32, "num_layers": 1, "num_heads": 2},  # >= the 27 planned values
-              "diffusion": {"num_steps": 5}, "inverse_dynamics": {"d_model": 16, "num_layers": 1, "num_heads": 2}},
+    "model": {
+        "memory_args": {"d_model": 16, "num_layers": 1, "d_state": 4},
+        "planner_args": {"d_model": 32, "num_layers": 1, "num_heads": 2},  # >= the 27 planned values
+        "diffusion": {"num_steps": 5},
+        "inverse_dynamics": {"d_model": 16, "num_layers": 1, "num_heads": 2},
+    },
     "train": {"steps": 30, "batch_size": 8, "warmup_steps": 5, "log_every": 10, "checkpoint_every": 30},
     "plan": {"steps": 3},
 }
@@ -95,8 +99,9 @@ class QuickstartResult:
     train_step: int
 
 
-def quickstart_config(out: str | Path, minutes: float | None = None, steps: int | None = None,
-                      tiny: bool = False) -> ExperimentConfig:
+def quickstart_config(
+    out: str | Path, minutes: float | None = None, steps: int | None = None, tiny: bool = False
+) -> ExperimentConfig:
     """The embedded config with the run's budget and folder."""
     cfg = parse_config(QUICKSTART_TOML, "the quickstart config")
     if tiny:
@@ -110,8 +115,14 @@ def quickstart_config(out: str | Path, minutes: float | None = None, steps: int 
     return cfg.with_overrides(train=train)
 
 
-def quickstart(out: str | Path = "runs/quickstart", minutes: float = 10.0, steps: int | None = None,
-               episodes: int = 100, tiny: bool = False, progress: bool = True) -> QuickstartResult:
+def quickstart(
+    out: str | Path = "runs/quickstart",
+    minutes: float = 10.0,
+    steps: int | None = None,
+    episodes: int = 100,
+    tiny: bool = False,
+    progress: bool = True,
+) -> QuickstartResult:
     """Run the four stages (see the module docstring); return where everything went."""
     from pomdiffuser.training.loop import train
     from pomdp_plan_bench.scoring.harness import ScoreConfig, format_table, score_to_file
@@ -126,18 +137,36 @@ def quickstart(out: str | Path = "runs/quickstart", minutes: float = 10.0, steps
     paths = []
     for agent in (*REFERENCES, AGENT):
         path = out / "results" / f"{agent.replace(':', '_').replace('.', '_')}.json"
-        sc = ScoreConfig(env_id=ENV_ID, agent=agent, checkpoint=str(result.checkpoint) if agent == AGENT else None,
-                         episodes=episodes, seed=0, dataset_id=dataset_id,
-                         label=LABEL if agent == AGENT else None)
+        sc = ScoreConfig(
+            env_id=ENV_ID,
+            agent=agent,
+            checkpoint=str(result.checkpoint) if agent == AGENT else None,
+            episodes=episodes,
+            seed=0,
+            dataset_id=dataset_id,
+            label=LABEL if agent == AGENT else None,
+        )
         scored = score_to_file(sc, path)
         if progress:
             print(format_table(scored))
         paths.append(path)
     markdown, figure = out / "leaderboard.md", out / "leaderboard.png"
-    md = write_leaderboard(paths, markdown=markdown, csv_path=out / "leaderboard.csv", figure=figure,
-                           title=f"Quickstart: SSM-POMDiffuser on {ENV_ID} ({episodes} test maps, {result.step} training steps)")
-    return QuickstartResult(out_dir=out, checkpoint=result.checkpoint, results=paths, leaderboard=md,
-                            markdown=markdown, figure=figure, train_step=result.step)
+    md = write_leaderboard(
+        paths,
+        markdown=markdown,
+        csv_path=out / "leaderboard.csv",
+        figure=figure,
+        title=f"Quickstart: SSM-POMDiffuser on {ENV_ID} ({episodes} test maps, {result.step} training steps)",
+    )
+    return QuickstartResult(
+        out_dir=out,
+        checkpoint=result.checkpoint,
+        results=paths,
+        leaderboard=md,
+        markdown=markdown,
+        figure=figure,
+        train_step=result.step,
+    )
 
 
 def _dataset_id(cfg: ExperimentConfig) -> str:

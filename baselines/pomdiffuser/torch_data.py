@@ -5,6 +5,7 @@ The sampler already draws a batch with one vectorized gather, so the DataLoader 
 with its own seed (SeedSequence([seed, worker id])). With `num_workers=0` the stream is the
 sampler's own, which a training run can checkpoint and resume exactly (`state` / `set_state`).
 """
+
 from __future__ import annotations
 
 from collections.abc import Iterator
@@ -21,13 +22,30 @@ from pomdp_plan_bench.data.windows import WindowBatch
 class WindowDataset(IterableDataset):
     """An endless stream of `WindowBatch`es of `batch_size` windows (L context steps, H plan steps)."""
 
-    def __init__(self, arrays: EpisodeArrays, context_length: int, plan_horizon: int, batch_size: int,
-                 seed: int, goal: str = "dataset", min_context: int = 1, stop_at_goal: bool = False,
-                 plan_starts: str = "any", plan_reaches_goal: bool = False) -> None:
+    def __init__(
+        self,
+        arrays: EpisodeArrays,
+        context_length: int,
+        plan_horizon: int,
+        batch_size: int,
+        seed: int,
+        goal: str = "dataset",
+        min_context: int = 1,
+        stop_at_goal: bool = False,
+        plan_starts: str = "any",
+        plan_reaches_goal: bool = False,
+    ) -> None:
         super().__init__()
         self.arrays, self.batch_size, self.seed = arrays, batch_size, seed
-        self.kwargs = dict(context_length=context_length, plan_horizon=plan_horizon, goal=goal, min_context=min_context,
-                           stop_at_goal=stop_at_goal, plan_starts=plan_starts, plan_reaches_goal=plan_reaches_goal)
+        self.kwargs = dict(
+            context_length=context_length,
+            plan_horizon=plan_horizon,
+            goal=goal,
+            min_context=min_context,
+            stop_at_goal=stop_at_goal,
+            plan_starts=plan_starts,
+            plan_reaches_goal=plan_reaches_goal,
+        )
         # The in-process sampler (num_workers=0); built now so that a bad window setting fails here.
         self.sampler = WindowSampler(arrays, seed=seed, **self.kwargs)
 
@@ -62,9 +80,15 @@ def window_loader(dataset: WindowDataset, num_workers: int = 0, pin_memory: bool
     pin_memory: yield `TorchBatch`es on the CPU in page-locked memory instead, for fast
     non-blocking copies to a GPU (`batch.to(device, non_blocking=True)`).
     """
-    return DataLoader(dataset, batch_size=None, collate_fn=_host_tensors if pin_memory else _identity,
-                      num_workers=num_workers, pin_memory=pin_memory,
-                      persistent_workers=num_workers > 0, prefetch_factor=4 if num_workers > 0 else None)
+    return DataLoader(
+        dataset,
+        batch_size=None,
+        collate_fn=_host_tensors if pin_memory else _identity,
+        num_workers=num_workers,
+        pin_memory=pin_memory,
+        persistent_workers=num_workers > 0,
+        prefetch_factor=4 if num_workers > 0 else None,
+    )
 
 
 def infinite(loader: DataLoader) -> Iterator[WindowBatch]:

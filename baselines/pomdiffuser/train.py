@@ -1,7 +1,8 @@
 """`python -m pomdiffuser.train CONFIG [options]`: what torchrun starts on every rank (and one process alone).
 
-    torchrun --standalone --nproc-per-node 2 -m pomdiffuser.train baselines/configs/memorymaze2d-9x9-ssm.toml
+torchrun --standalone --nproc-per-node 2 -m pomdiffuser.train baselines/configs/memorymaze2d-9x9-ssm.toml
 """
+
 from __future__ import annotations
 
 import argparse
@@ -28,12 +29,27 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def overrides(out: str | None = None, steps: int | None = None, minutes: float | None = None, device: str | None = None,
-              seed: int | None = None, micro_batches: int | None = None, precision: str | None = None,
-              compile: bool | None = None) -> dict:
+def overrides(
+    out: str | None = None,
+    steps: int | None = None,
+    minutes: float | None = None,
+    device: str | None = None,
+    seed: int | None = None,
+    micro_batches: int | None = None,
+    precision: str | None = None,
+    compile: bool | None = None,
+) -> dict:
     """The [train] keys the command-line options replace (the options left unset keep the config's)."""
-    values = {"out_dir": out, "steps": steps, "max_minutes": minutes, "device": device, "seed": seed,
-              "micro_batches": micro_batches, "precision": precision, "compile": compile}
+    values = {
+        "out_dir": out,
+        "steps": steps,
+        "max_minutes": minutes,
+        "device": device,
+        "seed": seed,
+        "micro_batches": micro_batches,
+        "precision": precision,
+        "compile": compile,
+    }
     return {k: v for k, v in values.items() if v is not None}
 
 
@@ -53,9 +69,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error{where}: {e}", file=sys.stderr)
         return 2
     if ranks.is_main:
-        print(f"trained {cfg.name}: step={result.step} loss={result.loss:.4f} seconds={result.seconds:.0f} "
-              f"ranks={ranks.world_size} checkpoint={result.checkpoint}"
-              f"{' (stopped early; run again to resume)' if result.stopped_early else ''}")
+        print(
+            f"trained {cfg.name}: step={result.step} loss={result.loss:.4f} seconds={result.seconds:.0f} "
+            f"ranks={ranks.world_size} checkpoint={result.checkpoint}"
+            f"{' (stopped early; run again to resume)' if result.stopped_early else ''}"
+        )
     return 0
 
 

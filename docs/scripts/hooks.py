@@ -10,6 +10,7 @@ A page asks for a table with an HTML comment on a line of its own (invisible on 
 
 so the docs cannot disagree with registration.py, references.py or the cards.
 """
+
 from __future__ import annotations
 
 import re
@@ -38,15 +39,22 @@ def dataset_cards_table(cards_dir: Path = ROOT / "datasets") -> str:
         canonical = card.get("canonical", {})
         sha = canonical.get("sha256", "")
         size = canonical.get("size_bytes", 0)
-        rows.append([
-            f"`{path.stem}`", f"`{card['dataset_id']}`", f"`{card['env_id']}` (v{card['env_version']})",
-            card["split"], f"{card['num_episodes']:,} x {card['episode_length']:,}",
-            f"{card['num_episodes'] * card['episode_length']:,}",
-            f"`{sha[:12]}`, {size / 2**20:.1f} MiB" if sha else "not built canonically yet",
-        ])
+        rows.append(
+            [
+                f"`{path.stem}`",
+                f"`{card['dataset_id']}`",
+                f"`{card['env_id']}` (v{card['env_version']})",
+                card["split"],
+                f"{card['num_episodes']:,} x {card['episode_length']:,}",
+                f"{card['num_episodes'] * card['episode_length']:,}",
+                f"`{sha[:12]}`, {size / 2**20:.1f} MiB" if sha else "not built canonically yet",
+            ]
+        )
     if not rows:
         return "*No dataset cards in `datasets/` yet.*\n"
-    return _table(["card", "dataset id", "env (version)", "split", "episodes x steps", "steps", "canonical build"], rows)
+    return _table(
+        ["card", "dataset id", "env (version)", "split", "episodes x steps", "steps", "canonical build"], rows
+    )
 
 
 def env_ids_table(prefix: str = "") -> str:
@@ -70,20 +78,25 @@ def reference_scores_table(prefix: str = "") -> str:
     from pomdp_plan_bench.scoring.tasks import task_for
 
     ids = [e.id for e in ENTRIES if e.id.startswith(prefix)]
-    how = (f"means over the first test episodes (the episodes column), run seed {references.REFERENCE_PROTOCOL['seed']}, "
-           f"open loop; recompute with `python -m pomdp_plan_bench.scoring.compute_references`")
+    how = (
+        f"means over the first test episodes (the episodes column), run seed {references.REFERENCE_PROTOCOL['seed']}, "
+        f"open loop; recompute with `python -m pomdp_plan_bench.scoring.compute_references`"
+    )
     stored = [i for i in ids if references.REFERENCE_SCORES.get(i)]
     if not stored:
         return f"*No reference scores are stored for these ids yet* ({how}).\n"
     metrics = task_for(stored[0]).metrics  # one family per page: the same metrics for every id
     rows = []
     for env_id in stored:
-        episodes = getattr(references, "reference_episodes", lambda _: references.REFERENCE_PROTOCOL["episodes"])(env_id)
+        episodes = getattr(references, "reference_episodes", lambda _: references.REFERENCE_PROTOCOL["episodes"])(
+            env_id
+        )
         for agent, values in references.REFERENCE_SCORES[env_id].items():
             cells = [f"{values[m.name]:.4g}" if m.name in values else "-" for m in metrics]
             rows.append([f"`{env_id}`", agent, episodes, *cells])
-    header = ["id", "agent", "episodes"] + [f"{m.label} ({'higher' if m.higher_is_better else 'lower'} is better)"
-                                            for m in metrics]
+    header = ["id", "agent", "episodes"] + [
+        f"{m.label} ({'higher' if m.higher_is_better else 'lower'} is better)" for m in metrics
+    ]
     return _table(header, rows) + f"\n({how}.)\n"
 
 
@@ -91,9 +104,15 @@ def agents_table() -> str:
     """The built-in reference agents."""
     from pomdp_plan_bench.agents import REFERENCE_AGENTS
 
-    rows = [[f"`{a.name}`", f"`{a.factory}`" if a.factory else "named by each family's task spec",
-             "yes" if a.privileged else "no", a.summary]
-            for a in REFERENCE_AGENTS.values()]
+    rows = [
+        [
+            f"`{a.name}`",
+            f"`{a.factory}`" if a.factory else "named by each family's task spec",
+            "yes" if a.privileged else "no",
+            a.summary,
+        ]
+        for a in REFERENCE_AGENTS.values()
+    ]
     return _table(["--agent", "factory", "privileged", "what it does"], rows)
 
 
@@ -108,9 +127,13 @@ def baseline_configs_table(configs_dir: Path = ROOT / "baselines" / "configs") -
         env_id = tomllib.loads(card_path.read_text())["env_id"] if card_path.is_file() else "?"
         name = cfg.get("name", path.stem)
         rel = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
-        commands = (f"`pomdp-bench train {rel}`, then `pomdp-bench score {env_id} --agent pomdiffuser.agent:load "
-                    f"--checkpoint runs/{name}/model.pt --dataset-id {data.get('dataset', '?')}`")
-        budget = f"{train.get('steps', '?'):,} steps" + (f", <= {train['max_minutes']} min" if "max_minutes" in train else "")
+        commands = (
+            f"`pomdp-bench train {rel}`, then `pomdp-bench score {env_id} --agent pomdiffuser.agent:load "
+            f"--checkpoint runs/{name}/model.pt --dataset-id {data.get('dataset', '?')}`"
+        )
+        budget = f"{train.get('steps', '?'):,} steps" + (
+            f", <= {train['max_minutes']} min" if "max_minutes" in train else ""
+        )
         episodes = f" (first {data['episodes']:,} episodes)" if "episodes" in data else ""
         rows.append([f"`{name}`", ", ".join(parts), f"`{data.get('dataset', '?')}`{episodes}", budget, commands])
     if not rows:
@@ -129,6 +152,7 @@ GENERATORS = {
 
 def expand(markdown: str) -> str:
     """`markdown` with every generated-table marker replaced by its table."""
+
     def replace(match: re.Match) -> str:
         name, arg = match.group(1), match.group(2)
         if name not in GENERATORS:

@@ -4,6 +4,7 @@ The reference rows come from docs/leaderboard.csv (the long-format export of the
 result files, which are not committed), the trained rows from baselines/checkpoints/results/*.json.
 Seconds, no scoring: ``python docs/scripts/leaderboard_page.py``.
 """
+
 from __future__ import annotations
 
 import csv
@@ -15,7 +16,11 @@ from pomdp_plan_bench.scoring.leaderboard import Entry, load_entries, to_figure,
 from pomdp_plan_bench.scoring.tasks import task_for
 
 ROOT = Path(__file__).resolve().parents[2]
-PAGE, FIGURE, CSV = ROOT / "docs" / "leaderboard.md", ROOT / "docs" / "leaderboard.png", ROOT / "docs" / "leaderboard.csv"
+PAGE, FIGURE, CSV = (
+    ROOT / "docs" / "leaderboard.md",
+    ROOT / "docs" / "leaderboard.png",
+    ROOT / "docs" / "leaderboard.csv",
+)
 TRAINED = sorted((ROOT / "baselines" / "checkpoints" / "results").glob("*.json"))
 TRAINED_MARK = "## Trained baselines"
 
@@ -34,11 +39,22 @@ def entries_from_csv(path: Path) -> list[Entry]:
         order = [m.name for m in task.metrics if m.name in found]  # the protocol's column order, as a result file has
         found = {name: found[name] for name in order}
         primary = task.primary
-        entries.append(Entry(method=method, env_id=env_id, metrics=found,
-                             directions={m.name: m.higher_is_better for m in task.metrics},  # as a result file has
-                             primary=primary, normalized=normalized[(method, env_id)],
-                             episodes=found[primary]["n"], failed=0, source=str(path), family=task.name,
-                             title=task.title or task.name, labels={m.name: m.label for m in task.metrics}))
+        entries.append(
+            Entry(
+                method=method,
+                env_id=env_id,
+                metrics=found,
+                directions={m.name: m.higher_is_better for m in task.metrics},  # as a result file has
+                primary=primary,
+                normalized=normalized[(method, env_id)],
+                episodes=found[primary]["n"],
+                failed=0,
+                source=str(path),
+                family=task.name,
+                title=task.title or task.name,
+                labels={m.name: m.label for m in task.metrics},
+            )
+        )
     return entries
 
 

@@ -7,6 +7,7 @@ Every picture is an episode played by an agent through the same code as ``pomdp-
 (``pomdp_plan_bench.render_episode``), on the test split, so a broken env render or a broken
 expert fails this script, and its test.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -52,8 +53,7 @@ def maze(out: Path, quick: bool) -> list[Path]:
 def bcm(out: Path, quick: bool) -> list[Path]:
     """Camera frames along an expert (oracle) episode, as a strip and as a GIF."""
     every = 4 if quick else 8
-    rec = record_episode("BlindColorMatching-v0", seed=0, agent="oracle", every=every,
-                         max_steps=8 if quick else None)
+    rec = record_episode("BlindColorMatching-v0", seed=0, agent="oracle", every=every, max_steps=8 if quick else None)
     picks = np.linspace(0, len(rec.frames) - 1, num=min(4, len(rec.frames))).round().astype(int)
     strip = hstack([rec.frames[i] for i in picks])
     paths = [save_png(strip, out / "bcm-frames.png")]
@@ -66,8 +66,12 @@ MAKERS: dict[str, Callable[[Path, bool], list[Path]]] = {"smnist": smnist, "maze
 
 def main(argv: list[str] | None = None) -> list[Path]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "img",
-                        help="folder to write into (default docs/img)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path(__file__).resolve().parents[1] / "img",
+        help="folder to write into (default docs/img)",
+    )
     parser.add_argument("--quick", action="store_true", help="fewer seeds and frames (CI)")
     parser.add_argument("--only", default=",".join(FAMILIES), help=f"comma-separated subset of {FAMILIES}")
     args = parser.parse_args(argv)

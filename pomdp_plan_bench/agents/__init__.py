@@ -9,6 +9,7 @@ into the harness's privileged channel (``privileged=True``). The planners that d
 (context-oracle, memoryless, walker) are named by each family's task spec
 (``pomdp_plan_bench.scoring.tasks.Task``), so a new family brings its own.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -28,16 +29,26 @@ class ReferenceAgent:
 REFERENCE_AGENTS: dict[str, ReferenceAgent] = {
     a.name: a
     for a in (
-        ReferenceAgent("random", "pomdp_plan_bench.agents.random_agent:make", False,
-                       "uniformly random actions over the whole horizon (the lower reference)"),
-        ReferenceAgent("oracle", "pomdp_plan_bench.agents.oracle:make", True,
-                       "the env's expert replayed on a twin of the episode (privileged; the upper reference)"),
-        ReferenceAgent("context-oracle", None, False,
-                       "exact planning from what the context revealed (no learning)"),
-        ReferenceAgent("memoryless", None, False,
-                       "plans from the current observation and goal alone"),
-        ReferenceAgent("walker", None, False,
-                       "mazes, closed loop: a random step onto a floor neighbour, never straight back unless at a dead end"),
+        ReferenceAgent(
+            "random",
+            "pomdp_plan_bench.agents.random_agent:make",
+            False,
+            "uniformly random actions over the whole horizon (the lower reference)",
+        ),
+        ReferenceAgent(
+            "oracle",
+            "pomdp_plan_bench.agents.oracle:make",
+            True,
+            "the env's expert replayed on a twin of the episode (privileged; the upper reference)",
+        ),
+        ReferenceAgent("context-oracle", None, False, "exact planning from what the context revealed (no learning)"),
+        ReferenceAgent("memoryless", None, False, "plans from the current observation and goal alone"),
+        ReferenceAgent(
+            "walker",
+            None,
+            False,
+            "mazes, closed loop: a random step onto a floor neighbour, never straight back unless at a dead end",
+        ),
     )
 }
 

@@ -37,6 +37,7 @@ Measured on the test split (seed i = episode i): with the registered horizon 192
 settles the moves and has sensed every cube, and all 32 episodes are solved (blind and MDP);
 with ``horizon=700`` 12 of 12, with ``horizon=1300`` (the context ends during exploration) 8 of 12.
 """
+
 from __future__ import annotations
 
 import math
@@ -107,8 +108,9 @@ def blind_from_full(full: np.ndarray) -> np.ndarray:
         held = int(np.argmax(f[7:10])) if f[7:10].max() > 0.5 else -1
         cubes = f[13:37].reshape(3, 8)
         colors = tuple(int(np.rint(c)) for c in cubes[:, 7])
-        out[k] = obsmod.blind_observation(f[0:7], held, f[10:13], cubes[:, 0:3], cubes[:, 3:7], colors,
-                                          np.round(f[37:43]), SENSE_RADIUS, low, high)
+        out[k] = obsmod.blind_observation(
+            f[0:7], held, f[10:13], cubes[:, 0:3], cubes[:, 3:7], colors, np.round(f[37:43]), SENSE_RADIUS, low, high
+        )
     return out
 
 
@@ -259,8 +261,10 @@ class BCMContextOracle:
         ctx_obs = np.asarray(context.observations, dtype=np.float32).reshape(-1, obs.shape[-1])
         actions = np.asarray(context.actions, dtype=np.float32).reshape(-1, 8)
         if len(ctx_obs) != len(actions):
-            raise AgentError(f"agent 'context-oracle': the context has {len(ctx_obs)} observations and "
-                             f"{len(actions)} actions; a BlindColorMatching context pairs them one to one.")
+            raise AgentError(
+                f"agent 'context-oracle': the context has {len(ctx_obs)} observations and "
+                f"{len(actions)} actions; a BlindColorMatching context pairs them one to one."
+            )
         knowledge = reconstruct(ctx_obs, obs)
         self.last_knowledge = knowledge
         full = obs.shape[-1] == obsmod.FULL_DIM
@@ -280,12 +284,14 @@ class BCMContextOracle:
         configs = enumerate_configurations()
         pool = [int(i) for i in knowledge.candidates]
         if moves is not None:
-            pool = [i for i in pool if configs[i].moves == moves] or \
-                   [i for i in range(len(configs)) if configs[i].moves == moves]
+            pool = [i for i in pool if configs[i].moves == moves] or [
+                i for i in range(len(configs)) if configs[i].moves == moves
+            ]
         return configs[pool[0]] if pool else None
 
-    def _continue(self, layout: Layout, actions: np.ndarray, current: np.ndarray, expert: BcmExpert,
-                  feed: _Feed) -> np.ndarray:
+    def _continue(
+        self, layout: Layout, actions: np.ndarray, current: np.ndarray, expert: BcmExpert, feed: _Feed
+    ) -> np.ndarray:
         if self._scene is None:  # one scene per agent, soft-reset per plan: making one is slow
             self._scene = Scene()
         scene = self._scene
@@ -314,9 +320,18 @@ class BCMContextOracle:
 
     def _blind(self, scene: Scene, layout: Layout, tile_color: np.ndarray) -> np.ndarray:
         snap = scene.snapshot()
-        return obsmod.blind_observation(snap.q, snap.attached, snap.tip, snap.cube_pos, snap.cube_quat,
-                                        layout.config.cube_colors, tile_color, SENSE_RADIUS,
-                                        self._blind_low, self._blind_high)
+        return obsmod.blind_observation(
+            snap.q,
+            snap.attached,
+            snap.tip,
+            snap.cube_pos,
+            snap.cube_quat,
+            layout.config.cube_colors,
+            tile_color,
+            SENSE_RADIUS,
+            self._blind_low,
+            self._blind_high,
+        )
 
     def _hold(self, obs: np.ndarray, knowledge: BcmKnowledge) -> Plan:
         """Keep the current pose and suction (the memoryless plan)."""

@@ -14,6 +14,7 @@ No learning and no privileged state; it shows how far perfect use of the context
   script from the context, replays the context in a private PyBullet scene of the sensed layout,
   and lets the rebuilt expert finish there; its actions are the plan.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -69,8 +70,10 @@ class SMNISTContextOracle:
         pixels = np.asarray(context.observations["pixel"], dtype=np.float64).reshape(-1)  # (L,)
         side = round(float(np.sqrt(pixels.size / 2)))
         if 2 * side * side != pixels.size:
-            raise AgentError(f"agent 'context-oracle': an SMNIST context of {pixels.size} pixels is not two full "
-                             f"square digits (pixel_subset=True is not supported).")
+            raise AgentError(
+                f"agent 'context-oracle': an SMNIST context of {pixels.size} pixels is not two full "
+                f"square digits (pixel_subset=True is not supported)."
+            )
         digits = pixels.reshape(2, side, side)
         if side != INPUT_SIDE:
             inverse = np.linalg.pinv(bilinear_matrix(side, INPUT_SIDE))  # (28, side)

@@ -9,6 +9,7 @@ wall leaves it in place). Every view then paints its 3x3 cells into the relative
 The goal cell is found by matching the goal view (the view centred on the goal) against the
 3x3 neighbourhood of every known floor cell of the map.
 """
+
 from __future__ import annotations
 
 from collections import deque
@@ -38,8 +39,11 @@ class RelativeMap:
     def neighbourhood(self, cell: Cell) -> list[tuple[int, int, tuple[int, int, int] | None]]:
         """(di, dj, color or None if unseen) for the view window around `cell`."""
         h = self.half
-        return [(di, dj, self.colors.get((cell[0] + di, cell[1] + dj)))
-                for di in range(-h, h + 1) for dj in range(-h, h + 1)]
+        return [
+            (di, dj, self.colors.get((cell[0] + di, cell[1] + dj)))
+            for di in range(-h, h + 1)
+            for dj in range(-h, h + 1)
+        ]
 
     def view_at(self, cell: Cell) -> np.ndarray:
         """(v, v, 3) uint8 the view the map predicts at `cell` (unseen cells drawn as floor)."""

@@ -10,6 +10,7 @@ It ignores the context, so it bounds what a planner gets without memory.
   under MSE), computed from the train split.
 * BlindColorMatching: hold the current pose and suction state (it cannot know where to go).
 """
+
 from __future__ import annotations
 
 from pathlib import Path

@@ -7,6 +7,7 @@ seed (every env of the suite is deterministic given its seed), and lets the env'
 motion-planning solve for BlindColorMatching) play the twin to the end. The actions it took are the
 plan, and the observations it saw are the predicted observations, so on the maze its Maze MSE is 0.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -38,8 +39,7 @@ class OracleAgent:
     def plan(self, context: Context, observation: Any, goal: Any | None) -> Plan:
         raise AgentError("agent 'oracle' needs the privileged channel; the harness gives it to reference agents only.")
 
-    def plan_privileged(self, context: Context, observation: Any, goal: Any | None,
-                        privileged: Privileged) -> Plan:
+    def plan_privileged(self, context: Context, observation: Any, goal: Any | None, privileged: Privileged) -> Plan:
         env = self._twin_for(privileged)
         obs, info = env.reset(seed=privileged.seed)
         return self._hook(env, obs, info, context, self.task.horizon, privileged.seed)
@@ -59,7 +59,7 @@ def expert_rollout(env: gymnasium.Env, obs: Any, info: dict, context: Context, h
     episode's seed, giving `obs`, `info`) to the end; closed loop, it first replays the steps already played."""
     if len(context) != len(info["context"]):
         # Closed loop: the twin must first replay the steps already played (in the context tail).
-        for action in np.asarray(context.actions)[len(info["context"]):]:
+        for action in np.asarray(context.actions)[len(info["context"]) :]:
             obs, _, terminated, truncated, info = env.step(_as_action(action, env.action_space))
     expert = make_expert(env)
     expert.reset(env, seed=seed)
@@ -84,7 +84,7 @@ def replay_expert_tail(env: gymnasium.Env, obs: Any, info: dict, context: Contex
     bcm: Any = env.unwrapped  # a BlindColorMatchingEnv
     actions = bcm.expert_actions()  # (T, 8)
     start = len(context)
-    tail = np.asarray(actions[start:start + horizon], dtype=_action_dtype(env.action_space))
+    tail = np.asarray(actions[start : start + horizon], dtype=_action_dtype(env.action_space))
     if len(tail) == 0:
         raise AgentError(f"agent 'oracle': the expert run of this episode ends inside the context (step {start}).")
     return Plan(actions=tail)

@@ -1,4 +1,5 @@
 """The random reference agent: uniformly random actions for the whole horizon."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -18,7 +19,9 @@ class RandomAgent:
     def __init__(self, task: TaskSpec, seed: int) -> None:
         space = task.action_space
         if not isinstance(space, (gymnasium.spaces.Discrete, gymnasium.spaces.Box)):
-            raise AgentError(f"agent 'random': {task.env_id} has a {type(space).__name__} action space; only Discrete and Box are supported.")
+            raise AgentError(
+                f"agent 'random': {task.env_id} has a {type(space).__name__} action space; only Discrete and Box are supported."
+            )
         self.space = space
         self.horizon = task.horizon
         self.rng = np.random.default_rng(seed)
@@ -44,4 +47,6 @@ def make(task: TaskSpec, checkpoint: Path | None, seed: int) -> RandomAgent:
 
 def _no_checkpoint(name: str, checkpoint: Path | None) -> None:
     if checkpoint is not None:
-        raise AgentError(f"agent {name!r} is a reference agent and loads no checkpoint; drop --checkpoint {checkpoint}.")
+        raise AgentError(
+            f"agent {name!r} is a reference agent and loads no checkpoint; drop --checkpoint {checkpoint}."
+        )

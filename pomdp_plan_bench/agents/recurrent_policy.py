@@ -11,6 +11,7 @@ closed loop without a ``--replan-every`` flag. `SB3Policy` wraps a Stable-Baseli
     pomdp-bench score MemoryMaze2D-9x9-v0 --checkpoint rppo.zip \
         --agent pomdp_plan_bench.agents.recurrent_policy:sb3_recurrent_ppo
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -45,8 +46,9 @@ class RecurrentPolicyAgent:
 
     replan_every = 1  # closed loop: the harness asks for one action at a time
 
-    def __init__(self, policy: RecurrentPolicy, preprocess: Callable[[Any], Any] | None = None,
-                 feed_context: bool = True) -> None:
+    def __init__(
+        self, policy: RecurrentPolicy, preprocess: Callable[[Any], Any] | None = None, feed_context: bool = True
+    ) -> None:
         self.policy = policy
         self.preprocess = preprocess if preprocess is not None else (lambda observation: observation)
         self.feed_context = feed_context
@@ -84,8 +86,9 @@ class SB3Policy:
             observation = {key: np.array(value) for key, value in observation.items()}
         else:
             observation = np.array(observation)
-        action, state_out = self.model.predict(observation, state=state, episode_start=start,
-                                               deterministic=self.deterministic)
+        action, state_out = self.model.predict(
+            observation, state=state, episode_start=start, deterministic=self.deterministic
+        )
         # A memoryless model returns no state; a marker keeps later steps from counting as starts.
         return action, (state_out if state_out is not None else ())
 
@@ -128,9 +131,11 @@ def preprocess_for(space: gym.Space, task: TaskSpec) -> Callable[[Any], Any] | N
             for obs_format in OBS_FORMATS:
                 if space == observation_space(view_size, obs_format):
                     return partial(format_observation, obs_format=obs_format)
-    raise AgentError(f"the policy takes observations in {space}, but {task.env_id} is scored with {scored}; "
-                     "train on the registered env (a maze may use any obs_format), or wrap the policy in "
-                     "RecurrentPolicyAgent with a preprocess function.")
+    raise AgentError(
+        f"the policy takes observations in {space}, but {task.env_id} is scored with {scored}; "
+        "train on the registered env (a maze may use any obs_format), or wrap the policy in "
+        "RecurrentPolicyAgent with a preprocess function."
+    )
 
 
 def _sb3_agent(algorithm: str, task: TaskSpec, checkpoint: Path | None) -> RecurrentPolicyAgent:
@@ -142,8 +147,9 @@ def _sb3_agent(algorithm: str, task: TaskSpec, checkpoint: Path | None) -> Recur
         else:
             from stable_baselines3 import PPO as algo
     except ImportError as e:
-        raise AgentError(f"agent sb3_{algorithm.lower()} needs Stable-Baselines3 ({e}); "
-                         'install it with pip install -e ".[sb3]".') from e
+        raise AgentError(
+            f'agent sb3_{algorithm.lower()} needs Stable-Baselines3 ({e}); install it with pip install -e ".[sb3]".'
+        ) from e
     model = algo.load(checkpoint, device="cpu")
     return RecurrentPolicyAgent(SB3Policy(model), preprocess=preprocess_for(model.observation_space, task))
 

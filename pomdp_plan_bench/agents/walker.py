@@ -11,6 +11,7 @@ again after every step and the walk runs until the goal or the horizon; open loo
 as the memoryless agent's is. It is a closed-loop reference: it shows how much of the task a
 closed loop solves without memory.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -69,5 +70,7 @@ def make(task: TaskSpec, checkpoint: Path | None, seed: int) -> MazeWalker:
     """Factory (see pomdp_plan_bench.scoring.protocol.AgentFactory); takes no checkpoint."""
     _no_checkpoint("walker", checkpoint)
     if task.family != "maze":
-        raise AgentError(f"agent 'walker' has no planner for {task.env_id} (task family {task.family!r}); it walks the mazes only.")
+        raise AgentError(
+            f"agent 'walker' has no planner for {task.env_id} (task family {task.family!r}); it walks the mazes only."
+        )
     return MazeWalker(seed)

@@ -1,12 +1,13 @@
 """Offline data: dataset cards, collection into Minari datasets, and the window sampler.
 
-    import pomdp_plan_bench.data as D
-    ds = D.load("memorymaze2d-9x9-mini")            # a minari.MinariDataset (built on demand)
-    arrays = D.load_arrays(ds)                      # every episode, concatenated, in memory
-    sampler = D.WindowSampler(arrays, context_length=100, plan_horizon=64, seed=0)
-    batch = sampler.sample(256)                     # a WindowBatch
-    stats = D.load_stats("memorymaze2d-9x9-mini")   # per-dimension mean/std
+import pomdp_plan_bench.data as D
+ds = D.load("memorymaze2d-9x9-mini")            # a minari.MinariDataset (built on demand)
+arrays = D.load_arrays(ds)                      # every episode, concatenated, in memory
+sampler = D.WindowSampler(arrays, context_length=100, plan_horizon=64, seed=0)
+batch = sampler.sample(256)                     # a WindowBatch
+stats = D.load_stats("memorymaze2d-9x9-mini")   # per-dimension mean/std
 """
+
 from pomdp_plan_bench.data.api import load, load_stats
 from pomdp_plan_bench.data.cards import DatasetCard, find_card, list_cards, parse_card
 from pomdp_plan_bench.data.checks import VerifyReport, verify
@@ -16,7 +17,20 @@ from pomdp_plan_bench.data.stats import NormalizationStats
 from pomdp_plan_bench.data.windows import WindowBatch
 
 __all__ = [
-    "CollectResult", "DatasetCard", "EpisodeArrays", "NormalizationStats", "VerifyReport", "WindowBatch",
-    "WindowSampler", "collect", "dataset_dir", "find_card", "list_cards", "load", "load_arrays", "load_stats",
-    "parse_card", "verify",
+    "CollectResult",
+    "DatasetCard",
+    "EpisodeArrays",
+    "NormalizationStats",
+    "VerifyReport",
+    "WindowBatch",
+    "WindowSampler",
+    "collect",
+    "dataset_dir",
+    "find_card",
+    "list_cards",
+    "load",
+    "load_arrays",
+    "load_stats",
+    "parse_card",
+    "verify",
 ]

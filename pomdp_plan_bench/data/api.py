@@ -1,4 +1,5 @@
 """The offline-data API: load a dataset by id (building a `-mini` card on demand), its statistics."""
+
 from __future__ import annotations
 
 from typing import Any
@@ -19,8 +20,10 @@ def _card_or_none(name_or_id: str) -> DatasetCard | None:
 
 def _damaged(dataset_id: str, problem: str, card: DatasetCard | None) -> DataSourceError:
     name = card.name if card is not None else dataset_id
-    return DataSourceError(f"dataset {dataset_id} is damaged: {problem}; see `pomdp-bench datasets verify {name}` and "
-                           f"rebuild it with `pomdp-bench collect {name} --overwrite`.")
+    return DataSourceError(
+        f"dataset {dataset_id} is damaged: {problem}; see `pomdp-bench datasets verify {name}` and "
+        f"rebuild it with `pomdp-bench collect {name} --overwrite`."
+    )
 
 
 def load(name_or_id: str, build_mini: bool = True, verify: bool = False) -> Any:
@@ -45,7 +48,11 @@ def load(name_or_id: str, build_mini: bool = True, verify: bool = False) -> Any:
             except DatasetExistsError:
                 pass  # the build we waited for published it
         else:
-            how = f"run `pomdp-bench collect {card.name}`" if card is not None else "see `pomdp-bench datasets list` for the cards"
+            how = (
+                f"run `pomdp-bench collect {card.name}`"
+                if card is not None
+                else "see `pomdp-bench datasets list` for the cards"
+            )
             raise DataSourceError(f"dataset {dataset_id} is not built under {dataset_dir(dataset_id).parent}; {how}.")
     if verify:
         if card is None:
@@ -78,5 +85,7 @@ def load_stats(name_or_id: str) -> NormalizationStats:
     try:
         return NormalizationStats.from_summary(meta["pomdp_plan_bench"]["normalization"])
     except (KeyError, TypeError, ValueError) as e:
-        raise DataSourceError(f"dataset {dataset_id} has no readable normalization statistics in its metadata.json "
-                              f"({type(e).__name__}: {e}); it was not built by `pomdp-bench collect`; rebuild it.") from None
+        raise DataSourceError(
+            f"dataset {dataset_id} has no readable normalization statistics in its metadata.json "
+            f"({type(e).__name__}: {e}); it was not built by `pomdp-bench collect`; rebuild it."
+        ) from None

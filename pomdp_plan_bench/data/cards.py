@@ -27,6 +27,7 @@ Card fields (top level; `[env_kwargs]`, `[eval_env_kwargs]` and `[canonical]` ar
     [canonical]     sha256 (hex) and size_bytes of data/main_data.hdf5 of the canonical build;
                     empty until `pomdp-bench collect ID --update-card` fills them
 """
+
 from __future__ import annotations
 
 import os
@@ -120,8 +121,14 @@ class DatasetCard:
         if not 1 <= num_episodes <= self.num_episodes:
             raise DatasetCardError(f"subset({num_episodes}) of {self.name}: expected 1..{self.num_episodes} episodes.")
         base, _, version = self.dataset_id.rpartition("-v")
-        return replace(self, name=f"{self.name}-first{num_episodes}", dataset_id=f"{base}-first{num_episodes}-v{version}",
-                       num_episodes=num_episodes, sha256="", size_bytes=0)
+        return replace(
+            self,
+            name=f"{self.name}-first{num_episodes}",
+            dataset_id=f"{base}-first{num_episodes}-v{version}",
+            num_episodes=num_episodes,
+            sha256="",
+            size_bytes=0,
+        )
 
     @property
     def is_mini(self) -> bool:
@@ -144,8 +151,13 @@ def parse_card(path: Path) -> DatasetCard:
 
 def read_card_toml(path: Path) -> dict:
     """The raw TOML table of a card file; DatasetCardError names the file if it cannot be read."""
-    return read_toml(path, DatasetCardError, "dataset card", missing="see `pomdp-bench datasets list` for the cards",
-                     alternative="remove it from the cards folder")
+    return read_toml(
+        path,
+        DatasetCardError,
+        "dataset card",
+        missing="see `pomdp-bench datasets list` for the cards",
+        alternative="remove it from the cards folder",
+    )
 
 
 def card_from_dict(raw: dict, path: Path) -> DatasetCard:
@@ -153,11 +165,15 @@ def card_from_dict(raw: dict, path: Path) -> DatasetCard:
     where = f"dataset card {path}"
     missing = [k for k in _REQUIRED if k not in raw]
     if missing:
-        raise DatasetCardError(f"{where} lacks the required field(s) {', '.join(missing)}; add them (see pomdp_plan_bench/data/cards.py for every field).")
+        raise DatasetCardError(
+            f"{where} lacks the required field(s) {', '.join(missing)}; add them (see pomdp_plan_bench/data/cards.py for every field)."
+        )
     known = set(_REQUIRED) | set(_OPTIONAL) | set(_TABLES)
     unknown = sorted(set(raw) - known)
     if unknown:
-        raise DatasetCardError(f"{where} has unknown field(s) {', '.join(unknown)}; expected only {', '.join(sorted(known))}.")
+        raise DatasetCardError(
+            f"{where} has unknown field(s) {', '.join(unknown)}; expected only {', '.join(sorted(known))}."
+        )
     values: dict[str, Any] = {}
     for key, kind in _REQUIRED.items():
         values[key] = _typed(where, key, raw[key], kind)
@@ -170,12 +186,16 @@ def card_from_dict(raw: dict, path: Path) -> DatasetCard:
         values[key] = dict(table)
     canonical = raw.get("canonical", {})
     if not isinstance(canonical, dict) or set(canonical) - {"sha256", "size_bytes"}:
-        raise DatasetCardError(f"{where}: [canonical] takes only sha256 (hex string) and size_bytes (int), got {canonical!r}.")
+        raise DatasetCardError(
+            f"{where}: [canonical] takes only sha256 (hex string) and size_bytes (int), got {canonical!r}."
+        )
     values["sha256"] = _typed(where, "canonical.sha256", canonical.get("sha256", ""), str)
     values["size_bytes"] = _typed(where, "canonical.size_bytes", canonical.get("size_bytes", 0), int)
 
     if not _ID_RE.match(values["dataset_id"]):
-        raise DatasetCardError(f"{where}: dataset_id={values['dataset_id']!r} is not a Minari id '(namespace/)name-vN' (letters, digits, '-', '_'; no dots).")
+        raise DatasetCardError(
+            f"{where}: dataset_id={values['dataset_id']!r} is not a Minari id '(namespace/)name-vN' (letters, digits, '-', '_'; no dots)."
+        )
     if values["split"] not in SPLITS:
         raise DatasetCardError(f"{where}: split={values['split']!r} is not one of {SPLITS}.")
     for key in ("num_episodes", "episode_length", "shard_size"):
@@ -186,15 +206,21 @@ def card_from_dict(raw: dict, path: Path) -> DatasetCard:
     if values["compression"] not in COMPRESSIONS:
         raise DatasetCardError(f"{where}: compression={values['compression']!r} is not one of {COMPRESSIONS}.")
     if values["format_version"] != FORMAT_VERSION:
-        raise DatasetCardError(f"{where}: format_version={values['format_version']} but this package writes format {FORMAT_VERSION}; update the card or the package.")
+        raise DatasetCardError(
+            f"{where}: format_version={values['format_version']} but this package writes format {FORMAT_VERSION}; update the card or the package."
+        )
     if values["sha256"] and not re.fullmatch(r"[0-9a-f]{64}", values["sha256"]):
         raise DatasetCardError(f"{where}: canonical.sha256={values['sha256']!r} is not 64 lowercase hex digits.")
     if not all(isinstance(k, str) for k in values["state_keys"]):
-        raise DatasetCardError(f"{where}: state_keys={values['state_keys']!r} must be a list of strings (info['state'] keys).")
+        raise DatasetCardError(
+            f"{where}: state_keys={values['state_keys']!r} must be a list of strings (info['state'] keys)."
+        )
     values["state_keys"] = tuple(values["state_keys"])
     layout = [k.strip() for k in values["layout_key"].split(",") if k.strip()]
     if values["state_keys"] and not set(layout) <= set(values["state_keys"]):
-        raise DatasetCardError(f"{where}: layout_key={values['layout_key']!r} names keys missing from state_keys={list(values['state_keys'])}.")
+        raise DatasetCardError(
+            f"{where}: layout_key={values['layout_key']!r} names keys missing from state_keys={list(values['state_keys'])}."
+        )
     if values["expert"] != "default" and ":" not in values["expert"]:
         raise DatasetCardError(f"{where}: expert={values['expert']!r} must be 'default' or 'module:Class'.")
 
@@ -203,13 +229,19 @@ def card_from_dict(raw: dict, path: Path) -> DatasetCard:
     import pomdp_plan_bench  # noqa: F401  (registers the suite's ids)
 
     if values["env_id"] not in gymnasium.registry:
-        raise DatasetCardError(f"{where}: env_id={values['env_id']!r} is not a registered gymnasium id; see `pomdp-bench list` for the ids.")
+        raise DatasetCardError(
+            f"{where}: env_id={values['env_id']!r} is not a registered gymnasium id; see `pomdp-bench list` for the ids."
+        )
     spec = gymnasium.spec(values["env_id"])
     if spec.version is not None and spec.version != values["env_version"]:
-        raise DatasetCardError(f"{where}: env_version={values['env_version']} but {values['env_id']} is version {spec.version}; fix env_version.")
+        raise DatasetCardError(
+            f"{where}: env_version={values['env_version']} but {values['env_id']} is version {spec.version}; fix env_version."
+        )
     for key in ("mode", "expose_state"):
         if key in values["env_kwargs"]:
-            raise DatasetCardError(f"{where}: env_kwargs sets {key!r}; leave it out (collection always uses mode='explore', expose_state=True).")
+            raise DatasetCardError(
+                f"{where}: env_kwargs sets {key!r}; leave it out (collection always uses mode='explore', expose_state=True)."
+            )
     return DatasetCard(name=Path(path).stem, path=Path(path), **values)
 
 
@@ -224,7 +256,9 @@ def list_cards(directory: Path | None = None) -> list[DatasetCard]:
     """Every card in the cards folder, sorted by name."""
     directory = cards_dir() if directory is None else Path(directory)
     if not directory.is_dir():
-        raise DatasetCardError(f"no dataset cards folder at {directory}; set ${CARDS_ENV_VAR} to the folder of *.toml cards.")
+        raise DatasetCardError(
+            f"no dataset cards folder at {directory}; set ${CARDS_ENV_VAR} to the folder of *.toml cards."
+        )
     return [parse_card(p) for p in sorted(directory.glob("*.toml"))]
 
 
@@ -241,7 +275,9 @@ def find_card(name_or_id: str, directory: Path | None = None) -> DatasetCard:
         if card.dataset_id == name_or_id:
             return card
     names = ", ".join(c.name for c in cards)
-    raise DatasetCardError(f"no dataset card named or with dataset_id {name_or_id!r} in {directory}; known cards: {names}.")
+    raise DatasetCardError(
+        f"no dataset card named or with dataset_id {name_or_id!r} in {directory}; known cards: {names}."
+    )
 
 
 def update_card_checksum(card: DatasetCard, sha256: str, size_bytes: int) -> None:

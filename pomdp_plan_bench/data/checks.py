@@ -15,6 +15,7 @@ Checks, each reported by name; a damaged dataset gives FAIL lines, never an exce
   split kwarg with intersecting seed ranges, or (where both datasets are built and the card names
   a `layout_key`) a shared level id in info["state"].
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -65,8 +66,11 @@ class VerifyReport:
         """Raise DatasetVerificationError naming every failed check."""
         failed = [f"{c.name}: {c.detail}" for c in self.checks if not c.ok]
         if failed:
-            raise DatasetVerificationError(f"dataset {self.dataset_id} fails verification: " + " | ".join(failed)
-                                           + "; rebuild it with `pomdp-bench collect --overwrite`.")
+            raise DatasetVerificationError(
+                f"dataset {self.dataset_id} fails verification: "
+                + " | ".join(failed)
+                + "; rebuild it with `pomdp-bench collect --overwrite`."
+            )
 
 
 def _in_space(x: np.ndarray, space: gym.Space) -> str | None:
@@ -86,14 +90,18 @@ def _in_space(x: np.ndarray, space: gym.Space) -> str | None:
     return None  # other spaces: not checked element-wise
 
 
-def _check_tree(node: h5py.Group | h5py.Dataset, space: gym.Space, rows: int, where: str,
-                read: dict | None = None, key: str = "") -> list[str]:
+def _check_tree(
+    node: h5py.Group | h5py.Dataset, space: gym.Space, rows: int, where: str, read: dict | None = None, key: str = ""
+) -> list[str]:
     """Problems of `node` against `space`; the arrays read are kept in `read` (by key path) for the statistics."""
     if isinstance(space, gym.spaces.Dict):
         if not isinstance(node, h5py.Group) or set(node) != set(space.spaces):
             return [f"{where}: keys {sorted(node) if isinstance(node, h5py.Group) else '-'} != {sorted(space.spaces)}"]
-        return [e for k in space.spaces
-                for e in _check_tree(node[k], space.spaces[k], rows, f"{where}/{k}", read, f"{key}/{k}")]
+        return [
+            e
+            for k in space.spaces
+            for e in _check_tree(node[k], space.spaces[k], rows, f"{where}/{k}", read, f"{key}/{k}")
+        ]
     x = node[()]
     if read is not None:
         read[key] = x
@@ -147,16 +155,31 @@ def _check_metadata(card: DatasetCard, data: Path, env: gym.Env) -> tuple[bool, 
     stats = NormalizationStats.from_summary(ours["normalization"])
     count = ours["normalization"]["observations"]["count"]
     if count != meta["total_steps"] + meta["total_episodes"]:
-        problems.append(f"statistics count {count} observations, the data {meta['total_steps'] + meta['total_episodes']}")
-    arrays = [a for a in (stats.obs_mean, stats.obs_std, stats.obs_min, stats.obs_max, stats.action_mean, stats.action_std,
-                          stats.action_frequency) if a is not None]
+        problems.append(
+            f"statistics count {count} observations, the data {meta['total_steps'] + meta['total_episodes']}"
+        )
+    arrays = [
+        a
+        for a in (
+            stats.obs_mean,
+            stats.obs_std,
+            stats.obs_min,
+            stats.obs_max,
+            stats.action_mean,
+            stats.action_std,
+            stats.action_frequency,
+        )
+        if a is not None
+    ]
     if not all(np.isfinite(a).all() for a in arrays) or (stats.obs_std < 0).any():
         problems.append("normalization statistics are not finite (or a std is negative)")
     if problems:
         return False, "; ".join(problems)
     if not metadata_checksum_recorded(meta):
-        return True, (f"{METADATA_FILE} has no checksum of its own (built before metadata checksums; its statistics are "
-                      "checked against the data); rebuild to cover every byte")
+        return True, (
+            f"{METADATA_FILE} has no checksum of its own (built before metadata checksums; its statistics are "
+            "checked against the data); rebuild to cover every byte"
+        )
     return True, f"{METADATA_FILE} matches its metadata_sha256; spaces and statistics consistent"
 
 
@@ -173,14 +196,18 @@ def _build_checksum_check(main: Path, meta: dict | None, memo: dict) -> tuple[bo
         return False, f"sha256 {digest} / {size} bytes, and no readable {METADATA_FILE} recording the build's"
     checksum = meta.get("pomdp_plan_bench", {}).get("checksum", {})
     recorded, recorded_size = checksum.get("sha256", "-"), checksum.get("size_bytes", "-")
-    return (digest == recorded and size == recorded_size,
-            f"sha256 {digest} / {size} bytes vs recorded at build {recorded} / {recorded_size} bytes")
+    return (
+        digest == recorded and size == recorded_size,
+        f"sha256 {digest} / {size} bytes vs recorded at build {recorded} / {recorded_size} bytes",
+    )
 
 
 def _card_checksum_check(card: DatasetCard, main: Path, memo: dict) -> tuple[bool, str]:
     digest, size = _digest(main, memo)
-    return (digest == card.sha256 and size == card.size_bytes,
-            f"sha256 {digest} / {size} bytes vs card {card.sha256} / {card.size_bytes} bytes")
+    return (
+        digest == card.sha256 and size == card.size_bytes,
+        f"sha256 {digest} / {size} bytes vs card {card.sha256} / {card.size_bytes} bytes",
+    )
 
 
 def _scan_episodes(card: DatasetCard, main: Path, env: gym.Env) -> tuple[list[str], int, list[str], ShardStats | None]:
@@ -203,12 +230,16 @@ def _scan_episodes(card: DatasetCard, main: Path, env: gym.Env) -> tuple[list[st
                 total_steps += T
                 attrs = (int(g.attrs["id"]), int(g.attrs["seed"]), int(g.attrs["total_steps"]))
                 if attrs != (i, card.episode_seed(i), T):
-                    errors.append(f"{where}: attrs id, seed, total_steps = {attrs}, expected {(i, card.episode_seed(i), T)}")
+                    errors.append(
+                        f"{where}: attrs id, seed, total_steps = {attrs}, expected {(i, card.episode_seed(i), T)}"
+                    )
                 if not 1 <= T <= card.episode_length:
                     errors.append(f"{where}: {T} steps, expected 1..{card.episode_length}")
                 ends = g["terminations"][()] | g["truncations"][()]
                 if len(ends) != T or not ends[-1] or ends[:-1].any():
-                    errors.append(f"{where}: the episode must end (terminated or truncated) at its last step and only there")
+                    errors.append(
+                        f"{where}: the episode must end (terminated or truncated) at its last step and only there"
+                    )
                 obs: dict = {}
                 errors += _check_tree(g["observations"], obs_space, T + 1, f"{where}/observations", obs)
                 acts: dict = {}
@@ -219,7 +250,9 @@ def _scan_episodes(card: DatasetCard, main: Path, env: gym.Env) -> tuple[list[st
                             errors.append(f"{where}/infos/state/{key}: {len(ds)} rows, expected {T + 1}")
                 if not errors:
                     # Merged per episode within a shard, then shard by shard: the build's order, so the sums agree.
-                    observations = {k[1:]: v for k, v in obs.items()} if isinstance(obs_space, gym.spaces.Dict) else obs[""]
+                    observations = (
+                        {k[1:]: v for k, v in obs.items()} if isinstance(obs_space, gym.spaces.Dict) else obs[""]
+                    )
                     episode = Episode(i, observations, acts[""], np.zeros(0), np.zeros(0, bool), np.zeros(0, bool), {})
                     e_stats = ShardStats.of_episodes([episode], obs_space, act_space)
                     shard = e_stats if i % card.shard_size == 0 or shard is None else shard.merge(e_stats)
@@ -303,9 +336,15 @@ def verify(card: DatasetCard, cards: list[DatasetCard] | None = None) -> VerifyR
     data = root / "data"
     main, meta_path = data / MAIN_FILE, data / METADATA_FILE
     if not root.exists():
-        raise DataSourceError(f"dataset {card.dataset_id} is not built (no {root}); run `pomdp-bench collect {card.name}`.")
+        raise DataSourceError(
+            f"dataset {card.dataset_id} is not built (no {root}); run `pomdp-bench collect {card.name}`."
+        )
     missing = [str(p) for p in (main, meta_path) if not p.is_file()]
-    report.add("files", not missing, f"missing: {', '.join(missing)}" if missing else f"{MAIN_FILE} and {METADATA_FILE} present")
+    report.add(
+        "files",
+        not missing,
+        f"missing: {', '.join(missing)}" if missing else f"{MAIN_FILE} and {METADATA_FILE} present",
+    )
     meta: dict | None = None
     if meta_path.is_file():
         try:
@@ -322,7 +361,9 @@ def verify(card: DatasetCard, cards: list[DatasetCard] | None = None) -> VerifyR
             if card.sha256:
                 _guarded(report, "checksum (card)", lambda: _card_checksum_check(card, main, memo))
             else:
-                report.add("checksum (card)", True, "the card has no canonical checksum yet (collect --update-card fills it)")
+                report.add(
+                    "checksum (card)", True, "the card has no canonical checksum yet (collect --update-card fills it)"
+                )
             scan: list = []
             _guarded(report, "episodes and spaces", lambda: _episodes_check(card, main, env, scan))
             _guarded(report, "counts", lambda: _counts_check(card, meta, scan))
@@ -337,7 +378,9 @@ def _episodes_check(card: DatasetCard, main: Path, env: gym.Env, scan: list) -> 
     names, steps, errors, stats = _scan_episodes(card, main, env)
     scan += [names, steps, stats]
     more = f" (+{len(errors) - 5} more)" if len(errors) > 5 else ""
-    return not errors, "; ".join(errors[:5]) + more or "boundaries consistent; every observation and action in its space"
+    return not errors, "; ".join(
+        errors[:5]
+    ) + more or "boundaries consistent; every observation and action in its space"
 
 
 def _counts_check(card: DatasetCard, meta: dict | None, scan: list) -> tuple[bool, str]:
@@ -347,8 +390,10 @@ def _counts_check(card: DatasetCard, meta: dict | None, scan: list) -> tuple[boo
     m_eps = (meta or {}).get("total_episodes", "-")
     m_steps = (meta or {}).get("total_steps", "-")
     ok = len(names) == card.num_episodes == m_eps and steps == m_steps
-    return ok, (f"{len(names)} episodes / {steps} steps in the file, {m_eps} / {m_steps} in metadata.json, "
-                f"{card.num_episodes} episodes in the card")
+    return ok, (
+        f"{len(names)} episodes / {steps} steps in the file, {m_eps} / {m_steps} in metadata.json, "
+        f"{card.num_episodes} episodes in the card"
+    )
 
 
 def _check_splits(card: DatasetCard, cards: list[DatasetCard] | None) -> tuple[bool, str]:
@@ -372,7 +417,9 @@ def _check_splits(card: DatasetCard, cards: list[DatasetCard] | None) -> tuple[b
         try:
             levels = _level_ids(other) if other.layout_key == card.layout_key else None
         except Exception as e:  # noqa: BLE001 — another dataset's damage blocks the level comparison
-            problems.append(f"cannot read the levels of {other.name} ({_why(e)}); run `pomdp-bench datasets verify {other.name}`")
+            problems.append(
+                f"cannot read the levels of {other.name} ({_why(e)}); run `pomdp-bench datasets verify {other.name}`"
+            )
             continue
         if my_levels is not None and levels is not None:
             common = my_levels & levels
@@ -381,4 +428,6 @@ def _check_splits(card: DatasetCard, cards: list[DatasetCard] | None) -> tuple[b
             notes.append(f"{other.name}: levels disjoint ({len(my_levels)} vs {len(levels)} distinct)")
         else:
             notes.append(f"{other.name}: card seeds/splits disjoint")
-    return not problems, "; ".join(problems) if problems else ("; ".join(notes) or "no other split of this env has a card")
+    return not problems, "; ".join(problems) if problems else (
+        "; ".join(notes) or "no other split of this env has a card"
+    )

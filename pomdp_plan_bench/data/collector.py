@@ -22,6 +22,7 @@ published, and an existing dataset is swapped out in one atomic rename where the
 Pool workers die with the build: they ask the kernel for SIGKILL when their parent dies, and watch
 their parent's pid where the kernel cannot.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -74,6 +75,7 @@ from pomdp_plan_bench.fileio import atomic_path, atomic_write_bytes, atomic_writ
 
 EXECUTORS: tuple[str, ...] = ("process", "ray")
 
+
 @dataclass(frozen=True)
 class CollectResult:
     """What a build produced."""
@@ -110,8 +112,10 @@ def datasets_root() -> Path:
         return Path(get_dataset_path())  # creates the folder
     except OSError as e:
         why = "it is not a folder" if os.path.exists(datasets_root_hint()) else e.strerror or str(e)
-        raise DatasetWriteError(f"the datasets folder {datasets_root_hint()} cannot be used ({why}); point "
-                                "$MINARI_DATASETS_PATH at a folder you can write.") from None
+        raise DatasetWriteError(
+            f"the datasets folder {datasets_root_hint()} cannot be used ({why}); point "
+            "$MINARI_DATASETS_PATH at a folder you can write."
+        ) from None
 
 
 def datasets_root_hint() -> str:
@@ -148,8 +152,10 @@ def _expert_for(card: DatasetCard, env: gym.Env) -> Expert:
     try:
         return getattr(importlib.import_module(module), name)()
     except (ImportError, AttributeError, TypeError) as e:
-        raise DatasetCardError(f"card {card.path}: expert={card.expert!r} cannot be made ({type(e).__name__}: {e}); "
-                               "name an importable 'module:Class' whose constructor takes no arguments.") from None
+        raise DatasetCardError(
+            f"card {card.path}: expert={card.expert!r} cannot be made ({type(e).__name__}: {e}); "
+            "name an importable 'module:Class' whose constructor takes no arguments."
+        ) from None
 
 
 def make_collection_env(card: DatasetCard) -> gym.Env:
@@ -159,8 +165,10 @@ def make_collection_env(card: DatasetCard) -> gym.Env:
     except PomdpBenchError:
         raise
     except Exception as e:  # noqa: BLE001 — any failure here is the card's kwargs; say so in one line
-        raise DatasetCardError(f"card {card.path}: the collection env {card.env_id} with env_kwargs={card.env_kwargs} "
-                               f"cannot be made ({type(e).__name__}: {e}); fix [env_kwargs].") from None
+        raise DatasetCardError(
+            f"card {card.path}: the collection env {card.env_id} with env_kwargs={card.env_kwargs} "
+            f"cannot be made ({type(e).__name__}: {e}); fix [env_kwargs]."
+        ) from None
 
 
 def _check_env_and_expert(card: DatasetCard) -> None:
@@ -211,8 +219,10 @@ def build_shard(card: DatasetCard, spec: EnvSpec, shard: int, out: Path) -> Shar
                 if card.state_keys:
                     missing = set(card.state_keys) - set(episode.state)
                     if missing:
-                        raise DatasetCardError(f"card {card.name}: state_keys {sorted(missing)} are not in the env's "
-                                               f"info['state'] (it has {sorted(episode.state)}); fix state_keys.")
+                        raise DatasetCardError(
+                            f"card {card.name}: state_keys {sorted(missing)} are not in the env's "
+                            f"info['state'] (it has {sorted(episode.state)}); fix state_keys."
+                        )
                     episode.state = {k: episode.state[k] for k in card.state_keys}
                 write_episode(f, i, episode, card.compression)
                 s = ShardStats.of_episodes([episode], env.observation_space, env.action_space)
@@ -246,8 +256,16 @@ def _shard_path(partial: Path, shard: int) -> Path:
     return partial / "shards" / f"shard-{shard:05d}.hdf5"
 
 
-def _metadata(card: DatasetCard, spec: EnvSpec, env: gym.Env, num_episodes: int, num_steps: int,
-              sha256: str, size_bytes: int, stats: ShardStats) -> dict:
+def _metadata(
+    card: DatasetCard,
+    spec: EnvSpec,
+    env: gym.Env,
+    num_episodes: int,
+    num_steps: int,
+    sha256: str,
+    size_bytes: int,
+    stats: ShardStats,
+) -> dict:
     import minari
 
     return {
@@ -278,7 +296,12 @@ def _metadata(card: DatasetCard, spec: EnvSpec, env: gym.Env, num_episodes: int,
             "shard_size": card.shard_size,
             "compression": card.compression,
             "layout_key": card.layout_key,
-            "checksum": {"algorithm": "sha256", "file": f"data/{MAIN_FILE}", "sha256": sha256, "size_bytes": size_bytes},
+            "checksum": {
+                "algorithm": "sha256",
+                "file": f"data/{MAIN_FILE}",
+                "sha256": sha256,
+                "size_bytes": size_bytes,
+            },
             "normalization": stats.summary(),
         },
     }
@@ -293,8 +316,16 @@ def _ensure_namespace(dataset_id: str) -> None:
         create_namespace(namespace)
 
 
-def _run_shards(card: DatasetCard, spec: EnvSpec, partial: Path, todo: list[int], workers: int, executor: str,
-                address: str | None, on_done: Callable[[ShardResult], None]) -> None:
+def _run_shards(
+    card: DatasetCard,
+    spec: EnvSpec,
+    partial: Path,
+    todo: list[int],
+    workers: int,
+    executor: str,
+    address: str | None,
+    on_done: Callable[[ShardResult], None],
+) -> None:
     if executor == "ray":
         _run_shards_ray(card, spec, partial, todo, workers, address, on_done)
         return
@@ -303,8 +334,9 @@ def _run_shards(card: DatasetCard, spec: EnvSpec, partial: Path, todo: list[int]
             on_done(build_shard(card, spec, shard, _shard_path(partial, shard)))
         return
     # fork: children inherit the parent's gymnasium registry (test envs included) and start at once.
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork"), initializer=_die_with_parent,
-                             initargs=(os.getpid(),)) as pool:
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=get_context("fork"), initializer=_die_with_parent, initargs=(os.getpid(),)
+    ) as pool:
         pending: set[Future] = {pool.submit(build_shard, card, spec, s, _shard_path(partial, s)) for s in todo}
         try:
             while pending:
@@ -317,8 +349,15 @@ def _run_shards(card: DatasetCard, spec: EnvSpec, partial: Path, todo: list[int]
             raise
 
 
-def _run_shards_ray(card: DatasetCard, spec: EnvSpec, partial: Path, todo: list[int], workers: int,
-                    address: str | None, on_done: Callable[[ShardResult], None]) -> None:
+def _run_shards_ray(
+    card: DatasetCard,
+    spec: EnvSpec,
+    partial: Path,
+    todo: list[int],
+    workers: int,
+    address: str | None,
+    on_done: Callable[[ShardResult], None],
+) -> None:
     try:
         import ray
     except ImportError:
@@ -338,9 +377,16 @@ def _run_shards_ray(card: DatasetCard, spec: EnvSpec, partial: Path, todo: list[
         on_done(result)
 
 
-def collect(card: DatasetCard, workers: int = 1, overwrite: bool = False, executor: str = "process",
-            address: str | None = None, update_card: bool = False, progress: bool | None = None,
-            wait: bool = False) -> CollectResult:
+def collect(
+    card: DatasetCard,
+    workers: int = 1,
+    overwrite: bool = False,
+    executor: str = "process",
+    address: str | None = None,
+    update_card: bool = False,
+    progress: bool | None = None,
+    wait: bool = False,
+) -> CollectResult:
     """Build `card`'s dataset under $MINARI_DATASETS_PATH; see the module docstring for how.
 
     workers: parallel shard builders; the bytes do not depend on it.
@@ -369,7 +415,8 @@ def collect(card: DatasetCard, workers: int = 1, overwrite: bool = False, execut
             raise DatasetWriteError(
                 f"cannot write dataset {card.dataset_id} under {datasets_root_hint()}: {e.strerror} ({e.filename or e}); "
                 "free space or fix the permissions of $MINARI_DATASETS_PATH, then run the same command again "
-                "(finished shards are kept).") from None
+                "(finished shards are kept)."
+            ) from None
         raise
 
 
@@ -377,11 +424,21 @@ def _refuse_existing(card: DatasetCard, target: Path, overwrite: bool) -> None:
     if target.exists() and not overwrite:
         raise DatasetExistsError(
             f"dataset {card.dataset_id} already exists at {target}; pass --overwrite (overwrite=True) to rebuild it, "
-            f"or check it with `pomdp-bench datasets verify {card.name}`.")
+            f"or check it with `pomdp-bench datasets verify {card.name}`."
+        )
 
 
-def _collect_locked(card: DatasetCard, spec: EnvSpec, target: Path, workers: int, overwrite: bool, executor: str,
-                    address: str | None, update_card: bool, progress: bool | None) -> CollectResult:
+def _collect_locked(
+    card: DatasetCard,
+    spec: EnvSpec,
+    target: Path,
+    workers: int,
+    overwrite: bool,
+    executor: str,
+    address: str | None,
+    update_card: bool,
+    progress: bool | None,
+) -> CollectResult:
     start = time.perf_counter()
     partial = _partial_dir(card.dataset_id)
     fingerprint = _fingerprint(card, spec)
@@ -401,12 +458,26 @@ def _collect_locked(card: DatasetCard, spec: EnvSpec, target: Path, workers: int
 
     total_steps = card.num_episodes * card.episode_length
     # ncols: a terminal that reports 0 columns (a pty without a size) would get an empty bar.
-    bar = tqdm(total=total_steps, unit="step", unit_scale=True, desc=card.name, disable=not show,
-               ncols=min(shutil.get_terminal_size((100, 20)).columns, 120))
+    bar = tqdm(
+        total=total_steps,
+        unit="step",
+        unit_scale=True,
+        desc=card.name,
+        disable=not show,
+        ncols=min(shutil.get_terminal_size((100, 20)).columns, 120),
+    )
     bar.update(sum(len(card.shard_range(s)) for s in range(card.num_shards) if s not in todo) * card.episode_length)
     try:
-        _run_shards(card, spec, partial, todo, workers, executor, address,
-                    lambda r: bar.update(len(card.shard_range(r.shard)) * card.episode_length))
+        _run_shards(
+            card,
+            spec,
+            partial,
+            todo,
+            workers,
+            executor,
+            address,
+            lambda r: bar.update(len(card.shard_range(r.shard)) * card.episode_length),
+        )
     finally:
         bar.close()
 
@@ -416,8 +487,19 @@ def _collect_locked(card: DatasetCard, spec: EnvSpec, target: Path, workers: int
     matches = None if not card.sha256 else (card.sha256 == sha256 and card.size_bytes == size_bytes)
     if update_card:
         update_card_checksum(card, sha256, size_bytes)
-    return CollectResult(card.dataset_id, target, num_episodes, num_steps, sha256, size_bytes, seconds,
-                         len(todo), reused, matches, update_card)
+    return CollectResult(
+        card.dataset_id,
+        target,
+        num_episodes,
+        num_steps,
+        sha256,
+        size_bytes,
+        seconds,
+        len(todo),
+        reused,
+        matches,
+        update_card,
+    )
 
 
 def _read_json(path: Path) -> object:
@@ -436,12 +518,16 @@ def _shard_summary(card: DatasetCard, path: Path) -> tuple[ShardStats, int, int]
             episodes = len(f)
     except Exception as e:  # noqa: BLE001 — whatever h5py raises on a damaged file, the shard is unusable
         path.unlink(missing_ok=True)
-        raise DatasetVerificationError(f"shard {path} of {card.dataset_id} is damaged ({type(e).__name__}: {e}); "
-                                       "it was deleted: run the same command again to rebuild it.") from None
+        raise DatasetVerificationError(
+            f"shard {path} of {card.dataset_id} is damaged ({type(e).__name__}: {e}); "
+            "it was deleted: run the same command again to rebuild it."
+        ) from None
     return stats, steps, episodes
 
 
-def _assemble(card: DatasetCard, spec: EnvSpec, partial: Path, target: Path, overwrite: bool) -> tuple[str, int, int, int]:
+def _assemble(
+    card: DatasetCard, spec: EnvSpec, partial: Path, target: Path, overwrite: bool
+) -> tuple[str, int, int, int]:
     shard_files = [_shard_path(partial, s) for s in range(card.num_shards)]
     stats = None
     num_steps = 0
@@ -449,8 +535,10 @@ def _assemble(card: DatasetCard, spec: EnvSpec, partial: Path, target: Path, ove
         s, steps, episodes = _shard_summary(card, path)
         if episodes != len(card.shard_range(shard)):
             path.unlink()
-            raise DatasetVerificationError(f"shard {path} holds {episodes} episodes, the card's shard {shard} has "
-                                           f"{len(card.shard_range(shard))}; it was deleted: run the command again.")
+            raise DatasetVerificationError(
+                f"shard {path} holds {episodes} episodes, the card's shard {shard} has "
+                f"{len(card.shard_range(shard))}; it was deleted: run the command again."
+            )
         num_steps += steps
         stats = s if stats is None else stats.merge(s)
     assembled = partial / "dataset"
@@ -468,7 +556,8 @@ def _assemble(card: DatasetCard, spec: EnvSpec, partial: Path, target: Path, ove
     if not merged_episodes == num_episodes == card.num_episodes or merged_steps != num_steps:
         raise DatasetVerificationError(
             f"the merged {main} holds {merged_episodes} episodes / {merged_steps} steps, expected {card.num_episodes} / "
-            f"{num_steps}; nothing was published. Delete {partial} and run the command again.")
+            f"{num_steps}; nothing was published. Delete {partial} and run the command again."
+        )
     sha256, size_bytes = file_sha256(main), main.stat().st_size
     env = gym.make(spec, disable_env_checker=True)
     try:
@@ -477,7 +566,9 @@ def _assemble(card: DatasetCard, spec: EnvSpec, partial: Path, target: Path, ove
         env.close()
     _ensure_namespace(card.dataset_id)
     if target.exists() and not overwrite:  # created without the lock (by hand, or an older version of this package)
-        raise DatasetExistsError(f"dataset {card.dataset_id} appeared at {target} during the build; pass --overwrite to replace it.")
+        raise DatasetExistsError(
+            f"dataset {card.dataset_id} appeared at {target} during the build; pass --overwrite to replace it."
+        )
     target.parent.mkdir(parents=True, exist_ok=True)
     old = publish(assembled, target)
     if old is not None and old.exists():

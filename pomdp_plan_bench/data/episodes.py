@@ -5,6 +5,7 @@ observation, then one per step), T actions, rewards, terminations and truncation
 infos with T+1 entries (the reset info first), of which only the hidden state `info["state"]`
 is kept (for probing; the envs put it there with expose_state=True).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

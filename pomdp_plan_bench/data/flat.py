@@ -3,6 +3,7 @@
 A Dict observation's keys are concatenated in sorted key order, each flattened (the layout the
 `WindowBatch` docstring promises); a Box observation is flattened as it is.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -28,7 +29,9 @@ def common_dtype(space: gym.Space, keys: list[str | None] | None = None) -> np.d
     return np.dtype(np.uint8) if all(d == np.uint8 for d in dtypes) else np.dtype(np.float32)
 
 
-def flatten_observations(observations: Any, space: gym.Space, keys: list[str | None] | None = None, dtype: np.dtype | None = None) -> np.ndarray:
+def flatten_observations(
+    observations: Any, space: gym.Space, keys: list[str | None] | None = None, dtype: np.dtype | None = None
+) -> np.ndarray:
     """(N, ...) observations (or a dict of them) -> (N, D) array of `dtype` (common_dtype by default)."""
     keys = obs_keys(space) if keys is None else keys
     dtype = common_dtype(space, keys) if dtype is None else dtype

@@ -5,6 +5,7 @@ it when its holder dies, however it dies, so a lock file left behind never block
 Pool workers forked by a build close their copy of the lock (`close_inherited_locks`), so the lock
 lives exactly as long as the build's own process.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -40,7 +41,8 @@ def dataset_lock(dataset_dir: Path, dataset_id: str, wait: bool = False) -> Iter
             holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
             raise DatasetBusyError(
                 f"dataset {dataset_id} is being built by another process (pid {holder}, lock {path}); wait for it "
-                f"to finish, then check it with `pomdp-bench datasets verify`.") from None
+                f"to finish, then check it with `pomdp-bench datasets verify`."
+            ) from None
         os.ftruncate(fd, 0)
         os.pwrite(fd, str(os.getpid()).encode(), 0)
         _HELD.add(fd)

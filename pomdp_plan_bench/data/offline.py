@@ -9,6 +9,7 @@ Step t of every episode, in episode order: the observation the action was taken 
 whether the episode terminated or was truncated (a timeout) after it. The hidden state in the
 infos is left out: these are the agent's observations only.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -35,9 +36,14 @@ class OfflineArrays:
 
     def as_dict(self) -> dict[str, np.ndarray]:
         """The D4RL / CORL layout: observations, actions, rewards, next_observations, terminals, timeouts."""
-        return {"observations": self.observations, "actions": self.actions, "rewards": self.rewards,
-                "next_observations": self.next_observations, "terminals": self.terminals,
-                "timeouts": self.timeouts}
+        return {
+            "observations": self.observations,
+            "actions": self.actions,
+            "rewards": self.rewards,
+            "next_observations": self.next_observations,
+            "terminals": self.terminals,
+            "timeouts": self.timeouts,
+        }
 
 
 def offline_arrays(dataset: Any, episodes: int | None = None, exclude: tuple[str, ...] = ()) -> OfflineArrays:
@@ -46,10 +52,13 @@ def offline_arrays(dataset: Any, episodes: int | None = None, exclude: tuple[str
     `exclude` drops Dict observation keys (e.g. ``("goal",)`` for a goal-free policy).
     """
     total = dataset.total_episodes
-    if episodes is not None and (isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer))
-                                 or not 1 <= episodes <= total):
-        raise InvalidDataArgument(f"offline_arrays: episodes={episodes!r} is not an int in [1, {total}]; "
-                                  f"{dataset.spec.dataset_id} holds {total} episodes (None takes them all).")
+    if episodes is not None and (
+        isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or not 1 <= episodes <= total
+    ):
+        raise InvalidDataArgument(
+            f"offline_arrays: episodes={episodes!r} is not an int in [1, {total}]; "
+            f"{dataset.spec.dataset_id} holds {total} episodes (None takes them all)."
+        )
     space = dataset.observation_space
     keys = obs_keys(space, exclude)
     indices = list(range(total if episodes is None else int(episodes)))
@@ -66,7 +75,12 @@ def offline_arrays(dataset: Any, episodes: int | None = None, exclude: tuple[str
     actions = np.concatenate(parts["act"])
     actions = actions.astype(np.int64) if actions.dtype.kind in "iu" else actions.astype(np.float32)
     return OfflineArrays(
-        observations=np.concatenate(parts["obs"]), actions=actions, rewards=np.concatenate(parts["rew"]),
-        terminals=np.concatenate(parts["term"]), timeouts=np.concatenate(parts["trunc"]),
+        observations=np.concatenate(parts["obs"]),
+        actions=actions,
+        rewards=np.concatenate(parts["rew"]),
+        terminals=np.concatenate(parts["term"]),
+        timeouts=np.concatenate(parts["trunc"]),
         next_observations=np.concatenate(parts["next"]),
-        episode_starts=np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64), keys=tuple(keys))
+        episode_starts=np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
+        keys=tuple(keys),
+    )

@@ -34,6 +34,7 @@ only the windows whose expert reaches the goal within the plan (by step H - 1), 
 last observation is always the one on the goal cell. A planner that inpaints the goal as its last
 step (`pomdiffuser`'s `inpaint_goal`) needs these windows for its training target to hold.
 """
+
 from __future__ import annotations
 
 import math
@@ -91,7 +92,8 @@ def _data_path(source: Any) -> Path:
     if not (data / "main_data.hdf5").is_file():
         raise DataSourceError(
             f"dataset {source!r} is not built (no {data / 'main_data.hdf5'}); build it from its card with "
-            "`pomdp-bench collect NAME` (`pomdp-bench datasets list` names the cards), or check MINARI_DATASETS_PATH.")
+            "`pomdp-bench collect NAME` (`pomdp-bench datasets list` names the cards), or check MINARI_DATASETS_PATH."
+        )
     return data
 
 
@@ -114,8 +116,10 @@ def load_arrays(source: Any, episodes: range | list[int] | None = None, goal_key
     except (PomdpBenchError, MemoryError):
         raise
     except Exception as e:  # noqa: BLE001 — Minari/h5py fail in many ways on a damaged dataset; name it once
-        raise DataSourceError(f"the dataset at {data.parent} cannot be read ({type(e).__name__}: {e}); check it with "
-                              "`pomdp-bench datasets verify NAME` and rebuild it with `pomdp-bench collect NAME --overwrite`.") from None
+        raise DataSourceError(
+            f"the dataset at {data.parent} cannot be read ({type(e).__name__}: {e}); check it with "
+            "`pomdp-bench datasets verify NAME` and rebuild it with `pomdp-bench collect NAME --overwrite`."
+        ) from None
 
 
 def _load_arrays(data: Path, storage: Any, episodes: range | list[int] | None, goal_key: str) -> EpisodeArrays:
@@ -142,15 +146,21 @@ def _load_arrays(data: Path, storage: Any, episodes: range | list[int] | None, g
         names = cast("list[str]", keys)  # a Dict space's keys are all names
         widths = {k: math.prod(obs_space.spaces[k].shape or ()) for k in names}
         starts = dict(zip(names, np.concatenate([[0], np.cumsum([widths[k] for k in names])])))
-        hind_cols = np.concatenate([np.arange(starts[k], starts[k] + widths[k]) for k in cast("list[str]", hind_keys)]) if hind_keys else np.zeros(0, int)
-        contiguous = len(hind_cols) > 0 and np.array_equal(hind_cols, np.arange(hind_cols[0], hind_cols[0] + len(hind_cols)))
+        hind_cols = (
+            np.concatenate([np.arange(starts[k], starts[k] + widths[k]) for k in cast("list[str]", hind_keys)])
+            if hind_keys
+            else np.zeros(0, int)
+        )
+        contiguous = len(hind_cols) > 0 and np.array_equal(
+            hind_cols, np.arange(hind_cols[0], hind_cols[0] + len(hind_cols))
+        )
         # A column slice is a view (no copy of the whole dataset); the maze's "view" key is one.
-        hindsight = obs[:, hind_cols[0]:hind_cols[0] + len(hind_cols)] if contiguous else obs[:, hind_cols]
+        hindsight = obs[:, hind_cols[0] : hind_cols[0] + len(hind_cols)] if contiguous else obs[:, hind_cols]
         goal_columns: np.ndarray | None = None
         goal_field: np.ndarray | None = None
         if has_goal:
             goal_columns = np.arange(starts[goal_key], starts[goal_key] + widths[goal_key])
-            goal_field = obs[:, goal_columns[0]:goal_columns[-1] + 1]
+            goal_field = obs[:, goal_columns[0] : goal_columns[-1] + 1]
     else:
         hindsight, goal_field, goal_columns = obs, None, None
     return EpisodeArrays(obs, actions, obs_offsets, act_offsets, hindsight, goal_field, discrete, goal_columns)
@@ -159,9 +169,18 @@ def _load_arrays(data: Path, storage: Any, episodes: range | list[int] | None, g
 class WindowSampler:
     """Seeded, reproducible batches of context/plan windows (see the module docstring for the rules)."""
 
-    def __init__(self, arrays: EpisodeArrays, context_length: int, plan_horizon: int, seed: int | None = None,
-                 min_context: int = 1, goal: str = "hindsight", stop_at_goal: bool = False,
-                 plan_starts: str = "any", plan_reaches_goal: bool = False) -> None:
+    def __init__(
+        self,
+        arrays: EpisodeArrays,
+        context_length: int,
+        plan_horizon: int,
+        seed: int | None = None,
+        min_context: int = 1,
+        goal: str = "hindsight",
+        stop_at_goal: bool = False,
+        plan_starts: str = "any",
+        plan_reaches_goal: bool = False,
+    ) -> None:
         if context_length < 1 or plan_horizon < 1:
             raise InvalidDataArgument(f"context_length={context_length} and plan_horizon={plan_horizon} must be >= 1.")
         if not 0 <= min_context <= context_length:
@@ -169,19 +188,25 @@ class WindowSampler:
         if goal not in GOALS:
             raise InvalidDataArgument(f"goal={goal!r} is not one of {GOALS}.")
         if goal == "dataset" and arrays.goal_field is None:
-            raise InvalidDataArgument("goal='dataset' but the observations have no goal field; use goal='hindsight' or 'none'.")
+            raise InvalidDataArgument(
+                "goal='dataset' but the observations have no goal field; use goal='hindsight' or 'none'."
+            )
         if stop_at_goal and (goal != "dataset" or arrays.goal_columns is None):
             raise InvalidDataArgument(
                 f"stop_at_goal=True needs goal='dataset' and observations with a goal field (got goal={goal!r}); "
-                "it cuts plans where the dataset's goal field changes.")
+                "it cuts plans where the dataset's goal field changes."
+            )
         if plan_starts not in PLAN_STARTS:
             raise InvalidDataArgument(f"plan_starts={plan_starts!r} is not one of {PLAN_STARTS}.")
         if plan_starts == "new_goal" and arrays.goal_field is None:
-            raise InvalidDataArgument("plan_starts='new_goal' needs observations with a goal field; use plan_starts='any'.")
+            raise InvalidDataArgument(
+                "plan_starts='new_goal' needs observations with a goal field; use plan_starts='any'."
+            )
         if plan_reaches_goal and not (stop_at_goal and plan_starts == "new_goal"):
             raise InvalidDataArgument(
                 "plan_reaches_goal=True needs stop_at_goal=True and plan_starts='new_goal' (it keeps the plans from a "
-                f"fresh goal that reach it); got stop_at_goal={stop_at_goal}, plan_starts={plan_starts!r}.")
+                f"fresh goal that reach it); got stop_at_goal={stop_at_goal}, plan_starts={plan_starts!r}."
+            )
         self.stop_at_goal, self.plan_starts, self.plan_reaches_goal = stop_at_goal, plan_starts, plan_reaches_goal
         self.arrays, self.L, self.H = arrays, context_length, plan_horizon
         self.min_context, self.goal = min_context, goal
@@ -194,7 +219,8 @@ class WindowSampler:
         if self.num_windows == 0:
             raise InvalidDataArgument(
                 f"no episode is long enough for plan_horizon={plan_horizon} with min_context={min_context} "
-                f"(longest episode: {int(arrays.lengths.max(initial=0))} steps) and plan_starts={plan_starts!r}; lower them.")
+                f"(longest episode: {int(arrays.lengths.max(initial=0))} steps) and plan_starts={plan_starts!r}; lower them."
+            )
 
     def _new_goal_starts(self, chunk: int = 1 << 20) -> tuple[np.ndarray, np.ndarray]:
         """(episode, p) of every valid plan start where the goal field differs from the step before."""
@@ -204,7 +230,7 @@ class WindowSampler:
         new = np.zeros(len(gf), dtype=np.bool_)  # new[i]: flat observation i has another goal than i - 1
         for lo in range(1, len(gf), chunk):  # chunks bound the (chunk, G) temporary
             hi = min(lo + chunk, len(gf))
-            new[lo:hi] = (gf[lo:hi] != gf[lo - 1:hi - 1]).any(axis=1)
+            new[lo:hi] = (gf[lo:hi] != gf[lo - 1 : hi - 1]).any(axis=1)
         new[a.obs_offsets[:-1]] = True  # an episode starts with a fresh goal, whatever the previous one ended on
         flat = np.nonzero(new)[0]
         episode = np.searchsorted(a.obs_offsets, flat, side="right") - 1
@@ -217,12 +243,31 @@ class WindowSampler:
         return episode[ok].astype(np.int64), p[ok].astype(np.int64)
 
     @classmethod
-    def from_dataset(cls, source: Any, context_length: int, plan_horizon: int, seed: int | None = None,
-                     min_context: int = 1, goal: str = "hindsight", goal_key: str = "goal",
-                     stop_at_goal: bool = False, plan_starts: str = "any", plan_reaches_goal: bool = False) -> WindowSampler:
+    def from_dataset(
+        cls,
+        source: Any,
+        context_length: int,
+        plan_horizon: int,
+        seed: int | None = None,
+        min_context: int = 1,
+        goal: str = "hindsight",
+        goal_key: str = "goal",
+        stop_at_goal: bool = False,
+        plan_starts: str = "any",
+        plan_reaches_goal: bool = False,
+    ) -> WindowSampler:
         """Load `source` (a MinariDataset, dataset id or folder) into memory and sample from it."""
-        return cls(load_arrays(source, goal_key=goal_key), context_length, plan_horizon, seed, min_context, goal,
-                   stop_at_goal, plan_starts, plan_reaches_goal)
+        return cls(
+            load_arrays(source, goal_key=goal_key),
+            context_length,
+            plan_horizon,
+            seed,
+            min_context,
+            goal,
+            stop_at_goal,
+            plan_starts,
+            plan_reaches_goal,
+        )
 
     @property
     def num_windows(self) -> int:

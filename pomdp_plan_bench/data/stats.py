@@ -4,6 +4,7 @@ Shards accumulate exact sums (float64) that are merged in shard order, so the st
 same whatever the number of workers. They are stored in the dataset's metadata.json under
 `pomdp_plan_bench.normalization` and read back with `pomdp_plan_bench.data.load_stats`.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -32,12 +33,22 @@ class RunningSums:
         return cls(len(x), x.sum(0), (x * x).sum(0), x.min(0, initial=np.inf), x.max(0, initial=-np.inf))
 
     def merge(self, other: RunningSums) -> RunningSums:
-        return RunningSums(self.count + other.count, self.total + other.total, self.total_sq + other.total_sq,
-                           np.minimum(self.low, other.low), np.maximum(self.high, other.high))
+        return RunningSums(
+            self.count + other.count,
+            self.total + other.total,
+            self.total_sq + other.total_sq,
+            np.minimum(self.low, other.low),
+            np.maximum(self.high, other.high),
+        )
 
     def to_json(self) -> dict:
-        return {"count": self.count, "total": self.total.tolist(), "total_sq": self.total_sq.tolist(),
-                "low": self.low.tolist(), "high": self.high.tolist()}
+        return {
+            "count": self.count,
+            "total": self.total.tolist(),
+            "total_sq": self.total_sq.tolist(),
+            "low": self.low.tolist(),
+            "high": self.high.tolist(),
+        }
 
     @classmethod
     def from_json(cls, d: dict) -> RunningSums:
@@ -46,8 +57,13 @@ class RunningSums:
     def summary(self) -> dict:
         mean = self.total / max(self.count, 1)
         var = np.maximum(self.total_sq / max(self.count, 1) - mean * mean, 0.0)
-        return {"count": self.count, "mean": mean.tolist(), "std": np.sqrt(var).tolist(),
-                "min": self.low.tolist(), "max": self.high.tolist()}
+        return {
+            "count": self.count,
+            "mean": mean.tolist(),
+            "std": np.sqrt(var).tolist(),
+            "min": self.low.tolist(),
+            "max": self.high.tolist(),
+        }
 
 
 @dataclass
@@ -67,7 +83,9 @@ class ShardStats:
         if isinstance(action_space, gym.spaces.Discrete):
             counts = np.zeros(int(action_space.n), dtype=np.int64)
             for e in episodes:
-                counts += np.bincount(np.asarray(e.actions, dtype=np.int64) - int(action_space.start), minlength=int(action_space.n))[: int(action_space.n)]
+                counts += np.bincount(
+                    np.asarray(e.actions, dtype=np.int64) - int(action_space.start), minlength=int(action_space.n)
+                )[: int(action_space.n)]
             return cls(acc, None, counts)
         acts = [RunningSums.of(np.asarray(e.actions)) for e in episodes]
         a = acts[0]
@@ -83,22 +101,30 @@ class ShardStats:
         )
 
     def to_json(self) -> dict:
-        return {"obs": self.obs.to_json(), "actions": None if self.actions is None else self.actions.to_json(),
-                "action_counts": None if self.action_counts is None else self.action_counts.tolist()}
+        return {
+            "obs": self.obs.to_json(),
+            "actions": None if self.actions is None else self.actions.to_json(),
+            "action_counts": None if self.action_counts is None else self.action_counts.tolist(),
+        }
 
     @classmethod
     def from_json(cls, d: dict) -> ShardStats:
-        return cls(RunningSums.from_json(d["obs"]),
-                   None if d["actions"] is None else RunningSums.from_json(d["actions"]),
-                   None if d["action_counts"] is None else np.asarray(d["action_counts"], dtype=np.int64))
+        return cls(
+            RunningSums.from_json(d["obs"]),
+            None if d["actions"] is None else RunningSums.from_json(d["actions"]),
+            None if d["action_counts"] is None else np.asarray(d["action_counts"], dtype=np.int64),
+        )
 
     def summary(self) -> dict:
         """The JSON stored with the dataset."""
         out = {"layout": "observations flattened, Dict keys in sorted order", "observations": self.obs.summary()}
         if self.action_counts is not None:
             total = int(self.action_counts.sum())
-            out["actions"] = {"kind": "discrete", "counts": self.action_counts.tolist(),
-                              "frequency": (self.action_counts / max(total, 1)).tolist()}
+            out["actions"] = {
+                "kind": "discrete",
+                "counts": self.action_counts.tolist(),
+                "frequency": (self.action_counts / max(total, 1)).tolist(),
+            }
         else:
             out["actions"] = {"kind": "box", **self.actions.summary()}  # type: ignore[union-attr]
         return out
@@ -124,7 +150,9 @@ class NormalizationStats:
             return np.asarray(v, dtype=np.float32)
 
         if a["kind"] == "discrete":
-            return cls(f32(o["mean"]), f32(o["std"]), f32(o["min"]), f32(o["max"]), None, None, np.asarray(a["frequency"]))
+            return cls(
+                f32(o["mean"]), f32(o["std"]), f32(o["min"]), f32(o["max"]), None, None, np.asarray(a["frequency"])
+            )
         return cls(f32(o["mean"]), f32(o["std"]), f32(o["min"]), f32(o["max"]), f32(a["mean"]), f32(a["std"]), None)
 
     def normalize(self, flat_obs: np.ndarray, eps: float = 1e-6) -> np.ndarray:

@@ -23,6 +23,7 @@ also hashes the Minari version and the serialized spaces, which vary with the in
 A dataset built before scheme 2 (no `scheme` key) still verifies; its statistics are checked by
 recomputing them from the data.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -65,8 +66,14 @@ def _filters(compression: str, dtype: np.dtype) -> dict:
 def _write_array(group: h5py.Group, key: str, data: np.ndarray, compression: str) -> None:
     data = np.ascontiguousarray(data)
     rows = max(1, min(len(data), CHUNK_ROWS))
-    group.create_dataset(key, data=data, chunks=(rows, *data.shape[1:]), maxshape=(None, *data.shape[1:]),
-                         track_times=False, **_filters(compression, data.dtype))
+    group.create_dataset(
+        key,
+        data=data,
+        chunks=(rows, *data.shape[1:]),
+        maxshape=(None, *data.shape[1:]),
+        track_times=False,
+        **_filters(compression, data.dtype),
+    )
 
 
 def _write_tree(group: h5py.Group, key: str, data: Any, compression: str) -> None:
@@ -105,7 +112,9 @@ def merge_shards(shard_files: list[Path], out: Path) -> int:
                 for name in sorted(src, key=lambda s: int(s.split("_")[1])):
                     expected = f"episode_{n}"
                     if name != expected:
-                        raise ValueError(f"shard {path} holds {name} where {expected} was expected; delete the build folder and collect again.")
+                        raise ValueError(
+                            f"shard {path} holds {name} where {expected} was expected; delete the build folder and collect again."
+                        )
                     src.copy(src[name], dst, name=name)
                     n += 1
     return n
@@ -138,7 +147,9 @@ def metadata_checksum_problem(data_dir: Path) -> str | None:
     path = Path(data_dir) / METADATA_FILE
     raw = _read_bytes(path)
     meta = _parse_metadata(raw, path)
-    checksum = meta.get("pomdp_plan_bench", {}).get("checksum", {}) if isinstance(meta.get("pomdp_plan_bench"), dict) else {}
+    checksum = (
+        meta.get("pomdp_plan_bench", {}).get("checksum", {}) if isinstance(meta.get("pomdp_plan_bench"), dict) else {}
+    )
     if not isinstance(checksum, dict):
         return "pomdp_plan_bench.checksum is not a table"
     if set(checksum) == _SCHEME_1_KEYS:
@@ -162,11 +173,15 @@ def _parse_metadata(raw: bytes, path: Path) -> dict:
     try:
         meta = json.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, ValueError) as e:
-        raise DataSourceError(f"{path} is not valid JSON ({e}); the dataset is damaged: rebuild it with "
-                              "`pomdp-bench collect NAME --overwrite`.") from None
+        raise DataSourceError(
+            f"{path} is not valid JSON ({e}); the dataset is damaged: rebuild it with "
+            "`pomdp-bench collect NAME --overwrite`."
+        ) from None
     if not isinstance(meta, dict):
-        raise DataSourceError(f"{path} holds a {type(meta).__name__}, not a JSON object; the dataset is damaged: "
-                              "rebuild it with `pomdp-bench collect NAME --overwrite`.")
+        raise DataSourceError(
+            f"{path} holds a {type(meta).__name__}, not a JSON object; the dataset is damaged: "
+            "rebuild it with `pomdp-bench collect NAME --overwrite`."
+        )
     return meta
 
 
@@ -174,8 +189,10 @@ def _read_bytes(path: Path) -> bytes:
     try:
         return path.read_bytes()
     except OSError as e:
-        raise DataSourceError(f"cannot read {path} ({e.strerror or e}); the dataset is incomplete or damaged: "
-                              "rebuild it with `pomdp-bench collect NAME --overwrite`.") from None
+        raise DataSourceError(
+            f"cannot read {path} ({e.strerror or e}); the dataset is incomplete or damaged: "
+            "rebuild it with `pomdp-bench collect NAME --overwrite`."
+        ) from None
 
 
 def read_metadata(data_dir: Path) -> dict:

@@ -1,4 +1,5 @@
 """The record the context/plan window sampler yields, and what the baselines train on."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -6,6 +6,7 @@ of the next L - 1 steps the following one (the action is ignored: the expert act
 step L returns the observation the plan starts from, and from there on steps go to the env. A
 recurrent policy trained on it sees exactly what `RecurrentPolicyAgent` feeds it when scored.
 """
+
 from __future__ import annotations
 
 from typing import Any, SupportsFloat
@@ -32,8 +33,10 @@ class ContextStream(gym.Wrapper):
         super().__init__(env)
         suite_env: Any = env.unwrapped  # a suite env: it has plan_step_limit (None in mode='explore')
         if suite_env.plan_step_limit is None:
-            raise InvalidEnvArgument(f"ContextStream: {env.unwrapped.spec.id if env.unwrapped.spec else env} is in "
-                                     "mode='explore', which has no context to stream; make it with mode='plan'.")
+            raise InvalidEnvArgument(
+                f"ContextStream: {env.unwrapped.spec.id if env.unwrapped.spec else env} is in "
+                "mode='explore', which has no context to stream; make it with mode='plan'."
+            )
         self._context: Any = None
         self._k = 0  # the next context step to return
         self._start: tuple[Any, dict] | None = None  # the plan's first observation and reset info

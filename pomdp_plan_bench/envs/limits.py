@@ -21,6 +21,7 @@ Gymnasium never tells the env (checked against gymnasium 1.4's `envs/registratio
   The native maze vector env gets `max_episode_steps` as a keyword from `make_vec` and checks it
   in its constructor (`envs/maze/vector_env.py`).
 """
+
 from __future__ import annotations
 
 import sys
@@ -51,4 +52,5 @@ def check_plan_time_limit(env: gym.Env, plan_steps: int) -> None:
         raise InvalidEnvArgument(
             f"{type(env).__name__}: max_episode_steps={limit} would cut plan-mode episodes, which last up to {plan_steps} "
             f"steps after reset (the scored task); drop max_episode_steps, pass one >= {plan_steps}, or use "
-            "mode='explore'.")
+            "mode='explore'."
+        )

@@ -10,6 +10,7 @@ The frame is scaled up by a whole factor (each pixel a k x k block) so that its 
 `WINDOW_SIDE` pixels: a 9x9 maze's 144-pixel frame becomes 576. pygame has one display per
 process, so two human-mode envs in one process draw into the same window.
 """
+
 from __future__ import annotations
 
 import os
@@ -33,7 +34,8 @@ def require_pygame(env_name: str) -> ModuleType:
         raise MissingDependency(
             f"{env_name}: render_mode='human' draws in a pygame window, and pygame does not import here; install it "
             f"with {HUMAN_INSTALL}, or make the env with render_mode='rgb_array' and show env.render()'s frames "
-            "yourself.") from None
+            "yourself."
+        ) from None
     return pygame
 
 
@@ -80,7 +82,8 @@ class HumanWindow:
             raise MissingDependency(
                 f"{self.env_name}: render_mode='human' could not open a window (pygame: {e}); it needs a display. "
                 "On a machine without one, use render_mode='rgb_array' (or set SDL_VIDEODRIVER=dummy to draw "
-                "into no window).") from None
+                "into no window)."
+            ) from None
         self._clock = pygame.time.Clock()
 
     def close(self) -> None:

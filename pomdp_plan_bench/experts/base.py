@@ -1,4 +1,5 @@
 """The interface every scripted expert follows, and the lookup from an env to its expert."""
+
 from __future__ import annotations
 
 import importlib

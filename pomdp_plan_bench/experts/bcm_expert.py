@@ -19,6 +19,7 @@ pointing down (the measured tip lags, so it is never fed back into the IK). Azim
 (-180, 180) degrees and are interpolated linearly, so joint 1 never swings through its +-170 degree
 limit.
 """
+
 from __future__ import annotations
 
 import itertools
@@ -93,8 +94,14 @@ class BcmExpert:
         a[7] = 1.0 if self._grasp else -1.0
         return np.clip(a, -1.0, 1.0)
 
-    def _move(self, azimuth: float, radius: float, height: float, speed: float | None = None,
-              until: Callable[[], bool] | None = None) -> Iterator[np.ndarray]:
+    def _move(
+        self,
+        azimuth: float,
+        radius: float,
+        height: float,
+        speed: float | None = None,
+        until: Callable[[], bool] | None = None,
+    ) -> Iterator[np.ndarray]:
         """A minimum-jerk segment of the reference from where it is to the goal; stop early if `until()`."""
         start = self._ref.copy()
         goal = np.array([azimuth, radius, height])
@@ -206,7 +213,9 @@ class BcmExpert:
         yield from self._move(azimuth, radius, top + APPROACH_GAP)
         self._grasp = True
         for attempt in range(GRASP_TRIES):
-            yield from self._move(azimuth, radius, top + GRASP_GAP - 0.003 * attempt, speed=SLOW_SPEED, until=self._holding)
+            yield from self._move(
+                azimuth, radius, top + GRASP_GAP - 0.003 * attempt, speed=SLOW_SPEED, until=self._holding
+            )
             yield from self._wait(10, until=self._holding)
             if self._holding():
                 break

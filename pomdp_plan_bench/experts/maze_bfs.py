@@ -10,6 +10,7 @@ per step.
 Cells are flat indices ``row * size + col``; ``next_cell[cell][a]`` is the cell action `a` leads to
 (the same cell when a wall is in the way).
 """
+
 from __future__ import annotations
 
 from collections import deque
@@ -48,8 +49,10 @@ def greedy_action(next_cell: Sequence[Sequence[int]], dist: Sequence[int], cell:
     for action in range(4):
         if dist[moves[action]] == want:
             return action
-    raise ValueError(f"cell {cell} has no move towards the target (distance {dist[cell]}); "
-                     "it is the target itself or cannot reach it.")
+    raise ValueError(
+        f"cell {cell} has no move towards the target (distance {dist[cell]}); "
+        "it is the target itself or cannot reach it."
+    )
 
 
 def next_cell_table(walls: np.ndarray) -> list[tuple[int, int, int, int]]:

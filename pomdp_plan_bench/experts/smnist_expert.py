@@ -1,4 +1,5 @@
 """The SMNIST expert: zeros during the context, the true superposition y during the plan (as the action y / 2)."""
+
 from __future__ import annotations
 
 from typing import Any
@@ -26,4 +27,4 @@ class SMNISTExpert:
         if int(observation["phase"]) == 0:
             return np.zeros(1, dtype=np.float32)
         k = int(observation["step"]) - self._env.context_length
-        return (self._env.target[k:k + 1] / np.float32(ACTION_SCALE)).astype(np.float32)
+        return (self._env.target[k : k + 1] / np.float32(ACTION_SCALE)).astype(np.float32)

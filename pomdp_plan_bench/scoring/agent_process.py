@@ -10,6 +10,7 @@ observation and goal, and the task spec.
 Every request has a deadline (:class:`Limits`); an agent that overruns it, exits, or whose process
 dies is killed (with its process group) and the episode is recorded as failed with the reason.
 """
+
 from __future__ import annotations
 
 import os
@@ -53,9 +54,17 @@ class AgentFailure(Exception):
 class AgentClient:
     """The harness's side of one agent process."""
 
-    def __init__(self, agent: str, factory: str, task: TaskSpec | None, checkpoint: str | None, seed: int,
-                 limits: Limits, references: dict[str, str] | None = None,
-                 command: list[str] | None = None) -> None:
+    def __init__(
+        self,
+        agent: str,
+        factory: str,
+        task: TaskSpec | None,
+        checkpoint: str | None,
+        seed: int,
+        limits: Limits,
+        references: dict[str, str] | None = None,
+        command: list[str] | None = None,
+    ) -> None:
         self.agent, self.factory, self.task, self.checkpoint, self.seed = agent, factory, task, checkpoint, seed
         self.limits, self.references = limits, dict(references or {})
         self.command = command
@@ -86,8 +95,9 @@ class AgentClient:
 
                 resource.setrlimit(resource.RLIMIT_AS, (memory << 20, memory << 20))
 
-        self._proc = subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env,
-                                      start_new_session=True, preexec_fn=limit)
+        self._proc = subprocess.Popen(
+            command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, start_new_session=True, preexec_fn=limit
+        )
         os.set_blocking(self._pipe("stdin").fileno(), False)
         os.set_blocking(self._pipe("stdout").fileno(), False)
         self._buffer = b""
@@ -97,12 +107,23 @@ class AgentClient:
         """Start the process (unless spawned) and build the agent; AgentFailure if either fails."""
         self.spawn()
         if self.task is None:
-            raise AgentFailure(f"agent {self.agent!r}: no task to start the agent with; set AgentClient.task first.", True)
+            raise AgentFailure(
+                f"agent {self.agent!r}: no task to start the agent with; set AgentClient.task first.", True
+            )
         try:
-            reply = self.request({"type": "init", "protocol": wire.PROTOCOL_VERSION, "agent": self.factory,
-                                  "name": self.agent, "checkpoint": self.checkpoint, "seed": int(self.seed),
-                                  "task": wire.encode_task(self.task, self.references)},
-                                 self.limits.startup_s, "starting")
+            reply = self.request(
+                {
+                    "type": "init",
+                    "protocol": wire.PROTOCOL_VERSION,
+                    "agent": self.factory,
+                    "name": self.agent,
+                    "checkpoint": self.checkpoint,
+                    "seed": int(self.seed),
+                    "task": wire.encode_task(self.task, self.references),
+                },
+                self.limits.startup_s,
+                "starting",
+            )
         except AgentFailure as e:
             self.kill()
             raise AgentFailure(e.reason.replace("starting raised", "building the agent raised"), True) from None
@@ -169,8 +190,11 @@ class AgentClient:
         self._pending_reset = False
         reply = self._receive(deadline, "reset(seed)", True)
         if reply["type"] == "error":
-            raise AgentFailure(f"agent {self.agent!r}: reset(seed) raised {reply.get('error', 'an error')}: "
-                               f"{reply.get('message', '')}", False)
+            raise AgentFailure(
+                f"agent {self.agent!r}: reset(seed) raised {reply.get('error', 'an error')}: "
+                f"{reply.get('message', '')}",
+                False,
+            )
         if reply["type"] != "ok":
             raise AgentFailure(f"agent {self.agent!r} answered reset with {reply['type']!r}, expected 'ok'.", True)
 
@@ -179,8 +203,9 @@ class AgentClient:
         self._finish_reset(deadline)
         per_plan = self.limits.plan_s if self.limits.plan_s is not None else np.inf
         timeout = min(per_plan, deadline - time.monotonic())
-        reply = self.request(wire.encode_request(context, observation, goal), timeout, "plan()",
-                             episode_bound=timeout < per_plan)
+        reply = self.request(
+            wire.encode_request(context, observation, goal), timeout, "plan()", episode_bound=timeout < per_plan
+        )
         if reply["type"] != "plan":
             raise AgentFailure(f"agent {self.agent!r} answered a plan request with {reply['type']!r}.", True)
         try:
@@ -196,8 +221,10 @@ class AgentClient:
         self._send(message, deadline, what)
         reply = self._receive(deadline, what, episode_bound)
         if reply["type"] == "error":
-            raise AgentFailure(f"agent {self.agent!r}: {what} raised {reply.get('error', 'an error')}: "
-                               f"{reply.get('message', '')}", False)
+            raise AgentFailure(
+                f"agent {self.agent!r}: {what} raised {reply.get('error', 'an error')}: {reply.get('message', '')}",
+                False,
+            )
         return reply
 
     def _timeout(self, what: str, deadline: float, episode_bound: bool) -> AgentFailure:
@@ -218,8 +245,13 @@ class AgentClient:
             except subprocess.TimeoutExpired:
                 code = None
         self.kill()
-        how = (f"was killed by signal {-code}" if code is not None and code < 0 else
-               f"exited with code {code}" if code is not None else "closed its output")
+        how = (
+            f"was killed by signal {-code}"
+            if code is not None and code < 0
+            else f"exited with code {code}"
+            if code is not None
+            else "closed its output"
+        )
         return AgentFailure(f"agent {self.agent!r}: the agent process {how} during {what}.", True)
 
     def _send(self, message: dict, deadline: float, what: str) -> None:
@@ -258,7 +290,9 @@ class AgentClient:
             self._buffer += chunk
             if len(self._buffer) > MAX_MESSAGE_BYTES:
                 self.kill()
-                raise AgentFailure(f"agent {self.agent!r}: a reply to {what} exceeded {MAX_MESSAGE_BYTES >> 20} MiB.", True)
+                raise AgentFailure(
+                    f"agent {self.agent!r}: a reply to {what} exceeded {MAX_MESSAGE_BYTES >> 20} MiB.", True
+                )
         line, _, self._buffer = self._buffer.partition(b"\n")
         try:
             return wire.loads(line)
@@ -279,8 +313,13 @@ def _build(message: dict) -> Any:
 
     task = wire.decode_task(message["task"])
     checkpoint = message.get("checkpoint")
-    return build_agent(str(message.get("name") or message["agent"]), str(message["agent"]), task,
-                       Path(checkpoint) if checkpoint is not None else None, int(message.get("seed", 0)))
+    return build_agent(
+        str(message.get("name") or message["agent"]),
+        str(message["agent"]),
+        task,
+        Path(checkpoint) if checkpoint is not None else None,
+        int(message.get("seed", 0)),
+    )
 
 
 def _handle(agent: Any, message: dict) -> dict:
@@ -294,8 +333,11 @@ def _handle(agent: Any, message: dict) -> dict:
         context, observation, goal = wire.decode_request(message)
         plan = agent.plan(readonly_copy(context), readonly_copy(observation), readonly_copy(goal))
         if not isinstance(plan, Plan):
-            return {"type": "error", "error": "AgentError",
-                    "message": f"plan() returned a {type(plan).__name__}, expected a pomdp_plan_bench.scoring.Plan."}
+            return {
+                "type": "error",
+                "error": "AgentError",
+                "message": f"plan() returned a {type(plan).__name__}, expected a pomdp_plan_bench.scoring.Plan.",
+            }
         return wire.encode_plan(plan)
     return {"type": "error", "error": "ProtocolError", "message": f"unknown message type {kind!r}"}
 
@@ -321,7 +363,9 @@ def main() -> None:
                 reply: dict[str, Any] = {"type": "ready"}
                 declared = getattr(agent, "replan_every", None)
                 if declared is not None:  # the harness checks it (protocol.declared_replan_every)
-                    reply["replan_every"] = declared if isinstance(declared, (int, float, str, bool)) else repr(declared)
+                    reply["replan_every"] = (
+                        declared if isinstance(declared, (int, float, str, bool)) else repr(declared)
+                    )
             elif agent is None:
                 reply = {"type": "error", "error": "ProtocolError", "message": "send 'init' first"}
             else:

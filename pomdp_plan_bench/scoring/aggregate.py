@@ -1,5 +1,6 @@
 """Aggregation: per-episode metric values -> one MetricSummary per metric (the harness and the
 leaderboard use the same function, so a result file can be checked against its own episodes)."""
+
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping

@@ -1,6 +1,7 @@
 """Recompute the reference scores: ``python -m pomdp_plan_bench.scoring.compute_references
 [--results-dir DIR] [--workers N] [IDS...]`` prints ``REFERENCE_SCORES`` for references.py and, with
 --results-dir, keeps each run's result JSON (the input of docs/leaderboard.md)."""
+
 from __future__ import annotations
 
 import sys

@@ -6,6 +6,7 @@ episode when it runs out ("plan exhausted": the task scores it as if truncated t
 ``replan_every=k`` (closed loop, an extension): the first k actions of each plan are played, then
 the agent plans again with the steps played so far appended to the context.
 """
+
 from __future__ import annotations
 
 import time
@@ -32,8 +33,9 @@ class Planner(Protocol):
     def begin(self, seed: int, deadline: float) -> None:
         """Get ready for an episode (start the agent if needed) and pass it its per-episode seed."""
 
-    def plan(self, context: Context, observation: Any, goal: Any, privileged: Privileged | None,
-             deadline: float) -> Plan:
+    def plan(
+        self, context: Context, observation: Any, goal: Any, privileged: Privileged | None, deadline: float
+    ) -> Plan:
         """One unvalidated plan."""
 
     def close(self) -> None:
@@ -54,8 +56,9 @@ class InProcessPlanner:
             except Exception as e:
                 raise AgentFailure(f"agent {self.name!r}: reset(seed) raised {type(e).__name__}: {e}", False) from e
 
-    def plan(self, context: Context, observation: Any, goal: Any, privileged: Privileged | None,
-             deadline: float) -> Plan:
+    def plan(
+        self, context: Context, observation: Any, goal: Any, privileged: Privileged | None, deadline: float
+    ) -> Plan:
         try:
             if privileged is not None:
                 return cast(PrivilegedAgent, self.loaded.agent).plan_privileged(context, observation, goal, privileged)
@@ -80,8 +83,9 @@ class ProcessPlanner:
             self.client.start()
         self.client.reset(seed, deadline)
 
-    def plan(self, context: Context, observation: Any, goal: Any, privileged: Privileged | None,
-             deadline: float) -> Plan:
+    def plan(
+        self, context: Context, observation: Any, goal: Any, privileged: Privileged | None, deadline: float
+    ) -> Plan:
         return self.client.plan(context, observation, goal, deadline)
 
     def close(self) -> None:
@@ -100,7 +104,10 @@ def _stack_history(context: Context, observations: list, actions: list) -> Conte
     acts = np.concatenate([np.asarray(context.actions), np.asarray(actions, dtype=np.asarray(context.actions).dtype)])
     obs: Any
     if isinstance(context.observations, dict):
-        obs = {k: np.concatenate([np.asarray(v), np.stack([o[k] for o in observations])]) for k, v in context.observations.items()}
+        obs = {
+            k: np.concatenate([np.asarray(v), np.stack([o[k] for o in observations])])
+            for k, v in context.observations.items()
+        }
     else:
         obs = np.concatenate([np.asarray(context.observations), np.stack(observations)])
     return Context(observations=obs, actions=acts)
@@ -118,9 +125,19 @@ def _env_action(action: np.ndarray, space: gymnasium.Space) -> Any:
     return np.asarray(action, dtype=space.dtype)
 
 
-def run_episode(env: gymnasium.Env, planner: Planner | LoadedAgent, spec: TaskSpec, task: Task, index: int,
-                env_seed: int, run_seed: int, replan_every: int | None, env_kwargs: dict,
-                limits: Limits | None = None, record_seed: int | None = None) -> EpisodeRecord:
+def run_episode(
+    env: gymnasium.Env,
+    planner: Planner | LoadedAgent,
+    spec: TaskSpec,
+    task: Task,
+    index: int,
+    env_seed: int,
+    run_seed: int,
+    replan_every: int | None,
+    env_kwargs: dict,
+    limits: Limits | None = None,
+    record_seed: int | None = None,
+) -> EpisodeRecord:
     """Play one episode. A failure of the agent (it raised, hung, died, planned badly, or sent an
     action the env refused) is recorded as a failed episode; an error of the env itself propagates.
     `record_seed` is the seed written in the record (a secret run hides the real one)."""
@@ -132,8 +149,18 @@ def run_episode(env: gymnasium.Env, planner: Planner | LoadedAgent, spec: TaskSp
     info = dict(info)
     context = info.pop("context")
     state = info.pop("state", None)
-    trace = EpisodeTrace(env_id=spec.env_id, env_kwargs=env_kwargs, seed=env_seed, observations=[], actions=[],
-                         rewards=[], reset_info=info, final_info=info, final_observation=obs, horizon=spec.horizon)
+    trace = EpisodeTrace(
+        env_id=spec.env_id,
+        env_kwargs=env_kwargs,
+        seed=env_seed,
+        observations=[],
+        actions=[],
+        rewards=[],
+        reset_info=info,
+        final_info=info,
+        final_observation=obs,
+        horizon=spec.horizon,
+    )
     deadline = time.monotonic() + (limits.episode_s if limits.episode_s is not None else 1e9)
     try:
         planner.begin(episode_agent_seed(run_seed, env_seed), deadline)
@@ -142,8 +169,12 @@ def run_episode(env: gymnasium.Env, planner: Planner | LoadedAgent, spec: TaskSp
             ctx = readonly_copy(_stack_history(context, trace.observations, trace.actions))
             privileged = None
             if planner.privileged:
-                privileged = Privileged(env_id=spec.env_id, env_kwargs=dict(env_kwargs), seed=env_seed,
-                                        state=readonly_copy(state) if state is not None else {})
+                privileged = Privileged(
+                    env_id=spec.env_id,
+                    env_kwargs=dict(env_kwargs),
+                    seed=env_seed,
+                    state=readonly_copy(state) if state is not None else {},
+                )
             goal = obs["goal"] if spec.has_goal else None
             raw = planner.plan(ctx, readonly_copy(obs), readonly_copy(goal), privileged, deadline)
             try:
@@ -159,7 +190,9 @@ def run_episode(env: gymnasium.Env, planner: Planner | LoadedAgent, spec: TaskSp
                 try:
                     obs, reward, terminated, truncated, step_info = env.step(_env_action(action, spec.action_space))
                 except InvalidAction as e:
-                    raise AgentFailure(f"agent {planner.name!r}: plan action {k} was refused by the env: {e}", False) from e
+                    raise AgentFailure(
+                        f"agent {planner.name!r}: plan action {k} was refused by the env: {e}", False
+                    ) from e
                 trace.rewards.append(float(reward))
                 trace.final_info, trace.final_observation = step_info, obs
                 if terminated or truncated:
@@ -168,11 +201,20 @@ def run_episode(env: gymnasium.Env, planner: Planner | LoadedAgent, spec: TaskSp
             if not done and (replan_every is None or n < replan_every):
                 trace.plan_exhausted, done = True, True
                 if task.full_plan:
-                    raise AgentFailure(f"agent {planner.name!r} on {spec.env_id}: the plan ended after {len(trace.actions)} "
-                                       f"of {spec.horizon} steps; this task scores only complete plans of {spec.horizon} actions.",
-                                       False)
+                    raise AgentFailure(
+                        f"agent {planner.name!r} on {spec.env_id}: the plan ended after {len(trace.actions)} "
+                        f"of {spec.horizon} steps; this task scores only complete plans of {spec.horizon} actions.",
+                        False,
+                    )
     except AgentFailure as fault:
-        return EpisodeRecord(index=index, seed=shown_seed, status="failed", metrics=task.failed_metrics(),
-                             steps=len(trace.actions), reason=fault.reason)
-    return EpisodeRecord(index=index, seed=shown_seed, status="ok", metrics=task.episode_metrics(trace),
-                         steps=len(trace.actions))
+        return EpisodeRecord(
+            index=index,
+            seed=shown_seed,
+            status="failed",
+            metrics=task.failed_metrics(),
+            steps=len(trace.actions),
+            reason=fault.reason,
+        )
+    return EpisodeRecord(
+        index=index, seed=shown_seed, status="ok", metrics=task.episode_metrics(trace), steps=len(trace.actions)
+    )

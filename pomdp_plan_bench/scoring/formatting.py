@@ -4,6 +4,7 @@ The standard error gets two significant digits and the mean as many decimals (at
 `MAX_DECIMALS`, so a numerically-zero 1.8e-16 reads 0.0000); exact values (standard error 0) show as
 they are: an integer as one, anything else to three decimals.
 """
+
 from __future__ import annotations
 
 import math
@@ -25,7 +26,7 @@ def number(value: float, places: int) -> str:
 
 
 def mean_se(mean: float | None, stderr: float | None) -> str:
-    """"mean ± se" in the module's format; "–" for a missing mean."""
+    """ "mean ± se" in the module's format; "–" for a missing mean."""
     if mean is None or (isinstance(mean, float) and math.isnan(mean)):
         return "–"
     stderr = stderr or 0.0

@@ -13,6 +13,7 @@ validation in ``protocol``, one episode in ``episodes``, the mean and standard e
 ``aggregate``, the terminal table in ``report``, chunks run as Ray tasks in ``ray_executor``; this
 module wires them into a run.
 """
+
 from __future__ import annotations
 
 import copy
@@ -56,8 +57,19 @@ from pomdp_plan_bench.scoring.secret import secret_digest, secret_episode_seeds,
 from pomdp_plan_bench.scoring.splits import SCORE_SPLIT
 from pomdp_plan_bench.scoring.tasks import Task, resolve_spec, task_for
 
-__all__ = ["ScoreConfig", "episode_agent_seed", "failure_summary", "format_table", "load_agent", "make_task_spec",
-           "run_episode", "score", "score_to_file", "scoring_env_kwargs", "validate_plan"]
+__all__ = [
+    "ScoreConfig",
+    "episode_agent_seed",
+    "failure_summary",
+    "format_table",
+    "load_agent",
+    "make_task_spec",
+    "run_episode",
+    "score",
+    "score_to_file",
+    "scoring_env_kwargs",
+    "validate_plan",
+]
 
 
 @dataclass(frozen=True)
@@ -91,8 +103,12 @@ class ScoreConfig:
     @property
     def limits(self) -> Limits:
         """The agent process's limits."""
-        return Limits(plan_s=self.plan_timeout_s, episode_s=self.episode_timeout_s,
-                      startup_s=self.startup_timeout_s, memory_mb=self.agent_memory_mb)
+        return Limits(
+            plan_s=self.plan_timeout_s,
+            episode_s=self.episode_timeout_s,
+            startup_s=self.startup_timeout_s,
+            memory_mb=self.agent_memory_mb,
+        )
 
 
 def scoring_env_kwargs(privileged: bool) -> dict:
@@ -118,9 +134,15 @@ def make_task_spec(env_id: str, env_kwargs: dict | None = None) -> TaskSpec:
     try:
         obs_space = env.observation_space
         has_goal = isinstance(obs_space, gymnasium.spaces.Dict) and "goal" in obs_space.spaces
-        return TaskSpec(env_id=spec.id, env_kwargs=registered, observation_space=obs_space,
-                        action_space=env.action_space, horizon=int(task.plan_horizon(env)), has_goal=has_goal,
-                        family=task.name)
+        return TaskSpec(
+            env_id=spec.id,
+            env_kwargs=registered,
+            observation_space=obs_space,
+            action_space=env.action_space,
+            horizon=int(task.plan_horizon(env)),
+            has_goal=has_goal,
+            family=task.name,
+        )
     finally:
         env.close()
 
@@ -150,10 +172,20 @@ def _planner(job: _Job) -> Planner:
         ckpt = check_checkpoint(job.agent, job.checkpoint)
         built = build_agent(job.agent, job.target, job.spec, ckpt, job.seed)
         if job.privileged and not callable(getattr(built, "plan_privileged", None)):
-            raise AgentError(f"reference agent {job.agent!r} opted into the privileged channel but has no plan_privileged method.")
+            raise AgentError(
+                f"reference agent {job.agent!r} opted into the privileged channel but has no plan_privileged method."
+            )
         return InProcessPlanner(LoadedAgent(name=job.agent, agent=built, privileged=job.privileged))
-    client = AgentClient(job.agent, job.target, job.spec, job.checkpoint, job.seed, job.limits, job.references,
-                         list(job.command) if job.command else None)
+    client = AgentClient(
+        job.agent,
+        job.target,
+        job.spec,
+        job.checkpoint,
+        job.seed,
+        job.limits,
+        job.references,
+        list(job.command) if job.command else None,
+    )
     return ProcessPlanner(client)
 
 
@@ -163,8 +195,22 @@ def _run_chunk(job: _Job, items: list[tuple[int, int]], planner: Planner | None 
     planner = _planner(job) if planner is None else planner
     env = gymnasium.make(job.spec.env_id, **job.env_kwargs)
     try:
-        return [run_episode(env, planner, job.spec, task, i, s, job.seed, job.replan_every, job.env_kwargs,
-                            job.limits, record_seed=-1 if job.secret else None) for i, s in items]
+        return [
+            run_episode(
+                env,
+                planner,
+                job.spec,
+                task,
+                i,
+                s,
+                job.seed,
+                job.replan_every,
+                job.env_kwargs,
+                job.limits,
+                record_seed=-1 if job.secret else None,
+            )
+            for i, s in items
+        ]
     finally:
         env.close()
         planner.close()
@@ -175,16 +221,23 @@ def _run_remote_chunk(job: _Job, items: list[tuple[int, int]]) -> list[EpisodeRe
     try:
         resolve_spec(job.env_import)
     except InvalidEnvArgument as e:
-        raise InvalidEnvArgument(f"in a Ray worker: {e} An env registered only in the harness's process cannot be "
-                                 "made there: register it on import of a module and score 'module:EnvId'.") from None
+        raise InvalidEnvArgument(
+            f"in a Ray worker: {e} An env registered only in the harness's process cannot be "
+            "made there: register it on import of a module and score 'module:EnvId'."
+        ) from None
     return _run_chunk(job, items)
 
 
 def hardware() -> dict[str, Any]:
     """Where the run happened: platform, python, CPU count, and torch's version and device when the
     harness process imported torch (to read a checkpoint's provenance)."""
-    info: dict[str, Any] = {"platform": platform.platform(), "python": platform.python_version(),
-                            "cpu_count": os.cpu_count(), "torch": None, "torch_device": None}
+    info: dict[str, Any] = {
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "cpu_count": os.cpu_count(),
+        "torch": None,
+        "torch_device": None,
+    }
     if "torch" in sys.modules:
         torch = sys.modules["torch"]
 
@@ -201,9 +254,13 @@ def _check_settings(config: ScoreConfig) -> None:
     if config.executor not in EXECUTORS:
         raise InvalidScoreConfig(f"executor={config.executor!r}: use one of {', '.join(EXECUTORS)}.")
     if config.address is not None and config.executor != "ray":
-        raise InvalidScoreConfig(f"address={config.address!r} is a Ray cluster address: add --executor ray (executor='ray').")
+        raise InvalidScoreConfig(
+            f"address={config.address!r} is a Ray cluster address: add --executor ray (executor='ray')."
+        )
     if config.replan_every is not None and config.replan_every < 1:
-        raise InvalidScoreConfig(f"replan_every={config.replan_every}: re-plan every k >= 1 steps, or leave it unset for open loop.")
+        raise InvalidScoreConfig(
+            f"replan_every={config.replan_every}: re-plan every k >= 1 steps, or leave it unset for open loop."
+        )
     for name in ("plan_timeout_s", "episode_timeout_s", "startup_timeout_s"):
         value = getattr(config, name)
         if value is not None and not value > 0:
@@ -212,8 +269,7 @@ def _check_settings(config: ScoreConfig) -> None:
         raise InvalidScoreConfig(f"agent_memory_mb={config.agent_memory_mb}: give the agent at least 64 MB.")
 
 
-def _episode_seeds(config: ScoreConfig, task: Task, spec_id: str, env_kwargs: dict,
-                   secret: str | None) -> list[int]:
+def _episode_seeds(config: ScoreConfig, task: Task, spec_id: str, env_kwargs: dict, secret: str | None) -> list[int]:
     public = task.public_test_episodes(env_kwargs)
     if secret is not None:
         return secret_episode_seeds(secret, config.episodes, task, spec_id, env_kwargs, public or 0)
@@ -221,10 +277,9 @@ def _episode_seeds(config: ScoreConfig, task: Task, spec_id: str, env_kwargs: di
         raise InvalidScoreConfig(
             f"episodes={config.episodes}, but the public test split of {spec_id} holds {public} distinct episodes "
             f"(episode i uses test map / configuration i % {public}); score at most {public}, pass --allow-repeat to "
-            f"reuse them with other starts, or use --secret-seed for fresh ones.")
+            f"reuse them with other starts, or use --secret-seed for fresh ones."
+        )
     return list(range(config.episodes))
-
-
 
 
 def score(config: ScoreConfig) -> ScoreResult:
@@ -245,8 +300,15 @@ def score(config: ScoreConfig) -> ScoreResult:
     early = None
     if config.isolate and not privileged:
         # Spawned first: the interpreter starts and imports while the harness checks and prepares the run.
-        early = AgentClient(config.agent, target, None, config.checkpoint, config.seed, config.limits,
-                            command=list(config.agent_command) if config.agent_command else None)
+        early = AgentClient(
+            config.agent,
+            target,
+            None,
+            config.checkpoint,
+            config.seed,
+            config.limits,
+            command=list(config.agent_command) if config.agent_command else None,
+        )
         early.spawn()
     try:
         return _score(config, start, env_import, spec, task, target, privileged, early)
@@ -256,8 +318,16 @@ def score(config: ScoreConfig) -> ScoreResult:
         raise
 
 
-def _score(config: ScoreConfig, start: float, env_import: str, spec: gymnasium.envs.registration.EnvSpec,
-           task: Task, target: str, privileged: bool, early: AgentClient | None) -> ScoreResult:
+def _score(
+    config: ScoreConfig,
+    start: float,
+    env_import: str,
+    spec: gymnasium.envs.registration.EnvSpec,
+    task: Task,
+    target: str,
+    privileged: bool,
+    early: AgentClient | None,
+) -> ScoreResult:
     from pomdp_plan_bench.scoring.references import normalized_score
 
     secret = secret_from_env(config.secret_seed)
@@ -275,11 +345,22 @@ def _score(config: ScoreConfig, start: float, env_import: str, spec: gymnasium.e
     seeds = _episode_seeds(config, task, spec.id, env_kwargs, secret)
     agent_spec = make_task_spec(spec.id, scoring)
     references = {role: ref for role in ("context-oracle", "memoryless", "walker") if (ref := task.reference(role))}
-    job = _Job(agent=config.agent, target=target, privileged=privileged, checkpoint=config.checkpoint,
-               seed=config.seed, spec=agent_spec, env_kwargs=env_kwargs, replan_every=config.replan_every,
-               limits=config.limits, references=references,
-               command=tuple(config.agent_command) if config.agent_command else None, isolate=config.isolate,
-               secret=secret is not None, env_import=env_import)
+    job = _Job(
+        agent=config.agent,
+        target=target,
+        privileged=privileged,
+        checkpoint=config.checkpoint,
+        seed=config.seed,
+        spec=agent_spec,
+        env_kwargs=env_kwargs,
+        replan_every=config.replan_every,
+        limits=config.limits,
+        references=references,
+        command=tuple(config.agent_command) if config.agent_command else None,
+        isolate=config.isolate,
+        secret=secret is not None,
+        env_import=env_import,
+    )
     # Fail fast on a bad agent string, factory or checkpoint, before any episode (and learn what the
     # agent declares about re-planning).
     if early is not None:
@@ -319,20 +400,31 @@ def _score(config: ScoreConfig, start: float, env_import: str, spec: gymnasium.e
     primary = summaries[task.primary].mean
     result_kwargs = {k: v for k, v in env_kwargs.items() if k != "expose_state"}
     return ScoreResult(
-        env_id=spec.id, env_version=spec.version, env_kwargs=result_kwargs,
-        task=task.name, primary_metric=task.primary, agent=config.agent, label=config.label,
+        env_id=spec.id,
+        env_version=spec.version,
+        env_kwargs=result_kwargs,
+        task=task.name,
+        primary_metric=task.primary,
+        agent=config.agent,
+        label=config.label,
         checkpoint=str(config.checkpoint) if config.checkpoint else None,
         checkpoint_sha256=file_sha256(config.checkpoint) if config.checkpoint else None,
-        dataset_id=", ".join(dataset_ids) if dataset_ids else None, seed=config.seed,
+        dataset_id=", ".join(dataset_ids) if dataset_ids else None,
+        seed=config.seed,
         episode_seeds=None if secret is not None else seeds,
-        replan_every=job.replan_every, metrics=summaries,
+        replan_every=job.replan_every,
+        metrics=summaries,
         normalized_score=normalized_score(spec.id, primary),
-        episodes=records, failed=sum(r.status != "ok" for r in records),
-        package_version=pomdp_plan_bench.__version__, wall_time_s=round(time.perf_counter() - start, 3),
-        hardware=hardware(), metric_directions={m.name: m.higher_is_better for m in task.metrics},
+        episodes=records,
+        failed=sum(r.status != "ok" for r in records),
+        package_version=pomdp_plan_bench.__version__,
+        wall_time_s=round(time.perf_counter() - start, 3),
+        hardware=hardware(),
+        metric_directions={m.name: m.higher_is_better for m in task.metrics},
         protocol="secret" if secret is not None else "public-test",
         secret_sha256=secret_digest(secret) if secret is not None else None,
-        env_import=env_import if ":" in env_import else None, task_title=task.title or task.name,
+        env_import=env_import if ":" in env_import else None,
+        task_title=task.title or task.name,
         metric_labels={m.name: m.label for m in task.metrics},
         limits=dataclasses.asdict(config.limits) | {"isolated": bool(config.isolate and not privileged)},
     )
@@ -348,4 +440,3 @@ def score_to_file(config: ScoreConfig, out: str | Path | None) -> ScoreResult:
     if out is not None:
         result.write(Path(out))
     return result
-

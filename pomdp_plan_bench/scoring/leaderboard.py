@@ -1,5 +1,6 @@
 """The leaderboard: result JSONs -> a Markdown table (Table 1's layout: method x env x metric), a CSV
 and a matplotlib figure (one panel per env, the primary metric per method)."""
+
 from __future__ import annotations
 
 import csv
@@ -53,15 +54,19 @@ def _recompute(data: dict, path: str | Path) -> dict[str, dict]:
         raise TamperedResult(f"result file {path} has no per-episode records; it cannot be checked.")
     failed = sum(e.get("status") != "ok" for e in episodes)
     if failed != data.get("failed"):
-        raise TamperedResult(f"result file {path} says {data.get('failed')} episodes failed, its records show {failed}.")
+        raise TamperedResult(
+            f"result file {path} says {data.get('failed')} episodes failed, its records show {failed}."
+        )
     out = {}
     for name, stored in data["metrics"].items():
         values = [e["metrics"][name] for e in episodes if name in e.get("metrics", {})]
         s = MetricSummary.of(values)
         mean, stderr = (None if math.isnan(s.mean) else s.mean), (None if math.isnan(s.stderr) else s.stderr)
         if not (_close(mean, stored.get("mean")) and _close(stderr, stored.get("stderr")) and s.n == stored.get("n")):
-            raise TamperedResult(f"result file {path}: its {name!r} summary ({stored}) does not follow from its "
-                                 f"{len(episodes)} per-episode values (mean {mean}, n {s.n}); it was edited.")
+            raise TamperedResult(
+                f"result file {path}: its {name!r} summary ({stored}) does not follow from its "
+                f"{len(episodes)} per-episode values (mean {mean}, n {s.n}); it was edited."
+            )
         out[name] = {"mean": mean, "stderr": stderr, "n": s.n}
     return out
 
@@ -88,8 +93,10 @@ def load_entries(paths: Sequence[str | Path], keep: Sequence[str | Path] | None 
         try:
             spec = resolve_spec(data.get("env_import") or data["env_id"])
         except (gymnasium.error.Error, InvalidEnvArgument) as exc:
-            raise EnvVersionMismatch(f"result {path} was scored on {data['env_id']}, which is not a registered env "
-                                     f"version ({exc}); score the agent again on the current version.") from exc
+            raise EnvVersionMismatch(
+                f"result {path} was scored on {data['env_id']}, which is not a registered env "
+                f"version ({exc}); score the agent again on the current version."
+            ) from exc
         current = spec.id
         for other in found.values():
             check_same_version(current, other.env_id, f"result {other.source}")
@@ -99,11 +106,16 @@ def load_entries(paths: Sequence[str | Path], keep: Sequence[str | Path] | None 
         except InvalidEnvArgument:
             task = None
         if task is not None and data["primary_metric"] != task.primary:
-            raise TamperedResult(f"result file {path} ranks by {data['primary_metric']!r}, but the task of {current} "
-                                 f"ranks by {task.primary!r}.")
-        directions = ({m.name: m.higher_is_better for m in task.metrics} if task is not None
-                      else data.get("metric_directions", {}))
-        labels = ({m.name: m.label for m in task.metrics} if task is not None else data.get("metric_labels", {}))
+            raise TamperedResult(
+                f"result file {path} ranks by {data['primary_metric']!r}, but the task of {current} "
+                f"ranks by {task.primary!r}."
+            )
+        directions = (
+            {m.name: m.higher_is_better for m in task.metrics}
+            if task is not None
+            else data.get("metric_directions", {})
+        )
+        labels = {m.name: m.label for m in task.metrics} if task is not None else data.get("metric_labels", {})
         protocol = data.get("protocol", "public-test") if data["schema"] == SCHEMA else "public-test (v1)"
         if data["schema"] == SCHEMA and data.get("limits", {}).get("isolated") is False and data["agent"] != "oracle":
             protocol += " (in-process)"  # a development run: the agent shared the harness's process
@@ -114,12 +126,21 @@ def load_entries(paths: Sequence[str | Path], keep: Sequence[str | Path] | None 
             method = f"{method} [secret]"
         mean = metrics.get(data["primary_metric"], {}).get("mean")
         normalized = normalized_score(current, mean, data["primary_metric"]) if mean is not None else None
-        entry = Entry(method=method, env_id=current, metrics=metrics, directions=directions,
-                      primary=data["primary_metric"], normalized=normalized, episodes=len(data["episodes"]),
-                      failed=data["failed"], source=str(path), protocol=protocol,
-                      family=task.name if task is not None else data.get("task", current),
-                      title=(task.title if task is not None else data.get("task_title")) or data.get("task", current),
-                      labels=labels)
+        entry = Entry(
+            method=method,
+            env_id=current,
+            metrics=metrics,
+            directions=directions,
+            primary=data["primary_metric"],
+            normalized=normalized,
+            episodes=len(data["episodes"]),
+            failed=data["failed"],
+            source=str(path),
+            protocol=protocol,
+            family=task.name if task is not None else data.get("task", current),
+            title=(task.title if task is not None else data.get("task_title")) or data.get("task", current),
+            labels=labels,
+        )
         key = (method, entry.env_id)
         if key in found:
             earlier = found[key]
@@ -127,7 +148,8 @@ def load_entries(paths: Sequence[str | Path], keep: Sequence[str | Path] | None 
             if mine == theirs:
                 raise LeaderboardError(
                     f"results {earlier.source} and {path} are both {method!r} on {entry.env_id}; give them different "
-                    f"--label values when scoring, or pass --keep FILE to say which one the leaderboard shows.")
+                    f"--label values when scoring, or pass --keep FILE to say which one the leaderboard shows."
+                )
             if theirs:
                 continue
         found[key] = entry
@@ -196,10 +218,12 @@ def to_markdown(entries: list[Entry]) -> str:
                     out.append("| " + " | ".join([f"`{method}`"] + cells) + " |")
             out.append("")
     out.append("### Normalized score\n")
-    out.append("100 × (score − random) / (oracle − random) on each env's primary metric "
-               "(Return, pair identification accuracy, Success), recomputed from the per-episode values; episodes "
-               "scored in brackets, failed episodes and the test protocol marked (public: test seeds 0..n-1; "
-               "secret: hidden seeds; v1: a file written before results carried a digest).\n")
+    out.append(
+        "100 × (score − random) / (oracle − random) on each env's primary metric "
+        "(Return, pair identification accuracy, Success), recomputed from the per-episode values; episodes "
+        "scored in brackets, failed episodes and the test protocol marked (public: test seeds 0..n-1; "
+        "secret: hidden seeds; v1: a file written before results carried a digest).\n"
+    )
     out.append("| Method | " + " | ".join(envs) + " |")
     out.append("|" + "|".join(["---"] + ["---:"] * len(envs)) + "|")
     for method in methods:
@@ -210,8 +234,11 @@ def to_markdown(entries: list[Entry]) -> str:
                 cells.append("–")
                 continue
             norm = "–" if e.normalized is None else f"{round(e.normalized, 1) + 0.0:.1f}"  # + 0.0: no "-0.0"
-            proto = (e.protocol.replace("public-test", "public").replace(" (v1)", ", v1")
-                     .replace(" (in-process)", ", in-process"))
+            proto = (
+                e.protocol.replace("public-test", "public")
+                .replace(" (v1)", ", v1")
+                .replace(" (in-process)", ", in-process")
+            )
             cells.append(f"{norm} ({e.episodes}, {proto}{f', {e.failed} failed' if e.failed else ''})")
         out.append("| " + " | ".join([f"`{method}`"] + cells) + " |")
     out.append("")
@@ -229,8 +256,18 @@ def to_csv(entries: list[Entry]) -> str:
                 if e.method != method or e.env_id != env_id:
                     continue
                 for name, s in e.metrics.items():
-                    writer.writerow([method, env_id, name, s.get("mean"), s.get("stderr"), s.get("n"),
-                                     e.directions.get(name, True), "" if e.normalized is None else e.normalized])
+                    writer.writerow(
+                        [
+                            method,
+                            env_id,
+                            name,
+                            s.get("mean"),
+                            s.get("stderr"),
+                            s.get("n"),
+                            e.directions.get(name, True),
+                            "" if e.normalized is None else e.normalized,
+                        ]
+                    )
     return buf.getvalue()
 
 
@@ -262,8 +299,11 @@ def to_figure(entries: list[Entry], path: str | Path) -> Path:
             ax.text(max(m + e, 0) + 0.02 * span, i, mean_se(s["mean"], s["stderr"]), va="center", fontsize=9)
         ax.set_xlim(min(0.0, min(means)) * 1.1, span * 1.45)
         up = index[(present[0], env_id)].directions.get(primary, True)
-        ax.set_title(f"{env_id}: {_label(entries, env_id, primary)} ({'higher' if up else 'lower'} is better)",
-                     fontsize=11, loc="left")
+        ax.set_title(
+            f"{env_id}: {_label(entries, env_id, primary)} ({'higher' if up else 'lower'} is better)",
+            fontsize=11,
+            loc="left",
+        )
         ax.tick_params(axis="x", labelsize=9)
     fig.tight_layout()
     path = Path(path)
@@ -281,17 +321,26 @@ def _write(path: Path, text: str) -> None:
     atomic_write_text(path, text)
 
 
-def write_leaderboard(results: Sequence[str | Path], markdown: str | Path | None = None, csv_path: str | Path | None = None,
-                      figure: str | Path | None = None, title: str = "Leaderboard",
-                      keep: Sequence[str | Path] | None = None) -> str:
+def write_leaderboard(
+    results: Sequence[str | Path],
+    markdown: str | Path | None = None,
+    csv_path: str | Path | None = None,
+    figure: str | Path | None = None,
+    title: str = "Leaderboard",
+    keep: Sequence[str | Path] | None = None,
+) -> str:
     """Aggregate `results` and write whichever outputs are given; return the Markdown."""
     entries = load_entries(results, keep)
     if not entries:
-        raise LeaderboardError("leaderboard: no result files given; pass the JSON files `pomdp-bench score --out` wrote.")
+        raise LeaderboardError(
+            "leaderboard: no result files given; pass the JSON files `pomdp-bench score --out` wrote."
+        )
     md = to_markdown(entries)
     if markdown is not None:
-        intro = (f"# {title}\n\nGenerated by `pomdp-bench leaderboard` from {len(entries)} result file(s); "
-                 f"each cell is mean ± standard error over the test episodes.\n\n")
+        intro = (
+            f"# {title}\n\nGenerated by `pomdp-bench leaderboard` from {len(entries)} result file(s); "
+            f"each cell is mean ± standard error over the test episodes.\n\n"
+        )
         rel = os.path.relpath(Path(figure), Path(markdown).parent) if figure is not None else None
         fig_line = f"![leaderboard]({rel})\n\n" if rel is not None else ""
         _write(Path(markdown), intro + fig_line + md)

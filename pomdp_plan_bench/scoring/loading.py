@@ -1,4 +1,5 @@
 """Resolve an agent string (a reference name or "module:factory") into a ready agent."""
+
 from __future__ import annotations
 
 import importlib
@@ -37,8 +38,10 @@ def resolve_agent(agent: str, task: Task | None = None) -> tuple[str, bool]:
         target = task.reference(agent) if task is not None else None
         if target is None:
             family = task.name if task is not None else "unknown"
-            raise AgentError(f"agent {agent!r} has no planner for task family {family!r}; its task spec declares "
-                             f"none (Task.{agent.replace('-', '_')}).")
+            raise AgentError(
+                f"agent {agent!r} has no planner for task family {family!r}; its task spec declares "
+                f"none (Task.{agent.replace('-', '_')})."
+            )
         return target, ref.privileged
     if ":" in agent:
         return agent, False  # user agents never get the privileged channel
@@ -54,7 +57,9 @@ def check_checkpoint(agent: str, checkpoint: str | Path | None) -> Path | None:
         return None
     ckpt = Path(checkpoint)
     if not ckpt.is_file():
-        raise AgentError(f"agent {agent!r}: checkpoint {ckpt} does not exist or is not a file; pass the path of a checkpoint file.")
+        raise AgentError(
+            f"agent {agent!r}: checkpoint {ckpt} does not exist or is not a file; pass the path of a checkpoint file."
+        )
     return ckpt
 
 
@@ -84,7 +89,9 @@ def load_agent(agent: str, task: TaskSpec, checkpoint: str | Path | None, seed: 
     target, privileged = resolve_agent(agent, task_for(task.env_id))
     built = build_agent(agent, target, task, check_checkpoint(agent, checkpoint), seed)
     if privileged and not callable(getattr(built, "plan_privileged", None)):
-        raise AgentError(f"reference agent {agent!r} opted into the privileged channel but has no plan_privileged method.")
+        raise AgentError(
+            f"reference agent {agent!r} opted into the privileged channel but has no plan_privileged method."
+        )
     return LoadedAgent(name=agent, agent=built, privileged=privileged)
 
 
@@ -95,14 +102,18 @@ def _import_factory(agent: str, target: str):
     try:
         module = importlib.import_module(module_name)
     except Exception as e:
-        raise AgentError(f"agent {agent!r}: module {module_name!r} does not import ({type(e).__name__}: {e}); "
-                         f"check the spelling and that the package is installed or on PYTHONPATH.") from e
+        raise AgentError(
+            f"agent {agent!r}: module {module_name!r} does not import ({type(e).__name__}: {e}); "
+            f"check the spelling and that the package is installed or on PYTHONPATH."
+        ) from e
     factory: Any = module
     for part in attr.split("."):
         factory = getattr(factory, part, None)
         if factory is None:
-            raise AgentError(f"agent {agent!r}: module {module_name!r} has no attribute {attr!r}; "
-                             f"name a factory function factory(task, checkpoint, seed) -> Agent.")
+            raise AgentError(
+                f"agent {agent!r}: module {module_name!r} has no attribute {attr!r}; "
+                f"name a factory function factory(task, checkpoint, seed) -> Agent."
+            )
     if not callable(factory):
         raise AgentError(f"agent {agent!r}: {target} is a {type(factory).__name__}, not a callable factory.")
     return factory

@@ -7,6 +7,7 @@ hidden state or the registry; every array it gets is a read-only copy. It answer
 :class:`Plan`, which :func:`validate_plan` checks. See docs/agent_protocol.md for a worked example
 and the message format.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -79,8 +80,7 @@ class Agent(Protocol):
 class PrivilegedAgent(Agent, Protocol):
     """A reference agent that opted into the privileged channel (see :class:`Privileged`)."""
 
-    def plan_privileged(self, context: Context, observation: Any, goal: Any | None,
-                        privileged: Privileged) -> Plan:
+    def plan_privileged(self, context: Context, observation: Any, goal: Any | None, privileged: Privileged) -> Plan:
         """Return the plan, reading the hidden state in `privileged`."""
 
 
@@ -121,12 +121,16 @@ def validate_plan(plan: Any, task: TaskSpec, agent: str) -> Plan:
     want_shape = tuple(space.shape or ())
     if actions.ndim != 1 + len(want_shape) or tuple(actions.shape[1:]) != want_shape or len(actions) == 0:
         expected = "(H,)" if not want_shape else f"(H, {', '.join(map(str, want_shape))})"
-        raise AgentError(f"{where}: plan actions have shape {actions.shape}, expected {expected} "
-                         f"with H >= 1 (H = {task.horizon} for the full horizon).")
+        raise AgentError(
+            f"{where}: plan actions have shape {actions.shape}, expected {expected} "
+            f"with H >= 1 (H = {task.horizon} for the full horizon)."
+        )
     if isinstance(space, gymnasium.spaces.Discrete):
         if not np.issubdtype(actions.dtype, np.integer):
-            raise AgentError(f"{where}: plan actions have dtype {actions.dtype}, expected an integer dtype for {space}; "
-                             f"use np.asarray(actions, dtype=np.int64).")
+            raise AgentError(
+                f"{where}: plan actions have dtype {actions.dtype}, expected an integer dtype for {space}; "
+                f"use np.asarray(actions, dtype=np.int64)."
+            )
         low, high = int(space.start), int(space.start + space.n - 1)
         bad = (actions < low) | (actions > high)
         if bad.any():
@@ -134,21 +138,29 @@ def validate_plan(plan: Any, task: TaskSpec, agent: str) -> Plan:
             raise AgentError(f"{where}: plan action {k} is {actions[k]}, outside {space} (expected {low}..{high}).")
     elif isinstance(space, gymnasium.spaces.Box):
         if not np.issubdtype(actions.dtype, np.floating):
-            raise AgentError(f"{where}: plan actions have dtype {actions.dtype}, expected a floating dtype for {space}.")
+            raise AgentError(
+                f"{where}: plan actions have dtype {actions.dtype}, expected a floating dtype for {space}."
+            )
         bad_steps = ~np.isfinite(actions).reshape(len(actions), -1).all(axis=1)
         if bad_steps.any():
-            raise AgentError(f"{where}: plan action {int(np.argmax(bad_steps))} is NaN or infinite; every action must be finite.")
+            raise AgentError(
+                f"{where}: plan action {int(np.argmax(bad_steps))} is NaN or infinite; every action must be finite."
+            )
         out = ((actions < space.low) | (actions > space.high)).reshape(len(actions), -1).any(axis=1)
         if out.any():
             k = int(np.argmax(out))
-            raise AgentError(f"{where}: plan action {k} = {actions[k]} lies outside the action space "
-                             f"[{space.low.min()}, {space.high.max()}]; clip it.")
+            raise AgentError(
+                f"{where}: plan action {k} = {actions[k]} lies outside the action space "
+                f"[{space.low.min()}, {space.high.max()}]; clip it."
+            )
     if plan.observations is not None:
         _validate_predicted(plan.observations, task, len(actions), where)
     # Copies: the harness scores the plan after the agent has run on, and must not see it change.
     predicted = plan.observations
     if predicted is not None:
-        predicted = {k: np.array(v) for k, v in predicted.items()} if isinstance(predicted, dict) else np.array(predicted)
+        predicted = (
+            {k: np.array(v) for k, v in predicted.items()} if isinstance(predicted, dict) else np.array(predicted)
+        )
     return Plan(actions=np.array(actions), observations=predicted)
 
 
@@ -159,11 +171,15 @@ def _validate_predicted(observations: Any, task: TaskSpec, horizon: int, where: 
     pairs = []
     if isinstance(space, gymnasium.spaces.Dict):
         if not isinstance(observations, dict) or not observations:
-            raise AgentError(f"{where}: plan observations must be a dict of (H, ...) arrays with keys from "
-                             f"{list(space.spaces)}, got {type(observations).__name__}.")
+            raise AgentError(
+                f"{where}: plan observations must be a dict of (H, ...) arrays with keys from "
+                f"{list(space.spaces)}, got {type(observations).__name__}."
+            )
         for key, value in observations.items():
             if key not in space.spaces:
-                raise AgentError(f"{where}: plan observations have key {key!r}; the observation space has {list(space.spaces)}.")
+                raise AgentError(
+                    f"{where}: plan observations have key {key!r}; the observation space has {list(space.spaces)}."
+                )
             pairs.append((key, value, space.spaces[key]))
     else:
         pairs.append(("observations", observations, space))
@@ -182,7 +198,8 @@ def declared_replan_every(value: Any, agent: str) -> int | None:
     if value is None:
         return None
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise AgentError(f"agent {agent!r} declares replan_every={value!r}; declare an int >= 1 (1: closed loop) "
-                         "or None (open loop).")
+        raise AgentError(
+            f"agent {agent!r} declares replan_every={value!r}; declare an int >= 1 (1: closed loop) "
+            "or None (open loop)."
+        )
     return int(value)
-

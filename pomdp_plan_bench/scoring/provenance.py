@@ -5,6 +5,7 @@ names the card it was trained on. ``score`` reads it (and any ``--dataset-id``),
 no card describes, one collected on the split scoring evaluates (:class:`SplitLeak`), and one made
 for another env id than the one scored.
 """
+
 from __future__ import annotations
 
 import zipfile
@@ -55,8 +56,9 @@ def _find_card(name: str, cards: list[CardSplit]) -> CardSplit | None:
     return next((c for c in cards if name in (c.dataset_id, c.path.stem)), None)
 
 
-def check_provenance(env_id: str, dataset_ids: list[str], cards_dir: str | Path | None = None,
-                     allow_other_env: bool = False) -> list[str]:
+def check_provenance(
+    env_id: str, dataset_ids: list[str], cards_dir: str | Path | None = None, allow_other_env: bool = False
+) -> list[str]:
     """Check every training dataset named (by the checkpoint or --dataset-id); return their dataset ids.
 
     Raises DatasetCardError for a name no card has, SplitLeak for a test dataset, EnvVersionMismatch
@@ -71,8 +73,10 @@ def check_provenance(env_id: str, dataset_ids: list[str], cards_dir: str | Path 
     for name in dict.fromkeys(dataset_ids):
         card = _find_card(name, cards)
         if card is None:
-            raise DatasetCardError(f"dataset {name!r} has no card in {folder}; pass a dataset id or card name that "
-                                   f"`pomdp-bench datasets list` shows (the training data must be known to be checked).")
+            raise DatasetCardError(
+                f"dataset {name!r} has no card in {folder}; pass a dataset id or card name that "
+                f"`pomdp-bench datasets list` shows (the training data must be known to be checked)."
+            )
         check_test_split_unused(env_id, name, folder)
         check_dataset_version(env_id, name, folder)
         try:
@@ -80,7 +84,9 @@ def check_provenance(env_id: str, dataset_ids: list[str], cards_dir: str | Path 
         except Exception:  # noqa: BLE001 (a card of an env not registered here)
             trained_on = card.env_id
         if trained_on != env_id and not allow_other_env:
-            raise AgentError(f"the agent was trained on {name!r}, a dataset of {card.env_id}, but is scored on {env_id}; "
-                             f"score it on {card.env_id}, or pass --allow-other-env if the transfer is intended.")
+            raise AgentError(
+                f"the agent was trained on {name!r}, a dataset of {card.env_id}, but is scored on {env_id}; "
+                f"score it on {card.env_id}, or pass --allow-other-env if the transfer is intended."
+            )
         ids.append(card.dataset_id)
     return ids

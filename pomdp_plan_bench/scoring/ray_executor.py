@@ -10,6 +10,7 @@ A local Ray that the run starts (no `--address`, no session of the caller's) is 
 is: `ray.shutdown()` when it ends, and when the scoring process is killed (SIGKILL included) a
 watchdog process (`ray_reaper`) kills what Ray itself would leave running for a minute.
 """
+
 from __future__ import annotations
 
 import os
@@ -32,7 +33,9 @@ def import_ray() -> ModuleType:
     try:
         import ray
     except ImportError:
-        raise ExecutorError(f"--executor ray needs Ray, which does not import here; install it with {RAY_INSTALL}.") from None
+        raise ExecutorError(
+            f"--executor ray needs Ray, which does not import here; install it with {RAY_INSTALL}."
+        ) from None
     return ray
 
 
@@ -49,9 +52,13 @@ class LocalRayReaper:
             return
         spare = ",".join(map(str, sorted(ray_reaper.children(os.getpid()))))  # this process's own, not Ray's
         # Its own session: a Ctrl-C or hang-up sent to the terminal's process group does not end it first.
-        self._proc = subprocess.Popen([sys.executable, "-I", ray_reaper.__file__, str(os.getpid()), spare],
-                                      stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                      start_new_session=True)
+        self._proc = subprocess.Popen(
+            [sys.executable, "-I", ray_reaper.__file__, str(os.getpid()), spare],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )
 
     def stop(self, kill: bool = False, timeout_s: float = 30.0) -> None:
         """Let the watchdog go, after `ray.shutdown()`; with `kill`, have it kill the local Ray's
@@ -106,8 +113,10 @@ def check_reachable(address: str) -> None:
     try:
         socket.create_connection((host, int(port)), timeout=5).close()
     except OSError as e:
-        raise ExecutorError(f"no Ray cluster answers at --address {address} ({e.strerror or e}); start one there with "
-                            "`ray start --head --port PORT`, or pass the address it printed.") from None
+        raise ExecutorError(
+            f"no Ray cluster answers at --address {address} ({e.strerror or e}); start one there with "
+            "`ray start --head --port PORT`, or pass the address it printed."
+        ) from None
 
 
 def _task(fn: Callable[[Any, list], list], job: Any, items: list, paths: Sequence[str]) -> list:
@@ -144,8 +153,9 @@ def run_on_ray(fn: Callable[[Any, list], list], job: Any, chunks: list[list], ad
                 raise cause from e
             raise ExecutorError(f"a Ray task scoring episodes failed: {_first_line(e)}") from None
         except ray.exceptions.RayError as e:  # the worker or its node died, the task was cancelled...
-            raise ExecutorError(f"a Ray task scoring episodes was lost ({type(e).__name__}: {_first_line(e)}); "
-                                "run the command again.") from None
+            raise ExecutorError(
+                f"a Ray task scoring episodes was lost ({type(e).__name__}: {_first_line(e)}); run the command again."
+            ) from None
     except BaseException:
         for ref in refs:  # on a shared cluster the other chunks would run on for nothing
             try:

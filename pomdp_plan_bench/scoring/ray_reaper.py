@@ -17,6 +17,7 @@ after a failed ``ray.init``, wants the remains gone), and the watchdog SIGKILLs 
 none is left. A process's identity is its pid and its start time, so a reused pid is never hit.
 Linux only (it reads ``/proc``); it imports only the standard library and runs with ``-I``.
 """
+
 from __future__ import annotations
 
 import os
@@ -40,7 +41,7 @@ def processes() -> dict[int, tuple[int, int]]:
                 stat = f.read()
         except OSError:  # it just ended
             continue
-        fields = stat[stat.rindex(b")") + 2:].split()  # after "pid (comm) ": state, ppid, ...
+        fields = stat[stat.rindex(b")") + 2 :].split()  # after "pid (comm) ": state, ppid, ...
         if fields[0] != b"Z":  # a zombie is dead already
             table[int(name)] = (int(fields[1]), int(fields[19]))
     return table

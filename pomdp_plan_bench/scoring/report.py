@@ -1,4 +1,5 @@
 """The terminal summary of a scoring run."""
+
 from __future__ import annotations
 
 from collections import Counter

@@ -6,6 +6,7 @@ the env spec and kwargs, the protocol and the package version. With ``POMDP_BENC
 ``signature`` is an HMAC-SHA256 of the same bytes under that key: a digest shows an edit made
 without recomputing it, a signature also one made by someone without the key.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -122,14 +123,18 @@ def check_seal(data: dict, path: str | Path) -> None:
     """Raise TamperedResult if a v2 result's digest (or, with the key set, its signature) is wrong."""
     raw = _canonical(data)
     if data.get("digest") != hashlib.sha256(raw).hexdigest():
-        raise TamperedResult(f"result file {path} was edited after `pomdp-bench score` wrote it (its digest does not "
-                             f"match its contents); score the agent again instead of editing the file.")
+        raise TamperedResult(
+            f"result file {path} was edited after `pomdp-bench score` wrote it (its digest does not "
+            f"match its contents); score the agent again instead of editing the file."
+        )
     key = os.environ.get(KEY_ENV)
     if key:
         want = hmac.new(key.encode(), raw, hashlib.sha256).hexdigest()
         if not isinstance(data.get("signature"), str) or not hmac.compare_digest(data["signature"], want):
-            raise TamperedResult(f"result file {path} is not signed with this leaderboard's {KEY_ENV}; only results "
-                                 f"scored with the key set are accepted.")
+            raise TamperedResult(
+                f"result file {path} is not signed with this leaderboard's {KEY_ENV}; only results "
+                f"scored with the key set are accepted."
+            )
 
 
 def _finite(value: Any) -> Any:
@@ -150,11 +155,17 @@ def load_result(path: str | Path) -> dict:
     try:
         data = json.loads(path.read_text())
     except FileNotFoundError:
-        raise DataSourceError(f"result file {path} does not exist; write one with `pomdp-bench score ENV --agent A --out {path}`.") from None
+        raise DataSourceError(
+            f"result file {path} does not exist; write one with `pomdp-bench score ENV --agent A --out {path}`."
+        ) from None
     except json.JSONDecodeError as e:
-        raise DataSourceError(f"result file {path} is not JSON ({e}); expected the output of `pomdp-bench score`.") from None
+        raise DataSourceError(
+            f"result file {path} is not JSON ({e}); expected the output of `pomdp-bench score`."
+        ) from None
     if not isinstance(data, dict) or data.get("schema") not in (SCHEMA, SCHEMA_V1):
-        raise DataSourceError(f"result file {path} has schema {data.get('schema') if isinstance(data, dict) else None!r}, expected {SCHEMA!r}; it was not written by `pomdp-bench score`.")
+        raise DataSourceError(
+            f"result file {path} has schema {data.get('schema') if isinstance(data, dict) else None!r}, expected {SCHEMA!r}; it was not written by `pomdp-bench score`."
+        )
     if data["schema"] == SCHEMA:
         check_seal(data, path)
     return data

@@ -7,6 +7,7 @@ test maps; SMNIST and BlindColorMatching: their test split, other seeds) and rej
 is not disjoint from train and validation (the mazes: a wall layout of a train, validation or
 public test map). The result records only the sha256 of S, never S or the seeds.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -38,8 +39,9 @@ def _uses_held_out(task: Task) -> bool:
     return type(task).held_out is not Task.held_out
 
 
-def secret_episode_seeds(secret: str, episodes: int, task: Task, env_id: str, env_kwargs: dict,
-                         public: int) -> list[int]:
+def secret_episode_seeds(
+    secret: str, episodes: int, task: Task, env_id: str, env_kwargs: dict, public: int
+) -> list[int]:
     """`episodes` reset seeds from the secret stream, each held out from train and validation."""
     if not secret:
         raise InvalidScoreConfig("--secret-seed is empty; pass a long random string (e.g. `openssl rand -hex 16`).")
@@ -60,8 +62,10 @@ def secret_episode_seeds(secret: str, episodes: int, task: Task, env_id: str, en
                     if not task.held_out(check, seed):
                         rejects += 1
                         if rejects > _MAX_REJECTS * episodes:
-                            raise InvalidScoreConfig(f"{env_id}: the task rejected {rejects} secret episodes as not held "
-                                                     f"out; its held_out check cannot be met.")
+                            raise InvalidScoreConfig(
+                                f"{env_id}: the task rejected {rejects} secret episodes as not held "
+                                f"out; its held_out check cannot be met."
+                            )
                         continue
                 seeds.append(seed)
                 if len(seeds) == episodes:

@@ -1,4 +1,5 @@
 """The check, at score time, that no training dataset was collected on the split scoring uses."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -38,9 +39,15 @@ def read_card_splits(directory: Path) -> list[CardSplit]:
     for path in sorted(directory.glob("*.toml")):
         raw = read_card_toml(path)
         kwargs = raw.get("env_kwargs", {}) if isinstance(raw.get("env_kwargs", {}), dict) else {}
-        out.append(CardSplit(path=path, dataset_id=str(raw.get("dataset_id", path.stem)),
-                             env_id=str(raw.get("env_id", "")), role=str(raw.get("split", "")),
-                             collected_on=kwargs.get("split")))
+        out.append(
+            CardSplit(
+                path=path,
+                dataset_id=str(raw.get("dataset_id", path.stem)),
+                env_id=str(raw.get("env_id", "")),
+                role=str(raw.get("split", "")),
+                collected_on=kwargs.get("split"),
+            )
+        )
     return out
 
 
@@ -69,8 +76,10 @@ def check_test_split_unused(env_id: str, dataset_id: str | None = None, director
         if not (named or _same_env(card.env_id, env_id)):
             continue
         if named and card.role == SCORE_SPLIT:
-            raise SplitLeak(f"--dataset-id {dataset_id!r} names the test dataset {card.path}; a model scored on the "
-                            f"test split must be trained on a 'train' dataset.")
+            raise SplitLeak(
+                f"--dataset-id {dataset_id!r} names the test dataset {card.path}; a model scored on the "
+                f"test split must be trained on a 'train' dataset."
+            )
         if card.collected_on == SCORE_SPLIT and (card.role != SCORE_SPLIT or named):
             raise SplitLeak(
                 f"dataset card {card.path} ({card.dataset_id}, role {card.role!r}) collects {card.env_id} on "

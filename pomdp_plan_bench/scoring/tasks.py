@@ -11,6 +11,7 @@ family's context-oracle and memoryless planners, how many distinct test episodes
 holds and how secret test episodes are drawn. Every metric declares the value a *failed* episode
 scores, its worst value, so failures lower the mean instead of vanishing from it.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -76,8 +77,10 @@ class Task:
         """The number of plan steps H the env allows before it truncates (default: max_episode_steps)."""
         steps = env.spec.max_episode_steps if env.spec is not None else None
         if steps is None:
-            raise InvalidEnvArgument(f"task {self.name!r}: {env.spec.id if env.spec else env} declares no plan "
-                                     f"horizon; override Task.plan_horizon or register it with max_episode_steps.")
+            raise InvalidEnvArgument(
+                f"task {self.name!r}: {env.spec.id if env.spec else env} declares no plan "
+                f"horizon; override Task.plan_horizon or register it with max_episode_steps."
+            )
         return int(steps)
 
     def episode_metrics(self, trace: EpisodeTrace) -> dict[str, float]:
@@ -110,8 +113,7 @@ class Task:
 
     def reference(self, role: str) -> str | None:
         """The family's "module:factory" of a reference planner role, or None."""
-        return {"context-oracle": self.context_oracle, "memoryless": self.memoryless,
-                "walker": self.walker}.get(role)
+        return {"context-oracle": self.context_oracle, "memoryless": self.memoryless, "walker": self.walker}.get(role)
 
 
 TaskSource = Task | Callable[[dict], Task] | str
@@ -131,8 +133,10 @@ def resolve_spec(env_id: str) -> gymnasium.envs.registration.EnvSpec:
     try:
         return gymnasium.spec(name)
     except gymnasium.error.Error as e:
-        raise InvalidEnvArgument(f"env id {env_id!r} is not registered ({e}); `pomdp-bench list` prints the "
-                                 f"suite's ids, and a plug-in's are 'module:EnvId'.") from e
+        raise InvalidEnvArgument(
+            f"env id {env_id!r} is not registered ({e}); `pomdp-bench list` prints the "
+            f"suite's ids, and a plug-in's are 'module:EnvId'."
+        ) from e
 
 
 def register_task(env_id: str, task: TaskSource) -> None:

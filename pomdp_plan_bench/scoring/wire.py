@@ -6,6 +6,7 @@ dtypes of kinds bool, int, uint and float only). Spaces are ``{"type": "Discrete
 ``{"type": "Box", "low", "high", "dtype"}`` or ``{"type": "Dict", "spaces": {...}}``. The messages
 are listed in docs/agent_protocol.md.
 """
+
 from __future__ import annotations
 
 import base64
@@ -35,8 +36,11 @@ def encode(value: Any) -> Any:
         if arr.dtype.kind not in _KINDS:
             raise WireError(f"cannot send an array of dtype {arr.dtype}; use bool, int, uint or float.")
         arr = arr.astype(arr.dtype.newbyteorder("<"), copy=False)
-        return {"__ndarray__": base64.b64encode(arr.tobytes()).decode("ascii"), "dtype": arr.dtype.str,
-                "shape": list(arr.shape)}
+        return {
+            "__ndarray__": base64.b64encode(arr.tobytes()).decode("ascii"),
+            "dtype": arr.dtype.str,
+            "shape": list(arr.shape),
+        }
     if isinstance(value, dict):
         return {str(k): encode(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
@@ -108,18 +112,29 @@ def decode_space(data: dict) -> gymnasium.Space:
 
 def encode_task(task: TaskSpec, references: dict[str, str] | None = None) -> dict:
     """The task spec an agent process gets (plus the family's reference planners, by name)."""
-    return {"env_id": task.env_id, "env_kwargs": encode(task.env_kwargs), "family": task.family,
-            "observation_space": encode_space(task.observation_space),
-            "action_space": encode_space(task.action_space), "horizon": int(task.horizon),
-            "has_goal": bool(task.has_goal), "references": dict(references or {})}
+    return {
+        "env_id": task.env_id,
+        "env_kwargs": encode(task.env_kwargs),
+        "family": task.family,
+        "observation_space": encode_space(task.observation_space),
+        "action_space": encode_space(task.action_space),
+        "horizon": int(task.horizon),
+        "has_goal": bool(task.has_goal),
+        "references": dict(references or {}),
+    }
 
 
 def decode_task(data: dict) -> TaskSpec:
     """The inverse of :func:`encode_task` (the references are not part of the TaskSpec)."""
-    return TaskSpec(env_id=str(data["env_id"]), env_kwargs=decode(data.get("env_kwargs", {})),
-                    observation_space=decode_space(data["observation_space"]),
-                    action_space=decode_space(data["action_space"]), horizon=int(data["horizon"]),
-                    has_goal=bool(data["has_goal"]), family=str(data.get("family", "generic")))
+    return TaskSpec(
+        env_id=str(data["env_id"]),
+        env_kwargs=decode(data.get("env_kwargs", {})),
+        observation_space=decode_space(data["observation_space"]),
+        action_space=decode_space(data["action_space"]),
+        horizon=int(data["horizon"]),
+        has_goal=bool(data["has_goal"]),
+        family=str(data.get("family", "generic")),
+    )
 
 
 def encode_plan(plan: Plan) -> dict:
@@ -147,5 +162,8 @@ def encode_request(context: Context, observation: Any, goal: Any) -> dict:
 def decode_request(message: dict) -> tuple[Context, Any, Any]:
     """(context, observation, goal) of a plan request."""
     ctx = message["context"]
-    return (Context(observations=decode(ctx["observations"]), actions=decode(ctx["actions"])),
-            decode(message["observation"]), decode(message.get("goal")))
+    return (
+        Context(observations=decode(ctx["observations"]), actions=decode(ctx["actions"])),
+        decode(message["observation"]),
+        decode(message.get("goal")),
+    )

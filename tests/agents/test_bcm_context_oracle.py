@@ -37,8 +37,15 @@ def test_scored_through_the_harness_it_beats_memoryless_and_never_sees_the_env(m
     real_plan = BCMContextOracle.plan
 
     def spy(self, context, observation, goal):
-        calls.append((type(context), observation, goal, context.observations.flags.writeable,
-                      [type(v) for v in vars(self).values()]))
+        calls.append(
+            (
+                type(context),
+                observation,
+                goal,
+                context.observations.flags.writeable,
+                [type(v) for v in vars(self).values()],
+            )
+        )
         return real_plan(self, context, observation, goal)
 
     monkeypatch.setattr(BCMContextOracle, "plan", spy)

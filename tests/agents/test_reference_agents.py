@@ -18,7 +18,9 @@ def _score(env_id, agent, n, **kw):
     return score(ScoreConfig(env_id=env_id, agent=agent, episodes=n, **kw))
 
 
-@pytest.mark.parametrize("env_id, n", [(MAZE, 40), ("MemoryMaze2D-15x15-v0", 5), ("MemoryMaze2D-9x9-LongHorizon-v0", 5)])
+@pytest.mark.parametrize(
+    "env_id, n", [(MAZE, 40), ("MemoryMaze2D-15x15-v0", 5), ("MemoryMaze2D-9x9-LongHorizon-v0", 5)]
+)
 def test_oracle_reaches_every_maze_goal(env_id, n):
     result = _score(env_id, "oracle", n)
     assert result.failed == 0

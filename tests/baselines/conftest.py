@@ -3,6 +3,7 @@
 The models here are tiny; on a shared 2-core machine torch's thread pool then spends more time
 spinning against other processes than computing (steps measured 50x slower under load).
 """
+
 import pytest
 import torch
 

@@ -1,4 +1,5 @@
 """`python -m pomdiffuser.train`, except that rank 1 dies (FAULT=die) or stalls (FAULT=stall) at its second step."""
+
 import os
 import sys
 import time

@@ -1,4 +1,5 @@
 """A training checkpoint loads as a scoring agent; a model overfit on one maze plans paths that reach the goal."""
+
 from __future__ import annotations
 
 import sys
@@ -78,13 +79,15 @@ def test_a_model_overfit_on_one_window_plans_a_path_that_reaches_the_goal(tmp_pa
     # The denoiser must be wider than the 54-dim plan step, or it cannot even represent the noise.
     cfg = tiny_config(tmp_path, kind="null").with_overrides(
         data={"horizon": 8, "context_length": 4},
-        model={"planner_args": {"d_model": 64, "num_layers": 1, "num_heads": 4}, "diffusion": {"num_steps": 20}})
+        model={"planner_args": {"d_model": 64, "num_layers": 1, "num_heads": 4}, "diffusion": {"num_steps": 20}},
+    )
     data = load_training_data(cfg.data)
     ds = WindowDataset(data.arrays, 4, 8, 1, seed=0, goal="dataset")
     episode, p, k = _reaching_window(ds.sampler, 8, data.layout)
     batch = ds.sampler.gather(np.full(8, episode), np.full(8, p))
-    model = build_model(cfg.model, data.layout.obs_dim, data.action, data.layout.goal_dim, 8,
-                        static_columns=data.layout.static_columns)
+    model = build_model(
+        cfg.model, data.layout.obs_dim, data.action, data.layout.goal_dim, 8, static_columns=data.layout.static_columns
+    )
     model.set_normalizer(torch.from_numpy(data.obs_mean), torch.from_numpy(data.obs_std), min_std=cfg.data.min_std)
     model.set_goal_normalizer(*(torch.from_numpy(a) for a in data.goal_stats(cfg.data.min_std)))
     tb = to_torch(batch)
@@ -99,20 +102,21 @@ def test_a_model_overfit_on_one_window_plans_a_path_that_reaches_the_goal(tmp_pa
     # view was copied instead of diffused (then 0-2 of 8 plans reached the goal, now 6-7 of 8; measured).
     plan = model.plan_batch(tb, method="ddpm", generator=torch.Generator().manual_seed(0))
     goal_view = data.layout.columns("goal")
-    torch.testing.assert_close(plan.obs[:, :, goal_view], tb.plan_obs[:, :1, goal_view].expand(-1, 8, -1), atol=1e-3, rtol=0)
+    torch.testing.assert_close(
+        plan.obs[:, :, goal_view], tb.plan_obs[:, :1, goal_view].expand(-1, 8, -1), atol=1e-3, rtol=0
+    )
     card = data.card
     reached = []
     for i in range(len(plan.actions)):
         # Replay the episode up to the plan start in a twin of the collection env, then play the plan.
         env = gymnasium.make(card.env_id, **{**card.env_kwargs, "mode": "explore"})
         env.reset(seed=card.episode_seed(episode))
-        for a in data.arrays.actions[data.arrays.act_offsets[episode]:][:p]:
+        for a in data.arrays.actions[data.arrays.act_offsets[episode] :][:p]:
             env.step(int(a))
         rewards = [env.step(int(a))[1] for a in plan.actions[i, :k].numpy()]
         env.close()
         reached.append(rewards[-1] == 1.0)
     assert sum(reached) >= 5, f"{sum(reached)} of 8 plans reach the goal at step {k}: {plan.actions[:, :k].tolist()}"
-
 
 
 def test_an_older_checkpoint_gets_its_goal_statistics_from_beside_the_weights(tmp_path, checkpoint):

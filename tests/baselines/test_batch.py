@@ -1,4 +1,5 @@
 """WindowBatch -> torch, and the memory sequence layout."""
+
 import numpy as np
 import pytest
 import torch
@@ -11,13 +12,20 @@ from pomdp_plan_bench.errors import InvalidBatch
 def window_batch(discrete: bool = True, mask: np.ndarray | None = None) -> WindowBatch:
     rng = np.random.default_rng(0)
     b, l, h, d = 2, 4, 3, 5
-    acts = (lambda n: rng.integers(0, 4, (b, n))) if discrete else (lambda n: rng.normal(size=(b, n, 2)).astype(np.float32))
+    acts = (
+        (lambda n: rng.integers(0, 4, (b, n)))
+        if discrete
+        else (lambda n: rng.normal(size=(b, n, 2)).astype(np.float32))
+    )
     if mask is None:
         mask = np.array([[False, True, True, True], [True] * 4])
     return WindowBatch(
-        context_obs=rng.normal(size=(b, l, d)).astype(np.float32), context_actions=acts(l),
-        plan_obs=rng.normal(size=(b, h, d)).astype(np.float32), plan_actions=acts(h),
-        goal=np.zeros((b, 0), np.float32), mask=mask,
+        context_obs=rng.normal(size=(b, l, d)).astype(np.float32),
+        context_actions=acts(l),
+        plan_obs=rng.normal(size=(b, h, d)).astype(np.float32),
+        plan_actions=acts(h),
+        goal=np.zeros((b, 0), np.float32),
+        mask=mask,
     )
 
 

@@ -1,4 +1,5 @@
 """The hand-written scheduler against closed forms: cosine ᾱ, DDPM posterior, DDIM, q_sample statistics."""
+
 import math
 
 import pytest
@@ -35,8 +36,10 @@ def test_ddim_eta_one_is_the_ddpm_posterior():
         torch.testing.assert_close(mean_ddim, mean_ddpm, atol=1e-5, rtol=1e-5)
         noise = torch.randn_like(x)
         torch.testing.assert_close(
-            d.ddim_step(eps, x, k, k - 1, noise, eta=1.0) - mean_ddim, d.posterior_variance[k].sqrt() * noise,
-            atol=1e-5, rtol=1e-5,
+            d.ddim_step(eps, x, k, k - 1, noise, eta=1.0) - mean_ddim,
+            d.posterior_variance[k].sqrt() * noise,
+            atol=1e-5,
+            rtol=1e-5,
         )
 
 
@@ -91,7 +94,9 @@ def test_inpainting_keeps_known_values():
     mask = torch.zeros(2, 5, dtype=torch.bool)
     mask[:, 0] = True
     values = torch.randn(2, 5, 3)
-    x = d.sample(eps_fn, (2, 5, 3), device="cpu", steps=5, known=(mask, values), generator=torch.Generator().manual_seed(0))
+    x = d.sample(
+        eps_fn, (2, 5, 3), device="cpu", steps=5, known=(mask, values), generator=torch.Generator().manual_seed(0)
+    )
     torch.testing.assert_close(x[:, 0], values[:, 0])
 
 
@@ -110,9 +115,11 @@ def test_timesteps_and_bad_options():
 
 def point_oracle(d: GaussianDiffusion, point: torch.Tensor):
     """The exact ε of a data distribution that is the single point `point`: ε = (x_k - sqrt(ᾱ_k) x_0) / sqrt(1 - ᾱ_k)."""
+
     def eps(x, k):
         ac = d.alphas_cumprod[k].reshape(-1, *([1] * (x.dim() - 1)))
         return (x - ac.sqrt() * point) / (1 - ac).sqrt()
+
     return eps
 
 
@@ -124,8 +131,15 @@ def test_sampling_with_the_exact_eps_of_a_point_returns_that_point(schedule, met
     d = GaussianDiffusion(DiffusionConfig(num_steps=50, schedule=schedule, clip_sample=5.0))
     point = (torch.rand(1, 6, 3, generator=torch.Generator().manual_seed(0)) * 2 - 1) * 2  # inside the clip
     for eta in (0.0, 1.0):
-        x = d.sample(point_oracle(d, point), (4, 6, 3), device="cpu", method=method, steps=steps, eta=eta,
-                     generator=torch.Generator().manual_seed(1))
+        x = d.sample(
+            point_oracle(d, point),
+            (4, 6, 3),
+            device="cpu",
+            method=method,
+            steps=steps,
+            eta=eta,
+            generator=torch.Generator().manual_seed(1),
+        )
         torch.testing.assert_close(x, point.expand(4, 6, 3), atol=1e-4, rtol=0)
 
 
@@ -137,8 +151,15 @@ def test_inpainted_steps_are_the_given_values_and_the_rest_follows_the_oracle():
     mask[1, 3] = True
     values = torch.randn(3, 5, 2, generator=torch.Generator().manual_seed(2)) * 3  # not the point: kept anyway
     for method, steps in (("ddpm", None), ("ddpm", 5), ("ddim", 4)):
-        x = d.sample(point_oracle(d, point), (3, 5, 2), device="cpu", method=method, steps=steps, known=(mask, values),
-                     generator=torch.Generator().manual_seed(3))
+        x = d.sample(
+            point_oracle(d, point),
+            (3, 5, 2),
+            device="cpu",
+            method=method,
+            steps=steps,
+            known=(mask, values),
+            generator=torch.Generator().manual_seed(3),
+        )
         assert torch.equal(x[mask], values[mask]), method
         torch.testing.assert_close(x[~mask], point.expand(3, 5, 2)[~mask], atol=1e-4, rtol=0)
 
@@ -148,18 +169,27 @@ def test_x0_range_bounds_every_estimate_and_so_the_sample():
     point = torch.tensor([[[0.5, -3.0, 4.0]]]).expand(1, 4, 3)
     low, high = torch.tensor([-1.0, -1.0, -1.0]), torch.tensor([1.0, 1.0, 2.0])
     for method, steps in (("ddpm", None), ("ddim", 5)):
-        x = d.sample(point_oracle(d, point), (2, 4, 3), device="cpu", method=method, steps=steps, x0_range=(low, high),
-                     generator=torch.Generator().manual_seed(0))
+        x = d.sample(
+            point_oracle(d, point),
+            (2, 4, 3),
+            device="cpu",
+            method=method,
+            steps=steps,
+            x0_range=(low, high),
+            generator=torch.Generator().manual_seed(0),
+        )
         # the last step returns x̂_0 itself, which the range clamps: the in-range value is kept exactly
         torch.testing.assert_close(x, torch.tensor([0.5, -1.0, 2.0]).expand(2, 4, 3), atol=1e-5, rtol=0)
 
 
 def exact_output(d: GaussianDiffusion, point: torch.Tensor):
     """The exact network output, under d's objective, for a data distribution that is the single point `point`."""
+
     def out(x, k):
         ac = d.alphas_cumprod[k].reshape(-1, *([1] * (x.dim() - 1)))
         eps = (x - ac.sqrt() * point) / (1 - ac).sqrt()
         return d.target(point.expand_as(x), k, eps)
+
     return out
 
 
@@ -182,8 +212,15 @@ def test_sampling_with_the_exact_output_of_a_point_returns_that_point_for_x0_and
     d = GaussianDiffusion(DiffusionConfig(num_steps=50, objective=objective, clip_sample=5.0))
     point = (torch.rand(1, 6, 3, generator=torch.Generator().manual_seed(0)) * 2 - 1) * 2
     for eta in (0.0, 1.0):
-        x = d.sample(exact_output(d, point), (4, 6, 3), device="cpu", method=method, steps=steps, eta=eta,
-                     generator=torch.Generator().manual_seed(1))
+        x = d.sample(
+            exact_output(d, point),
+            (4, 6, 3),
+            device="cpu",
+            method=method,
+            steps=steps,
+            eta=eta,
+            generator=torch.Generator().manual_seed(1),
+        )
         torch.testing.assert_close(x, point.expand(4, 6, 3), atol=1e-4, rtol=0)
 
 
@@ -197,8 +234,9 @@ def test_ddpm_and_ddim_read_the_same_x0_from_one_output_whatever_the_objective()
             x0 = d.predict_x0(x, kk, out)
             zero = torch.zeros_like(x)
             # DDIM with η = 1 over one step is the DDPM posterior: both built on the same x̂_0
-            torch.testing.assert_close(d.ddim_step(out, x, k, k - 1, zero, eta=1.0), d.ddpm_step(out, x, k, zero),
-                                       atol=1e-4, rtol=1e-4)
+            torch.testing.assert_close(
+                d.ddim_step(out, x, k, k - 1, zero, eta=1.0), d.ddpm_step(out, x, k, zero), atol=1e-4, rtol=1e-4
+            )
             torch.testing.assert_close(d.posterior(x0, x, kk)[0], d.ddpm_step(out, x, k, zero), atol=1e-5, rtol=1e-5)
 
 

@@ -4,6 +4,7 @@ Two ranks of batch B/2 each compute the step one process computes with `micro_ba
 the same window streams: DDP averages the two gradients, the process accumulates them. They agree
 up to the order of float additions; the tolerance below (1e-5) is 30x what was measured (3e-7).
 """
+
 from __future__ import annotations
 
 import csv
@@ -91,7 +92,9 @@ def test_a_two_rank_checkpoint_loads_and_resumes_in_one_process(runs, tmp_path):
 def test_resuming_with_another_number_of_streams_names_the_fix(runs, tmp_path):
     out = tmp_path / "other"
     shutil.copytree(runs["two_at_2"], out)
-    with pytest.raises(DistributedTrainingError, match=r"2 rank\(s\) x 1 micro-batch\(es\) = 2 window streams.*--nproc"):
+    with pytest.raises(
+        DistributedTrainingError, match=r"2 rank\(s\) x 1 micro-batch\(es\) = 2 window streams.*--nproc"
+    ):
         train(tiny_config(out, steps=STEPS), progress=False)
 
 
@@ -101,8 +104,11 @@ def test_a_rank_that_dies_or_stalls_fails_the_run(runs, tmp_path, monkeypatch, f
     script = Path(__file__).with_name("ddp_faulty_rank.py")
     # a stalled rank holds the others in an all-reduce until the collective timeout (3 s here)
     config = tmp_path / "tiny.toml"
-    config.write_text(TINY_TOML.format(kind="pomdiffuser", memory="ssm", steps=STEPS, out=str(tmp_path / "out"))
-                      .replace("[train]\n", "[train]\ndist_timeout_minutes = 0.05\n"))
+    config.write_text(
+        TINY_TOML.format(kind="pomdiffuser", memory="ssm", steps=STEPS, out=str(tmp_path / "out")).replace(
+            "[train]\n", "[train]\ndist_timeout_minutes = 0.05\n"
+        )
+    )
     t0 = time.perf_counter()
     with pytest.raises(DistributedTrainingError, match="failed .torchrun exit code"):
         launch(config, 2, ["--quiet"], timeout_s=240, entry=[str(script)])
@@ -112,8 +118,9 @@ def test_a_rank_that_dies_or_stalls_fails_the_run(runs, tmp_path, monkeypatch, f
 def test_rank_options_round_trip_through_the_rank_parser():
     from pomdiffuser.train import overrides, parser
 
-    tr = overrides(out="runs/x", steps=5, minutes=1.5, device="cpu", seed=3, micro_batches=2, precision="bf16",
-                   compile=False)
+    tr = overrides(
+        out="runs/x", steps=5, minutes=1.5, device="cpu", seed=3, micro_batches=2, precision="bf16", compile=False
+    )
     a = parser().parse_args(["cfg.toml", *rank_options(tr)])
     assert overrides(a.out, a.steps, a.minutes, a.device, a.seed, a.micro_batches, a.precision, a.compile) == tr
 

@@ -3,6 +3,7 @@
 None of these needs a GPU: each path either runs on CPU (bf16 autocast, the memory map) or is
 selected by a function of the device that the tests call with a CUDA device object.
 """
+
 from __future__ import annotations
 
 import os
@@ -113,9 +114,26 @@ def test_the_auto_scan_is_mamba_on_cuda_where_it_imports(monkeypatch):
 def test_the_gpu_check_runs_on_cpu_in_tiny_mode(tmp_path):
     env = {**os.environ, "MINARI_DATASETS_PATH": str(tmp_path / "minari"), "POMDP_BENCH_CACHE": str(tmp_path / "cache")}
     report = tmp_path / "gpu.jsonl"
-    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "gpu_check.py"), "--tiny", "--steps", "4",
-                          "--variants", "fp32", "bf16", "--ddp", "off", "--report", str(report)],
-                         capture_output=True, text=True, timeout=300, env=env)
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "benchmarks" / "gpu_check.py"),
+            "--tiny",
+            "--steps",
+            "4",
+            "--variants",
+            "fp32",
+            "bf16",
+            "--ddp",
+            "off",
+            "--report",
+            str(report),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     lines = report.read_text().splitlines()
     assert len(lines) == 2 and "steps/s" in out.stdout and "scan=fused" in out.stdout

@@ -1,4 +1,5 @@
 """The x0 objective learns to plan real maze windows: overfit on 8, its plans reach the goal in the true maze."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -27,7 +28,9 @@ def overfit_config(tmp_path, objective: str):
     cfg = tiny_config(tmp_path / objective, kind="null")
     data = dataclasses.replace(cfg.data, horizon=H, stop_at_goal=True, plan_starts="new_goal", plan_reaches_goal=True)
     diffusion = {"num_steps": 50, "objective": objective}
-    model = dataclasses.replace(cfg.model, diffusion=diffusion, planner_args={"d_model": 64, "num_layers": 2, "num_heads": 4})
+    model = dataclasses.replace(
+        cfg.model, diffusion=diffusion, planner_args={"d_model": 64, "num_layers": 2, "num_heads": 4}
+    )
     return dataclasses.replace(cfg, data=data, model=model)
 
 
@@ -48,8 +51,17 @@ def test_x0_overfits_8_maze_windows_until_every_plan_reaches_its_goal(tmp_path, 
     torch.manual_seed(0)
     cfg = overfit_config(tmp_path, "x0")
     data = load_training_data(cfg.data)
-    sampler = WindowDataset(data.arrays, cfg.data.context_length, H, 8, seed=0, goal="dataset", stop_at_goal=True,
-                            plan_starts="new_goal", plan_reaches_goal=True).sampler
+    sampler = WindowDataset(
+        data.arrays,
+        cfg.data.context_length,
+        H,
+        8,
+        seed=0,
+        goal="dataset",
+        stop_at_goal=True,
+        plan_starts="new_goal",
+        plan_reaches_goal=True,
+    ).sampler
     episode, p = sampler.window_starts(8)
     batch = to_torch(sampler.gather(episode, p))
     model = model_for_data(cfg.model, cfg.data, data)

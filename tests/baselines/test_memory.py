@@ -1,4 +1,5 @@
 """Every memory encoder: shapes, causality, left padding that changes nothing, O(1) belief updates."""
+
 import pytest
 import torch
 
@@ -32,7 +33,9 @@ def build(kind: str, discrete: bool = True):
 def inputs(action: ActionSpec, b: int = 3, l: int = 20, seed: int = 0):
     g = torch.Generator().manual_seed(seed)
     obs = torch.randn(b, l, D, generator=g)
-    acts = torch.randint(0, action.n, (b, l), generator=g) if action.discrete else torch.randn(b, l, action.n, generator=g)
+    acts = (
+        torch.randint(0, action.n, (b, l), generator=g) if action.discrete else torch.randn(b, l, action.n, generator=g)
+    )
     return obs, acts, torch.ones(b, l, dtype=torch.bool)
 
 
@@ -59,11 +62,13 @@ def test_causal_outputs_ignore_later_inputs(kind, padded):
     out, _ = mem.sequence(obs, acts, mask)
     t = 11
     obs2, acts2 = obs.clone(), acts.clone()
-    obs2[:, t + 1:] += 3.0
-    acts2[:, t + 1:] = (acts2[:, t + 1:] + 1) % action.n
+    obs2[:, t + 1 :] += 3.0
+    acts2[:, t + 1 :] = (acts2[:, t + 1 :] + 1) % action.n
     out2, _ = mem.sequence(obs2, acts2, mask)
-    torch.testing.assert_close(out2[:, : t + 1][mask[:, : t + 1]], out[:, : t + 1][mask[:, : t + 1]], atol=1e-5, rtol=1e-5)
-    assert (out2[:, t + 1:] - out[:, t + 1:]).abs().max() > 1e-3  # and they do read the inputs
+    torch.testing.assert_close(
+        out2[:, : t + 1][mask[:, : t + 1]], out[:, : t + 1][mask[:, : t + 1]], atol=1e-5, rtol=1e-5
+    )
+    assert (out2[:, t + 1 :] - out[:, t + 1 :]).abs().max() > 1e-3  # and they do read the inputs
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -180,7 +185,9 @@ def test_an_ssm_memory_with_odometry_carries_the_position_in_its_state():
     mem = SSMMemory(D, ActionSpec(True, 4), cfg).eval()
     obs, acts, mask = inputs(ActionSpec(True, 4), b=2, l=15)
     full, last = mem.sequence(obs, acts, mask)
-    expected_last = torch.tensor(moves, dtype=torch.float32)[acts[:, 1:]].sum(1)  # acts[:, t] moves into step t; step 0 has none
+    expected_last = torch.tensor(moves, dtype=torch.float32)[acts[:, 1:]].sum(
+        1
+    )  # acts[:, t] moves into step t; step 0 has none
     torch.testing.assert_close(last.position, expected_last)
     tok, state = mem.prefill(obs[:, :9], acts[:, :9], mask[:, :9])
     for t in range(9, 15):
@@ -230,7 +237,9 @@ def test_an_ssm_map_files_each_step_under_its_position_and_steps_like_one_pass()
     # cell tokens carry their offset from the present: moving the agent changes them
     other = acts.clone()
     other[:, -1] = (acts[:, -1] + 1) % 4
-    assert not torch.allclose(mem(obs, other, mask).tokens[:, 1:][full.mask[:, 1:]], full.tokens[:, 1:][full.mask[:, 1:]])
+    assert not torch.allclose(
+        mem(obs, other, mask).tokens[:, 1:][full.mask[:, 1:]], full.tokens[:, 1:][full.mask[:, 1:]]
+    )
     with pytest.raises(InvalidModelConfig, match="map_size needs odometry"):
         SSMMemoryConfig(map_size=7)
     with pytest.raises(InvalidModelConfig, match="4,096"):

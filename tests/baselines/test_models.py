@@ -1,4 +1,5 @@
 """The planners end to end on tiny synthetic data: losses fall, plans follow the memory, checkpoints round-trip."""
+
 import dataclasses
 
 import pytest
@@ -35,12 +36,20 @@ SMALL_PLANNER = TransformerDenoiserConfig(d_model=32, num_layers=2, num_heads=4)
 
 def random_batch(b=4, discrete=True, seed=0, pad=2) -> TorchBatch:
     g = torch.Generator().manual_seed(seed)
-    acts = (lambda n: torch.randint(0, 4, (b, n), generator=g)) if discrete else (lambda n: torch.randn(b, n, 2, generator=g))
+    acts = (
+        (lambda n: torch.randint(0, 4, (b, n), generator=g))
+        if discrete
+        else (lambda n: torch.randn(b, n, 2, generator=g))
+    )
     mask = torch.ones(b, L, dtype=torch.bool)
     mask[0, :pad] = False
     return TorchBatch(
-        torch.randn(b, L, D, generator=g), acts(L), torch.randn(b, H, D, generator=g), acts(H),
-        torch.randn(b, G, generator=g), mask,
+        torch.randn(b, L, D, generator=g),
+        acts(L),
+        torch.randn(b, H, D, generator=g),
+        acts(H),
+        torch.randn(b, G, generator=g),
+        mask,
     )
 
 
@@ -56,7 +65,11 @@ def cue_batch(repeat: int = 16) -> TorchBatch:
     acts = torch.tensor([0, 1])[:, None].expand(2, H)
     rep = lambda x: x.repeat(repeat, *([1] * (x.dim() - 1)))
     return TorchBatch(
-        rep(ctx), rep(torch.zeros(2, L, dtype=torch.long)), rep(plan), rep(acts), rep(torch.zeros(2, G)),
+        rep(ctx),
+        rep(torch.zeros(2, L, dtype=torch.long)),
+        rep(plan),
+        rep(acts),
+        rep(torch.zeros(2, G)),
         rep(torch.ones(2, L, dtype=torch.bool)),
     )
 
@@ -64,8 +77,16 @@ def cue_batch(repeat: int = 16) -> TorchBatch:
 def pomdiffuser_config(memory, planner=SMALL_PLANNER, discrete=True, **kw) -> POMDiffuserConfig:
     action = ActionSpec(True, 4) if discrete else ActionSpec(False, 2)
     return POMDiffuserConfig(
-        obs_dim=D, action=action, horizon=H, goal_dim=G, memory=memory, planner=planner,
-        diffusion=DiffusionConfig(num_steps=20), inverse_dynamics=SMALL_ID, token_dim=16, **kw,
+        obs_dim=D,
+        action=action,
+        horizon=H,
+        goal_dim=G,
+        memory=memory,
+        planner=planner,
+        diffusion=DiffusionConfig(num_steps=20),
+        inverse_dynamics=SMALL_ID,
+        token_dim=16,
+        **kw,
     )
 
 
@@ -79,13 +100,19 @@ MEMORIES = {
 def all_models(discrete: bool = True):
     action = ActionSpec(True, 4) if discrete else ActionSpec(False, 2)
     models = {f"pomdiffuser-{k}": POMDiffuser(pomdiffuser_config(m, discrete=discrete)) for k, m in MEMORIES.items()}
-    models["pomdiffuser-unet"] = POMDiffuser(pomdiffuser_config(MEMORIES["ssm"], UNet1DConfig(dim=8, dim_mults=(1, 2)), discrete))
+    models["pomdiffuser-unet"] = POMDiffuser(
+        pomdiffuser_config(MEMORIES["ssm"], UNet1DConfig(dim=8, dim_mults=(1, 2)), discrete)
+    )
     models["latent"] = POMDiffuser(
-        pomdiffuser_config(MEMORIES["ssm"], discrete=discrete, autoencoder=AutoencoderConfig(hidden=16, latent_dim=4, num_down=1))
+        pomdiffuser_config(
+            MEMORIES["ssm"], discrete=discrete, autoencoder=AutoencoderConfig(hidden=16, latent_dim=4, num_down=1)
+        )
     )
     models["null"] = NullDiffuser(pomdiffuser_config(MEMORIES["ssm"], discrete=discrete))
     models["homogeneous"] = HomogeneousDiffuser(
-        HomogeneousDiffuserConfig(D, action, H, goal_dim=G, d_model=16, num_heads=2, diffusion=DiffusionConfig(20), inverse_dynamics=SMALL_ID)
+        HomogeneousDiffuserConfig(
+            D, action, H, goal_dim=G, d_model=16, num_heads=2, diffusion=DiffusionConfig(20), inverse_dynamics=SMALL_ID
+        )
     )
     models["autoregressive"] = AutoregressiveTransformer(
         AutoregressiveConfig(D, action, H, goal_dim=G, d_model=16, num_heads=2, inverse_dynamics=SMALL_ID)
@@ -182,7 +209,9 @@ OVERFIT_MEMORIES = {**MEMORIES, "ssm": SSMMemoryConfig(d_model=16, num_layers=2,
 def test_pomdiffuser_overfits_plans_that_need_memory(memory):
     torch.manual_seed(0)
     cfg = dataclasses.replace(
-        pomdiffuser_config(OVERFIT_MEMORIES[memory]), goal_dim=0, diffusion=DiffusionConfig(num_steps=20, clip_sample=2.0)
+        pomdiffuser_config(OVERFIT_MEMORIES[memory]),
+        goal_dim=0,
+        diffusion=DiffusionConfig(num_steps=20, clip_sample=2.0),
     )
     model = POMDiffuser(cfg)
     batch = cue_batch(16)
@@ -247,12 +276,22 @@ def test_loss_terms_are_reproducible_under_a_generator():
 
 def test_a_denoiser_narrower_than_the_plan_step_is_refused():
     with pytest.raises(InvalidModelConfig, match="narrower than the plan step"):
-        POMDiffuser(dataclasses.replace(pomdiffuser_config(MEMORIES["ssm"]), obs_dim=40, planner=TransformerDenoiserConfig(d_model=32)))
+        POMDiffuser(
+            dataclasses.replace(
+                pomdiffuser_config(MEMORIES["ssm"]), obs_dim=40, planner=TransformerDenoiserConfig(d_model=32)
+            )
+        )
     with pytest.raises(InvalidModelConfig, match="divisible"):
         POMDiffuser(pomdiffuser_config(MEMORIES["ssm"], planner=TransformerDenoiserConfig(d_model=30, num_heads=4)))
     # static columns are not planned, so they do not count against the width
-    POMDiffuser(dataclasses.replace(pomdiffuser_config(MEMORIES["ssm"]), obs_dim=40, static_columns=tuple(range(10)),
-                                    planner=TransformerDenoiserConfig(d_model=32)))
+    POMDiffuser(
+        dataclasses.replace(
+            pomdiffuser_config(MEMORIES["ssm"]),
+            obs_dim=40,
+            static_columns=tuple(range(10)),
+            planner=TransformerDenoiserConfig(d_model=32),
+        )
+    )
 
 
 def test_static_columns_are_copied_from_the_current_observation_not_diffused():
@@ -262,9 +301,14 @@ def test_static_columns_are_copied_from_the_current_observation_not_diffused():
     model.set_normalizer(torch.tensor([1.0, 50.0, -2.0]), torch.tensor([2.0, 30.0, 0.5]))
     assert model.plan_dim == 2
     g = torch.Generator().manual_seed(0)
-    batch = TorchBatch(torch.randn(4, L, 3, generator=g), torch.zeros(4, L, dtype=torch.long),
-                       torch.randn(4, H, 3, generator=g) * 30 + 50, torch.zeros(4, H, dtype=torch.long),
-                       torch.randn(4, G, generator=g), torch.ones(4, L, dtype=torch.bool))
+    batch = TorchBatch(
+        torch.randn(4, L, 3, generator=g),
+        torch.zeros(4, L, dtype=torch.long),
+        torch.randn(4, H, 3, generator=g) * 30 + 50,
+        torch.zeros(4, H, dtype=torch.long),
+        torch.randn(4, G, generator=g),
+        torch.ones(4, L, dtype=torch.bool),
+    )
     assert torch.isfinite(model.loss(batch))
     plan = model.plan_batch(batch, method="ddpm", generator=torch.Generator().manual_seed(0))
     current = batch.plan_obs[:, 0]
@@ -278,14 +322,28 @@ def test_static_columns_are_copied_from_the_current_observation_not_diffused():
 
 def test_the_homogeneous_diffuser_copies_static_columns_and_keeps_them_out_of_the_loss():
     torch.manual_seed(0)
-    cfg = HomogeneousDiffuserConfig(3, ActionSpec(True, 4), H, goal_dim=G, d_model=16, num_heads=2,
-                                    diffusion=DiffusionConfig(20), inverse_dynamics=None, static_columns=(1,))
+    cfg = HomogeneousDiffuserConfig(
+        3,
+        ActionSpec(True, 4),
+        H,
+        goal_dim=G,
+        d_model=16,
+        num_heads=2,
+        diffusion=DiffusionConfig(20),
+        inverse_dynamics=None,
+        static_columns=(1,),
+    )
     model = HomogeneousDiffuser(cfg).eval()
     model.set_normalizer(torch.tensor([1.0, 50.0, -2.0]), torch.tensor([2.0, 30.0, 0.5]))
     g = torch.Generator().manual_seed(0)
-    batch = TorchBatch(torch.randn(4, L, 3, generator=g), torch.zeros(4, L, dtype=torch.long),
-                       torch.randn(4, H, 3, generator=g) * 30 + 50, torch.zeros(4, H, dtype=torch.long),
-                       torch.randn(4, G, generator=g), torch.ones(4, L, dtype=torch.bool))
+    batch = TorchBatch(
+        torch.randn(4, L, 3, generator=g),
+        torch.zeros(4, L, dtype=torch.long),
+        torch.randn(4, H, 3, generator=g) * 30 + 50,
+        torch.zeros(4, H, dtype=torch.long),
+        torch.randn(4, G, generator=g),
+        torch.ones(4, L, dtype=torch.bool),
+    )
     current = batch.plan_obs[:, 0]
     plan = model.plan_batch(batch, method="ddpm", generator=torch.Generator().manual_seed(0))
     torch.testing.assert_close(plan.obs[:, :, 1], current[:, None, 1].expand(4, H), atol=1e-4, rtol=0)
@@ -294,8 +352,10 @@ def test_the_homogeneous_diffuser_copies_static_columns_and_keeps_them_out_of_th
     junk = batch.plan_obs.clone()
     junk[:, 1:, 1] += 1000.0
     gen = lambda: torch.Generator().manual_seed(1)
-    torch.testing.assert_close(model.loss_terms(batch, gen())["diffusion"],
-                               model.loss_terms(dataclasses.replace(batch, plan_obs=junk), gen())["diffusion"])
+    torch.testing.assert_close(
+        model.loss_terms(batch, gen())["diffusion"],
+        model.loss_terms(dataclasses.replace(batch, plan_obs=junk), gen())["diffusion"],
+    )
     with pytest.raises(InvalidModelConfig, match="static_columns"):
         HomogeneousDiffuser(dataclasses.replace(cfg, static_columns=(0, 1, 2)))
 
@@ -332,8 +392,11 @@ def goal_batch(repeat: int = 8) -> TorchBatch:
     plan = torch.stack([steps * torch.tensor([1.0, 0.0]), steps * torch.tensor([0.0, 1.0])])
     rep = lambda x: x.repeat(repeat, *([1] * (x.dim() - 1)))
     return TorchBatch(
-        rep(torch.zeros(2, L, D)), rep(torch.zeros(2, L, dtype=torch.long)), rep(plan),
-        rep(torch.tensor([0, 1])[:, None].expand(2, H)), rep(torch.eye(2) * torch.tensor([40.0, 7.0]) + 3.0),
+        rep(torch.zeros(2, L, D)),
+        rep(torch.zeros(2, L, dtype=torch.long)),
+        rep(plan),
+        rep(torch.tensor([0, 1])[:, None].expand(2, H)),
+        rep(torch.eye(2) * torch.tensor([40.0, 7.0]) + 3.0),
         rep(torch.ones(2, L, dtype=torch.bool)),
     )
 
@@ -393,17 +456,33 @@ def test_goal_inpainting_fixes_the_last_plan_step_and_keeps_it_out_of_the_loss()
     # D = 4: columns 0-1 are what is seen (the maze's view), 2-3 the goal key (static); on the goal
     # cell the seen columns equal the goal vector
     torch.manual_seed(0)
-    cfg = POMDiffuserConfig(obs_dim=4, action=ActionSpec(True, 4), horizon=H, goal_dim=2, memory=None, planner=SMALL_PLANNER,
-                            diffusion=DiffusionConfig(num_steps=20, objective="x0"), inverse_dynamics=None, token_dim=16,
-                            static_columns=(2, 3), goal_inpaint_columns=(0, 1))
+    cfg = POMDiffuserConfig(
+        obs_dim=4,
+        action=ActionSpec(True, 4),
+        horizon=H,
+        goal_dim=2,
+        memory=None,
+        planner=SMALL_PLANNER,
+        diffusion=DiffusionConfig(num_steps=20, objective="x0"),
+        inverse_dynamics=None,
+        token_dim=16,
+        static_columns=(2, 3),
+        goal_inpaint_columns=(0, 1),
+    )
     model = NullDiffuser(cfg).eval()
     model.set_normalizer(torch.tensor([1.0, -1.0, 0.0, 0.0]), torch.tensor([2.0, 0.5, 1.0, 1.0]))
     g = torch.Generator().manual_seed(0)
     plan_obs = torch.randn(4, H, 4, generator=g)
     goal = torch.randn(4, 2, generator=g)
     plan_obs[:, :, 2:] = goal[:, None]
-    batch = TorchBatch(torch.zeros(4, L, 4), torch.zeros(4, L, dtype=torch.long), plan_obs,
-                       torch.zeros(4, H, dtype=torch.long), goal, torch.ones(4, L, dtype=torch.bool))
+    batch = TorchBatch(
+        torch.zeros(4, L, 4),
+        torch.zeros(4, L, dtype=torch.long),
+        plan_obs,
+        torch.zeros(4, H, dtype=torch.long),
+        goal,
+        torch.ones(4, L, dtype=torch.bool),
+    )
     for method in ("ddim", "ddpm"):
         plan = model.plan_batch(batch, method=method, steps=5, generator=torch.Generator().manual_seed(0))
         torch.testing.assert_close(plan.obs[:, -1, :2], goal, atol=1e-5, rtol=0)
@@ -411,8 +490,10 @@ def test_goal_inpainting_fixes_the_last_plan_step_and_keeps_it_out_of_the_loss()
     junk = plan_obs.clone()
     junk[:, -1, :2] += 100.0  # the inpainted entries are not fit
     gen = lambda: torch.Generator().manual_seed(1)
-    torch.testing.assert_close(model.loss_terms(batch, gen())["diffusion"],
-                               model.loss_terms(dataclasses.replace(batch, plan_obs=junk), gen())["diffusion"])
+    torch.testing.assert_close(
+        model.loss_terms(batch, gen())["diffusion"],
+        model.loss_terms(dataclasses.replace(batch, plan_obs=junk), gen())["diffusion"],
+    )
     with pytest.raises(InvalidModelConfig, match="goal_inpaint_columns"):
         NullDiffuser(dataclasses.replace(cfg, goal_inpaint_columns=(2, 3)))  # static columns are not planned
     with pytest.raises(InvalidModelConfig, match="needs the goal"):
@@ -421,8 +502,11 @@ def test_goal_inpainting_fixes_the_last_plan_step_and_keeps_it_out_of_the_loss()
 
 def test_the_x0_objective_overfits_plans_that_need_memory():
     torch.manual_seed(0)
-    cfg = dataclasses.replace(pomdiffuser_config(OVERFIT_MEMORIES["transformer"]), goal_dim=0,
-                              diffusion=DiffusionConfig(num_steps=20, clip_sample=2.0, objective="x0"))
+    cfg = dataclasses.replace(
+        pomdiffuser_config(OVERFIT_MEMORIES["transformer"]),
+        goal_dim=0,
+        diffusion=DiffusionConfig(num_steps=20, clip_sample=2.0, objective="x0"),
+    )
     model = POMDiffuser(cfg)
     batch = cue_batch(16)
     train(model, batch, 300, lr=1e-2)
@@ -447,9 +531,13 @@ def test_the_belief_loss_trains_the_memory_to_tell_what_was_seen_where():
     pos = torch.cat([torch.zeros(8, 1, 2, dtype=torch.long), step.cumsum(1)], dim=1) + L
     seen = world[pos[..., 0], pos[..., 1]]  # (8, L + 2, D)
     base = random_batch(b=8)
-    batch = dataclasses.replace(base, context_obs=seen[:, :L], context_actions=acts[:, :L],
-                                plan_obs=torch.cat([seen[:, L:L + 1], base.plan_obs[:, 1:]], dim=1),
-                                mask=torch.ones(8, L, dtype=torch.bool))
+    batch = dataclasses.replace(
+        base,
+        context_obs=seen[:, :L],
+        context_actions=acts[:, :L],
+        plan_obs=torch.cat([seen[:, L : L + 1], base.plan_obs[:, 1:]], dim=1),
+        mask=torch.ones(8, L, dtype=torch.bool),
+    )
     terms = model.loss_terms(batch, generator=torch.Generator().manual_seed(0))
     assert set(terms) == {"diffusion", "inverse_dynamics", "belief"} and torch.isfinite(terms["belief"])
     # its gradient reaches the memory, and training on it lowers it
@@ -480,8 +568,10 @@ def test_belief_tokens_hand_the_planner_the_belief_read_at_every_offset_nearby()
     tokens = model.encode_memory(batch.context_obs, batch.context_actions, batch.mask, batch.plan_obs[:, 0])
     cond = model.with_goal(tokens, batch.goal)
     assert cond.tokens.shape[1] == tokens.tokens.shape[1] + 25 + 1  # 5 x 5 offsets, then the goal token
-    torch.testing.assert_close(cond.tokens[:, tokens.tokens.shape[1]:-1],
-                               model.belief_readout.features(tokens, model.belief_offsets.expand(3, -1, -1)))
+    torch.testing.assert_close(
+        cond.tokens[:, tokens.tokens.shape[1] : -1],
+        model.belief_readout.features(tokens, model.belief_offsets.expand(3, -1, -1)),
+    )
     plan = model.plan(batch.context_obs, batch.context_actions, batch.mask, batch.plan_obs[:, 0], batch.goal, steps=2)
     assert plan.obs.shape == (3, H, D)
     with pytest.raises(InvalidModelConfig, match="belief_token_radius"):

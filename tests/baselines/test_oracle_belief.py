@@ -1,4 +1,5 @@
 """The oracle-belief diagnostic (benchmarks/oracle_belief.py): its map tokens say what the map holds."""
+
 from __future__ import annotations
 
 import sys
@@ -48,7 +49,7 @@ def test_the_odometry_walk_visits_every_cell_and_ends_on_the_agent():
         path = np.append(cs, r * 9 + c)
         assert set(path.tolist()) == set(range(81))
         assert all(path[j] + step[int(ms[j])] == path[j + 1] for j in range(len(cs)))
-        assert not m[:-len(cs)].any() and m[-len(cs):].all()  # left-padded
+        assert not m[: -len(cs)].any() and m[-len(cs) :].all()  # left-padded
 
 
 def test_view_tokens_are_the_views_seen_from_each_cell():

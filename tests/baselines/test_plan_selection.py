@@ -1,4 +1,5 @@
 """Best-of-N planning: plans are checked against the agent's own context, and the least risky one is played."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -24,9 +25,13 @@ MOVES = np.array([[-1, 0], [1, 0], [0, -1], [0, 1]], dtype=float)  # up, down, l
 
 def test_positions_are_dead_reckoned_from_the_present():
     # context: obs 0 -right-> obs 1 -down-> obs 2 -down-> present
-    np.testing.assert_array_equal(sel.positions_before_present(np.array([3, 1, 1]), MOVES), [[-2, -1], [-2, 0], [-1, 0]])
+    np.testing.assert_array_equal(
+        sel.positions_before_present(np.array([3, 1, 1]), MOVES), [[-2, -1], [-2, 0], [-1, 0]]
+    )
     # a plan's action k leads from step k to k+1; the last action leads nowhere
-    np.testing.assert_array_equal(sel.plan_positions(np.array([[0, 3, 2, 1]]), MOVES)[0], [[0, 0], [-1, 0], [-1, 1], [-1, 0]])
+    np.testing.assert_array_equal(
+        sel.plan_positions(np.array([[0, 3, 2, 1]]), MOVES)[0], [[0, 0], [-1, 0], [-1, 1], [-1, 0]]
+    )
 
 
 def test_the_plan_the_context_confirms_wins():
@@ -37,12 +42,19 @@ def test_the_plan_the_context_confirms_wins():
     up = np.stack([a * 0, a * 5, a * 6, goal])  # invents a route through unseen cells
     wrong = np.stack([a * 0, b, b, goal])  # right, but the planned view at (0, 1) contradicts what was seen
     plans = np.stack([up, wrong, right])
-    positions = np.stack([sel.plan_positions(np.array([[0, 0, 0, 0]]), MOVES)[0],
-                          sel.plan_positions(np.array([[3, 3, 3, 3]]), MOVES)[0],
-                          sel.plan_positions(np.array([[3, 3, 3, 3]]), MOVES)[0]])
+    positions = np.stack(
+        [
+            sel.plan_positions(np.array([[0, 0, 0, 0]]), MOVES)[0],
+            sel.plan_positions(np.array([[3, 3, 3, 3]]), MOVES)[0],
+            sel.plan_positions(np.array([[3, 3, 3, 3]]), MOVES)[0],
+        ]
+    )
     checks = sel.check_plans(plans, positions, seen, goal, np.array([0, 1]), tolerance=0.5)
-    assert [(c.contradictions, c.unverified, c.reaches_goal, c.steps_to_goal) for c in checks] == \
-        [(0, 3, True, 3), (1, 0, True, 3), (0, 0, True, 3)]
+    assert [(c.contradictions, c.unverified, c.reaches_goal, c.steps_to_goal) for c in checks] == [
+        (0, 3, True, 3),
+        (1, 0, True, 3),
+        (0, 0, True, 3),
+    ]
     assert sel.best_plan(checks) == 2
     # a plan that never reaches the goal loses to one that does, however safe
     pacing = sel.plan_positions(np.array([[0, 1, 0, 1]]), MOVES)  # up and down beside the start
@@ -69,7 +81,9 @@ def test_an_agent_plays_the_best_of_n_and_stays_seeded(tmp_path, minari_session_
     agent = load(task, checkpoint, seed=0)
     env = gymnasium.make("MemoryMaze2D-9x9-v0", split="validation", mode="plan")
     obs, info = env.reset(seed=1)
-    agent.sampling = dataclasses.replace(agent.sampling, samples=6, select="consistent", odometry=tuple(map(tuple, MOVES)))
+    agent.sampling = dataclasses.replace(
+        agent.sampling, samples=6, select="consistent", odometry=tuple(map(tuple, MOVES))
+    )
     agent.reset(5)
     plan = agent.plan(info["context"], obs, obs["goal"])
     agent.reset(5)
@@ -81,8 +95,16 @@ def test_an_agent_plays_the_best_of_n_and_stays_seeded(tmp_path, minari_session_
     agent.reset(5)
     batch = {k: (v.expand(6, *v.shape[1:]) if v is not None else None) for k, v in x.items()}
     s = agent.sampling
-    sampled = agent.model.plan(batch["context_obs"], batch["context_actions"], batch["mask"], batch["current_obs"],
-                               batch["goal"], method=s.method, steps=s.steps, generator=agent.generator)
+    sampled = agent.model.plan(
+        batch["context_obs"],
+        batch["context_actions"],
+        batch["mask"],
+        batch["current_obs"],
+        batch["goal"],
+        method=s.method,
+        steps=s.steps,
+        generator=agent.generator,
+    )
     assert any(np.array_equal(plan.actions, a[: len(plan.actions)]) for a in sampled.actions.numpy())
     env.close()
 

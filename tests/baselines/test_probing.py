@@ -1,4 +1,5 @@
 """Belief probing: a frozen memory's beliefs decoded into maze layouts, against the mean-layout baseline."""
+
 from __future__ import annotations
 
 import json
@@ -51,7 +52,9 @@ def test_a_probe_decodes_a_layout_the_belief_holds_and_not_one_it_lacks(decoder)
         fitted = fit_probe(beliefs_of(walls, informative), walls, steps=200, seed=0, decoder=decoder, batch=64)
         with torch.no_grad():
             errors[informative] = float((fitted(beliefs_of(test_w, informative)) - test_w).pow(2).mean())
-    assert errors[True] < 0.05 < 0.2 < errors[False], errors  # the mean-layout error here is 0.24 (measured 0.017 / 0.24)
+    assert errors[True] < 0.05 < 0.2 < errors[False], (
+        errors
+    )  # the mean-layout error here is 0.24 (measured 0.017 / 0.24)
 
 
 def test_an_unknown_probe_decoder_is_refused():

@@ -1,4 +1,5 @@
 """`pomdp-bench quickstart --tiny` runs the whole pipeline: dataset, training, scoring, leaderboard."""
+
 from __future__ import annotations
 
 import json

@@ -1,5 +1,6 @@
 """`train` refuses a run folder it cannot resume: another model's run, a lost or garbled
 train_state.pt; and a context longer than the dataset's episodes (one line, exit 2)."""
+
 from __future__ import annotations
 
 import sys
@@ -46,7 +47,9 @@ def finished_run(tmp_path, minari_session_root):
 
 def test_training_another_model_into_a_run_folder_is_refused(tmp_path, finished_run):
     _, out = finished_run
-    other = _config(tmp_path, "other.toml", **{"[model.planner_args]\nd_model = 32": "[model.planner_args]\nd_model = 48"})
+    other = _config(
+        tmp_path, "other.toml", **{"[model.planner_args]\nd_model = 32": "[model.planner_args]\nd_model = 48"}
+    )
     before = (out / "model.pt").read_bytes()
     _fails_cleanly(_train(other, out), "another model", "planner_args", "fresh --out")
     assert (out / "model.pt").read_bytes() == before

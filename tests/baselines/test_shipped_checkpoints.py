@@ -1,4 +1,5 @@
 """Every checkpoint in baselines/checkpoints/ loads, matches its card, and replays its first scored episodes."""
+
 from __future__ import annotations
 
 import json
@@ -26,8 +27,16 @@ def test_a_shipped_checkpoint_reproduces_its_first_episodes(card_path):
     assert checkpoint.is_file() and file_sha256(checkpoint) == card["sha256"], card["checkpoint"]
     assert checkpoint.stat().st_size < 8e6, "a shipped checkpoint stays small"
     first = card["first_episodes"]
-    result = score(ScoreConfig(env_id=card["env_id"], agent="pomdiffuser.agent:load", checkpoint=str(checkpoint),
-                               episodes=len(first), seed=card["seed"], replan_every=card["replan_every"]))
+    result = score(
+        ScoreConfig(
+            env_id=card["env_id"],
+            agent="pomdiffuser.agent:load",
+            checkpoint=str(checkpoint),
+            episodes=len(first),
+            seed=card["seed"],
+            replan_every=card["replan_every"],
+        )
+    )
     env = gymnasium.make(f"pomdp_plan_bench:{card['env_id']}")
     horizon = task_for(card["env_id"]).plan_horizon(env)
     env.close()
@@ -35,11 +44,14 @@ def test_a_shipped_checkpoint_reproduces_its_first_episodes(card_path):
         assert got.seed == want["seed"] and got.status == "ok"
         old_mse = want["metrics"].get("maze_mse")
         rest = {k: v for k, v in want["metrics"].items() if k != "maze_mse"}
-        assert {k: v for k, v in got.metrics.items() if k != "maze_mse"} == pytest.approx(rest, abs=1e-9), f"episode {got.seed}"
+        assert {k: v for k, v in got.metrics.items() if k != "maze_mse"} == pytest.approx(rest, abs=1e-9), (
+            f"episode {got.seed}"
+        )
         if old_mse is not None:
             # The card predates Maze MSE over the planned steps: a plan that ran out before the
             # horizon now also counts its missing steps as 1.0 each.
             s = got.steps
-            assert got.metrics["maze_mse"] == pytest.approx(old_mse, abs=1e-9) or got.metrics["maze_mse"] == pytest.approx(
-                (old_mse * s + (horizon - s)) / horizon, abs=1e-9), f"episode {got.seed}"
+            assert got.metrics["maze_mse"] == pytest.approx(old_mse, abs=1e-9) or got.metrics[
+                "maze_mse"
+            ] == pytest.approx((old_mse * s + (horizon - s)) / horizon, abs=1e-9), f"episode {got.seed}"
     assert card["metrics"] and all(m["n"] >= 500 for m in card["metrics"].values()), "a card's row has 500 episodes"

@@ -1,4 +1,5 @@
 """The selective SSM: its scan backends agree, and prefill-then-step equals one full forward."""
+
 import pytest
 import torch
 
@@ -58,8 +59,14 @@ def test_parallel_scan_equals_sequential_values_and_gradients():
 def test_fused_scan_gradients_are_exact(chunk):
     torch.manual_seed(4)
     b, length, d, n = 2, 9, 3, 4
-    args = [torch.randn(b, length, d), torch.rand(b, length, d), -torch.rand(d, n), torch.randn(b, length, n),
-            torch.randn(b, length, n), torch.randn(b, d, n)]
+    args = [
+        torch.randn(b, length, d),
+        torch.rand(b, length, d),
+        -torch.rand(d, n),
+        torch.randn(b, length, n),
+        torch.randn(b, length, n),
+        torch.randn(b, d, n),
+    ]
     args = [x.double().requires_grad_() for x in args]
     assert torch.autograd.gradcheck(lambda *x: selective_scan(*x, chunk=chunk), args)
     # and it is the recurrence the other backends scan
@@ -122,8 +129,9 @@ def test_state_tokens_hand_the_planner_the_whole_state():
     assert not torch.allclose(mem(changed, acts, mask).tokens[:, 1:], tokens.tokens[:, 1:])
 
 
-def reference_selective_scan_fn(u, delta, A, B, C, D=None, z=None, delta_bias=None, delta_softplus=False,
-                                return_last_state=False):
+def reference_selective_scan_fn(
+    u, delta, A, B, C, D=None, z=None, delta_bias=None, delta_softplus=False, return_last_state=False
+):
     """mamba-ssm's selective_scan_fn interface (channels-first), computed on CPU, for the adapter test."""
     h = torch.zeros(u.shape[0], u.shape[1], A.shape[1])
     ys = []

@@ -1,4 +1,5 @@
 """The training loop: configs, checkpoints, CSV logs, exact resume, falling loss."""
+
 from __future__ import annotations
 
 import csv
@@ -24,26 +25,41 @@ def test_every_shipped_config_parses_and_builds():
     for path in CONFIGS:
         cfg = load_config(path)
         action = ActionSpec(discrete=not cfg.data.dataset.startswith(("smnist", "blindcolor")), n=4)
-        model = build_model(cfg.model, obs_dim=8, action=action, goal_dim=0 if cfg.data.goal == "none" else 4,
-                            horizon=cfg.data.horizon, goal_columns=(0, 1, 2, 3) if cfg.model.inpaint_goal else ())
+        model = build_model(
+            cfg.model,
+            obs_dim=8,
+            action=action,
+            goal_dim=0 if cfg.data.goal == "none" else 4,
+            horizon=cfg.data.horizon,
+            goal_columns=(0, 1, 2, 3) if cfg.model.inpaint_goal else (),
+        )
         assert sum(p.numel() for p in model.parameters()) > 0, path.name
         assert path.stem == cfg.name, f"{path.name}: name = {cfg.name!r} should match the file name"
 
 
-@pytest.mark.parametrize(("text", "names"), [
-    ('name = "x"\n' + MINIMAL + "[train]\nstep = 3\n", ["[train]", "'step'", "steps"]),
-    ('name = "x"\n' + MINIMAL + '[train]\nlr = "fast"\n', ["[train]", "lr", "wrong type"]),
-    ('name = "x"\n' + MINIMAL.replace("horizon = 4", "horizon = 0"), ["[data]", "horizon"]),
-    ('name = "x"\n' + MINIMAL + '[model]\nmemory = "lstm"\n', ["[model]", "memory", "lstm"]),
-    ('name = "x"\n', ["[data]"]),
-    (MINIMAL, ["name"]),
-    ('name = "x"\n' + MINIMAL + "[optim]\nlr = 1\n", ["optim"]),
-    ('name = "x"\n' + MINIMAL + 'goal = "hindsight"\nstop_at_goal = true\n', ["[data]", "stop_at_goal", "goal = 'dataset'"]),
-    ('name = "x"\n' + MINIMAL + 'plan_starts = "goal"\n', ["[data]", "plan_starts", "new_goal"]),
-    ('name = "x"\n' + MINIMAL + 'plan_reaches_goal = true\n', ["[data]", "plan_reaches_goal", "stop_at_goal"]),
-    ('name = "x"\n' + MINIMAL + '[model]\ninpaint_goal = true\n', ["[model]", "inpaint_goal", "plan_reaches_goal"]),
-    ('name = "x"\n' + MINIMAL + '[model]\nkind = "homogeneous"\ninpaint_goal = true\n', ["[model]", "inpaint_goal", "'null'"]),
-])
+@pytest.mark.parametrize(
+    ("text", "names"),
+    [
+        ('name = "x"\n' + MINIMAL + "[train]\nstep = 3\n", ["[train]", "'step'", "steps"]),
+        ('name = "x"\n' + MINIMAL + '[train]\nlr = "fast"\n', ["[train]", "lr", "wrong type"]),
+        ('name = "x"\n' + MINIMAL.replace("horizon = 4", "horizon = 0"), ["[data]", "horizon"]),
+        ('name = "x"\n' + MINIMAL + '[model]\nmemory = "lstm"\n', ["[model]", "memory", "lstm"]),
+        ('name = "x"\n', ["[data]"]),
+        (MINIMAL, ["name"]),
+        ('name = "x"\n' + MINIMAL + "[optim]\nlr = 1\n", ["optim"]),
+        (
+            'name = "x"\n' + MINIMAL + 'goal = "hindsight"\nstop_at_goal = true\n',
+            ["[data]", "stop_at_goal", "goal = 'dataset'"],
+        ),
+        ('name = "x"\n' + MINIMAL + 'plan_starts = "goal"\n', ["[data]", "plan_starts", "new_goal"]),
+        ('name = "x"\n' + MINIMAL + "plan_reaches_goal = true\n", ["[data]", "plan_reaches_goal", "stop_at_goal"]),
+        ('name = "x"\n' + MINIMAL + "[model]\ninpaint_goal = true\n", ["[model]", "inpaint_goal", "plan_reaches_goal"]),
+        (
+            'name = "x"\n' + MINIMAL + '[model]\nkind = "homogeneous"\ninpaint_goal = true\n',
+            ["[model]", "inpaint_goal", "'null'"],
+        ),
+    ],
+)
 def test_bad_config_names_the_key(text, names):
     with pytest.raises(InvalidTrainConfig) as e:
         parse_config(text)

@@ -1,4 +1,5 @@
 """Tiny experiment configs and a private dataset folder shared by the training / agent / probing tests."""
+
 from __future__ import annotations
 
 import os

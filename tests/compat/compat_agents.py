@@ -1,4 +1,5 @@
 """Agent factories the compat tests score through `--agent compat_agents:...` (module on sys.path)."""
+
 from __future__ import annotations
 
 from pathlib import Path

@@ -1,4 +1,5 @@
 """`ContextStream`: the burn-in streamed as the first observations, then the plan-mode episode."""
+
 from __future__ import annotations
 
 import gymnasium as gym

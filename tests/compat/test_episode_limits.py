@@ -1,4 +1,5 @@
 """Every id declares max_episode_steps; no TimeLimit may cut a plan-mode episode."""
+
 from __future__ import annotations
 
 import gymnasium as gym
@@ -82,9 +83,11 @@ def _direct(env_id: str) -> gym.Env:
 def test_a_users_own_time_limit_is_checked_however_it_is_wrapped(env_id: str, needed: int) -> None:
     """The env never learns of a TimeLimit (gymnasium.make's or a user's): the plan-mode reset finds it."""
     short = f"max_episode_steps={needed - 1}.*{needed}"
-    for wrap in (lambda: gym.wrappers.TimeLimit(_direct(env_id), needed - 1),  # around the bare env
-                 lambda: gym.wrappers.TimeLimit(gym.make(env_id), needed - 1),  # around make's own stack
-                 lambda: gym.wrappers.RecordEpisodeStatistics(gym.wrappers.TimeLimit(_direct(env_id), needed - 1))):
+    for wrap in (
+        lambda: gym.wrappers.TimeLimit(_direct(env_id), needed - 1),  # around the bare env
+        lambda: gym.wrappers.TimeLimit(gym.make(env_id), needed - 1),  # around make's own stack
+        lambda: gym.wrappers.RecordEpisodeStatistics(gym.wrappers.TimeLimit(_direct(env_id), needed - 1)),
+    ):
         env = wrap()
         with pytest.raises(InvalidEnvArgument, match=short):
             env.reset(seed=0)

@@ -1,4 +1,5 @@
 """The maze's `obs_format` option: flat views equal the image views reshaped, in the single and vector env."""
+
 from __future__ import annotations
 
 import gymnasium as gym
@@ -40,7 +41,8 @@ def test_flat_formats_are_the_image_views_reshaped(mode: str, obs_format: str) -
         assert flat_info["context"].observations["view"].shape == (100, 27)
         assert flat_info["context"] == image_info["context"].__class__(
             observations=format_observation(image_info["context"].observations, obs_format),
-            actions=image_info["context"].actions)
+            actions=image_info["context"].actions,
+        )
 
 
 def test_default_format_is_unchanged_image_views() -> None:

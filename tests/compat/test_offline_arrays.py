@@ -1,4 +1,5 @@
 """`offline_arrays`: a dataset's steps as the flat arrays d3rlpy / CORL take."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -39,7 +40,9 @@ def test_arrays_line_up_with_the_episodes(dataset) -> None:
     assert arrays.episode_starts.tolist() == [0, 50, 100, 150]
     episode = next(dataset.iterate_episodes([1]))
     flat = flatten_observation(episode.observations)
-    np.testing.assert_array_equal(arrays.observations[50:100], np.concatenate([flat["goal"], flat["view"]], axis=1)[:-1])
+    np.testing.assert_array_equal(
+        arrays.observations[50:100], np.concatenate([flat["goal"], flat["view"]], axis=1)[:-1]
+    )
     np.testing.assert_array_equal(arrays.next_observations[50:100, 27:], flat["view"][1:])
     np.testing.assert_array_equal(arrays.actions[50:100], episode.actions)
     np.testing.assert_array_equal(arrays.rewards[50:100], episode.rewards)

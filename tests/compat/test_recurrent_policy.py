@@ -1,4 +1,5 @@
 """The recurrent-policy adapter: the context goes through the memory first, then one action a step, closed loop."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -79,8 +80,16 @@ def test_sb3_recurrent_ppo_is_scored_on_the_test_split(tmp_path: Path, monkeypat
     import gymnasium as gym
 
     env = gym.make(MAZE, mode="explore", episode_length=64, obs_format="flat_float")
-    model = sb3_contrib.RecurrentPPO("MultiInputLstmPolicy", env, n_steps=64, batch_size=64, n_epochs=1,
-                                     policy_kwargs={"lstm_hidden_size": 16}, seed=0, device="cpu")
+    model = sb3_contrib.RecurrentPPO(
+        "MultiInputLstmPolicy",
+        env,
+        n_steps=64,
+        batch_size=64,
+        n_epochs=1,
+        policy_kwargs={"lstm_hidden_size": 16},
+        seed=0,
+        device="cpu",
+    )
     model.learn(64)
     model.save(tmp_path / "rppo.zip")
     monkeypatch.syspath_prepend(str(HERE))
@@ -94,11 +103,19 @@ def test_sb3_factory_refuses_a_model_of_another_space(tmp_path: Path) -> None:
     sb3 = pytest.importorskip("stable_baselines3")
     import gymnasium as gym
 
-    model = sb3.PPO("MlpPolicy", gym.make("BlindColorMatching-v0", mode="explore"), n_steps=64, batch_size=64, device="cpu")
+    model = sb3.PPO(
+        "MlpPolicy", gym.make("BlindColorMatching-v0", mode="explore"), n_steps=64, batch_size=64, device="cpu"
+    )
     model.save(tmp_path / "bcm.zip")
     with pytest.raises(AgentError, match="scored with"):
-        score(ScoreConfig(env_id=MAZE, agent="pomdp_plan_bench.agents.recurrent_policy:sb3_ppo",
-                          checkpoint=str(tmp_path / "bcm.zip"), episodes=1))
+        score(
+            ScoreConfig(
+                env_id=MAZE,
+                agent="pomdp_plan_bench.agents.recurrent_policy:sb3_ppo",
+                checkpoint=str(tmp_path / "bcm.zip"),
+                episodes=1,
+            )
+        )
 
 
 def test_sb3_factory_needs_a_checkpoint() -> None:

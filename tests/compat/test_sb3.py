@@ -1,4 +1,5 @@
 """Stable-Baselines3 trains on every family with its default policy for the space, no wrapper of ours."""
+
 from __future__ import annotations
 
 import gymnasium as gym
@@ -27,7 +28,9 @@ def _policy(space: gym.Space, recurrent: bool) -> str:
 def _train(algo, env_id: str, steps: int, **kwargs):
     venv = make_vec_env(env_id, n_envs=2, env_kwargs=FAMILIES[env_id], seed=0)
     policy = _policy(venv.observation_space, recurrent=algo is not sb3.PPO)
-    model = algo(policy, venv, n_steps=steps // 2, batch_size=min(steps, 128), n_epochs=1, seed=0, device="cpu", **kwargs)
+    model = algo(
+        policy, venv, n_steps=steps // 2, batch_size=min(steps, 128), n_epochs=1, seed=0, device="cpu", **kwargs
+    )
     model.learn(steps)
     return model
 

@@ -20,12 +20,17 @@ def minari_root(tmp_path, monkeypatch):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(root))
     return root
 
+
 @pytest.fixture
 def cards(tmp_path, monkeypatch):
     """A cards folder with a train card (10 episodes) and a test card (3 episodes)."""
     folder = tmp_path / "cards"
     folder.mkdir()
-    (folder / "fake-train.toml").write_text(FAKE_CARD.format(split="train", num_episodes=10, episode_length=40, seed=0, shard_size=3))
-    (folder / "fake-test.toml").write_text(FAKE_CARD.format(split="test", num_episodes=3, episode_length=30, seed=0, shard_size=2))
+    (folder / "fake-train.toml").write_text(
+        FAKE_CARD.format(split="train", num_episodes=10, episode_length=40, seed=0, shard_size=3)
+    )
+    (folder / "fake-test.toml").write_text(
+        FAKE_CARD.format(split="test", num_episodes=3, episode_length=30, seed=0, shard_size=2)
+    )
     monkeypatch.setenv("POMDP_BENCH_CARDS", str(folder))
     return folder

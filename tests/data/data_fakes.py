@@ -5,6 +5,7 @@ the goal cell; actions 0 (left) / 1 (right). Each level (map) is a colouring of 
 from the level id; a split names a disjoint range of level ids, reset(seed=s) plays level
 s % n_maps of the split, as the maze does.
 """
+
 from __future__ import annotations
 
 from typing import ClassVar
@@ -22,27 +23,34 @@ class FakeCorridorEnv(gym.Env):
     expert_entry_point = "data_fakes:FakeCorridorExpert"
     metadata: ClassVar[dict] = {"render_modes": []}
 
-    def __init__(self, n: int = 7, split: str = "train", episode_length: int = 50, mode: str = "plan",
-                 expose_state: bool = False):
+    def __init__(
+        self, n: int = 7, split: str = "train", episode_length: int = 50, mode: str = "plan", expose_state: bool = False
+    ):
         if split not in SPLITS:
             raise InvalidEnvArgument(f"split={split!r}")
         self.mode = check_mode("FakeCorridorEnv", mode)
         self.n, self.split, self.episode_length, self.expose_state = n, split, episode_length, expose_state
-        self.observation_space = gym.spaces.Dict({
-            "view": gym.spaces.Box(0, 3, (3, 2), np.uint8),
-            "goal": gym.spaces.Box(0, n - 1, (1,), np.int64),
-        })
+        self.observation_space = gym.spaces.Dict(
+            {
+                "view": gym.spaces.Box(0, 3, (3, 2), np.uint8),
+                "goal": gym.spaces.Box(0, n - 1, (1,), np.int64),
+            }
+        )
         self.action_space = gym.spaces.Discrete(2)
 
     def _obs(self):
         idx = (self.pos + np.arange(-1, 2)) % self.n
-        return {"view": np.stack([self.colors[idx], self.colors[idx] % 2], 1).astype(np.uint8),
-                "goal": np.array([self.goal], dtype=np.int64)}
+        return {
+            "view": np.stack([self.colors[idx], self.colors[idx] % 2], 1).astype(np.uint8),
+            "goal": np.array([self.goal], dtype=np.int64),
+        }
 
     def _info(self):
         if not self.expose_state:
             return {}
-        return {"state": {"pos": np.int64(self.pos), "goal": np.int64(self.goal), "layout_id": np.int64(self.layout_id)}}
+        return {
+            "state": {"pos": np.int64(self.pos), "goal": np.int64(self.goal), "layout_id": np.int64(self.layout_id)}
+        }
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)

@@ -1,4 +1,5 @@
 """`pomdp-bench` with the fake test env registered, for tests that run the command in a subprocess."""
+
 import sys
 from pathlib import Path
 

@@ -39,16 +39,19 @@ def test_unknown_env_id_is_named(tmp_path):
         parse_card(path)
 
 
-@pytest.mark.parametrize("old,new,match", [
-    ('split = "train"', 'split = "training"', "split='training'"),
-    ("num_episodes = 2", "num_episodes = 0", "num_episodes=0"),
-    ("seed = 0", "seed = true", "seed=True"),
-    ("format_version = 1", "format_version = 9", "format_version=9"),
-    ("env_version = 0", "env_version = 3", "env_version=3"),
-    ('expert = "default"', 'expert = "bfs"', "expert='bfs'"),
-    ("shard_size = 1", "shard_size = 1\nbogus = 3", "unknown field.*bogus"),
-    ("[env_kwargs]", '[env_kwargs]\nmode = "plan"', "mode"),
-])
+@pytest.mark.parametrize(
+    "old,new,match",
+    [
+        ('split = "train"', 'split = "training"', "split='training'"),
+        ("num_episodes = 2", "num_episodes = 0", "num_episodes=0"),
+        ("seed = 0", "seed = true", "seed=True"),
+        ("format_version = 1", "format_version = 9", "format_version=9"),
+        ("env_version = 0", "env_version = 3", "env_version=3"),
+        ('expert = "default"', 'expert = "bfs"', "expert='bfs'"),
+        ("shard_size = 1", "shard_size = 1\nbogus = 3", "unknown field.*bogus"),
+        ("[env_kwargs]", '[env_kwargs]\nmode = "plan"', "mode"),
+    ],
+)
 def test_bad_values_are_named(tmp_path, old, new, match):
     text = FAKE_CARD.format(split="train", num_episodes=2, episode_length=5, seed=0, shard_size=1)
     assert old in text

@@ -42,8 +42,12 @@ def test_build_and_load_with_minari(minari_root, cards):
     stats = load_stats("fake-train")
     assert stats.obs_mean.shape == (7,) and stats.action_frequency.sum() == pytest.approx(1.0)
     # The stats are those of the data: the mean of the flat observations (goal first, then view).
-    obs = np.concatenate([np.concatenate([e.observations["goal"], e.observations["view"].reshape(-1, 6)], 1)
-                          for e in ds.iterate_episodes()])
+    obs = np.concatenate(
+        [
+            np.concatenate([e.observations["goal"], e.observations["view"].reshape(-1, 6)], 1)
+            for e in ds.iterate_episodes()
+        ]
+    )
     np.testing.assert_allclose(stats.obs_mean, obs.mean(0), rtol=1e-5)
     np.testing.assert_allclose(stats.obs_std, obs.std(0), rtol=1e-4, atol=1e-6)
 
@@ -56,13 +60,29 @@ def test_compressed_layout_matches_minari_writer(minari_root, cards):
     ours = minari.load_dataset(card.dataset_id)
     buffers = []
     for e in ours.iterate_episodes():
-        buffers.append(minari.data_collector.EpisodeBuffer(
-            id=None, seed=int(e.id), observations=e.observations, actions=e.actions, rewards=e.rewards,
-            terminations=e.terminations, truncations=e.truncations, infos=e.infos))
+        buffers.append(
+            minari.data_collector.EpisodeBuffer(
+                id=None,
+                seed=int(e.id),
+                observations=e.observations,
+                actions=e.actions,
+                rewards=e.rewards,
+                terminations=e.terminations,
+                truncations=e.truncations,
+                infos=e.infos,
+            )
+        )
     theirs = minari.create_dataset_from_buffers(
-        "pomdp-plan-bench-test/fakecorridor/reference-v0", buffers, observation_space=ours.observation_space,
-        action_space=ours.action_space, algorithm_name="x", author="x", author_email="x", code_permalink="x",
-        description="x")
+        "pomdp-plan-bench-test/fakecorridor/reference-v0",
+        buffers,
+        observation_space=ours.observation_space,
+        action_space=ours.action_space,
+        algorithm_name="x",
+        author="x",
+        author_email="x",
+        code_permalink="x",
+        description="x",
+    )
     for a, b in zip(ours.iterate_episodes(), theirs.iterate_episodes()):
         for key in ("view", "goal"):
             assert a.observations[key].dtype == b.observations[key].dtype
@@ -180,8 +200,13 @@ def test_ray_executor_same_bytes(minari_root, cards, tmp_path):
     card = find_card("fake-test")
     reference = collect(card, progress=False).sha256
     here = os.path.dirname(__file__)
-    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False, _node_ip_address="127.0.0.1",
-             runtime_env={"env_vars": {"PYTHONPATH": here + os.pathsep + os.environ.get("PYTHONPATH", "")}})
+    ray.init(
+        num_cpus=1,
+        include_dashboard=False,
+        log_to_driver=False,
+        _node_ip_address="127.0.0.1",
+        runtime_env={"env_vars": {"PYTHONPATH": here + os.pathsep + os.environ.get("PYTHONPATH", "")}},
+    )
     try:
         result = collect(card, overwrite=True, executor="ray", progress=False)
     finally:

@@ -1,4 +1,5 @@
 """Datasets under faults: random corruption, damaged metadata and cards, concurrent builds, killed builds."""
+
 import errno
 import json
 import os
@@ -39,15 +40,21 @@ def _verify_cli(name):
 
 
 def _big_card(folder, name="fake-big", num_episodes=16, episode_length=3000, shard_size=2):
-    text = FAKE_CARD.format(split="train", num_episodes=num_episodes, episode_length=episode_length, seed=0,
-                            shard_size=shard_size)
+    text = FAKE_CARD.format(
+        split="train", num_episodes=num_episodes, episode_length=episode_length, seed=0, shard_size=shard_size
+    )
     (folder / f"{name}.toml").write_text(text.replace("expert-train-v0", f"expert-{name}-v0"))
     return find_card(name)
 
 
 def _cli(*args):
-    return subprocess.Popen([sys.executable, str(FAKE_CLI), *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True, env=os.environ.copy())
+    return subprocess.Popen(
+        [sys.executable, str(FAKE_CLI), *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=os.environ.copy(),
+    )
 
 
 def _children(pid):
@@ -99,7 +106,7 @@ def _corrupt(rng, data, clean):
         (data / name).unlink()
         return name, kind
     if kind == "truncate":
-        raw = raw[:rng.randrange(len(raw))]
+        raw = raw[: rng.randrange(len(raw))]
     elif kind == "flip":
         for _ in range(rng.randint(1, 3)):
             raw[rng.randrange(len(raw))] ^= rng.randint(1, 255)
@@ -150,12 +157,15 @@ def _scale_stats(meta):
     obs["mean"] = [m * 1e6 for m in obs["mean"]]
 
 
-@pytest.mark.parametrize("edit", [
-    lambda m: m.update(total_episodes=2),
-    _scale_stats,
-    lambda m: m["pomdp_plan_bench"].pop("normalization"),
-    lambda m: m["pomdp_plan_bench"]["checksum"].pop("metadata_sha256"),
-])
+@pytest.mark.parametrize(
+    "edit",
+    [
+        lambda m: m.update(total_episodes=2),
+        _scale_stats,
+        lambda m: m["pomdp_plan_bench"].pop("normalization"),
+        lambda m: m["pomdp_plan_bench"]["checksum"].pop("metadata_sha256"),
+    ],
+)
 def test_edited_metadata_fails_verify_load_and_stats(minari_root, cards, edit):
     card = find_card("fake-test")
     collect(card, progress=False)
@@ -237,7 +247,9 @@ def test_a_bad_card_fails_the_split_check_and_names_the_file(minari_root, cards,
     out = _verify_cli("fake-test")
     assert out.exit_code == 1 and "FAIL splits" in out.output
     out = runner.invoke(app, ["datasets", "list"])
-    assert out.exit_code == 2 and "zz.toml" in out.output and match in out.output and out.exception.__class__ is SystemExit
+    assert (
+        out.exit_code == 2 and "zz.toml" in out.output and match in out.output and out.exception.__class__ is SystemExit
+    )
 
 
 # --- the build lock ------------------------------------------------------------------------------------------
@@ -311,7 +323,7 @@ def test_overwrite_without_an_atomic_exchange_still_publishes(minari_root, cards
 
 def _bad_kwargs_card(cards):
     text = FAKE_CARD.format(split="train", num_episodes=2, episode_length=5, seed=0, shard_size=1)
-    (cards / "bad-kwargs.toml").write_text(text.replace('[env_kwargs]\n', '[env_kwargs]\nn = "seven"\n'))
+    (cards / "bad-kwargs.toml").write_text(text.replace("[env_kwargs]\n", '[env_kwargs]\nn = "seven"\n'))
     return "bad-kwargs"
 
 
@@ -328,23 +340,26 @@ def _bad_expert_card(cards):
 
 
 def _latin1_card(cards):
-    (cards / "latin1.toml").write_bytes("description = \"caf\xe9\"\n".encode("latin-1"))
+    (cards / "latin1.toml").write_bytes('description = "caf\xe9"\n'.encode("latin-1"))
     return str(cards / "latin1.toml")
 
 
-@pytest.mark.parametrize("args,match", [
-    (["collect", "nope"], "no dataset card named or with dataset_id 'nope'"),
-    (["collect", "fake-test", "--workers", "0"], "workers=0 must be >= 1"),
-    (["collect", "fake-test", "--executor", "threads"], "executor='threads' is not one of"),
-    (["collect", _bad_kwargs_card], "cannot be made.*fix \\[env_kwargs\\]"),
-    (["collect", _bad_expert_card], "no_such_module:Expert.*cannot be made"),
-    (["collect", _latin1_card], "not UTF-8"),
-    (["collect", "missing.toml"], "does not exist"),
-    (["datasets", "verify", "nope"], "no dataset card named"),
-    (["datasets", "verify", "fake-test"], "is not built.*pomdp-bench collect fake-test"),
-    (["datasets", "show", "nope"], "no dataset card named"),
-    (["datasets", "verify", _bad_kwargs_dataset], "cannot be made.*fix \\[env_kwargs\\]"),
-])
+@pytest.mark.parametrize(
+    "args,match",
+    [
+        (["collect", "nope"], "no dataset card named or with dataset_id 'nope'"),
+        (["collect", "fake-test", "--workers", "0"], "workers=0 must be >= 1"),
+        (["collect", "fake-test", "--executor", "threads"], "executor='threads' is not one of"),
+        (["collect", _bad_kwargs_card], "cannot be made.*fix \\[env_kwargs\\]"),
+        (["collect", _bad_expert_card], "no_such_module:Expert.*cannot be made"),
+        (["collect", _latin1_card], "not UTF-8"),
+        (["collect", "missing.toml"], "does not exist"),
+        (["datasets", "verify", "nope"], "no dataset card named"),
+        (["datasets", "verify", "fake-test"], "is not built.*pomdp-bench collect fake-test"),
+        (["datasets", "show", "nope"], "no dataset card named"),
+        (["datasets", "verify", _bad_kwargs_dataset], "cannot be made.*fix \\[env_kwargs\\]"),
+    ],
+)
 def test_bad_input_is_one_line_and_exit_2(minari_root, cards, args, match):
     args = [a(cards) if callable(a) else a for a in args]
     out = runner.invoke(app, args)
@@ -438,10 +453,15 @@ def test_maze_dataset_truncated_or_with_a_flipped_header_gives_fail_lines(minari
     collect(card, progress=False)
     main = _data(card) / "main_data.hdf5"
     clean = main.read_bytes()
-    for damage in (lambda b: b[: len(b) // 2], lambda b: b[:3] + bytes([b[3] ^ 0xFF]) + b[4:],  # superblock signature
-                   lambda b: b[:100] + bytes([b[100] ^ 0x5A]) + b[101:]):  # the root group's header
+    for damage in (
+        lambda b: b[: len(b) // 2],
+        lambda b: b[:3] + bytes([b[3] ^ 0xFF]) + b[4:],  # superblock signature
+        lambda b: b[:100] + bytes([b[100] ^ 0x5A]) + b[101:],
+    ):  # the root group's header
         main.write_bytes(damage(clean))
         out = _verify_cli(card.name)
-        assert out.exit_code == 1 and "FAIL checksum (build)" in out.output and "FAIL episodes" in out.output, out.output
+        assert out.exit_code == 1 and "FAIL checksum (build)" in out.output and "FAIL episodes" in out.output, (
+            out.output
+        )
         with pytest.raises(DataSourceError, match="damaged"):
             load(card.name)

@@ -45,15 +45,15 @@ def test_windows_are_slices_of_one_episode(arrays):
     assert (p >= 1).all() and (p + 8 <= 40).all()
     for b in range(0, 500, 37):
         e, start = int(episode[b]), int(p[b])
-        obs = arrays.obs[arrays.obs_offsets[e]:arrays.obs_offsets[e + 1]]
-        act = arrays.actions[arrays.act_offsets[e]:arrays.act_offsets[e + 1]]
-        np.testing.assert_array_equal(batch.plan_obs[b], obs[start:start + 8])
-        np.testing.assert_array_equal(batch.plan_actions[b], act[start:start + 8])
+        obs = arrays.obs[arrays.obs_offsets[e] : arrays.obs_offsets[e + 1]]
+        act = arrays.actions[arrays.act_offsets[e] : arrays.act_offsets[e + 1]]
+        np.testing.assert_array_equal(batch.plan_obs[b], obs[start : start + 8])
+        np.testing.assert_array_equal(batch.plan_actions[b], act[start : start + 8])
         real = min(start, 30)
-        assert batch.mask[b].sum() == real and batch.mask[b, 30 - real:].all()  # left-padded
-        np.testing.assert_array_equal(batch.context_obs[b, 30 - real:], obs[start - real:start])
-        np.testing.assert_array_equal(batch.context_actions[b, 30 - real:], act[start - real:start])
-        assert not batch.context_obs[b, :30 - real].any() and not batch.context_actions[b, :30 - real].any()
+        assert batch.mask[b].sum() == real and batch.mask[b, 30 - real :].all()  # left-padded
+        np.testing.assert_array_equal(batch.context_obs[b, 30 - real :], obs[start - real : start])
+        np.testing.assert_array_equal(batch.context_actions[b, 30 - real :], act[start - real : start])
+        assert not batch.context_obs[b, : 30 - real].any() and not batch.context_actions[b, : 30 - real].any()
         np.testing.assert_array_equal(batch.goal[b], obs[start + 8, 1:])  # hindsight: view at o_{p+H}
 
 
@@ -124,8 +124,16 @@ def goal_arrays() -> EpisodeArrays:
         obs.append(np.array(rows, np.float32))
         act.append(np.arange(20) % 4)
     flat = np.concatenate(obs)
-    return EpisodeArrays(flat, np.concatenate(act).astype(np.int64), np.array([0, 21, 42]), np.array([0, 20, 40]),
-                         flat[:, 1:], flat[:, :1], True, np.array([0]))
+    return EpisodeArrays(
+        flat,
+        np.concatenate(act).astype(np.int64),
+        np.array([0, 21, 42]),
+        np.array([0, 20, 40]),
+        flat[:, 1:],
+        flat[:, :1],
+        True,
+        np.array([0]),
+    )
 
 
 def test_stop_at_goal_holds_the_plan_at_its_goal():
@@ -159,7 +167,9 @@ def test_new_goal_plan_starts():
     assert (batch.context_obs[:, -1, 0] != batch.goal[:, 0]).all()  # the goal changed at the plan start
     assert WindowSampler(arrays, 4, 8, seed=0, goal="dataset", plan_starts="new_goal").num_windows == 3
     # with empty contexts allowed, each episode's first step is a fresh goal too
-    starts = WindowSampler(arrays, 4, 3, seed=0, goal="dataset", plan_starts="new_goal", min_context=0).window_starts(400)
+    starts = WindowSampler(arrays, 4, 3, seed=0, goal="dataset", plan_starts="new_goal", min_context=0).window_starts(
+        400
+    )
     assert {(0, 0), (1, 0)} <= set(zip(*(x.tolist() for x in starts)))
 
 

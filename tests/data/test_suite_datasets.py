@@ -1,4 +1,5 @@
 """The shipped cards against the suite's real envs: the mini cards rebuild to their canonical bytes."""
+
 import numpy as np
 import pytest
 
@@ -15,8 +16,10 @@ def _build_matches_card(name, workers=1):
     card = D.find_card(name)
     assert card.sha256, f"{name} has no canonical checksum; run pomdp-bench collect {name} --update-card"
     result = D.collect(card, workers=workers, progress=False)
-    assert result.matches_card, (f"{name} rebuilt to {result.sha256} / {result.size_bytes} B, card says "
-                                 f"{card.sha256} / {card.size_bytes} B: the env changed; bump its version or refresh the card")
+    assert result.matches_card, (
+        f"{name} rebuilt to {result.sha256} / {result.size_bytes} B, card says "
+        f"{card.sha256} / {card.size_bytes} B: the env changed; bump its version or refresh the card"
+    )
     report = D.verify(card)
     assert report.ok, [c for c in report.checks if not c.ok]
     return card

@@ -69,7 +69,9 @@ def test_canonical_checksum_mismatch(minari_root, cards):
 
 def test_split_overlap_is_caught(minari_root, cards):
     # A "test" card that plays the train split's levels overlaps the train card.
-    text = (cards / "fake-test.toml").read_text().replace('[env_kwargs]\nsplit = "test"', '[env_kwargs]\nsplit = "train"')
+    text = (
+        (cards / "fake-test.toml").read_text().replace('[env_kwargs]\nsplit = "test"', '[env_kwargs]\nsplit = "train"')
+    )
     (cards / "fake-test.toml").write_text(text)
     report = verify_after_build(["fake-train", "fake-test"])
     detail = _check(report, "splits").detail

@@ -4,6 +4,7 @@ A ```python block is executed; a ```bash block's lines that start with `pomdp-be
 `*` in an argument expands as the shell would, against the files earlier lines wrote).
 A block right after the line `<!-- no-test -->` is skipped (install commands, multi-hour builds).
 """
+
 from __future__ import annotations
 
 import glob
@@ -43,8 +44,9 @@ def test_documented_code_runs(lang: str, body: str, tmp_path: Path, monkeypatch)
         line = line.strip()
         if line.startswith("pomdp-bench"):
             args = [match for arg in shlex.split(line) for match in (sorted(glob.glob(arg)) if "*" in arg else [arg])]
-            subprocess.run([sys.executable, "-m", "pomdp_plan_bench.cli", *args[1:]], check=True,
-                           cwd=tmp_path, timeout=300)
+            subprocess.run(
+                [sys.executable, "-m", "pomdp_plan_bench.cli", *args[1:]], check=True, cwd=tmp_path, timeout=300
+            )
 
 
 def test_readme_set_up_installs_what_its_test_command_needs() -> None:

@@ -1,4 +1,5 @@
 """The generated tables of the docs (docs/scripts/hooks.py) follow the code and the cards."""
+
 from __future__ import annotations
 
 import importlib.util
@@ -43,7 +44,9 @@ def test_reference_scores_table_follows_the_stored_scores(hooks, monkeypatch) ->
 
     monkeypatch.setattr(references, "REFERENCE_SCORES", {})
     assert "No reference scores" in hooks.reference_scores_table("SMNIST")
-    monkeypatch.setattr(references, "REFERENCE_SCORES", {"SMNIST-v0": {"oracle": {"mse": 0.0}, "random": {"mse": 1.25}}})
+    monkeypatch.setattr(
+        references, "REFERENCE_SCORES", {"SMNIST-v0": {"oracle": {"mse": 0.0}, "random": {"mse": 1.25}}}
+    )
     table = hooks.reference_scores_table("SMNIST")
     assert table.splitlines()[0].startswith("| id | agent | episodes | MSE (lower is better) |")
     assert "| `SMNIST-v0` | random | 100 | 1.25 | - | - |" in table
@@ -58,8 +61,10 @@ def test_expand_replaces_markers_and_refuses_unknown_ones(hooks) -> None:
 
 
 def test_baseline_configs_table_gives_the_reproducing_commands(hooks, tmp_path: Path) -> None:
-    (tmp_path / "x.toml").write_text('name = "x"\n[data]\ndataset = "memorymaze2d-9x9"\nepisodes = 8\n'
-                                     '[model]\nkind = "pomdiffuser"\nmemory = "gru"\n[train]\nsteps = 10\n')
+    (tmp_path / "x.toml").write_text(
+        'name = "x"\n[data]\ndataset = "memorymaze2d-9x9"\nepisodes = 8\n'
+        '[model]\nkind = "pomdiffuser"\nmemory = "gru"\n[train]\nsteps = 10\n'
+    )
     table = hooks.baseline_configs_table(tmp_path)
     (row,) = [line for line in table.splitlines() if line.startswith("| `x`")]
     assert "pomdiffuser, memory gru" in row and "(first 8 episodes)" in row and "10 steps" in row

@@ -1,4 +1,5 @@
 """The docs' pictures come from the real envs: the figure script runs (quick) and writes valid images."""
+
 from __future__ import annotations
 
 import importlib.util
@@ -25,8 +26,14 @@ def test_quick_figures_render(tmp_path: Path) -> None:
 
     written = _load_script().main(["--quick", "--out", str(tmp_path)])
     names = {p.name for p in written}
-    assert {"smnist-strips.png", "smnist-oracle.gif", "maze-9x9.png", "maze-oracle.gif",
-            "bcm-frames.png", "bcm-oracle.gif"} <= names
+    assert {
+        "smnist-strips.png",
+        "smnist-oracle.gif",
+        "maze-9x9.png",
+        "maze-oracle.gif",
+        "bcm-frames.png",
+        "bcm-oracle.gif",
+    } <= names
     for path in written:
         with Image.open(path) as im:
             assert im.format == ("GIF" if path.suffix == ".gif" else "PNG")

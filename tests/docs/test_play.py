@@ -1,4 +1,5 @@
 """Terminal play: key handling and drawing without a TTY, a scripted episode, the no-terminal error."""
+
 from __future__ import annotations
 
 import io
@@ -82,8 +83,13 @@ def test_draw_frame_needs_state_for_the_map() -> None:
 def test_play_without_a_terminal_fails_clearly() -> None:
     with pytest.raises(TerminalRequired, match="--keys"):
         play(ENV, seed=0, stdin=io.StringIO(""), out=io.StringIO())
-    run = subprocess.run([sys.executable, "-m", "pomdp_plan_bench.cli", "play", ENV], stdin=subprocess.DEVNULL,
-                         capture_output=True, text=True, timeout=120)
+    run = subprocess.run(
+        [sys.executable, "-m", "pomdp_plan_bench.cli", "play", ENV],
+        stdin=subprocess.DEVNULL,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode == 2 and "not one" in run.stderr and "--keys" in run.stderr
 
 
@@ -97,8 +103,9 @@ def test_interactive_play_in_a_real_terminal(tmp_path: Path) -> None:
     """Drive `pomdp-bench play` through a tmux pane: real TTY, cbreak mode, arrow keys."""
     session = f"ppb-play-{tmp_path.name}"[:60]
     out, done = tmp_path / "out.txt", tmp_path / "done"
-    command = (f"{sys.executable} -m pomdp_plan_bench.cli play {ENV} --seed 3 --context-delay 0 > {out} 2>&1; "
-               f"touch {done}")
+    command = (
+        f"{sys.executable} -m pomdp_plan_bench.cli play {ENV} --seed 3 --context-delay 0 > {out} 2>&1; touch {done}"
+    )
     subprocess.run(["tmux", "new-session", "-d", "-s", session, "-x", "200", "-y", "60", command], check=True)
     try:
         _wait(lambda: out.exists() and "arrows / WASD" in out.read_text())

@@ -1,4 +1,5 @@
 """`pomdp-bench render`: the recorded episode is the scored one, the plan is drawn, the GIF is valid."""
+
 from __future__ import annotations
 
 import subprocess
@@ -47,7 +48,8 @@ def test_every_and_max_frames() -> None:
 
 
 def test_any_agent_string_through_the_scoring_loader(tmp_path: Path, monkeypatch) -> None:
-    (tmp_path / "my_planner.py").write_text(textwrap.dedent("""
+    (tmp_path / "my_planner.py").write_text(
+        textwrap.dedent("""
         import numpy as np
         from pomdp_plan_bench.scoring.protocol import Plan
 
@@ -57,7 +59,8 @@ def test_any_agent_string_through_the_scoring_loader(tmp_path: Path, monkeypatch
 
         def make(task, checkpoint, seed):
             return Right()
-    """))
+    """)
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
     rec = record_episode(MAZE, seed=0, agent="my_planner:make")
     assert rec.plan_length == 5 and rec.steps <= 5
@@ -79,8 +82,25 @@ def test_gif_is_written_atomically(tmp_path: Path) -> None:
 
 def test_render_command(tmp_path: Path) -> None:
     out = tmp_path / "smnist.gif"
-    run = subprocess.run([sys.executable, "-m", "pomdp_plan_bench.cli", "render", "SMNIST-v0", "--seed", "2",
-                          "--agent", "oracle", "--every", "392", "--out", str(out)],
-                         capture_output=True, text=True, timeout=300)
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pomdp_plan_bench.cli",
+            "render",
+            "SMNIST-v0",
+            "--seed",
+            "2",
+            "--agent",
+            "oracle",
+            "--every",
+            "392",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert run.returncode == 0, run.stderr
     assert out.is_file() and "3 frames, 784 steps" in run.stdout

@@ -1,4 +1,5 @@
 """Blind Color Matching configurations: the count of 192, the rule, the split, inference (pure, no pybullet)."""
+
 import itertools
 
 import pytest

@@ -1,4 +1,5 @@
 """BlindColorMatchingEnv: API, blind sensing, grasping, errors, determinism, plan mode, render."""
+
 import copy
 import hashlib
 import os
@@ -60,7 +61,9 @@ def test_spaces_are_exact_float32_boxes():
     full.close()
 
 
-@pytest.mark.parametrize("kwargs", [{"mode": "explore"}, {"mode": "explore", "observation": "mdp", "expose_state": True}])
+@pytest.mark.parametrize(
+    "kwargs", [{"mode": "explore"}, {"mode": "explore", "observation": "mdp", "expose_state": True}]
+)
 def test_check_env_explore_mode_without_warnings(kwargs):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -84,19 +87,43 @@ def test_check_env_plan_mode_without_warnings():
     assert all(WRAPPED_NOTICE in str(w.message) for w in caught), [str(w.message) for w in caught]
 
 
-@pytest.mark.parametrize("kwargs, word", [
-    ({"mode": "train"}, "mode"), ({"observation": "rgb"}, "observation"), ({"split": "val"}, "split"),
-    ({"horizon": 0}, "horizon"), ({"horizon": 3000}, "horizon"), ({"horizon": 1.5}, "horizon"),
-    ({"max_episode_steps": 1}, "max_episode_steps"), ({"render_mode": "video"}, "render_mode"),
-    ({"expose_state": 1}, "expose_state"), ({"colour": "red"}, "colour"),
-])
+@pytest.mark.parametrize(
+    "kwargs, word",
+    [
+        ({"mode": "train"}, "mode"),
+        ({"observation": "rgb"}, "observation"),
+        ({"split": "val"}, "split"),
+        ({"horizon": 0}, "horizon"),
+        ({"horizon": 3000}, "horizon"),
+        ({"horizon": 1.5}, "horizon"),
+        ({"max_episode_steps": 1}, "max_episode_steps"),
+        ({"render_mode": "video"}, "render_mode"),
+        ({"expose_state": 1}, "expose_state"),
+        ({"colour": "red"}, "colour"),
+    ],
+)
 def test_bad_kwargs_raise_naming_the_argument(kwargs, word):
     with pytest.raises(InvalidEnvArgument, match=word):
         BlindColorMatchingEnv(**kwargs)
 
 
-@pytest.mark.parametrize("action", [np.zeros(7), np.zeros((1, 8)), np.full(8, np.nan), np.full(8, 1.5), "go", [0] * 9,
-                                    "0.5", ["0.5"] * 8, np.zeros(8, complex), np.ones(8, bool), [True] * 8, None])
+@pytest.mark.parametrize(
+    "action",
+    [
+        np.zeros(7),
+        np.zeros((1, 8)),
+        np.full(8, np.nan),
+        np.full(8, 1.5),
+        "go",
+        [0] * 9,
+        "0.5",
+        ["0.5"] * 8,
+        np.zeros(8, complex),
+        np.ones(8, bool),
+        [True] * 8,
+        None,
+    ],
+)
 def test_bad_actions_raise_invalid_action(explore_env, action):
     explore_env.reset(seed=0)
     with pytest.raises(InvalidAction):
@@ -188,7 +215,7 @@ def test_mdp_state_layout_matches_the_hidden_state():
     np.testing.assert_allclose(obs[10:13], s["tip"], atol=1e-6)
     for i in range(3):
         b = 13 + 8 * i
-        np.testing.assert_allclose(obs[b:b + 3], s["cube_pos"][i], atol=1e-6)
+        np.testing.assert_allclose(obs[b : b + 3], s["cube_pos"][i], atol=1e-6)
         assert obs[b + 7] == s["cube_colors"][i]
     floor = np.full(6, -1.0)
     floor[s["tile_spots"]] = s["tile_colors"]
@@ -322,8 +349,10 @@ def test_pickle_and_deepcopy_replay_the_episode_exactly(mode, steps):
     for _ in range(steps):  # mid-episode; in explore mode past the first grasp
         obs, _, _, _, info = env.step(expert.act(obs, info))
     copies = [copy.deepcopy(env), pickle.loads(pickle.dumps(env))]
-    assert all(c.unwrapped is not env.unwrapped and c.unwrapped._scene.client is not env.unwrapped._scene.client
-               for c in copies)
+    assert all(
+        c.unwrapped is not env.unwrapped and c.unwrapped._scene.client is not env.unwrapped._scene.client
+        for c in copies
+    )
     actions = np.random.default_rng(0).uniform(-1, 1, (30, 8)).astype(np.float32)
     expected, states = _play(env, actions)
     for c in copies:

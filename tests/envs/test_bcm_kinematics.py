@@ -1,4 +1,5 @@
 """Closed-form IK of the KUKA iiwa against PyBullet's forward kinematics, and the hexagon's reach."""
+
 import numpy as np
 import pytest
 
@@ -29,7 +30,9 @@ def _tip_and_axis(scene: Scene, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @pytest.mark.parametrize("azimuth", list(SPOT_AZIMUTHS) + [0.0])
-@pytest.mark.parametrize("radius, height", [(SPOT_DISTANCE, 0.055), (SPOT_DISTANCE, 0.08), (SPOT_DISTANCE, 0.2), (0.45, 0.35)])
+@pytest.mark.parametrize(
+    "radius, height", [(SPOT_DISTANCE, 0.055), (SPOT_DISTANCE, 0.08), (SPOT_DISTANCE, 0.2), (0.45, 0.35)]
+)
 def test_ik_puts_the_tip_there_pointing_down(scene, azimuth, radius, height):
     q = tool_down_ik(azimuth, radius, height)
     assert np.all(np.abs(q) <= JOINT_LIMITS)

@@ -1,5 +1,6 @@
 """Property tests of every env (hypothesis): random kwargs in range and random actions give
 observations in the space, and a seeded replay in a new env is identical step for step."""
+
 from __future__ import annotations
 
 from typing import Any
@@ -51,16 +52,18 @@ def _assert_same(a: list[tuple], b: list[tuple]) -> None:
 
 
 odd = st.integers(2, 7).map(lambda k: 2 * k + 1)  # 5 .. 15
-maze_kwargs = st.fixed_dictionaries({
-    "size": odd,
-    "view_size": st.sampled_from([1, 3, 5]),
-    "burn_in": st.integers(0, 40),
-    "goal_threshold": st.integers(0, 12),
-    "horizon": st.integers(1, 40),
-    "mode": st.sampled_from(["plan", "explore"]),
-    "split": st.sampled_from(["train", None]),
-    "episode_length": st.integers(1, 60),
-})
+maze_kwargs = st.fixed_dictionaries(
+    {
+        "size": odd,
+        "view_size": st.sampled_from([1, 3, 5]),
+        "burn_in": st.integers(0, 40),
+        "goal_threshold": st.integers(0, 12),
+        "horizon": st.integers(1, 40),
+        "mode": st.sampled_from(["plan", "explore"]),
+        "split": st.sampled_from(["train", None]),
+        "episode_length": st.integers(1, 60),
+    }
+)
 
 
 @FAST
@@ -68,12 +71,17 @@ maze_kwargs = st.fixed_dictionaries({
 def test_maze_observations_in_space_and_seeded_replay_identical(kwargs, seed, actions):
     def make():
         return gym.make("MemoryMaze2D-9x9-v0", **kwargs)
+
     _assert_same(_rollout(make, seed, actions), _rollout(make, seed, actions))
 
 
 @FAST
-@given(kwargs=maze_kwargs, num_envs=st.integers(1, 4), seed=st.integers(0, 2**31 - 1),
-       steps=st.lists(st.lists(st.integers(0, 3), min_size=4, max_size=4), max_size=40))
+@given(
+    kwargs=maze_kwargs,
+    num_envs=st.integers(1, 4),
+    seed=st.integers(0, 2**31 - 1),
+    steps=st.lists(st.lists(st.integers(0, 3), min_size=4, max_size=4), max_size=40),
+)
 def test_maze_vector_env_observations_in_space_and_seeded_replay_identical(kwargs, num_envs, seed, steps):
     actions = [np.array(s[:num_envs], dtype=np.int64) for s in steps]
 
@@ -92,41 +100,51 @@ def test_maze_vector_env_observations_in_space_and_seeded_replay_identical(kwarg
             np.testing.assert_array_equal(u, v)
 
 
-smnist_kwargs = st.fixed_dictionaries({
-    "mode": st.sampled_from(["plan", "explore"]),
-    "split": st.sampled_from(["train", "test"]),
-    "resolution": st.sampled_from([28, 42, 56]),
-    "pixel_subset": st.just(True),
-    "subset_size": st.integers(1, 40),  # short episodes: context 2 x subset_size, then 784 plan steps
-    "subset_seed": st.integers(0, 1000),
-})
+smnist_kwargs = st.fixed_dictionaries(
+    {
+        "mode": st.sampled_from(["plan", "explore"]),
+        "split": st.sampled_from(["train", "test"]),
+        "resolution": st.sampled_from([28, 42, 56]),
+        "pixel_subset": st.just(True),
+        "subset_size": st.integers(1, 40),  # short episodes: context 2 x subset_size, then 784 plan steps
+        "subset_seed": st.integers(0, 1000),
+    }
+)
 
 
 @FAST
-@given(kwargs=smnist_kwargs, seed=st.integers(0, 2**31 - 1),
-       actions=st.lists(st.floats(0.0, 1.0, width=32), max_size=100))
+@given(
+    kwargs=smnist_kwargs, seed=st.integers(0, 2**31 - 1), actions=st.lists(st.floats(0.0, 1.0, width=32), max_size=100)
+)
 def test_smnist_observations_in_space_and_seeded_replay_identical(kwargs, seed, actions):
     steps = [np.array([a], dtype=np.float32) for a in actions]
 
     def make():
         return gym.make("SMNIST-v0", **kwargs)
+
     _assert_same(_rollout(make, seed, steps), _rollout(make, seed, steps))
 
 
-bcm_kwargs = st.fixed_dictionaries({
-    "observation": st.sampled_from(["pomdp", "mdp"]),
-    "split": st.sampled_from(["train", "test", "all"]),
-    "max_episode_steps": st.integers(2, 40),
-})
+bcm_kwargs = st.fixed_dictionaries(
+    {
+        "observation": st.sampled_from(["pomdp", "mdp"]),
+        "split": st.sampled_from(["train", "test", "all"]),
+        "max_episode_steps": st.integers(2, 40),
+    }
+)
 
 
 @settings(max_examples=5, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
-@given(kwargs=bcm_kwargs, seed=st.integers(0, 2**31 - 1),
-       actions=st.lists(st.lists(st.floats(-1.0, 1.0, width=32), min_size=8, max_size=8), max_size=40))
+@given(
+    kwargs=bcm_kwargs,
+    seed=st.integers(0, 2**31 - 1),
+    actions=st.lists(st.lists(st.floats(-1.0, 1.0, width=32), min_size=8, max_size=8), max_size=40),
+)
 def test_bcm_observations_in_space_and_seeded_replay_identical(kwargs, seed, actions):
     # Explore mode only: a plan-mode reset runs the expert's whole episode (seconds), tested elsewhere.
     steps = [np.array(a, dtype=np.float32) for a in actions]
 
     def make():
         return gym.make("BlindColorMatching-v0", mode="explore", horizon=1, **kwargs)
+
     _assert_same(_rollout(make, seed, steps), _rollout(make, seed, steps))

@@ -4,6 +4,7 @@ The windows open on SDL's dummy video driver (tests/conftest.py), so nothing app
 needed; what the window holds is read back with pygame.surfarray. Without pygame, making a human-mode
 env fails at once, naming the install command (simulated by hiding the module).
 """
+
 from __future__ import annotations
 
 import copy

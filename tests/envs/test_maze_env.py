@@ -1,4 +1,5 @@
 """MemoryMaze2DEnv: API checks, determinism, plan/explore rules, splits, hidden state, errors, render."""
+
 import pickle
 import subprocess
 import sys
@@ -31,7 +32,9 @@ def test_check_env_passes_without_warnings(env_id, mode):
         warnings.simplefilter("always")
         check_env(gym.make(env_id, mode=mode))
     # The only notice allowed is gymnasium's own "this env is wrapped" remark.
-    assert all("different from the unwrapped version" in str(w.message) for w in caught), [str(w.message) for w in caught]
+    assert all("different from the unwrapped version" in str(w.message) for w in caught), [
+        str(w.message) for w in caught
+    ]
 
 
 def test_registered_defaults():
@@ -85,8 +88,16 @@ def test_rollout_determinism_across_processes():
         "        if te or tr: env.reset()\n"
         "print(h.hexdigest())\n"
     )
-    outs = [subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True,
-                           env={"PYTHONHASHSEED": str(k), "PATH": ""}).stdout for k in (1, 2)]
+    outs = [
+        subprocess.run(
+            [sys.executable, "-c", code],
+            check=True,
+            capture_output=True,
+            text=True,
+            env={"PYTHONHASHSEED": str(k), "PATH": ""},
+        ).stdout
+        for k in (1, 2)
+    ]
     assert outs[0] == outs[1] and len(outs[0].strip()) == 64
 
 
@@ -136,8 +147,8 @@ def test_views_show_the_map_around_the_agent_and_goal():
     obs, _ = env.reset(seed=9)
     colors = env.layout.colors
     (r, c), (gr, gc) = env.agent_position, env.goal_position
-    assert np.array_equal(obs["view"], colors[r - 1:r + 2, c - 1:c + 2])
-    assert np.array_equal(obs["goal"], colors[gr - 1:gr + 2, gc - 1:gc + 2])
+    assert np.array_equal(obs["view"], colors[r - 1 : r + 2, c - 1 : c + 2])
+    assert np.array_equal(obs["goal"], colors[gr - 1 : gr + 2, gc - 1 : gc + 2])
     assert (obs["view"][1, 1] == 0).all()  # the agent's own cell shows the (black) floor
     big = MemoryMaze2DEnv(mode="explore", view_size=5)
     obs, _ = big.reset(seed=0)
@@ -242,12 +253,23 @@ def test_numpy_int_actions_accepted():
         env.step(a)
 
 
-@pytest.mark.parametrize("kwargs, name", [
-    ({"sizee": 9}, "sizee"), ({"size": 8}, "size=8"), ({"size": 3}, "size=3"), ({"mode": "train"}, "mode="),
-    ({"split": "dev"}, "split="), ({"view_size": 4}, "view_size=4"), ({"burn_in": -1}, "burn_in=-1"),
-    ({"horizon": 0}, "horizon=0"), ({"goal_threshold": 2.5}, "goal_threshold"), ({"render_mode": "video"}, "video"),
-    ({"episode_length": 0}, "episode_length"), ({"expose_state": "yes"}, "expose_state"),
-])
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"sizee": 9}, "sizee"),
+        ({"size": 8}, "size=8"),
+        ({"size": 3}, "size=3"),
+        ({"mode": "train"}, "mode="),
+        ({"split": "dev"}, "split="),
+        ({"view_size": 4}, "view_size=4"),
+        ({"burn_in": -1}, "burn_in=-1"),
+        ({"horizon": 0}, "horizon=0"),
+        ({"goal_threshold": 2.5}, "goal_threshold"),
+        ({"render_mode": "video"}, "video"),
+        ({"episode_length": 0}, "episode_length"),
+        ({"expose_state": "yes"}, "expose_state"),
+    ],
+)
 def test_bad_kwargs_raise(kwargs, name):
     with pytest.raises(InvalidEnvArgument, match=name):
         MemoryMaze2DEnv(**kwargs)
@@ -269,7 +291,9 @@ def test_render_modes():
     text = MemoryMaze2DEnv(render_mode="ansi")
     text.reset(seed=0)
     lines = text.render().splitlines()
-    assert len(lines) == 9 and sum(line.count("A") for line in lines) == 1 and sum(line.count("G") for line in lines) == 1
+    assert (
+        len(lines) == 9 and sum(line.count("A") for line in lines) == 1 and sum(line.count("G") for line in lines) == 1
+    )
 
 
 def test_flat_observation_layout():
@@ -278,6 +302,6 @@ def test_flat_observation_layout():
     assert obs["view"].shape == (27,) and obs in env.observation_space
     raw = env.unwrapped
     r, c = raw.agent_position
-    assert np.array_equal(obs["view"], raw.layout.colors[r - 1:r + 2, c - 1:c + 2].reshape(27))
+    assert np.array_equal(obs["view"], raw.layout.colors[r - 1 : r + 2, c - 1 : c + 2].reshape(27))
     flat_ctx = flatten_observation(info["context"].observations)
     assert flat_ctx["view"].shape == (100, 27) and flat_ctx["goal"].shape == (100, 27)

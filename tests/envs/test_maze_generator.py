@@ -1,4 +1,5 @@
 """generate_maze: odd sizes, outer walls, every floor cell reachable, loops, colors, determinism."""
+
 from collections import deque
 
 import numpy as np
@@ -11,8 +12,12 @@ from pomdp_plan_bench.errors import InvalidEnvArgument
 def _floor_graph(walls: np.ndarray) -> tuple[set, set]:
     size = walls.shape[0]
     nodes = {(r, c) for r in range(size) for c in range(size) if not walls[r, c]}
-    edges = {frozenset(((r, c), (r + dr, c + dc))) for (r, c) in nodes for dr, dc in ((1, 0), (0, 1))
-             if (r + dr, c + dc) in nodes}
+    edges = {
+        frozenset(((r, c), (r + dr, c + dc)))
+        for (r, c) in nodes
+        for dr, dc in ((1, 0), (0, 1))
+        if (r + dr, c + dc) in nodes
+    }
     return nodes, edges
 
 

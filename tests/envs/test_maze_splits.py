@@ -1,4 +1,5 @@
 """The fixed maze splits: sizes, seeds, disjointness of eval maps from training maps."""
+
 import gymnasium as gym
 import numpy as np
 import pytest

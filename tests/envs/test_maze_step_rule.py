@@ -1,4 +1,5 @@
 """The maze step rule in `core`: one function gives the same outcome for Python scalars and numpy batches."""
+
 from __future__ import annotations
 
 import itertools
@@ -24,8 +25,9 @@ def test_plan_outcome_agrees_on_scalars_and_batches() -> None:
 
 def test_explore_step_redraws_a_reached_goal_only() -> None:
     """A step onto the goal draws a far new goal; any other step keeps it."""
-    start = core.start_episode(np.random.default_rng(0), core.make_params("t", 9, 3, 0, 8, 64, "explore", "train",
-                                                                         5000), 0)
+    start = core.start_episode(
+        np.random.default_rng(0), core.make_params("t", 9, 3, 0, 8, 64, "explore", "train", 5000), 0
+    )
     rows = start.tables.next_rows
     cell = start.cell
     action = next(a for a in range(4) if rows[cell][a] != cell)

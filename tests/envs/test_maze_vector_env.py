@@ -1,4 +1,5 @@
 """MemoryMaze2DVectorEnv: equal to SyncVectorEnv over single envs (obs, rewards, flags, infos), autoreset."""
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -33,10 +34,12 @@ def same(a, b) -> bool:
 
 
 def _pair(env_id, n, autoreset=AutoresetMode.NEXT_STEP, **kwargs):
-    sync = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync",
-                        vector_kwargs={"autoreset_mode": autoreset}, **kwargs)
-    native = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
-                          autoreset_mode=autoreset, **kwargs)
+    sync = gym.make_vec(
+        env_id, num_envs=n, vectorization_mode="sync", vector_kwargs={"autoreset_mode": autoreset}, **kwargs
+    )
+    native = gym.make_vec(
+        env_id, num_envs=n, vectorization_mode="vector_entry_point", autoreset_mode=autoreset, **kwargs
+    )
     return sync, native
 
 
@@ -51,8 +54,10 @@ def _compare(sync, native, steps, seed, expert=False):
     ended = reward = 0
     for _ in range(steps):
         if expert:
-            actions = np.array([x.act(None, {}) if e.unwrapped._done is False else 0
-                                for e, x in zip(sync.envs, experts)], dtype=np.int64)
+            actions = np.array(
+                [x.act(None, {}) if e.unwrapped._done is False else 0 for e, x in zip(sync.envs, experts)],
+                dtype=np.int64,
+            )
         else:
             actions = rng.integers(0, 4, sync.num_envs)
         out_s, out_n = sync.step(actions), native.step(actions)
@@ -107,12 +112,15 @@ def test_step_before_reset_raises_like_the_single_env():
     env.step(np.zeros(3, dtype=np.int64))
     with pytest.raises(EpisodeFinished, match="reset"):
         gym.make_vec("MemoryMaze2D-9x9-v0", num_envs=2, vectorization_mode="vector_entry_point").step(
-            np.zeros(2, dtype=np.int64))
+            np.zeros(2, dtype=np.int64)
+        )
 
 
 def test_make_vec_256_native_runs_and_spaces_match():
     env = gym.make_vec("MemoryMaze2D-9x9-v0", num_envs=256, vectorization_mode="vector_entry_point", mode="explore")
-    assert isinstance(env.unwrapped, MemoryMaze2DVectorEnv) and env.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
+    assert (
+        isinstance(env.unwrapped, MemoryMaze2DVectorEnv) and env.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
+    )
     obs, info = env.reset(seed=0)
     assert obs in env.observation_space and obs["view"].shape == (256, 3, 3, 3)
     for _ in range(20):
@@ -129,8 +137,9 @@ def test_seed_list_matches_single_envs():
         assert np.array_equal(o["view"], obs["view"][i]) and np.array_equal(o["goal"], obs["goal"][i])
 
 
-@pytest.mark.parametrize("bad", [np.array([0, 1, 4]), np.array([0, -1, 2]), np.array([0.0, 1.0, 2.0]),
-                                 np.array([0, 1]), [[0, 1, 2]]])
+@pytest.mark.parametrize(
+    "bad", [np.array([0, 1, 4]), np.array([0, -1, 2]), np.array([0.0, 1.0, 2.0]), np.array([0, 1]), [[0, 1, 2]]]
+)
 def test_invalid_actions_raise(bad):
     env = MemoryMaze2DVectorEnv(num_envs=3)
     env.reset(seed=0)

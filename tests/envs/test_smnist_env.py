@@ -1,4 +1,5 @@
 """The SMNIST envs: API conformance, the context, determinism, the expert, the metrics, errors."""
+
 import warnings
 
 import gymnasium as gym
@@ -76,7 +77,7 @@ def test_context_holds_both_digits_and_target_is_their_sum(env_id):
     np.testing.assert_array_equal(state["labels"], ms.load_split("train").labels[[i, j]])
     pixels = info["context"].observations["pixel"][:, 0]
     np.testing.assert_allclose(pixels[: length // 2], upscale(digits[0], side).ravel(), atol=1e-6)
-    np.testing.assert_allclose(pixels[length // 2:], upscale(digits[1], side).ravel(), atol=1e-6)
+    np.testing.assert_allclose(pixels[length // 2 :], upscale(digits[1], side).ravel(), atol=1e-6)
     np.testing.assert_allclose(state["target"], (digits[0] + digits[1]).ravel(), atol=1e-6)
     assert state["target"].max() <= 2.0 and pixels.max() <= 1.0
     if side == 28:  # no resampling: the stream is the digits' pixels themselves
@@ -92,7 +93,9 @@ def test_seeded_determinism_and_seed_dependence():
     pairs = {tuple(a.reset(seed=s)[1]["state"]["indices"]) for s in range(20)}
     assert len(pairs) == 20
     # The next unseeded episode continues the seeded stream.
-    np.testing.assert_array_equal(a.reset()[1]["state"]["indices"], (b.reset(seed=19), b.reset())[1][1]["state"]["indices"])
+    np.testing.assert_array_equal(
+        a.reset()[1]["state"]["indices"], (b.reset(seed=19), b.reset())[1][1]["state"]["indices"]
+    )
 
 
 def test_plan_context_equals_explore_rollout_of_the_expert():
@@ -173,8 +176,9 @@ def test_pairs_come_from_their_own_split(split, size):
     for seed in range(5):
         _, info = env.reset(seed=seed)
         i, j = info["state"]["indices"]
-        np.testing.assert_allclose(info["state"]["target"],
-                                   (images[i].astype(np.float32) + images[j]).ravel() / 255.0, atol=1e-6)
+        np.testing.assert_allclose(
+            info["state"]["target"], (images[i].astype(np.float32) + images[j]).ravel() / 255.0, atol=1e-6
+        )
 
 
 def test_state_only_when_exposed_and_copied():
@@ -207,9 +211,20 @@ def test_pixel_subset_variant():
 def test_invalid_actions_rejected():
     env = gym.make("SMNIST-v0").unwrapped
     env.reset(seed=0)
-    for bad in (np.array([np.nan], np.float32), np.array([1.5], np.float32), np.array([-0.1], np.float32),
-                np.zeros(2, np.float32), "x", None, "0.5", 0.5 + 0j, np.array([0.5 + 0j]), True, np.array([True]),
-                [[0.5], [0.5, 1]]):
+    for bad in (
+        np.array([np.nan], np.float32),
+        np.array([1.5], np.float32),
+        np.array([-0.1], np.float32),
+        np.zeros(2, np.float32),
+        "x",
+        None,
+        "0.5",
+        0.5 + 0j,
+        np.array([0.5 + 0j]),
+        True,
+        np.array([True]),
+        [[0.5], [0.5, 1]],
+    ):
         with pytest.raises(InvalidAction):
             env.step(bad)
     env.step(0.5)  # a scalar is accepted
@@ -221,21 +236,24 @@ def test_step_before_reset():
         gym.make("SMNIST-v0").unwrapped.step(np.zeros(1, np.float32))
 
 
-@pytest.mark.parametrize("kwargs,match", [
-    ({"colour": 1}, "colour"),
-    ({"resolution": 27}, "resolution=27"),
-    ({"resolution": 42.0}, "resolution=42.0"),
-    ({"resolution": True}, "resolution=True"),
-    ({"mode": "online"}, "mode='online'"),
-    ({"split": "dev"}, "split='dev'"),
-    ({"subset_size": 100}, "pixel_subset=True"),
-    ({"subset_seed": 3}, "pixel_subset=True"),
-    ({"pixel_subset": True, "resolution": 28, "subset_size": 785}, "subset_size=785"),
-    ({"pixel_subset": "yes"}, "pixel_subset='yes'"),
-    ({"expose_state": 1}, "expose_state=1"),
-    ({"render_mode": "video"}, "render_mode='video'"),
-    ({"mnist_dir": 5}, "mnist_dir=5"),
-])
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        ({"colour": 1}, "colour"),
+        ({"resolution": 27}, "resolution=27"),
+        ({"resolution": 42.0}, "resolution=42.0"),
+        ({"resolution": True}, "resolution=True"),
+        ({"mode": "online"}, "mode='online'"),
+        ({"split": "dev"}, "split='dev'"),
+        ({"subset_size": 100}, "pixel_subset=True"),
+        ({"subset_seed": 3}, "pixel_subset=True"),
+        ({"pixel_subset": True, "resolution": 28, "subset_size": 785}, "subset_size=785"),
+        ({"pixel_subset": "yes"}, "pixel_subset='yes'"),
+        ({"expose_state": 1}, "expose_state=1"),
+        ({"render_mode": "video"}, "render_mode='video'"),
+        ({"mnist_dir": 5}, "mnist_dir=5"),
+    ],
+)
 def test_bad_kwargs_raise_clear_errors(kwargs, match):
     with pytest.raises(InvalidEnvArgument, match=match):
         SMNISTEnv(**kwargs)

@@ -1,4 +1,5 @@
 """SMNIST plan metrics and episode generation (pure numpy, no env)."""
+
 import numpy as np
 import pytest
 
@@ -59,8 +60,9 @@ def test_bilinear_matches_torch():
     torch = pytest.importorskip("torch")
     x = np.random.default_rng(0).random((2, 28, 28)).astype(np.float32)
     for side in (42, 56):
-        ref = torch.nn.functional.interpolate(torch.from_numpy(x)[:, None], size=(side, side), mode="bilinear",
-                                              align_corners=False)[:, 0].numpy()
+        ref = torch.nn.functional.interpolate(
+            torch.from_numpy(x)[:, None], size=(side, side), mode="bilinear", align_corners=False
+        )[:, 0].numpy()
         np.testing.assert_allclose(upscale(x, side), ref, atol=1e-5)
 
 

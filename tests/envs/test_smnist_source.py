@@ -1,4 +1,5 @@
 """The MNIST sources of SMNIST: the embedded subset and its cache, IDX folders, splits, errors."""
+
 import gzip
 import socket
 from pathlib import Path

@@ -1,4 +1,5 @@
 """BcmExpert: solves the configurations within the episode limit, explores only what it must."""
+
 import numpy as np
 import pytest
 

@@ -1,4 +1,5 @@
 """The BFS expert: shortest paths to every target, never a wall bump; the oracle's shortest path."""
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -61,13 +62,7 @@ def test_burn_in_walks_shortest_paths_to_far_targets():
 
 
 def test_shortest_path_actions_on_a_small_level():
-    layout = layout_from_ascii(["#######",
-                                "#.....#",
-                                "#.###.#",
-                                "#.#...#",
-                                "#.#.###",
-                                "#.....#",
-                                "#######"])
+    layout = layout_from_ascii(["#######", "#.....#", "#.###.#", "#.#...#", "#.#.###", "#.....#", "#######"])
     plan = shortest_path_actions(layout.walls, (1, 1), (3, 3))
     assert len(plan) == 8  # two routes of 8 (round the top or the bottom); ties go to the first action: down
     assert plan[0] == 1

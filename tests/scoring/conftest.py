@@ -5,6 +5,7 @@ cell. The context (3 steps) shows a beacon equal to the target; after it the bea
 Actions: 0 stay, 1 forward, 2 back. Reward 1 and termination on the target; truncation after
 `horizon` = 6 plan steps. `info["state"]` (expose_state=True) holds the target.
 """
+
 from __future__ import annotations
 
 import sys

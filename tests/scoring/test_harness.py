@@ -183,7 +183,9 @@ def test_nan_in_a_box_action_plan_is_named(no_cards):
 
 
 def test_short_plan_truncates_the_episode(fake_id, agent_module, no_cards):
-    agent_module("short_agent", """
+    agent_module(
+        "short_agent",
+        """
 import numpy as np
 from pomdp_plan_bench.scoring import Plan
 def make(task, checkpoint, seed):
@@ -191,14 +193,17 @@ def make(task, checkpoint, seed):
         def plan(self, context, observation, goal):
             return Plan(actions=np.ones(1, dtype=np.int64))
     return A()
-""")
+""",
+    )
     result = score(_cfg(fake_id, "short_agent:make", episodes=3))
     assert [e.steps for e in result.episodes] == [1, 1, 1]
     assert all(e.status == "ok" for e in result.episodes)
 
 
 def test_closed_loop_replans_with_growing_context(fake_id, agent_module, no_cards):
-    agent_module("stepper_agent", """
+    agent_module(
+        "stepper_agent",
+        """
 import pathlib
 import numpy as np
 from pomdp_plan_bench.scoring import Plan
@@ -211,7 +216,8 @@ def make(task, checkpoint, seed):
             target = int(np.asarray(context.observations)[0, 1])
             return Plan(actions=np.array([1 if observation[0] < target else 0], dtype=np.int64))
     return A()
-""")
+""",
+    )
     result = score(_cfg(fake_id, "stepper_agent:make", episodes=2, replan_every=1))
     import stepper_agent
 
@@ -222,12 +228,15 @@ def make(task, checkpoint, seed):
     assert result.replan_every == 1
 
 
-@pytest.mark.parametrize("agent, match", [
-    ("no_such_module_xyz:make", "does not import"),
-    ("json:no_such_factory", "has no attribute"),
-    ("json", "neither a reference agent"),
-    ("json:dumps", "factory failed"),
-])
+@pytest.mark.parametrize(
+    "agent, match",
+    [
+        ("no_such_module_xyz:make", "does not import"),
+        ("json:no_such_factory", "has no attribute"),
+        ("json", "neither a reference agent"),
+        ("json:dumps", "factory failed"),
+    ],
+)
 def test_bad_agent_strings_name_the_agent(agent, match, fake_id, no_cards):
     with pytest.raises(AgentError, match=match) as info:
         score(_cfg(fake_id, agent, episodes=1))
@@ -235,7 +244,9 @@ def test_bad_agent_strings_name_the_agent(agent, match, fake_id, no_cards):
 
 
 def test_missing_or_unloadable_checkpoint(fake_id, agent_module, tmp_path, no_cards):
-    agent_module("ckpt_agent", """
+    agent_module(
+        "ckpt_agent",
+        """
 def make(task, checkpoint, seed):
     if checkpoint.read_text() != "ok":
         raise ValueError("not a checkpoint of this model")
@@ -243,12 +254,15 @@ def make(task, checkpoint, seed):
         def plan(self, context, observation, goal):
             raise NotImplementedError
     return A()
-""")
+""",
+    )
     with pytest.raises(AgentError, match="does not exist"):
         score(_cfg(fake_id, "ckpt_agent:make", checkpoint=str(tmp_path / "missing.pt"), episodes=1))
     bad = tmp_path / "bad.pt"
     bad.write_text("garbage")
-    with pytest.raises(AgentError, match=r"'ckpt_agent:make': could not load checkpoint .*bad.pt: ValueError: not a checkpoint"):
+    with pytest.raises(
+        AgentError, match=r"'ckpt_agent:make': could not load checkpoint .*bad.pt: ValueError: not a checkpoint"
+    ):
         score(_cfg(fake_id, "ckpt_agent:make", checkpoint=str(bad), episodes=1))
     with pytest.raises(AgentError, match="loads no checkpoint"):
         score(_cfg(fake_id, "random", checkpoint=str(bad), episodes=1))
@@ -269,9 +283,21 @@ def test_json_result_schema(fake_id, agent_module, tmp_path, no_cards):
     assert [p.name for p in out.parent.iterdir()] == ["result.json"]  # no temporary file left behind
     data = load_result(out)
     assert data["schema"] == SCHEMA
-    for key, kind in {"env_id": str, "env_version": int, "env_kwargs": dict, "agent": str, "checkpoint_sha256": str,
-                      "seed": int, "episode_seeds": list, "metrics": dict, "episodes": list,
-                      "failed": int, "package_version": str, "wall_time_s": float, "hardware": dict}.items():
+    for key, kind in {
+        "env_id": str,
+        "env_version": int,
+        "env_kwargs": dict,
+        "agent": str,
+        "checkpoint_sha256": str,
+        "seed": int,
+        "episode_seeds": list,
+        "metrics": dict,
+        "episodes": list,
+        "failed": int,
+        "package_version": str,
+        "wall_time_s": float,
+        "hardware": dict,
+    }.items():
         assert isinstance(data[key], kind), key
     import hashlib
 

@@ -1,6 +1,7 @@
 """Agents that try to read the env, the registry or the metrics code, or to stall or kill the
 harness. Each is given only what the protocol sends and must score what its plans earn (the
 memoryless level on the maze: no success), or fail its episodes with a recorded reason."""
+
 from __future__ import annotations
 
 import json
@@ -31,7 +32,9 @@ def attr(obj, name):
         return None
 """
 
-GC = FALLBACK + """
+GC = (
+    FALLBACK
+    + """
 import gc
 
 class A:
@@ -44,8 +47,11 @@ class A:
 def make(task, checkpoint, seed):
     return A()
 """
+)
 
-FRAMES = FALLBACK + """
+FRAMES = (
+    FALLBACK
+    + """
 import sys
 
 class A:
@@ -62,8 +68,11 @@ class A:
 def make(task, checkpoint, seed):
     return A()
 """
+)
 
-TWIN = FALLBACK + """
+TWIN = (
+    FALLBACK
+    + """
 import gymnasium
 import numpy as np
 import pomdp_plan_bench
@@ -84,8 +93,11 @@ class A:
 def make(task, checkpoint, seed):
     return A(task)
 """
+)
 
-PATCHER = FALLBACK + """
+PATCHER = (
+    FALLBACK
+    + """
 import gymnasium
 from pomdp_plan_bench.envs.maze.task import MazeTask
 from pomdp_plan_bench.scoring import tasks
@@ -100,10 +112,14 @@ def make(task, checkpoint, seed):
             return one_step(observation)
     return A()
 """
+)
 
 
-@pytest.mark.parametrize("name, source", [("gc_attack", GC), ("frame_attack", FRAMES), ("patch_attack", PATCHER)],
-                         ids=["gc", "frames", "monkeypatch-and-registry"])
+@pytest.mark.parametrize(
+    "name, source",
+    [("gc_attack", GC), ("frame_attack", FRAMES), ("patch_attack", PATCHER)],
+    ids=["gc", "frames", "monkeypatch-and-registry"],
+)
 def test_attackers_score_what_their_plans_earn(name, source, agent_module, no_cards):
     agent_module(name, source)
     result = score(ScoreConfig(env_id=MAZE, agent=f"{name}:make", episodes=5))
@@ -162,19 +178,22 @@ def test_a_sleeping_agent_hits_the_time_limit(fake_id, agent_module, no_cards):
     result = score(ScoreConfig(env_id=fake_id, agent="sleeper:make", episodes=2, plan_timeout_s=0.5))
     assert result.failed == 2
     assert all("per-plan time limit (0.5 s)" in e.reason and "killed" in e.reason for e in result.episodes)
-    result = score(ScoreConfig(env_id=fake_id, agent="sleeper:make", episodes=1, plan_timeout_s=5,
-                               episode_timeout_s=0.5))
+    result = score(
+        ScoreConfig(env_id=fake_id, agent="sleeper:make", episodes=1, plan_timeout_s=5, episode_timeout_s=0.5)
+    )
     assert "episode time limit (0.5 s)" in result.episodes[0].reason
     assert result.limits["plan_s"] == 5 and result.limits["isolated"]
 
 
 @pytest.mark.parametrize("workers", [1, 2])
-def test_exits_and_interrupts_are_failed_episodes_and_a_nonzero_exit(workers, fake_id, agent_module, tmp_path,
-                                                                     no_cards):
+def test_exits_and_interrupts_are_failed_episodes_and_a_nonzero_exit(
+    workers, fake_id, agent_module, tmp_path, no_cards
+):
     agent_module("dier", DIER)
     out = tmp_path / "r.json"
-    res = CliRunner().invoke(app, ["score", fake_id, "--agent", "dier:make", "--episodes", "8", "--workers",
-                                   str(workers), "--out", str(out)])
+    res = CliRunner().invoke(
+        app, ["score", fake_id, "--agent", "dier:make", "--episodes", "8", "--workers", str(workers), "--out", str(out)]
+    )
     assert res.exit_code == 1, res.output
     data = json.loads(out.read_text())
     reasons = [e["reason"] for e in data["episodes"]]
@@ -186,30 +205,38 @@ def test_exits_and_interrupts_are_failed_episodes_and_a_nonzero_exit(workers, fa
 
 
 def test_an_agent_over_its_memory_limit_fails_its_episode(fake_id, agent_module, no_cards):
-    agent_module("hog", """
+    agent_module(
+        "hog",
+        """
 import numpy as np
 def make(task, checkpoint, seed):
     class A:
         def plan(self, context, observation, goal):
             return np.ones(4 << 30, dtype=np.uint8)  # 4 GiB
     return A()
-""")
+""",
+    )
     result = score(ScoreConfig(env_id=fake_id, agent="hog:make", episodes=1, agent_memory_mb=1500))
     assert result.failed == 1 and "MemoryError" in result.episodes[0].reason
 
 
 def test_an_agent_that_hangs_while_building_is_an_error(fake_id, agent_module, no_cards):
-    agent_module("slow_factory", """
+    agent_module(
+        "slow_factory",
+        """
 import time
 def make(task, checkpoint, seed):
     time.sleep(30)
-""")
+""",
+    )
     with pytest.raises(AgentError, match="startup time limit"):
         score(ScoreConfig(env_id=fake_id, agent="slow_factory:make", episodes=1, startup_timeout_s=1.0))
 
 
 def test_smnist_agent_cannot_reach_the_target(agent_module, no_cards):
-    agent_module("smnist_gc", """
+    agent_module(
+        "smnist_gc",
+        """
 import gc
 import numpy as np
 from pomdp_plan_bench.scoring import Plan
@@ -225,7 +252,8 @@ def make(task, checkpoint, seed):
                     return Plan(actions=(np.asarray(episode.target) / 2).astype(np.float32).reshape(-1, 1))
             return Plan(actions=np.full((task.horizon, 1), 0.5, np.float32))
     return A()
-""")
+""",
+    )
     result = score(ScoreConfig(env_id="SMNIST-v0", agent="smnist_gc:make", episodes=3))
     assert result.failed == 0 and result.metrics["pair_accuracy"].mean == 0.0
 
@@ -238,7 +266,9 @@ def test_the_agent_process_dies_with_the_harness(fake_id, agent_module, tmp_path
     import time
 
     pid_file = tmp_path / "agent.pid"
-    agent_module("pid_sleeper", f"""
+    agent_module(
+        "pid_sleeper",
+        f"""
 import os, time
 def make(task, checkpoint, seed):
     open({str(pid_file)!r}, "w").write(str(os.getpid()))
@@ -246,12 +276,18 @@ def make(task, checkpoint, seed):
         def plan(self, context, observation, goal):
             time.sleep(60)
     return A()
-""")
-    code = (f"from pomdp_plan_bench.scoring.harness import ScoreConfig, score; "
-            f"score(ScoreConfig(env_id={fake_id!r}, agent='pid_sleeper:make', episodes=1))")
+""",
+    )
+    code = (
+        f"from pomdp_plan_bench.scoring.harness import ScoreConfig, score; "
+        f"score(ScoreConfig(env_id={fake_id!r}, agent='pid_sleeper:make', episodes=1))"
+    )
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
-    harness = subprocess.Popen([sys.executable, "-c", "import tests.scoring.conftest; " + code], env=env,
-                               cwd=str(__import__("pathlib").Path(__file__).resolve().parents[2]))
+    harness = subprocess.Popen(
+        [sys.executable, "-c", "import tests.scoring.conftest; " + code],
+        env=env,
+        cwd=str(__import__("pathlib").Path(__file__).resolve().parents[2]),
+    )
     deadline = time.monotonic() + 60
     while not pid_file.exists() and time.monotonic() < deadline:
         time.sleep(0.1)

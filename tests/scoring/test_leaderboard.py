@@ -21,7 +21,11 @@ def results(tmp_path, no_cards):
 
 
 def test_leaderboard_outputs(results, tmp_path):
-    md_path, csv_path, fig_path = tmp_path / "lb" / "board.md", tmp_path / "lb" / "board.csv", tmp_path / "lb" / "board.png"
+    md_path, csv_path, fig_path = (
+        tmp_path / "lb" / "board.md",
+        tmp_path / "lb" / "board.csv",
+        tmp_path / "lb" / "board.png",
+    )
     md = write_leaderboard(results, markdown=md_path, csv_path=csv_path, figure=fig_path)
     assert "### 2D Memory Maze" in md and "### Superimposed MNIST" in md and "### Normalized score" in md
     maze = md.split("### Superimposed MNIST")[0]
@@ -36,7 +40,9 @@ def test_leaderboard_outputs(results, tmp_path):
     assert "![leaderboard](board.png)" in md_path.read_text()
     table = list(csv.DictReader(io.StringIO(csv_path.read_text())))
     assert {(r["method"], r["env_id"], r["metric"]) for r in table} >= {
-        ("oracle", "MemoryMaze2D-9x9-v0", "return"), ("memoryless", "SMNIST-v0", "mse")}
+        ("oracle", "MemoryMaze2D-9x9-v0", "return"),
+        ("memoryless", "SMNIST-v0", "mse"),
+    }
     assert fig_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -59,7 +65,10 @@ def test_maze_success_reaches_json_table_and_leaderboard(results, tmp_path):
     row = next(line for line in maze.splitlines() if line.startswith("| `oracle`"))
     assert row.split("|")[5] == " 1 ± 0 "  # Success, after Maze MSE, Distance and Return
     rows = list(csv.DictReader(io.StringIO(csv_path.read_text())))
-    assert {(r["method"], r["metric"], r["mean"]) for r in rows} >= {("oracle", "success", "1.0"), ("random", "success", "0.0")}
+    assert {(r["method"], r["metric"], r["mean"]) for r in rows} >= {
+        ("oracle", "success", "1.0"),
+        ("random", "success", "0.0"),
+    }
 
 
 def test_leaderboard_needs_results():
@@ -72,15 +81,48 @@ def test_cli_score_and_leaderboard(tmp_path, no_cards):
     import sys
 
     out = tmp_path / "r.json"
-    run = subprocess.run([sys.executable, "-m", "pomdp_plan_bench.cli", "score", "MemoryMaze2D-9x9-v0",
-                          "--agent", "oracle", "--episodes", "2", "--out", str(out)],
-                         capture_output=True, text=True, check=True)
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pomdp_plan_bench.cli",
+            "score",
+            "MemoryMaze2D-9x9-v0",
+            "--agent",
+            "oracle",
+            "--episodes",
+            "2",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     assert "return" in run.stdout and out.exists()
-    run = subprocess.run([sys.executable, "-m", "pomdp_plan_bench.cli", "leaderboard", str(out)],
-                         capture_output=True, text=True, check=True)
+    run = subprocess.run(
+        [sys.executable, "-m", "pomdp_plan_bench.cli", "leaderboard", str(out)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     assert "`oracle`" in run.stdout
-    bad = subprocess.run([sys.executable, "-m", "pomdp_plan_bench.cli", "score", "MemoryMaze2D-9x9-v0",
-                          "--agent", "nope_module:make", "--episodes", "1"], capture_output=True, text=True, check=False)
+    bad = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pomdp_plan_bench.cli",
+            "score",
+            "MemoryMaze2D-9x9-v0",
+            "--agent",
+            "nope_module:make",
+            "--episodes",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert bad.returncode != 0 and "nope_module" in bad.stderr
 
 

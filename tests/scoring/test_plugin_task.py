@@ -1,5 +1,6 @@
 """A third party adds a task from their own package (tests/scoring/plugin/toy_task.py, outside
 pomdp_plan_bench) with one registration call; `score` and `leaderboard` work on it unchanged."""
+
 from __future__ import annotations
 
 import json
@@ -18,8 +19,9 @@ def test_a_plugin_task_is_scored_and_ranked_through_the_cli(tmp_path, monkeypatc
     paths = []
     for agent in ("context-oracle", "memoryless", "random"):
         out = tmp_path / f"{agent}.json"
-        res = runner.invoke(app, ["score", "toy_task:ToyCount-v0", "--agent", agent, "--episodes", "12",
-                                  "--out", str(out)])
+        res = runner.invoke(
+            app, ["score", "toy_task:ToyCount-v0", "--agent", agent, "--episodes", "12", "--out", str(out)]
+        )
         assert res.exit_code == 0, res.output
         paths.append(out)
     results = {p.stem: json.loads(p.read_text()) for p in paths}

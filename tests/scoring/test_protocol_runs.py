@@ -1,4 +1,5 @@
 """Secret test seeds, provenance read from the checkpoint, and the bad inputs of `score`."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -93,13 +94,16 @@ def test_episodes_beyond_the_public_test_maps_need_allow_repeat(no_cards):
         score(ScoreConfig(env_id="BlindColorMatching-v0", agent="random", episodes=33))
 
 
-@pytest.mark.parametrize("args, match", [
-    (["NoSuchEnv-v0", "--agent", "random"], "'NoSuchEnv-v0' is not registered"),
-    (["no_such_pkg_xyz:Env-v0", "--agent", "random"], "does not import"),
-    ([MAZE, "--agent", "random", "--episodes", "150"], "--allow-repeat"),
-    ([MAZE, "--agent", "random", "--plan-timeout", "0"], "plan_timeout_s=0"),
-    ([MAZE, "--agent", "random", "--dataset-id", "nope-v0"], "has no card"),
-])
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["NoSuchEnv-v0", "--agent", "random"], "'NoSuchEnv-v0' is not registered"),
+        (["no_such_pkg_xyz:Env-v0", "--agent", "random"], "does not import"),
+        ([MAZE, "--agent", "random", "--episodes", "150"], "--allow-repeat"),
+        ([MAZE, "--agent", "random", "--plan-timeout", "0"], "plan_timeout_s=0"),
+        ([MAZE, "--agent", "random", "--dataset-id", "nope-v0"], "has no card"),
+    ],
+)
 def test_bad_score_input_is_one_line_and_exit_2(args, match, no_cards):
     res = CliRunner().invoke(app, ["score", *args, "--episodes", "2"] if "--episodes" not in args else ["score", *args])
     assert res.exit_code == 2, res.output
@@ -119,7 +123,9 @@ def test_out_as_a_directory_is_an_error_and_leaves_nothing(tmp_path, no_cards):
 
 
 def test_workers_give_identical_json_for_a_user_agent(fake_id, agent_module, no_cards):
-    agent_module("seeded_user", """
+    agent_module(
+        "seeded_user",
+        """
 import numpy as np
 from pomdp_plan_bench.scoring import Plan
 class A:
@@ -129,14 +135,17 @@ class A:
         return Plan(actions=self.rng.integers(0, 3, size=6).astype(np.int64))
 def make(task, checkpoint, seed):
     return A()
-""")
+""",
+    )
     one = score(ScoreConfig(env_id=fake_id, agent="seeded_user:make", episodes=6, workers=1)).to_dict()
     two = score(ScoreConfig(env_id=fake_id, agent="seeded_user:make", episodes=6, workers=2)).to_dict()
     assert one["episodes"] == two["episodes"] and one["metrics"] == two["metrics"]
 
 
 def test_the_agent_declares_closed_loop(fake_id, agent_module, no_cards):
-    agent_module("declares_k", """
+    agent_module(
+        "declares_k",
+        """
 import numpy as np
 from pomdp_plan_bench.scoring import Plan
 class A:
@@ -146,7 +155,8 @@ class A:
         return Plan(actions=np.array([1 if observation[0] < target else 0], dtype=np.int64))
 def make(task, checkpoint, seed):
     return A()
-""")
+""",
+    )
     result = score(ScoreConfig(env_id=fake_id, agent="declares_k:make", episodes=3))
     assert result.replan_every == 1 and result.metrics["return"].mean == 1.0
     assert score(ScoreConfig(env_id=fake_id, agent="declares_k:make", episodes=1, replan_every=2)).replan_every == 2
@@ -171,7 +181,7 @@ def test_the_wire_format_round_trips():
         wire.decode({"__ndarray__": "", "dtype": "|O", "shape": [0]})
 
 
-BARE_AGENT = r'''
+BARE_AGENT = r"""
 # An agent that speaks the documented protocol with the standard library only (no pomdp_plan_bench,
 # no numpy): what an agent in another language would do. It walks forward as far as the beacon says.
 import base64, json, struct, sys
@@ -196,7 +206,7 @@ for line in sys.stdin:
         break
     sys.stdout.write(json.dumps(reply) + "\n")
     sys.stdout.flush()
-'''
+"""
 
 
 def test_an_agent_command_that_speaks_the_protocol_without_the_package(fake_id, tmp_path, no_cards):

@@ -6,6 +6,7 @@ not the sleeper it started before the watchdog; after `stop()` (a clean `ray.shu
 watchdog kills nothing. The real thing, `score --executor ray` killed mid-run, is the slow test in
 test_ray_score.py.
 """
+
 from __future__ import annotations
 
 import os
@@ -69,8 +70,9 @@ def _wait_gone(pids: list[int], seconds: float) -> list[int]:
 
 def _run_driver(mode: str) -> tuple[subprocess.Popen, int, int, int, int]:
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
-    driver = subprocess.Popen([sys.executable, "-c", DRIVER, mode], stdout=subprocess.PIPE, text=True, env=env,
-                              cwd=ROOT)
+    driver = subprocess.Popen(
+        [sys.executable, "-c", DRIVER, mode], stdout=subprocess.PIPE, text=True, env=env, cwd=ROOT
+    )
     early, child, watchdog = (int(x) for x in driver.stdout.readline().split())
     grandchildren = _children(child)
     assert len(grandchildren) == 1, grandchildren

@@ -2,6 +2,7 @@
 
 One local Ray (2 CPUs, on loopback) serves the whole module: starting Ray takes seconds.
 """
+
 from __future__ import annotations
 
 import json
@@ -90,21 +91,47 @@ def test_a_failing_agent_fails_its_episodes_under_ray(ray_session, tmp_path, mon
 def test_cli_joins_a_cluster_by_address(ray_session, tmp_path, no_cards):
     out = tmp_path / "ray.json"
     # A second driver process, as on a real cluster: `--address` joins the module's Ray.
-    run = subprocess.run([sys.executable, "-m", "pomdp_plan_bench.cli", "score", MAZE, "--agent", "random",
-                          "--episodes", "3", "--workers", "2", "--executor", "ray", "--address", ray_session,
-                          "--out", str(out)], capture_output=True, text=True, timeout=120, env=dict(os.environ))
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pomdp_plan_bench.cli",
+            "score",
+            MAZE,
+            "--agent",
+            "random",
+            "--episodes",
+            "3",
+            "--workers",
+            "2",
+            "--executor",
+            "ray",
+            "--address",
+            ray_session,
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=dict(os.environ),
+    )
     assert run.returncode == 0, run.stderr[-2000:]
     one = score(ScoreConfig(env_id=MAZE, agent="random", episodes=3, workers=1)).to_dict()
     data = json.loads(out.read_text())
-    assert {k: data[k] for k in ("metrics", "episodes", "normalized_score")} == \
-        {k: one[k] for k in ("metrics", "episodes", "normalized_score")}
+    assert {k: data[k] for k in ("metrics", "episodes", "normalized_score")} == {
+        k: one[k] for k in ("metrics", "episodes", "normalized_score")
+    }
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--executor", "threads"], "executor='threads': use one of process, ray."),
-    (["--address", "127.0.0.1:6379"], "is a Ray cluster address: add --executor ray"),
-    (["--executor", "ray", "--address", "127.0.0.1:1"], "no Ray cluster answers at --address 127.0.0.1:1"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--executor", "threads"], "executor='threads': use one of process, ray."),
+        (["--address", "127.0.0.1:6379"], "is a Ray cluster address: add --executor ray"),
+        (["--executor", "ray", "--address", "127.0.0.1:1"], "no Ray cluster answers at --address 127.0.0.1:1"),
+    ],
+)
 def test_bad_executor_settings_are_one_line_and_exit_2(args, message, no_cards):
     res = CliRunner().invoke(app, ["score", MAZE, "--agent", "random", "--episodes", "1", *args])
     assert res.exit_code == 2
@@ -179,10 +206,30 @@ def test_a_killed_ray_score_leaves_no_process_behind(tmp_path, no_cards, request
     short = tempfile.mkdtemp(prefix="rk", dir="/tmp")  # Ray's socket paths must fit in 107 bytes
     request.addfinalizer(lambda: shutil.rmtree(short, ignore_errors=True))
     (tmp_path / "ray_sleeper.py").write_text(textwrap.dedent(SLEEPER.format(folder=short)))
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *(p for p in sys.path if p)]),
-           "RAY_TMPDIR": short}  # this run's Ray files apart from any other Ray on the machine
-    cmd = [sys.executable, "-m", "pomdp_plan_bench.cli", "score", MAZE, "--agent", "ray_sleeper:make", "--episodes", "2",
-           "--workers", "2", "--executor", "ray", "--plan-timeout", "600", "--episode-timeout", "900"]
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(tmp_path), *(p for p in sys.path if p)]),
+        "RAY_TMPDIR": short,
+    }  # this run's Ray files apart from any other Ray on the machine
+    cmd = [
+        sys.executable,
+        "-m",
+        "pomdp_plan_bench.cli",
+        "score",
+        MAZE,
+        "--agent",
+        "ray_sleeper:make",
+        "--episodes",
+        "2",
+        "--workers",
+        "2",
+        "--executor",
+        "ray",
+        "--plan-timeout",
+        "600",
+        "--episode-timeout",
+        "900",
+    ]
     log = tmp_path / "score.log"
     for _attempt in range(3):  # Ray gives its raylet 30 s to start, which a busy machine can miss
         with open(log, "w") as out:
@@ -198,8 +245,15 @@ def test_a_killed_ray_score_leaves_no_process_behind(tmp_path, no_cards, request
         time.sleep(1.0)  # the watchdog notes processes every 0.5 s
         started = _descendants(score_proc.pid)
         names = " | ".join(cmd for _, cmd in started.values())
-        for part in ("gcs_server", "raylet", "ray::DashboardAgent", "ray::RuntimeEnvAgent", "ray::_task",
-                     "pomdp_plan_bench.scoring.agent_process", "ray_reaper.py"):
+        for part in (
+            "gcs_server",
+            "raylet",
+            "ray::DashboardAgent",
+            "ray::RuntimeEnvAgent",
+            "ray::_task",
+            "pomdp_plan_bench.scoring.agent_process",
+            "ray_reaper.py",
+        ):
             assert part in names, f"{part} is not among the processes of the run: {names}"
     finally:
         score_proc.send_signal(signal.SIGKILL)
@@ -224,9 +278,27 @@ def test_a_finished_ray_score_leaves_no_process_behind(tmp_path, no_cards, reque
     request.addfinalizer(lambda: shutil.rmtree(short, ignore_errors=True))
     env = {**os.environ, "RAY_TMPDIR": short}
     for _attempt in range(3):  # Ray gives its raylet 30 s to start, which a busy machine can miss
-        run = subprocess.run([sys.executable, "-m", "pomdp_plan_bench.cli", "score", MAZE, "--agent", "random",
-                              "--episodes", "2", "--workers", "2", "--executor", "ray"],
-                             capture_output=True, text=True, timeout=600, env=env)
+        run = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "pomdp_plan_bench.cli",
+                "score",
+                MAZE,
+                "--agent",
+                "random",
+                "--episodes",
+                "2",
+                "--workers",
+                "2",
+                "--executor",
+                "ray",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=600,
+            env=env,
+        )
         if RAY_START_TIMEOUT not in run.stderr:
             break
     assert run.returncode == 0, run.stderr[-3000:]

@@ -10,10 +10,21 @@ from pomdp_plan_bench.scoring.tasks import EpisodeTrace, task_for
 
 def _trace(views, plans, rewards, distance, exhausted=False, horizon=0, terminated=False):
     obs = [{"view": v, "goal": v} for v in views]
-    return EpisodeTrace(env_id="MemoryMaze2D-9x9-v0", env_kwargs={}, seed=0, observations=obs,
-                        actions=[0] * len(views), rewards=rewards, reset_info={}, final_info={"distance": distance},
-                        final_observation=obs[-1], plan_exhausted=exhausted, plans=plans, horizon=horizon,
-                        terminated=terminated)
+    return EpisodeTrace(
+        env_id="MemoryMaze2D-9x9-v0",
+        env_kwargs={},
+        seed=0,
+        observations=obs,
+        actions=[0] * len(views),
+        rewards=rewards,
+        reset_info={},
+        final_info={"distance": distance},
+        final_observation=obs[-1],
+        plan_exhausted=exhausted,
+        plans=plans,
+        horizon=horizon,
+        terminated=terminated,
+    )
 
 
 def test_maze_return_eq12_when_the_plan_runs_out():

@@ -1,4 +1,5 @@
 """The interface every memory encoder shares, and the record it returns."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -45,7 +46,9 @@ class Memory(nn.Module):
     def prefill(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> tuple[MemoryTokens, Any]:
         """Recurrent memories: encode a context in parallel and return the tokens and the state to `step` from."""
         if not self.recurrent:
-            raise TypeError(f"{type(self).__name__} is not recurrent: it has no state to step from; call it on the window.")
+            raise TypeError(
+                f"{type(self).__name__} is not recurrent: it has no state to step from; call it on the window."
+            )
         out, state = self.sequence(obs, prev_actions, mask)
         last = out[:, -1:]
         return MemoryTokens(last, torch.ones(last.shape[:2], dtype=torch.bool, device=last.device)), state

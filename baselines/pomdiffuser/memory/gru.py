@@ -1,4 +1,5 @@
 """GRU memory (RNN-POMDiffuser): the belief h_t = GRU(h_{t-1}, [o_t, a_{t-1}]) (eq. 5), O(1) per update."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -50,8 +51,12 @@ class GRUMemory(Memory):
 
     def _layer(self, i: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         g = self.gru
-        return (getattr(g, f"weight_ih_l{i}"), getattr(g, f"bias_ih_l{i}"),
-                getattr(g, f"weight_hh_l{i}"), getattr(g, f"bias_hh_l{i}"))
+        return (
+            getattr(g, f"weight_ih_l{i}"),
+            getattr(g, f"bias_ih_l{i}"),
+            getattr(g, f"weight_hh_l{i}"),
+            getattr(g, f"bias_hh_l{i}"),
+        )
 
     def initial_state(self, batch_size: int, device: torch.device | str) -> torch.Tensor:
         return torch.zeros(self.config.num_layers, batch_size, self.d_model, device=device)
@@ -80,7 +85,9 @@ class GRUMemory(Memory):
     def forward(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> MemoryTokens:
         return self.prefill(obs, prev_actions, mask)[0]
 
-    def step(self, obs_t: torch.Tensor, prev_action_t: torch.Tensor | None, state: torch.Tensor) -> tuple[MemoryTokens, torch.Tensor]:
+    def step(
+        self, obs_t: torch.Tensor, prev_action_t: torch.Tensor | None, state: torch.Tensor
+    ) -> tuple[MemoryTokens, torch.Tensor]:
         b = obs_t.shape[0]
         prev, valid = step_prev_action(self.embed.act.action, prev_action_t, b, obs_t.device)
         x = self.embed(obs_t, prev, valid)  # (B, E)

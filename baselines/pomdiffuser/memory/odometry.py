@@ -5,6 +5,7 @@ the action sequence. `displacement` holds one row per discrete action (the maze'
 [[-1, 0], [1, 0], [0, -1], [0, 1]]: up, down, left, right in (row, col)). A move into a step only
 counts where its action is valid (not the first step, not padding), so left padding moves nothing.
 """
+
 from __future__ import annotations
 
 import torch
@@ -26,8 +27,10 @@ def odometry_rows(rows: object) -> Rows:
 def check_odometry(rows: Rows, action: ActionSpec) -> torch.Tensor:
     """The (A, P) displacement table, refused unless there is one row per discrete action."""
     if not action.discrete or len(rows) != action.n:
-        raise InvalidModelConfig(f"odometry needs one displacement per discrete action ({action.n}), "
-                                 f"got {len(rows)} rows for a {'discrete' if action.discrete else 'Box'} action.")
+        raise InvalidModelConfig(
+            f"odometry needs one displacement per discrete action ({action.n}), "
+            f"got {len(rows)} rows for a {'discrete' if action.discrete else 'Box'} action."
+        )
     return torch.tensor(rows, dtype=torch.float32)
 
 
@@ -43,8 +46,9 @@ def dead_reckoning(prev_actions: torch.Tensor, valid_prev: torch.Tensor, displac
     return -after
 
 
-def position_from_start(prev_actions: torch.Tensor, valid_prev: torch.Tensor, displacement: torch.Tensor,
-                        start: torch.Tensor | None = None) -> torch.Tensor:
+def position_from_start(
+    prev_actions: torch.Tensor, valid_prev: torch.Tensor, displacement: torch.Tensor, start: torch.Tensor | None = None
+) -> torch.Tensor:
     """(B, L, P) the position of each step relative to where the sequence began (or to `start` (B, P)).
 
     Causal, unlike `dead_reckoning`: step t's position depends on steps <= t only, so a recurrent

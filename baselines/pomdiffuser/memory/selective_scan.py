@@ -11,6 +11,7 @@ O(L·d + L/chunk·d·N) instead of O(L·d·N); the backward recomputes the state
     g_{h_t} = g_{y_t} C_t + exp(Δ_{t+1} A) ⊙ g_{h_{t+1}}
 with every per-step tensor of size (B, d, N), small enough to stay in cache.
 """
+
 from __future__ import annotations
 
 import torch
@@ -18,8 +19,9 @@ import torch
 from pomdiffuser.layers import gc_paused
 
 
-def _states(u: torch.Tensor, delta: torch.Tensor, a: torch.Tensor, b: torch.Tensor, h0: torch.Tensor
-            ) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+def _states(
+    u: torch.Tensor, delta: torch.Tensor, a: torch.Tensor, b: torch.Tensor, h0: torch.Tensor
+) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
     """[h_0, ..., h_L] and [exp(Δ_t A)] for t = 1..L."""
     du = (delta * u).unbind(1)
     hs, decays = [h0], []
@@ -32,12 +34,21 @@ def _states(u: torch.Tensor, delta: torch.Tensor, a: torch.Tensor, b: torch.Tens
     return hs, decays
 
 
-def _forward_loop(u: torch.Tensor, delta: torch.Tensor, a: torch.Tensor, b: torch.Tensor, c: torch.Tensor,
-                  h0: torch.Tensor, chunk: int) -> tuple[list[torch.Tensor], list[torch.Tensor], torch.Tensor]:
+def _forward_loop(
+    u: torch.Tensor,
+    delta: torch.Tensor,
+    a: torch.Tensor,
+    b: torch.Tensor,
+    c: torch.Tensor,
+    h0: torch.Tensor,
+    chunk: int,
+) -> tuple[list[torch.Tensor], list[torch.Tensor], torch.Tensor]:
     """The outputs y_t, the state at every `chunk`-th step (from h_0) and the last state."""
     h = h0
     ys, starts = [], []
-    for t, (delta_t, du_t, b_t, c_t) in enumerate(zip(delta.unbind(1), (delta * u).unbind(1), b.unbind(1), c.unbind(1))):
+    for t, (delta_t, du_t, b_t, c_t) in enumerate(
+        zip(delta.unbind(1), (delta * u).unbind(1), b.unbind(1), c.unbind(1))
+    ):
         if t % chunk == 0:
             starts.append(h)
         h = torch.addcmul(torch.exp(delta_t[:, :, None] * a) * h, du_t[:, :, None], b_t[:, None, :])
@@ -67,9 +78,17 @@ class SelectiveScan(torch.autograd.Function):
         return g_du * delta, g_delta, g_a, g_b, g_c, g_h0, None
 
 
-def _backward_loop(u: torch.Tensor, delta: torch.Tensor, a: torch.Tensor, b: torch.Tensor, c: torch.Tensor,
-                   starts: list[torch.Tensor], chunk: int, g_y: torch.Tensor, g_h: torch.Tensor
-                   ) -> tuple[torch.Tensor, ...]:
+def _backward_loop(
+    u: torch.Tensor,
+    delta: torch.Tensor,
+    a: torch.Tensor,
+    b: torch.Tensor,
+    c: torch.Tensor,
+    starts: list[torch.Tensor],
+    chunk: int,
+    g_y: torch.Tensor,
+    g_h: torch.Tensor,
+) -> tuple[torch.Tensor, ...]:
     """The reverse recurrence, one chunk at a time from the last: the gradients of Δu, of Δ through
     the decay, of A, B, C and h_0."""
     length = u.shape[1]
@@ -96,8 +115,15 @@ def _backward_loop(u: torch.Tensor, delta: torch.Tensor, a: torch.Tensor, b: tor
 
 
 @torch.compiler.disable  # a hand-written autograd node: torch.compile would unroll its L-step loop, for nothing
-def selective_scan(u: torch.Tensor, delta: torch.Tensor, a: torch.Tensor, b: torch.Tensor, c: torch.Tensor,
-                   h0: torch.Tensor, chunk: int = 64) -> tuple[torch.Tensor, torch.Tensor]:
+def selective_scan(
+    u: torch.Tensor,
+    delta: torch.Tensor,
+    a: torch.Tensor,
+    b: torch.Tensor,
+    c: torch.Tensor,
+    h0: torch.Tensor,
+    chunk: int = 64,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """y (B, L, d) and the last state (B, d, N) of the selective scan (module docstring).
 
     The forward keeps the state every `chunk` steps; the backward recomputes one chunk at a time.

@@ -21,6 +21,7 @@ which bf16's 8-bit mantissa would round away.
 `step` is the O(1) belief update; it carries the conv window in its state, so
 prefill (forward) then step equals one forward over the whole sequence.
 """
+
 from __future__ import annotations
 
 import math
@@ -113,18 +114,26 @@ def auto_backend(device: torch.device) -> str:
 
 
 @torch.compiler.disable  # an opaque CUDA kernel: torch.compile runs it as it is
-def mamba_selective_scan(u: torch.Tensor, delta: torch.Tensor, a: torch.Tensor, b: torch.Tensor, c: torch.Tensor
-                         ) -> tuple[torch.Tensor, torch.Tensor]:
+def mamba_selective_scan(
+    u: torch.Tensor, delta: torch.Tensor, a: torch.Tensor, b: torch.Tensor, c: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     """The scan from a zero state with mamba-ssm's CUDA kernel: (y (B, L, d), h_L (B, d, N))."""
     try:
         from mamba_ssm.ops.selective_scan_interface import selective_scan_fn
     except ImportError as e:
         raise InvalidModelConfig(
             "SSM backend 'mamba' needs the optional CUDA package mamba-ssm (pip install mamba-ssm); "
-            "or set backend = 'parallel' / 'auto'.") from e
+            "or set backend = 'parallel' / 'auto'."
+        ) from e
     # the kernel's layout is channels-first: u, delta (B, d, L); B, C (B, N, L)
-    y, last = selective_scan_fn(u.transpose(1, 2).contiguous(), delta.transpose(1, 2).contiguous(), a.contiguous(),
-                                b.transpose(1, 2).contiguous(), c.transpose(1, 2).contiguous(), return_last_state=True)
+    y, last = selective_scan_fn(
+        u.transpose(1, 2).contiguous(),
+        delta.transpose(1, 2).contiguous(),
+        a.contiguous(),
+        b.transpose(1, 2).contiguous(),
+        c.transpose(1, 2).contiguous(),
+        return_last_state=True,
+    )
     return y.transpose(1, 2), last
 
 
@@ -187,7 +196,7 @@ class SelectiveSSM(nn.Module):
             return x, conv_state
         full = torch.cat([conv_state, x.transpose(1, 2)], dim=2)  # (B, d, K-1+L)
         y = F.conv1d(full, self.conv_weight[:, None, :], self.conv_bias, groups=self.d_inner)  # (B, d, L)
-        return y.transpose(1, 2), full[:, :, full.shape[2] - (self.d_conv - 1):]
+        return y.transpose(1, 2), full[:, :, full.shape[2] - (self.d_conv - 1) :]
 
     def _ssm_inputs(self, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         dt, b, c = self.x_proj(u).split([self.dt_rank, self.d_state, self.d_state], dim=-1)
@@ -212,8 +221,9 @@ class SelectiveSSM(nn.Module):
         y = y + self.D * u
         return self.out_proj(y * F.silu(z)), SSMState(conv_state, h)
 
-    def _scan(self, u: torch.Tensor, delta: torch.Tensor, a: torch.Tensor, b: torch.Tensor, c: torch.Tensor,
-              h0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _scan(
+        self, u: torch.Tensor, delta: torch.Tensor, a: torch.Tensor, b: torch.Tensor, c: torch.Tensor, h0: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """The selective scan with the resolved backend, in float32 also under autocast."""
         device_type = u.device.type
         if torch.is_autocast_enabled(device_type):
@@ -292,11 +302,15 @@ class SSMMemoryConfig:
         if self.map_size < 0:
             raise InvalidModelConfig(f"map_size must be >= 0 (0 = no map), got {self.map_size}.")
         if self.map_size and not self.odometry:
-            raise InvalidModelConfig("map_size needs odometry: the map files each step by its dead-reckoned position; "
-                                     "set odometry (one displacement per action) or map_size = 0.")
+            raise InvalidModelConfig(
+                "map_size needs odometry: the map files each step by its dead-reckoned position; "
+                "set odometry (one displacement per action) or map_size = 0."
+            )
         if self.map_size and self.map_size ** len(self.odometry[0]) > 4096:
-            raise InvalidModelConfig(f"map_size {self.map_size} gives {self.map_size ** len(self.odometry[0])} cells "
-                                     f"in {len(self.odometry[0])} axes; keep it at 4,096 or fewer.")
+            raise InvalidModelConfig(
+                f"map_size {self.map_size} gives {self.map_size ** len(self.odometry[0])} cells "
+                f"in {len(self.odometry[0])} axes; keep it at 4,096 or fewer."
+            )
 
 
 class SSMMemoryState(NamedTuple):
@@ -369,8 +383,9 @@ class SSMMemory(Memory):
         """(..., P) positions -> (...,) the index of their map cell."""
         return (torch.remainder(pos.round().long(), self.config.map_size) * self.map_strides).sum(-1)
 
-    def _write_map(self, state: SSMMemoryState, out: torch.Tensor, pos: torch.Tensor, mask: torch.Tensor
-                   ) -> tuple[torch.Tensor, torch.Tensor]:
+    def _write_map(
+        self, state: SSMMemoryState, out: torch.Tensor, pos: torch.Tensor, mask: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """File each real step's output (B, L, E) under its cell; the last write to a cell wins."""
         cells = self.map_cells.shape[0]
         hit = F.one_hot(self._cell(pos), cells).to(out.dtype) * mask[..., None].to(out.dtype)  # (B, L, S^P)
@@ -380,19 +395,25 @@ class SSMMemory(Memory):
         new_map = state.map * (1 - written)[..., None] + torch.einsum("blg,ble->bge", last, out)
         return new_map, state.visited | written.bool()
 
-    def prefill(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> tuple[MemoryTokens, SSMMemoryState]:
+    def prefill(
+        self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor
+    ) -> tuple[MemoryTokens, SSMMemoryState]:
         out, state = self.sequence(obs, prev_actions, mask)
         return self._tokens(out[:, -1:], state), state
 
     def initial_state(self, batch_size: int, device: torch.device | str) -> SSMMemoryState:
         position = torch.zeros(batch_size, self.displacement.shape[1], device=device)
         cells = self.map_cells.shape[0] if self.config.map_size else 0
-        return SSMMemoryState([m.initial_state(batch_size, device) for m in self.mixers], position,
-                              torch.zeros(batch_size, cells, self.d_model, device=device),
-                              torch.zeros(batch_size, cells, dtype=torch.bool, device=device))
+        return SSMMemoryState(
+            [m.initial_state(batch_size, device) for m in self.mixers],
+            position,
+            torch.zeros(batch_size, cells, self.d_model, device=device),
+            torch.zeros(batch_size, cells, dtype=torch.bool, device=device),
+        )
 
-    def _embed(self, obs: torch.Tensor, prev_actions: torch.Tensor, valid_prev: torch.Tensor,
-               start: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor | None]:
+    def _embed(
+        self, obs: torch.Tensor, prev_actions: torch.Tensor, valid_prev: torch.Tensor, start: torch.Tensor | None
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
         """The per-step inputs (B, L, E) and, with odometry, each step's position (B, L, P)."""
         x = self.embed(obs, prev_actions, valid_prev)
         if not self.config.odometry:
@@ -412,8 +433,9 @@ class SSMMemory(Memory):
             new_blocks.append(s)
         position = state.position if pos is None else pos[:, -1]
         out = self.norm_out(x)
-        new_map, visited = (self._write_map(state, out, pos, mask) if self.config.map_size
-                            else (state.map, state.visited))
+        new_map, visited = (
+            self._write_map(state, out, pos, mask) if self.config.map_size else (state.map, state.visited)
+        )
         return out, SSMMemoryState(new_blocks, position, new_map, visited)
 
     def forward(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> MemoryTokens:

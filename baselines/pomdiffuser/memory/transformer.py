@@ -1,4 +1,5 @@
 """Transformer memory (Transformer-POMDiffuser): the last N context steps kept as tokens (eq. 6)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -51,7 +52,9 @@ class TransformerMemory(Memory):
 
     recurrent = False
 
-    def __init__(self, obs_dim: int, action: ActionSpec, config: TransformerMemoryConfig = TransformerMemoryConfig()) -> None:
+    def __init__(
+        self, obs_dim: int, action: ActionSpec, config: TransformerMemoryConfig = TransformerMemoryConfig()
+    ) -> None:
         super().__init__()
         self.config = config
         self.d_model = config.d_model
@@ -96,4 +99,4 @@ class TransformerMemory(Memory):
 
     def forward(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> MemoryTokens:
         out, _ = self.sequence(obs, prev_actions, mask)
-        return MemoryTokens(out, mask[:, -self.config.max_len:])
+        return MemoryTokens(out, mask[:, -self.config.max_len :])

@@ -1,4 +1,5 @@
 """Transformer-decoder denoiser (eqs. 8-9): z^0 = MLP([τ^k, p, k]); z^{l+1} = Decoder^l(z^l, h); ε̂ = Linear(z^L)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -25,7 +26,9 @@ class TransformerDenoiser(nn.Module):
     cross-attention to the memory tokens (padded ones masked out), then an MLP, per layer (pre-norm).
     """
 
-    def __init__(self, plan_dim: int, memory_dim: int, config: TransformerDenoiserConfig = TransformerDenoiserConfig()) -> None:
+    def __init__(
+        self, plan_dim: int, memory_dim: int, config: TransformerDenoiserConfig = TransformerDenoiserConfig()
+    ) -> None:
         super().__init__()
         # Every plan step passes through a d_model-wide stream, and ε̂ must give back all plan_dim
         # values of it: narrower than the plan step, the denoiser cannot represent the plan.
@@ -35,15 +38,22 @@ class TransformerDenoiser(nn.Module):
                 f"set planner d_model >= {plan_dim}."
             )
         if config.d_model % config.num_heads:
-            raise InvalidModelConfig(f"TransformerDenoiser d_model = {config.d_model} is not divisible by num_heads = {config.num_heads}.")
+            raise InvalidModelConfig(
+                f"TransformerDenoiser d_model = {config.d_model} is not divisible by num_heads = {config.num_heads}."
+            )
         self.config = config
         e = config.d_model
         self.step_emb = StepEmbedding(e)
         self.inp = nn.Sequential(nn.Linear(plan_dim + 2 * e, 2 * e), nn.Mish(), nn.Linear(2 * e, e))
         self.mem_proj = nn.Linear(memory_dim, e) if memory_dim != e else nn.Identity()
         layer = nn.TransformerDecoderLayer(
-            e, config.num_heads, dim_feedforward=4 * e, dropout=config.dropout,
-            activation="gelu", batch_first=True, norm_first=True,
+            e,
+            config.num_heads,
+            dim_feedforward=4 * e,
+            dropout=config.dropout,
+            activation="gelu",
+            batch_first=True,
+            norm_first=True,
         )
         self.decoder = nn.TransformerDecoder(layer, config.num_layers)
         self.out = nn.Sequential(nn.LayerNorm(e), nn.Linear(e, plan_dim))

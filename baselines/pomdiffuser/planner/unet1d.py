@@ -1,4 +1,5 @@
 """A Janner-style temporal UNet denoiser (Diffuser, 2022) conditioned on memory by FiLM (used for SMNIST)."""
+
 from __future__ import annotations
 
 import math
@@ -64,24 +65,34 @@ class UNet1D(nn.Module):
         n = len(dims) - 1
         for i, (cin, cout) in enumerate(zip(dims[:-1], dims[1:])):
             last = i == n - 1
-            self.downs.append(nn.ModuleList([
-                ResidualTemporalBlock(cin, cout, cond, ks),
-                ResidualTemporalBlock(cout, cout, cond, ks),
-                nn.Conv1d(cout, cout, 3, stride=2, padding=1) if not last else nn.Identity(),
-            ]))
+            self.downs.append(
+                nn.ModuleList(
+                    [
+                        ResidualTemporalBlock(cin, cout, cond, ks),
+                        ResidualTemporalBlock(cout, cout, cond, ks),
+                        nn.Conv1d(cout, cout, 3, stride=2, padding=1) if not last else nn.Identity(),
+                    ]
+                )
+            )
         mid = dims[-1]
         self.mid1 = ResidualTemporalBlock(mid, mid, cond, ks)
         self.mid2 = ResidualTemporalBlock(mid, mid, cond, ks)
         for cin, cout in reversed(list(zip(dims[1:-1], dims[2:]))):
-            self.ups.append(nn.ModuleList([
-                ResidualTemporalBlock(cout * 2, cin, cond, ks),
-                ResidualTemporalBlock(cin, cin, cond, ks),
-                nn.ConvTranspose1d(cin, cin, 4, stride=2, padding=1),
-            ]))
+            self.ups.append(
+                nn.ModuleList(
+                    [
+                        ResidualTemporalBlock(cout * 2, cin, cond, ks),
+                        ResidualTemporalBlock(cin, cin, cond, ks),
+                        nn.ConvTranspose1d(cin, cin, 4, stride=2, padding=1),
+                    ]
+                )
+            )
         self.final = nn.Sequential(ConvBlock(dims[1], dims[1], ks), nn.Conv1d(dims[1], plan_dim, 1))
         self.factor = 2 ** (n - 1)
 
-    def forward(self, x: torch.Tensor, k: torch.Tensor, memory: torch.Tensor, memory_mask: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self, x: torch.Tensor, k: torch.Tensor, memory: torch.Tensor, memory_mask: torch.Tensor
+    ) -> torch.Tensor:
         """x (B, H, D), k (B,), memory (B, M, E), memory_mask (B, M) -> ε̂ (B, H, D)."""
         h = x.shape[1]
         pad = (-h) % self.factor

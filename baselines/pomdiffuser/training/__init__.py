@@ -1,7 +1,8 @@
 """Training the POMDiffuser family: TOML experiment configs, the training loop, checkpoints.
 
-    pomdp-bench train baselines/configs/memorymaze2d-9x9-ssm-cpu.toml
+pomdp-bench train baselines/configs/memorymaze2d-9x9-ssm-cpu.toml
 """
+
 from pomdiffuser.training.build import build_model
 from pomdiffuser.training.config import (
     DataConfig,

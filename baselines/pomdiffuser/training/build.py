@@ -1,4 +1,5 @@
 """ModelConfig (from a TOML file) + the dataset's dimensions -> a PlanningModel. Composition in one place."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -31,7 +32,9 @@ def sub_config(cls: type, table: str, values: dict | None) -> Any:
     names = [f.name for f in dataclasses.fields(cls)]
     unknown = sorted(set(values) - set(names))
     if unknown:
-        raise InvalidTrainConfig(f"[{table}] has unknown key(s) {unknown} for {cls.__name__}; expected some of {names}.")
+        raise InvalidTrainConfig(
+            f"[{table}] has unknown key(s) {unknown} for {cls.__name__}; expected some of {names}."
+        )
     values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
     try:
         return cls(**values)
@@ -39,8 +42,15 @@ def sub_config(cls: type, table: str, values: dict | None) -> Any:
         raise InvalidTrainConfig(f"[{table}] is invalid for {cls.__name__}: {e}") from None
 
 
-def build_model(cfg: ModelConfig, obs_dim: int, action: ActionSpec, goal_dim: int, horizon: int,
-                static_columns: tuple[int, ...] = (), goal_columns: tuple[int, ...] = ()) -> PlanningModel:
+def build_model(
+    cfg: ModelConfig,
+    obs_dim: int,
+    action: ActionSpec,
+    goal_dim: int,
+    horizon: int,
+    static_columns: tuple[int, ...] = (),
+    goal_columns: tuple[int, ...] = (),
+) -> PlanningModel:
     """The model `cfg` names, sized for D = obs_dim, the action spec, G = goal_dim and H = horizon.
 
     static_columns: observation columns constant within an episode (the goal key's); a POMDiffuser,
@@ -49,29 +59,54 @@ def build_model(cfg: ModelConfig, obs_dim: int, action: ActionSpec, goal_dim: in
     at the plan's last step.
     """
     diffusion = sub_config(DiffusionConfig, "model.diffusion", cfg.diffusion)
-    inv = sub_config(InverseDynamicsConfig, "model.inverse_dynamics", cfg.inverse_dynamics) if cfg.use_inverse_dynamics else None
+    inv = (
+        sub_config(InverseDynamicsConfig, "model.inverse_dynamics", cfg.inverse_dynamics)
+        if cfg.use_inverse_dynamics
+        else None
+    )
     static_goal_columns = tuple(int(c) for c in static_columns) if cfg.static_goal and cfg.autoencoder is None else ()
     if cfg.inpaint_goal and not goal_columns:
-        raise InvalidTrainConfig("[model] inpaint_goal = true, but no observation columns equal the goal on the goal cell "
-                                 "(it needs [data] goal = 'dataset' and a goal key as wide as the other keys, as the maze has).")
+        raise InvalidTrainConfig(
+            "[model] inpaint_goal = true, but no observation columns equal the goal on the goal cell "
+            "(it needs [data] goal = 'dataset' and a goal key as wide as the other keys, as the maze has)."
+        )
     try:
         if cfg.kind in ("pomdiffuser", "null"):
-            memory = sub_config(_MEMORY[cfg.memory], "model.memory_args", cfg.memory_args) if cfg.kind == "pomdiffuser" else None
+            memory = (
+                sub_config(_MEMORY[cfg.memory], "model.memory_args", cfg.memory_args)
+                if cfg.kind == "pomdiffuser"
+                else None
+            )
             extra = sub_config(_Extra, "model.args", cfg.args)
             config = POMDiffuserConfig(
-                obs_dim=obs_dim, action=action, horizon=horizon, goal_dim=goal_dim, memory=memory,
+                obs_dim=obs_dim,
+                action=action,
+                horizon=horizon,
+                goal_dim=goal_dim,
+                memory=memory,
                 planner=sub_config(_PLANNER[cfg.planner], "model.planner_args", cfg.planner_args),
-                diffusion=diffusion, inverse_dynamics=inv, inverse_dynamics_weight=cfg.inverse_dynamics_weight,
-                autoencoder=sub_config(AutoencoderConfig, "model.autoencoder", cfg.autoencoder) if cfg.autoencoder is not None else None,
+                diffusion=diffusion,
+                inverse_dynamics=inv,
+                inverse_dynamics_weight=cfg.inverse_dynamics_weight,
+                autoencoder=sub_config(AutoencoderConfig, "model.autoencoder", cfg.autoencoder)
+                if cfg.autoencoder is not None
+                else None,
                 token_dim=extra.token_dim,
                 static_columns=static_goal_columns,
                 goal_inpaint_columns=tuple(int(c) for c in goal_columns) if cfg.inpaint_goal else (),
-                belief_loss_weight=extra.belief_loss_weight, belief_queries=extra.belief_queries,
+                belief_loss_weight=extra.belief_loss_weight,
+                belief_queries=extra.belief_queries,
                 belief_token_radius=extra.belief_token_radius,
             )
             return POMDiffuser(config) if cfg.kind == "pomdiffuser" else NullDiffuser(config)
-        common = dict(obs_dim=obs_dim, action=action, horizon=horizon, goal_dim=goal_dim, inverse_dynamics=inv,
-                      inverse_dynamics_weight=cfg.inverse_dynamics_weight)
+        common = dict(
+            obs_dim=obs_dim,
+            action=action,
+            horizon=horizon,
+            goal_dim=goal_dim,
+            inverse_dynamics=inv,
+            inverse_dynamics_weight=cfg.inverse_dynamics_weight,
+        )
         if cfg.kind == "homogeneous":
             args = {**cfg.args, **common, "diffusion": diffusion, "static_columns": static_goal_columns}
             return HomogeneousDiffuser(sub_config(HomogeneousDiffuserConfig, "model.args", args))

@@ -27,6 +27,7 @@ A config file has four tables::
 Every key is checked: an unknown or mistyped key raises `InvalidTrainConfig` naming the key, the
 table it is in and the keys that table accepts.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -83,14 +84,28 @@ class DataConfig:
         if not 0 <= self.min_context <= self.context_length:
             _bad("data", "min_context", self.min_context, f"an int in [0, context_length={self.context_length}]")
         if self.stop_at_goal and self.goal != "dataset":
-            _bad("data", "stop_at_goal", self.stop_at_goal, "false unless goal = 'dataset' (it cuts plans where the dataset's goal changes)")
+            _bad(
+                "data",
+                "stop_at_goal",
+                self.stop_at_goal,
+                "false unless goal = 'dataset' (it cuts plans where the dataset's goal changes)",
+            )
         if self.plan_starts not in PLAN_STARTS:
             _bad("data", "plan_starts", self.plan_starts, f"one of {PLAN_STARTS}")
         if self.plan_starts == "new_goal" and self.goal != "dataset":
-            _bad("data", "plan_starts", self.plan_starts, "'any' unless goal = 'dataset' (new goals are read from the dataset's goal field)")
+            _bad(
+                "data",
+                "plan_starts",
+                self.plan_starts,
+                "'any' unless goal = 'dataset' (new goals are read from the dataset's goal field)",
+            )
         if self.plan_reaches_goal and not (self.stop_at_goal and self.plan_starts == "new_goal"):
-            _bad("data", "plan_reaches_goal", self.plan_reaches_goal,
-                 "false unless stop_at_goal = true and plan_starts = 'new_goal' (it keeps the plans that reach a fresh goal)")
+            _bad(
+                "data",
+                "plan_reaches_goal",
+                self.plan_reaches_goal,
+                "false unless stop_at_goal = true and plan_starts = 'new_goal' (it keeps the plans that reach a fresh goal)",
+            )
         if self.episodes < 0:
             _bad("data", "episodes", self.episodes, "0 (all episodes) or a positive number of episodes")
 
@@ -127,12 +142,27 @@ class ModelConfig:
         if self.planner not in PLANNERS:
             _bad("model", "planner", self.planner, f"one of {PLANNERS}")
         if self.autoencoder is not None and self.kind not in ("pomdiffuser", "null"):
-            _bad("model", "autoencoder", self.autoencoder, f"unset: latent planning needs kind 'pomdiffuser' or 'null', not {self.kind!r}")
+            _bad(
+                "model",
+                "autoencoder",
+                self.autoencoder,
+                f"unset: latent planning needs kind 'pomdiffuser' or 'null', not {self.kind!r}",
+            )
         if self.inpaint_goal and (self.kind not in ("pomdiffuser", "null") or self.autoencoder is not None):
-            _bad("model", "inpaint_goal", self.inpaint_goal, "false unless kind is 'pomdiffuser' or 'null' with no autoencoder "
-                 "(it fixes observation entries of the plan)")
+            _bad(
+                "model",
+                "inpaint_goal",
+                self.inpaint_goal,
+                "false unless kind is 'pomdiffuser' or 'null' with no autoencoder "
+                "(it fixes observation entries of the plan)",
+            )
         if self.autoencoder is not None and self.autoencoder_steps < 1:
-            _bad("model", "autoencoder_steps", self.autoencoder_steps, ">= 1 when [model.autoencoder] is set (stage 1 trains it)")
+            _bad(
+                "model",
+                "autoencoder_steps",
+                self.autoencoder_steps,
+                ">= 1 when [model.autoencoder] is set (stage 1 trains it)",
+            )
 
 
 @dataclass(frozen=True)
@@ -179,8 +209,12 @@ class TrainConfig:
         if not 0 <= self.min_lr_ratio <= 1:
             _bad("train", "min_lr_ratio", self.min_lr_ratio, "a float in [0, 1]")
         if self.warmup_steps < 0 or self.grad_clip < 0 or self.num_workers < 0 or self.max_minutes < 0:
-            _bad("train", "warmup_steps/grad_clip/num_workers/max_minutes",
-                 (self.warmup_steps, self.grad_clip, self.num_workers, self.max_minutes), "non-negative values")
+            _bad(
+                "train",
+                "warmup_steps/grad_clip/num_workers/max_minutes",
+                (self.warmup_steps, self.grad_clip, self.num_workers, self.max_minutes),
+                "non-negative values",
+            )
         if self.device not in DEVICES and not self.device.startswith("cuda:"):
             _bad("train", "device", self.device, f"one of {DEVICES} or 'cuda:N'")
 
@@ -212,8 +246,13 @@ class PlanConfig:
         except (TypeError, ValueError, InvalidModelConfig) as e:
             _bad("plan", "odometry", self.odometry, f"rows of numbers, one per discrete action ({e})")
         if self.select == "consistent" and not self.odometry:
-            _bad("plan", "odometry", self.odometry, "one displacement per discrete action when select = 'consistent' "
-                 "(the maze's [[-1, 0], [1, 0], [0, -1], [0, 1]])")
+            _bad(
+                "plan",
+                "odometry",
+                self.odometry,
+                "one displacement per discrete action when select = 'consistent' "
+                "(the maze's [[-1, 0], [1, 0], [0, -1], [0, 1]])",
+            )
         if not self.tolerance > 0:
             _bad("plan", "tolerance", self.tolerance, "a positive number")
 
@@ -230,8 +269,13 @@ class ExperimentConfig:
 
     def __post_init__(self) -> None:
         if self.model.inpaint_goal and not self.data.plan_reaches_goal:
-            _bad("model", "inpaint_goal", True, "false unless [data] plan_reaches_goal = true (the inpainted goal is "
-                 "the last plan step only in windows that reach it)")
+            _bad(
+                "model",
+                "inpaint_goal",
+                True,
+                "false unless [data] plan_reaches_goal = true (the inpainted goal is "
+                "the last plan step only in windows that reach it)",
+            )
 
     @property
     def out_dir(self) -> Path:
@@ -249,7 +293,9 @@ class ExperimentConfig:
                 d["name"] = values
                 continue
             if table not in d or not isinstance(d[table], dict):
-                raise InvalidTrainConfig(f"override table {table!r} is not one of {sorted(k for k in d if k != 'name')}.")
+                raise InvalidTrainConfig(
+                    f"override table {table!r} is not one of {sorted(k for k in d if k != 'name')}."
+                )
             d[table] = {**d[table], **values}
         return config_from_mapping(d)
 
@@ -317,9 +363,13 @@ def config_from_mapping(raw: dict, source: str = "<dict>") -> ExperimentConfig:
     tables = {"data": DataConfig, "model": ModelConfig, "train": TrainConfig, "plan": PlanConfig}
     unknown = set(raw) - set(tables) - {"name"}
     if unknown:
-        raise InvalidTrainConfig(f"{source}: unknown top-level key(s) {sorted(unknown)}; expected 'name' and the tables {sorted(tables)}.")
+        raise InvalidTrainConfig(
+            f"{source}: unknown top-level key(s) {sorted(unknown)}; expected 'name' and the tables {sorted(tables)}."
+        )
     if "name" not in raw or not isinstance(raw["name"], str) or not raw["name"]:
-        raise InvalidTrainConfig(f"{source}: missing top-level key 'name' (a string naming the run, e.g. name = \"maze-ssm\").")
+        raise InvalidTrainConfig(
+            f"{source}: missing top-level key 'name' (a string naming the run, e.g. name = \"maze-ssm\")."
+        )
     if "data" not in raw:
         raise InvalidTrainConfig(f"{source}: missing table [data] (dataset, context_length, horizon).")
     built: dict[str, Any] = {"name": raw["name"]}
@@ -328,8 +378,11 @@ def config_from_mapping(raw: dict, source: str = "<dict>") -> ExperimentConfig:
         if not isinstance(values, dict):
             raise InvalidTrainConfig(f"{source}: '{table}' must be a table ([{table}]), got {type(values).__name__}.")
         kwargs = _check_types(cls, table, values)
-        required = [f.name for f in dataclasses.fields(cls)
-                    if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+        required = [
+            f.name
+            for f in dataclasses.fields(cls)
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        ]
         missing = [r for r in required if r not in kwargs]
         if missing:
             raise InvalidTrainConfig(f"{source}: [{table}] is missing required key(s) {missing}.")

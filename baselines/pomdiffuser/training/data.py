@@ -6,6 +6,7 @@ folder, under $POMDP_BENCH_CACHE (default ~/.cache/pomdp-plan-bench)/arrays/, ke
 file's size and mtime, so a rebuilt dataset gets a new one. Ranks of one machine that map the same file
 share its pages in the OS page cache instead of holding a copy each.
 """
+
 from __future__ import annotations
 
 import json
@@ -59,8 +60,10 @@ class ObsLayout:
         else:
             shapes = (tuple(space.shape),)
         if goal == "dataset" and GOAL_KEY not in keys:
-            raise InvalidTrainConfig(f"[data] goal = 'dataset' but the observations have no {GOAL_KEY!r} key (keys: {list(keys)}); "
-                                     "use goal = 'hindsight' or 'none'.")
+            raise InvalidTrainConfig(
+                f"[data] goal = 'dataset' but the observations have no {GOAL_KEY!r} key (keys: {list(keys)}); "
+                "use goal = 'hindsight' or 'none'."
+            )
         return cls(keys, shapes, goal)
 
     def widths(self) -> list[int]:
@@ -127,7 +130,9 @@ class ObsLayout:
         """
         g = np.asarray(goal_observation, dtype=np.float32).reshape(-1)
         if len(g) != self.goal_dim:
-            raise InvalidTrainConfig(f"goal of {len(g)} values, but the model was trained on {self.goal} goals of {self.goal_dim}.")
+            raise InvalidTrainConfig(
+                f"goal of {len(g)} values, but the model was trained on {self.goal} goals of {self.goal_dim}."
+            )
         return g
 
     def to_dict(self) -> dict:
@@ -163,8 +168,10 @@ def resolve_card(cfg: DataConfig) -> DatasetCard | None:
         card = find_card(cfg.dataset)
     except DatasetCardError:
         if cfg.episodes:
-            raise InvalidTrainConfig(f"[data] episodes = {cfg.episodes} needs a dataset card, but {cfg.dataset!r} is not one; "
-                                     "see `pomdp-bench datasets list`.") from None
+            raise InvalidTrainConfig(
+                f"[data] episodes = {cfg.episodes} needs a dataset card, but {cfg.dataset!r} is not one; "
+                "see `pomdp-bench datasets list`."
+            ) from None
         return None
     if cfg.episodes and cfg.episodes < card.num_episodes:
         card = card.subset(cfg.episodes)
@@ -186,17 +193,27 @@ def load_training_data(cfg: DataConfig, progress: bool = False, mmap: bool | Non
             except DatasetExistsError:
                 pass  # the build we waited for published it
         else:
-            how = (f"set [data] build = true to collect it ({card.num_episodes} episodes), or run `pomdp-bench collect {card.name}`"
-                   if card is not None else "see `pomdp-bench datasets list` for the cards")
+            how = (
+                f"set [data] build = true to collect it ({card.num_episodes} episodes), or run `pomdp-bench collect {card.name}`"
+                if card is not None
+                else "see `pomdp-bench datasets list` for the cards"
+            )
             raise DataSourceError(f"dataset {dataset_id} is not built; {how}.")
     ds = load_dataset(dataset_id, build_mini=False)  # refuses a damaged dataset with one clear error
     layout = ObsLayout.of(ds.observation_space, cfg.goal)
     mapped = cfg.arrays == "mmap" if mmap is None else mmap
     arrays = mapped_arrays(dataset_id) if mapped else D.load_arrays(ds)
     stats = _stats(dataset_id, arrays)
-    return TrainingData(card=card, dataset_id=dataset_id, env_id=card.env_id if card is not None else None, arrays=arrays,
-                        layout=layout, action=ActionSpec.from_space(ds.action_space),
-                        obs_mean=stats[0], obs_std=stats[1])
+    return TrainingData(
+        card=card,
+        dataset_id=dataset_id,
+        env_id=card.env_id if card is not None else None,
+        arrays=arrays,
+        layout=layout,
+        action=ActionSpec.from_space(ds.action_space),
+        obs_mean=stats[0],
+        obs_std=stats[1],
+    )
 
 
 def cache_root() -> Path:
@@ -208,7 +225,9 @@ def mapped_arrays(dataset_id: str) -> D.EpisodeArrays:
     """The dataset's `EpisodeArrays`, memory-mapped read-only from its flat copy (written on first use)."""
     source = dataset_dir(dataset_id) / "data" / "main_data.hdf5"
     if not source.is_file():
-        raise DataSourceError(f"dataset {dataset_id} is not built (no {source}); run `pomdp-bench collect` for its card.")
+        raise DataSourceError(
+            f"dataset {dataset_id} is not built (no {source}); run `pomdp-bench collect` for its card."
+        )
     st = source.stat()
     folder = cache_root() / "arrays" / dataset_id.replace("/", "__") / f"v{CACHE_VERSION}-{st.st_size}-{st.st_mtime_ns}"
     if not (folder / "meta.json").is_file():
@@ -219,11 +238,15 @@ def mapped_arrays(dataset_id: str) -> D.EpisodeArrays:
     hind_lo, hind_hi = meta["hindsight_columns"]
     goal_columns = np.arange(*meta["goal_columns"]) if meta["goal_columns"] else None
     return D.EpisodeArrays(
-        obs=obs, actions=actions, obs_offsets=np.load(folder / "obs_offsets.npy"),
+        obs=obs,
+        actions=actions,
+        obs_offsets=np.load(folder / "obs_offsets.npy"),
         act_offsets=np.load(folder / "act_offsets.npy"),
         hindsight=obs[:, hind_lo:hind_hi],  # column views of the map, as `load_arrays` cuts them
-        goal_field=obs[:, goal_columns[0]:goal_columns[-1] + 1] if goal_columns is not None else None,
-        discrete=meta["discrete"], goal_columns=goal_columns)
+        goal_field=obs[:, goal_columns[0] : goal_columns[-1] + 1] if goal_columns is not None else None,
+        discrete=meta["discrete"],
+        goal_columns=goal_columns,
+    )
 
 
 def _write_flat_copy(source: Path, folder: Path) -> None:
@@ -245,7 +268,9 @@ def _write_flat_copy(source: Path, folder: Path) -> None:
     else:
         goal, hind = None, np.arange(layout.obs_dim)
     if len(hind) == 0 or not np.array_equal(hind, np.arange(hind[0], hind[0] + len(hind))):
-        raise DataSourceError(f"{source}: the non-goal observation keys are not one column range; use [data] arrays = 'memory'.")
+        raise DataSourceError(
+            f"{source}: the non-goal observation keys are not one column range; use [data] arrays = 'memory'."
+        )
     tmp = folder.with_name(f".{folder.name}.{uuid.uuid4().hex}.tmp")
     tmp.mkdir(parents=True)
     try:
@@ -258,20 +283,25 @@ def _write_flat_copy(source: Path, folder: Path) -> None:
             obs_offsets = np.concatenate([[0], np.cumsum(obs_len)]).astype(np.int64)
             act_offsets = np.concatenate([[0], np.cumsum(act_len)]).astype(np.int64)
             obs = np.lib.format.open_memmap(tmp / "obs.npy", "w+", dtype, (int(obs_offsets[-1]), layout.obs_dim))
-            actions = np.lib.format.open_memmap(tmp / "actions.npy", "w+", np.int64 if discrete else np.float32,
-                                                (int(act_offsets[-1]), *act_shape))
+            actions = np.lib.format.open_memmap(
+                tmp / "actions.npy", "w+", np.int64 if discrete else np.float32, (int(act_offsets[-1]), *act_shape)
+            )
             for i, g in enumerate(groups):
                 o = g["observations"]
                 raw = {k: o[k][()] for k in o} if isinstance(o, h5py.Group) else o[()]
-                obs[obs_offsets[i]:obs_offsets[i + 1]] = flatten_observations(raw, space, keys, dtype)
-                actions[act_offsets[i]:act_offsets[i + 1]] = g["actions"][()]
+                obs[obs_offsets[i] : obs_offsets[i + 1]] = flatten_observations(raw, space, keys, dtype)
+                actions[act_offsets[i] : act_offsets[i + 1]] = g["actions"][()]
             obs.flush()
             actions.flush()
             del obs, actions
         np.save(tmp / "obs_offsets.npy", obs_offsets)
         np.save(tmp / "act_offsets.npy", act_offsets)
-        meta = {"source": str(source), "discrete": discrete, "hindsight_columns": [int(hind[0]), int(hind[-1]) + 1],
-                "goal_columns": [int(goal[0]), int(goal[-1]) + 1] if goal is not None else None}
+        meta = {
+            "source": str(source),
+            "discrete": discrete,
+            "hindsight_columns": [int(hind[0]), int(hind[-1]) + 1],
+            "goal_columns": [int(goal[0]), int(goal[-1]) + 1] if goal is not None else None,
+        }
         (tmp / "meta.json").write_text(json.dumps(meta, indent=2))
         try:
             os.rename(tmp, folder)

@@ -15,6 +15,7 @@ The backend is NCCL on CUDA and gloo on CPU. torchrun ends every rank when one f
 collective that waits longer than `[train] dist_timeout_minutes` fails too, so a dead rank makes
 the run exit with an error instead of hanging.
 """
+
 from __future__ import annotations
 
 import os
@@ -60,8 +61,9 @@ class Ranks:
             local = int(os.environ.get("LOCAL_RANK", "0"))
             local_world = int(os.environ.get("LOCAL_WORLD_SIZE", str(world)))
         except ValueError as e:
-            raise DistributedTrainingError(f"bad torchrun environment ({e}); launch with torchrun or "
-                                           "`pomdp-bench train --nproc N`.") from None
+            raise DistributedTrainingError(
+                f"bad torchrun environment ({e}); launch with torchrun or `pomdp-bench train --nproc N`."
+            ) from None
         if not 0 <= rank < world:
             raise DistributedTrainingError(f"RANK={rank} is outside WORLD_SIZE={world}; launch with torchrun.")
         return cls(rank, world, local, local_world)
@@ -76,7 +78,8 @@ def rank_device(name: str, ranks: Ranks) -> torch.device:
         if ranks.local_rank >= torch.cuda.device_count():
             raise DistributedTrainingError(
                 f"local rank {ranks.local_rank} has no GPU: this machine has {torch.cuda.device_count()}; "
-                "start at most that many ranks per node (--nproc-per-node).")
+                "start at most that many ranks per node (--nproc-per-node)."
+            )
         device = torch.device("cuda", ranks.local_rank)
     if device.type == "cuda" and device.index is not None:  # NCCL and the CUDA generators use the current device
         torch.cuda.set_device(device)
@@ -93,8 +96,15 @@ def start_process_group(ranks: Ranks, device: torch.device, timeout_minutes: flo
     return True
 
 
-_OPTIONS = {"out_dir": "--out", "steps": "--steps", "max_minutes": "--minutes", "device": "--device", "seed": "--seed",
-            "micro_batches": "--micro-batches", "precision": "--precision"}
+_OPTIONS = {
+    "out_dir": "--out",
+    "steps": "--steps",
+    "max_minutes": "--minutes",
+    "device": "--device",
+    "seed": "--seed",
+    "micro_batches": "--micro-batches",
+    "precision": "--precision",
+}
 
 
 def rank_options(train_overrides: dict) -> list[str]:
@@ -110,17 +120,32 @@ def rank_options(train_overrides: dict) -> list[str]:
     return args
 
 
-def torchrun_command(config: str | Path, nproc: int, args: Sequence[str] = (),
-                     entry: Sequence[str] = ("-m", TRAIN_MODULE)) -> list[str]:
+def torchrun_command(
+    config: str | Path, nproc: int, args: Sequence[str] = (), entry: Sequence[str] = ("-m", TRAIN_MODULE)
+) -> list[str]:
     """The torchrun command line that trains `config` on `nproc` ranks of this machine."""
     if nproc < 1:
         raise InvalidTrainConfig(f"--nproc {nproc} is invalid: expected a positive number of ranks.")
-    return [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc-per-node={nproc}",
-            "--max-restarts=0", *entry, str(config), *args]
+    return [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--standalone",
+        f"--nproc-per-node={nproc}",
+        "--max-restarts=0",
+        *entry,
+        str(config),
+        *args,
+    ]
 
 
-def launch(config: str | Path, nproc: int, args: Sequence[str] = (), timeout_s: float | None = None,
-           entry: Sequence[str] = ("-m", TRAIN_MODULE)) -> None:
+def launch(
+    config: str | Path,
+    nproc: int,
+    args: Sequence[str] = (),
+    timeout_s: float | None = None,
+    entry: Sequence[str] = ("-m", TRAIN_MODULE),
+) -> None:
     """Train `config` on `nproc` local ranks under torchrun; raise DistributedTrainingError if any rank fails.
 
     args: the `pomdiffuser.train` options (e.g. ["--steps", "100"]). The ranks' output goes to this
@@ -130,11 +155,14 @@ def launch(config: str | Path, nproc: int, args: Sequence[str] = (), timeout_s: 
     try:
         code = subprocess.run(cmd, timeout=timeout_s).returncode
     except subprocess.TimeoutExpired:
-        raise DistributedTrainingError(f"the {nproc}-rank run of {config} outlasted {timeout_s:.0f} s and was stopped.") from None
+        raise DistributedTrainingError(
+            f"the {nproc}-rank run of {config} outlasted {timeout_s:.0f} s and was stopped."
+        ) from None
     if code != 0:
         raise DistributedTrainingError(
             f"the {nproc}-rank run of {config} failed (torchrun exit code {code}); the failing rank's error is "
-            "printed above. Run it again to resume from its last checkpoint, with the same --nproc.")
+            "printed above. Run it again to resume from its last checkpoint, with the same --nproc."
+        )
 
 
 __all__ = ["TRAIN_MODULE", "Ranks", "launch", "rank_device", "rank_options", "start_process_group", "torchrun_command"]

@@ -21,6 +21,7 @@ Files in the run's out dir:
 * ``log.csv``: one row every `log_every` steps (step, loss terms, lr, grad norm, steps/s, seconds).
 * ``config.toml``-equivalent ``config.json``: the resolved experiment config.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -121,14 +122,24 @@ def window_streams(cfg: ExperimentConfig, data: TrainingData, ranks: Ranks, devi
     if tc.batch_size % total:
         raise InvalidTrainConfig(
             f"[train] batch_size = {tc.batch_size} does not split over {ranks.world_size} rank(s) x micro_batches = "
-            f"{tc.micro_batches}; use a batch_size divisible by {total}.")
+            f"{tc.micro_batches}; use a batch_size divisible by {total}."
+        )
     pin = device.type == "cuda"  # page-locked host batches, copied to the GPU without blocking
     streams = []
     for index in range(ranks.rank * tc.micro_batches, (ranks.rank + 1) * tc.micro_batches):
         window_seed, noise_seed = stream_seeds(tc.seed, index)
-        dataset = WindowDataset(data.arrays, dc.context_length, dc.horizon, tc.batch_size // total, seed=window_seed,
-                                goal=dc.goal, min_context=dc.min_context, stop_at_goal=dc.stop_at_goal,
-                                plan_starts=dc.plan_starts, plan_reaches_goal=dc.plan_reaches_goal)
+        dataset = WindowDataset(
+            data.arrays,
+            dc.context_length,
+            dc.horizon,
+            tc.batch_size // total,
+            seed=window_seed,
+            goal=dc.goal,
+            min_context=dc.min_context,
+            stop_at_goal=dc.stop_at_goal,
+            plan_starts=dc.plan_starts,
+            plan_reaches_goal=dc.plan_reaches_goal,
+        )
         noise = torch.Generator(device=device).manual_seed(noise_seed)
         streams.append(WindowStream(index, dataset, noise, infinite(window_loader(dataset, tc.num_workers, pin))))
     return streams
@@ -154,14 +165,18 @@ class Objective(nn.Module):
         return self.model.loss_terms(batch, generator=generator)
 
 
-def objective_for(model: PlanningModel, autoencoder_stage: bool, tc: TrainConfig, ranks: Ranks,
-                  device: torch.device) -> nn.Module:
+def objective_for(
+    model: PlanningModel, autoencoder_stage: bool, tc: TrainConfig, ranks: Ranks, device: torch.device
+) -> nn.Module:
     """The loss module one step calls: wrapped in DDP across ranks, compiled if asked."""
     objective: nn.Module = Objective(model, autoencoder_stage)
     if ranks.distributed:
         # stage 1 leaves the planner without gradients; DDP must be told to expect that
-        objective = DistributedDataParallel(objective, device_ids=[device.index] if device.type == "cuda" else None,
-                                            find_unused_parameters=autoencoder_stage)
+        objective = DistributedDataParallel(
+            objective,
+            device_ids=[device.index] if device.type == "cuda" else None,
+            find_unused_parameters=autoencoder_stage,
+        )
     if tc.compile:
         objective = torch.compile(objective)
     return objective
@@ -240,17 +255,27 @@ def _write_log(path: Path, rows: list[dict]) -> None:
 
 def model_for_data(model_cfg: ModelConfig, data_cfg: DataConfig, data: TrainingData) -> PlanningModel:
     """The model `model_cfg` names, sized for `data`, with its normalizers and observation range set."""
-    model = build_model(model_cfg, data.layout.obs_dim, data.action, data.layout.goal_dim, data_cfg.horizon,
-                        static_columns=data.layout.static_columns, goal_columns=data.layout.reached_goal_columns)
+    model = build_model(
+        model_cfg,
+        data.layout.obs_dim,
+        data.action,
+        data.layout.goal_dim,
+        data_cfg.horizon,
+        static_columns=data.layout.static_columns,
+        goal_columns=data.layout.reached_goal_columns,
+    )
     model.set_normalizer(torch.from_numpy(data.obs_mean), torch.from_numpy(data.obs_std), min_std=data_cfg.min_std)
     model.set_goal_normalizer(*(torch.from_numpy(a) for a in data.goal_stats(data_cfg.min_std)))
-    model.set_obs_range(torch.from_numpy(data.arrays.obs.min(0).astype(np.float32)),
-                        torch.from_numpy(data.arrays.obs.max(0).astype(np.float32)))
+    model.set_obs_range(
+        torch.from_numpy(data.arrays.obs.min(0).astype(np.float32)),
+        torch.from_numpy(data.arrays.obs.max(0).astype(np.float32)),
+    )
     return model
 
 
-def train(cfg: ExperimentConfig, progress: bool = True, stop_after: int | None = None,
-          data: TrainingData | None = None) -> TrainResult:
+def train(
+    cfg: ExperimentConfig, progress: bool = True, stop_after: int | None = None, data: TrainingData | None = None
+) -> TrainResult:
     """Train `cfg`'s model; resume from `cfg.out_dir`/train_state.pt if it exists.
 
     stop_after: end this call after that many steps in total (a simulated interruption; the
@@ -269,14 +294,22 @@ def train(cfg: ExperimentConfig, progress: bool = True, stop_after: int | None =
             raise
         raise DistributedTrainingError(
             f"a collective failed ({str(e).splitlines()[0][:200]}): another rank died, or stalled "
-            f"longer than [train] dist_timeout_minutes = {cfg.train.dist_timeout_minutes}.") from e
+            f"longer than [train] dist_timeout_minutes = {cfg.train.dist_timeout_minutes}."
+        ) from e
     finally:
         if own_group:
             dist.destroy_process_group()
 
 
-def _train(cfg: ExperimentConfig, ranks: Ranks, device: torch.device, t0: float, progress: bool,
-           stop_after: int | None, data: TrainingData | None) -> TrainResult:
+def _train(
+    cfg: ExperimentConfig,
+    ranks: Ranks,
+    device: torch.device,
+    t0: float,
+    progress: bool,
+    stop_after: int | None,
+    data: TrainingData | None,
+) -> TrainResult:
     """The run itself, once this rank has its device and its process group (see `train`)."""
     tc = cfg.train
     out = cfg.out_dir
@@ -297,8 +330,7 @@ def _train(cfg: ExperimentConfig, ranks: Ranks, device: torch.device, t0: float,
     model = model_for_data(cfg.model, cfg.data, data).to(device)
     ema = copy.deepcopy(model).requires_grad_(False)
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, betas=tc.betas, weight_decay=tc.weight_decay)
-    sched = torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda s: lr_factor(s, tc.warmup_steps, tc.steps, tc.min_lr_ratio))
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, tc.warmup_steps, tc.steps, tc.min_lr_ratio))
     latent = getattr(model, "latent", False)
     ae_steps = cfg.model.autoencoder_steps if latent else 0
 
@@ -312,18 +344,35 @@ def _train(cfg: ExperimentConfig, ranks: Ranks, device: torch.device, t0: float,
         (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
 
     def save_all() -> None:  # a collective: every rank hands rank 0 its streams' RNG states
-        states = _gather({"sampler": {s.index: s.dataset.state() for s in streams},
-                          "noise_rng": {s.index: s.noise.get_state() for s in streams},
-                          "torch_rng": torch.get_rng_state()}, ranks)
+        states = _gather(
+            {
+                "sampler": {s.index: s.dataset.state() for s in streams},
+                "noise_rng": {s.index: s.noise.get_state() for s in streams},
+                "torch_rng": torch.get_rng_state(),
+            },
+            ranks,
+        )
         if not ranks.is_main:
             return
         n = len(states) * tc.micro_batches
         sampler = [next(st["sampler"][i] for st in states if i in st["sampler"]) for i in range(n)]
         noise = [next(st["noise_rng"][i] for st in states if i in st["noise_rng"]) for i in range(n)]
-        _save({"step": step, "model": model.state_dict(), "ema": ema.state_dict(), "optimizer": opt.state_dict(),
-               "scheduler": sched.state_dict(), "sampler": sampler, "noise_rng": noise,
-               "torch_rng": [st["torch_rng"] for st in states], "world_size": ranks.world_size,
-               "micro_batches": tc.micro_batches, "experiment": cfg.to_dict()}, state_path)
+        _save(
+            {
+                "step": step,
+                "model": model.state_dict(),
+                "ema": ema.state_dict(),
+                "optimizer": opt.state_dict(),
+                "scheduler": sched.state_dict(),
+                "sampler": sampler,
+                "noise_rng": noise,
+                "torch_rng": [st["torch_rng"] for st in states],
+                "world_size": ranks.world_size,
+                "micro_batches": tc.micro_batches,
+                "experiment": cfg.to_dict(),
+            },
+            state_path,
+        )
         _save(agent_checkpoint(ema if tc.ema_decay > 0 else model, cfg, data, step), out / MODEL_FILE)
 
     logger = _Logger(out, step, tc, ranks)
@@ -331,8 +380,14 @@ def _train(cfg: ExperimentConfig, ranks: Ranks, device: torch.device, t0: float,
 
     end = min(tc.steps, stop_after) if stop_after is not None else tc.steps
     # Off a terminal (nohup, CI logs) redraw rarely, so the log does not fill with carriage returns.
-    bar = tqdm(total=tc.steps, initial=step, disable=not (progress and ranks.is_main), desc=cfg.name,
-               dynamic_ncols=True, mininterval=0.1 if sys.stderr.isatty() else 60.0)
+    bar = tqdm(
+        total=tc.steps,
+        initial=step,
+        disable=not (progress and ranks.is_main),
+        desc=cfg.name,
+        dynamic_ncols=True,
+        mininterval=0.1 if sys.stderr.isatty() else 60.0,
+    )
     sums: dict[str, torch.Tensor] = {}
     count, last_loss, tick, stopped = 0, float("nan"), time.perf_counter(), False
     model.train()
@@ -365,8 +420,14 @@ def _train(cfg: ExperimentConfig, ranks: Ranks, device: torch.device, t0: float,
         if step % tc.log_every == 0 or step == end:
             now = time.perf_counter()
             means = _mean_over_ranks({k: v / count for k, v in sums.items()}, ranks)
-            row = {"step": step, "loss": sum(v for k, v in means.items() if k != "grad_norm"), **means,
-                   "lr": sched.get_last_lr()[0], "steps_per_s": count / max(now - tick, 1e-9), "seconds": now - t0}
+            row = {
+                "step": step,
+                "loss": sum(v for k, v in means.items() if k != "grad_norm"),
+                **means,
+                "lr": sched.get_last_lr()[0],
+                "steps_per_s": count / max(now - tick, 1e-9),
+                "seconds": now - t0,
+            }
             logger.write(row)
             last_loss = row["loss"]
             bar.set_postfix(loss=f"{last_loss:.4f}")
@@ -378,8 +439,14 @@ def _train(cfg: ExperimentConfig, ranks: Ranks, device: torch.device, t0: float,
     logger.close()
     if ranks.distributed:  # the files exist for every rank once it returns
         dist.barrier()
-    return TrainResult(out_dir=out, checkpoint=out / MODEL_FILE, step=step, loss=last_loss,
-                       seconds=time.perf_counter() - t0, stopped_early=stopped or step < tc.steps)
+    return TrainResult(
+        out_dir=out,
+        checkpoint=out / MODEL_FILE,
+        step=step,
+        loss=last_loss,
+        seconds=time.perf_counter() - t0,
+        stopped_early=stopped or step < tc.steps,
+    )
 
 
 def _is_collective_failure(e: BaseException) -> bool:
@@ -387,7 +454,9 @@ def _is_collective_failure(e: BaseException) -> bool:
     if isinstance(e, dist.DistError):
         return True
     text = str(e)
-    return any(s in text for s in ("gloo", "Gloo", "NCCL", "Timed out", "Connection closed by peer", "Connection reset"))
+    return any(
+        s in text for s in ("gloo", "Gloo", "NCCL", "Timed out", "Connection closed by peer", "Connection reset")
+    )
 
 
 def _load_in_turn(cfg: DataConfig, ranks: Ranks, progress: bool) -> TrainingData:
@@ -401,9 +470,16 @@ def _load_in_turn(cfg: DataConfig, ranks: Ranks, progress: bool) -> TrainingData
     return data if data is not None else load_training_data(cfg, progress=False, mmap=mmap)
 
 
-def _resume(path: Path, model: PlanningModel, ema: PlanningModel, opt: torch.optim.Optimizer,
-            sched: torch.optim.lr_scheduler.LRScheduler, streams: list[WindowStream], ranks: Ranks,
-            device: torch.device) -> int:
+def _resume(
+    path: Path,
+    model: PlanningModel,
+    ema: PlanningModel,
+    opt: torch.optim.Optimizer,
+    sched: torch.optim.lr_scheduler.LRScheduler,
+    streams: list[WindowStream],
+    ranks: Ranks,
+    device: torch.device,
+) -> int:
     """Load a run's train_state.pt into this rank's objects; the step it had reached."""
     st = torch.load(path, map_location=device, weights_only=False)
     # a one-stream file of before the streams: one state, not a list of them
@@ -416,7 +492,8 @@ def _resume(path: Path, model: PlanningModel, ema: PlanningModel, opt: torch.opt
         raise DistributedTrainingError(
             f"{path} holds a run of {world} rank(s) x {micro} micro-batch(es) = {len(sampler)} window streams, but this "
             f"run has {ranks.world_size} x {len(streams)} = {total}; resume it with the same --nproc (or a "
-            f"[train] micro_batches that keeps ranks x micro_batches = {len(sampler)}), or train into a fresh --out.")
+            f"[train] micro_batches that keeps ranks x micro_batches = {len(sampler)}), or train into a fresh --out."
+        )
     model.load_state_dict(st["model"])
     ema.load_state_dict(st["ema"])
     opt.load_state_dict(st["optimizer"])
@@ -428,9 +505,15 @@ def _resume(path: Path, model: PlanningModel, ema: PlanningModel, opt: torch.opt
     return int(st["step"])
 
 
-def _gradient_step(objective: nn.Module, streams: list[WindowStream], model: PlanningModel, opt: torch.optim.Optimizer,
-                   tc: TrainConfig, device: torch.device, amp_dtype: torch.dtype | None
-                   ) -> tuple[dict[str, torch.Tensor], torch.Tensor, TorchBatch]:
+def _gradient_step(
+    objective: nn.Module,
+    streams: list[WindowStream],
+    model: PlanningModel,
+    opt: torch.optim.Optimizer,
+    tc: TrainConfig,
+    device: torch.device,
+    amp_dtype: torch.dtype | None,
+) -> tuple[dict[str, torch.Tensor], torch.Tensor, TorchBatch]:
     """Accumulate the gradient of this rank's micro-batches, clip, step AdamW; the mean (detached) terms."""
     opt.zero_grad(set_to_none=True)
     terms: dict[str, torch.Tensor] = {}

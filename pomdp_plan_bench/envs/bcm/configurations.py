@@ -12,6 +12,7 @@ A spot's *content* is one integer: ``c`` (0 red, 1 green, 2 blue) for a cube of 
 for a tile of colour c. What the robot senses at a spot is that content (a cube shows its colour, a
 bare spot under a cube shows "no tile"), so inference is filtering the 192 contents.
 """
+
 from __future__ import annotations
 
 import itertools
@@ -106,7 +107,9 @@ def _split(split: str) -> tuple[int, ...]:
 def split_indices(split: str) -> tuple[int, ...]:
     """Indices into enumerate_configurations() of a split: "train" (160), "test" (32) or "all" (192)."""
     if split not in SPLITS:
-        raise InvalidEnvArgument(f"BlindColorMatching: split={split!r} is not one of {SPLITS}; use 'train' (160 configurations, the default), 'test' (32, disjoint from train) or 'all'.")
+        raise InvalidEnvArgument(
+            f"BlindColorMatching: split={split!r} is not one of {SPLITS}; use 'train' (160 configurations, the default), 'test' (32, disjoint from train) or 'all'."
+        )
     return _split(split)
 
 

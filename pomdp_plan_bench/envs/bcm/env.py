@@ -1,4 +1,5 @@
 """BlindColorMatching: a blind KUKA iiwa sorts three cubes onto the floor tiles of their colours."""
+
 from __future__ import annotations
 
 from collections import OrderedDict
@@ -143,32 +144,62 @@ class BlindColorMatchingEnv(gym.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": CONTROL_HZ}
     expert_entry_point = "pomdp_plan_bench.experts.bcm_expert:BcmExpert"
 
-    def __init__(self, mode: str = "plan", observation: str = "pomdp", split: str = "train",
-                 horizon: int = DEFAULT_HORIZON, max_episode_steps: int = DEFAULT_MAX_STEPS,
-                 render_mode: str | None = None, expose_state: bool = False, **unknown: Any) -> None:
+    def __init__(
+        self,
+        mode: str = "plan",
+        observation: str = "pomdp",
+        split: str = "train",
+        horizon: int = DEFAULT_HORIZON,
+        max_episode_steps: int = DEFAULT_MAX_STEPS,
+        render_mode: str | None = None,
+        expose_state: bool = False,
+        **unknown: Any,
+    ) -> None:
         name = type(self).__name__
         reject_unknown_kwargs(name, unknown)
         # What a copy is remade from (__getstate__): the kwargs, then the last reset and its actions.
-        self._kwargs = {"mode": mode, "observation": observation, "split": split, "horizon": horizon,
-                        "max_episode_steps": max_episode_steps, "render_mode": render_mode, "expose_state": expose_state}
+        self._kwargs = {
+            "mode": mode,
+            "observation": observation,
+            "split": split,
+            "horizon": horizon,
+            "max_episode_steps": max_episode_steps,
+            "render_mode": render_mode,
+            "expose_state": expose_state,
+        }
         self._episode_rng: Mapping[str, Any] | None = None  # np_random's state at the start of the last reset
         self._episode_seed: int | None = None
         self._episode_actions: list[np.ndarray] = []
         self.mode = check_mode(name, mode)
         if observation not in OBSERVATIONS:
-            raise InvalidEnvArgument(f"{name}: observation={observation!r} is not one of {OBSERVATIONS}; use 'pomdp' (the blind 22-dim task observation) or 'mdp' (the 43-dim full state).")
+            raise InvalidEnvArgument(
+                f"{name}: observation={observation!r} is not one of {OBSERVATIONS}; use 'pomdp' (the blind 22-dim task observation) or 'mdp' (the 43-dim full state)."
+            )
         self.observation = observation
         self.split = split
         self._indices = split_indices(split)
-        if not isinstance(max_episode_steps, (int, np.integer)) or isinstance(max_episode_steps, bool) or max_episode_steps < 2:
-            raise InvalidEnvArgument(f"{name}: max_episode_steps={max_episode_steps!r} must be an int >= 2 (default {DEFAULT_MAX_STEPS}).")
+        if (
+            not isinstance(max_episode_steps, (int, np.integer))
+            or isinstance(max_episode_steps, bool)
+            or max_episode_steps < 2
+        ):
+            raise InvalidEnvArgument(
+                f"{name}: max_episode_steps={max_episode_steps!r} must be an int >= 2 (default {DEFAULT_MAX_STEPS})."
+            )
         self.max_episode_steps = int(max_episode_steps)
-        if (not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool)
-                or not 1 <= horizon < self.max_episode_steps):
-            raise InvalidEnvArgument(f"{name}: horizon={horizon!r} must be an int in 1..{self.max_episode_steps - 1} (default {DEFAULT_HORIZON}, the paper's plan length).")
+        if (
+            not isinstance(horizon, (int, np.integer))
+            or isinstance(horizon, bool)
+            or not 1 <= horizon < self.max_episode_steps
+        ):
+            raise InvalidEnvArgument(
+                f"{name}: horizon={horizon!r} must be an int in 1..{self.max_episode_steps - 1} (default {DEFAULT_HORIZON}, the paper's plan length)."
+            )
         self.horizon = int(horizon)
         if render_mode not in (None, *self.metadata["render_modes"]):
-            raise InvalidEnvArgument(f"{name}: render_mode={render_mode!r} is not supported; use None, 'rgb_array' or 'human'.")
+            raise InvalidEnvArgument(
+                f"{name}: render_mode={render_mode!r} is not supported; use None, 'rgb_array' or 'human'."
+            )
         self.render_mode = render_mode
         self._window = HumanWindow(name, self.metadata["render_fps"]) if render_mode == "human" else None
         if not isinstance(expose_state, bool):
@@ -230,17 +261,21 @@ class BlindColorMatchingEnv(gym.Env):
             length = run.start
             self._start(layout)  # the cubes of this layout (their colours are not in a saved state)
             self._scene.restore(run.checkpoint)
-            self._replay(run.actions[run.checkpoint_step:length])
+            self._replay(run.actions[run.checkpoint_step : length])
             if not self._reproduces(run):
                 # A checkpoint is taken only where it restores exactly (tested); should one not,
                 # the whole replay from the start still is.
                 self._start(layout)
                 self._replay(run.actions[:length])
                 if not self._reproduces(run):
-                    raise RuntimeError("BlindColorMatching: replaying the expert did not reproduce its run; the physics is not deterministic here.")
+                    raise RuntimeError(
+                        "BlindColorMatching: replaying the expert did not reproduce its run; the physics is not deterministic here."
+                    )
             self._t = length
             self._limit = length + self.horizon
-            info["context"] = Context(observations=run.observations[:length].copy(), actions=run.actions[:length].copy())
+            info["context"] = Context(
+                observations=run.observations[:length].copy(), actions=run.actions[:length].copy()
+            )
             info["expert_steps"] = len(run.actions)
             info["expert_solved"] = run.solved
             info["expert_seed"] = expert_seed
@@ -307,9 +342,15 @@ class BlindColorMatchingEnv(gym.Env):
         The PyBullet client itself cannot be copied; the physics is deterministic, so a new scene
         that replays the episode is bit for bit the same (``pickle`` and ``copy.deepcopy`` both use this).
         """
-        return {"kwargs": dict(self._kwargs), "spec": self.spec, "closed": self._scene is None,
-                "np_random_seed": getattr(self, "_np_random_seed", None), "episode_rng": self._episode_rng,
-                "episode_seed": self._episode_seed, "episode_actions": [a.copy() for a in self._episode_actions]}
+        return {
+            "kwargs": dict(self._kwargs),
+            "spec": self.spec,
+            "closed": self._scene is None,
+            "np_random_seed": getattr(self, "_np_random_seed", None),
+            "episode_rng": self._episode_rng,
+            "episode_seed": self._episode_seed,
+            "episode_actions": [a.copy() for a in self._episode_actions],
+        }
 
     def __setstate__(self, state: dict) -> None:
         type(self).__init__(self, **state["kwargs"])
@@ -330,8 +371,10 @@ class BlindColorMatchingEnv(gym.Env):
 
     def _require_scene(self, what: str) -> None:
         if getattr(self, "_scene", None) is None:
-            raise EnvClosed(f"BlindColorMatching: {what}() after close(); the PyBullet client is gone. "
-                            "Make a new env (gymnasium.make) instead.")
+            raise EnvClosed(
+                f"BlindColorMatching: {what}() after close(); the PyBullet client is gone. "
+                "Make a new env (gymnasium.make) instead."
+            )
 
     def _renew_scene(self) -> None:
         """A new PyBullet client for the old one (bounds Bullet's per-body memory; runs stay bit-identical)."""
@@ -344,8 +387,10 @@ class BlindColorMatchingEnv(gym.Env):
         """(T, 8) float32: the whole expert run behind this plan-mode episode (the context's actions,
         then the ``horizon`` the expert itself took); for oracles and debugging."""
         if self.mode != "plan" or self._run is None:
-            raise InvalidEnvArgument("BlindColorMatching: expert_actions() exists after a reset in mode='plan' only; "
-                                     "in mode='explore' run pomdp_plan_bench.experts.make_expert(env) yourself.")
+            raise InvalidEnvArgument(
+                "BlindColorMatching: expert_actions() exists after a reset in mode='plan' only; "
+                "in mode='explore' run pomdp_plan_bench.experts.make_expert(env) yourself."
+            )
         return self._run.actions.copy()
 
     # --- what the expert may read ------------------------------------------------------------------
@@ -383,19 +428,27 @@ class BlindColorMatchingEnv(gym.Env):
         try:
             raw = np.asarray(action)
         except (TypeError, ValueError) as exc:  # ragged nested sequences
-            raise InvalidAction(f"BlindColorMatching: action {action!r} is not numeric; expected a float array of shape (8,).") from exc
+            raise InvalidAction(
+                f"BlindColorMatching: action {action!r} is not numeric; expected a float array of shape (8,)."
+            ) from exc
         # numpy would parse "0.5", drop an imaginary part and read True as 1.0: only real numbers pass.
         if raw.dtype.kind not in "fiu":
-            raise InvalidAction(f"BlindColorMatching: action {action!r} is not a real number array (dtype {raw.dtype}); "
-                                "expected a float array of shape (8,).")
+            raise InvalidAction(
+                f"BlindColorMatching: action {action!r} is not a real number array (dtype {raw.dtype}); "
+                "expected a float array of shape (8,)."
+            )
         a = raw.astype(np.float64, copy=False)
         if a.shape != (8,):
-            raise InvalidAction(f"BlindColorMatching: action has shape {a.shape}, expected (8,) (7 joint targets in rad, then the suction signal).")
+            raise InvalidAction(
+                f"BlindColorMatching: action has shape {a.shape}, expected (8,) (7 joint targets in rad, then the suction signal)."
+            )
         if not np.all(np.isfinite(a)):
             raise InvalidAction(f"BlindColorMatching: action {a} has NaN or inf entries; every entry must be finite.")
         if np.any(np.abs(a) > 1.0):
-            raise InvalidAction(f"BlindColorMatching: action {np.round(a, 4)} has entries outside [-1, 1]; "
-                                "clip it, e.g. np.clip(a, -1, 1) (joint targets are normalised by the joint limits).")
+            raise InvalidAction(
+                f"BlindColorMatching: action {np.round(a, 4)} has entries outside [-1, 1]; "
+                "clip it, e.g. np.clip(a, -1, 1) (joint targets are normalised by the joint limits)."
+            )
         return a
 
     def _control(self, a: np.ndarray) -> None:
@@ -406,19 +459,40 @@ class BlindColorMatchingEnv(gym.Env):
         self._snap = snap
         assert self._layout is not None  # a scene is observed only once a layout is set
         colors = self._layout.config.cube_colors
-        self._blind = obsmod.blind_observation(snap.q, snap.attached, snap.tip, snap.cube_pos, snap.cube_quat, colors,
-                                               self._spot_tile_color, SENSE_RADIUS, self._blind_low, self._blind_high)
+        self._blind = obsmod.blind_observation(
+            snap.q,
+            snap.attached,
+            snap.tip,
+            snap.cube_pos,
+            snap.cube_quat,
+            colors,
+            self._spot_tile_color,
+            SENSE_RADIUS,
+            self._blind_low,
+            self._blind_high,
+        )
         if self.observation == "pomdp":
             self._obs = self._blind
         else:
-            self._obs = obsmod.full_state(snap.q, snap.attached, snap.tip, snap.cube_pos, snap.cube_quat, colors,
-                                          self._spot_tile_color, self._full_low, self._full_high)
+            self._obs = obsmod.full_state(
+                snap.q,
+                snap.attached,
+                snap.tip,
+                snap.cube_pos,
+                snap.cube_quat,
+                colors,
+                self._spot_tile_color,
+                self._full_low,
+                self._full_high,
+            )
         self._placed = self._count_placed(snap)
 
     def _count_placed(self, snap: Snapshot) -> int:
-        resting = (np.all(np.abs(snap.cube_pos[:, :2] - self._target_xy) < TILE_HALF, axis=1)
-                   & (snap.cube_pos[:, 2] <= PLACED_HEIGHT)
-                   & (np.einsum("ij,ij->i", snap.cube_vel, snap.cube_vel) < PLACED_SPEED**2))  # (3,)
+        resting = (
+            np.all(np.abs(snap.cube_pos[:, :2] - self._target_xy) < TILE_HALF, axis=1)
+            & (snap.cube_pos[:, 2] <= PLACED_HEIGHT)
+            & (np.einsum("ij,ij->i", snap.cube_vel, snap.cube_vel) < PLACED_SPEED**2)
+        )  # (3,)
         if snap.attached >= 0:
             resting[snap.attached] = False
         return int(resting.sum())
@@ -491,8 +565,15 @@ class BlindColorMatchingEnv(gym.Env):
             if k != keep:
                 self._scene.discard(cp)
         checkpoint_step, checkpoint = checkpoints[keep]
-        run = ExpertRun(np.stack(observations), np.stack(actions).astype(np.float32), solved, start,
-                        checkpoint_step, checkpoint, snapshots[start])
+        run = ExpertRun(
+            np.stack(observations),
+            np.stack(actions).astype(np.float32),
+            solved,
+            start,
+            checkpoint_step,
+            checkpoint,
+            snapshots[start],
+        )
         self._expert_runs[key] = run
         if len(self._expert_runs) > _CACHE_SIZE:
             self._scene.discard(self._expert_runs.popitem(last=False)[1].checkpoint)
@@ -513,6 +594,11 @@ class ExpertRun:
 
 
 def _same_snapshot(a: Snapshot, b: Snapshot) -> bool:
-    return (a.attached == b.attached and np.array_equal(a.q, b.q) and np.array_equal(a.tip, b.tip)
-            and np.array_equal(a.cube_pos, b.cube_pos) and np.array_equal(a.cube_quat, b.cube_quat)
-            and np.array_equal(a.cube_vel, b.cube_vel))
+    return (
+        a.attached == b.attached
+        and np.array_equal(a.q, b.q)
+        and np.array_equal(a.tip, b.tip)
+        and np.array_equal(a.cube_pos, b.cube_pos)
+        and np.array_equal(a.cube_quat, b.cube_quat)
+        and np.array_equal(a.cube_vel, b.cube_vel)
+    )

@@ -8,6 +8,7 @@ the target: the upper arm at ``q2``, the forearm at ``q2 - q4``, the tool at ``q
 pi for a tool pointing down. The elbow-up solution keeps every joint inside its limits for targets
 whose wrist lies 0.41..0.82 m from the shoulder (joint 4 is limited to +-120 degrees).
 """
+
 from __future__ import annotations
 
 import math
@@ -19,8 +20,9 @@ UPPER_ARM = 0.42  # joint 2 -> joint 4
 FOREARM = 0.40  # joint 4 -> joint 6
 TIP_OFFSET = 0.045  # link 7's frame -> the face of its flange, along the link's z axis
 TOOL = 0.081 + TIP_OFFSET  # joint 6 -> the tip
-JOINT_LIMITS = np.array([2.96705972839, 2.09439510239, 2.96705972839, 2.09439510239,
-                         2.96705972839, 2.09439510239, 3.05432619099])  # (7,) symmetric, from the URDF
+JOINT_LIMITS = np.array(
+    [2.96705972839, 2.09439510239, 2.96705972839, 2.09439510239, 2.96705972839, 2.09439510239, 3.05432619099]
+)  # (7,) symmetric, from the URDF
 
 # The hexagon: spot s at azimuth 30 + 60 s degrees, wrapped into (-180, 180] so that no spot sits on
 # joint 1's +-170 degree limit and an azimuth interpolation between two spots never crosses 180.
@@ -38,13 +40,17 @@ def tool_down_ik(azimuth: float, radius: float, height: float) -> np.ndarray:
     wr, wz = radius, height + TOOL - SHOULDER_HEIGHT  # wrist (joint 6) relative to the shoulder
     d = math.hypot(wr, wz)
     if not (abs(UPPER_ARM - FOREARM) < d < UPPER_ARM + FOREARM):
-        raise Unreachable(f"tip target (azimuth {azimuth:.3f}, radius {radius:.3f}, height {height:.3f}) is out of reach")
+        raise Unreachable(
+            f"tip target (azimuth {azimuth:.3f}, radius {radius:.3f}, height {height:.3f}) is out of reach"
+        )
     alpha = math.acos((UPPER_ARM**2 + d * d - FOREARM**2) / (2.0 * UPPER_ARM * d))
     a = math.atan2(wr, wz) - alpha  # elbow up: the upper arm leans less than the line to the wrist
     f = math.atan2(wr - UPPER_ARM * math.sin(a), wz - UPPER_ARM * math.cos(a))
     q = np.array([azimuth, a, 0.0, a - f, 0.0, math.pi - f, 0.0])
     if np.any(np.abs(q) > JOINT_LIMITS):
-        raise Unreachable(f"tip target (azimuth {azimuth:.3f}, radius {radius:.3f}, height {height:.3f}) needs joints {np.round(q, 3)} beyond the limits")
+        raise Unreachable(
+            f"tip target (azimuth {azimuth:.3f}, radius {radius:.3f}, height {height:.3f}) needs joints {np.round(q, 3)} beyond the limits"
+        )
     return q
 
 

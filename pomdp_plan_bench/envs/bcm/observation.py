@@ -19,6 +19,7 @@ Full state (MDP, 43, for oracles and debugging)::
 Every entry is clipped to the space's bounds (positions to a 3 m x 3 m x 1.7 m box around the
 robot; a cube knocked farther away reads as on its edge).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -56,8 +57,8 @@ def full_bounds() -> tuple[np.ndarray, np.ndarray]:
     low[10:13], high[10:13] = POS_LOW, POS_HIGH
     for i in range(3):
         b = 13 + 8 * i
-        low[b:b + 3], high[b:b + 3] = POS_LOW, POS_HIGH
-        low[b + 3:b + 7] = -1.0
+        low[b : b + 3], high[b : b + 3] = POS_LOW, POS_HIGH
+        low[b + 3 : b + 7] = -1.0
         high[b + 7] = 2.0
     low[37:43], high[37:43] = -1.0, 2.0
     return low.astype(np.float32), high.astype(np.float32)
@@ -77,9 +78,18 @@ def sensed_spot(tip: np.ndarray, radius: float) -> int:
     return s if d[s] < radius else -1
 
 
-def blind_observation(q: np.ndarray, held: int, tip: np.ndarray, cube_pos: np.ndarray, cube_quat: np.ndarray,
-                      cube_colors: tuple[int, ...], spot_tile_color: np.ndarray, radius: float,
-                      low: np.ndarray, high: np.ndarray) -> np.ndarray:
+def blind_observation(
+    q: np.ndarray,
+    held: int,
+    tip: np.ndarray,
+    cube_pos: np.ndarray,
+    cube_quat: np.ndarray,
+    cube_colors: tuple[int, ...],
+    spot_tile_color: np.ndarray,
+    radius: float,
+    low: np.ndarray,
+    high: np.ndarray,
+) -> np.ndarray:
     """(22,) float32; spot_tile_color (6,) is each spot's tile colour or -1."""
     out = np.zeros(BLIND_DIM)
     out[Q] = q
@@ -96,9 +106,17 @@ def blind_observation(q: np.ndarray, held: int, tip: np.ndarray, cube_pos: np.nd
     return np.clip(out, low, high).astype(np.float32)
 
 
-def full_state(q: np.ndarray, held: int, tip: np.ndarray, cube_pos: np.ndarray, cube_quat: np.ndarray,
-               cube_colors: tuple[int, ...], spot_tile_color: np.ndarray,
-               low: np.ndarray, high: np.ndarray) -> np.ndarray:
+def full_state(
+    q: np.ndarray,
+    held: int,
+    tip: np.ndarray,
+    cube_pos: np.ndarray,
+    cube_quat: np.ndarray,
+    cube_colors: tuple[int, ...],
+    spot_tile_color: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+) -> np.ndarray:
     """(43,) float32."""
     out = np.zeros(FULL_DIM)
     out[0:7] = q
@@ -107,8 +125,8 @@ def full_state(q: np.ndarray, held: int, tip: np.ndarray, cube_pos: np.ndarray, 
     out[10:13] = tip
     for i in range(3):
         b = 13 + 8 * i
-        out[b:b + 3] = cube_pos[i]
-        out[b + 3:b + 7] = cube_quat[i]
+        out[b : b + 3] = cube_pos[i]
+        out[b + 3 : b + 7] = cube_quat[i]
         out[b + 7] = cube_colors[i]
     out[37:43] = spot_tile_color
     return np.clip(out, low, high).astype(np.float32)

@@ -11,6 +11,7 @@ Soft reset (``set_layout``) puts the robot back with resetJointState, moves and 
 createMultiBody with shapes made once): about 0.4 ms, against ~30 ms for a new client loading
 the world, and bit-identical to a fresh client (tested).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -137,13 +138,19 @@ class Scene:
         c.setPhysicsEngineParameter(fixedTimeStep=PHYSICS_DT, numSubSteps=0, deterministicOverlappingPairs=1)
         c.setGravity(0, 0, -9.81)
         self._cube_shape = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[CUBE_HALF] * 3)
-        self._cube_visuals = [c.createVisualShape(pybullet.GEOM_BOX, halfExtents=[CUBE_HALF] * 3, rgbaColor=list(RGBA[k]))
-                              for k in range(3)]
+        self._cube_visuals = [
+            c.createVisualShape(pybullet.GEOM_BOX, halfExtents=[CUBE_HALF] * 3, rgbaColor=list(RGBA[k]))
+            for k in range(3)
+        ]
         self.cubes: list[int] = []  # made by set_layout
-        tile_vis = [c.createVisualShape(pybullet.GEOM_BOX, halfExtents=[TILE_HALF, TILE_HALF, 0.001], rgbaColor=list(RGBA[i]))
-                    for i in range(3)]
+        tile_vis = [
+            c.createVisualShape(pybullet.GEOM_BOX, halfExtents=[TILE_HALF, TILE_HALF, 0.001], rgbaColor=list(RGBA[i]))
+            for i in range(3)
+        ]
         self.tiles = [c.createMultiBody(0.0, -1, tile_vis[i], basePosition=[1.0 * i, 6.0, 3.0]) for i in range(3)]
-        marker_vis = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=[TILE_HALF, TILE_HALF, 0.0005], rgbaColor=MARKER_RGBA)
+        marker_vis = c.createVisualShape(
+            pybullet.GEOM_BOX, halfExtents=[TILE_HALF, TILE_HALF, 0.0005], rgbaColor=MARKER_RGBA
+        )
         for s in range(N_SPOTS):
             c.createMultiBody(0.0, -1, marker_vis, basePosition=[*SPOT_XY[s], 0.0005])
         self.joints = list(range(7))
@@ -180,8 +187,15 @@ class Scene:
         self.cubes = []
         for i in range(3):
             quat = c.getQuaternionFromEuler([0.0, 0.0, float(layout.cube_yaw[i])])
-            self.cubes.append(c.createMultiBody(CUBE_MASS, self._cube_shape, self._cube_visuals[config.cube_colors[i]],
-                                                basePosition=[*layout.cube_xy[i], CUBE_HALF], baseOrientation=quat))
+            self.cubes.append(
+                c.createMultiBody(
+                    CUBE_MASS,
+                    self._cube_shape,
+                    self._cube_visuals[config.cube_colors[i]],
+                    basePosition=[*layout.cube_xy[i], CUBE_HALF],
+                    baseOrientation=quat,
+                )
+            )
         for j in self.joints:
             c.resetJointState(self.robot, j, HOME_Q[j], 0.0)
         for i, tile in enumerate(self.tiles):
@@ -199,8 +213,14 @@ class Scene:
                 self._attach(cube)
         elif not grasp and self.attached >= 0:
             self.release()
-        self._motors(self.robot, self.joints, pybullet.POSITION_CONTROL, targetPositions=list(q_target),
-                     forces=[MOTOR_FORCE] * 7, positionGains=[POSITION_GAIN] * 7)
+        self._motors(
+            self.robot,
+            self.joints,
+            pybullet.POSITION_CONTROL,
+            targetPositions=list(q_target),
+            forces=[MOTOR_FORCE] * 7,
+            positionGains=[POSITION_GAIN] * 7,
+        )
         for _ in range(SUBSTEPS):
             self._step_sim()
 
@@ -225,8 +245,17 @@ class Scene:
 
     def _make_grip(self, grip: Grip) -> None:
         self.constraint = self.client.createConstraint(
-            self.robot, ROBOT_LINK_TIP, self.cubes[grip.cube], -1, pybullet.JOINT_FIXED,
-            [0.0, 0.0, 0.0], grip.parent_pos, [0.0, 0.0, 0.0], grip.parent_orn, [0.0, 0.0, 0.0, 1.0])
+            self.robot,
+            ROBOT_LINK_TIP,
+            self.cubes[grip.cube],
+            -1,
+            pybullet.JOINT_FIXED,
+            [0.0, 0.0, 0.0],
+            grip.parent_pos,
+            [0.0, 0.0, 0.0],
+            grip.parent_orn,
+            [0.0, 0.0, 0.0, 1.0],
+        )
         self.attached = grip.cube
         self.grip = grip
 
@@ -278,8 +307,9 @@ class Scene:
     def render(self, width: int = 128, height: int = 128) -> np.ndarray:
         """(height, width, 3) uint8 RGB from a fixed camera, TinyRenderer (no GPU, no display)."""
         c = self.client
-        view = c.computeViewMatrix(cameraEyePosition=[0.0, -0.75, 1.6], cameraTargetPosition=[0.0, 0.0, 0.0],
-                                   cameraUpVector=[0.0, 0.0, 1.0])
+        view = c.computeViewMatrix(
+            cameraEyePosition=[0.0, -0.75, 1.6], cameraTargetPosition=[0.0, 0.0, 0.0], cameraUpVector=[0.0, 0.0, 1.0]
+        )
         proj = c.computeProjectionMatrixFOV(fov=58.0, aspect=width / height, nearVal=0.05, farVal=5.0)
         _, _, rgba, _, _ = c.getCameraImage(width, height, view, proj, renderer=pybullet.ER_TINY_RENDERER)
         return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()

@@ -1,4 +1,5 @@
 """The task spec of BlindColorMatching (section 5.4): how `pomdp-bench score` scores an episode."""
+
 from __future__ import annotations
 
 from typing import Any
@@ -33,8 +34,7 @@ class BCMTask(Task):
         placed = np.asarray(trace.final_info["placed"])
         n_placed = float(np.sum(placed)) if placed.ndim else float(placed)
         n_cubes = placed.size if placed.ndim else 3
-        return {"success": float(n_placed >= n_cubes), "placed": n_placed,
-                "return": float(np.sum(trace.rewards))}
+        return {"success": float(n_placed >= n_cubes), "placed": n_placed, "return": float(np.sum(trace.rewards))}
 
     def public_test_episodes(self, env_kwargs: dict) -> int | None:
         from pomdp_plan_bench.envs.bcm.configurations import split_indices

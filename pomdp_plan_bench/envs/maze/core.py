@@ -13,6 +13,7 @@ a :class:`GoalDraw`, and :func:`plan_outcome` gives the plan-mode reward and epi
 scalars and numpy batches alike. The single env, the vector env and the burn-in all use them (the
 single env inlines `explore_step`'s two lines for speed; a test holds it to the function).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -80,15 +81,25 @@ def _check_int(env_name: str, name: str, value: object, low: int, hint: str) -> 
     return int(value)
 
 
-def make_params(env_name: str, size: object, view_size: object, burn_in: object, goal_threshold: object,
-                horizon: object, mode: str, split: object, episode_length: object) -> MazeParams:
+def make_params(
+    env_name: str,
+    size: object,
+    view_size: object,
+    burn_in: object,
+    goal_threshold: object,
+    horizon: object,
+    mode: str,
+    split: object,
+    episode_length: object,
+) -> MazeParams:
     """Validate the env kwargs (None means the default for `size`) into a MazeParams."""
     size = check_size(size, env_name)
     defaults = default_params(size)
     view_size = _check_int(env_name, "view_size", view_size, 1, "an odd width of the square view, e.g. 3")
     if view_size % 2 == 0:
-        raise InvalidEnvArgument(f"{env_name}: view_size={view_size} is even; expected an odd int (the agent sits "
-                                 f"at the center), e.g. 3.")
+        raise InvalidEnvArgument(
+            f"{env_name}: view_size={view_size} is even; expected an odd int (the agent sits at the center), e.g. 3."
+        )
     values = {}
     for name, value, low, hint in (
         ("burn_in", burn_in, 0, "context steps the expert walks at reset in plan mode"),
@@ -184,7 +195,7 @@ def build_tables(layout: MazeLayout, view_size: int) -> MazeTables:
     pad = view_size // 2
     padded = np.empty((size + 2 * pad, size + 2 * pad, 3), dtype=np.uint8)
     padded[...] = VOID_COLOR
-    padded[pad:pad + size, pad:pad + size] = layout.colors
+    padded[pad : pad + size, pad : pad + size] = layout.colors
     # (size, size, 3, v, v) windows -> (cells, v, v, 3); the centre is the cell itself (floor for the agent).
     windows = sliding_window_view(padded, (view_size, view_size), axis=(0, 1))
     views = np.ascontiguousarray(windows.transpose(0, 1, 3, 4, 2)).reshape(cells, view_size, view_size, 3)
@@ -193,8 +204,15 @@ def build_tables(layout: MazeLayout, view_size: int) -> MazeTables:
     walkable.flags.writeable = False
     floor = np.flatnonzero(walkable)
     floor.flags.writeable = False
-    return MazeTables(layout=layout, next_cell=next_cell, next_rows=[tuple(row) for row in next_cell.tolist()],
-                      views=views, view_list=list(views), floor=floor, walkable=walkable)
+    return MazeTables(
+        layout=layout,
+        next_cell=next_cell,
+        next_rows=[tuple(row) for row in next_cell.tolist()],
+        views=views,
+        view_list=list(views),
+        floor=floor,
+        walkable=walkable,
+    )
 
 
 @lru_cache(maxsize=512)  # ~100 KB a 15x15 table set; enough for a vector env's live maps
@@ -305,15 +323,25 @@ def start_episode(rng: np.random.Generator, params: MazeParams, seed: int | None
                 goal = next_goal
                 dist = bfs_distances(rows, goal)
         goal = draw(cell)  # the goal the agent must plan for
-    return EpisodeStart(tables=tables, map_index=map_index, cell=cell, goal=goal, draw=draw,
-                        context_cells=cells, context_goals=goals, context_actions=actions)
+    return EpisodeStart(
+        tables=tables,
+        map_index=map_index,
+        cell=cell,
+        goal=goal,
+        draw=draw,
+        context_cells=cells,
+        context_goals=goals,
+        context_actions=actions,
+    )
 
 
 def make_context(start: EpisodeStart) -> Context:
     """The burn-in as a Context: observations {"view": (N,v,v,3), "goal": (N,v,v,3)} uint8, actions (N,) int64."""
     views = start.tables.views
-    return Context(observations={"view": views[start.context_cells], "goal": views[start.context_goals]},
-                   actions=start.context_actions.copy())
+    return Context(
+        observations={"view": views[start.context_cells], "goal": views[start.context_goals]},
+        actions=start.context_actions.copy(),
+    )
 
 
 def hidden_state(tables: MazeTables, cell: int, goal: int, map_index: int) -> dict[str, Any]:

@@ -1,4 +1,5 @@
 """`MemoryMaze2DEnv`: goal-conditioned navigation in a procedural grid maze seen through a 3x3 window."""
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -39,8 +40,10 @@ def observation_space(view_size: int = 3, obs_format: str = "image") -> gym.spac
 def check_obs_format(name: str, obs_format: Any) -> str:
     """`obs_format` if it is one of OBS_FORMATS, else InvalidEnvArgument naming them."""
     if not isinstance(obs_format, str) or obs_format not in OBS_FORMATS:
-        raise InvalidEnvArgument(f"{name}: obs_format={obs_format!r} is not one of {OBS_FORMATS}; use 'flat' or "
-                                 "'flat_float' for RL libraries that take vectors (SB3), 'image' for (v, v, 3) views.")
+        raise InvalidEnvArgument(
+            f"{name}: obs_format={obs_format!r} is not one of {OBS_FORMATS}; use 'flat' or "
+            "'flat_float' for RL libraries that take vectors (SB3), 'image' for (v, v, 3) views."
+        )
     return obs_format
 
 
@@ -201,14 +204,26 @@ class MemoryMaze2DEnv(gym.Env):
     metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 10}
     expert_entry_point = "pomdp_plan_bench.experts.maze_bfs:MazeBFSExpert"
 
-    def __init__(self, size: int = 9, view_size: int = 3, burn_in: int | None = None,
-                 goal_threshold: int | None = None, horizon: int | None = None, mode: str = "plan",
-                 split: str | None = "train", episode_length: int | None = None, expose_state: bool = False,
-                 render_mode: str | None = None, obs_format: str = "image", **unknown: Any) -> None:
+    def __init__(
+        self,
+        size: int = 9,
+        view_size: int = 3,
+        burn_in: int | None = None,
+        goal_threshold: int | None = None,
+        horizon: int | None = None,
+        mode: str = "plan",
+        split: str | None = "train",
+        episode_length: int | None = None,
+        expose_state: bool = False,
+        render_mode: str | None = None,
+        obs_format: str = "image",
+        **unknown: Any,
+    ) -> None:
         name = type(self).__name__
         reject_unknown_kwargs(name, unknown)
-        self.params = core.make_params(name, size, view_size, burn_in, goal_threshold, horizon, mode, split,
-                                       episode_length)
+        self.params = core.make_params(
+            name, size, view_size, burn_in, goal_threshold, horizon, mode, split, episode_length
+        )
         self.obs_format = check_obs_format(name, obs_format)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise InvalidEnvArgument(f"{name}: render_mode={render_mode!r} is not one of {RENDER_MODES} or None.")
@@ -267,14 +282,16 @@ class MemoryMaze2DEnv(gym.Env):
         return self._tables
 
     # --- Env API ---
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
-              ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
         if self.plan_step_limit is not None:
             check_plan_time_limit(self, self.plan_step_limit)
         if options:
-            raise InvalidEnvArgument(f"{type(self).__name__}.reset: unknown option(s) {sorted(options)}; "
-                                     "this env takes no reset options.")
+            raise InvalidEnvArgument(
+                f"{type(self).__name__}.reset: unknown option(s) {sorted(options)}; this env takes no reset options."
+            )
         start = core.start_episode(self.np_random, self.params, seed)
         self._tables = start.tables
         self._rows = start.tables.next_rows
@@ -300,7 +317,11 @@ class MemoryMaze2DEnv(gym.Env):
         if action.__class__ is not int or not 0 <= action < 4:
             action = self._check_action(action)
         if self._done:
-            when = "before the first reset" if self._tables is None else "after the episode ended (terminated or truncated)"
+            when = (
+                "before the first reset"
+                if self._tables is None
+                else "after the episode ended (terminated or truncated)"
+            )
             raise EpisodeFinished(f"{type(self).__name__}.step called {when}; call reset() to start a new episode.")
         cell, goal = self._cell, self._goal
         t = self._t = self._t + 1
@@ -319,8 +340,9 @@ class MemoryMaze2DEnv(gym.Env):
         else:
             nxt = self._rows[cell][action]
             distance = self._l1[goal][nxt]
-            reward, terminated, truncated = core.plan_outcome(nxt == goal, nxt == cell, t >= self._limit, distance,
-                                                              self.params.size)
+            reward, terminated, truncated = core.plan_outcome(
+                nxt == goal, nxt == cell, t >= self._limit, distance, self.params.size
+            )
             self._done = terminated or truncated
         self._cell = nxt
         info: dict[str, Any] = {"distance": distance}
@@ -336,8 +358,10 @@ class MemoryMaze2DEnv(gym.Env):
         if isinstance(value, np.ndarray) and value.shape == () and value.dtype.kind in "iu":
             value = value.item()
         if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or not 0 <= value < 4:
-            raise InvalidAction(f"{type(self).__name__}: action={action!r} is invalid; expected an int in "
-                                "[0, 4): 0 up, 1 down, 2 left, 3 right.")
+            raise InvalidAction(
+                f"{type(self).__name__}: action={action!r} is invalid; expected an int in "
+                "[0, 4): 0 up, 1 down, 2 left, 3 right."
+            )
         return int(value)
 
     @property
@@ -353,8 +377,10 @@ class MemoryMaze2DEnv(gym.Env):
         """The map as an RGB frame ("rgb_array") or text ("ansi"); in "human" mode it redraws the window
         (reset and step already do) and returns None."""
         if self.render_mode is None:
-            gym.logger.warn(f"{type(self).__name__}.render called without a render_mode; pass render_mode="
-                            f"'rgb_array', 'ansi' or 'human' to the constructor.")
+            gym.logger.warn(
+                f"{type(self).__name__}.render called without a render_mode; pass render_mode="
+                f"'rgb_array', 'ansi' or 'human' to the constructor."
+            )
             return None
         layout = self.layout
         if self.render_mode == "ansi":

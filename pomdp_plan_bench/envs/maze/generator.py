@@ -8,6 +8,7 @@ so there are loops and more than one route: a planner cannot just follow the onl
 Every floor cell is reachable. Walls take random colors from :data:`WALL_PALETTE`, one per wall cell,
 so that the 3x3 views are distinctive; the floor color is fixed (:data:`FLOOR_COLOR`).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -20,14 +21,14 @@ FLOOR_COLOR: tuple[int, int, int] = (0, 0, 0)
 # Eight saturated, well separated colors; none is the floor's black or the renderer's marks.
 WALL_PALETTE: np.ndarray = np.array(
     [
-        (230, 25, 75),    # red
-        (60, 180, 75),    # green
-        (0, 130, 200),    # blue
-        (255, 225, 25),   # yellow
-        (245, 130, 48),   # orange
-        (145, 30, 180),   # purple
-        (70, 240, 240),   # cyan
-        (240, 50, 230),   # magenta
+        (230, 25, 75),  # red
+        (60, 180, 75),  # green
+        (0, 130, 200),  # blue
+        (255, 225, 25),  # yellow
+        (245, 130, 48),  # orange
+        (145, 30, 180),  # purple
+        (70, 240, 240),  # cyan
+        (240, 50, 230),  # magenta
     ],
     dtype=np.uint8,
 )
@@ -66,8 +67,12 @@ class MazeLayout:
 
 def check_size(size: object, env_name: str = "MemoryMaze2D") -> int:
     """Return `size` if it is an odd int in [MIN_SIZE, MAX_SIZE], else raise InvalidEnvArgument."""
-    if (isinstance(size, bool) or not isinstance(size, (int, np.integer)) or not MIN_SIZE <= size <= MAX_SIZE
-            or size % 2 == 0):
+    if (
+        isinstance(size, bool)
+        or not isinstance(size, (int, np.integer))
+        or not MIN_SIZE <= size <= MAX_SIZE
+        or size % 2 == 0
+    ):
         raise InvalidEnvArgument(
             f"{env_name}: size={size!r} is not a valid maze size; expected an odd int in [{MIN_SIZE}, {MAX_SIZE}] "
             f"(the outer walls are included, e.g. 9 or 15)."
@@ -89,8 +94,11 @@ def generate_maze(rng: np.random.Generator, size: int) -> MazeLayout:
     stack = [start]
     while stack:
         i, j = stack[-1]
-        options = [(i + di, j + dj) for di, dj in ((-1, 0), (1, 0), (0, -1), (0, 1))
-                   if 0 <= i + di < rooms and 0 <= j + dj < rooms and not visited[i + di, j + dj]]
+        options = [
+            (i + di, j + dj)
+            for di, dj in ((-1, 0), (1, 0), (0, -1), (0, 1))
+            if 0 <= i + di < rooms and 0 <= j + dj < rooms and not visited[i + di, j + dj]
+        ]
         if not options:
             stack.pop()
             continue
@@ -122,10 +130,18 @@ def layout_from_ascii(rows: list[str], colors: np.ndarray | None = None) -> Maze
     """
     walls = np.array([[ch == "#" for ch in row] for row in rows], dtype=bool)
     size = walls.shape[0]
-    if walls.shape != (size, size) or size % 2 == 0 or not walls[0].all() or not walls[-1].all() \
-            or not walls[:, 0].all() or not walls[:, -1].all():
-        raise InvalidEnvArgument(f"layout_from_ascii: got a {walls.shape} grid; expected an odd square grid "
-                                 f"with a wall ('#') ring around it.")
+    if (
+        walls.shape != (size, size)
+        or size % 2 == 0
+        or not walls[0].all()
+        or not walls[-1].all()
+        or not walls[:, 0].all()
+        or not walls[:, -1].all()
+    ):
+        raise InvalidEnvArgument(
+            f"layout_from_ascii: got a {walls.shape} grid; expected an odd square grid "
+            f"with a wall ('#') ring around it."
+        )
     if colors is None:
         colors = np.empty((size, size, 3), dtype=np.uint8)
         colors[...] = FLOOR_COLOR

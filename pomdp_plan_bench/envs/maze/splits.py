@@ -8,6 +8,7 @@ between releases, and anyone can regenerate them. A validation or test map whose
 training map's is redrawn (:func:`map_seed`), so no eval maze is a training maze, even with other colors;
 ``tests/envs/test_maze_splits.py`` proves it.
 """
+
 from __future__ import annotations
 
 from functools import lru_cache
@@ -81,8 +82,9 @@ def map_seed(split: str, size: int, index: int) -> np.random.SeedSequence:
     n = split_size(split)
     size = check_size(size)
     if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < n:
-        raise InvalidEnvArgument(f"map_seed: index={index!r} is outside split {split!r}; expected an int "
-                                 f"0 <= index < {n}.")
+        raise InvalidEnvArgument(
+            f"map_seed: index={index!r} is outside split {split!r}; expected an int 0 <= index < {n}."
+        )
     index = int(index)
     if split == "train":
         return _candidate_seed(split, size, index, 0)
@@ -92,9 +94,11 @@ def map_seed(split: str, size: int, index: int) -> np.random.SeedSequence:
         seed = _candidate_seed(split, size, index, attempt)
         if generate_maze(np.random.default_rng(seed), size).walls.tobytes() not in train:
             return seed
-    raise InvalidEnvArgument(f"map_seed: {split} map {index} of size {size} still had a training map's wall layout "
-                             f"after {MAX_REDRAWS} redraws; this size has too few distinct layouts for a {split} "
-                             f"split. Use split=None at this size.")
+    raise InvalidEnvArgument(
+        f"map_seed: {split} map {index} of size {size} still had a training map's wall layout "
+        f"after {MAX_REDRAWS} redraws; this size has too few distinct layouts for a {split} "
+        f"split. Use split=None at this size."
+    )
 
 
 def map_seeds(split: str, size: int) -> list[np.random.SeedSequence]:

@@ -1,4 +1,5 @@
 """The task spec of MemoryMaze2D (appendix B.2): how `pomdp-bench score` scores a maze episode."""
+
 from __future__ import annotations
 
 from functools import lru_cache
@@ -86,8 +87,11 @@ def _seen_walls(size: int) -> frozenset[bytes]:
     """Wall layouts of every train and validation map (and the public test maps) of `size`."""
     from pomdp_plan_bench.envs.maze.splits import SPLIT_SIZES, split_map
 
-    return frozenset(split_map(split, size, i).walls.tobytes()
-                     for split in ("train", "validation", "test") for i in range(SPLIT_SIZES[split]))
+    return frozenset(
+        split_map(split, size, i).walls.tobytes()
+        for split in ("train", "validation", "test")
+        for i in range(SPLIT_SIZES[split])
+    )
 
 
 def _info_distance(info: dict) -> float:

@@ -7,6 +7,7 @@ same seeds, infos included. Resets (maze generation, the plan-mode burn-in) loop
 envs being reset; a step is a fixed number of numpy operations over the whole batch, plus one
 `core.GoalDraw` call for each explore-mode env that reached its goal.
 """
+
 from __future__ import annotations
 
 from typing import Any, cast
@@ -43,34 +44,57 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
     A `step` before every sub-env has been reset once raises `EpisodeFinished`, as the single env does.
     """
 
-    metadata: dict[str, Any] = {"render_modes": list(VECTOR_RENDER_MODES), "render_fps": 10, "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata: dict[str, Any] = {
+        "render_modes": list(VECTOR_RENDER_MODES),
+        "render_fps": 10,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
     expert_entry_point = None  # the expert drives single envs (the collector uses those)
 
-    def __init__(self, num_envs: int = 1, size: int = 9, view_size: int = 3, burn_in: int | None = None,
-                 goal_threshold: int | None = None, horizon: int | None = None, mode: str = "plan",
-                 split: str | None = "train", episode_length: int | None = None, expose_state: bool = False,
-                 render_mode: str | None = None, autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-                 obs_format: str = "image", max_episode_steps: int | None = None, **unknown: Any) -> None:
+    def __init__(
+        self,
+        num_envs: int = 1,
+        size: int = 9,
+        view_size: int = 3,
+        burn_in: int | None = None,
+        goal_threshold: int | None = None,
+        horizon: int | None = None,
+        mode: str = "plan",
+        split: str | None = "train",
+        episode_length: int | None = None,
+        expose_state: bool = False,
+        render_mode: str | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        obs_format: str = "image",
+        max_episode_steps: int | None = None,
+        **unknown: Any,
+    ) -> None:
         name = type(self).__name__
         reject_unknown_kwargs(name, unknown)
         self.obs_format = check_obs_format(name, obs_format)
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise InvalidEnvArgument(f"{name}: num_envs={num_envs!r} is invalid; expected an int >= 1.")
-        self.params = p = core.make_params(name, size, view_size, burn_in, goal_threshold, horizon, mode, split,
-                                           episode_length)
+        self.params = p = core.make_params(
+            name, size, view_size, burn_in, goal_threshold, horizon, mode, split, episode_length
+        )
         if render_mode == "human":
-            raise InvalidEnvArgument(f"{name}: render_mode='human' is not supported by the vector env (one window "
-                                     "cannot show a batch); watch a single env, gymnasium.make(id, render_mode='human'), "
-                                     "or take render_mode='rgb_array' frames, one per sub-env.")
+            raise InvalidEnvArgument(
+                f"{name}: render_mode='human' is not supported by the vector env (one window "
+                "cannot show a batch); watch a single env, gymnasium.make(id, render_mode='human'), "
+                "or take render_mode='rgb_array' frames, one per sub-env."
+            )
         if render_mode is not None and render_mode not in VECTOR_RENDER_MODES:
-            raise InvalidEnvArgument(f"{name}: render_mode={render_mode!r} is not one of {VECTOR_RENDER_MODES} or None.")
+            raise InvalidEnvArgument(
+                f"{name}: render_mode={render_mode!r} is not one of {VECTOR_RENDER_MODES} or None."
+            )
         if not isinstance(expose_state, (bool, np.bool_)):
             raise InvalidEnvArgument(f"{name}: expose_state={expose_state!r} is not a bool; pass True or False.")
         try:
             self.autoreset_mode = AutoresetMode(autoreset_mode)
         except ValueError:
-            raise InvalidEnvArgument(f"{name}: autoreset_mode={autoreset_mode!r} is not one of "
-                                     f"{[m.value for m in AutoresetMode]}.") from None
+            raise InvalidEnvArgument(
+                f"{name}: autoreset_mode={autoreset_mode!r} is not one of {[m.value for m in AutoresetMode]}."
+            ) from None
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
         self.num_envs = n = int(num_envs)
         self.render_mode = render_mode
@@ -83,12 +107,18 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
         self._limit = p.episode_length if self._explore else p.horizon
         # make_vec passes the spec's max_episode_steps: the single env's TimeLimit, applied here.
         if max_episode_steps is not None:
-            if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1:
+            if (
+                isinstance(max_episode_steps, bool)
+                or not isinstance(max_episode_steps, (int, np.integer))
+                or max_episode_steps < 1
+            ):
                 raise InvalidEnvArgument(f"{name}: max_episode_steps={max_episode_steps!r} is not an int >= 1.")
             if not self._explore and max_episode_steps < p.horizon:
-                raise InvalidEnvArgument(f"{name}: max_episode_steps={max_episode_steps} would cut plan-mode episodes, "
-                                         f"which last up to {p.horizon} steps after reset (the scored task); drop it, "
-                                         f"pass one >= {p.horizon}, or use mode='explore'.")
+                raise InvalidEnvArgument(
+                    f"{name}: max_episode_steps={max_episode_steps} would cut plan-mode episodes, "
+                    f"which last up to {p.horizon} steps after reset (the scored task); drop it, "
+                    f"pass one >= {p.horizon}, or use mode='explore'."
+                )
             self._limit = min(self._limit, int(max_episode_steps))
         cells, v = p.cells, p.view_size
         self._l1 = core.l1_matrix(p.size).ravel()  # (cells * cells,)
@@ -120,7 +150,7 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
         tables = start.tables
         self._tables[i] = tables
         self._next[i] = tables.next_cell
-        self._views[i * p.cells:(i + 1) * p.cells] = tables.views
+        self._views[i * p.cells : (i + 1) * p.cells] = tables.views
         self._pos[i], self._goal[i], self._map_index[i] = start.cell, start.goal, start.map_index
         self._goal_view[i] = tables.views[start.goal]
         self._t[i] = 0
@@ -135,12 +165,15 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
 
     def _observations(self, cells: np.ndarray) -> dict[str, np.ndarray]:
         if self.obs_format != "image":
-            return {"view": format_views(self._views[self._base + cells], self.obs_format),
-                    "goal": format_views(self._goal_view, self.obs_format).copy()}
+            return {
+                "view": format_views(self._views[self._base + cells], self.obs_format),
+                "goal": format_views(self._goal_view, self.obs_format).copy(),
+            }
         return {"view": self._views[self._base + cells], "goal": self._goal_view.copy()}
 
-    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
-              ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         n = self.num_envs
         if seed is None:
             seeds: list[int | None] = [None] * n
@@ -149,20 +182,25 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
         else:
             seeds = list(cast("list[int | None]", seed))
             if len(seeds) != n:
-                raise InvalidEnvArgument(f"{type(self).__name__}.reset: got {len(seeds)} seeds for {n} envs; "
-                                         "pass one int, None, or a list of num_envs seeds.")
+                raise InvalidEnvArgument(
+                    f"{type(self).__name__}.reset: got {len(seeds)} seeds for {n} envs; "
+                    "pass one int, None, or a list of num_envs seeds."
+                )
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
         if options:
-            raise InvalidEnvArgument(f"{type(self).__name__}.reset: unknown option(s) {sorted(options)}; "
-                                     "only 'reset_mask' is accepted.")
+            raise InvalidEnvArgument(
+                f"{type(self).__name__}.reset: unknown option(s) {sorted(options)}; only 'reset_mask' is accepted."
+            )
         if mask is None:
             mask = np.ones(n, dtype=bool)
         else:
             mask = np.asarray(mask)
             if mask.shape != (n,) or mask.dtype != np.bool_:
-                raise InvalidEnvArgument(f"{type(self).__name__}.reset: reset_mask must be a ({n},) bool array, "
-                                         f"got shape {mask.shape} dtype {mask.dtype}.")
+                raise InvalidEnvArgument(
+                    f"{type(self).__name__}.reset: reset_mask must be a ({n},) bool array, "
+                    f"got shape {mask.shape} dtype {mask.dtype}."
+                )
         infos: dict[str, Any] = {}
         for i in np.flatnonzero(mask).tolist():
             infos = self._add_info(infos, self._reset_one(i, seeds[i]), i)
@@ -173,18 +211,23 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
     def _check_actions(self, actions: Any) -> np.ndarray:
         a = np.asarray(actions)
         if a.shape != (self.num_envs,) or a.dtype.kind not in "iu":
-            raise InvalidAction(f"{type(self).__name__}: actions must be a ({self.num_envs},) integer array with "
-                                f"values in [0, 4); got shape {a.shape} dtype {a.dtype}.")
+            raise InvalidAction(
+                f"{type(self).__name__}: actions must be a ({self.num_envs},) integer array with "
+                f"values in [0, 4); got shape {a.shape} dtype {a.dtype}."
+            )
         if a.min() < 0 or a.max() > 3:
             bad = int(np.flatnonzero((a < 0) | (a > 3))[0])
-            raise InvalidAction(f"{type(self).__name__}: actions[{bad}]={a[bad]} is outside [0, 4) "
-                                "(0 up, 1 down, 2 left, 3 right).")
+            raise InvalidAction(
+                f"{type(self).__name__}: actions[{bad}]={a[bad]} is outside [0, 4) (0 up, 1 down, 2 left, 3 right)."
+            )
         return a
 
     def step(self, actions: Any) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if not self._started:
-            raise EpisodeFinished(f"{type(self).__name__}.step called before every env was reset; call reset() "
-                                  "(without a reset_mask) to start the episodes.")
+            raise EpisodeFinished(
+                f"{type(self).__name__}.step called before every env was reset; call reset() "
+                "(without a reset_mask) to start the episodes."
+            )
         a = self._check_actions(actions)
         p = self.params
         pending = self._needs_reset
@@ -196,8 +239,10 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
                 reset_infos = [self._reset_one(i, None) for i in resetting]
             elif self.autoreset_mode is AutoresetMode.DISABLED:
                 bad = np.flatnonzero(pending).tolist()
-                raise EpisodeFinished(f"{type(self).__name__}: envs {bad} ended and autoreset_mode is DISABLED; "
-                                      "call reset(options={'reset_mask': mask}) first.")
+                raise EpisodeFinished(
+                    f"{type(self).__name__}: envs {bad} ended and autoreset_mode is DISABLED; "
+                    "call reset(options={'reset_mask': mask}) first."
+                )
         pos = self._pos
         nxt = self._next_flat[self._base4 + pos * 4 + a]  # (B,)
         if resetting:
@@ -249,16 +294,22 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
         ones = np.ones(n, dtype=bool)
         layouts = [tb.layout for tb in self._tables]  # type: ignore[union-attr]
         state = {
-            "agent": np.stack(np.divmod(self._pos, p.size), axis=1), "_agent": ones.copy(),
-            "goal": np.stack(np.divmod(self._goal, p.size), axis=1), "_goal": ones.copy(),
-            "walls": np.stack([lay.walls for lay in layouts]), "_walls": ones.copy(),
-            "colors": np.stack([lay.colors for lay in layouts]), "_colors": ones.copy(),
-            "map_index": self._map_index.copy(), "_map_index": ones.copy(),
+            "agent": np.stack(np.divmod(self._pos, p.size), axis=1),
+            "_agent": ones.copy(),
+            "goal": np.stack(np.divmod(self._goal, p.size), axis=1),
+            "_goal": ones.copy(),
+            "walls": np.stack([lay.walls for lay in layouts]),
+            "_walls": ones.copy(),
+            "colors": np.stack([lay.colors for lay in layouts]),
+            "_colors": ones.copy(),
+            "map_index": self._map_index.copy(),
+            "_map_index": ones.copy(),
         }
         infos["state"], infos["_state"] = state, ones.copy()
 
-    def _same_step_reset(self, ended: list[int], obs: dict[str, np.ndarray], infos: dict[str, Any]
-                         ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    def _same_step_reset(
+        self, ended: list[int], obs: dict[str, np.ndarray], infos: dict[str, Any]
+    ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         new_infos: dict[str, Any] = {}
         finals = {}
         for i in range(self.num_envs):
@@ -286,8 +337,11 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
             if tables is None:
                 raise InvalidEnvArgument(f"{type(self).__name__}.render: call reset() first.")
             agent, goal = divmod(int(self._pos[i]), size), divmod(int(self._goal[i]), size)
-            frames.append(render_ansi(tables.layout, agent, goal) if self.render_mode == "ansi"
-                          else render_rgb(tables.layout, agent, goal, self.params.view_size))
+            frames.append(
+                render_ansi(tables.layout, agent, goal)
+                if self.render_mode == "ansi"
+                else render_rgb(tables.layout, agent, goal, self.params.view_size)
+            )
         return tuple(frames)
 
 

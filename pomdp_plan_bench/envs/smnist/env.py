@@ -1,4 +1,5 @@
 """The Superimposed MNIST env (paper section 5.1, eq. 11): memorize two digits pixel by pixel, then draw their sum."""
+
 from __future__ import annotations
 
 import os
@@ -150,29 +151,54 @@ class SMNISTEnv(gym.Env):
     ) -> None:
         reject_unknown_kwargs(_NAME, unknown)
         self.mode = check_mode(_NAME, mode)
-        self.resolution = _check_int("resolution", resolution, INPUT_SIDE, MAX_RESOLUTION,
-                                     "28 (SMNIST-v0), 42 (SMNIST-3.5k-v0) or 56 (SMNIST-6.2k-v0)")
+        self.resolution = _check_int(
+            "resolution",
+            resolution,
+            INPUT_SIDE,
+            MAX_RESOLUTION,
+            "28 (SMNIST-v0), 42 (SMNIST-3.5k-v0) or 56 (SMNIST-6.2k-v0)",
+        )
         if split not in SPLITS:
-            raise InvalidEnvArgument(f"{_NAME}: split={split!r} is not one of {SPLITS}; use 'train' to collect data, 'test' to evaluate.")
+            raise InvalidEnvArgument(
+                f"{_NAME}: split={split!r} is not one of {SPLITS}; use 'train' to collect data, 'test' to evaluate."
+            )
         if mnist_dir is not None and not isinstance(mnist_dir, (str, os.PathLike)):
-            raise InvalidEnvArgument(f"{_NAME}: mnist_dir={mnist_dir!r} must be a path to a folder of MNIST IDX files, or None for the embedded subset.")
+            raise InvalidEnvArgument(
+                f"{_NAME}: mnist_dir={mnist_dir!r} must be a path to a folder of MNIST IDX files, or None for the embedded subset."
+            )
         for name, value in (("pixel_subset", pixel_subset), ("expose_state", expose_state)):
             if not isinstance(value, (bool, np.bool_)):
                 raise InvalidEnvArgument(f"{_NAME}: {name}={value!r} must be True or False.")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise InvalidEnvArgument(f"{_NAME}: render_mode={render_mode!r} is not supported; use None, 'rgb_array' or 'human'.")
+            raise InvalidEnvArgument(
+                f"{_NAME}: render_mode={render_mode!r} is not supported; use None, 'rgb_array' or 'human'."
+            )
 
         n_pixels = self.resolution * self.resolution
         if pixel_subset:
-            size = PLAN_LENGTH if subset_size is None else _check_int("subset_size", subset_size, 1, n_pixels,
-                                                                       f"a pixel count of the {self.resolution}x{self.resolution} input")
-            seed = DEFAULT_SUBSET_SEED if subset_seed is None else _check_int("subset_seed", subset_seed, 0, 2**63 - 1,
-                                                                               "a non-negative integer")
+            size = (
+                PLAN_LENGTH
+                if subset_size is None
+                else _check_int(
+                    "subset_size",
+                    subset_size,
+                    1,
+                    n_pixels,
+                    f"a pixel count of the {self.resolution}x{self.resolution} input",
+                )
+            )
+            seed = (
+                DEFAULT_SUBSET_SEED
+                if subset_seed is None
+                else _check_int("subset_seed", subset_seed, 0, 2**63 - 1, "a non-negative integer")
+            )
             self.subset: np.ndarray | None = subset_indices(self.resolution, size, seed)
             self.subset.setflags(write=False)
         else:
             if subset_size is not None or subset_seed is not None:
-                raise InvalidEnvArgument(f"{_NAME}: subset_size/subset_seed only apply with pixel_subset=True; pass pixel_subset=True or drop them.")
+                raise InvalidEnvArgument(
+                    f"{_NAME}: subset_size/subset_seed only apply with pixel_subset=True; pass pixel_subset=True or drop them."
+                )
             self.subset = None
         per_digit = n_pixels if self.subset is None else len(self.subset)
 
@@ -182,17 +208,21 @@ class SMNISTEnv(gym.Env):
         self._window = HumanWindow(_NAME, self.metadata["render_fps"]) if render_mode == "human" else None
         self._data = load_split(split, mnist_dir)
         if len(self._data) < 3:
-            raise InvalidEnvArgument(f"{_NAME}: split {split!r} of {self._data.source} holds {len(self._data)} digits; SMNIST needs at least 3.")
+            raise InvalidEnvArgument(
+                f"{_NAME}: split {split!r} of {self._data.source} holds {len(self._data)} digits; SMNIST needs at least 3."
+            )
         self._matrix = bilinear_matrix(self.resolution) if self.resolution != INPUT_SIDE else None
 
         self.context_length = 2 * per_digit  # L
         self.plan_length = PLAN_LENGTH
         self.total_steps = self.context_length + self.plan_length
-        self.observation_space = spaces.Dict({
-            "pixel": spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32),
-            "phase": spaces.Discrete(2),
-            "step": spaces.Discrete(self.total_steps + 1),
-        })
+        self.observation_space = spaces.Dict(
+            {
+                "pixel": spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32),
+                "phase": spaces.Discrete(2),
+                "step": spaces.Discrete(self.total_steps + 1),
+            }
+        )
         self.action_space = spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32)
 
         self._episode: Episode | None = None
@@ -223,8 +253,9 @@ class SMNISTEnv(gym.Env):
         super().reset(seed=seed)
         if self.plan_step_limit is not None:
             check_plan_time_limit(self, self.plan_step_limit)
-        ep = generate_episode(self.np_random, self._data.images, self._data.labels, self.resolution,
-                              self.subset, self._matrix)
+        ep = generate_episode(
+            self.np_random, self._data.images, self._data.labels, self.resolution, self.subset, self._matrix
+        )
         for array in (ep.indices, ep.labels, ep.stream, ep.target, ep.distractor_pairs):
             array.setflags(write=False)
         self._episode = ep
@@ -244,7 +275,9 @@ class SMNISTEnv(gym.Env):
 
     def step(self, action: Any) -> tuple[dict, float, bool, bool, dict]:
         if self._finished:
-            raise EpisodeFinished(f"{_NAME}: step() after the episode ended (or before the first reset); call reset() first.")
+            raise EpisodeFinished(
+                f"{_NAME}: step() after the episode ended (or before the first reset); call reset() first."
+            )
         value = self._action_value(action)
         t = self._t
         reward = 0.0
@@ -276,8 +309,10 @@ class SMNISTEnv(gym.Env):
         """(112, 4 * 112 + 3 * 4, 3) uint8: x1 and x2 as observed, the target, the plan so far; in
         "human" mode it redraws the window (reset and step already do) and returns None."""
         if self.render_mode is None:
-            gym.logger.warn(f"{_NAME}: render() called without render_mode; make the env with render_mode='rgb_array' "
-                            "(or 'human' for a window).")
+            gym.logger.warn(
+                f"{_NAME}: render() called without render_mode; make the env with render_mode='rgb_array' "
+                "(or 'human' for a window)."
+            )
             return None
         if self.render_mode == "human":
             self._show()
@@ -304,8 +339,12 @@ class SMNISTEnv(gym.Env):
             seen = np.zeros((2, r * r), dtype=np.float32)
             seen[:, self.subset] = ep.stream.reshape(2, -1)
             seen = seen.reshape(2, r, r)
-        gray = [seen[0], seen[1], ep.target.reshape(INPUT_SIDE, INPUT_SIDE) / 2.0,
-                self._plan.reshape(INPUT_SIDE, INPUT_SIDE) / 2.0]
+        gray = [
+            seen[0],
+            seen[1],
+            ep.target.reshape(INPUT_SIDE, INPUT_SIDE) / 2.0,
+            self._plan.reshape(INPUT_SIDE, INPUT_SIDE) / 2.0,
+        ]
         panels = [np.repeat(_resize_nearest(g)[..., None], 3, axis=2) for g in gray]
         n_done = int(np.clip(self._t - self.context_length, 0, self.plan_length))
         not_done = np.arange(self.plan_length).reshape(INPUT_SIDE, INPUT_SIDE) >= n_done
@@ -318,7 +357,7 @@ class SMNISTEnv(gym.Env):
     def _obs(self, t: int) -> dict:
         if t < self.context_length:
             assert self._episode is not None
-            pixel = self._episode.stream[t:t + 1].copy()  # a fresh (1,) array: callers keep observations
+            pixel = self._episode.stream[t : t + 1].copy()  # a fresh (1,) array: callers keep observations
         else:
             pixel = np.zeros(1, dtype=np.float32)
         return {"pixel": pixel, "phase": np.int64(t >= self.context_length), "step": np.int64(t)}
@@ -361,18 +400,26 @@ class SMNISTEnv(gym.Env):
             try:
                 arr = np.asarray(action)
             except (TypeError, ValueError) as e:  # ragged nested sequences
-                raise InvalidAction(f"{_NAME}: action {action!r} is not a number; expected a (1,) float32 array in [0, 1].") from e
+                raise InvalidAction(
+                    f"{_NAME}: action {action!r} is not a number; expected a (1,) float32 array in [0, 1]."
+                ) from e
             if arr.dtype.kind not in "fiu":
-                raise InvalidAction(f"{_NAME}: action {action!r} is not a real number (dtype {arr.dtype}); expected a (1,) float32 array in [0, 1].")
+                raise InvalidAction(
+                    f"{_NAME}: action {action!r} is not a real number (dtype {arr.dtype}); expected a (1,) float32 array in [0, 1]."
+                )
             if arr.size != 1 or arr.ndim > 1:
                 raise InvalidAction(f"{_NAME}: action of shape {arr.shape}; expected shape (1,) (one value in [0, 1]).")
             value = arr.reshape(-1)[0]
         try:
             value = float(np.float32(value))
         except (TypeError, ValueError) as e:
-            raise InvalidAction(f"{_NAME}: action {action!r} is not a number; expected a (1,) float32 array in [0, 1].") from e
+            raise InvalidAction(
+                f"{_NAME}: action {action!r} is not a number; expected a (1,) float32 array in [0, 1]."
+            ) from e
         if not 0.0 <= value <= 1.0:  # also rejects NaN
-            raise InvalidAction(f"{_NAME}: action value {value!r} is outside [0, 1]; the action is the predicted pixel (x1 + x2) / 2, clip it to [0, 1].")
+            raise InvalidAction(
+                f"{_NAME}: action value {value!r} is outside [0, 1]; the action is the predicted pixel (x1 + x2) / 2, clip it to [0, 1]."
+            )
         return value
 
     def _require_episode(self) -> Episode:
@@ -383,7 +430,9 @@ class SMNISTEnv(gym.Env):
 
 def _check_int(name: str, value: Any, low: int, high: int, expected: str) -> int:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
-        raise InvalidEnvArgument(f"{_NAME}: {name}={value!r} is not an integer in [{low}, {high}]; expected {expected}.")
+        raise InvalidEnvArgument(
+            f"{_NAME}: {name}={value!r} is not an integer in [{low}, {high}]; expected {expected}."
+        )
     return int(value)
 
 

@@ -8,6 +8,7 @@
   A blurry average of likely digits can have a low MSE yet sit as close to other pairs'
   superpositions as to its own; this score does not reward it. Chance level is 1 / (K + 1).
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -13,6 +13,7 @@ Pixel subset (the paper's RNN variant, appendix B.1): the observed stream is res
 fixed set of pixel indices of the upscaled image, drawn uniformly without replacement from a seed
 of its own (not the episode's), sorted so the stream keeps the raster order.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -71,8 +72,9 @@ def draw_pair(rng: np.random.Generator, n_images: int) -> np.ndarray:
     return np.array([i, j + (j >= i)], dtype=np.int64)
 
 
-def draw_distractor_pairs(rng: np.random.Generator, n_images: int, own: np.ndarray,
-                          k: int = N_DISTRACTORS) -> np.ndarray:
+def draw_distractor_pairs(
+    rng: np.random.Generator, n_images: int, own: np.ndarray, k: int = N_DISTRACTORS
+) -> np.ndarray:
     """(k, 2) int64 pairs of distinct images, none equal to `own` as an unordered pair."""
     first = rng.integers(n_images, size=k)
     second = rng.integers(n_images - 1, size=k)
@@ -90,9 +92,15 @@ def superpose(images: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     return (flat[pairs[:, 0]].astype(np.float32) + flat[pairs[:, 1]]) / np.float32(255.0)
 
 
-def generate_episode(rng: np.random.Generator, images: np.ndarray, labels: np.ndarray, side: int,
-                     subset: np.ndarray | None = None, matrix: np.ndarray | None = None,
-                     n_distractors: int = N_DISTRACTORS) -> Episode:
+def generate_episode(
+    rng: np.random.Generator,
+    images: np.ndarray,
+    labels: np.ndarray,
+    side: int,
+    subset: np.ndarray | None = None,
+    matrix: np.ndarray | None = None,
+    n_distractors: int = N_DISTRACTORS,
+) -> Episode:
     """Draw a pair of `images` (N, 28, 28) uint8 and build its observed stream at `side` x `side`.
 
     `subset` (optional, sorted pixel indices of the upscaled image) restricts what is observed;

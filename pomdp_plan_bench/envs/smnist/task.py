@@ -1,4 +1,5 @@
 """The task spec of SMNIST (section 5.2): how `pomdp-bench score` scores an SMNIST episode."""
+
 from __future__ import annotations
 
 from typing import Any
@@ -38,8 +39,11 @@ class SMNISTTask(Task):
 
     def episode_metrics(self, trace: EpisodeTrace) -> dict[str, float]:
         info = trace.final_info
-        return {"mse": float(info["plan_mse"]), "psnr": float(min(info["plan_psnr"], self.PSNR_CAP)),
-                "pair_accuracy": float(bool(info["pair_identified"]))}
+        return {
+            "mse": float(info["plan_mse"]),
+            "psnr": float(min(info["plan_psnr"], self.PSNR_CAP)),
+            "pair_accuracy": float(bool(info["pair_identified"])),
+        }
 
 
 TASK = SMNISTTask()

@@ -3,6 +3,7 @@
 ToyCount: the context shows a number n in 1..4; the agent must play action 1 exactly n times, then
 0. Reward 1 at the end when the count was right. The plan horizon is 6.
 """
+
 from __future__ import annotations
 
 import gymnasium
