@@ -1,4 +1,4 @@
-# `pip install -e ".[lint]" && pre-commit install`: ruff and mypy on every commit, as CI runs them
+# `pip install -e ".[lint]" && pre-commit install`: ruff (lint and format) and mypy on every commit, as CI runs them
 # (tests/test_lint.py). The hooks run the versions installed in this environment (language: system),
 # the ones pinned in pyproject.toml's extras, so a hook and CI never disagree.
 repos:
@@ -7,6 +7,12 @@ repos:
       - id: ruff
         name: ruff check
         entry: ruff check --force-exclude
+        language: system
+        types: [python]
+        require_serial: true
+      - id: ruff-format
+        name: ruff format
+        entry: ruff format --force-exclude
         language: system
         types: [python]
         require_serial: true
