@@ -46,21 +46,8 @@ def any_succeeds(env: gymnasium.Env, agent: object, seed: int, n: int) -> float:
     """1.0 if any of the n plans the agent samples for this episode reaches the goal when played."""
     obs, info = env.reset(seed=seed)
     agent.reset(seed)
-    x = agent.inputs(info["context"], obs, obs["goal"])
-    batch = {k: (v.expand(n, *v.shape[1:]) if v is not None else None) for k, v in x.items()}
-    s = agent.sampling
-    sampled = agent.model.plan(
-        batch["context_obs"],
-        batch["context_actions"],
-        batch["mask"],
-        batch["current_obs"],
-        batch["goal"],
-        method=s.method,
-        steps=s.steps,
-        eta=s.eta,
-        temperature=s.temperature,
-        generator=agent.generator,
-    )
+    agent.sampling = dataclasses.replace(agent.sampling, samples=n)
+    sampled = agent.sample_plans(agent.inputs(info["context"], obs, obs["goal"]))
     for actions in sampled.actions.numpy():
         env.reset(seed=seed)
         for action in actions[: agent.horizon]:

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from pomdiffuser import plan_selection as sel
-from pomdiffuser.model_base import GOAL_BUFFERS, PlanningModel, load_checkpoint
+from pomdiffuser.model_base import GOAL_BUFFERS, PlanningModel, SampledPlan, load_checkpoint
 from pomdiffuser.training.config import PlanConfig, config_from_mapping
 from pomdiffuser.training.data import ObsLayout
 from pomdiffuser.training.loop import resolve_device
@@ -90,11 +90,10 @@ class PomdiffuserAgent:
         return {k: (v.to(self.device) if v is not None else None) for k, v in out.items()}
 
     @torch.no_grad()
-    def plan(self, context: Context, observation: Any, goal: Any | None) -> Plan:
-        x = self.inputs(context, observation, goal)
+    def sample_plans(self, x: dict[str, torch.Tensor | None]) -> SampledPlan:
+        """`[plan] samples` plans (N, H, ...) for the batch-of-one inputs `x`, in one batch, with the [plan] settings."""
         s = self.sampling
-        n = s.samples
-        batch = {k: (v.expand(n, *v.shape[1:]) if v is not None else None) for k, v in x.items()}
+        batch = {k: (v.expand(s.samples, *v.shape[1:]) if v is not None else None) for k, v in x.items()}
         sampled = self.model.plan(
             batch["context_obs"],
             batch["context_actions"],
@@ -111,6 +110,14 @@ class PomdiffuserAgent:
             raise AgentError(
                 "this checkpoint has no inverse dynamics (use_inverse_dynamics = false), so it cannot act."
             )
+        return sampled
+
+    @torch.no_grad()
+    def plan(self, context: Context, observation: Any, goal: Any | None) -> Plan:
+        x = self.inputs(context, observation, goal)
+        s = self.sampling
+        n = s.samples
+        sampled = self.sample_plans(x)
         pick = self._select(x, sampled.obs, sampled.actions) if s.select == "consistent" and n > 1 else 0
         actions = sampled.actions[pick].cpu().numpy()
         obs = sampled.obs[pick].cpu().numpy()  # (H, D) raw units

@@ -91,20 +91,8 @@ def test_an_agent_plays_the_best_of_n_and_stays_seeded(tmp_path, minari_session_
     np.testing.assert_array_equal(plan.actions, again.actions)
     # the kept plan is one of the N samples the same seed draws
     agent.sampling = dataclasses.replace(agent.sampling, select="first")
-    x = agent.inputs(info["context"], obs, obs["goal"])
     agent.reset(5)
-    batch = {k: (v.expand(6, *v.shape[1:]) if v is not None else None) for k, v in x.items()}
-    s = agent.sampling
-    sampled = agent.model.plan(
-        batch["context_obs"],
-        batch["context_actions"],
-        batch["mask"],
-        batch["current_obs"],
-        batch["goal"],
-        method=s.method,
-        steps=s.steps,
-        generator=agent.generator,
-    )
+    sampled = agent.sample_plans(agent.inputs(info["context"], obs, obs["goal"]))
     assert any(np.array_equal(plan.actions, a[: len(plan.actions)]) for a in sampled.actions.numpy())
     env.close()
 
