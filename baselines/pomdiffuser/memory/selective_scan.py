@@ -61,6 +61,8 @@ class SelectiveScan(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, u, delta, a, b, c, h0, chunk):
+        # the per-step slices below feed bmm and addcmul: strided inputs would be copied every step
+        u, delta, b, c, h0 = (x.contiguous() for x in (u, delta, b, c, h0))
         with gc_paused():  # L steps of new tensors: cyclic-GC passes would cost more as L grows
             ys, starts, h = _forward_loop(u, delta, a, b, c, h0, chunk)
         ctx.chunk = chunk
@@ -70,7 +72,7 @@ class SelectiveScan(torch.autograd.Function):
     @staticmethod
     def backward(ctx, g_y, g_last):
         u, delta, a, b, c, *starts = ctx.saved_tensors
-        g_y = torch.zeros_like(u) if g_y is None else g_y
+        g_y = torch.zeros_like(u) if g_y is None else g_y.contiguous()
         g_h = torch.zeros_like(starts[0]) if g_last is None else g_last.clone()
         with gc_paused():
             g_du, g_delta_decay, g_a, g_b, g_c, g_h0 = _backward_loop(u, delta, a, b, c, starts, ctx.chunk, g_y, g_h)
@@ -93,7 +95,9 @@ def _backward_loop(
     the decay, of A, B, C and h_0."""
     length = u.shape[1]
     du = delta * u
-    g_a = torch.zeros_like(a)
+    # sum over t of g_x Δ_t, kept per batch row: one in-place addcmul a step, summed over B at the
+    # end (an einsum to (d, N) every step costs a copy per channel)
+    g_a_rows = torch.zeros_like(starts[0])
     g_du, g_delta_decay, g_b, g_c = [None] * length, [None] * length, [None] * length, [None] * length
     for k in range(len(starts) - 1, -1, -1):
         lo, hi = k * chunk, min((k + 1) * chunk, length)
@@ -108,10 +112,10 @@ def _backward_loop(
             g_b[t] = torch.bmm(du[:, t, None, :], g_h)[:, 0]
             g_x = g_h * h_prev * decay  # gradient of Δ_t A inside the exp, (B, d, N)
             g_delta_decay[t] = (g_x * a).sum(-1)
-            g_a += torch.einsum("bdn,bd->dn", g_x, delta[:, t])
+            g_a_rows.addcmul_(g_x, delta[:, t, :, None])
             g_h = g_h * decay
     stack = lambda xs: torch.stack(xs, dim=1)  # noqa: E731
-    return stack(g_du), stack(g_delta_decay), g_a, stack(g_b), stack(g_c), g_h
+    return stack(g_du), stack(g_delta_decay), g_a_rows.sum(0), stack(g_b), stack(g_c), g_h
 
 
 @torch.compiler.disable  # a hand-written autograd node: torch.compile would unroll its L-step loop, for nothing

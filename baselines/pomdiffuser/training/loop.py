@@ -316,6 +316,11 @@ def _train(
     out.mkdir(parents=True, exist_ok=True)
     if tc.torch_threads > 0:
         torch.set_num_threads(tc.torch_threads)
+    if device.type == "cpu":
+        # An SSM's fast-decaying modes drive its state into float32 denormals, which x86 multiplies
+        # tens of times slower; flushing them to zero changes values below 1e-38 only
+        # (docs/results.md, training speed: 1.7x per step at d_state 64).
+        torch.set_flush_denormal(True)
     amp_dtype = autocast_dtype(device, tc.precision)
 
     # --- seeding: numpy for the windows, one torch generator per window stream for the noise -----
