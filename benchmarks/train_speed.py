@@ -11,7 +11,12 @@ smaller), runs `--warmup` untimed gradient steps, then times `--steps` steps of 
 * base: the config as shipped (its batch size, eager PyTorch, its torch_threads);
 * batch128: batch 128 (more windows per step: the per-step overhead is paid once per 128 windows);
 * compile: `torch.compile` of the model's loss (inductor on CPU; the first steps compile);
-* threads2: two torch threads (on a machine with another job running, this competes with it).
+* threads2: two torch threads (on a machine with another job running, this competes with it);
+* scan-compiled: the SSM configs with `backend = "compiled"` (the scan in torch.compile'd blocks
+  of steps; the first steps compile, then are timed);
+* denormals: float32 denormals left on (every variant else flushes them, as `pomdp-bench train`
+  does on CPU: an SSM's fast-decaying modes drive its state into denormals, which x86 multiplies
+  tens of times slower).
 
 Figures, not assertions. The ratio columns compare each variant with `base` of the same config,
 measured in the same process, one after the other.
@@ -33,8 +38,8 @@ from pomdiffuser.training.data import load_training_data
 from pomdiffuser.training.loop import model_for_data
 
 CONFIGS = Path(__file__).resolve().parents[1] / "baselines" / "configs"
-NAMES = ("null", "ssm", "rnn", "tf", "homogeneous")
-VARIANTS = ("base", "batch128", "compile", "threads2")
+NAMES = ("null", "ssm", "ssm-large", "rnn", "tf", "tf-odometry", "homogeneous")
+VARIANTS = ("base", "batch128", "compile", "scan-compiled", "threads2", "denormals")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +58,7 @@ def time_config(name: str, variant: str, steps: int, warmup: int) -> Speed:
     data_cfg = dataclasses.replace(cfg.data, dataset="memorymaze2d-9x9-mini", build=False)
     batch = 128 if variant == "batch128" else cfg.train.batch_size
     torch.set_num_threads(2 if variant == "threads2" else max(cfg.train.torch_threads, 1))
+    torch.set_flush_denormal(variant != "denormals")
     torch.manual_seed(0)
     data = load_training_data(data_cfg)
     sampler = WindowDataset(
@@ -67,7 +73,10 @@ def time_config(name: str, variant: str, steps: int, warmup: int) -> Speed:
         plan_starts=data_cfg.plan_starts,
         plan_reaches_goal=data_cfg.plan_reaches_goal,
     ).sampler
-    model = model_for_data(cfg.model, data_cfg, data)
+    model_cfg = cfg.model
+    if variant == "scan-compiled":
+        model_cfg = dataclasses.replace(model_cfg, memory_args={**model_cfg.memory_args, "backend": "compiled"})
+    model = model_for_data(model_cfg, data_cfg, data)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.train.lr)
     noise = torch.Generator().manual_seed(1)
     loss_fn = model.loss
@@ -107,7 +116,9 @@ def main() -> None:
     for name in args.configs:
         base = None
         for variant in args.variants:
-            s = time_config(name, variant, args.steps, args.warmup + (5 if variant == "compile" else 0))
+            if variant == "scan-compiled" and not name.startswith("ssm"):
+                continue  # only an SSM memory has a scan
+            s = time_config(name, variant, args.steps, args.warmup + (5 if "compile" in variant else 0))
             base = s if variant == "base" else base
             ratio = s.windows_per_s / base.windows_per_s if base is not None else float("nan")
             print(

@@ -1,9 +1,12 @@
 """The selective SSM: its scan backends agree, and prefill-then-step equals one full forward."""
 
+import warnings
+
 import pytest
 import torch
 
 from pomdiffuser.layers import ActionSpec
+from pomdiffuser.memory import compiled_scan
 from pomdiffuser.memory.selective_scan import selective_scan
 from pomdiffuser.memory.ssm import (
     SelectiveSSM,
@@ -181,3 +184,51 @@ def test_mamba_backend_without_the_package_names_it(monkeypatch):
     monkeypatch.setattr(SelectiveSSM, "_resolve_backend", lambda self, device: "mamba")
     with pytest.raises(InvalidModelConfig, match="pip install mamba-ssm"):
         m(torch.randn(1, 5, 8))
+
+
+def _block_grads(backend: str, x: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    torch.manual_seed(2)
+    m = SelectiveSSM(8, d_state=4, backend=backend, chunk=16)
+    y, s = m(x, mask)
+    grads = torch.autograd.grad(y[mask].square().sum() + s.ssm.sum(), [x, *m.parameters()])
+    return (y, s.ssm, *grads)
+
+
+@pytest.mark.slow
+def test_compiled_backend_equals_fused_with_gradients():
+    x = torch.randn(3, 21, 8, requires_grad=True)  # 21 steps: two full blocks of 8 and a short one
+    mask = torch.ones(3, 21, dtype=torch.bool)
+    mask[0, :5] = False
+    compiled_scan.COMPILED.broken = None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # a silent fallback to "fused" would pass unseen
+        got = _block_grads("compiled", x, mask)
+    for a, b in zip(got, _block_grads("fused", x, mask)):
+        torch.testing.assert_close(a, b, atol=1e-4, rtol=1e-4)
+
+
+def test_compiled_backend_samples_without_compiling(monkeypatch):
+    monkeypatch.setattr(compiled_scan.COMPILED, "get", lambda: pytest.fail("a scan without gradients compiled"))
+    x = torch.randn(2, 11, 8)
+    mask = torch.ones(2, 11, dtype=torch.bool)
+    with torch.no_grad():
+        torch.manual_seed(2)
+        y, _ = SelectiveSSM(8, d_state=4, backend="compiled")(x, mask)
+        torch.manual_seed(2)
+        ref, _ = SelectiveSSM(8, d_state=4, backend="fused")(x, mask)
+    torch.testing.assert_close(y, ref)
+
+
+def test_compiled_backend_falls_back_to_fused_when_compiling_fails(monkeypatch):
+    def no_compiler():
+        raise RuntimeError("InvalidCxxCompiler: No working C++ compiler found")
+
+    monkeypatch.setattr(compiled_scan.COMPILED, "get", no_compiler)
+    monkeypatch.setattr(compiled_scan.COMPILED, "broken", None)
+    x = torch.randn(3, 11, 8, requires_grad=True)
+    mask = torch.ones(3, 11, dtype=torch.bool)
+    with pytest.warns(RuntimeWarning, match="backend = 'fused'"):
+        got = _block_grads("compiled", x, mask)
+    assert "C++ compiler" in compiled_scan.COMPILED.broken
+    for a, b in zip(got, _block_grads("fused", x, mask)):
+        torch.testing.assert_close(a, b)

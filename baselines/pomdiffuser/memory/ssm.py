@@ -1,13 +1,16 @@
 """Selective state-space memory (SSM-POMDiffuser): a small Mamba-style block of our own (Gu & Dao, 2023).
 
 h_t = exp(Δ_t A) h_{t-1} + Δ_t B_t u_t,   y_t = C_t h_t + D u_t   (eq. 1 with input-dependent Δ, B, C;
-A diagonal), gated by SiLU(z) and preceded by an optional causal depthwise conv. Four scan backends
+A diagonal), gated by SiLU(z) and preceded by an optional causal depthwise conv. Five scan backends
 compute the same recurrence:
 
-* "fused": one autograd node with a hand-written backward (`selective_scan.py`), the fastest on
-  CPU at training size, with O(L·d) activation memory; "auto" picks it on CPU;
+* "fused": one autograd node with a hand-written backward (`selective_scan.py`), the fastest eager
+  backend on CPU at training size, with O(L·d) activation memory; "auto" picks it on CPU;
 * "sequential": autograd over a loop of `unbind`ed time steps (on CPU far faster in the backward
   pass than indexing x[:, t]);
+* "compiled": the fused scan's recurrence in `torch.compile`d blocks of steps
+  (`compiled_scan.py`), several times faster on CPU where inductor has a C++ compiler; only
+  training compiles (sampling runs "fused"), and a failed compile falls back to "fused";
 * "parallel": a chunked log-space scan (Heinsen-style `logcumsumexp` inside chunks, a short loop
   over chunk boundaries); "auto" picks it off the CPU;
 * "mamba": the CUDA kernel of the optional `mamba-ssm` package, on a GPU; "auto" picks it on CUDA
@@ -36,11 +39,12 @@ from torch import nn
 from pomdiffuser.batch import prev_action_valid
 from pomdiffuser.layers import ActionSpec, ObsActionEmbedding, gc_paused, step_prev_action
 from pomdiffuser.memory.base import Memory, MemoryTokens
+from pomdiffuser.memory.compiled_scan import compiled_selective_scan
 from pomdiffuser.memory.odometry import check_odometry, odometry_rows, position_embedding, position_from_start
 from pomdiffuser.memory.selective_scan import selective_scan
 from pomdp_plan_bench.errors import InvalidModelConfig
 
-BACKENDS = ("auto", "fused", "sequential", "parallel", "mamba")
+BACKENDS = ("auto", "fused", "compiled", "sequential", "parallel", "mamba")
 
 
 class SSMState(NamedTuple):
@@ -236,6 +240,8 @@ class SelectiveSSM(nn.Module):
             return mamba_selective_scan(u, delta, a, b, c)
         if backend == "fused":
             return selective_scan(u, delta, a, b, c, h0, chunk=self.chunk)
+        if backend == "compiled":
+            return compiled_selective_scan(u, delta, a, b, c, h0, eager=partial(selective_scan, chunk=self.chunk))
         log_a = delta[..., None] * a  # (B, L, d, N)
         bu = delta[..., None] * b[:, :, None, :] * u[..., None]
         scan = scan_sequential if backend == "sequential" else partial(scan_parallel, chunk=self.chunk)
@@ -276,7 +282,7 @@ class SSMMemoryConfig:
     d_state: int = 16
     expand: int = 2
     d_conv: int = 4  # 0 disables the causal conv
-    backend: str = "auto"  # "fused", "sequential", "parallel", "mamba" (CUDA kernel) or "auto" (fused on CPU, mamba on CUDA where it imports, else parallel)
+    backend: str = "auto"  # "fused", "compiled" (torch.compile'd blocks: faster CPU training), "sequential", "parallel", "mamba" (CUDA kernel) or "auto" (fused on CPU, mamba on CUDA where it imports, else parallel)
     chunk: int = 64  # chunk length of the parallel scan, and of the fused scan's recomputation
     dt_min: float = 1e-3  # Δ is initialized log-uniform in [dt_min, dt_max] (Mamba's defaults)
     dt_max: float = 1e-1
