@@ -6,6 +6,7 @@ import csv
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -97,6 +98,15 @@ def test_a_short_run_writes_checkpoint_and_csv(tmp_path, minari_session_root):
     assert {"loss", "diffusion", "inverse_dynamics", "lr", "grad_norm"} <= set(rows[0])
     blob = torch.load(tmp_path / "run" / "model.pt", weights_only=True)
     assert blob["step"] == 6 and blob["class"] == "POMDiffuser" and blob["layout"]["goal"] == "dataset"
+
+
+def test_a_cpu_run_leaves_the_process_floating_point_state_as_it_found_it(tmp_path, minari_session_root):
+    # training flushes float32 denormals for speed; the setting is process state others rely on
+    denormal = torch.tensor([1e-39], dtype=torch.float32)
+    assert (denormal * 1.0).item() != 0.0
+    train(tiny_config(tmp_path / "ftz", steps=2), progress=False)
+    assert (denormal * 1.0).item() != 0.0
+    assert np.nextafter(np.float32(0), np.float32(1)) * np.float32(1) != 0  # numpy sees denormals too
 
 
 def test_resume_equals_an_uninterrupted_run(tmp_path, minari_session_root):

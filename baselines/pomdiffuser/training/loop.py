@@ -273,6 +273,30 @@ def model_for_data(model_cfg: ModelConfig, data_cfg: DataConfig, data: TrainingD
     return model
 
 
+def _flushing_denormals() -> bool:
+    """Whether this thread flushes float32 denormals to zero now (a denormal times one gives 0)."""
+    return bool((torch.tensor([1e-39], dtype=torch.float32) * 1.0).item() == 0.0)
+
+
+@contextlib.contextmanager
+def denormals_flushed(enabled: bool) -> Iterator[None]:
+    """Flush float32 denormals to zero inside the block, and restore the caller's setting after.
+
+    An SSM's fast-decaying modes drive its state into denormals, which x86 multiplies tens of times
+    slower; flushing changes values below 1e-38 only (docs/results.md, training speed: 1.4x a step
+    at d_state 64). The setting is the thread's floating-point state, which other code in the same
+    process (hypothesis, numpy) relies on, so it must not outlive the run.
+    """
+    if not enabled or _flushing_denormals():
+        yield
+        return
+    torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(False)
+
+
 def train(
     cfg: ExperimentConfig, progress: bool = True, stop_after: int | None = None, data: TrainingData | None = None
 ) -> TrainResult:
@@ -288,7 +312,8 @@ def train(
     device = rank_device(cfg.train.device, ranks)
     own_group = start_process_group(ranks, device, cfg.train.dist_timeout_minutes)
     try:
-        return _train(cfg, ranks, device, t0, progress, stop_after, data)
+        with denormals_flushed(device.type == "cpu"):
+            return _train(cfg, ranks, device, t0, progress, stop_after, data)
     except (dist.DistError, RuntimeError) as e:
         if not ranks.distributed or not _is_collective_failure(e):
             raise
@@ -316,11 +341,6 @@ def _train(
     out.mkdir(parents=True, exist_ok=True)
     if tc.torch_threads > 0:
         torch.set_num_threads(tc.torch_threads)
-    if device.type == "cpu":
-        # An SSM's fast-decaying modes drive its state into float32 denormals, which x86 multiplies
-        # tens of times slower; flushing them to zero changes values below 1e-38 only
-        # (docs/results.md, training speed: 1.7x per step at d_state 64).
-        torch.set_flush_denormal(True)
     amp_dtype = autocast_dtype(device, tc.precision)
 
     # --- seeding: numpy for the windows, one torch generator per window stream for the noise -----
