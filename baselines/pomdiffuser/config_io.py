@@ -1,19 +1,16 @@
-"""Configs (nested frozen dataclasses) to plain dicts and back, for checkpoints and TOML/JSON files."""
+"""Configs (nested frozen dataclasses) to plain dicts and back, for checkpoints and TOML/JSON files.
+
+A dict names its config class by class name; `config_from_dict` finds it in a table of classes, by
+default every class a checkpoint may hold (`pomdiffuser.checkpoint_classes.config_classes`).
+"""
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from typing import Any
 
 from pomdp_plan_bench.errors import InvalidModelConfig
-
-_REGISTRY: dict[str, type] = {}
-
-
-def register_config(cls: type) -> type:
-    """Make a config dataclass restorable by `config_from_dict` (keyed by its class name)."""
-    _REGISTRY[cls.__name__] = cls
-    return cls
 
 
 def config_to_dict(cfg: Any) -> Any:
@@ -28,22 +25,30 @@ def config_to_dict(cfg: Any) -> Any:
     return cfg
 
 
-def config_from_dict(d: Any) -> Any:
-    """Inverse of `config_to_dict` (lists inside a dataclass become tuples)."""
+def config_from_dict(d: Any, classes: Mapping[str, type] | None = None) -> Any:
+    """Inverse of `config_to_dict` (lists inside a dataclass become tuples); `classes`: the config classes by name."""
+    if classes is None:
+        # imported here: the table imports the model modules, which import this one (through model_base)
+        from pomdiffuser.checkpoint_classes import config_classes
+
+        classes = config_classes()
     if isinstance(d, dict) and "__kind__" in d:
         kind = d["__kind__"]
-        if kind not in _REGISTRY:
-            raise InvalidModelConfig(f"config kind {kind!r} is unknown; known kinds: {sorted(_REGISTRY)}.")
-        cls = _REGISTRY[kind]
+        if kind not in classes:
+            raise InvalidModelConfig(
+                f"config kind {kind!r} is unknown; known kinds: {sorted(classes)}. A memory's or planner's "
+                "config is known once its register_memory / register_planner call has run: import its module first."
+            )
+        cls = classes[kind]
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - names - {"__kind__"}
         if unknown:
             raise InvalidModelConfig(
                 f"{kind} got unknown field(s) {sorted(unknown)}; expected some of {sorted(names)}."
             )
-        kwargs = {k: config_from_dict(v) for k, v in d.items() if k != "__kind__"}
+        kwargs = {k: config_from_dict(v, classes) for k, v in d.items() if k != "__kind__"}
         kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in kwargs.items()}
         return cls(**kwargs)
     if isinstance(d, list):
-        return [config_from_dict(v) for v in d]
+        return [config_from_dict(v, classes) for v in d]
     return d

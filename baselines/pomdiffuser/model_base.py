@@ -7,7 +7,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
 import torch
 from torch import nn
@@ -36,12 +36,7 @@ class PlanningModel(nn.Module):
     observations and raw goals.
     """
 
-    registry: ClassVar[dict[str, type[PlanningModel]]] = {}
     config: Any
-
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        PlanningModel.registry[cls.__name__] = cls
 
     def _init_common(
         self, obs_dim: int, action: ActionSpec, inverse_dynamics: InverseDynamicsConfig | None, goal_dim: int = 0
@@ -144,11 +139,12 @@ def save_checkpoint(model: PlanningModel, path: str | os.PathLike) -> None:
 
 def load_checkpoint(path: str | os.PathLike, device: torch.device | str = "cpu") -> PlanningModel:
     """Rebuild the model from its config and load its weights on `device`."""
-    import pomdiffuser  # noqa: F401  (registers every model class and config kind)
+    # imported here: the tables import every model module, and each of them imports this one
+    from pomdiffuser.checkpoint_classes import config_classes, model_class
 
     blob = torch.load(Path(path), map_location=device, weights_only=True)
-    cls = PlanningModel.registry[blob["class"]]
-    model = cls(config_from_dict(blob["config"])).to(device)
+    cls = model_class(blob["class"])
+    model = cls(config_from_dict(blob["config"], config_classes())).to(device)
     state = dict(blob["state_dict"])
     # Checkpoints from before the goal normalizer and the observation range lived in the model lack
     # those buffers; they keep the identity / no range here (`pomdiffuser.agent` sets the goal

@@ -22,20 +22,15 @@ from torch import nn
 from pomdiffuser.autoencoder import AutoencoderConfig, PlanAutoencoder
 from pomdiffuser.batch import TorchBatch, memory_inputs
 from pomdiffuser.belief_readout import BeliefReadout, belief_loss, offset_grid
+from pomdiffuser.components import MEMORIES, PLANNERS, MemoryConfig, PlannerConfig
 from pomdiffuser.diffusion import DiffusionConfig, GaussianDiffusion
 from pomdiffuser.inverse_dynamics import InverseDynamicsConfig
 from pomdiffuser.layers import ActionSpec
 from pomdiffuser.memory.base import Memory, MemoryTokens
-from pomdiffuser.memory.gru import GRUMemory, GRUMemoryConfig
-from pomdiffuser.memory.ssm import SSMMemory, SSMMemoryConfig
-from pomdiffuser.memory.transformer import TransformerMemory, TransformerMemoryConfig
+from pomdiffuser.memory.ssm import SSMMemoryConfig
 from pomdiffuser.model_base import PlanningModel, SampledPlan, checked_static_columns
-from pomdiffuser.planner.denoiser import TransformerDenoiser, TransformerDenoiserConfig
-from pomdiffuser.planner.unet1d import UNet1D, UNet1DConfig
+from pomdiffuser.planner.denoiser import TransformerDenoiserConfig
 from pomdp_plan_bench.errors import InvalidModelConfig
-
-MemoryConfig = GRUMemoryConfig | SSMMemoryConfig | TransformerMemoryConfig
-PlannerConfig = TransformerDenoiserConfig | UNet1DConfig
 
 
 @dataclass(frozen=True)
@@ -70,22 +65,13 @@ class POMDiffuserConfig:
 
 
 def build_memory(obs_dim: int, action: ActionSpec, config: MemoryConfig) -> Memory:
-    """The memory encoder a config names."""
-    if isinstance(config, GRUMemoryConfig):
-        return GRUMemory(obs_dim, action, config)
-    if isinstance(config, SSMMemoryConfig):
-        return SSMMemory(obs_dim, action, config)
-    if isinstance(config, TransformerMemoryConfig):
-        return TransformerMemory(obs_dim, action, config)
-    raise InvalidModelConfig(f"unknown memory config {config!r}; expected a GRU/SSM/Transformer memory config.")
+    """The memory encoder a config names (its component in `pomdiffuser.components.MEMORIES`)."""
+    return MEMORIES.for_config(config).module(obs_dim, action, config)
 
 
 def build_planner(plan_dim: int, memory_dim: int, config: PlannerConfig) -> nn.Module:
-    if isinstance(config, TransformerDenoiserConfig):
-        return TransformerDenoiser(plan_dim, memory_dim, config)
-    if isinstance(config, UNet1DConfig):
-        return UNet1D(plan_dim, memory_dim, config)
-    raise InvalidModelConfig(f"unknown planner config {config!r}; expected TransformerDenoiserConfig or UNet1DConfig.")
+    """The denoiser a config names (its component in `pomdiffuser.components.PLANNERS`)."""
+    return PLANNERS.for_config(config).module(plan_dim, memory_dim, config)
 
 
 class POMDiffuser(PlanningModel):

@@ -7,23 +7,16 @@ from typing import Any
 
 from pomdiffuser.autoencoder import AutoencoderConfig
 from pomdiffuser.autoregressive import AutoregressiveConfig, AutoregressiveTransformer
+from pomdiffuser.components import MEMORIES, PLANNERS
 from pomdiffuser.diffusion import DiffusionConfig
 from pomdiffuser.homogeneous import HomogeneousDiffuser, HomogeneousDiffuserConfig
 from pomdiffuser.inverse_dynamics import InverseDynamicsConfig
 from pomdiffuser.layers import ActionSpec
-from pomdiffuser.memory.gru import GRUMemoryConfig
-from pomdiffuser.memory.ssm import SSMMemoryConfig
-from pomdiffuser.memory.transformer import TransformerMemoryConfig
 from pomdiffuser.model_base import PlanningModel
 from pomdiffuser.null_diffuser import NullDiffuser
-from pomdiffuser.planner.denoiser import TransformerDenoiserConfig
-from pomdiffuser.planner.unet1d import UNet1DConfig
 from pomdiffuser.pomdiffuser import POMDiffuser, POMDiffuserConfig
 from pomdiffuser.training.config import ModelConfig
 from pomdp_plan_bench.errors import InvalidModelConfig, InvalidTrainConfig
-
-_MEMORY = {"ssm": SSMMemoryConfig, "gru": GRUMemoryConfig, "transformer": TransformerMemoryConfig}
-_PLANNER = {"transformer": TransformerDenoiserConfig, "unet": UNet1DConfig}
 
 
 def sub_config(cls: type, table: str, values: dict | None) -> Any:
@@ -73,7 +66,7 @@ def build_model(
     try:
         if cfg.kind in ("pomdiffuser", "null"):
             memory = (
-                sub_config(_MEMORY[cfg.memory], "model.memory_args", cfg.memory_args)
+                sub_config(MEMORIES.named(cfg.memory).config, "model.memory_args", cfg.memory_args)
                 if cfg.kind == "pomdiffuser"
                 else None
             )
@@ -84,7 +77,7 @@ def build_model(
                 horizon=horizon,
                 goal_dim=goal_dim,
                 memory=memory,
-                planner=sub_config(_PLANNER[cfg.planner], "model.planner_args", cfg.planner_args),
+                planner=sub_config(PLANNERS.named(cfg.planner).config, "model.planner_args", cfg.planner_args),
                 diffusion=diffusion,
                 inverse_dynamics=inv,
                 inverse_dynamics_weight=cfg.inverse_dynamics_weight,

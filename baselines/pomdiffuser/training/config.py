@@ -11,9 +11,9 @@ A config file has four tables::
 
     [model]                              # ModelConfig: which model, and its sub-configs
     kind = "pomdiffuser"                 # pomdiffuser | null | homogeneous | autoregressive
-    memory = "ssm"                       # ssm | gru | transformer (kind = "pomdiffuser")
-    planner = "transformer"              # transformer | unet
-    [model.memory_args]                  # fields of SSMMemoryConfig / GRUMemoryConfig / ...
+    memory = "ssm"                       # a name in pomdiffuser.components.MEMORIES: ssm | gru | transformer
+    planner = "transformer"              # a name in PLANNERS: transformer | unet
+    [model.memory_args]                  # fields of the memory's config class (SSMMemoryConfig here)
     d_model = 128
 
     [train]                              # TrainConfig: optimizer, schedule, budget, logging
@@ -36,13 +36,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, get_type_hints
 
+from pomdiffuser.components import MEMORIES, PLANNERS
 from pomdiffuser.memory.odometry import odometry_rows
 from pomdp_plan_bench.errors import InvalidModelConfig, InvalidTrainConfig
 from pomdp_plan_bench.fileio import read_toml
 
 MODEL_KINDS: tuple[str, ...] = ("pomdiffuser", "null", "homogeneous", "autoregressive")
-MEMORIES: tuple[str, ...] = ("ssm", "gru", "transformer")
-PLANNERS: tuple[str, ...] = ("transformer", "unet")
 GOALS: tuple[str, ...] = ("dataset", "hindsight", "none")
 PLAN_STARTS: tuple[str, ...] = ("any", "new_goal")
 DEVICES: tuple[str, ...] = ("auto", "cpu", "cuda", "mps")
@@ -115,10 +114,10 @@ class ModelConfig:
     """Which planning model to build; the `*_args` tables are passed to the model's own config classes."""
 
     kind: str = "pomdiffuser"
-    memory: str = "ssm"  # kind = "pomdiffuser" only
-    planner: str = "transformer"  # kind = "pomdiffuser" / "null"
-    memory_args: dict = field(default_factory=dict)  # SSMMemoryConfig / GRUMemoryConfig / TransformerMemoryConfig
-    planner_args: dict = field(default_factory=dict)  # TransformerDenoiserConfig / UNet1DConfig
+    memory: str = "ssm"  # a name in components.MEMORIES; kind = "pomdiffuser" only
+    planner: str = "transformer"  # a name in components.PLANNERS; kind = "pomdiffuser" / "null"
+    memory_args: dict = field(default_factory=dict)  # fields of the memory's config class
+    planner_args: dict = field(default_factory=dict)  # fields of the planner's config class
     diffusion: dict = field(default_factory=dict)  # DiffusionConfig
     inverse_dynamics: dict = field(default_factory=dict)  # InverseDynamicsConfig
     use_inverse_dynamics: bool = True
@@ -137,10 +136,11 @@ class ModelConfig:
     def __post_init__(self) -> None:
         if self.kind not in MODEL_KINDS:
             _bad("model", "kind", self.kind, f"one of {MODEL_KINDS}")
+        # the tables as they are now: a memory registered before the config is read is allowed
         if self.memory not in MEMORIES:
-            _bad("model", "memory", self.memory, f"one of {MEMORIES}")
+            _bad("model", "memory", self.memory, f"one of {tuple(MEMORIES)}")
         if self.planner not in PLANNERS:
-            _bad("model", "planner", self.planner, f"one of {PLANNERS}")
+            _bad("model", "planner", self.planner, f"one of {tuple(PLANNERS)}")
         if self.autoencoder is not None and self.kind not in ("pomdiffuser", "null"):
             _bad(
                 "model",
