@@ -11,6 +11,7 @@ import gymnasium as gym
 import numpy as np
 
 from pomdp_plan_bench.contract import Context, check_mode
+from pomdp_plan_bench.envs.action_checks import RealAction
 from pomdp_plan_bench.envs.bcm import observation as obsmod
 from pomdp_plan_bench.envs.bcm import scene as scenemod
 from pomdp_plan_bench.envs.bcm.configurations import N_SPOTS, Configuration, enumerate_configurations, split_indices
@@ -28,9 +29,18 @@ from pomdp_plan_bench.envs.bcm.scene import (
 )
 from pomdp_plan_bench.envs.limits import check_plan_time_limit
 from pomdp_plan_bench.envs.window import HumanWindow
-from pomdp_plan_bench.errors import EnvClosed, EpisodeFinished, InvalidAction, InvalidEnvArgument, reject_unknown_kwargs
+from pomdp_plan_bench.errors import EnvClosed, EpisodeFinished, InvalidEnvArgument, reject_unknown_kwargs
 
 OBSERVATIONS: tuple[str, ...] = ("pomdp", "mdp")
+_ACTION = RealAction(
+    env="BlindColorMatching",
+    shape=(8,),
+    dtype=np.float64,
+    low=-1.0,
+    high=1.0,
+    expected="a float array of shape (8,): 7 joint targets as fractions of the joint limits, then the suction signal",
+    hint="clip it, e.g. np.clip(a, -1, 1) (joint targets are normalised by the joint limits)",
+)
 DEFAULT_HORIZON = 192  # the paper's planning length (appendix D)
 DEFAULT_MAX_STEPS = 3000
 CHECKPOINT_EVERY = 256
@@ -288,7 +298,7 @@ class BlindColorMatchingEnv(gym.Env):
             self._require_scene("step")
             when = "before the first reset" if self._layout is None else "after the episode ended"
             raise EpisodeFinished(f"BlindColorMatching: step() {when}; call reset() first.")
-        a = self._check_action(action)
+        a = _ACTION.array(action)
         self._episode_actions.append(a)
         self._control(a)
         self._t += 1
@@ -424,33 +434,6 @@ class BlindColorMatchingEnv(gym.Env):
         assert self._snap is not None  # set by every _observe
         return np.array_equal(self._obs, run.observations[run.start]) and _same_snapshot(self._snap, run.snapshot)
 
-    def _check_action(self, action: Any) -> np.ndarray:
-        try:
-            raw = np.asarray(action)
-        except (TypeError, ValueError) as exc:  # ragged nested sequences
-            raise InvalidAction(
-                f"BlindColorMatching: action {action!r} is not numeric; expected a float array of shape (8,)."
-            ) from exc
-        # numpy would parse "0.5", drop an imaginary part and read True as 1.0: only real numbers pass.
-        if raw.dtype.kind not in "fiu":
-            raise InvalidAction(
-                f"BlindColorMatching: action {action!r} is not a real number array (dtype {raw.dtype}); "
-                "expected a float array of shape (8,)."
-            )
-        a = raw.astype(np.float64, copy=False)
-        if a.shape != (8,):
-            raise InvalidAction(
-                f"BlindColorMatching: action has shape {a.shape}, expected (8,) (7 joint targets in rad, then the suction signal)."
-            )
-        if not np.all(np.isfinite(a)):
-            raise InvalidAction(f"BlindColorMatching: action {a} has NaN or inf entries; every entry must be finite.")
-        if np.any(np.abs(a) > 1.0):
-            raise InvalidAction(
-                f"BlindColorMatching: action {np.round(a, 4)} has entries outside [-1, 1]; "
-                "clip it, e.g. np.clip(a, -1, 1) (joint targets are normalised by the joint limits)."
-            )
-        return a
-
     def _control(self, a: np.ndarray) -> None:
         self._scene.control(a[:7] * JOINT_LIMITS, bool(a[7] > 0.0))
 
@@ -551,7 +534,7 @@ class BlindColorMatchingEnv(gym.Env):
                 due = t + CHECKPOINT_EVERY
             a = expert.act(self._obs, {})
             actions.append(a)
-            self._control(self._check_action(a))
+            self._control(_ACTION.array(a))
             self._observe()
             observations.append(self._obs)
             assert self._snap is not None

@@ -10,6 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from pomdp_plan_bench.contract import Context, check_mode
+from pomdp_plan_bench.envs.action_checks import RealAction
 from pomdp_plan_bench.envs.limits import check_plan_time_limit
 from pomdp_plan_bench.envs.smnist import metrics
 from pomdp_plan_bench.envs.smnist.mnist_source import SPLITS, load_split
@@ -24,9 +25,18 @@ from pomdp_plan_bench.envs.smnist.pairs import (
     superpose,
 )
 from pomdp_plan_bench.envs.window import HumanWindow
-from pomdp_plan_bench.errors import EpisodeFinished, InvalidAction, InvalidEnvArgument, reject_unknown_kwargs
+from pomdp_plan_bench.errors import EpisodeFinished, InvalidEnvArgument, reject_unknown_kwargs
 
 _NAME = "SMNISTEnv"
+_ACTION = RealAction(
+    env=_NAME,
+    shape=(1,),
+    dtype=np.float32,
+    low=0.0,
+    high=1.0,
+    expected="a (1,) float32 array in [0, 1], or one number",
+    hint="the action is the predicted pixel (x1 + x2) / 2, clip it to [0, 1]",
+)
 MAX_RESOLUTION = 224  # 64x the pixels of a digit; far past the paper's 56, and still a cheap reset
 _PANEL = 112  # rendered panel side in pixels
 _EMPTY = np.array([40, 40, 90], dtype=np.uint8)  # colour of plan pixels not emitted yet
@@ -278,7 +288,7 @@ class SMNISTEnv(gym.Env):
             raise EpisodeFinished(
                 f"{_NAME}: step() after the episode ended (or before the first reset); call reset() first."
             )
-        value = self._action_value(action)
+        value = _ACTION.value(action)
         t = self._t
         reward = 0.0
         if t >= self.context_length:  # plan phase; context actions change nothing
@@ -389,38 +399,6 @@ class SMNISTEnv(gym.Env):
             "plan_psnr": float(metrics.psnr(plan, ep.target)),
             "pair_identified": bool(metrics.pair_identified(plan, ep.target, distractors)),
         }
-
-    def _action_value(self, action: Any) -> float:
-        """The action as a float32-rounded Python float in [0, 1], or InvalidAction."""
-        # Fast path for what agents and the checker send: a (1,) real numpy array.
-        if isinstance(action, np.ndarray) and action.shape == (1,) and action.dtype.kind in "fiu":
-            value = action[0]
-        else:
-            # numpy would parse "0.5", drop an imaginary part and read True as 1.0: only real numbers pass.
-            try:
-                arr = np.asarray(action)
-            except (TypeError, ValueError) as e:  # ragged nested sequences
-                raise InvalidAction(
-                    f"{_NAME}: action {action!r} is not a number; expected a (1,) float32 array in [0, 1]."
-                ) from e
-            if arr.dtype.kind not in "fiu":
-                raise InvalidAction(
-                    f"{_NAME}: action {action!r} is not a real number (dtype {arr.dtype}); expected a (1,) float32 array in [0, 1]."
-                )
-            if arr.size != 1 or arr.ndim > 1:
-                raise InvalidAction(f"{_NAME}: action of shape {arr.shape}; expected shape (1,) (one value in [0, 1]).")
-            value = arr.reshape(-1)[0]
-        try:
-            value = float(np.float32(value))
-        except (TypeError, ValueError) as e:
-            raise InvalidAction(
-                f"{_NAME}: action {action!r} is not a number; expected a (1,) float32 array in [0, 1]."
-            ) from e
-        if not 0.0 <= value <= 1.0:  # also rejects NaN
-            raise InvalidAction(
-                f"{_NAME}: action value {value!r} is outside [0, 1]; the action is the predicted pixel (x1 + x2) / 2, clip it to [0, 1]."
-            )
-        return value
 
     def _require_episode(self) -> Episode:
         if self._episode is None:
