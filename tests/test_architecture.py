@@ -8,6 +8,7 @@ and their listed exceptions are the page's table; a change to one is a change to
 from __future__ import annotations
 
 import ast
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -220,6 +221,12 @@ def test_the_contract_errors_and_file_primitives_import_nothing_above_them() -> 
         assert {i.module for i in imports_of(MODULES[name]) if _within(i.module, "pomdp_plan_bench")} <= {
             "pomdp_plan_bench.errors"
         }, name
+    assert {
+        i.module for i in imports_of(MODULES["pomdp_plan_bench.ray_session"]) if _within(i.module, "pomdp_plan_bench")
+    } <= {"pomdp_plan_bench.errors", "pomdp_plan_bench.ray_reaper"}
+    # The watchdog runs as `python -I ray_reaper.py`: the standard library is all it can import.
+    reaper = {i.module.partition(".")[0] for i in imports_of(MODULES["pomdp_plan_bench.ray_reaper"])}
+    assert reaper <= set(sys.stdlib_module_names), sorted(reaper - set(sys.stdlib_module_names))
 
 
 def test_registration_names_env_modules_only_as_strings() -> None:

@@ -20,7 +20,8 @@ second build of the same id fails at once with DatasetBusyError (or waits, with 
 The merged file is checked (episode count and steps against the card and the shards) before it is
 published, and an existing dataset is swapped out in one atomic rename where the system allows.
 Pool workers die with the build: they ask the kernel for SIGKILL when their parent dies, and watch
-their parent's pid where the kernel cannot.
+their parent's pid where the kernel cannot. With executor="ray", a local Ray the build starts dies
+with it too (`pomdp_plan_bench.ray_session`).
 """
 
 from __future__ import annotations
@@ -66,12 +67,12 @@ from pomdp_plan_bench.errors import (
     DatasetExistsError,
     DatasetVerificationError,
     DatasetWriteError,
-    ExecutorError,
     InvalidDataArgument,
     PomdpBenchError,
 )
 from pomdp_plan_bench.experts.base import Expert, make_expert
 from pomdp_plan_bench.fileio import atomic_path, atomic_write_bytes, atomic_write_text, file_sha256
+from pomdp_plan_bench.ray_session import cancel, check_reachable, import_ray, ray_session, task_errors
 
 EXECUTORS: tuple[str, ...] = ("process", "ray")
 
@@ -358,23 +359,20 @@ def _run_shards_ray(
     address: str | None,
     on_done: Callable[[ShardResult], None],
 ) -> None:
-    try:
-        import ray
-    except ImportError:
-        raise ExecutorError("executor='ray' needs Ray: pip install 'pomdp-plan-bench[ray]'.") from None
-    if not ray.is_initialized():
-        if address:  # an existing cluster: it decides its own resources
-            ray.init(address=address, log_to_driver=False)
-        else:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-    remote = ray.remote(_build_shard_bytes)
-    refs = {remote.remote(card, spec, s): s for s in todo}
-    pending = list(refs)
-    while pending:
-        done, pending = ray.wait(pending, num_returns=1)
-        result, data = ray.get(done[0])
-        atomic_write_bytes(_shard_path(partial, result.shard), data)
-        on_done(result)
+    # The session's, as for `score`: a local Ray started here dies with this process, however it dies.
+    with ray_session(workers, address) as ray:
+        remote = ray.remote(_build_shard_bytes)
+        pending = [remote.remote(card, spec, s) for s in todo]
+        try:
+            with task_errors(ray, "building shards", "run the same command again (finished shards are kept)."):
+                while pending:
+                    done, pending = ray.wait(pending, num_returns=1)
+                    result, data = ray.get(done[0])
+                    atomic_write_bytes(_shard_path(partial, result.shard), data)
+                    on_done(result)
+        except BaseException:
+            cancel(ray, pending)
+            raise
 
 
 def collect(
@@ -400,6 +398,10 @@ def collect(
         raise InvalidDataArgument(f"workers={workers} must be >= 1.")
     if executor not in EXECUTORS:
         raise InvalidDataArgument(f"executor={executor!r} is not one of {EXECUTORS}.")
+    if executor == "ray":
+        import_ray()  # a missing Ray or a wrong address fails before any work
+        if address:
+            check_reachable(address)
     spec = collection_spec(card)
     _check_env_and_expert(card)
     try:

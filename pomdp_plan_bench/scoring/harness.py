@@ -32,6 +32,7 @@ import gymnasium
 import pomdp_plan_bench
 from pomdp_plan_bench.errors import AgentError, InvalidEnvArgument, InvalidScoreConfig
 from pomdp_plan_bench.fileio import file_sha256
+from pomdp_plan_bench.ray_session import check_reachable, import_ray
 from pomdp_plan_bench.scoring.agent_process import AgentClient, AgentFailure, Limits
 from pomdp_plan_bench.scoring.aggregate import summarize
 from pomdp_plan_bench.scoring.episodes import (
@@ -50,7 +51,7 @@ from pomdp_plan_bench.scoring.loading import (
 )
 from pomdp_plan_bench.scoring.protocol import TaskSpec, declared_replan_every, validate_plan
 from pomdp_plan_bench.scoring.provenance import check_provenance, checkpoint_provenance
-from pomdp_plan_bench.scoring.ray_executor import EXECUTORS, check_reachable, import_ray, run_on_ray
+from pomdp_plan_bench.scoring.ray_executor import EXECUTORS, run_on_ray
 from pomdp_plan_bench.scoring.report import failure_summary, format_table
 from pomdp_plan_bench.scoring.results import EpisodeRecord, ScoreResult
 from pomdp_plan_bench.scoring.secret import secret_digest, secret_episode_seeds, secret_from_env

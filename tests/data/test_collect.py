@@ -214,7 +214,14 @@ def test_ray_executor_same_bytes(minari_root, cards, tmp_path):
     assert result.sha256 == reference
 
 
-def test_collect_on_ray_without_ray_is_an_executor_error(cards, monkeypatch, tmp_path):
+def test_collect_on_ray_without_ray_is_an_executor_error(minari_root, cards, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
-    with pytest.raises(ExecutorError, match=r"needs Ray: pip install 'pomdp-plan-bench\[ray\]'"):
-        collect_mod._run_shards_ray(find_card("fake-test"), None, tmp_path, [0], 1, None, lambda r: None)
+    with pytest.raises(ExecutorError, match=r'needs Ray, .* install it with pip install "pomdp-plan-bench\[ray\]"'):
+        collect(find_card("fake-test"), executor="ray", progress=False)
+    assert not minari_root.exists() or not any(minari_root.rglob("*.hdf5"))  # it failed before any work
+
+
+def test_collect_on_ray_at_an_address_nobody_answers_fails_in_one_line(minari_root, cards):
+    pytest.importorskip("ray")
+    with pytest.raises(ExecutorError, match=r"no Ray cluster answers at --address 127\.0\.0\.1:1 "):
+        collect(find_card("fake-test"), executor="ray", address="127.0.0.1:1", progress=False)

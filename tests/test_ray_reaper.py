@@ -1,10 +1,10 @@
-"""The watchdog of a local Ray (`scoring/ray_reaper.py`), on a stand-in for Ray: plain processes.
+"""The watchdog of a local Ray (`ray_reaper.py`), on a stand-in for Ray: plain processes.
 
 A "driver" starts a sleeper, then the watchdog, then a child that starts a grandchild (as the raylet
 starts its agents). Killed with SIGKILL, the driver takes the child and the grandchild with it, but
 not the sleeper it started before the watchdog; after `stop()` (a clean `ray.shutdown()`) the
-watchdog kills nothing. The real thing, `score --executor ray` killed mid-run, is the slow test in
-test_ray_score.py.
+watchdog kills nothing. The real thing, `score --executor ray` and `collect --executor ray` killed
+mid-run, are the slow tests in scoring/test_ray_score.py and data/test_collect_ray.py.
 """
 
 from __future__ import annotations
@@ -20,10 +20,10 @@ import pytest
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the watchdog reads /proc (Linux)")
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 DRIVER = """
 import subprocess, sys, time
-from pomdp_plan_bench.scoring.ray_executor import LocalRayReaper
+from pomdp_plan_bench.ray_session import LocalRayReaper
 
 early = subprocess.Popen(["sleep", "300"])  # the driver's own, before the watchdog: never its business
 reaper = LocalRayReaper()

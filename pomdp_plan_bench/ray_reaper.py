@@ -1,21 +1,23 @@
-"""The watchdog of a local Ray that `score --executor ray` starts: ``python -I ray_reaper.py PID [SPARE,...]``.
+"""The watchdog of a local Ray that a command starts (`collect` or `score` with `--executor ray`):
+``python -I ray_reaper.py PID [SPARE,...]``.
 
-When the scoring process dies however it dies (SIGKILL included), Ray stops most of what it
-started by itself: the GCS and the raylet die with their driver at once, the task workers and
-(through PR_SET_PDEATHSIG) the agent processes within seconds. Two processes live on for about a
-minute: ``ray::DashboardAgent`` and ``ray::RuntimeEnvAgent`` see the raylet die, then spend 60 s
-trying to tell the GCS, which is gone (``ray._private.utils.publish_error_to_driver``, a fixed
-60 s timeout), before they exit.
+When the command's process (the driver) dies however it dies (SIGKILL included), Ray stops most
+of what it started by itself: the GCS and the raylet die with their driver at once, the task
+workers (and, through PR_SET_PDEATHSIG, the agent processes of `score`) within seconds. Two
+processes live on for about a minute: ``ray::DashboardAgent`` and ``ray::RuntimeEnvAgent`` see the
+raylet die, then spend 60 s trying to tell the GCS, which is gone
+(``ray._private.utils.publish_error_to_driver``, a fixed 60 s timeout), before they exit.
 
-The scoring process (PID) starts this watchdog just before ``ray.init``, naming the children it
-already has (SPARE: not Ray's). Every half second the watchdog notes PID's other children (Ray's:
-the GCS, the raylet, its monitors)
-and all their descendants (the agents, the workers, the agent processes those start), each by pid
-and start time. Its stdin is a pipe whose only writer is PID: a clean run writes ``stop`` after
-``ray.shutdown()`` and the watchdog just exits; if the pipe closes without it, PID is gone (or,
-after a failed ``ray.init``, wants the remains gone), and the watchdog SIGKILLs every noted process that still runs (and any child they started meanwhile) until
-none is left. A process's identity is its pid and its start time, so a reused pid is never hit.
-Linux only (it reads ``/proc``); it imports only the standard library and runs with ``-I``.
+The driver (PID) starts this watchdog just before ``ray.init``, naming the children it already
+has (SPARE: not Ray's). Every half second the watchdog notes PID's other children (Ray's: the
+GCS, the raylet, its monitors) and all their descendants (the agents, the workers, the processes
+those start), each by pid and start time. Its stdin is a pipe whose only writer is PID: a clean
+run writes ``stop`` after ``ray.shutdown()`` and the watchdog just exits; if the pipe closes
+without it, PID is gone (or, after a failed ``ray.init``, wants the remains gone), and the
+watchdog SIGKILLs every noted process that still runs (and any child they started meanwhile)
+until none is left. A process's identity is its pid and its start time, so a reused pid is never
+hit. Linux only (it reads ``/proc``); it imports only the standard library and runs with ``-I``.
+The driver's side is `pomdp_plan_bench.ray_session.LocalRayReaper`.
 """
 
 from __future__ import annotations
@@ -105,7 +107,7 @@ class Watch:
 
 def main(argv: list[str]) -> int:
     watch = Watch(int(argv[1]), {int(p) for p in argv[2].split(",") if p} if len(argv) > 2 else set())
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is for the scoring process, which cleans up itself
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is for the driver, which cleans up itself
     received = b""
     stdin = sys.stdin.buffer.raw  # type: ignore[union-attr]  # a pipe: a buffered binary stream
     while True:
@@ -116,7 +118,7 @@ def main(argv: list[str]) -> int:
                 break
             received += chunk
         watch.note()
-    if b"stop" not in received:  # the pipe closed without a word: the scoring process died (or asks for it)
+    if b"stop" not in received:  # the pipe closed without a word: the driver died (or asks for it)
         watch.note()
         watch.sweep()
     return 0

@@ -1,0 +1,162 @@
+"""`collect --executor ray` with a local Ray of its own leaves no process behind, killed or finished.
+
+The watchdog itself, on plain processes, is tests/test_ray_reaper.py; the same check for `score`
+is in tests/scoring/test_ray_score.py. Each test here starts a local Ray (seconds to a minute on
+a busy machine), so both are slow.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+from data_fakes import FAKE_CARD
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc"),
+]
+
+HERE = Path(__file__).resolve().parent
+RAY_START_TIMEOUT = "The current node timed out during startup"
+# A corridor whose episodes never end: each reset leaves a file, so the test knows a shard task runs.
+SLOW_ENV = """
+import os, time
+from data_fakes import FakeCorridorEnv
+
+class SlowCorridorEnv(FakeCorridorEnv):
+    def reset(self, *, seed=None, options=None):
+        open(os.path.join({folder!r}, f"collecting.{{os.getpid()}}"), "w").close()
+        return super().reset(seed=seed, options=options)
+
+    def step(self, action):
+        time.sleep(600)
+"""
+# `pomdp-bench` with the test envs registered, as tests/data/fake_cli.py does for FakeCorridor.
+DRIVER = """
+import gymnasium
+gymnasium.register("FakeCorridor-v0", entry_point="data_fakes:FakeCorridorEnv")
+gymnasium.register("SlowCorridor-v0", entry_point="slow_corridor:SlowCorridorEnv")
+from pomdp_plan_bench.cli import main
+main()
+"""
+
+
+def _process_table() -> dict[int, tuple[int, int, str]]:
+    """pid -> (parent pid, start time, command line) of every live process."""
+    table = {}
+    for name in os.listdir("/proc"):
+        if not name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{name}/stat") as f:
+                fields = f.read().rpartition(")")[2].split()
+            with open(f"/proc/{name}/cmdline", "rb") as f:
+                cmd = f.read().replace(b"\0", b" ").decode(errors="replace").strip()
+        except OSError:
+            continue
+        if fields[0] != "Z":
+            table[int(name)] = (int(fields[1]), int(fields[19]), cmd)
+    return table
+
+
+def _descendants(root: int) -> dict[int, tuple[int, str]]:
+    table = _process_table()
+    found, todo = {}, [root]
+    while todo:
+        parent = todo.pop()
+        for pid, (ppid, start, cmd) in table.items():
+            if ppid == parent and pid not in found:
+                found[pid] = (start, cmd)
+                todo.append(pid)
+    return found
+
+
+@pytest.fixture
+def build(tmp_path, request):
+    """(command, env, Ray's temp folder) for `collect NAME --executor ray --workers 2` in a subprocess."""
+    short = tempfile.mkdtemp(prefix="rk", dir="/tmp")  # Ray's socket paths must fit in 107 bytes
+    request.addfinalizer(lambda: shutil.rmtree(short, ignore_errors=True))
+    (tmp_path / "slow_corridor.py").write_text(textwrap.dedent(SLOW_ENV.format(folder=short)))
+    (tmp_path / "collect_cli.py").write_text(textwrap.dedent(DRIVER))
+    cards = tmp_path / "cards"
+    cards.mkdir()
+    for name, env_id in (("fake-test", "FakeCorridor-v0"), ("slow-test", "SlowCorridor-v0")):
+        card = FAKE_CARD.format(split="test", num_episodes=2, episode_length=30, seed=0, shard_size=1)
+        card = card.replace("FakeCorridor-v0", env_id).replace("fakecorridor", name)
+        (cards / f"{name}.toml").write_text(card)
+    env = {
+        **os.environ,
+        # The workers import the envs' modules too: Ray's local workers inherit this environment.
+        "PYTHONPATH": os.pathsep.join([str(tmp_path), str(HERE), *(p for p in sys.path if p)]),
+        "POMDP_BENCH_CARDS": str(cards),
+        "MINARI_DATASETS_PATH": str(tmp_path / "minari"),
+        "RAY_TMPDIR": short,  # this run's Ray files apart from any other Ray on the machine
+    }
+    command = [sys.executable, str(tmp_path / "collect_cli.py"), "collect", "--executor", "ray", "--workers", "2"]
+    return command, env, short
+
+
+def test_a_killed_ray_collect_leaves_no_process_behind(build, tmp_path):
+    """SIGKILL `collect --executor ray` while its shard tasks run: nothing it started lives on.
+
+    Without the watchdog, ray::DashboardAgent and ray::RuntimeEnvAgent live on for a minute (see
+    pomdp_plan_bench/ray_reaper.py); with it, every process is gone within seconds.
+    """
+    command, env, short = build
+    log = tmp_path / "collect.log"
+    for _attempt in range(3):  # Ray gives its raylet 30 s to start, which a busy machine can miss
+        with open(log, "w") as out:
+            proc = subprocess.Popen([*command, "slow-test"], env=env, stdout=out, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 300
+        while len([p for p in os.listdir(short) if p.startswith("collecting.")]) < 2 and proc.poll() is None:
+            assert time.monotonic() < deadline, "the shard tasks never started: " + log.read_text()[-3000:]
+            time.sleep(0.5)
+        if proc.poll() is None or RAY_START_TIMEOUT not in log.read_text():
+            break
+    assert proc.poll() is None, log.read_text()[-3000:]
+    try:
+        time.sleep(1.0)  # the watchdog notes processes every 0.5 s
+        started = _descendants(proc.pid)
+        names = " | ".join(cmd for _, cmd in started.values())
+        for part in (
+            "gcs_server",
+            "raylet",
+            "ray::DashboardAgent",
+            "ray::RuntimeEnvAgent",
+            "ray::_build_shard_bytes",
+            "ray_reaper.py",
+        ):
+            assert part in names, f"{part} is not among the processes of the build: {names}"
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    end = time.monotonic() + 20
+    while True:
+        table = _process_table()
+        alive = {pid: cmd for pid, (start, cmd) in started.items() if table.get(pid, (0, -1))[1] == start}
+        if not alive or time.monotonic() > end:
+            break
+        time.sleep(0.2)
+    assert not alive, f"still running 20 s after the SIGKILL: {alive}"
+
+
+def test_a_finished_ray_collect_leaves_no_process_behind(build):
+    """A build that starts its own local Ray and ends normally shuts it down and lets its watchdog go."""
+    command, env, short = build
+    for _attempt in range(3):
+        run = subprocess.run([*command, "fake-test"], capture_output=True, text=True, timeout=600, env=env)
+        if RAY_START_TIMEOUT not in run.stderr:
+            break
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert "episodes=2" in run.stdout, run.stdout
+    left = {pid: cmd for pid, (_, _, cmd) in _process_table().items() if short in cmd or "ray_reaper.py" in cmd}
+    assert not left, left
