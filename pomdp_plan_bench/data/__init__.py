@@ -6,9 +6,10 @@ arrays = D.load_arrays(ds)                      # every episode, concatenated, i
 sampler = D.WindowSampler(arrays, context_length=100, plan_horizon=64, seed=0)
 batch = sampler.sample(256)                     # a WindowBatch
 stats = D.load_stats("memorymaze2d-9x9-mini")   # per-dimension mean/std
+seeds = D.episode_seeds(ds)                     # each episode's reset seed (a true replay)
 """
 
-from pomdp_plan_bench.data.api import load, load_stats
+from pomdp_plan_bench.data.api import episode_seeds, load, load_stats
 from pomdp_plan_bench.data.cards import DatasetCard, find_card, list_cards, parse_card
 from pomdp_plan_bench.data.checks import VerifyReport, verify
 from pomdp_plan_bench.data.collector import CollectResult, collect, dataset_dir
@@ -26,6 +27,7 @@ __all__ = [
     "WindowSampler",
     "collect",
     "dataset_dir",
+    "episode_seeds",
     "find_card",
     "list_cards",
     "load",

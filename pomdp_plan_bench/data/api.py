@@ -1,14 +1,17 @@
-"""The offline-data API: load a dataset by id (building a `-mini` card on demand), its statistics."""
+"""The offline-data API: load a dataset by id (building a `-mini` card on demand), its statistics, its episodes' seeds."""
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
+
+import numpy as np
 
 from pomdp_plan_bench.data.cards import DatasetCard, find_card
 from pomdp_plan_bench.data.collector import collect, dataset_dir
 from pomdp_plan_bench.data.stats import NormalizationStats
 from pomdp_plan_bench.data.storage import read_metadata
-from pomdp_plan_bench.errors import DatasetCardError, DatasetExistsError, DataSourceError
+from pomdp_plan_bench.errors import DatasetCardError, DatasetExistsError, DataSourceError, InvalidDataArgument
 
 
 def _card_or_none(name_or_id: str) -> DatasetCard | None:
@@ -89,3 +92,28 @@ def load_stats(name_or_id: str) -> NormalizationStats:
             f"dataset {dataset_id} has no readable normalization statistics in its metadata.json "
             f"({type(e).__name__}: {e}); it was not built by `pomdp-bench collect`; rebuild it."
         ) from None
+
+
+def episode_seeds(dataset: Any, episodes: Iterable[int] | None = None) -> list[int]:
+    """The reset seed of each episode of a `minari.MinariDataset` (all of them, or those of `episodes`).
+
+    With it an episode replays exactly: ``env = dataset.recover_environment()``, then
+    ``env.reset(seed=episode_seeds(dataset, [i])[0])`` and the episode's actions give back its
+    observations. For a dataset built from a card, episode i's seed is ``card.episode_seed(i)``.
+    """
+    total = dataset.total_episodes
+    indices = list(range(total)) if episodes is None else list(episodes)
+    bad = [i for i in indices if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < total]
+    if bad:
+        raise InvalidDataArgument(
+            f"episode_seeds: episodes {bad[:5]!r} are not episode indices of {dataset.spec.dataset_id}, "
+            f"which holds episodes 0..{total - 1}; pass ints in that range (None takes them all)."
+        )
+    seeds = [m.get("seed") for m in dataset.storage.get_episode_metadata([int(i) for i in indices])]
+    missing = [i for i, seed in zip(indices, seeds) if seed is None]
+    if missing:
+        raise DataSourceError(
+            f"episode_seeds: {dataset.spec.dataset_id} records no reset seed for episodes {missing[:5]!r}; "
+            "it was not built by `pomdp-bench collect` (which records every episode's seed)."
+        )
+    return [int(seed) for seed in seeds]

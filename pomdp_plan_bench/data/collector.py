@@ -257,6 +257,20 @@ def _shard_path(partial: Path, shard: int) -> Path:
     return partial / "shards" / f"shard-{shard:05d}.hdf5"
 
 
+def minari_description(card: DatasetCard) -> str:
+    """The dataset's description in its Minari metadata: the card's, then how the dataset is obtained.
+
+    Minari 0.5's `minari show` prints a "Download: minari download ID" row for every dataset, made
+    from the id alone (no metadata field turns it off or changes it). These datasets are built,
+    never served, so the description, which `show` prints above that row, says how to build one.
+    """
+    how = (
+        f"Built locally, not downloadable: `pomdp-bench collect {card.name}` builds it from its card "
+        "(the Download row below does not apply)."
+    )
+    return f"{card.description}\n\n{how}" if card.description else how
+
+
 def _metadata(
     card: DatasetCard,
     spec: EnvSpec,
@@ -275,7 +289,7 @@ def _metadata(
         "author": [card.author],
         "author_email": [card.author_email] if card.author_email else [],
         "algorithm_name": card.algorithm_name or f"scripted expert ({card.expert})",
-        "description": card.description,
+        "description": minari_description(card),
         "minari_version": minari.__version__,
         "eval_env_spec": eval_spec(card).to_json(),
         "total_episodes": num_episodes,

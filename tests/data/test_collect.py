@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import pomdp_plan_bench.data.collector as collect_mod
-from pomdp_plan_bench.data import collect, dataset_dir, find_card, load, load_stats
+from pomdp_plan_bench.data import collect, dataset_dir, episode_seeds, find_card, load, load_stats
 from pomdp_plan_bench.data.collector import build_shard, collection_spec
 from pomdp_plan_bench.data.episodes import rollout
-from pomdp_plan_bench.errors import DatasetExistsError, ExecutorError
+from pomdp_plan_bench.errors import DatasetExistsError, ExecutorError, InvalidDataArgument
 from pomdp_plan_bench.experts.base import make_expert
 
 
@@ -225,3 +225,34 @@ def test_collect_on_ray_at_an_address_nobody_answers_fails_in_one_line(minari_ro
     pytest.importorskip("ray")
     with pytest.raises(ExecutorError, match=r"no Ray cluster answers at --address 127\.0\.0\.1:1 "):
         collect(find_card("fake-test"), executor="ray", address="127.0.0.1:1", progress=False)
+
+
+def test_minari_show_says_the_dataset_is_built_locally_and_how(minari_root, cards):
+    from minari.cli import app as minari_app
+    from typer.testing import CliRunner
+
+    card = find_card("fake-test")
+    collect(card, progress=False)
+    # Minari prints its "Download: minari download ID" row whatever the metadata says; the description above it corrects it.
+    out = CliRunner().invoke(minari_app, ["show", card.dataset_id], env={"COLUMNS": "300"})
+    assert out.exit_code == 0, out.output
+    assert "fake corridor, for tests" in out.output  # the card's own description first
+    assert "Built locally, not downloadable: pomdp-bench collect fake-test builds it" in out.output
+    assert out.output.index("not downloadable") < out.output.index("minari download")
+
+
+def test_episode_seeds_are_the_cards_and_replay_an_episode(minari_root, cards):
+    card = find_card("fake-test")
+    collect(card, progress=False)
+    ds = load("fake-test")
+    assert episode_seeds(ds) == [card.episode_seed(i) for i in range(3)]
+    env = ds.recover_environment()
+    episode = next(ds.iterate_episodes([2]))
+    obs, _ = env.reset(seed=episode_seeds(ds, [2])[0])
+    views = [obs["view"]]
+    for action in episode.actions:
+        obs, *_ = env.step(int(action))
+        views.append(obs["view"])
+    np.testing.assert_array_equal(np.stack(views), episode.observations["view"])
+    with pytest.raises(InvalidDataArgument, match=r"episodes \[3, -1\] are not episode indices of .* 0\.\.2"):
+        episode_seeds(ds, [0, 3, -1])

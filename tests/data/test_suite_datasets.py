@@ -42,6 +42,9 @@ def test_maze_mini_rebuilds_to_canonical_bytes_and_samples(real_cards):
     assert dataset_goal.shape == (32, 27) and dataset_goal.max() <= 255
     stats = D.load_stats(card.name)
     assert stats.obs_mean.shape == (54,) and stats.action_frequency.shape == (4,)
+    assert D.episode_seeds(ds, [0, 63]) == [card.episode_seed(0), card.episode_seed(63)]
+    # What `minari show` prints above its Download row, which cannot work for a dataset built locally.
+    assert "`pomdp-bench collect memorymaze2d-9x9-mini` builds it" in ds.storage.metadata["description"]
 
 
 def test_smnist_mini_rebuilds_to_canonical_bytes(real_cards):
