@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 from data_fakes import FAKE_CARD
+from process_tree import descendants, process_table
 
 pytestmark = [
     pytest.mark.slow,
@@ -48,36 +49,6 @@ gymnasium.register("SlowCorridor-v0", entry_point="slow_corridor:SlowCorridorEnv
 from pomdp_plan_bench.cli import main
 main()
 """
-
-
-def _process_table() -> dict[int, tuple[int, int, str]]:
-    """pid -> (parent pid, start time, command line) of every live process."""
-    table = {}
-    for name in os.listdir("/proc"):
-        if not name.isdigit():
-            continue
-        try:
-            with open(f"/proc/{name}/stat") as f:
-                fields = f.read().rpartition(")")[2].split()
-            with open(f"/proc/{name}/cmdline", "rb") as f:
-                cmd = f.read().replace(b"\0", b" ").decode(errors="replace").strip()
-        except OSError:
-            continue
-        if fields[0] != "Z":
-            table[int(name)] = (int(fields[1]), int(fields[19]), cmd)
-    return table
-
-
-def _descendants(root: int) -> dict[int, tuple[int, str]]:
-    table = _process_table()
-    found, todo = {}, [root]
-    while todo:
-        parent = todo.pop()
-        for pid, (ppid, start, cmd) in table.items():
-            if ppid == parent and pid not in found:
-                found[pid] = (start, cmd)
-                todo.append(pid)
-    return found
 
 
 @pytest.fixture
@@ -125,7 +96,7 @@ def test_a_killed_ray_collect_leaves_no_process_behind(build, tmp_path):
     assert proc.poll() is None, log.read_text()[-3000:]
     try:
         time.sleep(1.0)  # the watchdog notes processes every 0.5 s
-        started = _descendants(proc.pid)
+        started = descendants(proc.pid)
         names = " | ".join(cmd for _, cmd in started.values())
         for part in (
             "gcs_server",
@@ -141,7 +112,7 @@ def test_a_killed_ray_collect_leaves_no_process_behind(build, tmp_path):
         proc.wait()
     end = time.monotonic() + 20
     while True:
-        table = _process_table()
+        table = process_table()
         alive = {pid: cmd for pid, (start, cmd) in started.items() if table.get(pid, (0, -1))[1] == start}
         if not alive or time.monotonic() > end:
             break
@@ -158,5 +129,5 @@ def test_a_finished_ray_collect_leaves_no_process_behind(build):
             break
     assert run.returncode == 0, run.stderr[-3000:]
     assert "episodes=2" in run.stdout, run.stdout
-    left = {pid: cmd for pid, (_, _, cmd) in _process_table().items() if short in cmd or "ray_reaper.py" in cmd}
+    left = {pid: cmd for pid, (_, _, cmd) in process_table().items() if short in cmd or "ray_reaper.py" in cmd}
     assert not left, left

@@ -13,6 +13,7 @@ import sys
 import textwrap
 
 import pytest
+from process_tree import descendants, process_table
 from typer.testing import CliRunner
 
 from pomdp_plan_bench.cli import app
@@ -160,36 +161,6 @@ def make(task, checkpoint, seed):
 """
 
 
-def _process_table() -> dict[int, tuple[int, int, str]]:
-    """pid -> (parent pid, start time, command line) of every live process."""
-    table = {}
-    for name in os.listdir("/proc"):
-        if not name.isdigit():
-            continue
-        try:
-            with open(f"/proc/{name}/stat") as f:
-                fields = f.read().rpartition(")")[2].split()
-            with open(f"/proc/{name}/cmdline", "rb") as f:
-                cmd = f.read().replace(b"\0", b" ").decode(errors="replace").strip()
-        except OSError:
-            continue
-        if fields[0] != "Z":
-            table[int(name)] = (int(fields[1]), int(fields[19]), cmd)
-    return table
-
-
-def _descendants(root: int) -> dict[int, tuple[int, str]]:
-    table = _process_table()
-    found, todo = {}, [root]
-    while todo:
-        parent = todo.pop()
-        for pid, (ppid, start, cmd) in table.items():
-            if ppid == parent and pid not in found:
-                found[pid] = (start, cmd)
-                todo.append(pid)
-    return found
-
-
 @pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_a_killed_ray_score_leaves_no_process_behind(tmp_path, no_cards, request):
@@ -243,7 +214,7 @@ def test_a_killed_ray_score_leaves_no_process_behind(tmp_path, no_cards, request
     assert score_proc.poll() is None, log.read_text()[-3000:]
     try:
         time.sleep(1.0)  # the watchdog notes processes every 0.5 s
-        started = _descendants(score_proc.pid)
+        started = descendants(score_proc.pid)
         names = " | ".join(cmd for _, cmd in started.values())
         for part in (
             "gcs_server",
@@ -260,7 +231,7 @@ def test_a_killed_ray_score_leaves_no_process_behind(tmp_path, no_cards, request
         score_proc.wait()
     end = time.monotonic() + 20
     while True:
-        table = _process_table()
+        table = process_table()
         alive = {pid: cmd for pid, (start, cmd) in started.items() if table.get(pid, (0, -1))[1] == start}
         if not alive or time.monotonic() > end:
             break
@@ -302,5 +273,5 @@ def test_a_finished_ray_score_leaves_no_process_behind(tmp_path, no_cards, reque
         if RAY_START_TIMEOUT not in run.stderr:
             break
     assert run.returncode == 0, run.stderr[-3000:]
-    left = {pid: cmd for pid, (_, _, cmd) in _process_table().items() if short in cmd or "ray_reaper.py" in cmd}
+    left = {pid: cmd for pid, (_, _, cmd) in process_table().items() if short in cmd or "ray_reaper.py" in cmd}
     assert not left, left
