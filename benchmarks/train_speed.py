@@ -1,11 +1,12 @@
-"""Training speed of the 9x9 CPU configs: gradient steps/s and windows/s, variants side by side in one run.
+"""Training speed of the maze CPU configs: gradient steps/s and windows/s, variants side by side in one run.
 
     python benchmarks/train_speed.py                                   # every 9x9 CPU config, 1 thread
     python benchmarks/train_speed.py --configs ssm tf --variants base batch128 compile --steps 30
+    python benchmarks/train_speed.py --configs longhorizon-ssm longhorizon-latent-ssm longhorizon-homogeneous --variants base width2x
 
 For each config (baselines/configs/memorymaze2d-9x9-NAME-cpu.toml) and each variant, it builds the
-model on the mini 9x9 card (the same windows, shapes and model as the full card; only the data is
-smaller), runs `--warmup` untimed gradient steps, then times `--steps` steps of sampling + forward
+model on the config's mini card (the same windows, shapes and model as the full card; only the data
+is smaller), runs `--warmup` untimed gradient steps, then times `--steps` steps of sampling + forward
 + backward + AdamW, exactly what `pomdp-bench train` does per step. Variants:
 
 * base: the config as shipped (its batch size, eager PyTorch, its torch_threads);
@@ -14,6 +15,8 @@ smaller), runs `--warmup` untimed gradient steps, then times `--steps` steps of 
 * threads2: two torch threads (on a machine with another job running, this competes with it);
 * scan-compiled: the SSM configs with `backend = "compiled"` (the scan in torch.compile'd blocks
   of steps; the first steps compile, then are timed);
+* width2x: every width (`d_model` of the memory, the planner, the inverse dynamics and a
+  homogeneous model) doubled: how a model's cost grows with its size (section 5.5);
 * denormals: float32 denormals left on (every variant else flushes them, as `pomdp-bench train`
   does on CPU: an SSM's fast-decaying modes drive its state into denormals, which x86 multiplies
   tens of times slower).
@@ -38,8 +41,20 @@ from pomdiffuser.training.data import load_training_data
 from pomdiffuser.training.loop import model_for_data
 
 CONFIGS = Path(__file__).resolve().parents[1] / "baselines" / "configs"
-NAMES = ("null", "ssm", "ssm-large", "rnn", "tf", "tf-odometry", "homogeneous")
-VARIANTS = ("base", "batch128", "compile", "scan-compiled", "threads2", "denormals")
+NAMES = (
+    "null",
+    "ssm",
+    "ssm-large",
+    "rnn",
+    "tf",
+    "tf-odometry",
+    "homogeneous",
+    "longhorizon-ssm",
+    "longhorizon-latent-ssm",
+    "longhorizon-homogeneous",
+)
+VARIANTS = ("base", "batch128", "compile", "scan-compiled", "threads2", "width2x", "denormals")
+WIDTH_TABLES = ("memory_args", "planner_args", "inverse_dynamics", "args")  # the model tables with a d_model
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,9 +68,16 @@ class Speed:
     windows_per_s: float
 
 
+def doubled(table: dict | None) -> dict | None:
+    """A model table with its d_model doubled (None and tables without one unchanged)."""
+    if not table or "d_model" not in table:
+        return table
+    return {**table, "d_model": 2 * table["d_model"]}
+
+
 def time_config(name: str, variant: str, steps: int, warmup: int) -> Speed:
     cfg = load_config(CONFIGS / f"memorymaze2d-9x9-{name}-cpu.toml")
-    data_cfg = dataclasses.replace(cfg.data, dataset="memorymaze2d-9x9-mini", build=False)
+    data_cfg = dataclasses.replace(cfg.data, dataset=f"{cfg.data.dataset}-mini", build=False)
     batch = 128 if variant == "batch128" else cfg.train.batch_size
     torch.set_num_threads(2 if variant == "threads2" else max(cfg.train.torch_threads, 1))
     torch.set_flush_denormal(variant != "denormals")
@@ -76,7 +98,11 @@ def time_config(name: str, variant: str, steps: int, warmup: int) -> Speed:
     model_cfg = cfg.model
     if variant == "scan-compiled":
         model_cfg = dataclasses.replace(model_cfg, memory_args={**model_cfg.memory_args, "backend": "compiled"})
+    if variant == "width2x":
+        model_cfg = dataclasses.replace(model_cfg, **{t: doubled(getattr(model_cfg, t)) for t in WIDTH_TABLES})
     model = model_for_data(model_cfg, data_cfg, data)
+    if getattr(model, "autoencoder", None) is not None:  # latent planning: time stage 2, the autoencoder frozen
+        model.autoencoder.requires_grad_(False)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.train.lr)
     noise = torch.Generator().manual_seed(1)
     loss_fn = model.loss
@@ -110,19 +136,19 @@ def main() -> None:
     args = ap.parse_args()
     print(
         f"torch {torch.__version__}, {torch.get_num_threads()} threads available; {args.steps} timed steps "
-        f"after {args.warmup} warm-up steps, mini 9x9 card"
+        f"after {args.warmup} warm-up steps, the configs' mini cards"
     )
-    print(f"{'config':12s} {'variant':9s} {'batch':>5s} {'steps/s':>8s} {'windows/s':>10s} {'x base':>7s}")
+    print(f"{'config':24s} {'variant':9s} {'batch':>5s} {'steps/s':>8s} {'windows/s':>10s} {'x base':>7s}")
     for name in args.configs:
         base = None
         for variant in args.variants:
-            if variant == "scan-compiled" and not name.startswith("ssm"):
+            if variant == "scan-compiled" and "ssm" not in name:
                 continue  # only an SSM memory has a scan
             s = time_config(name, variant, args.steps, args.warmup + (5 if "compile" in variant else 0))
             base = s if variant == "base" else base
             ratio = s.windows_per_s / base.windows_per_s if base is not None else float("nan")
             print(
-                f"{s.config:12s} {s.variant:9s} {s.batch:5d} {s.steps_per_s:8.2f} {s.windows_per_s:10.1f} {ratio:7.2f}",
+                f"{s.config:24s} {s.variant:9s} {s.batch:5d} {s.steps_per_s:8.2f} {s.windows_per_s:10.1f} {ratio:7.2f}",
                 flush=True,
             )
 

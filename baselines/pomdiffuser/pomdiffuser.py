@@ -6,6 +6,11 @@ goal observation (if any) becomes one more token, and the denoiser learns ε, x0
 observation, known at planning time: it is inpainted clean during training and sampling and left
 out of the loss (Diffuser's state conditioning). Latent planning (section 3.4): with `autoencoder`
 set, the plan is diffused as the latents of a pre-trained, frozen `PlanAutoencoder` instead.
+Planned actions (`plan_actions`): each plan step's action is diffused beside its observation
+(Diffuser's joint state-action trajectory) and played as planned, with no inverse dynamics. A task
+whose plan-phase observations do not show what the agent did needs it: SMNIST's plan-phase pixel is
+always 0, so a plan of observations holds no image and inverse dynamics can only return the mean
+image (docs/results.md measures both).
 Static columns (`static_columns`: the maze's goal view, which changes only when the goal is reached,
 and a plan-mode episode ends there) are not diffused: every plan step copies them from the current
 observation, and the goal token carries them.
@@ -13,6 +18,7 @@ observation, and the goal token carries them.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -62,6 +68,9 @@ class POMDiffuserConfig:
     belief_queries: int = 16
     # R > 0: the readout's features at every offset within R also become planner tokens (needs the loss).
     belief_token_radius: int = 0
+    # Diffuse each step's (Box) action with its observation and play the plan's own actions (see the
+    # module docstring); the plan's last `action.n` columns are the actions, standardized.
+    plan_actions: bool = False
 
 
 def build_memory(obs_dim: int, action: ActionSpec, config: MemoryConfig) -> Memory:
@@ -111,10 +120,37 @@ class POMDiffuser(PlanningModel):
         else:
             self.autoencoder = None
             self.plan_len, self.plan_dim = config.horizon, len(keep)
+        self.n_planned_obs = len(keep)  # the plan's observation columns; the actions (if planned) follow
+        if config.plan_actions:
+            self._check_planned_actions()
+            self.plan_dim += config.action.n
         self.planner = build_planner(self.plan_dim, e, config.planner)
         self.diffusion = GaussianDiffusion(config.diffusion)
         self.belief_readout = self._belief_readout(e, len(keep))
         self._check_goal_inpainting(set(keep))
+
+    def _check_planned_actions(self) -> None:
+        cfg = self.config
+        if cfg.action.discrete or cfg.autoencoder is not None or cfg.inverse_dynamics is not None:
+            raise InvalidModelConfig(
+                "plan_actions needs Box actions, an observation-space plan and no inverse dynamics (the plan's "
+                f"actions are played); got {'discrete' if cfg.action.discrete else 'Box'} actions, "
+                f"autoencoder {'set' if cfg.autoencoder is not None else 'unset'}, inverse dynamics "
+                f"{'on' if cfg.inverse_dynamics is not None else 'off'} (set use_inverse_dynamics = false)."
+            )
+        n = cfg.action.n
+        self.register_buffer("action_mean", torch.zeros(n))
+        self.register_buffer("action_std", torch.ones(n))
+        self.register_buffer("action_low", torch.full((n,), -math.inf))
+        self.register_buffer("action_high", torch.full((n,), math.inf))
+
+    def set_action_stats(self, actions: torch.Tensor, min_std: float = 1e-6) -> None:
+        """Standardize planned actions by the training actions (N, A): their mean, std and range."""
+        a = torch.as_tensor(actions, dtype=torch.float32).reshape(-1, self.config.action.n)
+        self.action_mean.copy_(a.mean(0))
+        self.action_std.copy_(a.std(0).clamp_min(min_std))
+        self.action_low.copy_(a.min(0).values)
+        self.action_high.copy_(a.max(0).values)
 
     def _belief_readout(self, d_model: int, out_dim: int) -> BeliefReadout | None:
         cfg = self.config
@@ -202,15 +238,26 @@ class POMDiffuser(PlanningModel):
         return tokens.append(self.goal_token(self.normalize_goal(goal))[:, None])
 
     # ----- plan representation ------------------------------------------------------------------
-    def to_plan_space(self, plan_obs: torch.Tensor) -> torch.Tensor:
-        """Raw observations (B, H, D) -> what is diffused (normalized non-static obs columns, or scaled latents)."""
+    def to_plan_space(self, plan_obs: torch.Tensor, plan_actions: torch.Tensor | None = None) -> torch.Tensor:
+        """Raw observations (B, H, D) -> what is diffused (normalized non-static obs columns, or scaled
+        latents), with the standardized actions (B, H, A) after them when the model plans actions."""
         x = self.normalize(plan_obs)
         if self.config.static_columns:
             x = x[..., self.plan_columns]
         if self.latent:
             with torch.no_grad():
                 x = self.autoencoder.encode(x) * self.latent_scale
+        if plan_actions is not None:
+            a = plan_actions.reshape(*plan_actions.shape[:2], self.config.action.n).to(x.dtype)
+            x = torch.cat([x, (a - self.action_mean) / self.action_std], dim=-1)
         return x
+
+    def split_plan(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """A plan-space sample -> (its observation part, its raw actions (B, H, A) or None)."""
+        if not self.config.plan_actions:
+            return x, None
+        n = self.n_planned_obs
+        return x[..., :n], x[..., n:] * self.action_std + self.action_mean
 
     def from_plan_space(self, x: torch.Tensor, current_obs: torch.Tensor | None = None) -> torch.Tensor:
         """What is diffused -> raw observations (B, H, D); static columns come from `current_obs` (B, D)."""
@@ -238,13 +285,20 @@ class POMDiffuser(PlanningModel):
         return self.autoencoder.loss(self.normalize(batch.plan_obs))
 
     def _plan_range(self) -> tuple[torch.Tensor, torch.Tensor] | None:
-        """The training observations' range in plan space (normalized, planned columns); None for latents."""
-        bounds = None if self.latent else self.normalized_range()
-        if bounds is None:
+        """The training observations' (and planned actions') range in plan space (normalized, planned
+        columns); None for latents."""
+        if self.latent:
             return None
-        low, high = bounds
+        bounds = self.normalized_range()
+        if bounds is None and not self.config.plan_actions:
+            return None
+        inf = torch.full((self.config.obs_dim,), math.inf, device=self.device)
+        low, high = bounds if bounds is not None else (-inf, inf)  # unset: the observations unclamped
         if self.config.static_columns:
             low, high = low[self.plan_columns], high[self.plan_columns]
+        if self.config.plan_actions:
+            low = torch.cat([low, (self.action_low - self.action_mean) / self.action_std])
+            high = torch.cat([high, (self.action_high - self.action_mean) / self.action_std])
         return low, high
 
     def _known(
@@ -254,21 +308,23 @@ class POMDiffuser(PlanningModel):
         plans only) and, with `goal_inpaint_columns`, the last step's goal columns are the goal."""
         if self.latent:
             return None
-        b = current_obs.shape[0]
+        b, n = current_obs.shape[0], self.n_planned_obs
         values = torch.zeros(b, self.plan_len, self.plan_dim, device=current_obs.device)
-        values[:, 0] = self.to_plan_space(current_obs[:, None])[:, 0]
-        if not self.config.goal_inpaint_columns:
+        values[:, 0, :n] = self.to_plan_space(current_obs[:, None])[:, 0]
+        if not self.config.goal_inpaint_columns and not self.config.plan_actions:
             mask = torch.zeros(b, self.plan_len, dtype=torch.bool, device=current_obs.device)
             mask[:, 0] = True
             return mask, values
+        mask = torch.zeros(b, self.plan_len, self.plan_dim, dtype=torch.bool, device=current_obs.device)
+        mask[:, 0, :n] = True  # the current observation; the action taken there is planned
+        if not self.config.goal_inpaint_columns:
+            return mask, values
         if goal is None:
             raise InvalidModelConfig("this model inpaints its goal (goal_inpaint_columns): plan() needs the goal.")
-        mask = torch.zeros(b, self.plan_len, self.plan_dim, dtype=torch.bool, device=current_obs.device)
-        mask[:, 0] = True
         at_goal = current_obs.clone()  # the observation on the goal cell: the goal in the goal columns
         at_goal[:, list(self.config.goal_inpaint_columns)] = goal.to(at_goal.dtype)
         mask[:, -1, self.goal_plan_positions] = True
-        values[:, -1] = self.to_plan_space(at_goal[:, None])[:, 0]
+        values[:, -1, :n] = self.to_plan_space(at_goal[:, None])[:, 0]
         return mask, values
 
     # ----- training -----------------------------------------------------------------------------
@@ -276,9 +332,11 @@ class POMDiffuser(PlanningModel):
         current = batch.plan_obs[:, 0]
         memory_tokens = self.encode_memory(batch.context_obs, batch.context_actions, batch.mask, current)
         tokens = self.with_goal(memory_tokens, batch.goal)
-        x0 = self.to_plan_space(batch.plan_obs)
+        x0 = self.to_plan_space(batch.plan_obs, batch.plan_actions if self.config.plan_actions else None)
         known = self._known(current, batch.goal)
         weight = (~known[0]).float() if known is not None else None
+        if self.config.plan_actions and batch.plan_mask is not None and weight is not None:
+            weight[..., self.n_planned_obs :] *= batch.plan_mask[..., None].to(weight.dtype)  # undefined actions
 
         def denoiser(x: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
             return self.planner(x, k, tokens.tokens, tokens.mask)
@@ -336,8 +394,9 @@ class POMDiffuser(PlanningModel):
             generator=generator,
             x0_range=self._plan_range(),
         )
-        obs = self.from_plan_space(x, current_obs)
-        return SampledPlan(obs=obs, actions=self.actions_for(obs))
+        planned_obs, planned_actions = self.split_plan(x)
+        obs = self.from_plan_space(planned_obs, current_obs)
+        return SampledPlan(obs=obs, actions=planned_actions if planned_actions is not None else self.actions_for(obs))
 
     @torch.no_grad()
     def plan(

@@ -27,7 +27,10 @@ from there on, which are undefined.
 
 Plan starts (option `plan_starts`): "any" (default) draws p uniformly as above; "new_goal" only
 where a new goal appears (goal_field[p] != goal_field[p-1]), the moment a plan-mode episode starts
-from: the expert has walked to earlier goals for the context and a fresh far goal was just drawn.
+from: the expert has walked to earlier goals for the context and a fresh far goal was just drawn;
+"episode_end" only p = T - H, the plan being the episode's last H steps: where a plan-mode episode
+of a task that ends when the expert's run ends starts (Blind Color Matching: the context is the
+expert run up to T - H, the plan the steps that place the last cube).
 
 Plans that reach their goal (option `plan_reaches_goal`, with `stop_at_goal` and "new_goal" starts):
 only the windows whose expert reaches the goal within the plan (by step H - 1), so that the plan's
@@ -52,7 +55,7 @@ from pomdp_plan_bench.data.windows import WindowBatch
 from pomdp_plan_bench.errors import DataSourceError, InvalidDataArgument, PomdpBenchError
 
 GOALS: tuple[str, ...] = ("hindsight", "dataset", "none")
-PLAN_STARTS: tuple[str, ...] = ("any", "new_goal")
+PLAN_STARTS: tuple[str, ...] = ("any", "new_goal", "episode_end")
 
 
 @dataclass(frozen=True)
@@ -214,8 +217,12 @@ class WindowSampler:
         # Episode e has max(0, T_e - H - min_context + 1) plan starts p in [min_context, T_e - H].
         self.counts = np.maximum(arrays.lengths - plan_horizon - min_context + 1, 0)  # (E,)
         self.cum = np.concatenate([[0], np.cumsum(self.counts)]).astype(np.int64)  # (E+1,)
-        # plan_starts="new_goal": the valid (episode, p) pairs, listed once
-        self._starts = self._new_goal_starts() if plan_starts == "new_goal" else None
+        # "new_goal" / "episode_end": the valid (episode, p) pairs, listed once ("any" draws from cum)
+        self._starts: tuple[np.ndarray, np.ndarray] | None = None
+        if plan_starts == "new_goal":
+            self._starts = self._new_goal_starts()
+        elif plan_starts == "episode_end":
+            self._starts = self._episode_end_starts()
         if self.num_windows == 0:
             raise InvalidDataArgument(
                 f"no episode is long enough for plan_horizon={plan_horizon} with min_context={min_context} "
@@ -241,6 +248,12 @@ class WindowSampler:
             same = np.append(episode[1:] == episode[:-1], False)
             ok &= same & (np.append(np.diff(flat), self.H) <= self.H - 1)
         return episode[ok].astype(np.int64), p[ok].astype(np.int64)
+
+    def _episode_end_starts(self) -> tuple[np.ndarray, np.ndarray]:
+        """(episode, T - H) of every episode long enough for a plan of H after min_context steps."""
+        p = self.arrays.lengths.astype(np.int64) - self.H
+        episode = np.nonzero(p >= self.min_context)[0]
+        return episode.astype(np.int64), p[episode]
 
     @classmethod
     def from_dataset(

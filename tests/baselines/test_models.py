@@ -576,3 +576,79 @@ def test_belief_tokens_hand_the_planner_the_belief_read_at_every_offset_nearby()
     assert plan.obs.shape == (3, H, D)
     with pytest.raises(InvalidModelConfig, match="belief_token_radius"):
         POMDiffuser(pomdiffuser_config(memory, belief_token_radius=2))
+
+
+def blind_plan_batch(repeat: int = 16) -> TorchBatch:
+    """SMNIST in miniature: the plan's observations are the same in both windows (they show nothing
+    of what the agent emits); the actions (+1 or -1 at every step) are set by a cue 6 steps back."""
+    ctx = torch.zeros(2, L, D)
+    ctx[0, 0, 0], ctx[1, 0, 0] = 1.0, -1.0
+    plan = (torch.arange(H).float()[:, None] * 0.25).expand(H, D)[None].expand(2, H, D)  # the step count only
+    acts = torch.tensor([1.0, -1.0])[:, None, None].expand(2, H, 2)
+    rep = lambda x: x.repeat(repeat, *([1] * (x.dim() - 1)))
+    return TorchBatch(
+        rep(ctx),
+        rep(torch.zeros(2, L, 2)),
+        rep(plan.contiguous()),
+        rep(acts.contiguous()),
+        rep(torch.zeros(2, 0)),
+        rep(torch.ones(2, L, dtype=torch.bool)),
+    )
+
+
+def plan_actions_config(**kw) -> POMDiffuserConfig:
+    return dataclasses.replace(
+        pomdiffuser_config(OVERFIT_MEMORIES["transformer"], discrete=False, **kw),
+        goal_dim=0,
+        diffusion=DiffusionConfig(num_steps=20, clip_sample=2.0, objective="x0"),
+    )
+
+
+def test_planned_actions_carry_what_the_plan_observations_do_not():
+    batch = blind_plan_batch(16)
+    eight = batch[:8]
+    results = {}
+    for plan_actions in (False, True):
+        torch.manual_seed(0)
+        cfg = plan_actions_config(plan_actions=plan_actions)
+        model = POMDiffuser(dataclasses.replace(cfg, inverse_dynamics=None if plan_actions else SMALL_ID))
+        if plan_actions:
+            model.set_action_stats(batch.plan_actions.reshape(-1, 2))
+        train(model, batch, 300, lr=1e-2)
+        model.eval()
+        plan = model.plan_batch(eight, steps=10, generator=torch.Generator().manual_seed(0))
+        assert plan.actions.shape == (8, H, 2)
+        results[plan_actions] = (plan.actions - eight.plan_actions).abs().mean().item()
+    # inverse dynamics sees two identical observation plans, so it can only answer the mean action (0)
+    assert results[False] > 0.5, results
+    assert results[True] < 0.1, results
+
+
+def test_planned_actions_are_standardized_kept_in_range_and_round_trip(tmp_path):
+    torch.manual_seed(0)
+    model = POMDiffuser(dataclasses.replace(plan_actions_config(plan_actions=True), inverse_dynamics=None))
+    batch = blind_plan_batch(2)
+    model.set_action_stats(batch.plan_actions.reshape(-1, 2) * 3 + 5)  # actions in [2, 8]
+    model.eval()
+    plan = model.plan_batch(batch[:4], steps=5, generator=torch.Generator().manual_seed(0))
+    assert bool(((plan.actions >= 2 - 1e-5) & (plan.actions <= 8 + 1e-5)).all())  # the training range
+    torch.testing.assert_close(plan.obs[:, 0], batch.plan_obs[:4, 0])  # the current observation is inpainted
+    save_checkpoint(model, tmp_path / "m.pt")
+    again = load_checkpoint(tmp_path / "m.pt")
+    torch.testing.assert_close(again.action_mean, model.action_mean)
+    replay = again.plan_batch(batch[:4], steps=5, generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(replay.actions, plan.actions)
+
+
+@pytest.mark.parametrize(
+    "change, words",
+    [
+        ({"action": ActionSpec(True, 4)}, "needs Box actions"),
+        ({"inverse_dynamics": SMALL_ID}, "set use_inverse_dynamics = false"),
+        ({"autoencoder": AutoencoderConfig(hidden=16, latent_dim=4, num_down=1)}, "observation-space plan"),
+    ],
+)
+def test_plan_actions_refuses_what_it_cannot_plan(change, words):
+    cfg = dataclasses.replace(plan_actions_config(plan_actions=True), inverse_dynamics=None)
+    with pytest.raises(InvalidModelConfig, match=words):
+        POMDiffuser(dataclasses.replace(cfg, **change))

@@ -173,6 +173,21 @@ def test_new_goal_plan_starts():
     assert {(0, 0), (1, 0)} <= set(zip(*(x.tolist() for x in starts)))
 
 
+def test_episode_end_plan_starts_take_each_episodes_last_plan(arrays):
+    sampler = WindowSampler(arrays, 10, 4, seed=0, plan_starts="episode_end")
+    lengths = arrays.lengths.tolist()
+    assert sampler.num_windows == sum(t - 4 >= 1 for t in lengths)
+    episode, p = sampler.window_starts(400)
+    assert set(zip(episode.tolist(), p.tolist())) == {(e, t - 4) for e, t in enumerate(lengths) if t - 4 >= 1}
+    batch = sampler.gather(episode, p)
+    last = arrays.act_offsets[episode + 1] - 1  # the flat index of each episode's last action
+    np.testing.assert_array_equal(batch.plan_actions[:, -1], arrays.actions[last])
+    # an episode shorter than min_context + H has no window (every episode here has 40 steps)
+    assert WindowSampler(arrays, 40, 4, min_context=36, plan_starts="episode_end").num_windows == 10
+    with pytest.raises(InvalidDataArgument, match="no episode is long enough"):
+        WindowSampler(arrays, 40, 4, min_context=37, plan_starts="episode_end")
+
+
 def test_plan_reaches_goal_keeps_the_plans_that_end_on_their_goal():
     arrays = goal_arrays()
     kw = dict(goal="dataset", stop_at_goal=True, plan_starts="new_goal")

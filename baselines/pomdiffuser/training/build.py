@@ -90,6 +90,7 @@ def build_model(
                 belief_loss_weight=extra.belief_loss_weight,
                 belief_queries=extra.belief_queries,
                 belief_token_radius=extra.belief_token_radius,
+                plan_actions=extra.plan_actions,
             )
             return POMDiffuser(config) if cfg.kind == "pomdiffuser" else NullDiffuser(config)
         common = dict(
@@ -117,3 +118,4 @@ class _Extra:
     belief_loss_weight: float = 0.0  # the auxiliary belief loss (pomdiffuser/belief_readout.py); needs odometry
     belief_queries: int = 16
     belief_token_radius: int = 0  # > 0: the readout's features at offsets within it are planner tokens
+    plan_actions: bool = False  # diffuse the (Box) actions with the observations and play them (SMNIST)

@@ -43,7 +43,7 @@ from pomdp_plan_bench.fileio import read_toml
 
 MODEL_KINDS: tuple[str, ...] = ("pomdiffuser", "null", "homogeneous", "autoregressive")
 GOALS: tuple[str, ...] = ("dataset", "hindsight", "none")
-PLAN_STARTS: tuple[str, ...] = ("any", "new_goal")
+PLAN_STARTS: tuple[str, ...] = ("any", "new_goal", "episode_end")
 DEVICES: tuple[str, ...] = ("auto", "cpu", "cuda", "mps")
 PRECISIONS: tuple[str, ...] = ("auto", "fp32", "bf16")
 ARRAYS: tuple[str, ...] = ("auto", "memory", "mmap")
@@ -64,7 +64,8 @@ class DataConfig:
     # goal = "dataset": end each plan where the expert reaches its goal (later steps hold there), as a
     # plan-mode episode ends; without it the rest of the window follows the next, unseen, goal
     stop_at_goal: bool = False
-    # "any" step, or only "new_goal" steps where a fresh goal was just drawn: a plan-mode episode's start
+    # "any" step, or only "new_goal" steps where a fresh goal was just drawn (the maze's plan-mode
+    # start), or "episode_end": the plan is the episode's last H steps (Blind Color Matching's)
     plan_starts: str = "any"
     # only windows whose expert reaches the goal within the plan (needs stop_at_goal, "new_goal"
     # starts): then the last plan step is the goal observation, which `inpaint_goal` fixes

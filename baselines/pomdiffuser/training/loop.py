@@ -270,6 +270,8 @@ def model_for_data(model_cfg: ModelConfig, data_cfg: DataConfig, data: TrainingD
         torch.from_numpy(data.arrays.obs.min(0).astype(np.float32)),
         torch.from_numpy(data.arrays.obs.max(0).astype(np.float32)),
     )
+    if getattr(model.config, "plan_actions", False):
+        model.set_action_stats(torch.from_numpy(np.asarray(data.arrays.actions, np.float32)), min_std=data_cfg.min_std)
     return model
 
 
