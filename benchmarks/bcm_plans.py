@@ -20,6 +20,7 @@ import numpy as np
 
 import pomdp_plan_bench  # noqa: F401  (registers the envs)
 from pomdiffuser.agent import load
+from pomdp_plan_bench.scoring.episodes import episode_agent_seed
 
 JOINTS = 7  # observation[0:7]: joint positions (rad)
 
@@ -51,7 +52,7 @@ def play(env: gym.Env, actions: np.ndarray, seed: int) -> tuple[np.ndarray, int]
 def runs_of(env: gym.Env, agent, seed: int) -> JointRuns:
     """The expert's, the planned and the executed joint trajectories of test episode `seed`."""
     obs, info = env.reset(seed=seed)
-    agent.reset(seed)
+    agent.reset(episode_agent_seed(0, seed))  # as `pomdp-bench score --seed 0` seeds it
     plan = agent.plan(info["context"], obs, None)
     start = len(info["context"].actions)
     expert_actions = env.unwrapped.expert_actions()[start:]

@@ -44,7 +44,7 @@ def train_minutes(run: Path) -> float | None:
     return round(total / 60, 1) if seconds else None
 
 
-def card(run: Path, score: dict, name: str, command: str, note: str, commit: str) -> dict:
+def card(run: Path, score: dict, name: str, command: str, note: str, commit: str, checked: int) -> dict:
     blob = torch.load(run / "model.pt", map_location="cpu", weights_only=True)
     replan = f" --replan-every {score['replan_every']}" if score.get("replan_every") else ""
     return {
@@ -67,7 +67,7 @@ def card(run: Path, score: dict, name: str, command: str, note: str, commit: str
         "metrics": score["metrics"],
         "seed": score["seed"],
         "replan_every": score.get("replan_every"),
-        "first_episodes": [{"seed": e["seed"], "metrics": e["metrics"]} for e in score["episodes"][:CHECKED_EPISODES]],
+        "first_episodes": [{"seed": e["seed"], "metrics": e["metrics"]} for e in score["episodes"][:checked]],
         "hardware": score.get("hardware"),
         "note": note,
     }
@@ -80,13 +80,20 @@ def main() -> None:
     ap.add_argument("--name", required=True)
     ap.add_argument("--command", required=True, help="the exact training command")
     ap.add_argument("--note", default="")
+    ap.add_argument(
+        "--checked-episodes",
+        type=int,
+        default=CHECKED_EPISODES,
+        help=f"how many first episodes the card keeps for the replay test (default {CHECKED_EPISODES}; "
+        "BlindColorMatching: 2, at seconds an episode)",
+    )
     ap.add_argument("--commit", help="the commit whose code trained the run (default: HEAD)")
     args = ap.parse_args()
     score = json.loads(args.score.read_text())
     if score.get("checkpoint_sha256") != file_sha256(args.run / "model.pt"):
         raise SystemExit(f"{args.score} scored another checkpoint than {args.run / 'model.pt'} (sha256 differs).")
     OUT.mkdir(parents=True, exist_ok=True)
-    info = card(args.run, score, args.name, args.command, args.note, args.commit or git_commit())
+    info = card(args.run, score, args.name, args.command, args.note, args.commit or git_commit(), args.checked_episodes)
     shutil.copyfile(args.run / "model.pt", OUT / f"{args.name}.pt")
     (OUT / f"{args.name}.json").write_text(json.dumps(info, indent=2) + "\n")
     print(f"wrote {OUT / args.name}.pt ({(OUT / f'{args.name}.pt').stat().st_size / 1e6:.2f} MB) and its card")

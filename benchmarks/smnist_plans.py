@@ -19,6 +19,7 @@ import numpy as np
 
 import pomdp_plan_bench  # noqa: F401  (registers the envs)
 from pomdiffuser.agent import load
+from pomdp_plan_bench.scoring.episodes import episode_agent_seed
 
 PANEL = 112
 GAP = 4
@@ -28,7 +29,7 @@ def play(env: gym.Env, agent, seed: int) -> np.ndarray:
     """Play one open-loop plan from episode `seed`; the env's final render."""
     obs, info = env.reset(seed=seed)
     if hasattr(agent, "reset"):
-        agent.reset(seed)
+        agent.reset(episode_agent_seed(0, seed))  # as `pomdp-bench score --seed 0` seeds it
     plan = agent.plan(info["context"], obs, None)
     for action in plan.actions:
         obs, _, terminated, truncated, _ = env.step(action)

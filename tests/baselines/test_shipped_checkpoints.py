@@ -14,6 +14,9 @@ from pomdp_plan_bench.scoring.tasks import task_for
 
 ROOT = Path(__file__).resolve().parents[2]
 CARDS = sorted((ROOT / "baselines" / "checkpoints").glob("*.json"))
+# The episodes a card's row averages: 500 (the results page's protocol: each of 100 test maps or
+# pairs five times); BlindColorMatching has 32 test configurations, each five times.
+ROW_EPISODES = {"BlindColorMatching-v0": 160}
 
 
 def test_checkpoints_are_shipped():
@@ -54,4 +57,7 @@ def test_a_shipped_checkpoint_reproduces_its_first_episodes(card_path):
             assert got.metrics["maze_mse"] == pytest.approx(old_mse, abs=1e-9) or got.metrics[
                 "maze_mse"
             ] == pytest.approx((old_mse * s + (horizon - s)) / horizon, abs=1e-9), f"episode {got.seed}"
-    assert card["metrics"] and all(m["n"] >= 500 for m in card["metrics"].values()), "a card's row has 500 episodes"
+    need = ROW_EPISODES.get(card["env_id"], 500)
+    assert card["metrics"] and all(m["n"] >= need for m in card["metrics"].values()), (
+        f"a card's row has {need} episodes"
+    )
