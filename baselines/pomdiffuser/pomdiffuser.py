@@ -111,6 +111,7 @@ class POMDiffuser(PlanningModel):
         # without memory the current observation is the only thing the planner sees besides the goal
         self.current_token = nn.Linear(config.obs_dim, e) if self.memory is None else None
         self.goal_token = nn.Linear(config.goal_dim, e) if config.goal_dim > 0 else None
+        self.autoencoder: PlanAutoencoder | None
         if config.autoencoder is not None:
             self.autoencoder = PlanAutoencoder(config.obs_dim, config.autoencoder)
             self.plan_len = self.autoencoder.latent_length(config.horizon)
@@ -206,6 +207,7 @@ class POMDiffuser(PlanningModel):
     ) -> MemoryTokens:
         """Memory tokens of a context window plus the current observation (goal not yet added)."""
         if self.memory is None:
+            assert self.current_token is not None  # built exactly when there is no memory
             tok = self.current_token(self.normalize(current_obs))[:, None]
             return MemoryTokens(tok, torch.ones(tok.shape[:2], dtype=torch.bool, device=tok.device))
         m = memory_inputs(self.normalize(context_obs), context_actions, mask, self.normalize(current_obs))
@@ -216,17 +218,26 @@ class POMDiffuser(PlanningModel):
     ) -> tuple[MemoryTokens, Any]:
         """Recurrent memory: tokens and state after the context, to continue with `belief_step`."""
         m = memory_inputs(self.normalize(context_obs), context_actions, mask, self.normalize(current_obs))
-        return self.memory.prefill(m.obs, m.prev_actions, m.mask)
+        return self._recurrent_memory().prefill(m.obs, m.prev_actions, m.mask)
 
     def belief_step(
         self, obs_t: torch.Tensor, prev_action: torch.Tensor | None, state: Any
     ) -> tuple[MemoryTokens, Any]:
         """Recurrent memory: the O(1) belief update with a new (raw) observation and the action before it."""
-        return self.memory.step(self.normalize(obs_t), prev_action, state)
+        return self._recurrent_memory().step(self.normalize(obs_t), prev_action, state)
+
+    def _recurrent_memory(self) -> Memory:
+        """The memory to prefill and step (its own `prefill` refuses a non-recurrent one)."""
+        if self.memory is None:
+            raise InvalidModelConfig(
+                "this model has no memory (the null Diffuser): there is no belief state to step; call plan()."
+            )
+        return self.memory
 
     def with_goal(self, tokens: MemoryTokens, goal: torch.Tensor | None) -> MemoryTokens:
         """The planner's conditioning: the memory tokens, the offset tokens read from them (if any), the goal token."""
-        if self.config.belief_token_radius:
+        # belief_token_radius > 0 needs the belief loss, so the readout exists (checked in __init__)
+        if self.belief_readout is not None and self.config.belief_token_radius:
             offsets = self.belief_offsets.expand(tokens.tokens.shape[0], -1, -1)
             tokens = tokens.append(self.belief_readout.features(tokens, offsets))
         if self.goal_token is None:
@@ -244,7 +255,7 @@ class POMDiffuser(PlanningModel):
         x = self.normalize(plan_obs)
         if self.config.static_columns:
             x = x[..., self.plan_columns]
-        if self.latent:
+        if self.autoencoder is not None:
             with torch.no_grad():
                 x = self.autoencoder.encode(x) * self.latent_scale
         if plan_actions is not None:
@@ -261,7 +272,7 @@ class POMDiffuser(PlanningModel):
 
     def from_plan_space(self, x: torch.Tensor, current_obs: torch.Tensor | None = None) -> torch.Tensor:
         """What is diffused -> raw observations (B, H, D); static columns come from `current_obs` (B, D)."""
-        if self.latent:
+        if self.autoencoder is not None:
             x = self.autoencoder.decode(x / self.latent_scale)
         if self.config.static_columns:
             if current_obs is None:
@@ -276,13 +287,21 @@ class POMDiffuser(PlanningModel):
     @torch.no_grad()
     def fit_latent_scale(self, plan_obs: torch.Tensor) -> float:
         """Set the latent scale to 1 / std of the latents of `plan_obs`, so they diffuse at unit variance."""
-        z = self.autoencoder.encode(self.normalize(plan_obs))
+        z = self._latent_autoencoder().encode(self.normalize(plan_obs))
         self.latent_scale.fill_(1.0 / float(z.std().clamp_min(1e-6)))
         return float(self.latent_scale)
 
     def autoencoder_loss(self, batch: TorchBatch) -> torch.Tensor:
         """Stage 1 of latent planning: reconstruction loss of the plan autoencoder."""
-        return self.autoencoder.loss(self.normalize(batch.plan_obs))
+        return self._latent_autoencoder().loss(self.normalize(batch.plan_obs))
+
+    def _latent_autoencoder(self) -> PlanAutoencoder:
+        """The plan autoencoder of latent planning, refused for an observation-space model."""
+        if self.autoencoder is None:
+            raise InvalidModelConfig(
+                "this model plans in observation space: it has no plan autoencoder (its config's autoencoder is None)."
+            )
+        return self.autoencoder
 
     def _plan_range(self) -> tuple[torch.Tensor, torch.Tensor] | None:
         """The training observations' (and planned actions') range in plan space (normalized, planned
@@ -346,6 +365,7 @@ class POMDiffuser(PlanningModel):
         }
         terms.update(self.inverse_dynamics_terms(batch))
         if self.belief_readout is not None:
+            assert self.memory is not None  # the readout needs a memory with odometry (checked in __init__)
             m = memory_inputs(
                 self.normalize(batch.context_obs), batch.context_actions, batch.mask, self.normalize(current)
             )

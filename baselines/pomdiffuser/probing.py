@@ -209,7 +209,9 @@ def _test_pairs(env_id: str, layout: ObsLayout, context_length: int, maps: int, 
             a = np.zeros(context_length, np.int64)
             m = np.zeros(context_length, bool)
             o[pad:], a[pad:], m[pad:] = flat, acts, True
-            obs_l.append(o), act_l.append(a), mask_l.append(m)
+            obs_l.append(o)
+            act_l.append(a)
+            mask_l.append(m)
             cur_l.append(layout.flatten({k: np.asarray(v)[None] for k, v in obs.items()})[0])
             walls.append(split_map("test", size, map_index_for_seed("test", i)).walls.reshape(-1))
     finally:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from pomdiffuser.training.config import ExperimentConfig, parse_config
 
@@ -73,7 +74,7 @@ steps = 10
 """
 
 # --tiny: the same pipeline in seconds (a smoke test, not a result).
-TINY_OVERRIDES = {
+TINY_OVERRIDES: dict[str, dict[str, Any]] = {
     "data": {"context_length": 16, "horizon": 8},
     "model": {
         "memory_args": {"d_model": 16, "num_layers": 1, "d_state": 4},
@@ -106,7 +107,7 @@ def quickstart_config(
     cfg = parse_config(QUICKSTART_TOML, "the quickstart config")
     if tiny:
         cfg = cfg.with_overrides(**TINY_OVERRIDES)
-    train = {"out_dir": str(Path(out) / "train")}
+    train: dict[str, object] = {"out_dir": str(Path(out) / "train")}
     if minutes is not None:
         train["max_minutes"] = float(minutes)
     if steps is not None:

@@ -8,8 +8,8 @@ sampler's own, which a training run can checkpoint and resume exactly (`state` /
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from typing import Any
+from collections.abc import Iterator, Mapping
+from typing import Any, TypedDict
 
 import numpy as np
 from torch.utils.data import DataLoader, IterableDataset, get_worker_info
@@ -17,6 +17,18 @@ from torch.utils.data import DataLoader, IterableDataset, get_worker_info
 from pomdiffuser.batch import TorchBatch, to_torch
 from pomdp_plan_bench.data.sampler import EpisodeArrays, WindowSampler
 from pomdp_plan_bench.data.windows import WindowBatch
+
+
+class _WindowSettings(TypedDict):
+    """The WindowSampler arguments every sampler of one dataset shares (all but the seed)."""
+
+    context_length: int
+    plan_horizon: int
+    goal: str
+    min_context: int
+    stop_at_goal: bool
+    plan_starts: str
+    plan_reaches_goal: bool
 
 
 class WindowDataset(IterableDataset):
@@ -37,7 +49,7 @@ class WindowDataset(IterableDataset):
     ) -> None:
         super().__init__()
         self.arrays, self.batch_size, self.seed = arrays, batch_size, seed
-        self.kwargs = dict(
+        self.kwargs = _WindowSettings(
             context_length=context_length,
             plan_horizon=plan_horizon,
             goal=goal,
@@ -58,11 +70,11 @@ class WindowDataset(IterableDataset):
         while True:
             yield sampler.sample(self.batch_size)
 
-    def state(self) -> dict[str, Any]:
+    def state(self) -> Mapping[str, Any]:
         """The in-process sampler's RNG state (for checkpoints)."""
         return self.sampler.rng.bit_generator.state
 
-    def set_state(self, state: dict[str, Any]) -> None:
+    def set_state(self, state: Mapping[str, Any]) -> None:
         self.sampler.rng.bit_generator.state = state
 
 

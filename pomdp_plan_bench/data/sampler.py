@@ -177,7 +177,7 @@ class WindowSampler:
         arrays: EpisodeArrays,
         context_length: int,
         plan_horizon: int,
-        seed: int | None = None,
+        seed: int | np.random.SeedSequence | None = None,
         min_context: int = 1,
         goal: str = "hindsight",
         stop_at_goal: bool = False,

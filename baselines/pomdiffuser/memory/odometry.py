@@ -8,6 +8,8 @@ counts where its action is valid (not the first step, not padding), so left padd
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import torch
 
 from pomdiffuser.layers import ActionSpec, sinusoidal_embedding
@@ -16,9 +18,9 @@ from pomdp_plan_bench.errors import InvalidModelConfig
 Rows = tuple[tuple[float, ...], ...]
 
 
-def odometry_rows(rows: object) -> Rows:
+def odometry_rows(rows: Iterable[Iterable[float]]) -> Rows:
     """The config value as a tuple of float rows of one length (a config's `__post_init__` calls it)."""
-    out = tuple(tuple(float(v) for v in row) for row in rows)  # type: ignore[union-attr]
+    out = tuple(tuple(float(v) for v in row) for row in rows)
     if len({len(row) for row in out}) > 1:
         raise InvalidModelConfig(f"odometry rows must all have the same length, got {out}.")
     return out

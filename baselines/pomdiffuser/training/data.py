@@ -39,6 +39,13 @@ CACHE_ENV = "POMDP_BENCH_CACHE"
 CACHE_VERSION = 1
 
 
+def _shape(space: gym.Space) -> tuple[int, ...]:
+    """The shape of one observation (sub)space; a flat layout needs a fixed one (not a Text or Graph space)."""
+    if space.shape is None:
+        raise InvalidTrainConfig(f"the observation space {space} has no fixed shape, which a flat observation needs.")
+    return tuple(space.shape)
+
+
 @dataclass(frozen=True)
 class ObsLayout:
     """How a (Dict) observation is flattened into the model's D-vector, and where the goal comes from.
@@ -48,17 +55,15 @@ class ObsLayout:
     vector a planner is conditioned on (the goal key for "dataset", every other key for "hindsight").
     """
 
-    keys: tuple  # tuple[str | None, ...]
-    shapes: tuple  # tuple[tuple[int, ...], ...]
+    keys: tuple[str | None, ...]
+    shapes: tuple[tuple[int, ...], ...]
     goal: str
 
     @classmethod
     def of(cls, space: gym.Space, goal: str) -> ObsLayout:
         keys = tuple(obs_keys(space))
-        if isinstance(space, gym.spaces.Dict):
-            shapes = tuple(tuple(space.spaces[k].shape) for k in keys)
-        else:
-            shapes = (tuple(space.shape),)
+        parts = [space.spaces[k] for k in keys if k is not None] if isinstance(space, gym.spaces.Dict) else [space]
+        shapes = tuple(_shape(part) for part in parts)
         if goal == "dataset" and GOAL_KEY not in keys:
             raise InvalidTrainConfig(
                 f"[data] goal = 'dataset' but the observations have no {GOAL_KEY!r} key (keys: {list(keys)}); "
