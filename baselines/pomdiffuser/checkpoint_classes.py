@@ -1,54 +1,49 @@
-"""The classes a checkpoint names by class name, in explicit tables: its model and its config blob's configs.
+"""The classes a checkpoint names by class name, read from explicit tables: its model and its config blob's configs.
 
 `load_checkpoint` reads these tables, so loading depends on no module having been imported for its
-side effect. The memories' and planners' config classes come from `pomdiffuser.components`, so a
-registered memory's checkpoint loads once its registration has run.
+side effect. The model classes and the models' config classes come from the model kinds
+(`pomdiffuser.training.build.MODEL_KINDS`), the memories' and planners' config classes from
+`pomdiffuser.components`, so a registered kind's or memory's checkpoint loads once its registration
+has run.
 """
 
 from __future__ import annotations
 
 from pomdiffuser.autoencoder import AutoencoderConfig
-from pomdiffuser.autoregressive import AutoregressiveConfig, AutoregressiveTransformer
 from pomdiffuser.components import MEMORIES, PLANNERS
 from pomdiffuser.diffusion import DiffusionConfig
-from pomdiffuser.homogeneous import HomogeneousDiffuser, HomogeneousDiffuserConfig
 from pomdiffuser.inverse_dynamics import InverseDynamicsConfig
 from pomdiffuser.layers import ActionSpec
 from pomdiffuser.model_base import PlanningModel
-from pomdiffuser.null_diffuser import NullDiffuser
-from pomdiffuser.pomdiffuser import POMDiffuser, POMDiffuserConfig
+from pomdiffuser.training.build import MODEL_KINDS
 from pomdp_plan_bench.errors import InvalidModelConfig
 
-MODEL_CLASSES: dict[str, type[PlanningModel]] = {
-    cls.__name__: cls for cls in (POMDiffuser, NullDiffuser, HomogeneousDiffuser, AutoregressiveTransformer)
-}
+# the configs of the parts every model may have; the models' own are in MODEL_KINDS, memories' and planners' in theirs
+PART_CONFIGS: tuple[type, ...] = (ActionSpec, AutoencoderConfig, DiffusionConfig, InverseDynamicsConfig)
 
-# the configs of the models and of the parts every model may have; memories and planners are in their tables
-MODEL_CONFIGS: tuple[type, ...] = (
-    ActionSpec,
-    AutoencoderConfig,
-    AutoregressiveConfig,
-    DiffusionConfig,
-    HomogeneousDiffuserConfig,
-    InverseDynamicsConfig,
-    POMDiffuserConfig,
-)
+
+def model_classes() -> dict[str, type[PlanningModel]]:
+    """The model class of every kind, by class name (registered kinds' included)."""
+    return {kind.model.__name__: kind.model for kind in MODEL_KINDS.values()}
 
 
 def model_class(name: str) -> type[PlanningModel]:
     """The model class a checkpoint's "class" entry names."""
-    if name not in MODEL_CLASSES:
+    classes = model_classes()
+    if name not in classes:
         raise InvalidModelConfig(
-            f"the checkpoint's model class {name!r} is unknown; expected one of {sorted(MODEL_CLASSES)} "
-            "(pomdiffuser.checkpoint_classes.MODEL_CLASSES)."
+            f"the checkpoint's model class {name!r} is unknown; expected one of {sorted(classes)} "
+            "(the model classes of pomdiffuser.training.build.MODEL_KINDS, or a kind registered with "
+            "register_model_kind)."
         )
-    return MODEL_CLASSES[name]
+    return classes[name]
 
 
 def config_classes() -> dict[str, type]:
     """Every config class a checkpoint's config blob may name, by class name (registered components' included)."""
     out: dict[str, type] = {}
-    for cls in (*MODEL_CONFIGS, *MEMORIES.config_classes(), *PLANNERS.config_classes()):
+    kinds = tuple(kind.config for kind in MODEL_KINDS.values())
+    for cls in (*PART_CONFIGS, *kinds, *MEMORIES.config_classes(), *PLANNERS.config_classes()):
         held = out.setdefault(cls.__name__, cls)
         if held is not cls:
             raise InvalidModelConfig(

@@ -36,8 +36,9 @@ def config_from_dict(d: Any, classes: Mapping[str, type] | None = None) -> Any:
         kind = d["__kind__"]
         if kind not in classes:
             raise InvalidModelConfig(
-                f"config kind {kind!r} is unknown; known kinds: {sorted(classes)}. A memory's or planner's "
-                "config is known once its register_memory / register_planner call has run: import its module first."
+                f"config kind {kind!r} is unknown; known kinds: {sorted(classes)}. A registered memory's, planner's or "
+                "model kind's config is known once its register_memory / register_planner / register_model_kind call "
+                "has run: import its module first."
             )
         cls = classes[kind]
         names = {f.name for f in dataclasses.fields(cls)}

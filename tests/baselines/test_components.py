@@ -1,7 +1,8 @@
-"""The memory and planner tables: a memory or planner of one's own is one module plus one registration call."""
+"""The memory, planner and model-kind tables: one of one's own is one module plus one registration call."""
 
 from __future__ import annotations
 
+import ast
 import math
 import sys
 from dataclasses import dataclass
@@ -28,11 +29,20 @@ from pomdiffuser import (
     register_planner,
 )
 from pomdiffuser.batch import prev_action_valid
-from pomdiffuser.checkpoint_classes import MODEL_CLASSES, config_classes
+from pomdiffuser.checkpoint_classes import config_classes, model_classes
+from pomdiffuser.inverse_dynamics import InverseDynamicsConfig
 from pomdiffuser.layers import ObsActionEmbedding, masked_mean
 from pomdiffuser.memory.base import Memory, MemoryTokens
-from pomdiffuser.model_base import PlanningModel
-from pomdiffuser.training import build_model, parse_config, train
+from pomdiffuser.model_base import PlanningModel, SampledPlan
+from pomdiffuser.training import (
+    MODEL_KINDS,
+    BuildInputs,
+    ModelConfig,
+    build_model,
+    parse_config,
+    register_model_kind,
+    train,
+)
 from pomdp_plan_bench.errors import InvalidModelConfig, InvalidTrainConfig
 
 MINIMAL_TOML = 'name = "x"\n[data]\ndataset = "memorymaze2d-9x9-mini"\ncontext_length = 4\nhorizon = 4\n'
@@ -75,6 +85,54 @@ class ToyPlanner(nn.Module):
     def forward(self, x: torch.Tensor, k: torch.Tensor, tokens: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         h = masked_mean(tokens, mask)[:, None].expand(-1, x.shape[1], -1)
         return self.out(torch.cat([x, h], dim=-1))
+
+
+@dataclass(frozen=True)
+class ToyModelConfig:
+    obs_dim: int
+    action: ActionSpec
+    horizon: int
+    goal_dim: int = 0
+    inverse_dynamics: InverseDynamicsConfig | None = None
+    inverse_dynamics_weight: float = 1.0
+
+
+class ToyModel(PlanningModel):
+    """Every plan step is one linear map of the current observation: a model kind with no diffusion at all."""
+
+    def __init__(self, config: ToyModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        self._init_common(config.obs_dim, config.action, config.inverse_dynamics, config.goal_dim)
+        self.next_obs = nn.Linear(config.obs_dim, config.obs_dim)
+
+    def loss_terms(self, batch: TorchBatch, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+        guess = self.next_obs(self.normalize(batch.plan_obs[:, :1]))  # (B, 1, D), broadcast over the plan
+        return {"mse": ((guess - self.normalize(batch.plan_obs)) ** 2).mean(), **self.inverse_dynamics_terms(batch)}
+
+    def plan(self, context_obs, context_actions, mask, current_obs, goal=None, **sampling) -> SampledPlan:
+        x = self.next_obs(self.normalize(current_obs))[:, None].expand(-1, self.config.horizon, -1)
+        obs = self.unnormalize(x)
+        return SampledPlan(obs=obs, actions=self.actions_for(obs))
+
+
+def build_toy_model(cfg: ModelConfig, inputs: BuildInputs) -> PlanningModel:
+    return ToyModel(
+        ToyModelConfig(
+            inputs.obs_dim,
+            inputs.action,
+            inputs.horizon,
+            inputs.goal_dim,
+            inputs.inverse_dynamics,
+            cfg.inverse_dynamics_weight,
+        )
+    )
+
+
+@pytest.fixture
+def toy_kind():
+    yield register_model_kind("toy", ToyModelConfig, ToyModel, build_toy_model)
+    MODEL_KINDS.unregister("toy")
 
 
 @pytest.fixture
@@ -175,5 +233,61 @@ def test_every_model_class_of_the_package_is_in_the_checkpoint_table():
         return {s for c in cls.__subclasses__() for s in {c, *subclasses(c)}}
 
     ours = {c for c in subclasses(PlanningModel) if c.__module__.startswith("pomdiffuser.")}
-    assert ours == set(MODEL_CLASSES.values()), "add the new model class to checkpoint_classes.MODEL_CLASSES"
+    assert ours == set(model_classes().values()), "add a row for the new model to training.build.MODEL_KINDS"
     assert POMDiffuserConfig in config_classes().values()
+
+
+def _listed_kinds() -> tuple[str, ...]:
+    """The kinds the `[model] kind` error lists as allowed."""
+    with pytest.raises(InvalidTrainConfig) as e:
+        parse_config(MINIMAL_TOML + '[model]\nkind = "nope"\n')
+    listed = str(e.value).partition("expected one of ")[2].rstrip(".")
+    return ast.literal_eval(listed)
+
+
+def test_the_kind_table_and_the_config_validation_agree(toy_kind):
+    assert _listed_kinds() == tuple(MODEL_KINDS) == ("pomdiffuser", "null", "homogeneous", "autoregressive", "toy")
+    for name, kind in MODEL_KINDS.items():
+        cfg = parse_config(MINIMAL_TOML + f'[model]\nkind = "{name}"\n')
+        model = build_model(cfg.model, obs_dim=3, action=ActionSpec(True, 4), goal_dim=0, horizon=4)
+        assert type(model) is kind.model and isinstance(model.config, kind.config), name
+    MODEL_KINDS.unregister("toy")
+    assert _listed_kinds() == tuple(MODEL_KINDS) == ("pomdiffuser", "null", "homogeneous", "autoregressive")
+
+
+def test_a_registered_model_kind_builds_trains_and_loads(tmp_path, minari_session_root, toy_kind):
+    cfg = tiny_config(tmp_path / "toy-kind", steps=1, kind="toy")
+    model = build_model(cfg.model, obs_dim=3, action=ActionSpec(True, 4), goal_dim=0, horizon=4)
+    assert isinstance(model, ToyModel) and model.config.horizon == 4
+    result = train(cfg, progress=False)
+    assert result.step == 1 and math.isfinite(result.loss)
+    loaded = load_checkpoint(result.checkpoint)
+    assert isinstance(loaded, ToyModel) and loaded.config.horizon == cfg.data.horizon
+    assert config_classes()["ToyModelConfig"] is ToyModelConfig
+
+
+def test_a_registered_kind_takes_only_the_options_it_declares(toy_kind):
+    with pytest.raises(InvalidTrainConfig, match=r"latent planning needs kind 'pomdiffuser' or 'null', not 'toy'"):
+        parse_config(MINIMAL_TOML + '[model]\nkind = "toy"\nautoencoder_steps = 1\n[model.autoencoder]\n')
+    latent = register_model_kind("toy-latent", ToyModelConfig, ToyModel, build_toy_model, latent_planning=True)
+    try:
+        text = MINIMAL_TOML + '[model]\nkind = "toy-latent"\nautoencoder_steps = 1\n[model.autoencoder]\n'
+        assert parse_config(text).model.kind == "toy-latent"
+        with pytest.raises(InvalidTrainConfig, match=r"'pomdiffuser' or 'null' or 'toy-latent', not 'homogeneous'"):
+            parse_config(MINIMAL_TOML + '[model]\nkind = "homogeneous"\nautoencoder_steps = 1\n[model.autoencoder]\n')
+    finally:
+        MODEL_KINDS.unregister(latent.name)
+
+
+def test_a_taken_kind_name_or_model_class_name_is_refused(toy_kind):
+    assert register_model_kind("toy", ToyModelConfig, ToyModel, build_toy_model) == toy_kind
+    with pytest.raises(InvalidModelConfig, match="'null' is taken by NullDiffuser"):
+        register_model_kind("null", ToyModelConfig, ToyModel, build_toy_model)
+    clash = type("ToyModel", (ToyModel,), {})
+    with pytest.raises(InvalidModelConfig, match="already has a model class named ToyModel"):
+        register_model_kind("toy2", ToyModelConfig, clash, build_toy_model)
+    with pytest.raises(InvalidModelConfig, match="needs a dataclass"):
+        register_model_kind("toy3", dict, ToyModel, build_toy_model)
+    with pytest.raises(InvalidModelConfig, match="needs a PlanningModel subclass"):
+        register_model_kind("toy4", ToyModelConfig, nn.Linear, build_toy_model)
+    assert tuple(MODEL_KINDS) == ("pomdiffuser", "null", "homogeneous", "autoregressive", "toy")

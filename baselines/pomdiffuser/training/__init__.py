@@ -3,7 +3,7 @@
 pomdp-bench train baselines/configs/memorymaze2d-9x9-ssm-cpu.toml
 """
 
-from pomdiffuser.training.build import build_model
+from pomdiffuser.training.build import MODEL_KINDS, BuildInputs, ModelKind, build_model, register_model_kind
 from pomdiffuser.training.config import (
     DataConfig,
     ExperimentConfig,
@@ -28,10 +28,13 @@ from pomdiffuser.training.loop import (
 __all__ = [
     "LOG_FILE",
     "MODEL_FILE",
+    "MODEL_KINDS",
     "STATE_FILE",
+    "BuildInputs",
     "DataConfig",
     "ExperimentConfig",
     "ModelConfig",
+    "ModelKind",
     "ObsLayout",
     "PlanConfig",
     "TrainConfig",
@@ -43,6 +46,7 @@ __all__ = [
     "load_training_data",
     "lr_factor",
     "parse_config",
+    "register_model_kind",
     "resolve_device",
     "train",
 ]

@@ -1,13 +1,23 @@
-"""ModelConfig (from a TOML file) + the dataset's dimensions -> a PlanningModel. Composition in one place."""
+"""ModelConfig (from a TOML file) + the dataset's dimensions -> a PlanningModel. Composition in one place.
+
+A `ModelKind` is the name a TOML config gives a model (`[model] kind = "null"`), the function that
+builds it, and its model and config classes. Everything else reads the table `MODEL_KINDS`: the
+`[model]` validation (`training/config.py`), `build_model` and checkpoint loading
+(`checkpoint_classes.py`: a checkpoint stores its model and config by class name). A kind of the
+suite is its builder function plus one row in `MODEL_KINDS` below; one of your own package is one
+call, `register_model_kind("foo", FooConfig, FooModel, build_foo)`, made before the config naming
+it is read.
+"""
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 from pomdiffuser.autoencoder import AutoencoderConfig
 from pomdiffuser.autoregressive import AutoregressiveConfig, AutoregressiveTransformer
-from pomdiffuser.components import MEMORIES, PLANNERS
+from pomdiffuser.components import MEMORIES, PLANNERS, MemoryConfig
 from pomdiffuser.diffusion import DiffusionConfig
 from pomdiffuser.homogeneous import HomogeneousDiffuser, HomogeneousDiffuserConfig
 from pomdiffuser.inverse_dynamics import InverseDynamicsConfig
@@ -15,8 +25,98 @@ from pomdiffuser.layers import ActionSpec
 from pomdiffuser.model_base import PlanningModel
 from pomdiffuser.null_diffuser import NullDiffuser
 from pomdiffuser.pomdiffuser import POMDiffuser, POMDiffuserConfig
-from pomdiffuser.training.config import ModelConfig
 from pomdp_plan_bench.errors import InvalidModelConfig, InvalidTrainConfig
+
+if TYPE_CHECKING:
+    # for the annotations only: training/config.py validates `[model] kind` against MODEL_KINDS,
+    # so it imports this module
+    from pomdiffuser.training.config import ModelConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class BuildInputs:
+    """What a kind's builder gets besides the `[model]` table: the data's sizes and the parts every kind shares."""
+
+    obs_dim: int  # D
+    action: ActionSpec
+    goal_dim: int  # G
+    horizon: int  # H, the current observation included
+    diffusion: DiffusionConfig  # [model.diffusion]
+    inverse_dynamics: InverseDynamicsConfig | None  # [model.inverse_dynamics]; None: use_inverse_dynamics = false
+    static_columns: tuple[int, ...]  # copied from the current observation, not planned (static_goal)
+    goal_columns: tuple[int, ...]  # inpainted with the goal at the plan's last step (inpaint_goal), else ()
+
+
+ModelBuilder: TypeAlias = "Callable[[ModelConfig, BuildInputs], PlanningModel]"
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelKind:
+    """One model kind: its TOML name, its config and model classes, its builder and the options it takes."""
+
+    name: str  # the value of `[model] kind`
+    config: type  # the model's config dataclass, which its checkpoint stores by class name
+    model: type[PlanningModel]  # what `build` returns, which its checkpoint names by class name
+    build: ModelBuilder
+    latent_planning: bool = False  # takes [model.autoencoder]
+    goal_inpainting: bool = False  # takes `inpaint_goal` (without an autoencoder)
+
+
+class ModelKindTable(Mapping[str, ModelKind]):
+    """The model kinds by TOML name, in the order they were declared."""
+
+    def __init__(self, kinds: Iterable[ModelKind]) -> None:
+        self._by_name: dict[str, ModelKind] = {}
+        for kind in kinds:
+            self.register(kind)
+
+    def __getitem__(self, name: str) -> ModelKind:
+        return self._by_name[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._by_name)
+
+    def __len__(self) -> int:
+        return len(self._by_name)
+
+    def register(self, kind: ModelKind) -> ModelKind:
+        """Add a kind; a name or model class name that another kind already has is refused."""
+        if not (isinstance(kind.config, type) and dataclasses.is_dataclass(kind.config)):
+            raise InvalidModelConfig(
+                f"the model kind {kind.name!r} needs a dataclass as its config, got {kind.config!r}."
+            )
+        if not (isinstance(kind.model, type) and issubclass(kind.model, PlanningModel)):
+            raise InvalidModelConfig(
+                f"the model kind {kind.name!r} needs a PlanningModel subclass, got {kind.model!r}."
+            )
+        held = self._by_name.get(kind.name)
+        if held is not None and held != kind:
+            raise InvalidModelConfig(
+                f"the model kind {kind.name!r} is taken by {held.model.__name__}; "
+                f"register {kind.model.__name__} under another name."
+            )
+        for other in self._by_name.values():
+            if other.model is not kind.model and other.model.__name__ == kind.model.__name__:
+                raise InvalidModelConfig(
+                    f"the model kind {other.name!r} already has a model class named {other.model.__name__}; "
+                    "checkpoints store the model by class name, so give each kind's model its own name."
+                )
+        self._by_name[kind.name] = kind
+        return kind
+
+    def unregister(self, name: str) -> None:
+        """Remove the kind `name` (a test's or a notebook's own registration)."""
+        self._by_name.pop(name, None)
+
+    def named(self, name: str) -> ModelKind:
+        """The kind a TOML config names; InvalidModelConfig listing the known names otherwise."""
+        if name not in self._by_name:
+            raise InvalidModelConfig(f"unknown model kind {name!r}; expected one of {tuple(self._by_name)}.")
+        return self._by_name[name]
+
+    def names_where(self, takes: Callable[[ModelKind], bool]) -> tuple[str, ...]:
+        """The names of the kinds `takes` holds for, e.g. those that take an autoencoder."""
+        return tuple(name for name, kind in self._by_name.items() if takes(kind))
 
 
 def sub_config(cls: type, table: str, values: dict | None) -> Any:
@@ -33,6 +133,113 @@ def sub_config(cls: type, table: str, values: dict | None) -> Any:
         return cls(**values)
     except (TypeError, InvalidModelConfig) as e:
         raise InvalidTrainConfig(f"[{table}] is invalid for {cls.__name__}: {e}") from None
+
+
+# ----- the builders: one per kind ---------------------------------------------------------------
+def _build_pomdiffuser(cfg: ModelConfig, inputs: BuildInputs) -> PlanningModel:
+    """The memory + diffusion planner; `[model] memory` and `[model.memory_args]` choose its memory."""
+    memory = sub_config(MEMORIES.named(cfg.memory).config, "model.memory_args", cfg.memory_args)
+    return POMDiffuser(_pomdiffuser_config(cfg, inputs, memory))
+
+
+def _build_null(cfg: ModelConfig, inputs: BuildInputs) -> PlanningModel:
+    """The same planner without memory (`[model] memory` and `[model.memory_args]` are not read)."""
+    return NullDiffuser(_pomdiffuser_config(cfg, inputs, memory=None))
+
+
+def _build_homogeneous(cfg: ModelConfig, inputs: BuildInputs) -> PlanningModel:
+    """One Transformer that diffuses context and plan together; `[model.args]` holds its other fields."""
+    args = {
+        **cfg.args,
+        **_shared_fields(cfg, inputs),
+        "diffusion": inputs.diffusion,
+        "static_columns": inputs.static_columns,
+    }
+    return HomogeneousDiffuser(sub_config(HomogeneousDiffuserConfig, "model.args", args))
+
+
+def _build_autoregressive(cfg: ModelConfig, inputs: BuildInputs) -> PlanningModel:
+    """A causal Transformer that rolls the plan out step by step; `[model.args]` holds its other fields."""
+    args = {**cfg.args, **_shared_fields(cfg, inputs)}
+    return AutoregressiveTransformer(sub_config(AutoregressiveConfig, "model.args", args))
+
+
+def _pomdiffuser_config(cfg: ModelConfig, inputs: BuildInputs, memory: MemoryConfig | None) -> POMDiffuserConfig:
+    """The POMDiffuserConfig of a pomdiffuser or null model with the given memory."""
+    extra = sub_config(_Extra, "model.args", cfg.args)
+    return POMDiffuserConfig(
+        obs_dim=inputs.obs_dim,
+        action=inputs.action,
+        horizon=inputs.horizon,
+        goal_dim=inputs.goal_dim,
+        memory=memory,
+        planner=sub_config(PLANNERS.named(cfg.planner).config, "model.planner_args", cfg.planner_args),
+        diffusion=inputs.diffusion,
+        inverse_dynamics=inputs.inverse_dynamics,
+        inverse_dynamics_weight=cfg.inverse_dynamics_weight,
+        autoencoder=sub_config(AutoencoderConfig, "model.autoencoder", cfg.autoencoder)
+        if cfg.autoencoder is not None
+        else None,
+        token_dim=extra.token_dim,
+        static_columns=inputs.static_columns,
+        goal_inpaint_columns=inputs.goal_columns,
+        belief_loss_weight=extra.belief_loss_weight,
+        belief_queries=extra.belief_queries,
+        belief_token_radius=extra.belief_token_radius,
+        plan_actions=extra.plan_actions,
+    )
+
+
+def _shared_fields(cfg: ModelConfig, inputs: BuildInputs) -> dict[str, Any]:
+    """The fields of a homogeneous or autoregressive config that the data and the `[model]` table set."""
+    return dict(
+        obs_dim=inputs.obs_dim,
+        action=inputs.action,
+        horizon=inputs.horizon,
+        goal_dim=inputs.goal_dim,
+        inverse_dynamics=inputs.inverse_dynamics,
+        inverse_dynamics_weight=cfg.inverse_dynamics_weight,
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class _Extra:
+    """[model.args] of a pomdiffuser / null model: POMDiffuserConfig fields not covered by a sub-table."""
+
+    token_dim: int = 64
+    belief_loss_weight: float = 0.0  # the auxiliary belief loss (pomdiffuser/belief_readout.py); needs odometry
+    belief_queries: int = 16
+    belief_token_radius: int = 0  # > 0: the readout's features at offsets within it are planner tokens
+    plan_actions: bool = False  # diffuse the (Box) actions with the observations and play them (SMNIST)
+
+
+MODEL_KINDS: ModelKindTable = ModelKindTable(
+    [
+        ModelKind(
+            "pomdiffuser",
+            POMDiffuserConfig,
+            POMDiffuser,
+            _build_pomdiffuser,
+            latent_planning=True,
+            goal_inpainting=True,
+        ),
+        ModelKind("null", POMDiffuserConfig, NullDiffuser, _build_null, latent_planning=True, goal_inpainting=True),
+        ModelKind("homogeneous", HomogeneousDiffuserConfig, HomogeneousDiffuser, _build_homogeneous),
+        ModelKind("autoregressive", AutoregressiveConfig, AutoregressiveTransformer, _build_autoregressive),
+    ]
+)
+
+
+def register_model_kind(
+    name: str,
+    config: type,
+    model: type[PlanningModel],
+    build: ModelBuilder,
+    latent_planning: bool = False,
+    goal_inpainting: bool = False,
+) -> ModelKind:
+    """Make `[model] kind = name` build `build(model_config, inputs)`, a `model` whose config is a `config`."""
+    return MODEL_KINDS.register(ModelKind(name, config, model, build, latent_planning, goal_inpainting))
 
 
 def build_model(
@@ -63,59 +270,17 @@ def build_model(
             "[model] inpaint_goal = true, but no observation columns equal the goal on the goal cell "
             "(it needs [data] goal = 'dataset' and a goal key as wide as the other keys, as the maze has)."
         )
+    inputs = BuildInputs(
+        obs_dim=obs_dim,
+        action=action,
+        goal_dim=goal_dim,
+        horizon=horizon,
+        diffusion=diffusion,
+        inverse_dynamics=inv,
+        static_columns=static_goal_columns,
+        goal_columns=tuple(int(c) for c in goal_columns) if cfg.inpaint_goal else (),
+    )
     try:
-        if cfg.kind in ("pomdiffuser", "null"):
-            memory = (
-                sub_config(MEMORIES.named(cfg.memory).config, "model.memory_args", cfg.memory_args)
-                if cfg.kind == "pomdiffuser"
-                else None
-            )
-            extra = sub_config(_Extra, "model.args", cfg.args)
-            config = POMDiffuserConfig(
-                obs_dim=obs_dim,
-                action=action,
-                horizon=horizon,
-                goal_dim=goal_dim,
-                memory=memory,
-                planner=sub_config(PLANNERS.named(cfg.planner).config, "model.planner_args", cfg.planner_args),
-                diffusion=diffusion,
-                inverse_dynamics=inv,
-                inverse_dynamics_weight=cfg.inverse_dynamics_weight,
-                autoencoder=sub_config(AutoencoderConfig, "model.autoencoder", cfg.autoencoder)
-                if cfg.autoencoder is not None
-                else None,
-                token_dim=extra.token_dim,
-                static_columns=static_goal_columns,
-                goal_inpaint_columns=tuple(int(c) for c in goal_columns) if cfg.inpaint_goal else (),
-                belief_loss_weight=extra.belief_loss_weight,
-                belief_queries=extra.belief_queries,
-                belief_token_radius=extra.belief_token_radius,
-                plan_actions=extra.plan_actions,
-            )
-            return POMDiffuser(config) if cfg.kind == "pomdiffuser" else NullDiffuser(config)
-        common = dict(
-            obs_dim=obs_dim,
-            action=action,
-            horizon=horizon,
-            goal_dim=goal_dim,
-            inverse_dynamics=inv,
-            inverse_dynamics_weight=cfg.inverse_dynamics_weight,
-        )
-        if cfg.kind == "homogeneous":
-            args = {**cfg.args, **common, "diffusion": diffusion, "static_columns": static_goal_columns}
-            return HomogeneousDiffuser(sub_config(HomogeneousDiffuserConfig, "model.args", args))
-        args = {**cfg.args, **common}
-        return AutoregressiveTransformer(sub_config(AutoregressiveConfig, "model.args", args))
+        return MODEL_KINDS.named(cfg.kind).build(cfg, inputs)
     except InvalidModelConfig as e:
         raise InvalidTrainConfig(f"[model] builds an invalid {cfg.kind} model: {e}") from None
-
-
-@dataclasses.dataclass(frozen=True)
-class _Extra:
-    """[model.args] of a pomdiffuser / null model: POMDiffuserConfig fields not covered by a sub-table."""
-
-    token_dim: int = 64
-    belief_loss_weight: float = 0.0  # the auxiliary belief loss (pomdiffuser/belief_readout.py); needs odometry
-    belief_queries: int = 16
-    belief_token_radius: int = 0  # > 0: the readout's features at offsets within it are planner tokens
-    plan_actions: bool = False  # diffuse the (Box) actions with the observations and play them (SMNIST)

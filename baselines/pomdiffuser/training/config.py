@@ -10,7 +10,7 @@ A config file has four tables::
     horizon = 64                         # H (plan steps, the current observation included)
 
     [model]                              # ModelConfig: which model, and its sub-configs
-    kind = "pomdiffuser"                 # pomdiffuser | null | homogeneous | autoregressive
+    kind = "pomdiffuser"                 # a name in training.build.MODEL_KINDS: pomdiffuser | null | homogeneous | autoregressive
     memory = "ssm"                       # a name in pomdiffuser.components.MEMORIES: ssm | gru | transformer
     planner = "transformer"              # a name in PLANNERS: transformer | unet
     [model.memory_args]                  # fields of the memory's config class (SSMMemoryConfig here)
@@ -34,14 +34,14 @@ import dataclasses
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, get_type_hints
+from typing import Any, NoReturn, get_type_hints
 
 from pomdiffuser.components import MEMORIES, PLANNERS
 from pomdiffuser.memory.odometry import odometry_rows
+from pomdiffuser.training.build import MODEL_KINDS
 from pomdp_plan_bench.errors import InvalidModelConfig, InvalidTrainConfig
 from pomdp_plan_bench.fileio import read_toml
 
-MODEL_KINDS: tuple[str, ...] = ("pomdiffuser", "null", "homogeneous", "autoregressive")
 GOALS: tuple[str, ...] = ("dataset", "hindsight", "none")
 PLAN_STARTS: tuple[str, ...] = ("any", "new_goal", "episode_end")
 DEVICES: tuple[str, ...] = ("auto", "cpu", "cuda", "mps")
@@ -135,27 +135,29 @@ class ModelConfig:
     inpaint_goal: bool = False
 
     def __post_init__(self) -> None:
+        # the tables as they are now: a kind or memory registered before the config is read is allowed
         if self.kind not in MODEL_KINDS:
-            _bad("model", "kind", self.kind, f"one of {MODEL_KINDS}")
-        # the tables as they are now: a memory registered before the config is read is allowed
+            _bad("model", "kind", self.kind, f"one of {tuple(MODEL_KINDS)}")
+        kind = MODEL_KINDS[self.kind]
         if self.memory not in MEMORIES:
             _bad("model", "memory", self.memory, f"one of {tuple(MEMORIES)}")
         if self.planner not in PLANNERS:
             _bad("model", "planner", self.planner, f"one of {tuple(PLANNERS)}")
-        if self.autoencoder is not None and self.kind not in ("pomdiffuser", "null"):
+        if self.autoencoder is not None and not kind.latent_planning:
             _bad(
                 "model",
                 "autoencoder",
                 self.autoencoder,
-                f"unset: latent planning needs kind 'pomdiffuser' or 'null', not {self.kind!r}",
+                f"unset: latent planning needs kind {_either(MODEL_KINDS.names_where(lambda k: k.latent_planning))}, "
+                f"not {self.kind!r}",
             )
-        if self.inpaint_goal and (self.kind not in ("pomdiffuser", "null") or self.autoencoder is not None):
+        if self.inpaint_goal and (not kind.goal_inpainting or self.autoencoder is not None):
             _bad(
                 "model",
                 "inpaint_goal",
                 self.inpaint_goal,
-                "false unless kind is 'pomdiffuser' or 'null' with no autoencoder "
-                "(it fixes observation entries of the plan)",
+                f"false unless kind is {_either(MODEL_KINDS.names_where(lambda k: k.goal_inpainting))} "
+                "with no autoencoder (it fixes observation entries of the plan)",
             )
         if self.autoencoder is not None and self.autoencoder_steps < 1:
             _bad(
@@ -309,7 +311,12 @@ def _plain(x: Any) -> Any:
     return x
 
 
-def _bad(table: str, key: str, value: Any, expected: str) -> None:
+def _either(names: tuple[str, ...]) -> str:
+    """Names as a message lists the allowed ones: 'a' or 'b'."""
+    return " or ".join(repr(n) for n in names)
+
+
+def _bad(table: str, key: str, value: Any, expected: str) -> NoReturn:
     raise InvalidTrainConfig(f"[{table}] {key} = {value!r} is invalid: expected {expected}.")
 
 
