@@ -6,7 +6,8 @@ Episode i is the env's test episode `reset(seed=i)`, the i-th episode `pomdp-ben
 The agent plans once from the burn-in and its plan is played open loop, as the score does. Per
 joint, three curves over the plan's steps: the expert's own run from the same state (what the
 data says the last cube's placing looks like), the joint positions the plan imagined, and the
-ones the robot reached executing the plan's actions. The caption gives each run's cubes placed.
+ones the robot reached executing the plan's actions, two panels across, for the joints that move
+(the title names those that stay put). Each panel's title gives the cubes the run placed.
 """
 
 from __future__ import annotations
@@ -62,28 +63,35 @@ def runs_of(env: gym.Env, agent, seed: int) -> JointRuns:
     return JointRuns(expert, planned, executed, expert_placed, executed_placed)
 
 
-def figure(runs: list[tuple[int, JointRuns]], title: str, out: Path) -> None:
+def moving_joints(runs: list[tuple[int, JointRuns]], threshold: float = 0.05) -> list[int]:
+    """The joints whose expert trajectory spans more than `threshold` rad in some episode."""
+    return [j for j in range(JOINTS) if any(np.ptp(r.expert[:, j]) > threshold for _, r in runs)]
+
+
+def figure(runs: list[tuple[int, JointRuns]], title: str, out: Path, columns: int = 2) -> None:
+    """Panels of `columns` across (legible at the docs' width): per episode, each joint that moves."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(len(runs), JOINTS, figsize=(2.2 * JOINTS, 2.0 * len(runs) + 0.6), squeeze=False)
-    for row, (seed, r) in enumerate(runs):
-        for j in range(JOINTS):
-            ax = axes[row, j]
-            ax.plot(r.expert[:, j], color="0.6", lw=2.0, label="expert")
-            ax.plot(r.planned[:, j], color="tab:blue", lw=1.2, label="planned")
-            ax.plot(r.executed[:, j], color="tab:red", lw=1.0, ls="--", label="executed")
-            ax.tick_params(labelsize=7)
-            if row == 0:
-                ax.set_title(f"joint {j + 1}", fontsize=9)
-            if j == 0:
-                ax.set_ylabel(
-                    f"episode {seed}\nplaced {r.executed_placed}/3\n(expert {r.expert_placed}/3)\nrad", fontsize=8
-                )
-    axes[0, 0].legend(fontsize=7, loc="best")
-    fig.suptitle(title, fontsize=10)
+    joints = moving_joints(runs) or list(range(JOINTS))
+    panels = [(seed, r, j) for seed, r in runs for j in joints]
+    rows = -(-len(panels) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(4.0 * columns, 2.3 * rows + 0.5), squeeze=False)
+    for ax, (seed, r, j) in zip(axes.flat, panels):
+        ax.plot(r.expert[:, j], color="0.6", lw=2.2, label="expert")
+        ax.plot(r.planned[:, j], color="tab:blue", lw=1.3, label="planned")
+        ax.plot(r.executed[:, j], color="tab:red", lw=1.0, ls="--", label="executed")
+        ax.set_title(f"episode {seed} (placed {r.executed_placed}/3): joint {j + 1}", fontsize=10)
+        ax.set_ylabel("rad", fontsize=9)
+        ax.tick_params(labelsize=8)
+    for ax in axes.flat[len(panels) :]:
+        ax.axis("off")
+    axes[0, 0].legend(fontsize=8, loc="best")
+    still = [j + 1 for j in range(JOINTS) if j not in joints]
+    note = f" (joints {', '.join(map(str, still))} stay within 0.05 rad)" if still else ""
+    fig.suptitle(title + note, fontsize=10)
     fig.supxlabel("plan step", fontsize=9)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
