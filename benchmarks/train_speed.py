@@ -15,6 +15,8 @@ is smaller), runs `--warmup` untimed gradient steps, then times `--steps` steps 
 * threads2: two torch threads (on a machine with another job running, this competes with it);
 * scan-compiled: the SSM configs with `backend = "compiled"` (the scan in torch.compile'd blocks
   of steps; the first steps compile, then are timed);
+* scan-compiled-threads2: both, the fastest set-up this CPU has for an SSM config (the others
+  skip it);
 * width2x: every width (`d_model` of the memory, the planner, the inverse dynamics and a
   homogeneous model) doubled: how a model's cost grows with its size (section 5.5);
 * denormals: float32 denormals left on (every variant else flushes them, as `pomdp-bench train`
@@ -53,7 +55,16 @@ NAMES = (
     "longhorizon-latent-ssm",
     "longhorizon-homogeneous",
 )
-VARIANTS = ("base", "batch128", "compile", "scan-compiled", "threads2", "width2x", "denormals")
+VARIANTS = (
+    "base",
+    "batch128",
+    "compile",
+    "scan-compiled",
+    "threads2",
+    "scan-compiled-threads2",
+    "width2x",
+    "denormals",
+)
 WIDTH_TABLES = ("memory_args", "planner_args", "inverse_dynamics", "args")  # the model tables with a d_model
 
 
@@ -79,7 +90,7 @@ def time_config(name: str, variant: str, steps: int, warmup: int) -> Speed:
     cfg = load_config(CONFIGS / f"memorymaze2d-9x9-{name}-cpu.toml")
     data_cfg = dataclasses.replace(cfg.data, dataset=f"{cfg.data.dataset}-mini", build=False)
     batch = 128 if variant == "batch128" else cfg.train.batch_size
-    torch.set_num_threads(2 if variant == "threads2" else max(cfg.train.torch_threads, 1))
+    torch.set_num_threads(2 if variant.endswith("threads2") else max(cfg.train.torch_threads, 1))
     torch.set_flush_denormal(variant != "denormals")
     torch.manual_seed(0)
     data = load_training_data(data_cfg)
@@ -96,7 +107,7 @@ def time_config(name: str, variant: str, steps: int, warmup: int) -> Speed:
         plan_reaches_goal=data_cfg.plan_reaches_goal,
     ).sampler
     model_cfg = cfg.model
-    if variant == "scan-compiled":
+    if variant.startswith("scan-compiled"):
         model_cfg = dataclasses.replace(model_cfg, memory_args={**model_cfg.memory_args, "backend": "compiled"})
     if variant == "width2x":
         model_cfg = dataclasses.replace(model_cfg, **{t: doubled(getattr(model_cfg, t)) for t in WIDTH_TABLES})
@@ -142,7 +153,7 @@ def main() -> None:
     for name in args.configs:
         base = None
         for variant in args.variants:
-            if variant == "scan-compiled" and "ssm" not in name:
+            if variant.startswith("scan-compiled") and "ssm" not in name:
                 continue  # only an SSM memory has a scan
             s = time_config(name, variant, args.steps, args.warmup + (5 if "compile" in variant else 0))
             base = s if variant == "base" else base
