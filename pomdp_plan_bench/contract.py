@@ -61,3 +61,23 @@ def _equal(a: Any, b: Any) -> bool:
     if isinstance(a, dict):
         return isinstance(b, dict) and a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
     return np.array_equal(np.asarray(a), np.asarray(b))
+
+
+@dataclass(frozen=True)
+class Plan:
+    """An open-loop plan.
+
+    actions: (H, *action_shape) the actions to play, one per ``env.step``; integer dtype for a
+        Discrete action space, floating dtype for a Box one.
+    observations: optional, the observations the agent expects to see, with the structure of the
+        observation space and a leading axis H (a dict of (H, ...) arrays for a Dict space, which
+        may hold only some of the keys). ``observations[k]`` is the observation at which
+        ``actions[k]`` is taken, so ``observations[0]`` is the current one (the convention of
+        ``WindowBatch.plan_obs``). Only the mazes score it (Maze MSE, on the "view" key).
+    """
+
+    actions: np.ndarray  # (H, ...)
+    observations: Any = None  # (H, ...) or dict of (H, ...) or None
+
+    def __len__(self) -> int:
+        return len(self.actions)

@@ -130,15 +130,12 @@ def test_the_suite_imports_torch_only_inside_functions() -> None:
     assert top == []
 
 
-def test_envs_know_nothing_of_data_scoring_or_agents_except_the_task_base_class() -> None:
-    # A family's task.py subclasses Task (pomdp_plan_bench.scoring.tasks); nothing else under envs
-    # imports a layer above it.
-    allowed = {
-        name: ("pomdp_plan_bench.scoring.tasks",)
-        for name in MODULES
-        if _within(name, "pomdp_plan_bench.envs") and name.endswith(".task")
-    }
-    assert violations("pomdp_plan_bench.envs", SUITE_LAYERS + ("pomdp_plan_bench.registration",), allowed) == []
+def test_envs_know_nothing_of_data_scoring_or_agents() -> None:
+    # A family's task.py subclasses Task from pomdp_plan_bench.task, beside the contract; scoring's
+    # registry attaches it to the ids. Nothing under envs imports a layer above it.
+    assert violations("pomdp_plan_bench.envs", SUITE_LAYERS + ("pomdp_plan_bench.registration",)) == []
+    tasks = {i.module for i in imports_of(MODULES["pomdp_plan_bench.envs.maze.task"])}
+    assert "pomdp_plan_bench.task" in tasks  # the parser sees the base class's import
 
 
 def test_experts_know_only_envs() -> None:
@@ -221,6 +218,10 @@ def test_the_contract_errors_and_file_primitives_import_nothing_above_them() -> 
         assert {i.module for i in imports_of(MODULES[name]) if _within(i.module, "pomdp_plan_bench")} <= {
             "pomdp_plan_bench.errors"
         }, name
+    # the task spec's types: the contract's Plan and the errors, nothing else of the suite
+    assert {
+        i.module for i in imports_of(MODULES["pomdp_plan_bench.task"]) if _within(i.module, "pomdp_plan_bench")
+    } <= {"pomdp_plan_bench.contract", "pomdp_plan_bench.errors"}
     assert {
         i.module for i in imports_of(MODULES["pomdp_plan_bench.ray_session"]) if _within(i.module, "pomdp_plan_bench")
     } <= {"pomdp_plan_bench.errors", "pomdp_plan_bench.ray_reaper"}

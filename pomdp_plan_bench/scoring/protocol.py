@@ -18,28 +18,10 @@ from typing import Any, Protocol, runtime_checkable
 import gymnasium
 import numpy as np
 
-from pomdp_plan_bench.contract import Context
+# Plan is declared in contract.py, beside Context, because the envs' task specs read plans too;
+# it is the protocol's answer type and is imported from here by agents.
+from pomdp_plan_bench.contract import Context, Plan
 from pomdp_plan_bench.errors import AgentError
-
-
-@dataclass(frozen=True)
-class Plan:
-    """An open-loop plan.
-
-    actions: (H, *action_shape) the actions to play, one per ``env.step``; integer dtype for a
-        Discrete action space, floating dtype for a Box one.
-    observations: optional, the observations the agent expects to see, with the structure of the
-        observation space and a leading axis H (a dict of (H, ...) arrays for a Dict space, which
-        may hold only some of the keys). ``observations[k]`` is the observation at which
-        ``actions[k]`` is taken, so ``observations[0]`` is the current one (the convention of
-        ``WindowBatch.plan_obs``). Only the mazes score it (Maze MSE, on the "view" key).
-    """
-
-    actions: np.ndarray  # (H, ...)
-    observations: Any = None  # (H, ...) or dict of (H, ...) or None
-
-    def __len__(self) -> int:
-        return len(self.actions)
 
 
 @dataclass(frozen=True)

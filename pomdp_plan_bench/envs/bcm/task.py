@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from pomdp_plan_bench.scoring.tasks import EpisodeTrace, MetricDef, Task
+from pomdp_plan_bench.task import EpisodeTrace, MetricDef, Task
 
 
 class BCMTask(Task):

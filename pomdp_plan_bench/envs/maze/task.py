@@ -9,7 +9,7 @@ import gymnasium
 import numpy as np
 
 from pomdp_plan_bench.envs.maze.core import partial_reward
-from pomdp_plan_bench.scoring.tasks import EpisodeTrace, MetricDef, Task
+from pomdp_plan_bench.task import EpisodeTrace, MetricDef, Task
 
 # The per-step error of a planned step the plan did not predict: the largest MSE of [0, 1] views.
 MISSING_STEP_MSE = 1.0

@@ -6,7 +6,7 @@ from typing import Any
 
 import gymnasium
 
-from pomdp_plan_bench.scoring.tasks import EpisodeTrace, MetricDef, Task
+from pomdp_plan_bench.task import EpisodeTrace, MetricDef, Task
 
 
 class SMNISTTask(Task):

@@ -12,7 +12,7 @@ import numpy as np
 from pomdp_plan_bench.contract import Context
 from pomdp_plan_bench.registration import register
 from pomdp_plan_bench.scoring import Plan
-from pomdp_plan_bench.scoring.tasks import MetricDef, Task
+from pomdp_plan_bench.task import MetricDef, Task
 
 HORIZON = 6
 
