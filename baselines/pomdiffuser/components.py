@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, is_dataclass
-from typing import Any, Generic, TypeAlias, TypeVar
+from typing import Any, Generic, Protocol, TypeAlias, TypeVar
 
 from torch import nn
 
@@ -43,16 +43,30 @@ class Component(Generic[M]):
     module: Callable[[int, Any, Any], M]
 
 
-class ComponentTable(Mapping[str, Component[M]]):
-    """The components of one kind (memory or planner) by TOML name, in the order they were declared."""
+class Named(Protocol):
+    """A record with a TOML name (a `Component`, a `ModelKind`)."""
 
-    def __init__(self, kind: str, components: Iterable[Component[M]]) -> None:
+    @property
+    def name(self) -> str: ...
+
+
+T = TypeVar("T", bound=Named)
+
+
+class NamedTable(Mapping[str, T]):
+    """Items that have a `name`, by name, in the order they were registered; `kind` names them in errors.
+
+    A subclass refuses what it cannot take in `check(item, held)` (`held`: the item of that name
+    already in the table, or None); registering an item equal to the one held is a no-op.
+    """
+
+    def __init__(self, kind: str, items: Iterable[T]) -> None:
         self.kind = kind
-        self._by_name: dict[str, Component[M]] = {}
-        for component in components:
-            self.register(component)
+        self._by_name: dict[str, T] = {}
+        for item in items:
+            self.register(item)
 
-    def __getitem__(self, name: str) -> Component[M]:
+    def __getitem__(self, name: str) -> T:
         return self._by_name[name]
 
     def __iter__(self) -> Iterator[str]:
@@ -61,13 +75,35 @@ class ComponentTable(Mapping[str, Component[M]]):
     def __len__(self) -> int:
         return len(self._by_name)
 
-    def register(self, component: Component[M]) -> Component[M]:
-        """Add a component; a name or config class that another component already has is refused."""
+    def check(self, item: T, held: T | None) -> None:
+        """Raise InvalidModelConfig where `item` cannot join the table."""
+
+    def register(self, item: T) -> T:
+        """Add an item, once `check` has passed it."""
+        self.check(item, self._by_name.get(item.name))
+        self._by_name[item.name] = item
+        return item
+
+    def unregister(self, name: str) -> None:
+        """Remove the item `name` (a test's or a notebook's own registration)."""
+        self._by_name.pop(name, None)
+
+    def named(self, name: str) -> T:
+        """The item a TOML config names; InvalidModelConfig listing the known names otherwise."""
+        if name not in self._by_name:
+            raise InvalidModelConfig(f"unknown {self.kind} {name!r}; expected one of {tuple(self._by_name)}.")
+        return self._by_name[name]
+
+
+class ComponentTable(NamedTable[Component[M]]):
+    """The components of one kind (memory or planner) by TOML name, in the order they were declared."""
+
+    def check(self, component: Component[M], held: Component[M] | None) -> None:
+        """A component needs a dataclass config, a free name and a config class name no other has."""
         if not (isinstance(component.config, type) and is_dataclass(component.config)):
             raise InvalidModelConfig(
                 f"the {self.kind} {component.name!r} needs a dataclass as its config, got {component.config!r}."
             )
-        held = self._by_name.get(component.name)
         if held is not None and held != component:
             raise InvalidModelConfig(
                 f"the {self.kind} name {component.name!r} is taken by {held.module.__name__} "
@@ -79,18 +115,6 @@ class ComponentTable(Mapping[str, Component[M]]):
                     f"the {self.kind} {other.name!r} already has a config class named {other.config.__name__}; "
                     "checkpoints store configs by class name, so give each component's config its own name."
                 )
-        self._by_name[component.name] = component
-        return component
-
-    def unregister(self, name: str) -> None:
-        """Remove the component `name` (a test's or a notebook's own registration)."""
-        self._by_name.pop(name, None)
-
-    def named(self, name: str) -> Component[M]:
-        """The component a TOML config names; InvalidModelConfig listing the known names otherwise."""
-        if name not in self._by_name:
-            raise InvalidModelConfig(f"unknown {self.kind} {name!r}; expected one of {tuple(self._by_name)}.")
-        return self._by_name[name]
 
     def for_config(self, config: object) -> Component[M]:
         """The component whose config class `config` is an instance of."""

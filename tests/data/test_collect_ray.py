@@ -9,17 +9,15 @@ from __future__ import annotations
 
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
 import textwrap
-import time
 from pathlib import Path
 
 import pytest
 from data_fakes import FAKE_CARD
-from process_tree import descendants, process_table
+from process_tree import RAY_START_TIMEOUT, kill_leaves_nothing, process_table, start_until
 
 pytestmark = [
     pytest.mark.slow,
@@ -27,7 +25,6 @@ pytestmark = [
 ]
 
 HERE = Path(__file__).resolve().parent
-RAY_START_TIMEOUT = "The current node timed out during startup"
 # A corridor whose episodes never end: each reset leaves a file, so the test knows a shard task runs.
 SLOW_ENV = """
 import os, time
@@ -83,41 +80,18 @@ def test_a_killed_ray_collect_leaves_no_process_behind(build, tmp_path):
     pomdp_plan_bench/ray_reaper.py); with it, every process is gone within seconds.
     """
     command, env, short = build
-    log = tmp_path / "collect.log"
-    for _attempt in range(3):  # Ray gives its raylet 30 s to start, which a busy machine can miss
-        with open(log, "w") as out:
-            proc = subprocess.Popen([*command, "slow-test"], env=env, stdout=out, stderr=subprocess.STDOUT)
-        deadline = time.monotonic() + 300
-        while len([p for p in os.listdir(short) if p.startswith("collecting.")]) < 2 and proc.poll() is None:
-            assert time.monotonic() < deadline, "the shard tasks never started: " + log.read_text()[-3000:]
-            time.sleep(0.5)
-        if proc.poll() is None or RAY_START_TIMEOUT not in log.read_text():
-            break
-    assert proc.poll() is None, log.read_text()[-3000:]
-    try:
-        time.sleep(1.0)  # the watchdog notes processes every 0.5 s
-        started = descendants(proc.pid)
-        names = " | ".join(cmd for _, cmd in started.values())
-        for part in (
+    proc = start_until([*command, "slow-test"], env, tmp_path / "collect.log", short, "collecting.", "the shard tasks")
+    kill_leaves_nothing(
+        proc,
+        (
             "gcs_server",
             "raylet",
             "ray::DashboardAgent",
             "ray::RuntimeEnvAgent",
             "ray::_build_shard_bytes",
             "ray_reaper.py",
-        ):
-            assert part in names, f"{part} is not among the processes of the build: {names}"
-    finally:
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
-    end = time.monotonic() + 20
-    while True:
-        table = process_table()
-        alive = {pid: cmd for pid, (start, cmd) in started.items() if table.get(pid, (0, -1))[1] == start}
-        if not alive or time.monotonic() > end:
-            break
-        time.sleep(0.2)
-    assert not alive, f"still running 20 s after the SIGKILL: {alive}"
+        ),
+    )
 
 
 def test_a_finished_ray_collect_leaves_no_process_behind(build):

@@ -13,7 +13,7 @@ import sys
 import textwrap
 
 import pytest
-from process_tree import descendants, process_table
+from process_tree import RAY_START_TIMEOUT, kill_leaves_nothing, process_table, start_until
 from typer.testing import CliRunner
 
 from pomdp_plan_bench.cli import app
@@ -148,7 +148,6 @@ def test_missing_ray_names_the_install_command(monkeypatch, no_cards):
     assert res.exit_code == 2 and len(res.output.strip().splitlines()) == 1 and "[ray]" in res.output
 
 
-RAY_START_TIMEOUT = "The current node timed out during startup"
 SLEEPER = """
 import os, time
 
@@ -170,9 +169,7 @@ def test_a_killed_ray_score_leaves_no_process_behind(tmp_path, no_cards, request
     workers and the agent processes within 3 s, but ray::DashboardAgent and ray::RuntimeEnvAgent lived
     on for 60 s more. With it, every process is gone within a second or so.
     """
-    import signal
     import tempfile
-    import time
 
     short = tempfile.mkdtemp(prefix="rk", dir="/tmp")  # Ray's socket paths must fit in 107 bytes
     request.addfinalizer(lambda: shutil.rmtree(short, ignore_errors=True))
@@ -201,22 +198,10 @@ def test_a_killed_ray_score_leaves_no_process_behind(tmp_path, no_cards, request
         "--episode-timeout",
         "900",
     ]
-    log = tmp_path / "score.log"
-    for _attempt in range(3):  # Ray gives its raylet 30 s to start, which a busy machine can miss
-        with open(log, "w") as out:
-            score_proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT)
-        deadline = time.monotonic() + 300
-        while len([p for p in os.listdir(short) if p.startswith("planning.")]) < 2 and score_proc.poll() is None:
-            assert time.monotonic() < deadline, "the agents never started planning: " + log.read_text()[-3000:]
-            time.sleep(0.5)
-        if score_proc.poll() is None or RAY_START_TIMEOUT not in log.read_text():
-            break
-    assert score_proc.poll() is None, log.read_text()[-3000:]
-    try:
-        time.sleep(1.0)  # the watchdog notes processes every 0.5 s
-        started = descendants(score_proc.pid)
-        names = " | ".join(cmd for _, cmd in started.values())
-        for part in (
+    score_proc = start_until(cmd, env, tmp_path / "score.log", short, "planning.", "the agents' planning")
+    kill_leaves_nothing(
+        score_proc,
+        (
             "gcs_server",
             "raylet",
             "ray::DashboardAgent",
@@ -224,19 +209,8 @@ def test_a_killed_ray_score_leaves_no_process_behind(tmp_path, no_cards, request
             "ray::_task",
             "pomdp_plan_bench.scoring.agent_process",
             "ray_reaper.py",
-        ):
-            assert part in names, f"{part} is not among the processes of the run: {names}"
-    finally:
-        score_proc.send_signal(signal.SIGKILL)
-        score_proc.wait()
-    end = time.monotonic() + 20
-    while True:
-        table = process_table()
-        alive = {pid: cmd for pid, (start, cmd) in started.items() if table.get(pid, (0, -1))[1] == start}
-        if not alive or time.monotonic() > end:
-            break
-        time.sleep(0.2)
-    assert not alive, f"still running 20 s after the SIGKILL: {alive}"
+        ),
+    )
 
 
 @pytest.mark.slow

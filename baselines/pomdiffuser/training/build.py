@@ -12,12 +12,12 @@ it is read.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, TypeAlias
 
 from pomdiffuser.autoencoder import AutoencoderConfig
 from pomdiffuser.autoregressive import AutoregressiveConfig, AutoregressiveTransformer
-from pomdiffuser.components import MEMORIES, PLANNERS, MemoryConfig
+from pomdiffuser.components import MEMORIES, PLANNERS, MemoryConfig, NamedTable
 from pomdiffuser.diffusion import DiffusionConfig
 from pomdiffuser.homogeneous import HomogeneousDiffuser, HomogeneousDiffuserConfig
 from pomdiffuser.inverse_dynamics import InverseDynamicsConfig
@@ -62,25 +62,11 @@ class ModelKind:
     goal_inpainting: bool = False  # takes `inpaint_goal` (without an autoencoder)
 
 
-class ModelKindTable(Mapping[str, ModelKind]):
+class ModelKindTable(NamedTable[ModelKind]):
     """The model kinds by TOML name, in the order they were declared."""
 
-    def __init__(self, kinds: Iterable[ModelKind]) -> None:
-        self._by_name: dict[str, ModelKind] = {}
-        for kind in kinds:
-            self.register(kind)
-
-    def __getitem__(self, name: str) -> ModelKind:
-        return self._by_name[name]
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._by_name)
-
-    def __len__(self) -> int:
-        return len(self._by_name)
-
-    def register(self, kind: ModelKind) -> ModelKind:
-        """Add a kind; a name or model class name that another kind already has is refused."""
+    def check(self, kind: ModelKind, held: ModelKind | None) -> None:
+        """A kind needs a dataclass config, a PlanningModel class, a free name and a model class name no other has."""
         if not (isinstance(kind.config, type) and dataclasses.is_dataclass(kind.config)):
             raise InvalidModelConfig(
                 f"the model kind {kind.name!r} needs a dataclass as its config, got {kind.config!r}."
@@ -89,7 +75,6 @@ class ModelKindTable(Mapping[str, ModelKind]):
             raise InvalidModelConfig(
                 f"the model kind {kind.name!r} needs a PlanningModel subclass, got {kind.model!r}."
             )
-        held = self._by_name.get(kind.name)
         if held is not None and held != kind:
             raise InvalidModelConfig(
                 f"the model kind {kind.name!r} is taken by {held.model.__name__}; "
@@ -101,18 +86,6 @@ class ModelKindTable(Mapping[str, ModelKind]):
                     f"the model kind {other.name!r} already has a model class named {other.model.__name__}; "
                     "checkpoints store the model by class name, so give each kind's model its own name."
                 )
-        self._by_name[kind.name] = kind
-        return kind
-
-    def unregister(self, name: str) -> None:
-        """Remove the kind `name` (a test's or a notebook's own registration)."""
-        self._by_name.pop(name, None)
-
-    def named(self, name: str) -> ModelKind:
-        """The kind a TOML config names; InvalidModelConfig listing the known names otherwise."""
-        if name not in self._by_name:
-            raise InvalidModelConfig(f"unknown model kind {name!r}; expected one of {tuple(self._by_name)}.")
-        return self._by_name[name]
 
     def names_where(self, takes: Callable[[ModelKind], bool]) -> tuple[str, ...]:
         """The names of the kinds `takes` holds for, e.g. those that take an autoencoder."""
@@ -214,6 +187,7 @@ class _Extra:
 
 
 MODEL_KINDS: ModelKindTable = ModelKindTable(
+    "model kind",
     [
         ModelKind(
             "pomdiffuser",
@@ -226,7 +200,7 @@ MODEL_KINDS: ModelKindTable = ModelKindTable(
         ModelKind("null", POMDiffuserConfig, NullDiffuser, _build_null, latent_planning=True, goal_inpainting=True),
         ModelKind("homogeneous", HomogeneousDiffuserConfig, HomogeneousDiffuser, _build_homogeneous),
         ModelKind("autoregressive", AutoregressiveConfig, AutoregressiveTransformer, _build_autoregressive),
-    ]
+    ],
 )
 
 
