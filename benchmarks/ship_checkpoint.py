@@ -88,12 +88,19 @@ def main() -> None:
         "BlindColorMatching: 2, at seconds an episode)",
     )
     ap.add_argument("--commit", help="the commit whose code trained the run (default: HEAD)")
+    ap.add_argument(
+        "--train-minutes",
+        type=float,
+        help="the training minutes, where the run has no log.csv (a copy of a shipped run's weights with other [plan])",
+    )
     args = ap.parse_args()
     score = json.loads(args.score.read_text())
     if score.get("checkpoint_sha256") != file_sha256(args.run / "model.pt"):
         raise SystemExit(f"{args.score} scored another checkpoint than {args.run / 'model.pt'} (sha256 differs).")
     OUT.mkdir(parents=True, exist_ok=True)
     info = card(args.run, score, args.name, args.command, args.note, args.commit or git_commit(), args.checked_episodes)
+    if args.train_minutes is not None:
+        info["train_minutes"] = args.train_minutes
     shutil.copyfile(args.run / "model.pt", OUT / f"{args.name}.pt")
     (OUT / f"{args.name}.json").write_text(json.dumps(info, indent=2) + "\n")
     print(f"wrote {OUT / args.name}.pt ({(OUT / f'{args.name}.pt').stat().st_size / 1e6:.2f} MB) and its card")

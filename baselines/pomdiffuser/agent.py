@@ -19,6 +19,7 @@ import torch
 
 from pomdiffuser import plan_selection as sel
 from pomdiffuser.model_base import GOAL_BUFFERS, PlanningModel, SampledPlan, load_checkpoint
+from pomdiffuser.plan_critic import PlanCritic, plan_features
 from pomdiffuser.training.config import PlanConfig, config_from_mapping
 from pomdiffuser.training.data import ObsLayout
 from pomdiffuser.training.loop import resolve_device
@@ -47,9 +48,9 @@ class PomdiffuserAgent:
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
         self.action_bounds: tuple[np.ndarray, np.ndarray] | None = None
         spec = model.config.action
-        if plan.select == "consistent" and (not spec.discrete or len(plan.odometry) != spec.n):
+        if plan.select != "first" and (not spec.discrete or len(plan.odometry) != spec.n):
             raise AgentError(
-                f"[plan] select = 'consistent' needs one odometry row per discrete action ({spec.n} "
+                f"[plan] select = {plan.select!r} needs one odometry row per discrete action ({spec.n} "
                 f"{'discrete' if spec.discrete else 'Box'} actions), got {len(plan.odometry)} rows."
             )
 
@@ -118,7 +119,7 @@ class PomdiffuserAgent:
         s = self.sampling
         n = s.samples
         sampled = self.sample_plans(x)
-        pick = self._select(x, sampled.obs, sampled.actions) if s.select == "consistent" and n > 1 else 0
+        pick = self._select(x, sampled) if s.select != "first" and n > 1 else 0
         actions = sampled.actions[pick].cpu().numpy()
         obs = sampled.obs[pick].cpu().numpy()  # (H, D) raw units
         if self.horizon is not None:
@@ -129,8 +130,8 @@ class PomdiffuserAgent:
             actions = np.clip(actions, *self.action_bounds).astype(np.float32)
         return Plan(actions=actions, observations=self._predicted(obs))
 
-    def _select(self, x: dict[str, torch.Tensor], plan_obs: torch.Tensor, plan_actions: torch.Tensor) -> int:
-        """The sample the context contradicts least (pomdiffuser/plan_selection.py)."""
+    def check_samples(self, x: dict[str, torch.Tensor], sampled: SampledPlan) -> tuple[list[sel.PlanCheck], np.ndarray]:
+        """Each sample checked against the context (pomdiffuser/plan_selection.py), and its (N, H, P) positions."""
         displacement = np.asarray(self.sampling.odometry, dtype=np.float64)
         mask = x["mask"][0].cpu().numpy()
         norm = self.model.normalize
@@ -148,15 +149,29 @@ class PomdiffuserAgent:
             cols = torch.as_tensor(reached, device=self.device)
             goal = ((x["goal"][0] - self.model.obs_mean[cols]) / self.model.obs_std[cols]).cpu().numpy()
         goal_columns = np.searchsorted(keep, reached)  # their places among the compared columns
+        assert sampled.actions is not None  # sample_plans refuses a model that cannot act
+        plan_positions = sel.plan_positions(sampled.actions.cpu().numpy(), displacement)
         checks = sel.check_plans(
-            norm(plan_obs).cpu().numpy()[..., keep],
-            sel.plan_positions(plan_actions.cpu().numpy(), displacement),
+            norm(sampled.obs).cpu().numpy()[..., keep],
+            plan_positions,
             seen,
             goal,
             goal_columns,
             self.sampling.tolerance,
         )
-        return sel.best_plan(checks)
+        return checks, plan_positions
+
+    def plan_features(self, x: dict[str, torch.Tensor], sampled: SampledPlan) -> np.ndarray:
+        """(N, F) the critic's features of each sample (pomdiffuser/plan_critic.py)."""
+        checks, positions = self.check_samples(x, sampled)
+        assert sampled.actions is not None
+        return plan_features(checks, positions, sampled.actions.cpu().numpy())
+
+    def _select(self, x: dict[str, torch.Tensor], sampled: SampledPlan) -> int:
+        """The sample to play: the one the context contradicts least, or the critic's best."""
+        if self.sampling.select == "learned":
+            return PlanCritic.from_list(self.sampling.critic).choose(self.plan_features(x, sampled))
+        return sel.best_plan(self.check_samples(x, sampled)[0])
 
     def _predicted(self, obs: np.ndarray) -> Any:
         """Predicted observations in the observation space's structure and range (uint8 keys clipped to 0..255)."""

@@ -35,6 +35,7 @@ class PlanCheck:
     reaches_goal: bool
     steps_to_goal: int  # H when it never reaches it
     index: int
+    goal_seen: bool = False  # it reaches the goal where the context saw the goal view
 
     @property
     def risk(self) -> int:
@@ -75,7 +76,7 @@ def check_plans(
     checks = []
     horizon = plan_obs.shape[1]
     for i, (obs, pos) in enumerate(zip(plan_obs, positions)):
-        contradictions, unverified, reached_at = 0, 0, horizon
+        contradictions, unverified, reached_at, goal_seen = 0, 0, horizon, False
         for k in range(1, horizon):
             here = tuple(int(v) for v in np.rint(pos[k]))
             saw = seen.get(here)
@@ -87,10 +88,10 @@ def check_plans(
                 if not _close(obs[k], saw, tolerance):
                     contradictions += 1
                 if goal is not None and _close(saw[goal_columns], goal, tolerance):
-                    reached_at = k  # the context saw the goal here: the episode ends on this step
+                    reached_at, goal_seen = k, True  # the context saw the goal here: the episode ends on this step
             if reached_at < horizon:
                 break
-        checks.append(PlanCheck(contradictions, unverified, reached_at < horizon, reached_at, i))
+        checks.append(PlanCheck(contradictions, unverified, reached_at < horizon, reached_at, i, goal_seen))
     return checks
 
 

@@ -31,6 +31,7 @@ table it is in and the keys that table accepts.
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +39,7 @@ from typing import Any, NoReturn, get_type_hints
 
 from pomdiffuser.components import MEMORIES, PLANNERS
 from pomdiffuser.memory.odometry import odometry_rows
+from pomdiffuser.plan_critic import FEATURES
 from pomdiffuser.training.build import MODEL_KINDS
 from pomdp_plan_bench.errors import InvalidModelConfig, InvalidTrainConfig
 from pomdp_plan_bench.fileio import read_toml
@@ -232,30 +234,33 @@ class PlanConfig:
     temperature: float = 1.0
     # Best-of-N (pomdiffuser/plan_selection.py): sample `samples` plans and play the one the agent's
     # own context contradicts least ("consistent"; needs `odometry`, one displacement per action),
-    # or the first ("first", plain sampling).
+    # the one a critic fitted on the training maps scores highest ("learned"; pomdiffuser/plan_critic.py,
+    # its [bias, weights...] in `critic`), or the first ("first", plain sampling).
     samples: int = 1
     select: str = "first"
     odometry: tuple[tuple[float, ...], ...] = ()
     tolerance: float = 0.5  # RMS difference, in normalized units, below which two observations match
+    critic: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         if self.method not in ("ddim", "ddpm"):
             _bad("plan", "method", self.method, "'ddim' or 'ddpm'")
         _positive(self, "steps", "samples")
-        if self.select not in ("first", "consistent"):
-            _bad("plan", "select", self.select, "'first' or 'consistent'")
+        if self.select not in ("first", "consistent", "learned"):
+            _bad("plan", "select", self.select, "'first', 'consistent' or 'learned'")
         try:
             object.__setattr__(self, "odometry", odometry_rows(self.odometry))
         except (TypeError, ValueError, InvalidModelConfig) as e:
             _bad("plan", "odometry", self.odometry, f"rows of numbers, one per discrete action ({e})")
-        if self.select == "consistent" and not self.odometry:
+        if self.select in ("consistent", "learned") and not self.odometry:
             _bad(
                 "plan",
                 "odometry",
                 self.odometry,
-                "one displacement per discrete action when select = 'consistent' "
+                f"one displacement per discrete action when select = {self.select!r} "
                 "(the maze's [[-1, 0], [1, 0], [0, -1], [0, 1]])",
             )
+        object.__setattr__(self, "critic", _critic_values(self.critic, self.select))
         if not self.tolerance > 0:
             _bad("plan", "tolerance", self.tolerance, "a positive number")
 
@@ -314,6 +319,23 @@ def _plain(x: Any) -> Any:
 def _either(names: tuple[str, ...]) -> str:
     """Names as a message lists the allowed ones: 'a' or 'b'."""
     return " or ".join(repr(n) for n in names)
+
+
+def _critic_values(critic: Any, select: str) -> tuple[float, ...]:
+    """[plan] critic as floats: [bias, one weight per plan_critic.FEATURES] when select = 'learned', else empty."""
+    want = len(FEATURES) + 1
+    fit = "fit one with benchmarks/plan_critic.py CHECKPOINT --write OUT.pt"
+    if select != "learned":
+        if len(critic):
+            _bad("plan", "critic", critic, f"no critic unless select = 'learned' ({fit})")
+        return ()
+    try:
+        values = tuple(float(v) for v in critic)
+    except (TypeError, ValueError):
+        _bad("plan", "critic", critic, f"{want} numbers ({fit})")
+    if len(values) != want or not all(math.isfinite(v) for v in values):
+        _bad("plan", "critic", critic, f"{want} finite numbers, [bias, one weight per feature of {FEATURES}] ({fit})")
+    return values
 
 
 def _bad(table: str, key: str, value: Any, expected: str) -> NoReturn:

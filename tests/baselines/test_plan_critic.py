@@ -1,0 +1,109 @@
+"""The learned chooser: a critic fitted on which samples reached the goal picks those, and a checkpoint carries it."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from training_fixtures import minari_session_root, tiny_config  # noqa: F401
+
+from pomdiffuser import plan_selection as sel
+from pomdiffuser.agent import load, with_plan
+from pomdiffuser.plan_critic import FEATURES, PlanCritic, fit_critic, plan_features
+from pomdiffuser.training import train
+from pomdiffuser.training.config import PlanConfig
+from pomdp_plan_bench.errors import InvalidModelConfig, InvalidTrainConfig
+from pomdp_plan_bench.scoring.harness import make_task_spec
+
+MOVES = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))
+
+
+def test_the_fitted_critic_picks_what_reached_the_goal():
+    # 400 episodes of 8 samples; a sample reached the goal when it has few unverified steps, and
+    # every other feature is noise
+    rng = np.random.default_rng(0)
+    e, n = 400, 8
+    x = rng.uniform(0, 1, (e, n, len(FEATURES)))
+    col = FEATURES.index("unverified")
+    reached = x[:, :, col] < 0.15
+    critic = fit_critic(x, reached)
+    assert critic.weights[col] < 0 and abs(critic.weights[col]) == max(abs(w) for w in critic.weights)
+    fresh = rng.uniform(0, 1, (200, n, len(FEATURES)))
+    hit = fresh[:, :, col] < 0.15
+    chosen = np.array([critic.choose(f) for f in fresh])
+    picked = hit[np.arange(200), chosen]
+    assert picked.sum() == hit.any(axis=1).sum()  # it finds the successful sample whenever there is one
+    assert hit[:, 0].mean() < picked.mean()
+
+
+def test_the_fit_refuses_data_that_cannot_teach_it():
+    x = np.zeros((3, 4, len(FEATURES)))
+    with pytest.raises(ValueError, match="no episode has both"):
+        fit_critic(x, np.zeros((3, 4), bool))
+    with pytest.raises(ValueError, match="features must be"):
+        fit_critic(x[..., :2], np.zeros((3, 4), bool))
+
+
+def test_features_describe_each_sample():
+    # two samples walk right along a corridor the context saw and end on the seen goal; one invents a route up
+    a, goal = np.full(2, 1.0), np.full(2, 9.0)
+    seen = sel.seen_at(np.stack([a, a, goal]), np.array([[0, 1], [0, 2], [0, 3]]))
+    right = np.stack([a * 0, a, a, goal])
+    up = np.stack([a * 0, a * 5, a * 6, a * 7])
+    actions = np.array([[3, 3, 3, 3], [3, 3, 3, 3], [0, 0, 0, 0]])
+    positions = sel.plan_positions(actions, np.array(MOVES))
+    checks = sel.check_plans(np.stack([right, right, up]), positions, seen, goal, np.array([0, 1]), 0.5)
+    f = plan_features(checks, positions, actions)
+    get = lambda name: f[:, FEATURES.index(name)]
+    np.testing.assert_array_equal(get("reaches_goal"), [1, 1, 0])
+    np.testing.assert_array_equal(get("goal_seen"), [1, 1, 0])
+    np.testing.assert_allclose(get("steps_to_goal"), [3 / 4, 3 / 4, 1.0])
+    np.testing.assert_allclose(get("confirmed"), [3 / 4, 3 / 4, 0.0])
+    np.testing.assert_allclose(get("unverified"), [0.0, 0.0, 3 / 4])
+    np.testing.assert_allclose(get("same_end"), [1.0, 1.0, 0.0])  # each agrees with the other goal-reaching one
+    np.testing.assert_allclose(get("same_start"), [0.5, 0.5, 0.0])
+
+
+def test_plan_settings_hold_a_critic_of_the_right_size():
+    good = [0.0] * (len(FEATURES) + 1)
+    assert PlanConfig(samples=4, select="learned", odometry=MOVES, critic=good).critic == tuple(good)
+    with pytest.raises(InvalidTrainConfig, match="critic"):
+        PlanConfig(samples=4, select="learned", odometry=MOVES)
+    with pytest.raises(InvalidTrainConfig, match="critic"):
+        PlanConfig(samples=4, select="learned", odometry=MOVES, critic=good[:-1])
+    with pytest.raises(InvalidTrainConfig, match="critic"):
+        PlanConfig(samples=4, select="learned", odometry=MOVES, critic=[float("nan")] * len(good))
+    with pytest.raises(InvalidTrainConfig, match="no critic unless"):
+        PlanConfig(samples=4, select="consistent", odometry=MOVES, critic=good)
+    with pytest.raises(InvalidTrainConfig, match="odometry"):
+        PlanConfig(samples=4, select="learned", critic=good)
+    with pytest.raises(InvalidModelConfig, match="weights"):
+        PlanCritic(weights=(1.0,))
+
+
+def test_a_checkpoint_with_a_critic_plays_the_sample_the_critic_scores_highest(tmp_path, minari_session_root):
+    checkpoint = train(tiny_config(tmp_path / "run", steps=3), progress=False).checkpoint
+    weights = [0.0] * len(FEATURES)
+    weights[FEATURES.index("unverified")] = -5.0
+    weights[FEATURES.index("same_start")] = 1.0
+    out = with_plan(
+        checkpoint, tmp_path / "critic.pt", samples=6, select="learned", odometry=MOVES, critic=[0.0, *weights]
+    )
+    agent = load(make_task_spec("MemoryMaze2D-9x9-v0"), out, seed=0)
+    assert agent.sampling.select == "learned"
+    env = gymnasium.make("MemoryMaze2D-9x9-v0", split="validation", mode="plan")
+    obs, info = env.reset(seed=2)
+    agent.reset(7)
+    plan = agent.plan(info["context"], obs, obs["goal"])
+    agent.reset(7)
+    x = agent.inputs(info["context"], obs, obs["goal"])
+    sampled = agent.sample_plans(x)
+    features = agent.plan_features(x, sampled)
+    best = int(np.argmax(features @ np.asarray(weights)))
+    np.testing.assert_array_equal(plan.actions, sampled.actions.numpy()[best][: len(plan.actions)])
+    env.close()
