@@ -71,8 +71,21 @@ def cell(metric: str, mean: float, se: float, signed: bool = False) -> str:
     return f"{mean * scale:{'+' if signed else ''}{fmt}} ± {se * scale:{fmt}}"
 
 
+def read_result(path: Path) -> dict:
+    """A score JSON, or exit with one line naming the file and what is wrong with it."""
+    try:
+        result = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise SystemExit(
+            f"results_table: cannot read {path} ({e}); pass score files that `pomdp-bench score --out` wrote."
+        ) from None
+    if not isinstance(result, dict) or not result.get("episodes"):
+        raise SystemExit(f"results_table: {path} holds no per-episode results; pass a `pomdp-bench score --out` file.")
+    return result
+
+
 def row(path: Path, metrics: tuple[str, ...], paired_metrics: tuple[str, ...], paired: dict | None) -> str:
-    result = json.loads(path.read_text())
+    result = read_result(path)
     eps = per_episode(result)
     name = result.get("label") or result["agent"]
     loop = f", re-plan every {result['replan_every']}" if result.get("replan_every") else ""
@@ -92,15 +105,15 @@ def main() -> None:
     ap.add_argument("results", nargs="+", type=Path)
     ap.add_argument("--paired", type=Path, help="a result file of the same episodes to difference against")
     args = ap.parse_args()
-    paired = per_episode(json.loads(args.paired.read_text())) if args.paired else None
-    first = json.loads(args.results[0].read_text())
+    paired = per_episode(read_result(args.paired)) if args.paired else None
+    first = read_result(args.results[0])
     if is_maze(first):
         metrics, paired_metrics = MAZE_METRICS, MAZE_PAIRED
     else:
         metrics = paired_metrics = tuple(first["episodes"][0]["metrics"])
     head = ["Model"] + [NAMES.get(m, m) for m in metrics]
     if paired is not None:
-        ref = json.loads(args.paired.read_text())
+        ref = read_result(args.paired)
         who = ref.get("label") or ref["agent"]
         head += [
             f"Δ {NAMES.get(m, m).removesuffix(' %')} vs {who}" + (" (points)" if m == "success" else "")
