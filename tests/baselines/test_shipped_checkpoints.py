@@ -43,20 +43,25 @@ def test_a_shipped_checkpoint_reproduces_its_first_episodes(card_path):
     env = gymnasium.make(f"pomdp_plan_bench:{card['env_id']}")
     horizon = task_for(card["env_id"]).plan_horizon(env)
     env.close()
+    # Metrics that average float32 model outputs (Maze MSE, SMNIST's MSE and PSNR) move in their last
+    # digits with the CPU's kernels (AVX-512, AVX2, AMX: up to 4e-7 relative measured between two
+    # machines), so every metric is compared to 1e-4 relative; a changed action moves a discrete one
+    # (success, distance, return, pair accuracy, cubes placed) by far more than that.
+    tol = {"rel": 1e-4, "abs": 1e-9}
     for want, got in zip(first, result.episodes):
         assert got.seed == want["seed"] and got.status == "ok"
         old_mse = want["metrics"].get("maze_mse")
         rest = {k: v for k, v in want["metrics"].items() if k != "maze_mse"}
-        assert {k: v for k, v in got.metrics.items() if k != "maze_mse"} == pytest.approx(rest, abs=1e-9), (
+        assert {k: v for k, v in got.metrics.items() if k != "maze_mse"} == pytest.approx(rest, **tol), (
             f"episode {got.seed}"
         )
         if old_mse is not None:
             # The card predates Maze MSE over the planned steps: a plan that ran out before the
             # horizon now also counts its missing steps as 1.0 each.
             s = got.steps
-            assert got.metrics["maze_mse"] == pytest.approx(old_mse, abs=1e-9) or got.metrics[
-                "maze_mse"
-            ] == pytest.approx((old_mse * s + (horizon - s)) / horizon, abs=1e-9), f"episode {got.seed}"
+            assert got.metrics["maze_mse"] == pytest.approx(old_mse, **tol) or got.metrics["maze_mse"] == pytest.approx(
+                (old_mse * s + (horizon - s)) / horizon, **tol
+            ), f"episode {got.seed}"
     need = ROW_EPISODES.get(card["env_id"], 500)
     assert card["metrics"] and all(m["n"] >= need for m in card["metrics"].values()), (
         f"a card's row has {need} episodes"
