@@ -44,7 +44,7 @@ def test_a_shipped_checkpoint_reproduces_its_first_episodes(card_path):
     horizon = task_for(card["env_id"]).plan_horizon(env)
     env.close()
     # Metrics that average float32 model outputs (Maze MSE, SMNIST's MSE and PSNR) move in their last
-    # digits with the CPU's kernels (AVX-512, AVX2, AMX: up to 4e-7 relative measured between two
+    # digits with the CPU's kernels (AVX-512, AVX2, AMX: up to 3e-6 relative measured between two
     # machines), so every metric is compared to 1e-4 relative; a changed action moves a discrete one
     # (success, distance, return, pair accuracy, cubes placed) by far more than that.
     tol = {"rel": 1e-4, "abs": 1e-9}
