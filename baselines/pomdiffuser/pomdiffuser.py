@@ -34,6 +34,7 @@ from pomdiffuser.inverse_dynamics import InverseDynamicsConfig
 from pomdiffuser.layers import ActionSpec
 from pomdiffuser.memory.base import Memory, MemoryTokens
 from pomdiffuser.memory.ssm import SSMMemoryConfig
+from pomdiffuser.memory.transformer import TransformerMemoryConfig
 from pomdiffuser.model_base import PlanningModel, SampledPlan, checked_static_columns
 from pomdiffuser.planner.denoiser import TransformerDenoiserConfig
 from pomdp_plan_bench.errors import InvalidModelConfig
@@ -125,6 +126,11 @@ class POMDiffuser(PlanningModel):
         if config.plan_actions:
             self._check_planned_actions()
             self.plan_dim += config.action.n
+        if getattr(config.planner, "time_period", 0) and not isinstance(config.memory, TransformerMemoryConfig):
+            raise InvalidModelConfig(
+                '[model.planner_args] time_period needs the Transformer memory (memory = "transformer"), whose '
+                f"tokens are one per step; got memory {type(config.memory).__name__ if config.memory else None}."
+            )
         self.planner = build_planner(self.plan_dim, e, config.planner)
         self.diffusion = GaussianDiffusion(config.diffusion)
         self.belief_readout = self._belief_readout(e, len(keep))
@@ -346,6 +352,12 @@ class POMDiffuser(PlanningModel):
         values[:, -1, :n] = self.to_plan_space(at_goal[:, None])[:, 0]
         return mask, values
 
+    def _denoise(self, x: torch.Tensor, k: torch.Tensor, cond: MemoryTokens) -> torch.Tensor:
+        """The planner's prediction for the noisy plan x at step k, given its conditioning tokens."""
+        if getattr(self.config.planner, "time_period", 0):
+            return self.planner(x, k, cond.tokens, cond.mask, memory_ago=cond.ago)
+        return self.planner(x, k, cond.tokens, cond.mask)
+
     # ----- training -----------------------------------------------------------------------------
     def loss_terms(self, batch: TorchBatch, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
         current = batch.plan_obs[:, 0]
@@ -358,7 +370,7 @@ class POMDiffuser(PlanningModel):
             weight[..., self.n_planned_obs :] *= batch.plan_mask[..., None].to(weight.dtype)  # undefined actions
 
         def denoiser(x: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
-            return self.planner(x, k, tokens.tokens, tokens.mask)
+            return self._denoise(x, k, tokens)
 
         terms = {
             "diffusion": self.diffusion.training_loss(denoiser, x0, weight=weight, known=known, generator=generator)
@@ -400,7 +412,7 @@ class POMDiffuser(PlanningModel):
         b = current_obs.shape[0]
 
         def denoiser(x: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
-            return self.planner(x, k, cond.tokens, cond.mask)
+            return self._denoise(x, k, cond)
 
         x = self.diffusion.sample(
             denoiser,

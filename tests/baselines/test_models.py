@@ -654,3 +654,26 @@ def test_plan_actions_refuses_what_it_cannot_plan(change, words):
     cfg = dataclasses.replace(plan_actions_config(plan_actions=True), inverse_dynamics=None)
     with pytest.raises(InvalidModelConfig, match=words):
         POMDiffuser(dataclasses.replace(cfg, **change))
+
+
+def test_a_time_period_gives_plan_steps_and_context_steps_of_one_phase_the_same_code():
+    # SMNIST's pixel index: plan step k and the context step `ago` steps back share a code when k + ago = 0 mod P
+    cfg = pomdiffuser_config(
+        TransformerMemoryConfig(d_model=16, num_layers=1, num_heads=2, max_len=L + 1),
+        planner=dataclasses.replace(SMALL_PLANNER, time_period=4),
+    )
+    model = POMDiffuser(cfg)
+    b = random_batch()
+    tokens = model.with_goal(model.encode_memory(b.context_obs, b.context_actions, b.mask, b.plan_obs[:, 0]), b.goal)
+    assert tokens.ago.tolist() == [6, 5, 4, 3, 2, 1, 0, -1]  # six context steps, the present, the goal token
+    plan, memory = model.planner.time_codes(H, tokens.ago)
+    for k in range(H):
+        for m, ago in enumerate(tokens.ago.tolist()[:-1]):
+            same = torch.equal(plan[k], memory[m])
+            assert same == ((k + ago) % 4 == 0), (k, ago)
+    assert torch.count_nonzero(memory[-1]) == 0  # the goal token has no step
+    assert torch.isfinite(model.loss(b)).all()
+    with pytest.raises(InvalidModelConfig, match="time_period needs the Transformer memory"):
+        POMDiffuser(
+            pomdiffuser_config(SSMMemoryConfig(d_model=16), planner=dataclasses.replace(SMALL_PLANNER, time_period=4))
+        )

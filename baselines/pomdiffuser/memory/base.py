@@ -15,11 +15,17 @@ class MemoryTokens:
 
     tokens: torch.Tensor  # (B, M, E)
     mask: torch.Tensor  # (B, M) bool, True = attend
+    # (M,) int64: how many steps before the present each token's step is (0: the current observation),
+    # for a memory with one token per step; -1 for tokens of no step (the goal). None: not per step.
+    ago: torch.Tensor | None = None
 
     def append(self, extra: torch.Tensor) -> MemoryTokens:
         """Add always-valid tokens (B, K, E), e.g. the goal token."""
         valid = torch.ones(extra.shape[:2], dtype=torch.bool, device=extra.device)
-        return MemoryTokens(torch.cat([self.tokens, extra], dim=1), torch.cat([self.mask, valid], dim=1))
+        ago = None
+        if self.ago is not None:
+            ago = torch.cat([self.ago, torch.full((extra.shape[1],), -1, dtype=torch.long, device=extra.device)])
+        return MemoryTokens(torch.cat([self.tokens, extra], dim=1), torch.cat([self.mask, valid], dim=1), ago)
 
 
 class Memory(nn.Module):

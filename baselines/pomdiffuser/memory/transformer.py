@@ -99,4 +99,5 @@ class TransformerMemory(Memory):
 
     def forward(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> MemoryTokens:
         out, _ = self.sequence(obs, prev_actions, mask)
-        return MemoryTokens(out, mask[:, -self.config.max_len :])
+        ago = torch.arange(out.shape[1] - 1, -1, -1, device=out.device)
+        return MemoryTokens(out, mask[:, -self.config.max_len :], ago)

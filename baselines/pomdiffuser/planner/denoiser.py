@@ -17,6 +17,11 @@ class TransformerDenoiserConfig:
     num_layers: int = 2
     num_heads: int = 4
     dropout: float = 0.0
+    # P > 0: plan step k and a memory token of the step `ago` steps before the present get the same
+    # learned code when their times agree modulo P ((k + ago) % P == 0), so a plan step can find
+    # the context steps of its phase by matching codes (SMNIST: the pixel index, P = 784). Needs a
+    # memory with one token per step (the Transformer memory).
+    time_period: int = 0
 
 
 class TransformerDenoiser(nn.Module):
@@ -57,14 +62,40 @@ class TransformerDenoiser(nn.Module):
         )
         self.decoder = nn.TransformerDecoder(layer, config.num_layers)
         self.out = nn.Sequential(nn.LayerNorm(e), nn.Linear(e, plan_dim))
+        if config.time_period < 0:
+            raise InvalidModelConfig(f"TransformerDenoiser time_period = {config.time_period} must be >= 0 (0: off).")
+        self.time_code = nn.Embedding(config.time_period, e) if config.time_period else None
 
     def forward(
-        self, x: torch.Tensor, k: torch.Tensor, memory: torch.Tensor, memory_mask: torch.Tensor
+        self,
+        x: torch.Tensor,
+        k: torch.Tensor,
+        memory: torch.Tensor,
+        memory_mask: torch.Tensor,
+        memory_ago: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """x (B, H, D) noisy plan, k (B,) int64 step, memory (B, M, E), memory_mask (B, M) bool -> ε̂ (B, H, D)."""
+        """x (B, H, D) noisy plan, k (B,) int64 step, memory (B, M, E), memory_mask (B, M) bool -> ε̂ (B, H, D).
+
+        `memory_ago` (M,): each memory token's steps before the present (-1: none), for `time_period`.
+        """
         b, h, _ = x.shape
         pos = sinusoidal_embedding(torch.arange(h, device=x.device), self.config.d_model)[None].expand(b, h, -1)
         kk = self.step_emb(k)[:, None].expand(b, h, -1)
         z = self.inp(torch.cat([x, pos, kk], dim=-1))
-        z = self.decoder(z, self.mem_proj(memory), memory_key_padding_mask=~memory_mask)
+        mem = self.mem_proj(memory)
+        if self.time_code is not None:
+            plan_code, memory_code = self.time_codes(h, memory_ago)
+            z, mem = z + plan_code[None], mem + memory_code[None]
+        z = self.decoder(z, mem, memory_key_padding_mask=~memory_mask)
         return self.out(z)
+
+    def time_codes(self, horizon: int, memory_ago: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+        """(H, E) the plan steps' time codes and (M, E) the memory tokens' (zero for a token of no step)."""
+        if self.time_code is None or memory_ago is None:
+            raise InvalidModelConfig(
+                "TransformerDenoiser time_period needs a memory with one token per step (the Transformer memory)."
+            )
+        period = self.config.time_period
+        plan = self.time_code(torch.arange(horizon, device=memory_ago.device) % period)
+        memory = self.time_code((-memory_ago).remainder(period)) * (memory_ago >= 0)[:, None].to(plan.dtype)
+        return plan, memory
