@@ -27,7 +27,7 @@ import numpy as np
 import pomdp_plan_bench  # noqa: F401  (registers the env ids)
 from pomdiffuser import plan_selection as sel
 from pomdiffuser.agent import PomdiffuserAgent, load, with_plan
-from pomdiffuser.plan_critic import FEATURES, fit_critic
+from pomdiffuser.plan_critic import FEATURES, fit_critic, plan_features
 from pomdp_plan_bench.scoring.harness import make_task_spec
 
 ENV_ID = "MemoryMaze2D-9x9-v0"
@@ -55,10 +55,10 @@ def episodes(agent: PomdiffuserAgent, split: str, count: int) -> tuple[np.ndarra
         agent.reset(i)
         x = agent.inputs(info["context"], obs, obs["goal"])
         sampled = agent.sample_plans(x)
-        checks, _ = agent.check_samples(x, sampled)
-        feats.append(agent.plan_features(x, sampled))
-        picks.append(sel.best_plan(checks))
+        checks, positions = agent.check_samples(x, sampled)
         assert sampled.actions is not None
+        feats.append(plan_features(checks, positions, sampled.actions.numpy()))
+        picks.append(sel.best_plan(checks))
         hits.append([reached(env, i, a[: agent.horizon]) for a in sampled.actions.numpy()])
     env.close()
     return np.stack(feats), np.asarray(hits, dtype=bool), np.asarray(picks)
