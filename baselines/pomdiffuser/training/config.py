@@ -325,8 +325,10 @@ def _critic_values(critic: Any, select: str) -> tuple[float, ...]:
     """[plan] critic as floats: [bias, one weight per plan_critic.FEATURES] when select = 'learned', else empty."""
     want = len(FEATURES) + 1
     fit = "fit one with benchmarks/plan_critic.py CHECKPOINT --write OUT.pt"
+    if not isinstance(critic, (list, tuple)):
+        _bad("plan", "critic", critic, f"a list of {want} numbers ({fit})")
     if select != "learned":
-        if len(critic):
+        if critic:
             _bad("plan", "critic", critic, f"no critic unless select = 'learned' ({fit})")
         return ()
     try:
