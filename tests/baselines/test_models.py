@@ -21,6 +21,7 @@ from pomdiffuser import (
     POMDiffuserConfig,
     SSMMemoryConfig,
     TorchBatch,
+    TransformerDenoiser,
     TransformerDenoiserConfig,
     TransformerMemoryConfig,
     UNet1DConfig,
@@ -677,3 +678,37 @@ def test_a_time_period_gives_plan_steps_and_context_steps_of_one_phase_the_same_
         POMDiffuser(
             pomdiffuser_config(SSMMemoryConfig(d_model=16), planner=dataclasses.replace(SMALL_PLANNER, time_period=4))
         )
+
+
+@pytest.mark.parametrize("padded", [False, True])
+def test_a_time_mask_lets_each_plan_step_see_only_the_memory_tokens_of_its_phase(padded):
+    torch.manual_seed(0)
+    # one layer: with two, the second layer's self-attention passes what other plan steps read
+    cfg = dataclasses.replace(SMALL_PLANNER, num_layers=1, time_period=4, time_mask=True)
+    planner = TransformerDenoiser(3, 16, cfg).eval()
+    ago = torch.tensor([9, 8, 7, 6, 5, 4, 3, 2, 1, 0, -1])  # ten steps, then a token of no step (the goal)
+    memory = torch.randn(2, 11, 16)
+    valid = torch.ones(2, 11, dtype=torch.bool)
+    if padded:
+        valid[1, :2] = False  # left padding of the second row
+    x, k = torch.randn(2, 5, 3), torch.tensor([3, 7])
+    base = planner(x, k, memory, valid, memory_ago=ago)
+    assert torch.isfinite(base).all()
+    for m, a in enumerate(ago.tolist()):
+        changed = memory.clone()
+        changed[:, m] += 5.0
+        moved = (planner(x, k, changed, valid, memory_ago=ago) - base).abs().amax(-1)  # (B, H)
+        for step in range(5):
+            sees = a < 0 or (step + a) % 4 == 0
+            for row in range(2):
+                expect = sees and bool(valid[row, m])
+                assert bool(moved[row, step] > 1e-6) == expect, (m, a, step, row)
+
+
+def test_a_plan_step_with_no_token_of_its_phase_sees_every_token_and_a_mask_needs_a_period():
+    planner = TransformerDenoiser(3, 16, dataclasses.replace(SMALL_PLANNER, time_period=8, time_mask=True))
+    blocked = planner.phase_mask(3, torch.tensor([1, 0]), torch.ones(1, 2, dtype=torch.bool))
+    # step 0 sees the present (ago 0) only; steps 1 and 2 have no token of their phase, so they see both
+    assert (~blocked[0]).tolist() == [[False, True], [True, True], [True, True]]
+    with pytest.raises(InvalidModelConfig, match="time_mask = true needs time_period"):
+        TransformerDenoiser(3, 16, dataclasses.replace(SMALL_PLANNER, time_mask=True))

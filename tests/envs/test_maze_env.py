@@ -18,7 +18,7 @@ from pomdp_plan_bench.envs.maze.splits import split_map
 from pomdp_plan_bench.errors import EpisodeFinished, InvalidAction, InvalidEnvArgument
 from pomdp_plan_bench.experts.maze_bfs import ACTION_DELTAS, shortest_path_actions
 
-IDS = ["MemoryMaze2D-9x9-v0", "MemoryMaze2D-15x15-v0", "MemoryMaze2D-9x9-LongHorizon-v0"]
+IDS = ["MemoryMaze2D-9x9-v1", "MemoryMaze2D-15x15-v0", "MemoryMaze2D-9x9-LongHorizon-v1"]
 
 
 @pytest.mark.parametrize("env_id", IDS)

@@ -30,11 +30,17 @@ def test_every_registered_env_has_reference_scores():
 
 def test_maze_references_recompute():
     # All 100 reference episodes of the 9x9 maze: a few seconds, so it runs by default.
-    _assert_same(REFERENCE_SCORES["MemoryMaze2D-9x9-v0"], compute_reference_scores("MemoryMaze2D-9x9-v0"))
+    _assert_same(REFERENCE_SCORES["MemoryMaze2D-9x9-v1"], compute_reference_scores("MemoryMaze2D-9x9-v1"))
+
+
+@pytest.mark.parametrize("name", ["MemoryMaze2D-9x9", "MemoryMaze2D-9x9-LongHorizon"])
+def test_a_retained_maze_version_has_the_reference_scores_of_its_successor(name):
+    # map version 1 changes training maps only: the test episodes, and so every score, are the same
+    assert REFERENCE_SCORES[f"{name}-v0"] == REFERENCE_SCORES[f"{name}-v1"]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("env_id", [e.id for e in ENTRIES if e.id != "MemoryMaze2D-9x9-v0"])
+@pytest.mark.parametrize("env_id", [e.id for e in ENTRIES if e.id != "MemoryMaze2D-9x9-v1"])
 def test_all_references_recompute(env_id):
     _assert_same(REFERENCE_SCORES[env_id], compute_reference_scores(env_id, workers=2))
 

@@ -22,6 +22,10 @@ class TransformerDenoiserConfig:
     # the context steps of its phase by matching codes (SMNIST: the pixel index, P = 784). Needs a
     # memory with one token per step (the Transformer memory).
     time_period: int = 0
+    # With time_period: plan step k cross-attends only to the memory tokens of its phase (and to
+    # tokens of no step, such as the goal), a hard mask instead of codes to be matched. A change of
+    # the method, for measuring whether a planner fails to find the context it needs or to read it.
+    time_mask: bool = False
 
 
 class TransformerDenoiser(nn.Module):
@@ -64,6 +68,10 @@ class TransformerDenoiser(nn.Module):
         self.out = nn.Sequential(nn.LayerNorm(e), nn.Linear(e, plan_dim))
         if config.time_period < 0:
             raise InvalidModelConfig(f"TransformerDenoiser time_period = {config.time_period} must be >= 0 (0: off).")
+        if config.time_mask and not config.time_period:
+            raise InvalidModelConfig(
+                "TransformerDenoiser time_mask = true needs time_period > 0 (the phase to mask by)."
+            )
         self.time_code = nn.Embedding(config.time_period, e) if config.time_period else None
 
     def forward(
@@ -86,8 +94,29 @@ class TransformerDenoiser(nn.Module):
         if self.time_code is not None:
             plan_code, memory_code = self.time_codes(h, memory_ago)
             z, mem = z + plan_code[None], mem + memory_code[None]
-        z = self.decoder(z, mem, memory_key_padding_mask=~memory_mask)
+        if self.config.time_mask:
+            blocked = self.phase_mask(h, memory_ago, memory_mask)
+            # one (H, M) mask for the whole batch when it has no padding (less memory than a per-row one)
+            shared = bool(memory_mask.all())
+            blocked = blocked[0] if shared else blocked.repeat_interleave(self.config.num_heads, dim=0)
+            z = self.decoder(z, mem, memory_mask=blocked)
+        else:
+            z = self.decoder(z, mem, memory_key_padding_mask=~memory_mask)
         return self.out(z)
+
+    def phase_mask(self, horizon: int, memory_ago: torch.Tensor | None, memory_mask: torch.Tensor) -> torch.Tensor:
+        """(B, H, M) bool, True = blocked: plan step k sees the valid tokens of its phase and of no step.
+
+        A plan step with no such token (a short context) sees every valid token rather than none.
+        """
+        assert memory_ago is not None  # time_codes has checked it
+        k = torch.arange(horizon, device=memory_ago.device)
+        same_phase = (k[:, None] + memory_ago[None, :]).remainder(self.config.time_period) == 0
+        allowed = (same_phase & (memory_ago >= 0)[None]) | (memory_ago < 0)[None]  # (H, M)
+        allowed = allowed[None] & memory_mask[:, None]  # (B, H, M)
+        none = ~allowed.any(-1, keepdim=True)
+        allowed = torch.where(none, memory_mask[:, None].expand_as(allowed), allowed)
+        return ~allowed
 
     def time_codes(self, horizon: int, memory_ago: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
         """(H, E) the plan steps' time codes and (M, E) the memory tokens' (zero for a token of no step)."""

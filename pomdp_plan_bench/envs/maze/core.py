@@ -25,7 +25,14 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 from pomdp_plan_bench.contract import Context, check_mode
 from pomdp_plan_bench.envs.maze.generator import MazeLayout, check_size, generate_maze
-from pomdp_plan_bench.envs.maze.splits import check_split, check_split_size, split_map, split_size
+from pomdp_plan_bench.envs.maze.splits import (
+    DEFAULT_MAP_VERSION,
+    check_map_version,
+    check_split,
+    check_split_size,
+    split_map,
+    split_size,
+)
 from pomdp_plan_bench.errors import InvalidEnvArgument
 from pomdp_plan_bench.experts.maze_bfs import ACTION_DELTAS, bfs_distances, greedy_action
 
@@ -54,6 +61,7 @@ class MazeParams:
     mode: str
     split: str | None
     episode_length: int
+    map_version: int = DEFAULT_MAP_VERSION
 
     @property
     def cells(self) -> int:
@@ -91,6 +99,7 @@ def make_params(
     mode: str,
     split: object,
     episode_length: object,
+    map_version: object = DEFAULT_MAP_VERSION,
 ) -> MazeParams:
     """Validate the env kwargs (None means the default for `size`) into a MazeParams."""
     size = check_size(size, env_name)
@@ -109,8 +118,10 @@ def make_params(
     ):
         values[name] = defaults[name] if value is None else _check_int(env_name, name, value, low, hint)
     split = check_split(split, env_name)
-    check_split_size(split, size, env_name)
-    return MazeParams(size=size, view_size=view_size, mode=check_mode(env_name, mode), split=split, **values)
+    map_version = check_map_version(map_version, env_name)
+    check_split_size(split, size, env_name, map_version)
+    mode = check_mode(env_name, mode)
+    return MazeParams(size=size, view_size=view_size, mode=mode, split=split, map_version=map_version, **values)
 
 
 @lru_cache(maxsize=16)
@@ -216,9 +227,11 @@ def build_tables(layout: MazeLayout, view_size: int) -> MazeTables:
 
 
 @lru_cache(maxsize=512)  # ~100 KB a 15x15 table set; enough for a vector env's live maps
-def split_tables(split: str, size: int, index: int, view_size: int) -> MazeTables:
+def split_tables(
+    split: str, size: int, index: int, view_size: int, map_version: int = DEFAULT_MAP_VERSION
+) -> MazeTables:
     """Cached tables of a split map (a fixed map is reused across many episodes)."""
-    return build_tables(split_map(split, size, index), view_size)
+    return build_tables(split_map(split, size, index, map_version), view_size)
 
 
 class UniformStream:
@@ -303,7 +316,7 @@ def start_episode(rng: np.random.Generator, params: MazeParams, seed: int | None
     else:
         n = split_size(params.split)
         map_index = int(seed) % n if seed is not None else int(rng.integers(n))
-        tables = split_tables(params.split, params.size, map_index, params.view_size)
+        tables = split_tables(params.split, params.size, map_index, params.view_size, params.map_version)
     cell = int(tables.floor[rng.integers(len(tables.floor))])
     draw = GoalDraw(tables, params.goal_threshold, UniformStream(rng))
     goal = draw(cell)
