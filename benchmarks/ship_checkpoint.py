@@ -44,9 +44,26 @@ def train_minutes(run: Path) -> float | None:
     return round(total / 60, 1) if seconds else None
 
 
+def score_command(score: dict, name: str) -> str:
+    """The `pomdp-bench score` command that reproduces the score file of the shipped checkpoint."""
+    import gymnasium
+
+    import pomdp_plan_bench  # noqa: F401 (registers the ids)
+    from pomdp_plan_bench.scoring.tasks import task_for
+
+    episodes = len(score["episodes"])
+    public = task_for(score["env_id"]).public_test_episodes(gymnasium.spec(score["env_id"]).kwargs)
+    flags = f" --replan-every {score['replan_every']}" if score.get("replan_every") else ""
+    if public is not None and episodes > public:  # each test map or configuration more than once
+        flags += " --allow-repeat"
+    return (
+        f"pomdp-bench score {score['env_id']} --agent pomdiffuser.agent:load "
+        f"--checkpoint baselines/checkpoints/{name}.pt --episodes {episodes} --seed {score['seed']}{flags}"
+    )
+
+
 def card(run: Path, score: dict, name: str, command: str, note: str, commit: str, checked: int) -> dict:
     blob = torch.load(run / "model.pt", map_location="cpu", weights_only=True)
-    replan = f" --replan-every {score['replan_every']}" if score.get("replan_every") else ""
     return {
         "name": name,
         "checkpoint": f"baselines/checkpoints/{name}.pt",
@@ -59,11 +76,7 @@ def card(run: Path, score: dict, name: str, command: str, note: str, commit: str
         "train_command": command,
         "experiment": blob["experiment"],
         "commit": commit,
-        "score_command": (
-            f"pomdp-bench score {score['env_id']} --agent pomdiffuser.agent:load "
-            f"--checkpoint baselines/checkpoints/{name}.pt --episodes {len(score['episodes'])} "
-            f"--seed {score['seed']}{replan}"
-        ),
+        "score_command": score_command(score, name),
         "metrics": score["metrics"],
         "seed": score["seed"],
         "replan_every": score.get("replan_every"),

@@ -79,7 +79,8 @@ def load_entries(paths: Sequence[str | Path], keep: Sequence[str | Path] | None 
     is marked [secret].
 
     Results of two versions of one env, or of a version that is no longer registered, are refused
-    (EnvVersionMismatch): they are not comparable."""
+    (EnvVersionMismatch): they are not comparable. A version kept registered beside its successor
+    (`retained`, docs/versions.md) gets its own table beside the current one's."""
     import gymnasium
 
     from pomdp_plan_bench.errors import EnvVersionMismatch, InvalidEnvArgument
@@ -99,7 +100,8 @@ def load_entries(paths: Sequence[str | Path], keep: Sequence[str | Path] | None 
             ) from exc
         current = spec.id
         for other in found.values():
-            check_same_version(current, other.env_id, f"result {other.source}")
+            if not _retained_pair(current, other.env_id):
+                check_same_version(current, other.env_id, f"result {other.source}")
         metrics = _recompute(data, path)
         try:
             task = task_for(current)
@@ -220,9 +222,10 @@ def to_markdown(entries: list[Entry]) -> str:
     out.append("### Normalized score\n")
     out.append(
         "100 × (score − random) / (oracle − random) on each env's primary metric "
-        "(Return, pair identification accuracy, Success), recomputed from the per-episode values; episodes "
-        "scored in brackets, failed episodes and the test protocol marked (public: test seeds 0..n-1; "
-        "secret: hidden seeds; v1: a file written before results carried a digest).\n"
+        "(mazes: Return for the -v0 ids, Success for the -v1 ids; SMNIST: pair identification accuracy; Blind "
+        "Color Matching: Success), recomputed from the per-episode values; episodes scored in brackets, failed "
+        "episodes and the test protocol marked (public: test seeds 0..n-1; secret: hidden seeds; v1: a result "
+        "file of schema 1, written before results carried a digest).\n"
     )
     out.append("| Method | " + " | ".join(envs) + " |")
     out.append("|" + "|".join(["---"] + ["---:"] * len(envs)) + "|")
@@ -349,3 +352,12 @@ def write_leaderboard(
     if figure is not None:
         to_figure(entries, figure)
     return md
+
+
+def _retained_pair(a: str, b: str) -> bool:
+    """Whether ids `a` and `b` are two registered versions of one name, the older one retained."""
+    from pomdp_plan_bench.registration import ENTRIES
+
+    retained = {e.id for e in ENTRIES if e.retained}
+    registered = {e.id for e in ENTRIES}
+    return a != b and {a, b} <= registered and bool({a, b} & retained)

@@ -241,3 +241,19 @@ def test_v1_results_load_checked_and_marked(results, tmp_path):
 
     with pytest.raises(TamperedResult, match="old-edited.json"):
         write_leaderboard([_edit(results[1], tmp_path, "old-edited.json", v1_edited, reseal=False)])
+
+
+def test_a_retained_version_gets_its_own_table_beside_the_current_one(tmp_path, no_cards):
+    # MemoryMaze2D-9x9-v0 is retained beside -v1 (docs/versions.md): both rows stand, each in its id's table
+    paths = []
+    for env_id in ("MemoryMaze2D-9x9-v0", "MemoryMaze2D-9x9-v1"):
+        path = tmp_path / f"{env_id}.json"
+        score_to_file(ScoreConfig(env_id=env_id, agent="random", episodes=2, label=f"random on {env_id}"), path)
+        paths.append(path)
+    md = write_leaderboard(paths)
+    tables = md.split("### Normalized score")[0]
+    for env_id in ("MemoryMaze2D-9x9-v0", "MemoryMaze2D-9x9-v1"):
+        table = tables.split(f"#### {env_id}\n", 1)[1].split("####", 1)[0]
+        assert f"`random on {env_id}`" in table  # its own row, in its own table
+        other = "MemoryMaze2D-9x9-v1" if env_id.endswith("v0") else "MemoryMaze2D-9x9-v0"
+        assert f"`random on {other}`" not in table
