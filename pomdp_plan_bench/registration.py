@@ -67,7 +67,7 @@ ENTRIES: tuple[EnvEntry, ...] = (
         "9x9 procedural maze as -v1 with map version 0 (4,488 distinct training layouts); retained",
         _MAZE_TASK,
         max_episode_steps=5000,
-        retained="the shipped checkpoints were trained on its data; the -v1 validation and test maps are its own",
+        retained="the shipped checkpoints were trained on its data; its validation and test maps are -v1's",
     ),
     EnvEntry(
         "MemoryMaze2D-15x15-v0",
@@ -95,7 +95,7 @@ ENTRIES: tuple[EnvEntry, ...] = (
         "9x9 LongHorizon as -v1 with map version 0 (4,488 distinct training layouts); retained",
         _MAZE_TASK,
         max_episode_steps=5000,
-        retained="the shipped checkpoints were trained on its data; the -v1 validation and test maps are its own",
+        retained="the shipped checkpoints were trained on its data; its validation and test maps are -v1's",
     ),
     EnvEntry(
         "SMNIST-v0",
