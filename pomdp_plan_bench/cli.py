@@ -302,9 +302,13 @@ def train_cmd(
     nproc: int = typer.Option(1, help="data-parallel ranks on this machine (torchrun; one per GPU, gloo on CPU)"),
     precision: str = typer.Option(None, help="override [train] precision (auto | fp32 | bf16)"),
     compile: bool = typer.Option(None, "--compile/--no-compile", help="override [train] compile (torch.compile)"),
+    dataset: str = typer.Option(
+        None, help="override [data] dataset: a card name or dataset id, e.g. memorymaze2d-9x9-v1 (the -v1 maps)"
+    ),
 ) -> None:
     """Train a baseline from a TOML config; writes model.pt, train_state.pt and log.csv."""
 
+    from pomdiffuser.train import configured
     from pomdiffuser.train import overrides as train_overrides
     from pomdiffuser.training import load_config, train
 
@@ -313,9 +317,9 @@ def train_cmd(
     if nproc != 1:  # the same training, one torchrun rank per process; rank 0 prints the summary
         from pomdiffuser.training.distributed import launch, rank_options
 
-        launch(config, nproc, rank_options(overrides))
+        launch(config, nproc, rank_options(overrides) + (["--dataset", dataset] if dataset else []))
         return
-    result = train(cfg.with_overrides(train=overrides) if overrides else cfg)
+    result = train(configured(cfg, overrides, dataset))
     typer.echo(
         f"trained {cfg.name}: step={result.step} loss={result.loss:.4f} seconds={result.seconds:.0f} "
         f"checkpoint={result.checkpoint}{' (stopped early; run again to resume)' if result.stopped_early else ''}"

@@ -8,8 +8,12 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
-from pomdp_plan_bench.errors import PomdpBenchError
+from pomdp_plan_bench.errors import InvalidTrainConfig, PomdpBenchError
+
+if TYPE_CHECKING:
+    from pomdiffuser.training.config import ExperimentConfig
 
 
 def parser() -> argparse.ArgumentParser:
@@ -24,6 +28,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--micro-batches", type=int, help="override [train] micro_batches")
     p.add_argument("--precision", help="override [train] precision (auto | fp32 | bf16)")
     p.add_argument("--compile", action=argparse.BooleanOptionalAction, default=None, help="override [train] compile")
+    p.add_argument("--dataset", help="override [data] dataset (a card name or dataset id)")
     p.add_argument("--stop-after", type=int, help="end after this many steps in total (a simulated interruption)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
@@ -53,6 +58,18 @@ def overrides(
     return {k: v for k, v in values.items() if v is not None}
 
 
+def configured(cfg: ExperimentConfig, train_overrides: dict, dataset: str | None = None) -> ExperimentConfig:
+    """The config with the command line's [train] overrides and its [data] dataset, if given."""
+    tables: dict[str, dict] = {}
+    if train_overrides:
+        tables["train"] = train_overrides
+    if dataset is not None:
+        if not dataset.strip():
+            raise InvalidTrainConfig("--dataset is empty; pass a card name or dataset id, e.g. memorymaze2d-9x9-v1.")
+        tables["data"] = {"dataset": dataset}
+    return cfg.with_overrides(**tables) if tables else cfg
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Train one rank's share of the run; a package error prints one line (naming the rank) and exits 2."""
     a = parser().parse_args(argv)
@@ -63,7 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         ranks = Ranks.from_env()
         cfg = load_config(a.config)
         tr = overrides(a.out, a.steps, a.minutes, a.device, a.seed, a.micro_batches, a.precision, a.compile)
-        result = train(cfg.with_overrides(train=tr) if tr else cfg, progress=not a.quiet, stop_after=a.stop_after)
+        result = train(configured(cfg, tr, a.dataset), progress=not a.quiet, stop_after=a.stop_after)
     except PomdpBenchError as e:
         where = f" (rank {ranks.rank} of {ranks.world_size})" if "ranks" in locals() and ranks.distributed else ""
         print(f"error{where}: {e}", file=sys.stderr)

@@ -192,3 +192,29 @@ def test_the_train_command_overrides_the_seed_and_steps(tmp_path, minari_session
     assert result.exit_code == 0, result.output
     saved = json.loads((out / "config.json").read_text())
     assert saved["train"]["seed"] == 3 and saved["train"]["steps"] == 2 and "step=2" in result.output
+
+
+def test_the_train_command_overrides_the_dataset_and_refuses_an_unknown_one(tmp_path, minari_session_root):
+    import json
+
+    from training_fixtures import TINY_TOML
+    from typer.testing import CliRunner
+
+    from pomdp_plan_bench.cli import app
+
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY_TOML.format(kind="pomdiffuser", memory="ssm", steps=50, out=str(tmp_path / "unused")))
+    out = tmp_path / "v1"
+    args = ["train", str(path), "--out", str(out), "--steps", "2", "--dataset", "memorymaze2d-9x9-v1-mini"]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert json.loads((out / "config.json").read_text())["data"]["dataset"] == "memorymaze2d-9x9-v1-mini"
+    import torch
+
+    blob = torch.load(out / "model.pt", map_location="cpu", weights_only=True)
+    # the provenance scoring reads: the -v1 card (here its first episodes, as the tiny config takes)
+    assert blob["dataset_id"].startswith("pomdp-plan-bench/memorymaze2d-9x9/expert-mini") and blob[
+        "dataset_id"
+    ].endswith("-v1")
+    bad = CliRunner().invoke(app, ["train", str(path), "--out", str(tmp_path / "bad"), "--dataset", "no-such-card"])
+    assert bad.exit_code == 2 and "no-such-card" in bad.output and "Traceback" not in bad.output
