@@ -29,6 +29,7 @@ _MAZE_TASK = "pomdp_plan_bench.envs.maze.task:make_task"
 _MAZE_TASK_V1 = "pomdp_plan_bench.envs.maze.task:make_task_v1"
 _SMNIST_TASK = "pomdp_plan_bench.envs.smnist.task:TASK"
 _BCM_TASK = "pomdp_plan_bench.envs.bcm.task:TASK"
+_RETAINED_FOR_CHECKPOINTS = "the shipped checkpoints were trained on its data; its validation and test maps are -v1's"
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,7 @@ ENTRIES: tuple[EnvEntry, ...] = (
         "9x9 procedural maze as -v1 with map version 0 (4,488 distinct training layouts); retained",
         _MAZE_TASK,
         max_episode_steps=5000,
-        retained="the shipped checkpoints were trained on its data; its validation and test maps are -v1's",
+        retained=_RETAINED_FOR_CHECKPOINTS,
     ),
     EnvEntry(
         "MemoryMaze2D-15x15-v0",
@@ -95,7 +96,7 @@ ENTRIES: tuple[EnvEntry, ...] = (
         "9x9 LongHorizon as -v1 with map version 0 (4,488 distinct training layouts); retained",
         _MAZE_TASK,
         max_episode_steps=5000,
-        retained="the shipped checkpoints were trained on its data; its validation and test maps are -v1's",
+        retained=_RETAINED_FOR_CHECKPOINTS,
     ),
     EnvEntry(
         "SMNIST-v0",

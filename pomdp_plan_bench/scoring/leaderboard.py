@@ -355,7 +355,7 @@ def write_leaderboard(
 
 
 def _retained_pair(a: str, b: str) -> bool:
-    """Whether ids `a` and `b` are two registered versions of one name, the older one retained."""
+    """Whether `a` and `b` are both registered and one of them is retained (then both stand)."""
     from pomdp_plan_bench.registration import ENTRIES
 
     retained = {e.id for e in ENTRIES if e.retained}

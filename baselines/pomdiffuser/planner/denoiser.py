@@ -95,10 +95,11 @@ class TransformerDenoiser(nn.Module):
             plan_code, memory_code = self.time_codes(h, memory_ago)
             z, mem = z + plan_code[None], mem + memory_code[None]
         if self.config.time_mask:
-            blocked = self.phase_mask(h, memory_ago, memory_mask)
-            # one (H, M) mask for the whole batch when it has no padding (less memory than a per-row one)
-            shared = bool(memory_mask.all())
-            blocked = blocked[0] if shared else blocked.repeat_interleave(self.config.num_heads, dim=0)
+            # one (H, M) mask for the whole batch when it has no padding, built from one row only
+            if bool(memory_mask.all()):
+                blocked = self.phase_mask(h, memory_ago, memory_mask[:1])[0]
+            else:
+                blocked = self.phase_mask(h, memory_ago, memory_mask).repeat_interleave(self.config.num_heads, dim=0)
             z = self.decoder(z, mem, memory_mask=blocked)
         else:
             z = self.decoder(z, mem, memory_key_padding_mask=~memory_mask)
