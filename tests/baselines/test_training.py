@@ -218,3 +218,4 @@ def test_the_train_command_overrides_the_dataset_and_refuses_an_unknown_one(tmp_
     ].endswith("-v1")
     bad = CliRunner().invoke(app, ["train", str(path), "--out", str(tmp_path / "bad"), "--dataset", "no-such-card"])
     assert bad.exit_code == 2 and "no-such-card" in bad.output and "Traceback" not in bad.output
+    assert not (tmp_path / "bad").exists()  # nothing left behind

@@ -340,7 +340,6 @@ def _train(
     """The run itself, once this rank has its device and its process group (see `train`)."""
     tc = cfg.train
     out = cfg.out_dir
-    out.mkdir(parents=True, exist_ok=True)
     if tc.torch_threads > 0:
         torch.set_num_threads(tc.torch_threads)
     amp_dtype = autocast_dtype(device, tc.precision)
@@ -362,6 +361,7 @@ def _train(
     ae_steps = cfg.model.autoencoder_steps if latent else 0
 
     # --- resume ----------------------------------------------------------------------------------
+    out.mkdir(parents=True, exist_ok=True)  # only once the data loaded: a bad dataset leaves no folder
     state_path = out / STATE_FILE
     step = _resume(state_path, model, ema, opt, sched, streams, ranks, device) if state_path.exists() else 0
     if latent and step >= ae_steps:
