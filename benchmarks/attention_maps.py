@@ -12,7 +12,10 @@ statistic of Table 4: how much of the context the belief attends to strongly), h
 episode-averaged, with its standard error over episodes, beside the share a uniform causal
 attention would have (each step 1/(t+1) on each of its t+1 past steps), and where the current step's attention
 goes: the share of its mass on the first and on the second half of the context (on SMNIST, digit
-x1 and digit x2).
+x1 and digit x2). With `--lag N`, also the attention each step t >= N gives to step t - N, averaged
+over those steps, beside the uniform 1/(t+1): on SMNIST with N = 784, how much a second-digit pixel
+attends to the same pixel of the first digit, which a memory must do to carry the first digit to
+the tokens the carry rows' planner reads.
 
 The figure has one row per checkpoint: each layer's head-averaged map of the first episode (log
 scale), then the current step's attention over the context laid out as the two observed digits when
@@ -48,6 +51,8 @@ class EpisodeAttention:
     first_half: list[float]  # the current step's attention mass on the first half of the context
     maps: list[np.ndarray]  # (L, L) head-averaged maps
     uniform_share: float  # the share above the threshold if every step attended uniformly to its past
+    lag_mass: list[float]  # the mean attention of step t on step t - lag (nan without a lag)
+    uniform_lag_mass: float  # the same for uniform causal attention
 
 
 def layer_attention(layer: nn.TransformerEncoderLayer, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
@@ -82,7 +87,7 @@ def capture(memory: TransformerMemory) -> tuple[list[torch.Tensor], list[torch.u
     return maps, handles
 
 
-def episode_attention(env: gym.Env, agent, seed: int, threshold: float) -> EpisodeAttention:
+def episode_attention(env: gym.Env, agent, seed: int, threshold: float, lag: int = 0) -> EpisodeAttention:
     memory = agent.model.memory
     layers = len(memory.encoder.layers)
     maps, handles = capture(memory)
@@ -98,13 +103,16 @@ def episode_attention(env: gym.Env, agent, seed: int, threshold: float) -> Episo
     causal = torch.ones(length, length, dtype=torch.bool).tril()
     half = (length - 1) // 2  # the current step is the last; the context before it splits in two
     uniform = float((1.0 / causal.sum(-1, keepdim=True).expand(length, length))[causal].gt(threshold).float().mean())
-    shares, halves, means = [], [], []
+    steps = torch.arange(lag, length)
+    uniform_lag = float((1.0 / (steps + 1).float()).mean()) if 0 < lag < length else math.nan
+    shares, halves, means, lags = [], [], [], []
     for m in first:
         shares.append(float((m[:, causal] > threshold).float().mean()))
         last = m[:, -1, :-1].mean(0)
         halves.append(float(last[:half].sum() / last.sum()))
         means.append(m.mean(0).numpy())
-    return EpisodeAttention(shares, halves, means, uniform)
+        lags.append(float(m.mean(0)[steps, steps - lag].mean()) if 0 < lag < length else math.nan)
+    return EpisodeAttention(shares, halves, means, uniform, lags, uniform_lag)
 
 
 def main() -> None:
@@ -113,6 +121,7 @@ def main() -> None:
     p.add_argument("--env", default="SMNIST-v0", help="the env id the checkpoints were trained for")
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--threshold", type=float, default=0.01)
+    p.add_argument("--lag", type=int, default=0, help="also report the attention of step t on step t - LAG")
     p.add_argument("--out", default="attention.png")
     args = p.parse_args()
     rows = []
@@ -122,7 +131,7 @@ def main() -> None:
         if not isinstance(getattr(agent.model, "memory", None), TransformerMemory):
             raise InvalidArgument(f"{path}: not a POMDiffuser with a Transformer memory; attention maps need one.")
         env = gym.make(f"pomdp_plan_bench:{args.env}", split="test")
-        eps = [episode_attention(env, agent, i, args.threshold) for i in range(args.episodes)]
+        eps = [episode_attention(env, agent, i, args.threshold, args.lag) for i in range(args.episodes)]
         rows.append((label, eps))
         for layer in range(len(eps[0].share_above)):
             share = np.array([e.share_above[layer] for e in eps])
@@ -133,6 +142,12 @@ def main() -> None:
                 f"{share.mean():.4f} ± {se(share):.4f} (uniform causal attention: {eps[0].uniform_share:.4f}); current step's mass on the first half of "
                 f"the context: {first.mean():.3f} ± {se(first):.3f}  ({len(eps)} episodes)"
             )
+            if args.lag:
+                lag = np.array([e.lag_mass[layer] for e in eps])
+                print(
+                    f"{label:12s} layer {layer}: attention of step t on step t - {args.lag}: {lag.mean():.5f} ± "
+                    f"{se(lag):.5f} (uniform causal attention: {eps[0].uniform_lag_mass:.5f})"
+                )
     figure(rows, Path(args.out))
 
 

@@ -1,5 +1,11 @@
 """The autoregressive Transformer baseline: next-observation prediction, teacher-forced in training,
-rolled out one step at a time at inference (where its errors compound, section 5.2)."""
+rolled out one step at a time at inference (where its errors compound, section 5.2).
+
+With `plan_actions` it also predicts each plan step's (Box) action from the steps before it, the
+previous plan actions among them (the true ones in training, its own at inference), and plays
+them: on SMNIST the next emitted pixel, as the paper's autoregressive baseline predicts it. The
+rollout decodes over cached keys and values (`kv_cache.py`), one attention row per step.
+"""
 
 from __future__ import annotations
 
@@ -12,6 +18,7 @@ from torch import nn
 
 from pomdiffuser.batch import TorchBatch, prev_action_valid
 from pomdiffuser.inverse_dynamics import InverseDynamicsConfig
+from pomdiffuser.kv_cache import CachedEncoder
 from pomdiffuser.layers import (
     ActionEmbedding,
     ActionSpec,
@@ -19,6 +26,7 @@ from pomdiffuser.layers import (
     sinusoidal_embedding,
 )
 from pomdiffuser.model_base import PlanningModel, SampledPlan
+from pomdp_plan_bench.errors import InvalidModelConfig
 
 
 @dataclass(frozen=True)
@@ -33,13 +41,16 @@ class AutoregressiveConfig:
     num_heads: int = 4
     inverse_dynamics: InverseDynamicsConfig | None = InverseDynamicsConfig()
     inverse_dynamics_weight: float = 1.0
+    # predict and play each plan step's Box action (needs inverse_dynamics None: nothing to infer)
+    plan_actions: bool = False
 
 
 class AutoregressiveTransformer(PlanningModel):
     """A causal (GPT-style) Transformer over [goal ; o_1..o_L ; o_t, ô_{t+1}, ...] predicting o_{i+1} at i.
 
     Context steps carry their previous action; plan steps do not (their actions are unknown while
-    rolling out), in training as at inference. The goal, if any, is the first token.
+    rolling out), in training as at inference, unless the model plans its actions (`plan_actions`):
+    then plan step i carries a_{i-1} and also predicts a_i. The goal, if any, is the first token.
     """
 
     def __init__(self, config: AutoregressiveConfig) -> None:
@@ -61,16 +72,31 @@ class AutoregressiveTransformer(PlanningModel):
         )
         self.encoder = nn.TransformerEncoder(layer, config.num_layers, enable_nested_tensor=False)
         self.out = nn.Sequential(nn.LayerNorm(e), nn.Linear(e, config.obs_dim))
+        self.action_out: nn.Module | None = None
+        if config.plan_actions:
+            if config.action.discrete or config.inverse_dynamics is not None:
+                raise InvalidModelConfig(
+                    "the autoregressive plan_actions needs Box actions and no inverse dynamics (its predicted "
+                    f"actions are played); got {'discrete' if config.action.discrete else 'Box'} actions, inverse "
+                    f"dynamics {'on' if config.inverse_dynamics is not None else 'off'} (set use_inverse_dynamics = false)."
+                )
+            self._init_planned_actions(config.action.n)
+            self.action_out = nn.Sequential(nn.LayerNorm(e), nn.Linear(e, config.action.n))
 
-    def _next_obs(
+    def _tokens(
         self,
         context_obs: torch.Tensor,
         context_actions: torch.Tensor,
         mask: torch.Tensor,
         plan_obs: torch.Tensor,
+        plan_prev: torch.Tensor | None,
         goal: torch.Tensor | None,
-    ) -> torch.Tensor:
-        """Normalized predictions of o_{t+1..t+P} from the P plan steps so far (B, P, D); inputs normalized."""
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The input tokens (B, T, E) and their validity (B, T) of a window and its first P plan steps.
+
+        Inputs are normalized; `plan_prev` (B, P - 1, A): the normalized actions of plan steps 0..P-2,
+        carried by plan steps 1..P-1 (None: they carry "no action").
+        """
         n = self.config.max_context
         if n is not None:
             context_obs, context_actions, mask = context_obs[:, -n:], context_actions[:, -n:], mask[:, -n:]
@@ -81,23 +107,52 @@ class AutoregressiveTransformer(PlanningModel):
         valid = torch.cat([mask, torch.ones(b, p, dtype=torch.bool, device=dev)], dim=1)
         prev = torch.cat([torch.zeros_like(context_actions[:, :1]), context_actions], dim=1)
         prev_valid = prev_action_valid(valid[:, : l + 1])
-        act = torch.cat([self.act(prev, prev_valid), self.act.none.expand(b, p - 1, -1)], dim=1)
+        if plan_prev is None:
+            plan_act = self.act.none.expand(b, p - 1, -1)
+        else:
+            plan_act = self.act.proj(plan_prev)
+        act = torch.cat([self.act(prev, prev_valid), plan_act], dim=1)
         ago = torch.arange(l + p, device=dev) - l
         z = self.inp(obs) + act + sinusoidal_embedding(ago, self.config.d_model)[None]
         if self.goal_token is not None:
             z = torch.cat([self.goal_token(self.normalize_goal(goal))[:, None], z], dim=1)
             valid = torch.cat([torch.ones(b, 1, dtype=torch.bool, device=dev), valid], dim=1)
-        y = self.encoder(z, mask=attention_block_mask(valid, True, self.config.num_heads))
-        return self.out(y[:, -p:])
+        return z, valid
+
+    def _outputs(self, *window: Any) -> torch.Tensor:
+        """The encoder's outputs (B, P, E) at the plan steps of `_tokens(*window)` (teacher forcing)."""
+        z, valid = self._tokens(*window)
+        p = window[3].shape[1]
+        if bool(valid.all()):  # no padding: SDPA's fused causal kernel
+            y = self.encoder(
+                z, mask=nn.Transformer.generate_square_subsequent_mask(z.shape[1], device=z.device), is_causal=True
+            )
+        else:
+            y = self.encoder(z, mask=attention_block_mask(valid, True, self.config.num_heads))
+        return y[:, -p:]
+
+    def normalize_actions(self, actions: torch.Tensor) -> torch.Tensor:
+        a = actions.reshape(*actions.shape[:2], self.config.action.n).float()
+        return (a - self.action_mean) / self.action_std
 
     def loss_terms(self, batch: TorchBatch, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
         """Teacher-forced next-observation MSE (deterministic: `generator` is accepted for a common signature)."""
         plan = self.normalize(batch.plan_obs)
         goal = batch.goal if self.goal_token is not None else None
-        pred = self._next_obs(self.normalize(batch.context_obs), batch.context_actions, batch.mask, plan[:, :-1], goal)
-        terms = {"next_obs": F.mse_loss(pred, plan[:, 1:])}  # teacher forcing
-        terms.update(self.inverse_dynamics_terms(batch))
-        return terms
+        ctx = (self.normalize(batch.context_obs), batch.context_actions, batch.mask)
+        if self.action_out is None:
+            y = self._outputs(*ctx, plan[:, :-1], None, goal)
+            terms = {"next_obs": F.mse_loss(self.out(y), plan[:, 1:])}  # teacher forcing
+            terms.update(self.inverse_dynamics_terms(batch))
+            return terms
+        actions = self.normalize_actions(batch.plan_actions)
+        y = self._outputs(*ctx, plan, actions[:, :-1], goal)  # teacher forcing: the true previous actions
+        err = (self.action_out(y) - actions).pow(2).mean(-1)  # (B, H)
+        weight = batch.plan_mask.float() if batch.plan_mask is not None else torch.ones_like(err)
+        return {
+            "next_obs": F.mse_loss(self.out(y[:, :-1]), plan[:, 1:]),
+            "next_action": (err * weight).sum() / weight.sum().clamp_min(1.0),
+        }
 
     @torch.no_grad()
     def plan(
@@ -109,12 +164,26 @@ class AutoregressiveTransformer(PlanningModel):
         goal: torch.Tensor | None = None,
         **unused: Any,
     ) -> SampledPlan:
-        """Roll out H - 1 predicted observations after the current one (deterministic; sampling options ignored)."""
-        ctx = self.normalize(context_obs)
+        """Roll out H - 1 predicted observations after the current one, and with `plan_actions` the H
+        actions, each step fed the model's own previous predictions (deterministic; sampling options ignored)."""
         goal = goal if self.goal_token is not None else None
-        plan = self.normalize(current_obs)[:, None]
-        for _ in range(self.config.horizon - 1):  # no KV cache: each step re-reads the whole window
-            nxt = self._next_obs(ctx, context_actions, mask, plan, goal)[:, -1:]
-            plan = torch.cat([plan, nxt], dim=1)
-        obs = self.unnormalize(plan)
-        return SampledPlan(obs=obs, actions=self.actions_for(obs))
+        current = self.normalize(current_obs)[:, None]
+        cache = CachedEncoder(self.encoder)
+        y = cache.prefill(*self._tokens(self.normalize(context_obs), context_actions, mask, current, None, goal))[:, -1]
+        obs, actions = [current[:, 0]], []
+        for i in range(self.config.horizon):
+            if self.action_out is not None:
+                actions.append(self.action_out(y))
+            if i == self.config.horizon - 1:
+                break
+            obs.append(self.out(y))
+            act = self.act.proj(actions[-1]) if actions else self.act.none.expand_as(y)
+            ago = torch.full((1,), i + 1, device=y.device)
+            y = cache.step(self.inp(obs[-1]) + act + sinusoidal_embedding(ago, self.config.d_model))
+        plan_obs = self.unnormalize(torch.stack(obs, dim=1))
+        if self.action_out is None:
+            return SampledPlan(obs=plan_obs, actions=self.actions_for(plan_obs))
+        planned = torch.stack(actions, dim=1) * self.action_std + self.action_mean
+        return SampledPlan(
+            obs=plan_obs, actions=torch.maximum(torch.minimum(planned, self.action_high), self.action_low)
+        )

@@ -66,6 +66,21 @@ class PlanningModel(nn.Module):
         self.goal_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
         self.goal_std.copy_(torch.as_tensor(std, dtype=torch.float32).clamp_min(min_std))
 
+    def _init_planned_actions(self, n: int) -> None:
+        """Buffers of a model that plans its (Box) actions itself: their training mean, std and range."""
+        self.register_buffer("action_mean", torch.zeros(n))
+        self.register_buffer("action_std", torch.ones(n))
+        self.register_buffer("action_low", torch.full((n,), -math.inf))
+        self.register_buffer("action_high", torch.full((n,), math.inf))
+
+    def set_action_stats(self, actions: torch.Tensor, min_std: float = 1e-6) -> None:
+        """Standardize planned actions by the training actions (N, A): their mean, std and range."""
+        a = torch.as_tensor(actions, dtype=torch.float32).reshape(-1, self.action_mean.shape[0])
+        self.action_mean.copy_(a.mean(0))
+        self.action_std.copy_(a.std(0).clamp_min(min_std))
+        self.action_low.copy_(a.min(0).values)
+        self.action_high.copy_(a.max(0).values)
+
     def set_obs_range(self, low: torch.Tensor, high: torch.Tensor) -> None:
         """Per-dimension min and max of the training observations (raw units); plans are clamped to them."""
         self.obs_low.copy_(torch.as_tensor(low, dtype=torch.float32))

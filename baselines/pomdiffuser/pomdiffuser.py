@@ -126,10 +126,12 @@ class POMDiffuser(PlanningModel):
         if config.plan_actions:
             self._check_planned_actions()
             self.plan_dim += config.action.n
-        if getattr(config.planner, "time_period", 0) and not isinstance(config.memory, TransformerMemoryConfig):
+        per_step = isinstance(config.memory, TransformerMemoryConfig) or getattr(config.memory, "step_tokens", False)
+        if getattr(config.planner, "time_period", 0) and not per_step:
             raise InvalidModelConfig(
-                '[model.planner_args] time_period needs the Transformer memory (memory = "transformer"), whose '
-                f"tokens are one per step; got memory {type(config.memory).__name__ if config.memory else None}."
+                "[model.planner_args] time_period needs a memory with one token per step: the Transformer memory "
+                '(memory = "transformer"), or the GRU or SSM memory with [model.memory_args] step_tokens = true; '
+                f"got memory {type(config.memory).__name__ if config.memory else None}."
             )
         self.planner = build_planner(self.plan_dim, e, config.planner)
         self.diffusion = GaussianDiffusion(config.diffusion)
@@ -145,19 +147,7 @@ class POMDiffuser(PlanningModel):
                 f"autoencoder {'set' if cfg.autoencoder is not None else 'unset'}, inverse dynamics "
                 f"{'on' if cfg.inverse_dynamics is not None else 'off'} (set use_inverse_dynamics = false)."
             )
-        n = cfg.action.n
-        self.register_buffer("action_mean", torch.zeros(n))
-        self.register_buffer("action_std", torch.ones(n))
-        self.register_buffer("action_low", torch.full((n,), -math.inf))
-        self.register_buffer("action_high", torch.full((n,), math.inf))
-
-    def set_action_stats(self, actions: torch.Tensor, min_std: float = 1e-6) -> None:
-        """Standardize planned actions by the training actions (N, A): their mean, std and range."""
-        a = torch.as_tensor(actions, dtype=torch.float32).reshape(-1, self.config.action.n)
-        self.action_mean.copy_(a.mean(0))
-        self.action_std.copy_(a.std(0).clamp_min(min_std))
-        self.action_low.copy_(a.min(0).values)
-        self.action_high.copy_(a.max(0).values)
+        self._init_planned_actions(cfg.action.n)
 
     def _belief_readout(self, d_model: int, out_dim: int) -> BeliefReadout | None:
         cfg = self.config

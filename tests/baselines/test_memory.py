@@ -7,6 +7,7 @@ from pomdiffuser.layers import ActionSpec
 from pomdiffuser.memory.gru import GRUMemory, GRUMemoryConfig
 from pomdiffuser.memory.ssm import SSMMemory, SSMMemoryConfig
 from pomdiffuser.memory.transformer import TransformerMemory, TransformerMemoryConfig
+from pomdp_plan_bench.errors import InvalidModelConfig
 
 D = 5
 E = 16
@@ -244,3 +245,28 @@ def test_an_ssm_map_files_each_step_under_its_position_and_steps_like_one_pass()
         SSMMemoryConfig(map_size=7)
     with pytest.raises(InvalidModelConfig, match="4,096"):
         SSMMemoryConfig(map_size=100, odometry=moves)
+
+
+@pytest.mark.parametrize("kind", ["gru", "ssm"])
+def test_step_tokens_hand_the_planner_every_step_and_refuse_stepping(kind):
+    torch.manual_seed(0)
+    action = ActionSpec(True, 4)
+    if kind == "gru":
+        mem = GRUMemory(D, action, GRUMemoryConfig(d_model=E, step_tokens=True)).eval()
+    else:
+        mem = SSMMemory(D, action, SSMMemoryConfig(d_model=E, d_state=4, step_tokens=True)).eval()
+    obs, acts, mask = inputs(action)
+    mask[0, :3] = False  # left padding of the first row
+    tokens = mem(obs, acts, mask)
+    out, _ = mem.sequence(obs, acts, mask)
+    assert torch.equal(tokens.tokens, out) and torch.equal(tokens.mask, mask)
+    assert tokens.ago.tolist() == list(range(19, -1, -1))  # the last token is the present
+    with pytest.raises(TypeError, match="step_tokens = true"):
+        mem.prefill(obs, acts, mask)
+    with pytest.raises(TypeError, match="step_tokens = true"):
+        mem.step(obs[:, 0], None, None)
+
+
+def test_ssm_step_tokens_do_not_combine_with_tokens_of_the_last_state():
+    with pytest.raises(InvalidModelConfig, match="does not combine with state_tokens"):
+        SSMMemoryConfig(step_tokens=True, state_tokens=True)

@@ -118,7 +118,58 @@ def all_models(discrete: bool = True):
     models["autoregressive"] = AutoregressiveTransformer(
         AutoregressiveConfig(D, action, H, goal_dim=G, d_model=16, num_heads=2, inverse_dynamics=SMALL_ID)
     )
+    if not discrete:
+        models["autoregressive-actions"] = AutoregressiveTransformer(
+            AutoregressiveConfig(
+                D, action, H, goal_dim=G, d_model=16, num_heads=2, inverse_dynamics=None, plan_actions=True
+            )
+        )
     return models
+
+
+@pytest.mark.parametrize("plan_actions", [False, True])
+def test_the_cached_autoregressive_rollout_equals_rereading_the_window(plan_actions):
+    torch.manual_seed(0)
+    cfg = AutoregressiveConfig(
+        D,
+        ActionSpec(False, 2),
+        H,
+        goal_dim=G,
+        d_model=16,
+        num_layers=2,
+        num_heads=2,
+        inverse_dynamics=None if plan_actions else SMALL_ID,
+        plan_actions=plan_actions,
+    )
+    model = AutoregressiveTransformer(cfg).eval()
+    if plan_actions:
+        model.set_action_stats(torch.tensor([[-1.0, 0.0], [1.0, 4.0]]))
+    batch = random_batch(discrete=False)  # its contexts are left-padded
+    plan = model.plan_batch(batch)
+    # the same rollout re-reading the whole window at every step, as teacher forcing reads it
+    ctx = (model.normalize(batch.context_obs), batch.context_actions, batch.mask)
+    obs, acts = model.normalize(batch.plan_obs[:, :1]), None
+    with torch.no_grad():
+        for i in range(H):
+            y = model._outputs(*ctx, obs, acts, batch.goal)[:, -1]
+            if plan_actions:
+                a = model.action_out(y)[:, None]
+                acts = a if acts is None else torch.cat([acts, a], dim=1)
+            if i < H - 1:
+                obs = torch.cat([obs, model.out(y)[:, None]], dim=1)
+    torch.testing.assert_close(plan.obs, model.unnormalize(obs), atol=1e-5, rtol=1e-5)
+    if plan_actions:
+        raw = (acts * model.action_std + model.action_mean).clamp(min=model.action_low, max=model.action_high)
+        torch.testing.assert_close(plan.actions, raw, atol=1e-5, rtol=1e-5)
+
+
+def test_the_autoregressive_plan_actions_needs_box_actions_and_no_inverse_dynamics():
+    with pytest.raises(InvalidModelConfig, match="needs Box actions and no inverse dynamics"):
+        AutoregressiveTransformer(
+            AutoregressiveConfig(D, ActionSpec(True, 4), H, inverse_dynamics=None, plan_actions=True)
+        )
+    with pytest.raises(InvalidModelConfig, match="set use_inverse_dynamics = false"):
+        AutoregressiveTransformer(AutoregressiveConfig(D, ActionSpec(False, 2), H, plan_actions=True))
 
 
 @pytest.mark.parametrize("discrete", [True, False])
@@ -674,17 +725,32 @@ def test_a_time_period_gives_plan_steps_and_context_steps_of_one_phase_the_same_
             assert same == ((k + ago) % 4 == 0), (k, ago)
     assert torch.count_nonzero(memory[-1]) == 0  # the goal token has no step
     assert torch.isfinite(model.loss(b)).all()
-    with pytest.raises(InvalidModelConfig, match="time_period needs the Transformer memory"):
+    with pytest.raises(InvalidModelConfig, match="time_period needs a memory with one token per step"):
         POMDiffuser(
             pomdiffuser_config(SSMMemoryConfig(d_model=16), planner=dataclasses.replace(SMALL_PLANNER, time_period=4))
         )
 
 
+@pytest.mark.parametrize(
+    "memory", [GRUMemoryConfig(d_model=16, step_tokens=True), SSMMemoryConfig(d_model=16, d_state=4, step_tokens=True)]
+)
+def test_a_recurrent_memory_with_step_tokens_plans_under_the_last_period_mask(memory):
+    planner = dataclasses.replace(SMALL_PLANNER, time_period=4, time_mask=True, time_mask_last=True)
+    model = POMDiffuser(pomdiffuser_config(memory, planner=planner))
+    b = random_batch()
+    tokens = model.with_goal(model.encode_memory(b.context_obs, b.context_actions, b.mask, b.plan_obs[:, 0]), b.goal)
+    assert tokens.ago.tolist() == [6, 5, 4, 3, 2, 1, 0, -1]
+    loss = model.loss(b)
+    loss.backward()
+    assert torch.isfinite(loss) and all(p.grad is not None for p in model.memory.parameters())
+
+
+@pytest.mark.parametrize("last", [False, True])
 @pytest.mark.parametrize("padded", [False, True])
-def test_a_time_mask_lets_each_plan_step_see_only_the_memory_tokens_of_its_phase(padded):
+def test_a_time_mask_lets_each_plan_step_see_only_the_memory_tokens_of_its_phase(padded, last):
     torch.manual_seed(0)
     # one layer: with two, the second layer's self-attention passes what other plan steps read
-    cfg = dataclasses.replace(SMALL_PLANNER, num_layers=1, time_period=4, time_mask=True)
+    cfg = dataclasses.replace(SMALL_PLANNER, num_layers=1, time_period=4, time_mask=True, time_mask_last=last)
     planner = TransformerDenoiser(3, 16, cfg).eval()
     ago = torch.tensor([9, 8, 7, 6, 5, 4, 3, 2, 1, 0, -1])  # ten steps, then a token of no step (the goal)
     memory = torch.randn(2, 11, 16)
@@ -699,7 +765,7 @@ def test_a_time_mask_lets_each_plan_step_see_only_the_memory_tokens_of_its_phase
         changed[:, m] += 5.0
         moved = (planner(x, k, changed, valid, memory_ago=ago) - base).abs().amax(-1)  # (B, H)
         for step in range(5):
-            sees = a < 0 or (step + a) % 4 == 0
+            sees = a < 0 or (step + a == 4 if last else (step + a) % 4 == 0)
             for row in range(2):
                 expect = sees and bool(valid[row, m])
                 assert bool(moved[row, step] > 1e-6) == expect, (m, a, step, row)
@@ -712,3 +778,13 @@ def test_a_plan_step_with_no_token_of_its_phase_sees_every_token_and_a_mask_need
     assert (~blocked[0]).tolist() == [[False, True], [True, True], [True, True]]
     with pytest.raises(InvalidModelConfig, match="time_mask = true needs time_period"):
         TransformerDenoiser(3, 16, dataclasses.replace(SMALL_PLANNER, time_mask=True))
+    with pytest.raises(InvalidModelConfig, match="time_mask_last = true needs time_mask = true"):
+        TransformerDenoiser(3, 16, dataclasses.replace(SMALL_PLANNER, time_period=8, time_mask_last=True))
+    last = TransformerDenoiser(
+        3, 16, dataclasses.replace(SMALL_PLANNER, time_period=2, time_mask=True, time_mask_last=True)
+    )
+    blocked = last.phase_mask(4, torch.tensor([4, 3, 2, 1, 0]), torch.ones(1, 5, dtype=torch.bool))
+    # plan step k sees only the token two steps before it, ago 2 - k (not ago 0 or 4, also of step
+    # 0's phase); for step 3 that would be a plan step, so it sees every token
+    one_hot = [[i == j for i in range(5)] for j in (2, 3, 4)]
+    assert (~blocked[0]).tolist() == [*one_hot, [True] * 5]

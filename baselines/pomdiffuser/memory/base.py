@@ -28,6 +28,12 @@ class MemoryTokens:
         return MemoryTokens(torch.cat([self.tokens, extra], dim=1), torch.cat([self.mask, valid], dim=1), ago)
 
 
+def step_tokens(outputs: torch.Tensor, mask: torch.Tensor) -> MemoryTokens:
+    """Every step's output (B, L, E) as a token, each with its steps before the present."""
+    ago = torch.arange(outputs.shape[1] - 1, -1, -1, device=outputs.device)
+    return MemoryTokens(outputs, mask, ago)
+
+
 class Memory(nn.Module):
     """A memory encoder over the (o_t, a_{t-1}) sequence.
 
@@ -51,10 +57,15 @@ class Memory(nn.Module):
 
     def prefill(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> tuple[MemoryTokens, Any]:
         """Recurrent memories: encode a context in parallel and return the tokens and the state to `step` from."""
-        if not self.recurrent:
-            raise TypeError(
-                f"{type(self).__name__} is not recurrent: it has no state to step from; call it on the window."
-            )
+        self.check_recurrent()
         out, state = self.sequence(obs, prev_actions, mask)
         last = out[:, -1:]
         return MemoryTokens(last, torch.ones(last.shape[:2], dtype=torch.bool, device=last.device)), state
+
+    def check_recurrent(self) -> None:
+        """Refuse to prefill or step a memory whose planner tokens a state update cannot give."""
+        if not self.recurrent:
+            raise TypeError(
+                f"{type(self).__name__} is not recurrent (a Transformer, or step_tokens = true): it has no "
+                "state to step from; call it on the window."
+            )

@@ -9,13 +9,17 @@ from torch import nn
 
 from pomdiffuser.batch import prev_action_valid
 from pomdiffuser.layers import ActionSpec, ObsActionEmbedding, gc_paused, step_prev_action
-from pomdiffuser.memory.base import Memory, MemoryTokens
+from pomdiffuser.memory.base import Memory, MemoryTokens, step_tokens
 
 
 @dataclass(frozen=True)
 class GRUMemoryConfig:
     d_model: int = 64
     num_layers: int = 1
+    # True: the planner attends to every step's output, one token per step as with the Transformer
+    # memory, instead of the final belief only; the memory then runs over the whole window at each
+    # plan (no O(1) `step`). For comparing memories under one per-step planner mask (SMNIST).
+    step_tokens: bool = False
 
 
 def gru_cell(gi: torch.Tensor, h: torch.Tensor, w_hh: torch.Tensor, b_hh: torch.Tensor) -> torch.Tensor:
@@ -48,6 +52,7 @@ class GRUMemory(Memory):
         self.embed = ObsActionEmbedding(obs_dim, action, config.d_model)
         self.gru = nn.GRU(config.d_model, config.d_model, num_layers=config.num_layers, batch_first=True)
         self.norm = nn.LayerNorm(config.d_model)
+        self.recurrent = not config.step_tokens
 
     def _layer(self, i: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         g = self.gru
@@ -83,11 +88,14 @@ class GRUMemory(Memory):
         return self.norm(out), torch.stack(finals)
 
     def forward(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> MemoryTokens:
+        if self.config.step_tokens:
+            return step_tokens(self.sequence(obs, prev_actions, mask)[0], mask)
         return self.prefill(obs, prev_actions, mask)[0]
 
     def step(
         self, obs_t: torch.Tensor, prev_action_t: torch.Tensor | None, state: torch.Tensor
     ) -> tuple[MemoryTokens, torch.Tensor]:
+        self.check_recurrent()
         b = obs_t.shape[0]
         prev, valid = step_prev_action(self.embed.act.action, prev_action_t, b, obs_t.device)
         x = self.embed(obs_t, prev, valid)  # (B, E)

@@ -38,7 +38,7 @@ from torch import nn
 
 from pomdiffuser.batch import prev_action_valid
 from pomdiffuser.layers import ActionSpec, ObsActionEmbedding, gc_paused, step_prev_action
-from pomdiffuser.memory.base import Memory, MemoryTokens
+from pomdiffuser.memory.base import Memory, MemoryTokens, step_tokens
 from pomdiffuser.memory.compiled_scan import compiled_selective_scan
 from pomdiffuser.memory.odometry import check_odometry, odometry_rows, position_embedding, position_from_start
 from pomdiffuser.memory.selective_scan import selective_scan
@@ -302,9 +302,18 @@ class SSMMemoryConfig:
     # visited cells are tokens, each with its offset from the present. S must be at least twice the
     # extent of the world (17 for a 9x9 maze), so that two cells never share a slot. 0 = no map.
     map_size: int = 0
+    # True: the planner attends to every step's output, one token per step as with the Transformer
+    # memory (not with state_tokens or a map); the memory then runs over the whole window at each
+    # plan (no O(1) `step`). For comparing memories under one per-step planner mask (SMNIST).
+    step_tokens: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "odometry", odometry_rows(self.odometry))
+        if self.step_tokens and (self.state_tokens or self.map_size):
+            raise InvalidModelConfig(
+                "step_tokens gives the planner every step's output; it does not combine with state_tokens or "
+                "map_size (tokens of the last state only). Set one of them."
+            )
         if self.map_size < 0:
             raise InvalidModelConfig(f"map_size must be >= 0 (0 = no map), got {self.map_size}.")
         if self.map_size and not self.odometry:
@@ -367,6 +376,7 @@ class SSMMemory(Memory):
             grid = torch.cartesian_prod(*[torch.arange(config.map_size)] * axes).reshape(-1, axes).flip(-1)
             self.register_buffer("map_cells", grid.float(), persistent=False)
             self.register_buffer("map_strides", config.map_size ** torch.arange(axes), persistent=False)
+        self.recurrent = not config.step_tokens
 
     def _tokens(self, out: torch.Tensor, state: SSMMemoryState) -> MemoryTokens:
         """The belief tokens from the last output (B, 1, E), the blocks' states and the map."""
@@ -404,6 +414,7 @@ class SSMMemory(Memory):
     def prefill(
         self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor
     ) -> tuple[MemoryTokens, SSMMemoryState]:
+        self.check_recurrent()
         out, state = self.sequence(obs, prev_actions, mask)
         return self._tokens(out[:, -1:], state), state
 
@@ -445,11 +456,14 @@ class SSMMemory(Memory):
         return out, SSMMemoryState(new_blocks, position, new_map, visited)
 
     def forward(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> MemoryTokens:
+        if self.config.step_tokens:
+            return step_tokens(self.sequence(obs, prev_actions, mask)[0], mask)
         return self.prefill(obs, prev_actions, mask)[0]
 
     def step(
         self, obs_t: torch.Tensor, prev_action_t: torch.Tensor | None, state: SSMMemoryState
     ) -> tuple[MemoryTokens, SSMMemoryState]:
+        self.check_recurrent()
         b = obs_t.shape[0]
         prev, valid = step_prev_action(self.embed.act.action, prev_action_t, b, obs_t.device)
         x, pos = self._embed(obs_t[:, None], prev[:, None], valid[:, None], state.position)

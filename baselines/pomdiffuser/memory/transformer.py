@@ -14,7 +14,7 @@ from pomdiffuser.layers import (
     attention_block_mask,
     sinusoidal_embedding,
 )
-from pomdiffuser.memory.base import Memory, MemoryTokens
+from pomdiffuser.memory.base import Memory, MemoryTokens, step_tokens
 from pomdiffuser.memory.odometry import check_odometry, dead_reckoning, odometry_rows, position_embedding
 
 __all__ = ["TransformerMemory", "TransformerMemoryConfig", "dead_reckoning"]
@@ -99,5 +99,4 @@ class TransformerMemory(Memory):
 
     def forward(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> MemoryTokens:
         out, _ = self.sequence(obs, prev_actions, mask)
-        ago = torch.arange(out.shape[1] - 1, -1, -1, device=out.device)
-        return MemoryTokens(out, mask[:, -self.config.max_len :], ago)
+        return step_tokens(out, mask[:, -self.config.max_len :])

@@ -26,6 +26,10 @@ class TransformerDenoiserConfig:
     # tokens of no step, such as the goal), a hard mask instead of codes to be matched. A change of
     # the method, for measuring whether a planner fails to find the context it needs or to read it.
     time_mask: bool = False
+    # With time_mask: plan step k sees only the token exactly one period before it (its phase's
+    # latest context step) and tokens of no step. On SMNIST that is the second digit's pixel only,
+    # so the first digit's pixel, 784 steps earlier, reaches the planner only if the memory carried it.
+    time_mask_last: bool = False
 
 
 class TransformerDenoiser(nn.Module):
@@ -72,6 +76,10 @@ class TransformerDenoiser(nn.Module):
             raise InvalidModelConfig(
                 "TransformerDenoiser time_mask = true needs time_period > 0 (the phase to mask by)."
             )
+        if config.time_mask_last and not config.time_mask:
+            raise InvalidModelConfig(
+                "TransformerDenoiser time_mask_last = true needs time_mask = true (it narrows that mask)."
+            )
         self.time_code = nn.Embedding(config.time_period, e) if config.time_period else None
 
     def forward(
@@ -108,11 +116,16 @@ class TransformerDenoiser(nn.Module):
     def phase_mask(self, horizon: int, memory_ago: torch.Tensor | None, memory_mask: torch.Tensor) -> torch.Tensor:
         """(B, H, M) bool, True = blocked: plan step k sees the valid tokens of its phase and of no step.
 
-        A plan step with no such token (a short context) sees every valid token rather than none.
+        With `time_mask_last`, of its phase only the token one period before it. A plan step with no
+        such token (a short context) sees every valid token rather than none.
         """
         assert memory_ago is not None  # time_codes has checked it
         k = torch.arange(horizon, device=memory_ago.device)
-        same_phase = (k[:, None] + memory_ago[None, :]).remainder(self.config.time_period) == 0
+        behind = k[:, None] + memory_ago[None, :]  # (H, M) steps from each token to each plan step
+        if self.config.time_mask_last:
+            same_phase = behind == self.config.time_period
+        else:
+            same_phase = behind.remainder(self.config.time_period) == 0
         allowed = (same_phase & (memory_ago >= 0)[None]) | (memory_ago < 0)[None]  # (H, M)
         allowed = allowed[None] & memory_mask[:, None]  # (B, H, M)
         none = ~allowed.any(-1, keepdim=True)
