@@ -20,7 +20,7 @@ class TransformerDenoiserConfig:
     # P > 0: plan step k and a memory token of the step `ago` steps before the present get the same
     # learned code when their times agree modulo P ((k + ago) % P == 0), so a plan step can find
     # the context steps of its phase by matching codes (SMNIST: the pixel index, P = 784). Needs a
-    # memory with one token per step (the Transformer memory).
+    # memory with one token per step (the Transformer memory, or the GRU or SSM with step_tokens).
     time_period: int = 0
     # With time_period: plan step k cross-attends only to the memory tokens of its phase (and to
     # tokens of no step, such as the goal), a hard mask instead of codes to be matched. A change of
@@ -136,7 +136,8 @@ class TransformerDenoiser(nn.Module):
         """(H, E) the plan steps' time codes and (M, E) the memory tokens' (zero for a token of no step)."""
         if self.time_code is None or memory_ago is None:
             raise InvalidModelConfig(
-                "TransformerDenoiser time_period needs a memory with one token per step (the Transformer memory)."
+                "TransformerDenoiser time_period needs a memory with one token per step (the Transformer memory, "
+                "or the GRU or SSM memory with step_tokens = true)."
             )
         period = self.config.time_period
         plan = self.time_code(torch.arange(horizon, device=memory_ago.device) % period)
