@@ -66,6 +66,32 @@ def test_bilinear_matches_torch():
         np.testing.assert_allclose(upscale(x, side), ref, atol=1e-5)
 
 
+def _upscale_by_python_floats(image: np.ndarray, side: int) -> np.ndarray:
+    """The bilinear upscale in plain Python floats (IEEE double, one rounding per operation, never fused)."""
+    m = bilinear_matrix(side)
+    taps = [[(k, float(m[i, k])) for k in np.flatnonzero(m[i])] for i in range(side)]
+    x = image.astype(np.float64).tolist()
+    rows = [[sum_two([w * x[k][c] for k, w in taps[i]]) for c in range(28)] for i in range(side)]
+    out = [[sum_two([w * rows[r][k] for k, w in taps[j]]) for j in range(side)] for r in range(side)]
+    return np.clip(np.array(out), 0.0, 1.0).astype(np.float32)
+
+
+def sum_two(terms: list[float]) -> float:
+    return terms[0] + terms[1] if len(terms) == 2 else terms[0] + 0.0
+
+
+def test_upscale_is_plain_double_arithmetic_bit_for_bit():
+    # The 3.5k and 6.2k dataset checksums must not depend on the CPU: a BLAS product may fuse
+    # multiply-adds on one machine and not another (1,129 of the 6.35 M upscaled train values at
+    # 42x42 differed on this suite's build machine), so upscale must equal unfused double arithmetic.
+    raw = np.random.default_rng(0).integers(0, 256, (3, 28, 28), dtype=np.uint8)
+    digits = raw.astype(np.float32) / np.float32(255.0)
+    for side in (42, 56):
+        up = upscale(digits, side)
+        for d in range(len(digits)):
+            np.testing.assert_array_equal(up[d], _upscale_by_python_floats(digits[d], side))
+
+
 def test_subset_indices_sorted_unique_seeded():
     a = subset_indices(56, 784, seed=0)
     assert a.shape == (784,) and np.all(np.diff(a) > 0) and a.min() >= 0 and a.max() < 56 * 56

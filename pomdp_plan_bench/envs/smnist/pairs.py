@@ -51,12 +51,36 @@ def bilinear_matrix(out_side: int, in_side: int = INPUT_SIDE) -> np.ndarray:
     return m
 
 
+def _taps(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Each row's two input indices (ascending) and weights; a one-tap row gets a second tap of weight 0."""
+    rows = matrix.shape[0]
+    first, second = np.zeros(rows, np.int64), np.zeros(rows, np.int64)
+    w_first, w_second = np.zeros(rows), np.zeros(rows)
+    for i, row in enumerate(matrix):
+        nz = np.flatnonzero(row)
+        if not 1 <= len(nz) <= 2:
+            raise ValueError(f"bilinear matrix row {i} has {len(nz)} taps; expected 1 or 2.")
+        first[i], w_first[i] = nz[0], row[nz[0]]
+        second[i], w_second[i] = nz[-1], (row[nz[-1]] if len(nz) == 2 else 0.0)
+    return first, second, w_first, w_second
+
+
 def upscale(images: np.ndarray, side: int, matrix: np.ndarray | None = None) -> np.ndarray:
-    """(..., 28, 28) float images in [0, 1] -> (..., side, side) float32, bilinear."""
+    """(..., 28, 28) float images in [0, 1] -> (..., side, side) float32, bilinear: M @ image @ M.T.
+
+    Computed tap by tap in float64 (two products and one sum per output value and pass), not by a
+    matrix product: a BLAS kernel may fuse the multiply-add or reorder it, which moves the float32
+    result of a value lying near a rounding boundary by one unit on some CPUs and not others, and
+    the dataset cards' checksums must not depend on the machine.
+    """
     if side == images.shape[-1]:
         return images.astype(np.float32, copy=False)
     m = bilinear_matrix(side, images.shape[-1]) if matrix is None else matrix
-    return np.clip(m @ images @ m.T, 0.0, 1.0).astype(np.float32)  # clip only removes rounding noise
+    first, second, w_first, w_second = _taps(m)
+    x = np.asarray(images, dtype=np.float64)
+    rows = x[..., first, :] * w_first[:, None] + x[..., second, :] * w_second[:, None]  # M @ x
+    out = rows[..., first] * w_first + rows[..., second] * w_second  # (M @ x) @ M.T
+    return np.clip(out, 0.0, 1.0).astype(np.float32)  # clip only removes rounding noise
 
 
 def subset_indices(side: int, size: int, seed: int = DEFAULT_SUBSET_SEED) -> np.ndarray:
