@@ -71,12 +71,12 @@ def _upscale_by_python_floats(image: np.ndarray, side: int) -> np.ndarray:
     m = bilinear_matrix(side)
     taps = [[(k, float(m[i, k])) for k in np.flatnonzero(m[i])] for i in range(side)]
     x = image.astype(np.float64).tolist()
-    rows = [[sum_two([w * x[k][c] for k, w in taps[i]]) for c in range(28)] for i in range(side)]
-    out = [[sum_two([w * rows[r][k] for k, w in taps[j]]) for j in range(side)] for r in range(side)]
+    rows = [[_sum_two([w * x[k][c] for k, w in taps[i]]) for c in range(28)] for i in range(side)]
+    out = [[_sum_two([w * rows[r][k] for k, w in taps[j]]) for j in range(side)] for r in range(side)]
     return np.clip(np.array(out), 0.0, 1.0).astype(np.float32)
 
 
-def sum_two(terms: list[float]) -> float:
+def _sum_two(terms: list[float]) -> float:
     return terms[0] + terms[1] if len(terms) == 2 else terms[0] + 0.0
 
 
