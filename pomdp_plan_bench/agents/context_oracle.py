@@ -9,7 +9,10 @@ No learning and no privileged state; it shows how far perfect use of the context
   to the memoryless plan (one step that cannot hit a wall).
 * SMNIST: the context holds every pixel of both digits, so it sums them. At resolution 42 or 56
   the observed digits are the bilinear upscales ``M x M^T`` of the 28x28 ones; ``M`` has full
-  column rank, so the least-squares inverse ``pinv(M) u pinv(M)^T`` recovers them.
+  column rank, so the least-squares inverse ``pinv(M) u pinv(M)^T`` recovers them. With
+  ``pixel_subset=True`` (the ``-Subset`` ids) each digit shows only the rows ``S`` of ``M ⊗ M``
+  its subset indices pick, a map of rank below 784 (732 of 784 at 42x42), so the minimum-norm
+  solution ``pinv(S) u`` is the best linear read of the context, and not always the digit.
 * BlindColorMatching: ``bcm_context_oracle.BCMContextOracle`` rebuilds the expert's belief and
   script from the context, replays the context in a private PyBullet scene of the sensed layout,
   and lets the rebuilt expert finish there; its actions are the plan.
@@ -62,23 +65,47 @@ class SMNISTContextOracle:
 
     def __init__(self, task: TaskSpec) -> None:
         self.task = task
+        self._subset_readout: np.ndarray | None = None  # (784, subset size), built on the first plan
+
+    def _subset_digits(self, pixels: np.ndarray) -> np.ndarray:
+        """(2, 784): the minimum-norm 28x28 digits that show `pixels` at the task's subset indices."""
+        from pomdp_plan_bench.envs.smnist.pairs import DEFAULT_SUBSET_SEED, INPUT_SIDE, bilinear_matrix, subset_indices
+
+        per_digit = pixels.size // 2
+        if self._subset_readout is None:
+            kwargs = self.task.env_kwargs
+            side = int(kwargs.get("resolution", INPUT_SIDE))
+            size = per_digit if kwargs.get("subset_size") is None else int(kwargs["subset_size"])
+            seed = DEFAULT_SUBSET_SEED if kwargs.get("subset_seed") is None else int(kwargs["subset_seed"])
+            indices = subset_indices(side, size, seed)
+            if 2 * len(indices) != pixels.size:
+                raise AgentError(
+                    f"agent 'context-oracle': the context holds {pixels.size} pixels, but the task's pixel "
+                    f"subset is {len(indices)} of each digit."
+                )
+            upscale = bilinear_matrix(side, INPUT_SIDE)  # (side, 28)
+            self._subset_readout = np.linalg.pinv(np.kron(upscale, upscale)[indices])  # (784, size)
+        return pixels.reshape(2, per_digit) @ self._subset_readout.T
 
     def plan(self, context: Context, observation: Any, goal: Any | None) -> Plan:
         from pomdp_plan_bench.envs.smnist.env import ACTION_SCALE
         from pomdp_plan_bench.envs.smnist.pairs import INPUT_SIDE, bilinear_matrix
 
         pixels = np.asarray(context.observations["pixel"], dtype=np.float64).reshape(-1)  # (L,)
-        side = round(float(np.sqrt(pixels.size / 2)))
-        if 2 * side * side != pixels.size:
-            raise AgentError(
-                f"agent 'context-oracle': an SMNIST context of {pixels.size} pixels is not two full "
-                f"square digits (pixel_subset=True is not supported)."
-            )
-        digits = pixels.reshape(2, side, side)
-        if side != INPUT_SIDE:
-            inverse = np.linalg.pinv(bilinear_matrix(side, INPUT_SIDE))  # (28, side)
-            digits = inverse @ digits @ inverse.T
-        target = np.clip(digits.sum(axis=0).reshape(-1), 0.0, 2.0)  # (784,) in target units
+        if self.task.env_kwargs.get("pixel_subset", False):
+            target = self._subset_digits(pixels).sum(axis=0)
+        else:
+            side = round(float(np.sqrt(pixels.size / 2)))
+            if 2 * side * side != pixels.size:
+                raise AgentError(
+                    f"agent 'context-oracle': an SMNIST context of {pixels.size} pixels is not two full square digits."
+                )
+            digits = pixels.reshape(2, side, side)
+            if side != INPUT_SIDE:
+                inverse = np.linalg.pinv(bilinear_matrix(side, INPUT_SIDE))  # (28, side)
+                digits = inverse @ digits @ inverse.T
+            target = digits.sum(axis=0).reshape(-1)
+        target = np.clip(target, 0.0, 2.0)  # (784,) in target units
         return Plan(actions=(target / ACTION_SCALE).astype(np.float32).reshape(-1, 1))
 
 

@@ -96,6 +96,18 @@ REFERENCE_SCORES: dict[str, dict[str, dict[str, float]]] = {
         "context-oracle": {"mse": 2.7795200772172183e-16, "psnr": 100.0, "pair_accuracy": 1.0},
         "memoryless": {"mse": 0.13519458258415745, "psnr": 14.83036394587265, "pair_accuracy": 0.01},
     },
+    "SMNIST-3.5k-Subset-v0": {
+        "random": {"mse": 1.1148533997407724, "psnr": 5.553304113678508, "pair_accuracy": 0.0},
+        "oracle": {"mse": 0.0, "psnr": 100.0, "pair_accuracy": 1.0},
+        "context-oracle": {"mse": 0.010504845919168787, "psnr": 26.372851714399715, "pair_accuracy": 1.0},
+        "memoryless": {"mse": 0.13519458258415745, "psnr": 14.83036394587265, "pair_accuracy": 0.01},
+    },
+    "SMNIST-6.2k-Subset-v0": {
+        "random": {"mse": 1.1148533997407724, "psnr": 5.553304113678508, "pair_accuracy": 0.0},
+        "oracle": {"mse": 0.0, "psnr": 100.0, "pair_accuracy": 1.0},
+        "context-oracle": {"mse": 0.009317544618548154, "psnr": 27.054400067435044, "pair_accuracy": 1.0},
+        "memoryless": {"mse": 0.13519458258415745, "psnr": 14.83036394587265, "pair_accuracy": 0.01},
+    },
     "BlindColorMatching-v0": {
         "random": {"success": 0.0, "placed": 1.4375, "return": 0.0},
         "oracle": {"success": 1.0, "placed": 3.0, "return": 1.0},

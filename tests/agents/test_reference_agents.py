@@ -1,3 +1,5 @@
+import dataclasses
+
 import gymnasium
 import numpy as np
 import pytest
@@ -65,6 +67,28 @@ def test_memoryless_far_below_context_oracle_on_smnist():
 def test_context_oracle_undoes_the_smnist_upscale():
     result = _score("SMNIST-3.5k-v0", "context-oracle", 2)
     assert result.metrics["mse"].mean < 1e-6 and result.metrics["pair_accuracy"].mean == 1.0
+
+
+@pytest.mark.parametrize("env_id", ["SMNIST-3.5k-Subset-v0", "SMNIST-6.2k-Subset-v0"])
+def test_context_oracle_reads_the_pixel_subset(env_id):
+    # The subset is rank-deficient (732 or 731 of 784), so the least-squares read is close, not exact.
+    result = _score(env_id, "context-oracle", 3)
+    assert result.failed == 0
+    assert 1e-4 < result.metrics["mse"].mean < 0.03 and result.metrics["pair_accuracy"].mean == 1.0
+
+
+def test_context_oracle_follows_a_custom_subset():
+    from pomdp_plan_bench.agents.context_oracle import SMNISTContextOracle
+    from pomdp_plan_bench.scoring.harness import make_task_spec
+
+    kwargs = {"split": "test", "mode": "plan", "subset_size": 1000, "subset_seed": 3}
+    env = gymnasium.make("SMNIST-3.5k-Subset-v0", expose_state=True, **kwargs)
+    spec = make_task_spec("SMNIST-3.5k-Subset-v0", kwargs)
+    oracle = SMNISTContextOracle(dataclasses.replace(spec, env_kwargs={**spec.env_kwargs, **kwargs}))
+    obs, info = env.reset(seed=1)
+    plan = oracle.plan(info["context"], obs, None)
+    error = np.mean((2 * plan.actions[:, 0] - info["state"]["target"]) ** 2)
+    assert error < 0.02  # 1,000 of 1,764 pixels hold more of each digit than the registered 784
 
 
 def test_maze_map_reconstruction_matches_the_true_map():

@@ -120,6 +120,35 @@ def test_transformer_memory_keeps_the_last_n_steps():
     torch.testing.assert_close(mem(obs2, acts, mask).tokens, tok.tokens)
 
 
+@pytest.mark.parametrize("causal", [True, False])
+def test_transformer_memory_suffix_path_equals_the_block_mask(causal, monkeypatch):
+    import pomdiffuser.memory.transformer as transformer
+
+    torch.manual_seed(0)
+    action = ActionSpec(False, 2)
+    config = TransformerMemoryConfig(d_model=E, num_layers=2, num_heads=2, max_len=64, causal=causal)
+    mem = TransformerMemory(D, action, config)
+    obs, acts = torch.randn(3, 20, D), torch.randn(3, 20, 2)
+    mask = torch.arange(20)[None] >= torch.tensor([[0], [5], [13]])  # left padding of 0, 5 and 13 steps
+    assert transformer.valid_suffix_starts(mask) == [0, 5, 13]
+    fast, _ = mem.sequence(obs, acts, mask)
+    grad_fast = torch.autograd.grad(fast[mask].square().sum(), list(mem.parameters()))
+    monkeypatch.setattr(transformer, "valid_suffix_starts", lambda m: None)  # the (B*heads, L, L) mask
+    slow, _ = mem.sequence(obs, acts, mask)
+    grad_slow = torch.autograd.grad(slow[mask].square().sum(), list(mem.parameters()))
+    torch.testing.assert_close(fast[mask], slow[mask], atol=1e-5, rtol=1e-5)
+    for a, b in zip(grad_fast, grad_slow, strict=True):
+        torch.testing.assert_close(a, b, atol=1e-4, rtol=1e-4)
+
+
+def test_a_mask_with_a_hole_is_not_a_suffix():
+    from pomdiffuser.memory.transformer import valid_suffix_starts
+
+    mask = torch.ones(2, 6, dtype=torch.bool)
+    mask[1, 2] = False
+    assert valid_suffix_starts(mask) is None
+
+
 def test_prefill_is_refused_by_the_transformer_memory():
     mem, action = build("transformer")
     obs, acts, mask = inputs(action)

@@ -208,6 +208,16 @@ def test_pixel_subset_variant():
     assert other.context_length == 200 and not np.array_equal(other.subset[:100], subset[:100])
 
 
+@pytest.mark.parametrize("name, side", [("SMNIST-3.5k", 42), ("SMNIST-6.2k", 56)])
+def test_subset_ids_are_the_pixel_subset_variant(name, side):
+    registered = gym.make(f"{name}-Subset-v0", split="test")
+    variant = gym.make(f"{name}-v0", split="test", pixel_subset=True)
+    assert registered.unwrapped.resolution == side and registered.unwrapped.context_length == 1568
+    a, b = registered.reset(seed=5)[1]["context"], variant.reset(seed=5)[1]["context"]
+    np.testing.assert_array_equal(a.observations["pixel"], b.observations["pixel"])
+    assert registered.spec.max_episode_steps == registered.unwrapped.total_steps + 1
+
+
 def test_invalid_actions_rejected():
     env = gym.make("SMNIST-v0").unwrapped
     env.reset(seed=0)

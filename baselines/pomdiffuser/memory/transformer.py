@@ -39,6 +39,15 @@ class TransformerMemoryConfig:
         object.__setattr__(self, "odometry", odometry_rows(self.odometry))
 
 
+def valid_suffix_starts(mask: torch.Tensor) -> list[int] | None:
+    """Where each row's valid steps begin, if every row of (B, L) `mask` is padding then valid steps
+    (left padding, as the window sampler pads); None for any other pattern."""
+    counts = mask.sum(dim=1)
+    starts = mask.shape[1] - counts
+    suffix = torch.arange(mask.shape[1], device=mask.device)[None] >= starts[:, None]
+    return starts.tolist() if bool(torch.equal(suffix, mask)) else None
+
+
 class TransformerMemory(Memory):
     """A pre-norm Transformer encoder over the last N (o_t, a_{t-1}) steps; all N outputs are tokens (M = N).
 
@@ -91,11 +100,34 @@ class TransformerMemory(Memory):
             causal = self.config.causal
             attn_mask = nn.Transformer.generate_square_subsequent_mask(l, device=x.device) if causal else None
             out = self.encoder(x, mask=attn_mask, is_causal=causal)
+        elif (starts := valid_suffix_starts(mask)) is not None:
+            out = self._encode_suffixes(x, starts)
         else:
             attn_mask = attention_block_mask(mask, self.config.causal, self.config.num_heads)  # (B*heads, L, L)
             out = self.encoder(x, mask=attn_mask)
         out = self.norm(out)
         return out, None
+
+    def _encode_suffixes(self, x: torch.Tensor, starts: list[int]) -> torch.Tensor:
+        """The encoder over each row's valid suffix x[b, starts[b]:], padded back with zeros.
+
+        Equal, at every valid position, to the block-masked encoder over the whole window (a valid
+        step attends only to valid steps, all of them after the padding), but each row runs the fused
+        kernel of an unmasked sequence: on CPU 2.5x faster than a materialized (B*heads, L, L) mask at
+        L = 2,600 (benchmarks/transformer_memory_padding.py)."""
+        causal = self.config.causal
+        rows = []
+        for row, start in zip(x, starts, strict=True):
+            valid = row[start:][None]
+            if valid.shape[1] == 0:
+                rows.append(torch.zeros_like(row))
+                continue
+            attn_mask = (
+                nn.Transformer.generate_square_subsequent_mask(valid.shape[1], device=x.device) if causal else None
+            )
+            encoded = self.encoder(valid, mask=attn_mask, is_causal=causal)[0]
+            rows.append(torch.cat([row.new_zeros(start, row.shape[-1]), encoded]) if start else encoded)
+        return torch.stack(rows)
 
     def forward(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> MemoryTokens:
         out, _ = self.sequence(obs, prev_actions, mask)

@@ -137,7 +137,8 @@ class SMNISTEnv(gym.Env):
     * ``SMNIST-v0``: resolution 28, context 1,568, plan 784.
     * ``SMNIST-3.5k-v0``: resolution 42, context 3,528, plan 784.
     * ``SMNIST-6.2k-v0``: resolution 56, context 6,272, plan 784.
-    The RNN variants: ``gymnasium.make("SMNIST-6.2k-v0", pixel_subset=True)`` (context 1,568).
+    * ``SMNIST-3.5k-Subset-v0``, ``SMNIST-6.2k-Subset-v0``: the paper's RNN input (B.1),
+      ``pixel_subset=True`` at resolution 42 or 56, context 1,568, plan 784.
 
     ## Version History
     * v0: initial release.
