@@ -9,7 +9,9 @@ the episode ended on the goal), so files written before the Success metric exist
 figure; on any other task every metric the first file's episodes report (SMNIST: MSE, PSNR, pair
 accuracy; Blind Color Matching: success, cubes placed, Return). With --paired, every row also gets
 its difference in each metric to that file over the episodes both played (the same test seeds),
-with the standard error of the per-episode differences.
+with the standard error of the per-episode differences. With --clusters K every standard error
+also comes over K groups of episodes (seed % K), in brackets: where episodes share a test
+configuration (Blind Color Matching's 32) the per-episode error is optimistic.
 """
 
 from __future__ import annotations
@@ -84,18 +86,42 @@ def read_result(path: Path) -> dict:
     return result
 
 
-def row(path: Path, metrics: tuple[str, ...], paired_metrics: tuple[str, ...], paired: dict | None) -> str:
+def clustered_se(values: dict[int, float], clusters: int) -> float:
+    """The standard error of the mean over `clusters` groups of episodes (episode seed s in group
+    s % clusters: on Blind Color Matching, s % 32 is the test configuration), from the group means."""
+    groups: dict[int, list[float]] = {}
+    for seed, v in values.items():
+        groups.setdefault(seed % clusters, []).append(v)
+    return mean_se([sum(g) / len(g) for g in groups.values()])[1]
+
+
+def summary_cell(metric: str, values: dict[int, float], clusters: int | None, signed: bool = False) -> str:
+    text = cell(metric, *mean_se(list(values.values())), signed=signed)
+    if clusters:
+        scale, fmt = FORMATS.get(metric, (1.0, ".4f"))
+        text += f" [{clustered_se(values, clusters) * scale:{fmt}}]"
+    return text
+
+
+def row(
+    path: Path,
+    metrics: tuple[str, ...],
+    paired_metrics: tuple[str, ...],
+    paired: dict | None,
+    clusters: int | None = None,
+) -> str:
     result = read_result(path)
     eps = per_episode(result)
     name = result.get("label") or result["agent"]
     loop = f", re-plan every {result['replan_every']}" if result.get("replan_every") else ""
     cells = [f"{name}{loop}"]
     for metric in metrics:
-        cells.append(cell(metric, *mean_se([v[metric] for v in eps.values()])))
+        cells.append(summary_cell(metric, {s: v[metric] for s, v in eps.items()}, clusters))
     if paired is not None:
         common = sorted(set(eps) & set(paired))
         for metric in paired_metrics:
-            cells.append(cell(metric, *mean_se([eps[s][metric] - paired[s][metric] for s in common]), signed=True))
+            diffs = {s: eps[s][metric] - paired[s][metric] for s in common}
+            cells.append(summary_cell(metric, diffs, clusters, signed=True))
     cells.append(str(len(eps)))
     return "| " + " | ".join(cells) + " |"
 
@@ -104,7 +130,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("results", nargs="+", type=Path)
     ap.add_argument("--paired", type=Path, help="a result file of the same episodes to difference against")
+    ap.add_argument(
+        "--clusters",
+        type=int,
+        default=None,
+        help="also give, in brackets, the standard error over K groups of episodes (seed % K; Blind Color Matching: 32 configurations)",
+    )
     args = ap.parse_args()
+    if args.clusters is not None and args.clusters < 2:
+        raise SystemExit(f"results_table: --clusters {args.clusters}: give 2 or more groups.")
     paired = per_episode(read_result(args.paired)) if args.paired else None
     first = read_result(args.results[0])
     if is_maze(first):
@@ -123,7 +157,7 @@ def main() -> None:
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" + "---:|" * (len(head) - 1))
     for path in args.results:
-        print(row(path, metrics, paired_metrics, paired))
+        print(row(path, metrics, paired_metrics, paired, args.clusters))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,42 @@
+"""benchmarks/results_table.py: the results page's tables from score files."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from benchmarks.results_table import clustered_se, mean_se
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def write_result(path: Path, values: dict[int, float], label: str) -> Path:
+    episodes = [{"seed": s, "metrics": {"success": v, "placed": 2.0 + v}} for s, v in values.items()]
+    path.write_text(json.dumps({"label": label, "agent": "x", "episodes": episodes}))
+    return path
+
+
+def test_clustered_se_is_the_error_of_the_group_means():
+    # Two configurations, each played twice: seeds 0, 2 in group 0 and 1, 3 in group 1.
+    values = {0: 1.0, 1: 0.0, 2: 1.0, 3: 0.0}
+    assert clustered_se(values, 2) == pytest.approx(mean_se([1.0, 0.0])[1])
+    assert clustered_se(values, 2) > mean_se(list(values.values()))[1]  # the per-episode error is optimistic
+
+
+def test_table_gives_paired_and_clustered_errors(tmp_path):
+    a = write_result(tmp_path / "a.json", {s: float(s % 2 == 0) for s in range(8)}, "model A")
+    b = write_result(tmp_path / "b.json", {s: 0.0 for s in range(8)}, "model B")
+    script = ROOT / "benchmarks" / "results_table.py"
+    out = subprocess.run(
+        [sys.executable, str(script), str(a), str(b), "--paired", str(b), "--clusters", "4"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    row = next(line for line in out.splitlines() if line.startswith("| model A"))
+    assert "50.0 ± 18.9 [28.9]" in row  # success in percent; 4 groups of 2: means 1, 0, 1, 0
+    assert "+50.0 ± 18.9 [28.9]" in row  # paired against B's zeros: the same figures
+    bad = subprocess.run([sys.executable, str(script), str(a), "--clusters", "1"], capture_output=True, text=True)
+    assert bad.returncode != 0 and "2 or more groups" in bad.stderr
