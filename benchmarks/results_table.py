@@ -10,14 +10,17 @@ figure; on any other task every metric the first file's episodes report (SMNIST:
 accuracy; Blind Color Matching: success, cubes placed, Return). With --paired, every row also gets
 its difference in each metric to that file over the episodes both played (the same test seeds),
 with the standard error of the per-episode differences. With --clusters K every standard error
-also comes over K groups of episodes (seed % K), in brackets: where episodes share a test
-configuration (Blind Color Matching's 32) the per-episode error is optimistic.
+also comes clustered over K groups of episodes (seed % K; the cluster-robust CR1 error), in
+brackets: where episodes share a test configuration (Blind Color Matching's 32) the per-episode
+error is optimistic.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import sys
 from pathlib import Path
 
 from pomdp_plan_bench.scoring.results import MetricSummary
@@ -58,13 +61,21 @@ def is_maze(result: dict) -> bool:
     return "distance" in result["episodes"][0]["metrics"]
 
 
-def per_episode(result: dict) -> dict[int, dict[str, float]]:
+def per_episode(result: dict, path: Path, by_seed: bool) -> dict[int, dict[str, float]]:
+    """Each episode's metrics, keyed by its test seed (`by_seed`: pairing and clusters need it) or by
+    its place in the file. A secret-seed run records seed -1 for every episode: no seed to key by."""
+    seeds = [e["seed"] for e in result["episodes"]]
+    if by_seed and len(set(seeds)) < len(seeds):
+        raise SystemExit(
+            f"results_table: {path} has {len(seeds)} episodes but {len(set(seeds))} distinct seeds (a secret-seed "
+            "run records -1), so its episodes cannot be paired or clustered; drop --paired/--clusters for it."
+        )
     out = {}
-    for e in result["episodes"]:
+    for i, e in enumerate(result["episodes"]):
         m = dict(e["metrics"])
         if "distance" in m:
             m["success"] = float(m["distance"] == 0.0)
-        out[e["seed"]] = m
+        out[e["seed"] if by_seed else i] = m
     return out
 
 
@@ -87,12 +98,21 @@ def read_result(path: Path) -> dict:
 
 
 def clustered_se(values: dict[int, float], clusters: int) -> float:
-    """The standard error of the mean over `clusters` groups of episodes (episode seed s in group
-    s % clusters: on Blind Color Matching, s % 32 is the test configuration), from the group means."""
-    groups: dict[int, list[float]] = {}
+    """The cluster-robust (CR1) standard error of the mean over episodes, episode seed s in group
+    s % clusters (on Blind Color Matching, s % 32 is the test configuration):
+    sqrt(G / (G - 1) * sum_g (sum_{i in g} (x_i - mean))^2) / N over the G occupied groups; with
+    groups of equal size, the standard error of the group means."""
+    mean = sum(values.values()) / len(values)
+    residuals: dict[int, float] = {}
     for seed, v in values.items():
-        groups.setdefault(seed % clusters, []).append(v)
-    return mean_se([sum(g) / len(g) for g in groups.values()])[1]
+        residuals[seed % clusters] = residuals.get(seed % clusters, 0.0) + v - mean
+    g = len(residuals)
+    if g < 2:
+        raise SystemExit(
+            f"results_table: --clusters {clusters} puts all {len(values)} episodes in one group (seeds "
+            f"{min(values)}..{max(values)}); a clustered error needs episodes in 2 or more groups."
+        )
+    return math.sqrt(g / (g - 1) * sum(r * r for r in residuals.values())) / len(values)
 
 
 def summary_cell(metric: str, values: dict[int, float], clusters: int | None, signed: bool = False) -> str:
@@ -111,7 +131,13 @@ def row(
     clusters: int | None = None,
 ) -> str:
     result = read_result(path)
-    eps = per_episode(result)
+    eps = per_episode(result, path, by_seed=paired is not None or clusters is not None)
+    if clusters is not None and clusters >= len(eps):
+        print(
+            f"results_table: {path}: --clusters {clusters} >= its {len(eps)} episodes, so each group holds at most "
+            "one: the bracketed error is the per-episode one.",
+            file=sys.stderr,
+        )
     name = result.get("label") or result["agent"]
     loop = f", re-plan every {result['replan_every']}" if result.get("replan_every") else ""
     cells = [f"{name}{loop}"]
@@ -139,7 +165,7 @@ def main() -> None:
     args = ap.parse_args()
     if args.clusters is not None and args.clusters < 2:
         raise SystemExit(f"results_table: --clusters {args.clusters}: give 2 or more groups.")
-    paired = per_episode(read_result(args.paired)) if args.paired else None
+    paired = per_episode(read_result(args.paired), args.paired, by_seed=True) if args.paired else None
     first = read_result(args.results[0])
     if is_maze(first):
         metrics, paired_metrics = MAZE_METRICS, MAZE_PAIRED

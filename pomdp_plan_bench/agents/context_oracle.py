@@ -11,8 +11,10 @@ No learning and no privileged state; it shows how far perfect use of the context
   the observed digits are the bilinear upscales ``M x M^T`` of the 28x28 ones; ``M`` has full
   column rank, so the least-squares inverse ``pinv(M) u pinv(M)^T`` recovers them. With
   ``pixel_subset=True`` (the ``-Subset`` ids) each digit shows only the rows ``S`` of ``M ⊗ M``
-  its subset indices pick, a map of rank below 784 (732 of 784 at 42x42), so the minimum-norm
-  solution ``pinv(S) u`` is the best linear read of the context, and not always the digit.
+  its subset indices pick, a map of rank below 784 (732 of 784 at 42x42); the oracle takes the
+  minimum-norm solution ``pinv(S) u``, which leaves the unseen directions at zero. It identifies
+  every pair, but it is not the lowest-MSE read (a prior for the unseen directions, such as the
+  train split's mean digit, lowers it), so on those ids its MSE is a reference, not a ceiling.
 * BlindColorMatching: ``bcm_context_oracle.BCMContextOracle`` rebuilds the expert's belief and
   script from the context, replays the context in a private PyBullet scene of the sensed layout,
   and lets the rebuilt expert finish there; its actions are the plan.
@@ -69,23 +71,28 @@ class SMNISTContextOracle:
 
     def _subset_digits(self, pixels: np.ndarray) -> np.ndarray:
         """(2, 784): the minimum-norm 28x28 digits that show `pixels` at the task's subset indices."""
-        from pomdp_plan_bench.envs.smnist.pairs import DEFAULT_SUBSET_SEED, INPUT_SIDE, bilinear_matrix, subset_indices
+        from pomdp_plan_bench.envs.smnist.pairs import (
+            DEFAULT_SUBSET_SEED,
+            INPUT_SIDE,
+            PLAN_LENGTH,
+            bilinear_matrix,
+            subset_indices,
+        )
 
-        per_digit = pixels.size // 2
         if self._subset_readout is None:
             kwargs = self.task.env_kwargs
             side = int(kwargs.get("resolution", INPUT_SIDE))
-            size = per_digit if kwargs.get("subset_size") is None else int(kwargs["subset_size"])
+            size = PLAN_LENGTH if kwargs.get("subset_size") is None else int(kwargs["subset_size"])
             seed = DEFAULT_SUBSET_SEED if kwargs.get("subset_seed") is None else int(kwargs["subset_seed"])
-            indices = subset_indices(side, size, seed)
-            if 2 * len(indices) != pixels.size:
-                raise AgentError(
-                    f"agent 'context-oracle': the context holds {pixels.size} pixels, but the task's pixel "
-                    f"subset is {len(indices)} of each digit."
-                )
             upscale = bilinear_matrix(side, INPUT_SIDE)  # (side, 28)
-            self._subset_readout = np.linalg.pinv(np.kron(upscale, upscale)[indices])  # (784, size)
-        return pixels.reshape(2, per_digit) @ self._subset_readout.T
+            self._subset_readout = np.linalg.pinv(np.kron(upscale, upscale)[subset_indices(side, size, seed)])
+        size = self._subset_readout.shape[1]  # (784, size)
+        if pixels.size != 2 * size:
+            raise AgentError(
+                f"agent 'context-oracle': the context holds {pixels.size} pixels, but the task's pixel subset is "
+                f"{size} of each digit ({2 * size} in all); give the agent the TaskSpec of the env it plans on."
+            )
+        return pixels.reshape(2, size) @ self._subset_readout.T
 
     def plan(self, context: Context, observation: Any, goal: Any | None) -> Plan:
         from pomdp_plan_bench.envs.smnist.env import ACTION_SCALE

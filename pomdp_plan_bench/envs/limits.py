@@ -1,4 +1,5 @@
-"""No `TimeLimit` may silently cut a plan-mode episode (the scored task) short.
+"""No `TimeLimit` may silently cut a plan-mode episode (the scored task), or an explore-mode
+episode of fixed length (an SMNIST pair, a dataset's episode), short.
 
 A plan-mode `reset` looks for `gymnasium.wrappers.TimeLimit` wrappers of this env among its callers
 (the frames above it on the stack) and raises InvalidEnvArgument if one would end the episode
@@ -53,4 +54,16 @@ def check_plan_time_limit(env: gym.Env, plan_steps: int) -> None:
             f"{type(env).__name__}: max_episode_steps={limit} would cut plan-mode episodes, which last up to {plan_steps} "
             f"steps after reset (the scored task); drop max_episode_steps, pass one >= {plan_steps}, or use "
             "mode='explore'."
+        )
+
+
+def check_explore_time_limit(env: gym.Env, episode_steps: int) -> None:
+    """InvalidEnvArgument if a TimeLimit calling `env.reset` would cut its fixed `episode_steps`-step
+    explore-mode episode (a registered limit fits the registered sizes, not a kwarg that grows them)."""
+    limit = calling_time_limit(env)
+    if limit is not None and limit < episode_steps:
+        raise InvalidEnvArgument(
+            f"{type(env).__name__}: max_episode_steps={limit} would cut explore-mode episodes, which last "
+            f"{episode_steps} steps with these arguments (context, then plan); pass max_episode_steps >= "
+            f"{episode_steps} to gymnasium.make, or the registered id whose sizes these are."
         )

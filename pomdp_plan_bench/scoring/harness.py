@@ -112,6 +112,10 @@ class ScoreConfig:
         )
 
 
+# Kwargs that say how an episode is scored, not what the task is: kept out of TaskSpec.env_kwargs.
+SCORING_ONLY_KWARGS = ("split", "mode", "expose_state")
+
+
 def scoring_env_kwargs(privileged: bool) -> dict:
     """The scoring kwargs on top of the registered ones; hidden state only for a privileged agent."""
     kwargs: dict[str, Any] = {"split": SCORE_SPLIT, "mode": "plan"}
@@ -125,19 +129,26 @@ def _registered_kwargs(spec: gymnasium.envs.registration.EnvSpec) -> dict:
     return copy.deepcopy(dict(spec.kwargs))
 
 
-def make_task_spec(env_id: str, env_kwargs: dict | None = None) -> TaskSpec:
-    """Describe the task to an agent (spaces, horizon, family), closing the env used to read them."""
+def make_task_spec(env_id: str, env_kwargs: dict | None = None, *, scoring_kwargs: dict | None = None) -> TaskSpec:
+    """Describe the task to an agent (spaces, horizon, family), closing the env used to read them.
+
+    `env_kwargs` override the registered kwargs; `TaskSpec.env_kwargs` records them (they may change
+    the task, as `subset_seed` does) but for `split`, `mode` and `expose_state`. `scoring_kwargs`
+    (the harness's) go to the env only. With neither, the env is made as the harness scores it."""
     spec = resolve_spec(env_id)
     task = task_for(spec.id)
-    registered = _registered_kwargs(spec)
-    kwargs = {**registered, **(env_kwargs if env_kwargs is not None else scoring_env_kwargs(False))}
+    if env_kwargs is None and scoring_kwargs is None:
+        scoring_kwargs = scoring_env_kwargs(False)
+    recorded = {**_registered_kwargs(spec), **(env_kwargs or {})}
+    recorded = {k: v for k, v in recorded.items() if k not in SCORING_ONLY_KWARGS}
+    kwargs = {**_registered_kwargs(spec), **(env_kwargs or {}), **(scoring_kwargs or {})}
     env = gymnasium.make(spec.id, **kwargs)
     try:
         obs_space = env.observation_space
         has_goal = isinstance(obs_space, gymnasium.spaces.Dict) and "goal" in obs_space.spaces
         return TaskSpec(
             env_id=spec.id,
-            env_kwargs=registered,
+            env_kwargs=recorded,
             observation_space=obs_space,
             action_space=env.action_space,
             horizon=int(task.plan_horizon(env)),
@@ -344,7 +355,7 @@ def _score(
         scoring = task.secret_env_kwargs(scoring)
     env_kwargs = {**registered, **scoring}
     seeds = _episode_seeds(config, task, spec.id, env_kwargs, secret)
-    agent_spec = make_task_spec(spec.id, scoring)
+    agent_spec = make_task_spec(spec.id, scoring_kwargs=scoring)
     references = {role: ref for role in ("context-oracle", "memoryless", "walker") if (ref := task.reference(role))}
     job = _Job(
         agent=config.agent,

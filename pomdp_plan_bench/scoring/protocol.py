@@ -29,7 +29,7 @@ class TaskSpec:
     """What an agent factory learns about the task it will be scored on (no env object)."""
 
     env_id: str  # e.g. "MemoryMaze2D-9x9-v0"
-    env_kwargs: dict  # a copy of the registered kwargs (e.g. {"size": 9}), never the live spec
+    env_kwargs: dict  # a copy of the task's kwargs (registered + task overrides, e.g. {"size": 9}), never the live spec
     observation_space: gymnasium.Space
     action_space: gymnasium.Space
     horizon: int  # the number of plan steps the env allows before it truncates

@@ -1,10 +1,9 @@
-import dataclasses
-
 import gymnasium
 import numpy as np
 import pytest
 
 from pomdp_plan_bench.agents import maze_map
+from pomdp_plan_bench.errors import AgentError
 from pomdp_plan_bench.experts.maze_bfs import shortest_path_actions
 from pomdp_plan_bench.scoring.harness import ScoreConfig, score
 
@@ -84,11 +83,15 @@ def test_context_oracle_follows_a_custom_subset():
     kwargs = {"split": "test", "mode": "plan", "subset_size": 1000, "subset_seed": 3}
     env = gymnasium.make("SMNIST-3.5k-Subset-v0", expose_state=True, **kwargs)
     spec = make_task_spec("SMNIST-3.5k-Subset-v0", kwargs)
-    oracle = SMNISTContextOracle(dataclasses.replace(spec, env_kwargs={**spec.env_kwargs, **kwargs}))
+    assert spec.env_kwargs["subset_seed"] == 3 and "split" not in spec.env_kwargs  # the task's, not the scoring's
+    oracle = SMNISTContextOracle(spec)
     obs, info = env.reset(seed=1)
     plan = oracle.plan(info["context"], obs, None)
     error = np.mean((2 * plan.actions[:, 0] - info["state"]["target"]) ** 2)
     assert error < 0.02  # 1,000 of 1,764 pixels hold more of each digit than the registered 784
+    _, other = gymnasium.make("SMNIST-3.5k-Subset-v0", split="test", mode="plan").reset(seed=1)
+    with pytest.raises(AgentError, match="2000 in all"):  # a context of the registered subset's 784 pixels
+        oracle.plan(other["context"], obs, None)
 
 
 def test_maze_map_reconstruction_matches_the_true_map():

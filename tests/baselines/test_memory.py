@@ -131,6 +131,7 @@ def test_transformer_memory_suffix_path_equals_the_block_mask(causal, monkeypatc
     obs, acts = torch.randn(3, 20, D), torch.randn(3, 20, 2)
     mask = torch.arange(20)[None] >= torch.tensor([[0], [5], [13]])  # left padding of 0, 5 and 13 steps
     assert transformer.valid_suffix_starts(mask) == [0, 5, 13]
+    monkeypatch.setattr(transformer, "SUFFIX_MIN_LENGTH", 1)  # a 20-step window takes the suffix path
     fast, _ = mem.sequence(obs, acts, mask)
     grad_fast = torch.autograd.grad(fast[mask].square().sum(), list(mem.parameters()))
     monkeypatch.setattr(transformer, "valid_suffix_starts", lambda m: None)  # the (B*heads, L, L) mask
@@ -139,6 +140,18 @@ def test_transformer_memory_suffix_path_equals_the_block_mask(causal, monkeypatc
     torch.testing.assert_close(fast[mask], slow[mask], atol=1e-5, rtol=1e-5)
     for a, b in zip(grad_fast, grad_slow, strict=True):
         torch.testing.assert_close(a, b, atol=1e-4, rtol=1e-4)
+
+
+def test_short_windows_keep_the_block_mask(monkeypatch):
+    import pomdiffuser.memory.transformer as transformer
+
+    mem = TransformerMemory(D, ActionSpec(False, 2), TransformerMemoryConfig(d_model=E, num_layers=1, num_heads=2))
+    calls = []
+    monkeypatch.setattr(mem, "_encode_suffixes", lambda x, starts: calls.append(starts) or torch.zeros_like(x))
+    for l in (transformer.SUFFIX_MIN_LENGTH - 1, transformer.SUFFIX_MIN_LENGTH):
+        mask = torch.arange(l)[None] >= torch.tensor([[0], [3]])  # the second row left-padded by 3 steps
+        mem.sequence(torch.randn(2, l, D), torch.randn(2, l, 2), mask)
+    assert calls == [[0, 3]]  # only the window of SUFFIX_MIN_LENGTH steps
 
 
 def test_a_mask_with_a_hole_is_not_a_suffix():

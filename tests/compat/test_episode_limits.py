@@ -1,4 +1,4 @@
-"""Every id declares max_episode_steps; no TimeLimit may cut a plan-mode episode."""
+"""Every id declares max_episode_steps; no TimeLimit may cut a plan-mode episode or an SMNIST pair."""
 
 from __future__ import annotations
 
@@ -57,6 +57,16 @@ def test_a_short_time_limit_is_fine_in_explore_mode() -> None:
     env.reset(seed=0)
     truncated = [env.step(0)[3] for _ in range(3)]
     assert truncated == [False, False, True]
+
+
+@pytest.mark.parametrize(
+    ("env_id", "kwargs"), [("SMNIST-v0", {"resolution": 42}), ("SMNIST-3.5k-Subset-v0", {"pixel_subset": False})]
+)
+def test_a_kwarg_that_lengthens_an_smnist_episode_past_the_registered_limit_is_refused(env_id, kwargs) -> None:
+    # 3,528 context pixels + 784 plan pixels: the registered limit (2,353) would end the episode in its context.
+    with pytest.raises(InvalidEnvArgument, match="explore-mode episodes, which last 4312 steps"):
+        gym.make(env_id, mode="explore", **kwargs).reset(seed=0)
+    gym.make(env_id, mode="explore", max_episode_steps=4313, **kwargs).reset(seed=0)
 
 
 def test_vector_envs_refuse_a_short_plan_limit_too() -> None:

@@ -19,6 +19,12 @@ from pomdiffuser.memory.odometry import check_odometry, dead_reckoning, odometry
 
 __all__ = ["TransformerMemory", "TransformerMemoryConfig", "dead_reckoning"]
 
+# Windows at least this long encode each left-padded row's valid suffix on its own (on CPU): the
+# per-row calls beat one materialized block mask from about L = 256 (1.5x at L = 301, 2.5x at 2,600)
+# and lose below it (0.8x at L = 101; benchmarks/transformer_memory_padding.py). On an accelerator
+# the one masked call of the whole batch is kept: a row per launch would serialize it.
+SUFFIX_MIN_LENGTH = 256
+
 
 @dataclass(frozen=True)
 class TransformerMemoryConfig:
@@ -100,7 +106,7 @@ class TransformerMemory(Memory):
             causal = self.config.causal
             attn_mask = nn.Transformer.generate_square_subsequent_mask(l, device=x.device) if causal else None
             out = self.encoder(x, mask=attn_mask, is_causal=causal)
-        elif (starts := valid_suffix_starts(mask)) is not None:
+        elif x.device.type == "cpu" and l >= SUFFIX_MIN_LENGTH and (starts := valid_suffix_starts(mask)) is not None:
             out = self._encode_suffixes(x, starts)
         else:
             attn_mask = attention_block_mask(mask, self.config.causal, self.config.num_heads)  # (B*heads, L, L)
@@ -113,8 +119,7 @@ class TransformerMemory(Memory):
 
         Equal, at every valid position, to the block-masked encoder over the whole window (a valid
         step attends only to valid steps, all of them after the padding), but each row runs the fused
-        kernel of an unmasked sequence: on CPU 2.5x faster than a materialized (B*heads, L, L) mask at
-        L = 2,600 (benchmarks/transformer_memory_padding.py)."""
+        kernel of an unmasked sequence (faster on CPU for long windows: SUFFIX_MIN_LENGTH)."""
         causal = self.config.causal
         rows = []
         for row, start in zip(x, starts, strict=True):

@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 from pomdp_plan_bench.contract import Context, check_mode
 from pomdp_plan_bench.envs.action_checks import RealAction
-from pomdp_plan_bench.envs.limits import check_plan_time_limit
+from pomdp_plan_bench.envs.limits import check_explore_time_limit, check_plan_time_limit
 from pomdp_plan_bench.envs.smnist import metrics
 from pomdp_plan_bench.envs.smnist.mnist_source import SPLITS, load_split
 from pomdp_plan_bench.envs.smnist.pairs import (
@@ -264,6 +264,8 @@ class SMNISTEnv(gym.Env):
         super().reset(seed=seed)
         if self.plan_step_limit is not None:
             check_plan_time_limit(self, self.plan_step_limit)
+        else:
+            check_explore_time_limit(self, self.total_steps)
         ep = generate_episode(
             self.np_random, self._data.images, self._data.labels, self.resolution, self.subset, self._matrix
         )
