@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -98,6 +100,24 @@ def test_a_short_run_writes_checkpoint_and_csv(tmp_path, minari_session_root):
     assert {"loss", "diffusion", "inverse_dynamics", "lr", "grad_norm"} <= set(rows[0])
     blob = torch.load(tmp_path / "run" / "model.pt", weights_only=True)
     assert blob["step"] == 6 and blob["class"] == "POMDiffuser" and blob["layout"]["goal"] == "dataset"
+
+
+def test_the_minutes_budget_counts_training_not_the_data_build(tmp_path, minari_session_root, monkeypatch):
+    # a dataset built by the run (build = true) can take longer than max_minutes; the budget is for the steps
+    import pomdiffuser.training.loop as loop
+
+    load = loop._load_in_turn
+
+    def slow_load(*args, **kwargs):
+        time.sleep(2.0)
+        return load(*args, **kwargs)
+
+    monkeypatch.setattr(loop, "_load_in_turn", slow_load)
+    cfg = tiny_config(tmp_path / "budget", steps=6)
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, max_minutes=1 / 60))  # 1 s < the load
+    result = train(cfg, progress=False)
+    assert result.step > 0
+    assert result.seconds >= 2.0  # the call's wall time still counts everything
 
 
 def test_a_cpu_run_leaves_the_process_floating_point_state_as_it_found_it(tmp_path, minari_session_root):

@@ -188,7 +188,9 @@ class TrainConfig:
     device: str = "auto"  # "auto": cuda if available, else cpu
     torch_threads: int = 0  # > 0: torch.set_num_threads (CPU runs on shared machines)
     num_workers: int = 0  # DataLoader workers; 0 samples in the training process (exact resume)
-    max_minutes: float = 0.0  # > 0: stop (and checkpoint) after this wall-clock budget
+    max_minutes: float = (
+        0.0  # > 0: stop (and checkpoint) after this wall-clock budget of training (after the data loads)
+    )
     log_every: int = 50
     checkpoint_every: int = 1000
     tensorboard: bool = False  # also log to TensorBoard (if the package is installed)

@@ -18,7 +18,8 @@ Files in the run's out dir:
   state, every stream's sampler and noise RNG states, torch's RNG state, the step). Running `train`
   again on the same out dir continues from it, with the same number of window streams; a resumed
   run equals an uninterrupted one (CPU, `num_workers = 0`).
-* ``log.csv``: one row every `log_every` steps (step, loss terms, lr, grad norm, steps/s, seconds).
+* ``log.csv``: one row every `log_every` steps (step, loss terms, lr, grad norm, steps/s, and the
+  seconds of training in this call, not counting the data load or build).
 * ``config.toml``-equivalent ``config.json``: the resolved experiment config.
 """
 
@@ -416,10 +417,13 @@ def _train(
         mininterval=0.1 if sys.stderr.isatty() else 60.0,
     )
     sums: dict[str, torch.Tensor] = {}
-    count, last_loss, tick, stopped = 0, float("nan"), time.perf_counter(), False
+    # The training clock (max_minutes, the log's seconds) starts here: building or loading the data
+    # can take longer than a budget meant for the gradient steps.
+    started = time.perf_counter()
+    count, last_loss, tick, stopped = 0, float("nan"), started, False
     model.train()
     while step < end:
-        if _out_of_time(t0, tc, ranks, device, step):
+        if _out_of_time(started, tc, ranks, device, step):
             stopped = True
             break
 
@@ -453,7 +457,7 @@ def _train(
                 **means,
                 "lr": sched.get_last_lr()[0],
                 "steps_per_s": count / max(now - tick, 1e-9),
-                "seconds": now - t0,
+                "seconds": now - started,
             }
             logger.write(row)
             last_loss = row["loss"]
@@ -561,11 +565,11 @@ def _gradient_step(
     return terms, grad_norm.detach(), batch
 
 
-def _out_of_time(t0: float, tc: TrainConfig, ranks: Ranks, device: torch.device, step: int) -> bool:
+def _out_of_time(started: float, tc: TrainConfig, ranks: Ranks, device: torch.device, step: int) -> bool:
     """Whether the `max_minutes` budget is spent; ranks agree on it at logging steps (one collective)."""
     if tc.max_minutes <= 0:
         return False
-    late = time.perf_counter() - t0 > 60 * tc.max_minutes
+    late = time.perf_counter() - started > 60 * tc.max_minutes
     if not ranks.distributed:
         return late
     if step % tc.log_every:
