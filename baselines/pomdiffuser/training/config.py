@@ -188,9 +188,7 @@ class TrainConfig:
     device: str = "auto"  # "auto": cuda if available, else cpu
     torch_threads: int = 0  # > 0: torch.set_num_threads (CPU runs on shared machines)
     num_workers: int = 0  # DataLoader workers; 0 samples in the training process (exact resume)
-    max_minutes: float = (
-        0.0  # > 0: stop (and checkpoint) after this wall-clock budget of training (after the data loads)
-    )
+    max_minutes: float = 0.0  # > 0: stop (and checkpoint) after this many minutes of training (not data loading)
     log_every: int = 50
     checkpoint_every: int = 1000
     tensorboard: bool = False  # also log to TensorBoard (if the package is installed)
