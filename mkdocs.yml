@@ -14,9 +14,11 @@ theme:
     - scheme: default
       primary: indigo
 
-# docs/scripts holds the figure script and the hooks, not pages.
+# docs/scripts holds the figure script and the hooks, not pages; docs/notes the dated run notes
+# (the history of results), kept out of the site.
 exclude_docs: |
   scripts/
+  notes/
 
 hooks:
   - docs/scripts/hooks.py

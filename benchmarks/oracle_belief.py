@@ -60,7 +60,7 @@ from pomdp_plan_bench.scoring.results import MetricSummary
 from pomdp_plan_bench.scoring.tasks import task_for
 
 CONFIG = Path(__file__).resolve().parents[1] / "baselines" / "configs" / "memorymaze2d-9x9-tf-cpu.toml"
-ENV_ID = "MemoryMaze2D-9x9-v0"
+ENV_ID = "MemoryMaze2D-9x9-v2"
 
 
 def oracle_context(

@@ -30,7 +30,7 @@ from pomdiffuser.agent import PomdiffuserAgent, load, with_plan
 from pomdiffuser.plan_critic import FEATURES, fit_critic, plan_features
 from pomdp_plan_bench.scoring.harness import make_task_spec
 
-ENV_ID = "MemoryMaze2D-9x9-v0"
+ENV_ID = "MemoryMaze2D-9x9-v2"
 MOVES = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))
 
 

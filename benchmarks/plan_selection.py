@@ -3,7 +3,7 @@
     python benchmarks/plan_selection.py CHECKPOINT [--episodes 200] [--samples 1 4 16] [--tolerance 0.5] [--any]
     python benchmarks/plan_selection.py CHECKPOINT --write OUT.pt --samples 32 --tolerance 0.5
 
-Plays the checkpoint's agent open loop on ``MemoryMaze2D-9x9-v0`` with ``split="validation"``
+Plays the checkpoint's agent open loop on ``MemoryMaze2D-9x9-v2`` with ``split="validation"``
 (episode i is reset(seed=i), its planning seeded with i), once per setting, and prints success and
 Return with standard errors and the paired success difference to the first setting. Settings are
 chosen here, never on the test split. `--write` copies the checkpoint with the chosen [plan]
@@ -23,7 +23,7 @@ import pomdp_plan_bench  # noqa: F401  (registers the env ids)
 from pomdiffuser.agent import load, with_plan
 from pomdp_plan_bench.scoring.harness import make_task_spec
 
-ENV_ID = "MemoryMaze2D-9x9-v0"
+ENV_ID = "MemoryMaze2D-9x9-v2"
 MOVES = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))
 
 

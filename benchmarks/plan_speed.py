@@ -1,6 +1,6 @@
 """Planning time per plan of trained checkpoints, side by side on the same test episodes.
 
-    python benchmarks/plan_speed.py MemoryMaze2D-9x9-LongHorizon-v0 \\
+    python benchmarks/plan_speed.py MemoryMaze2D-9x9-LongHorizon-v2 \\
         --checkpoint obs=runs/lh-ssm-x0/model.pt --checkpoint latent=runs/lh-latent-ssm-x0/model.pt --episodes 20
 
 For each test episode (`reset(seed=i)`, the episodes `pomdp-bench score` plays) every checkpoint's

@@ -29,7 +29,7 @@ def _rate(env_id: str, agent: str, episodes: int, workers: int, isolate: bool) -
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("ids", nargs="*", default=["MemoryMaze2D-9x9-v0", "MemoryMaze2D-15x15-v0", "SMNIST-v0"])
+    parser.add_argument("ids", nargs="*", default=["MemoryMaze2D-9x9-v2", "MemoryMaze2D-15x15-v1", "SMNIST-v0"])
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--agents", default="random,context-oracle,memoryless")

@@ -2,7 +2,7 @@
 need long memory and long planning horizons.
 
 Importing the package registers every env with gymnasium (the ale_py convention), so
-``gymnasium.make("pomdp_plan_bench:MemoryMaze2D-9x9-v0")`` works without a prior import and
+``gymnasium.make("pomdp_plan_bench:MemoryMaze2D-9x9-v2")`` works without a prior import and
 ``gymnasium.register_envs(pomdp_plan_bench)`` keeps linters quiet about an unused import.
 """
 

@@ -137,7 +137,7 @@ def datasets_verify(dataset: str = typer.Argument(..., help="card name or datase
 
 @app.command("score")
 def score_cmd(
-    env_id: str = typer.Argument(..., help="registered env id, e.g. MemoryMaze2D-9x9-v0 (a plug-in's: module:EnvId)"),
+    env_id: str = typer.Argument(..., help="registered env id, e.g. MemoryMaze2D-9x9-v2 (a plug-in's: module:EnvId)"),
     agent: str = typer.Option(..., help="random | oracle | context-oracle | memoryless | walker, or module:factory"),
     checkpoint: str = typer.Option(None, help="checkpoint path handed to the agent factory"),
     episodes: int = typer.Option(100, help="test episodes; episode i is reset(seed=i)"),
@@ -242,7 +242,7 @@ def leaderboard_cmd(
 
 @app.command("play")
 def play_cmd(
-    env_id: str = typer.Argument("MemoryMaze2D-9x9-v0", help="a MemoryMaze2D id"),
+    env_id: str = typer.Argument("MemoryMaze2D-9x9-v2", help="a MemoryMaze2D id"),
     seed: int = typer.Option(0, help="episode seed (with the test split: test map SEED, as `score` plays it)"),
     show_map: bool = typer.Option(False, "--show-map", help="also draw the whole map (the agent never sees it)"),
     mode: str = typer.Option("plan", help="plan (the scored task, after the burn-in) | explore"),
@@ -266,7 +266,7 @@ def play_cmd(
 
 @app.command("render")
 def render_cmd(
-    env_id: str = typer.Argument(..., help="registered env id, e.g. MemoryMaze2D-9x9-v0"),
+    env_id: str = typer.Argument(..., help="registered env id, e.g. MemoryMaze2D-9x9-v2"),
     seed: int = typer.Option(0, help="episode seed (episode SEED of `pomdp-bench score`)"),
     agent: str = typer.Option(
         "oracle", help="random | oracle | context-oracle | memoryless | walker, or module:factory"
@@ -303,7 +303,7 @@ def train_cmd(
     precision: str = typer.Option(None, help="override [train] precision (auto | fp32 | bf16)"),
     compile: bool = typer.Option(None, "--compile/--no-compile", help="override [train] compile (torch.compile)"),
     dataset: str = typer.Option(
-        None, help="override [data] dataset: a card name or dataset id, e.g. memorymaze2d-9x9-v1 (the -v1 maps)"
+        None, help="override [data] dataset: a card name or dataset id, e.g. memorymaze2d-9x9-mini"
     ),
 ) -> None:
     """Train a baseline from a TOML config; writes model.pt, train_state.pt and log.csv."""

@@ -1,4 +1,4 @@
-"""Play a MemoryMaze2D episode yourself in the terminal: ``pomdp-bench play MemoryMaze2D-9x9-v0 --seed 3``.
+"""Play a MemoryMaze2D episode yourself in the terminal: ``pomdp-bench play MemoryMaze2D-9x9-v2 --seed 3``.
 
 You see what an agent sees, the 3x3 view and the goal view, drawn as colored blocks (ANSI 24-bit
 color), and move with the arrow keys or WASD; q quits. ``--show-map`` also draws the whole map
@@ -167,7 +167,7 @@ def env_spec(env_id: str) -> gymnasium.envs.registration.EnvSpec:
         return gymnasium.spec(env_id)
     except gymnasium.error.Error as e:
         raise InvalidArgument(
-            f"{env_id!r} is not a registered env id ({e}); `pomdp-bench list` prints them, e.g. MemoryMaze2D-9x9-v0."
+            f"{env_id!r} is not a registered env id ({e}); `pomdp-bench list` prints them, e.g. MemoryMaze2D-9x9-v2."
         ) from None
 
 
@@ -207,7 +207,7 @@ def play(
         env.close()
         raise InvalidArgument(
             f"play: {env_id!r} is not a MemoryMaze2D id; play supports the mazes "
-            f"(e.g. MemoryMaze2D-9x9-v0), whose views can be drawn as blocks."
+            f"(e.g. MemoryMaze2D-9x9-v2), whose views can be drawn as blocks."
         )
     clear = _CLEAR if interactive else ""
     delay = (0.03 if interactive else 0.0) if context_delay is None else context_delay

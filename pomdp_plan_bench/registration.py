@@ -26,10 +26,8 @@ _MAZE_VEC = "pomdp_plan_bench.envs.maze.vector_env:MemoryMaze2DVectorEnv"
 _SMNIST = "pomdp_plan_bench.envs.smnist.env:SMNISTEnv"
 _BCM = "pomdp_plan_bench.envs.bcm.env:BlindColorMatchingEnv"
 _MAZE_TASK = "pomdp_plan_bench.envs.maze.task:make_task"
-_MAZE_TASK_V1 = "pomdp_plan_bench.envs.maze.task:make_task_v1"
 _SMNIST_TASK = "pomdp_plan_bench.envs.smnist.task:TASK"
 _BCM_TASK = "pomdp_plan_bench.envs.bcm.task:TASK"
-_RETAINED_FOR_CHECKPOINTS = "the shipped checkpoints were trained on its data; its validation and test maps are -v1's"
 
 
 @dataclass(frozen=True)
@@ -45,58 +43,35 @@ class EnvEntry:
     # The explore-mode episode length of the defaults; one more where the env may terminate on that
     # last step (SMNIST always does, the arm can), so the TimeLimit never also marks it truncated.
     max_episode_steps: int | None = None
-    # Set on an older version kept registered beside its successor (why: docs/versions.md); gymnasium
-    # warns "out of date" on every make of it. Empty for the current version of a name.
-    retained: str = ""
 
 
 ENTRIES: tuple[EnvEntry, ...] = (
     EnvEntry(
-        "MemoryMaze2D-9x9-v1",
-        _MAZE,
-        {"size": 9, "map_version": 1},
-        _MAZE_VEC,
-        "9x9 procedural maze, 3x3 RGB view, 100-step burn-in, goal L1 > 8; 5,000 distinct training layouts",
-        _MAZE_TASK_V1,
-        max_episode_steps=5000,
-    ),
-    EnvEntry(
-        "MemoryMaze2D-9x9-v0",
+        "MemoryMaze2D-9x9-v2",
         _MAZE,
         {"size": 9},
         _MAZE_VEC,
-        "9x9 procedural maze as -v1 with map version 0 (4,488 distinct training layouts); retained",
+        "9x9 procedural maze, 3x3 RGB view, 100-step burn-in, goal L1 > 8 among the burn-in's cells",
         _MAZE_TASK,
         max_episode_steps=5000,
-        retained=_RETAINED_FOR_CHECKPOINTS,
     ),
     EnvEntry(
-        "MemoryMaze2D-15x15-v0",
+        "MemoryMaze2D-15x15-v1",
         _MAZE,
         {"size": 15},
         _MAZE_VEC,
-        "15x15 procedural maze, 3x3 RGB view, 300-step burn-in, goal L1 > 12",
+        "15x15 procedural maze, 3x3 RGB view, 300-step burn-in, goal L1 > 12 among the burn-in's cells",
         _MAZE_TASK,
         max_episode_steps=10000,
     ),
     EnvEntry(
-        "MemoryMaze2D-9x9-LongHorizon-v1",
-        _MAZE,
-        {"size": 9, "goal_threshold": 5, "horizon": 256, "map_version": 1},
-        _MAZE_VEC,
-        "9x9 maze with a long planning horizon, goal L1 > 5; 5,000 distinct training layouts",
-        _MAZE_TASK_V1,
-        max_episode_steps=5000,
-    ),
-    EnvEntry(
-        "MemoryMaze2D-9x9-LongHorizon-v0",
+        "MemoryMaze2D-9x9-LongHorizon-v2",
         _MAZE,
         {"size": 9, "goal_threshold": 5, "horizon": 256},
         _MAZE_VEC,
-        "9x9 LongHorizon as -v1 with map version 0 (4,488 distinct training layouts); retained",
+        "9x9 maze with a long planning horizon, goal L1 > 5 among the burn-in's cells",
         _MAZE_TASK,
         max_episode_steps=5000,
-        retained=_RETAINED_FOR_CHECKPOINTS,
     ),
     EnvEntry(
         "SMNIST-v0",

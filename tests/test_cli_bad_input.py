@@ -7,7 +7,7 @@ from typer.testing import CliRunner
 
 from pomdp_plan_bench.cli import app
 
-CHECKPOINT = "baselines/checkpoints/memorymaze2d-9x9-null-x0.pt"
+CHECKPOINT = "baselines/checkpoints/blindcolormatching-null-x0.pt"
 
 
 def _fails_cleanly(args: list[str], *words: str) -> str:
@@ -26,9 +26,9 @@ def _fails_cleanly(args: list[str], *words: str) -> str:
         (["play", "--seed", "-3", "--keys", "w"], ["seed=-3", ">= 0"]),
         (["play", "Nope-v0", "--keys", "w"], ["Nope-v0", "pomdp-bench list"]),
         (["play", "--keys", "w", "--context-delay", "-1"], ["context_delay", ">= 0"]),
-        (["render", "MemoryMaze2D-9x9-v0", "--seed", "-3"], ["seed=-3"]),
-        (["render", "MemoryMaze2D-9x9-v0", "--fps", "0"], ["fps=0", "> 0"]),
-        (["render", "MemoryMaze2D-9x9-v0", "--max-frames", "0"], ["max_frames=0", "at least 1"]),
+        (["render", "MemoryMaze2D-9x9-v2", "--seed", "-3"], ["seed=-3"]),
+        (["render", "MemoryMaze2D-9x9-v2", "--fps", "0"], ["fps=0", "> 0"]),
+        (["render", "MemoryMaze2D-9x9-v2", "--max-frames", "0"], ["max_frames=0", "at least 1"]),
         (["render", "Nope-v0"], ["Nope-v0", "pomdp-bench list"]),
     ],
 )
@@ -38,7 +38,7 @@ def test_play_and_render_reject_bad_arguments(tmp_path, args, words):
 
 
 def test_render_out_a_folder_fails_before_the_episode(tmp_path):
-    _fails_cleanly(["render", "MemoryMaze2D-9x9-v0", "--out", str(tmp_path)], "is a folder", "episode.gif")
+    _fails_cleanly(["render", "MemoryMaze2D-9x9-v2", "--out", str(tmp_path)], "is a folder", "episode.gif")
     assert not list(tmp_path.iterdir())  # no stray temporary file
 
 

@@ -21,8 +21,8 @@ def test_register_envs_is_idempotent_and_accepts_module():
 def test_module_prefixed_id_resolves_without_prior_import():
     code = (
         "import gymnasium, sys\n"
-        "env = gymnasium.make('pomdp_plan_bench:MemoryMaze2D-9x9-v0')\n"
-        "assert env.spec.id == 'MemoryMaze2D-9x9-v0', env.spec.id\n"
+        "env = gymnasium.make('pomdp_plan_bench:MemoryMaze2D-9x9-v2')\n"
+        "assert env.spec.id == 'MemoryMaze2D-9x9-v2', env.spec.id\n"
         "assert 'pomdp_plan_bench' in sys.modules\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -1,9 +1,8 @@
 """Versioning: the registered ids match the history table of docs/versions.md, and old ids raise.
 
 Gymnasium's rule: a change that can change results bumps the id's version, and the bump replaces
-the old registration, so `gymnasium.make(old id)` raises DeprecatedEnv naming the new id. The one
-exception is an older version declared `retained` (its row in the table says so): it stays
-registered beside the current one, and gymnasium warns on every make of it.
+the old registration, so `gymnasium.make(old id)` raises DeprecatedEnv naming the new id. One
+version of each name is registered.
 """
 
 from __future__ import annotations
@@ -64,8 +63,6 @@ def _latest(rows: list[dict[str, str]]) -> dict[str, int]:
 def test_every_registered_id_is_the_latest_row_of_the_table(history) -> None:
     latest = _latest(history)
     for entry in ENTRIES:
-        if entry.retained:
-            continue  # an older version kept registered (test_a_retained_version_is_older_and_says_so)
         spec = gymnasium.spec(entry.id)
         assert spec.name in latest, f"{entry.id} is registered but missing from docs/versions.md"
         assert spec.version == latest[spec.name], (
@@ -73,15 +70,11 @@ def test_every_registered_id_is_the_latest_row_of_the_table(history) -> None:
         )
 
 
-@pytest.mark.filterwarnings("ignore:.*out of date:DeprecationWarning")
 def test_every_table_row_is_registered_or_deprecated(history) -> None:
     latest = _latest(history)
     registered = {e.id for e in ENTRIES}
-    retained = {e.id for e in ENTRIES if e.retained}
     for row in history:
         m = ID_RE.match(row["id"])
-        if row["id"] in retained:
-            continue
         if int(m["version"]) == latest[m["name"]]:
             assert row["id"] in registered, f"docs/versions.md lists {row['id']} as current, but it is not registered"
         else:
@@ -93,23 +86,9 @@ def test_one_current_version_per_name_is_registered() -> None:
     # Were two versions of a name registered by accident, gymnasium would only warn on the old one.
     versions = defaultdict(list)
     for entry in ENTRIES:
-        if not entry.retained:
-            spec = gymnasium.spec(entry.id)
-            versions[spec.name].append(spec.version)
-    assert all(len(v) == 1 for v in versions.values()), dict(versions)
-
-
-def test_a_retained_version_is_older_than_the_current_one_and_says_so(history) -> None:
-    rows = {row["id"]: row for row in history}
-    current = {gymnasium.spec(e.id).name: gymnasium.spec(e.id).version for e in ENTRIES if not e.retained}
-    for entry in (e for e in ENTRIES if e.retained):
         spec = gymnasium.spec(entry.id)
-        assert spec.version < current[spec.name], f"{entry.id} is retained but not older than v{current[spec.name]}"
-        assert entry.id in rows and "retained" in rows[entry.id]["what changed"], (
-            f"docs/versions.md's row of {entry.id} must say it is retained, and why"
-        )
-        with pytest.warns(DeprecationWarning, match=f"out of date.*v{current[spec.name]}"):
-            gymnasium.make(entry.id).close()
+        versions[spec.name].append(spec.version)
+    assert all(len(v) == 1 for v in versions.values()), dict(versions)
 
 
 @pytest.mark.filterwarnings("ignore:.*out of date:DeprecationWarning")

@@ -1,6 +1,6 @@
 """A trained checkpoint as a scoring agent:
 
-    pomdp-bench score MemoryMaze2D-9x9-v0 --agent pomdiffuser.agent:load --checkpoint runs/NAME/model.pt
+    pomdp-bench score MemoryMaze2D-9x9-v2 --agent pomdiffuser.agent:load --checkpoint runs/NAME/model.pt
 
 The agent flattens the burn-in context and the current observation into the training layout (the
 `ObsLayout` stored in the checkpoint), keeps the last L context steps (left-padding shorter ones),

@@ -37,7 +37,7 @@ from pomdiffuser.model_base import PlanningModel
 from pomdiffuser.torch_data import WindowDataset
 from pomdiffuser.training.config import config_from_mapping
 from pomdiffuser.training.data import ObsLayout, load_training_data
-from pomdp_plan_bench.envs.maze.splits import env_map_version, map_index_for_seed, split_map, split_size
+from pomdp_plan_bench.envs.maze.splits import map_index_for_seed, split_map, split_size
 from pomdp_plan_bench.errors import AgentError, InvalidArgument, InvalidTrainConfig, PomdpBenchError
 from pomdp_plan_bench.fileio import atomic_write_text
 
@@ -173,7 +173,6 @@ def _train_pairs(cfg, layout: ObsLayout, n: int, seed: int, size: int) -> tuple[
     if data.card is None:
         raise InvalidTrainConfig(f"probing needs the dataset card of {cfg.data.dataset} to know each episode's map.")
     split = data.card.env_kwargs.get("split", "train")
-    version = env_map_version(data.card.env_id)
     ds = WindowDataset(
         data.arrays,
         cfg.data.context_length,
@@ -187,10 +186,7 @@ def _train_pairs(cfg, layout: ObsLayout, n: int, seed: int, size: int) -> tuple[
     wb = ds.sampler.gather(episode, p)
     walls = (
         np.stack(
-            [
-                split_map(split, size, map_index_for_seed(split, data.card.episode_seed(int(e))), version).walls
-                for e in episode
-            ]
+            [split_map(split, size, map_index_for_seed(split, data.card.episode_seed(int(e)))).walls for e in episode]
         )
         .reshape(n, -1)
         .astype(np.float32)

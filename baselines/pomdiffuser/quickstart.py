@@ -1,9 +1,9 @@
 """`pomdp-bench quickstart`: the whole pipeline on a laptop CPU, in one call.
 
-1. build the `memorymaze2d-9x9-v1-mini` dataset (64 training maps x 1,000 steps; seconds),
+1. build the `memorymaze2d-9x9-mini` dataset (64 training maps x 1,000 steps; seconds),
 2. train SSM-POMDiffuser on it within a time budget (`minutes`, default 10),
 3. score the reference agents (random, memoryless, context-oracle, oracle) and the trained model
-   on the test split of MemoryMaze2D-9x9-v1 (test maps 0..episodes-1),
+   on the test split of MemoryMaze2D-9x9-v2 (test maps 0..episodes-1),
 4. print the leaderboard and save it (Markdown, CSV, PNG figure) under `out`.
 
 `tiny=True` shrinks every stage (a 16-wide model, 30 steps, 3 episodes) for tests.
@@ -17,7 +17,7 @@ from typing import Any
 
 from pomdiffuser.training.config import ExperimentConfig, parse_config
 
-ENV_ID = "MemoryMaze2D-9x9-v1"
+ENV_ID = "MemoryMaze2D-9x9-v2"
 REFERENCES: tuple[str, ...] = ("random", "memoryless", "context-oracle", "oracle")
 AGENT = "pomdiffuser.agent:load"
 LABEL = "SSM-POMDiffuser"  # the trained model's name on the leaderboard
@@ -28,7 +28,7 @@ QUICKSTART_TOML = """
 name = "quickstart"
 
 [data]
-dataset = "memorymaze2d-9x9-v1-mini"
+dataset = "memorymaze2d-9x9-mini"
 context_length = 100
 horizon = 32
 goal = "dataset"

@@ -65,7 +65,7 @@ def configured(cfg: ExperimentConfig, train_overrides: dict, dataset: str | None
         tables["train"] = train_overrides
     if dataset is not None:
         if not dataset.strip():
-            raise InvalidTrainConfig("--dataset is empty; pass a card name or dataset id, e.g. memorymaze2d-9x9-v1.")
+            raise InvalidTrainConfig("--dataset is empty; pass a card name or dataset id, e.g. memorymaze2d-9x9.")
         tables["data"] = {"dataset": dataset}
     return cfg.with_overrides(**tables) if tables else cfg
 

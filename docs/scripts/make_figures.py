@@ -39,13 +39,13 @@ def smnist(out: Path, quick: bool) -> list[Path]:
 
 def maze(out: Path, quick: bool) -> list[Path]:
     """Top-down maps with the 3x3 view and goal, and a GIF of an oracle (BFS on the true map) episode."""
-    ids = ("MemoryMaze2D-9x9-v0",) if quick else ("MemoryMaze2D-9x9-v0", "MemoryMaze2D-15x15-v0")
+    ids = ("MemoryMaze2D-9x9-v2",) if quick else ("MemoryMaze2D-9x9-v2", "MemoryMaze2D-15x15-v1")
     paths = []
     for env_id in ids:
         first = record_episode(env_id, seed=0, agent="oracle", max_steps=0).frames[0]
         name = env_id.removeprefix("MemoryMaze2D-").removesuffix("-v0").lower()
         paths.append(save_png(first, out / f"maze-{name}.png"))
-    gif = record_episode("MemoryMaze2D-9x9-v0", seed=1, agent="oracle", max_steps=4 if quick else None)
+    gif = record_episode("MemoryMaze2D-9x9-v2", seed=1, agent="oracle", max_steps=4 if quick else None)
     paths.append(save_gif(gif.frames, out / "maze-oracle.gif", fps=4))
     return paths
 

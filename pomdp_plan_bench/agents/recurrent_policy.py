@@ -8,7 +8,7 @@ closed loop without a ``--replan-every`` flag. `SB3Policy` wraps a Stable-Baseli
 (``RecurrentPPO`` or any other) and `CleanRLPolicy` a CleanRL-style LSTM module in that interface.
 `sb3_recurrent_ppo` and `sb3_ppo` are ready factories for a saved SB3 model:
 
-    pomdp-bench score MemoryMaze2D-9x9-v0 --checkpoint rppo.zip \
+    pomdp-bench score MemoryMaze2D-9x9-v2 --checkpoint rppo.zip \
         --agent pomdp_plan_bench.agents.recurrent_policy:sb3_recurrent_ppo
 """
 

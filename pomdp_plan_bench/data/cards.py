@@ -8,7 +8,7 @@ can tell a corrupted or different dataset from the canonical one.
 Card fields (top level; `[env_kwargs]`, `[eval_env_kwargs]` and `[canonical]` are tables)::
 
     dataset_id      Minari id, "(namespace/)name-vN", e.g. "pomdp-plan-bench/memorymaze2d-9x9/expert-v0"
-    env_id          a registered gymnasium id, e.g. "MemoryMaze2D-9x9-v0"
+    env_id          a registered gymnasium id, e.g. "MemoryMaze2D-9x9-v2"
     split           "train" | "validation" | "test": the role of the dataset
     num_episodes    episodes to collect; episode i is reset with seed `seed + i`
     episode_length  steps per episode (the episode ends earlier if the env ends it)

@@ -28,11 +28,15 @@ from there on, which are undefined.
 Plan starts (option `plan_starts`): "any" (default) draws p uniformly as above; "new_goal" only
 where a new goal appears (goal_field[p] != goal_field[p-1]), the moment a plan-mode episode starts
 from: the expert has walked to earlier goals for the context and a fresh far goal was just drawn;
+"context_goal" only those "new_goal" starts whose goal view is one of the window's L context views
+(the goal cell was visited in the context): the plan-mode rule of the maze ids, whose goal is drawn
+among the burn-in's cells so that the context suffices to reach it (docs/envs/maze.md);
 "episode_end" only p = T - H, the plan being the episode's last H steps: where a plan-mode episode
 of a task that ends when the expert's run ends starts (Blind Color Matching: the context is the
 expert run up to T - H, the plan the steps that place the last cube).
 
-Plans that reach their goal (option `plan_reaches_goal`, with `stop_at_goal` and "new_goal" starts):
+Plans that reach their goal (option `plan_reaches_goal`, with `stop_at_goal` and "new_goal" or
+"context_goal" starts):
 only the windows whose expert reaches the goal within the plan (by step H - 1), so that the plan's
 last observation is always the one on the goal cell. A planner that inpaints the goal as its last
 step (`pomdiffuser`'s `inpaint_goal`) needs these windows for its training target to hold.
@@ -55,7 +59,9 @@ from pomdp_plan_bench.data.windows import WindowBatch
 from pomdp_plan_bench.errors import DataSourceError, InvalidDataArgument, PomdpBenchError
 
 GOALS: tuple[str, ...] = ("hindsight", "dataset", "none")
-PLAN_STARTS: tuple[str, ...] = ("any", "new_goal", "episode_end")
+PLAN_STARTS: tuple[str, ...] = ("any", "new_goal", "context_goal", "episode_end")
+# Fixed odd weights that hash a uint8 row to one uint64 (the "context_goal" membership test).
+_ROW_HASH_SEED = 0x9E3779B97F4A7C15
 
 
 @dataclass(frozen=True)
@@ -169,6 +175,18 @@ def _load_arrays(data: Path, storage: Any, episodes: range | list[int] | None, g
     return EpisodeArrays(obs, actions, obs_offsets, act_offsets, hindsight, goal_field, discrete, goal_columns)
 
 
+def _row_hashes(rows: np.ndarray, chunk: int = 1 << 20) -> np.ndarray:
+    """(N,) uint64: a fixed random linear hash of each row of `rows` (N, D), wrapping mod 2**64.
+
+    Equal rows hash equally; two different rows collide with probability about 2**-64.
+    """
+    weights = np.random.default_rng(_ROW_HASH_SEED).integers(1, 2**63, size=rows.shape[1], dtype=np.uint64) | 1
+    out = np.empty(len(rows), dtype=np.uint64)
+    for lo in range(0, len(rows), chunk):  # chunks bound the (chunk, D) uint64 temporary
+        out[lo : lo + chunk] = rows[lo : lo + chunk].astype(np.uint64) @ weights
+    return out
+
+
 class WindowSampler:
     """Seeded, reproducible batches of context/plan windows (see the module docstring for the rules)."""
 
@@ -201,13 +219,20 @@ class WindowSampler:
             )
         if plan_starts not in PLAN_STARTS:
             raise InvalidDataArgument(f"plan_starts={plan_starts!r} is not one of {PLAN_STARTS}.")
-        if plan_starts == "new_goal" and arrays.goal_field is None:
+        if plan_starts in ("new_goal", "context_goal") and arrays.goal_field is None:
             raise InvalidDataArgument(
-                "plan_starts='new_goal' needs observations with a goal field; use plan_starts='any'."
+                f"plan_starts={plan_starts!r} needs observations with a goal field; use plan_starts='any'."
             )
-        if plan_reaches_goal and not (stop_at_goal and plan_starts == "new_goal"):
+        goal_width = 0 if arrays.goal_field is None else arrays.goal_field.shape[1]
+        if plan_starts == "context_goal" and goal_width != arrays.hindsight.shape[1]:
             raise InvalidDataArgument(
-                "plan_reaches_goal=True needs stop_at_goal=True and plan_starts='new_goal' (it keeps the plans from a "
+                f"plan_starts='context_goal' compares the goal field with the context's views, but they are "
+                f"{goal_width} and {arrays.hindsight.shape[1]} wide; use plan_starts='new_goal'."
+            )
+        if plan_reaches_goal and not (stop_at_goal and plan_starts in ("new_goal", "context_goal")):
+            raise InvalidDataArgument(
+                "plan_reaches_goal=True needs stop_at_goal=True and plan_starts='new_goal' or 'context_goal' (it keeps "
+                "the plans from a "
                 f"fresh goal that reach it); got stop_at_goal={stop_at_goal}, plan_starts={plan_starts!r}."
             )
         self.stop_at_goal, self.plan_starts, self.plan_reaches_goal = stop_at_goal, plan_starts, plan_reaches_goal
@@ -221,6 +246,8 @@ class WindowSampler:
         self._starts: tuple[np.ndarray, np.ndarray] | None = None
         if plan_starts == "new_goal":
             self._starts = self._new_goal_starts()
+        elif plan_starts == "context_goal":
+            self._starts = self._context_goal_starts(*self._new_goal_starts())
         elif plan_starts == "episode_end":
             self._starts = self._episode_end_starts()
         if self.num_windows == 0:
@@ -248,6 +275,19 @@ class WindowSampler:
             same = np.append(episode[1:] == episode[:-1], False)
             ok &= same & (np.append(np.diff(flat), self.H) <= self.H - 1)
         return episode[ok].astype(np.int64), p[ok].astype(np.int64)
+
+    def _context_goal_starts(self, episode: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The starts among (episode, p) whose goal field equals one of the L context observations' views."""
+        a = self.arrays
+        assert a.goal_field is not None  # checked in __init__
+        flat = a.obs_offsets[episode] + p  # (S,)
+        views = _row_hashes(a.hindsight)  # (N_obs,) one hash per observation's view
+        goals = _row_hashes(a.goal_field[flat])  # (S,)
+        seen = np.zeros(len(flat), dtype=np.bool_)
+        for k in range(1, self.L + 1):  # context step p - k, inside the episode
+            inside = p >= k
+            seen[inside] |= views[flat[inside] - k] == goals[inside]
+        return episode[seen], p[seen]
 
     def _episode_end_starts(self) -> tuple[np.ndarray, np.ndarray]:
         """(episode, T - H) of every episode long enough for a plan of H after min_context steps."""

@@ -79,8 +79,7 @@ def load_entries(paths: Sequence[str | Path], keep: Sequence[str | Path] | None 
     is marked [secret].
 
     Results of two versions of one env, or of a version that is no longer registered, are refused
-    (EnvVersionMismatch): they are not comparable. A version kept registered beside its successor
-    (`retained`, docs/versions.md) gets its own table beside the current one's."""
+    (EnvVersionMismatch): they are not comparable."""
     import gymnasium
 
     from pomdp_plan_bench.errors import EnvVersionMismatch, InvalidEnvArgument
@@ -100,8 +99,7 @@ def load_entries(paths: Sequence[str | Path], keep: Sequence[str | Path] | None 
             ) from exc
         current = spec.id
         for other in found.values():
-            if not _retained_pair(current, other.env_id):
-                check_same_version(current, other.env_id, f"result {other.source}")
+            check_same_version(current, other.env_id, f"result {other.source}")
         metrics = _recompute(data, path)
         try:
             task = task_for(current)
@@ -352,12 +350,3 @@ def write_leaderboard(
     if figure is not None:
         to_figure(entries, figure)
     return md
-
-
-def _retained_pair(a: str, b: str) -> bool:
-    """Whether `a` and `b` are both registered and one of them is retained (then both stand)."""
-    from pomdp_plan_bench.registration import ENTRIES
-
-    retained = {e.id for e in ENTRIES if e.retained}
-    registered = {e.id for e in ENTRIES}
-    return a != b and {a, b} <= registered and bool({a, b} & retained)

@@ -28,7 +28,7 @@ from pomdp_plan_bench.errors import AgentError
 class TaskSpec:
     """What an agent factory learns about the task it will be scored on (no env object)."""
 
-    env_id: str  # e.g. "MemoryMaze2D-9x9-v0"
+    env_id: str  # e.g. "MemoryMaze2D-9x9-v2"
     env_kwargs: dict  # a copy of the task's kwargs (registered + task overrides, e.g. {"size": 9}), never the live spec
     observation_space: gymnasium.Space
     action_space: gymnasium.Space

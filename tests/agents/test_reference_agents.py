@@ -7,7 +7,7 @@ from pomdp_plan_bench.errors import AgentError
 from pomdp_plan_bench.experts.maze_bfs import shortest_path_actions
 from pomdp_plan_bench.scoring.harness import ScoreConfig, score
 
-MAZE = "MemoryMaze2D-9x9-v0"
+MAZE = "MemoryMaze2D-9x9-v2"
 
 
 @pytest.fixture(autouse=True)
@@ -20,7 +20,7 @@ def _score(env_id, agent, n, **kw):
 
 
 @pytest.mark.parametrize(
-    "env_id, n", [(MAZE, 40), ("MemoryMaze2D-15x15-v0", 5), ("MemoryMaze2D-9x9-LongHorizon-v0", 5)]
+    "env_id, n", [(MAZE, 40), ("MemoryMaze2D-15x15-v1", 5), ("MemoryMaze2D-9x9-LongHorizon-v2", 5)]
 )
 def test_oracle_reaches_every_maze_goal(env_id, n):
     result = _score(env_id, "oracle", n)

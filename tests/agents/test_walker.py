@@ -7,7 +7,7 @@ from pomdp_plan_bench.contract import Context
 from pomdp_plan_bench.experts.maze_bfs import ACTION_DELTAS
 from pomdp_plan_bench.scoring.harness import ScoreConfig, score
 
-MAZE = "MemoryMaze2D-9x9-v0"
+MAZE = "MemoryMaze2D-9x9-v2"
 
 
 @pytest.fixture(autouse=True)

@@ -21,7 +21,7 @@ from pomdp_plan_bench.errors import AgentError
 from pomdp_plan_bench.scoring.harness import make_task_spec
 from pomdp_plan_bench.scoring.loading import load_agent
 
-ENV = "MemoryMaze2D-9x9-v0"
+ENV = "MemoryMaze2D-9x9-v2"
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ from pomdiffuser.training.data import ObsLayout
 
 def episode_of_a_test_map() -> tuple[dict, dict, ObsLayout]:
     """A plan-mode test episode's first observation, its hidden state and the training layout."""
-    env = gymnasium.make("MemoryMaze2D-9x9-v0", split="test", mode="plan", expose_state=True)
+    env = gymnasium.make("MemoryMaze2D-9x9-v2", split="test", mode="plan", expose_state=True)
     obs, info = env.reset(seed=3)
     env.close()
     return obs, info["state"], ObsLayout.of(env.observation_space, "dataset")

@@ -94,9 +94,9 @@ def test_a_checkpoint_with_a_critic_plays_the_sample_the_critic_scores_highest(t
     out = with_plan(
         checkpoint, tmp_path / "critic.pt", samples=6, select="learned", odometry=MOVES, critic=[0.0, *weights]
     )
-    agent = load(make_task_spec("MemoryMaze2D-9x9-v0"), out, seed=0)
+    agent = load(make_task_spec("MemoryMaze2D-9x9-v2"), out, seed=0)
     assert agent.sampling.select == "learned"
-    env = gymnasium.make("MemoryMaze2D-9x9-v0", split="validation", mode="plan")
+    env = gymnasium.make("MemoryMaze2D-9x9-v2", split="validation", mode="plan")
     obs, info = env.reset(seed=2)
     agent.reset(7)
     plan = agent.plan(info["context"], obs, obs["goal"])

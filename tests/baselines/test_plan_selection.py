@@ -77,9 +77,9 @@ def test_plan_settings_are_validated():
 
 def test_an_agent_plays_the_best_of_n_and_stays_seeded(tmp_path, minari_session_root):
     checkpoint = train(tiny_config(tmp_path / "run", steps=3), progress=False).checkpoint
-    task = make_task_spec("MemoryMaze2D-9x9-v0")
+    task = make_task_spec("MemoryMaze2D-9x9-v2")
     agent = load(task, checkpoint, seed=0)
-    env = gymnasium.make("MemoryMaze2D-9x9-v0", split="validation", mode="plan")
+    env = gymnasium.make("MemoryMaze2D-9x9-v2", split="validation", mode="plan")
     obs, info = env.reset(seed=1)
     agent.sampling = dataclasses.replace(
         agent.sampling, samples=6, select="consistent", odometry=tuple(map(tuple, MOVES))
@@ -102,7 +102,7 @@ def test_odometry_that_does_not_fit_the_actions_is_refused(tmp_path, minari_sess
     from pomdp_plan_bench.errors import AgentError
 
     checkpoint = train(tiny_config(tmp_path / "run", steps=2), progress=False).checkpoint
-    agent = load(make_task_spec("MemoryMaze2D-9x9-v0"), checkpoint, seed=0)
+    agent = load(make_task_spec("MemoryMaze2D-9x9-v2"), checkpoint, seed=0)
     bad = dataclasses.replace(agent.sampling, samples=4, select="consistent", odometry=((1.0, 0.0), (0.0, 1.0)))
     with pytest.raises(AgentError, match="one odometry row per discrete action"):
         PomdiffuserAgent(agent.model, agent.layout, agent.L, bad)

@@ -225,10 +225,10 @@ def test_the_train_command_overrides_the_dataset_and_refuses_an_unknown_one(tmp_
     path = tmp_path / "tiny.toml"
     path.write_text(TINY_TOML.format(kind="pomdiffuser", memory="ssm", steps=50, out=str(tmp_path / "unused")))
     out = tmp_path / "v1"
-    args = ["train", str(path), "--out", str(out), "--steps", "2", "--dataset", "memorymaze2d-9x9-v1-mini"]
+    args = ["train", str(path), "--out", str(out), "--steps", "2", "--dataset", "memorymaze2d-9x9-mini"]
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 0, result.output
-    assert json.loads((out / "config.json").read_text())["data"]["dataset"] == "memorymaze2d-9x9-v1-mini"
+    assert json.loads((out / "config.json").read_text())["data"]["dataset"] == "memorymaze2d-9x9-mini"
     import torch
 
     blob = torch.load(out / "model.pt", map_location="cpu", weights_only=True)

@@ -9,7 +9,7 @@ import pytest
 import pomdp_plan_bench
 from pomdp_plan_bench.errors import InvalidEnvArgument
 
-MAZE = "MemoryMaze2D-9x9-v0"
+MAZE = "MemoryMaze2D-9x9-v2"
 
 
 def test_context_then_the_plan_episode() -> None:

@@ -9,7 +9,7 @@ from gymnasium.envs.registration import load_env_creator
 import pomdp_plan_bench
 from pomdp_plan_bench.errors import InvalidEnvArgument
 
-MAZE = "MemoryMaze2D-9x9-v0"
+MAZE = "MemoryMaze2D-9x9-v2"
 
 
 @pytest.mark.parametrize("entry", pomdp_plan_bench.ENTRIES, ids=lambda e: e.id)
@@ -18,7 +18,7 @@ def test_every_id_sets_max_episode_steps(entry) -> None:
     assert isinstance(steps, int) and steps > 0
 
 
-@pytest.mark.parametrize("env_id", ["MemoryMaze2D-9x9-v0", "MemoryMaze2D-15x15-v0", "SMNIST-v0"])
+@pytest.mark.parametrize("env_id", ["MemoryMaze2D-9x9-v2", "MemoryMaze2D-15x15-v1", "SMNIST-v0"])
 def test_registered_limit_is_the_longest_default_episode(env_id: str) -> None:
     """The spec's limit is the explore-mode length, so the TimeLimit never ends an episode early."""
     env = gym.make(env_id, mode="explore")

@@ -10,7 +10,7 @@ import pomdp_plan_bench
 from pomdp_plan_bench.envs.maze.env import flatten_observation, format_observation
 from pomdp_plan_bench.errors import InvalidEnvArgument
 
-ID = "MemoryMaze2D-9x9-v0"
+ID = "MemoryMaze2D-9x9-v2"
 
 
 def _rollout(env: gym.Env, seed: int, steps: int) -> tuple[list, dict]:

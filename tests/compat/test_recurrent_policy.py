@@ -13,7 +13,7 @@ from pomdp_plan_bench.errors import AgentError
 from pomdp_plan_bench.scoring.harness import ScoreConfig, score
 
 HERE = Path(__file__).resolve().parent
-MAZE = "MemoryMaze2D-9x9-v0"
+MAZE = "MemoryMaze2D-9x9-v2"
 
 
 class Recorder:

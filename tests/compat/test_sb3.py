@@ -13,7 +13,7 @@ from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
 
 # Explore mode: the online-RL shape of each task; the maze in the flat layout SB3 takes as vectors.
 FAMILIES = {
-    "MemoryMaze2D-9x9-v0": {"mode": "explore", "episode_length": 64, "obs_format": "flat_float"},
+    "MemoryMaze2D-9x9-v2": {"mode": "explore", "episode_length": 64, "obs_format": "flat_float"},
     "SMNIST-v0": {"mode": "explore"},
     "BlindColorMatching-v0": {"mode": "explore"},
 }
@@ -35,7 +35,7 @@ def _train(algo, env_id: str, steps: int, **kwargs):
     return model
 
 
-@pytest.mark.parametrize("env_id", ["MemoryMaze2D-9x9-v0", "SMNIST-v0"])
+@pytest.mark.parametrize("env_id", ["MemoryMaze2D-9x9-v2", "SMNIST-v0"])
 def test_sb3_check_env_passes(env_id: str) -> None:
     check_env(gym.make(env_id, **FAMILIES[env_id]).unwrapped, warn=False)
 

@@ -173,6 +173,32 @@ def test_new_goal_plan_starts():
     assert {(0, 0), (1, 0)} <= set(zip(*(x.tolist() for x in starts)))
 
 
+def test_context_goal_plan_starts_keep_the_goals_the_context_saw():
+    # one episode of 20 steps: column 0 the goal, column 1 the view (step t shows view t + 1)
+    goals = [50] * 6 + [3] * 6 + [4] * 9  # new goals at 6 (view 3 was seen at step 2) and 12 (view 4 at 3)
+    flat = np.array([[g, t + 1] for t, g in enumerate(goals)], np.float32)
+    arrays = EpisodeArrays(
+        flat,
+        np.zeros(20, np.int64),
+        np.array([0, 21]),
+        np.array([0, 20]),
+        flat[:, 1:],
+        flat[:, :1],
+        True,
+        np.array([0]),
+    )
+    kw = dict(goal="dataset", seed=0)
+    assert WindowSampler(arrays, 4, 3, plan_starts="new_goal", **kw).num_windows == 2
+    # L = 4: the context of the start at 6 is steps 2-5 (views 3-6); that of 12 is 8-11 (views 9-12)
+    sampler = WindowSampler(arrays, 4, 3, plan_starts="context_goal", **kw)
+    episode, p = sampler.window_starts(100)
+    assert set(p.tolist()) == {6}
+    batch = sampler.gather(episode, p)
+    assert ((batch.context_obs[:, :, 1] == batch.goal[:, :1]) & batch.mask).any(axis=1).all()
+    # a longer context (L = 9: steps 3-11 for the start at 12) sees view 4 as well
+    assert WindowSampler(arrays, 9, 3, plan_starts="context_goal", **kw).num_windows == 2
+
+
 def test_episode_end_plan_starts_take_each_episodes_last_plan(arrays):
     sampler = WindowSampler(arrays, 10, 4, seed=0, plan_starts="episode_end")
     lengths = arrays.lengths.tolist()

@@ -47,15 +47,15 @@ def test_maze_mini_rebuilds_to_canonical_bytes_and_samples(real_cards):
     assert "`pomdp-bench collect memorymaze2d-9x9-mini` builds it" in ds.storage.metadata["description"]
 
 
-def test_maze_v1_mini_rebuilds_to_canonical_bytes_on_map_version_1(real_cards):
+def test_maze_mini_rebuilds_to_canonical_bytes_on_the_distinct_training_maps(real_cards):
     from pomdp_plan_bench.envs.maze.splits import split_map
 
-    card = _build_matches_card("memorymaze2d-9x9-v1-mini")
+    card = _build_matches_card("memorymaze2d-9x9-mini")
     ds = D.load(card.name)
-    assert ds.recover_environment().spec.id == "MemoryMaze2D-9x9-v1"
+    assert ds.recover_environment().spec.id == "MemoryMaze2D-9x9-v2"
     for i in (0, 63):
         state = ds[i].infos["state"]
-        assert np.array_equal(state["walls"][0], split_map("train", 9, int(state["map_index"][0]), 1).walls)
+        assert np.array_equal(state["walls"][0], split_map("train", 9, int(state["map_index"][0])).walls)
 
 
 def test_smnist_mini_rebuilds_to_canonical_bytes(real_cards):

@@ -17,7 +17,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+# docs/notes/ holds dated run notes (the history of results), outside the site and not run.
+DOCS = [ROOT / "README.md", *sorted(p for p in (ROOT / "docs").rglob("*.md") if "notes" not in p.parts)]
 BLOCK = re.compile(r"(<!-- no-test -->\s*\n)?```(python|bash)\n(.*?)```", re.S)
 
 

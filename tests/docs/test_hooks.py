@@ -68,5 +68,5 @@ def test_baseline_configs_table_gives_the_reproducing_commands(hooks, tmp_path: 
     table = hooks.baseline_configs_table(tmp_path)
     (row,) = [line for line in table.splitlines() if line.startswith("| `x`")]
     assert "pomdiffuser, memory gru" in row and "(first 8 episodes)" in row and "10 steps" in row
-    assert "pomdp-bench score MemoryMaze2D-9x9-v0 --agent pomdiffuser.agent:load --checkpoint runs/x/model.pt" in row
+    assert "pomdp-bench score MemoryMaze2D-9x9-v2 --agent pomdiffuser.agent:load --checkpoint runs/x/model.pt" in row
     assert "No baseline configs" in hooks.baseline_configs_table(tmp_path / "none")

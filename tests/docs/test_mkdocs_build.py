@@ -38,7 +38,7 @@ def test_mkdocs_build_strict(tmp_path: Path) -> None:
     # The env reference comes from the class docstring (mkdocstrings), not a copy in the page.
     for page, config in (
         ("smnist", "SMNIST-6.2k-v0"),
-        ("maze", "MemoryMaze2D-9x9-LongHorizon-v0"),
+        ("maze", "MemoryMaze2D-9x9-LongHorizon-v2"),
         ("bcm", "BlindColorMatching-MDP-v0"),
     ):
         html = (site / f"envs/{page}/index.html").read_text()

@@ -17,7 +17,7 @@ import pomdp_plan_bench  # noqa: F401
 from pomdp_plan_bench.errors import InvalidArgument, TerminalRequired
 from pomdp_plan_bench.play import DOWN, LEFT, QUIT, RIGHT, UP, color_blocks, draw_frame, key_action, play, tokenize
 
-ENV = "MemoryMaze2D-9x9-v0"
+ENV = "MemoryMaze2D-9x9-v2"
 
 
 def test_tokenize_keeps_escape_sequences_whole() -> None:
@@ -61,7 +61,7 @@ def test_scripted_play_matches_stepping_the_env() -> None:
     assert text.rstrip().endswith(f"return {total:.3f} after {steps} steps ({'quit' if result.quit else 'terminated'})")
     # The last screen shows the final view's colors and the map with the agent.
     r, g, b = (int(v) for v in obs["view"][0, 0])
-    assert f"\x1b[48;2;{r};{g};{b}m" in text.split("MemoryMaze2D-9x9-v0  seed 3")[-1]
+    assert f"\x1b[48;2;{r};{g};{b}m" in text.split("MemoryMaze2D-9x9-v2  seed 3")[-1]
     assert "@@" in text and "GG" in text
 
 

@@ -15,7 +15,7 @@ from pomdp_plan_bench.errors import AgentError, InvalidArgument
 from pomdp_plan_bench.render_episode import record_episode, render_episode, save_gif
 from pomdp_plan_bench.scoring.harness import ScoreConfig, score
 
-MAZE = "MemoryMaze2D-9x9-v0"
+MAZE = "MemoryMaze2D-9x9-v2"
 
 
 @pytest.mark.parametrize("agent", ["random", "memoryless"])

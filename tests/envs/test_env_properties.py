@@ -70,7 +70,7 @@ maze_kwargs = st.fixed_dictionaries(
 @given(kwargs=maze_kwargs, seed=st.integers(0, 2**31 - 1), actions=st.lists(st.integers(0, 3), max_size=80))
 def test_maze_observations_in_space_and_seeded_replay_identical(kwargs, seed, actions):
     def make():
-        return gym.make("MemoryMaze2D-9x9-v0", **kwargs)
+        return gym.make("MemoryMaze2D-9x9-v2", **kwargs)
 
     _assert_same(_rollout(make, seed, actions), _rollout(make, seed, actions))
 

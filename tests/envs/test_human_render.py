@@ -22,7 +22,7 @@ from pomdp_plan_bench.envs.smnist.env import SMNISTEnv
 from pomdp_plan_bench.envs.window import scale_factor
 from pomdp_plan_bench.errors import InvalidEnvArgument, MissingDependency
 
-MAZE = "MemoryMaze2D-9x9-v1"
+MAZE = "MemoryMaze2D-9x9-v2"
 # (id, kwargs, an action that keeps the episode going for a few steps, window size)
 CASES = [
     (MAZE, {"mode": "explore"}, 3, (576, 576)),

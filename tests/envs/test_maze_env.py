@@ -18,7 +18,7 @@ from pomdp_plan_bench.envs.maze.splits import split_map
 from pomdp_plan_bench.errors import EpisodeFinished, InvalidAction, InvalidEnvArgument
 from pomdp_plan_bench.experts.maze_bfs import ACTION_DELTAS, shortest_path_actions
 
-IDS = ["MemoryMaze2D-9x9-v1", "MemoryMaze2D-15x15-v0", "MemoryMaze2D-9x9-LongHorizon-v1"]
+IDS = ["MemoryMaze2D-9x9-v2", "MemoryMaze2D-15x15-v1", "MemoryMaze2D-9x9-LongHorizon-v2"]
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -60,8 +60,8 @@ def _rollout(env: gym.Env, seed: int, steps: int) -> list:
 
 @pytest.mark.parametrize("split", ["train", None])
 def test_same_seed_same_episode_bit_for_bit(split):
-    a = gym.make("MemoryMaze2D-9x9-v0", split=split, expose_state=True)
-    b = gym.make("MemoryMaze2D-9x9-v0", split=split, expose_state=True)
+    a = gym.make("MemoryMaze2D-9x9-v2", split=split, expose_state=True)
+    b = gym.make("MemoryMaze2D-9x9-v2", split=split, expose_state=True)
     _, ia = a.reset(seed=11)
     _, ib = b.reset(seed=11)
     assert np.array_equal(ia["context"].observations["view"], ib["context"].observations["view"])
@@ -77,7 +77,7 @@ def test_rollout_determinism_across_processes():
         "import hashlib, gymnasium, numpy as np, pomdp_plan_bench\n"
         "h = hashlib.sha256()\n"
         "for mode, split in (('plan', 'train'), ('explore', None)):\n"
-        "    env = gymnasium.make('MemoryMaze2D-15x15-v0', mode=mode, split=split)\n"
+        "    env = gymnasium.make('MemoryMaze2D-15x15-v1', mode=mode, split=split)\n"
         "    obs, info = env.reset(seed=123)\n"
         "    h.update(obs['view'].tobytes() + obs['goal'].tobytes())\n"
         "    if mode == 'plan': h.update(info['context'].observations['view'].tobytes())\n"
@@ -156,7 +156,7 @@ def test_views_show_the_map_around_the_agent_and_goal():
 
 
 def test_plan_context_is_the_bfs_burn_in_and_ends_at_the_returned_obs():
-    params = gym.make("MemoryMaze2D-9x9-v0").unwrapped.params
+    params = gym.make("MemoryMaze2D-9x9-v2").unwrapped.params
     for seed in range(5):
         rng, _ = gym.utils.seeding.np_random(seed)
         start = core.start_episode(rng, params, seed)
@@ -174,8 +174,37 @@ def test_plan_context_is_the_bfs_burn_in_and_ends_at_the_returned_obs():
         assert info["distance"] == np.abs(info["state"]["agent"] - info["state"]["goal"]).sum() > 8
 
 
+@pytest.mark.parametrize("env_id", IDS)
+def test_the_plan_goal_is_a_far_cell_the_burn_in_stood_on(env_id):
+    env = gym.make(env_id, split="test", expose_state=True)
+    maze = env.unwrapped
+    p = maze.params
+    for seed in range(20):
+        obs, info = env.reset(seed=seed)
+        rng, _ = gym.utils.seeding.np_random(seed)
+        start = core.start_episode(rng, p, seed)
+        assert start.goal == maze.goal_cell and start.goal in set(start.context_cells.tolist())
+        assert info["distance"] > p.goal_threshold
+        # the goal's view is one of the context's views, as the agent sees it
+        assert (info["context"].observations["view"] == obs["goal"]).all(axis=(1, 2, 3)).any()
+
+
+def test_the_plan_goal_falls_back_to_the_farthest_visited_then_to_any_far_cell():
+    tables = core.split_tables("test", 9, 0, 3)
+    draw = core.GoalDraw(tables, 8, core.UniformStream(np.random.default_rng(0)))
+    floor = tables.floor
+    cell = int(floor[0])
+    near = [int(c) for c in floor if 0 < core.l1_matrix(9)[cell, c] <= 2]
+    goal = core.context_goal(tables, draw, np.array(near + [cell]), cell, 8)
+    assert goal in near and core.l1_matrix(9)[cell, goal] == max(core.l1_matrix(9)[cell, near])
+    # a burn-in that never left the cell: the explore-mode draw over the whole maze
+    goal = core.context_goal(tables, draw, np.array([cell]), cell, 8)
+    assert core.l1_matrix(9)[cell, goal] > 8
+    assert MemoryMaze2DEnv(burn_in=0).reset(seed=0)[1]["distance"] > 8
+
+
 def test_plan_oracle_reaches_goal_with_reward_one():
-    env = gym.make("MemoryMaze2D-15x15-v0", split="test")
+    env = gym.make("MemoryMaze2D-15x15-v1", split="test")
     for seed in range(5):
         env.reset(seed=seed)
         u = env.unwrapped
@@ -297,7 +326,7 @@ def test_render_modes():
 
 
 def test_flat_observation_layout():
-    env = FlattenMazeObservation(gym.make("MemoryMaze2D-9x9-v0"))
+    env = FlattenMazeObservation(gym.make("MemoryMaze2D-9x9-v2"))
     obs, info = env.reset(seed=0)
     assert obs["view"].shape == (27,) and obs in env.observation_space
     raw = env.unwrapped

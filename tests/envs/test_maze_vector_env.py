@@ -11,7 +11,7 @@ from pomdp_plan_bench.envs.maze.vector_env import MemoryMaze2DVectorEnv
 from pomdp_plan_bench.errors import EpisodeFinished, InvalidAction, InvalidEnvArgument
 from pomdp_plan_bench.experts import make_expert
 
-IDS = ["MemoryMaze2D-9x9-v0", "MemoryMaze2D-15x15-v0", "MemoryMaze2D-9x9-LongHorizon-v0"]
+IDS = ["MemoryMaze2D-9x9-v2", "MemoryMaze2D-15x15-v1", "MemoryMaze2D-9x9-LongHorizon-v2"]
 
 
 def same(a, b) -> bool:
@@ -80,14 +80,14 @@ def test_native_equals_sync_random_actions(env_id, mode):
 
 @pytest.mark.parametrize("split", ["train", None])
 def test_native_equals_sync_expert_explore_with_goal_redraws(split):
-    sync, native = _pair("MemoryMaze2D-9x9-v0", 6, mode="explore", split=split, episode_length=700)
+    sync, native = _pair("MemoryMaze2D-9x9-v2", 6, mode="explore", split=split, episode_length=700)
     ended, goals = _compare(sync, native, 800, seed=21, expert=True)
     # Goals were reached and redrawn often enough to refill the 64-uniform buffers; episodes truncated.
     assert goals > 6 * 64 and ended == 6
 
 
 def test_native_equals_sync_same_step_autoreset():
-    sync, native = _pair("MemoryMaze2D-9x9-v0", 4, autoreset=AutoresetMode.SAME_STEP, expose_state=True)
+    sync, native = _pair("MemoryMaze2D-9x9-v2", 4, autoreset=AutoresetMode.SAME_STEP, expose_state=True)
     assert _compare(sync, native, 80, seed=5)[0] > 5
 
 
@@ -111,13 +111,13 @@ def test_step_before_reset_raises_like_the_single_env():
     env.reset(seed=0)
     env.step(np.zeros(3, dtype=np.int64))
     with pytest.raises(EpisodeFinished, match="reset"):
-        gym.make_vec("MemoryMaze2D-9x9-v0", num_envs=2, vectorization_mode="vector_entry_point").step(
+        gym.make_vec("MemoryMaze2D-9x9-v2", num_envs=2, vectorization_mode="vector_entry_point").step(
             np.zeros(2, dtype=np.int64)
         )
 
 
 def test_make_vec_256_native_runs_and_spaces_match():
-    env = gym.make_vec("MemoryMaze2D-9x9-v0", num_envs=256, vectorization_mode="vector_entry_point", mode="explore")
+    env = gym.make_vec("MemoryMaze2D-9x9-v2", num_envs=256, vectorization_mode="vector_entry_point", mode="explore")
     assert (
         isinstance(env.unwrapped, MemoryMaze2DVectorEnv) and env.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
     )
@@ -131,7 +131,7 @@ def test_make_vec_256_native_runs_and_spaces_match():
 def test_seed_list_matches_single_envs():
     native = MemoryMaze2DVectorEnv(num_envs=3, mode="explore")
     obs, _ = native.reset(seed=[7, None, 9])
-    single = gym.make("MemoryMaze2D-9x9-v0", mode="explore")
+    single = gym.make("MemoryMaze2D-9x9-v2", mode="explore")
     for i, s in ((0, 7), (2, 9)):
         o, _ = single.reset(seed=s)
         assert np.array_equal(o["view"], obs["view"][i]) and np.array_equal(o["goal"], obs["goal"][i])

@@ -17,7 +17,9 @@ def _true_distance(walls: np.ndarray, a: int, b: int) -> int:
 
 @pytest.mark.parametrize("size", [9, 15])
 def test_expert_reaches_every_goal_by_a_shortest_path_and_never_bumps(size):
-    env = gym.make(f"MemoryMaze2D-{size}x{size}-v0", mode="explore", split=None, episode_length=600)
+    env = gym.make(
+        f"MemoryMaze2D-{size}x{size}-v{2 if size == 9 else 1}", mode="explore", split=None, episode_length=600
+    )
     goals = 0
     for seed in range(12):
         obs, info = env.reset(seed=seed)
@@ -43,7 +45,7 @@ def test_expert_reaches_every_goal_by_a_shortest_path_and_never_bumps(size):
 
 
 def test_burn_in_walks_shortest_paths_to_far_targets():
-    params = gym.make("MemoryMaze2D-15x15-v0").unwrapped.params
+    params = gym.make("MemoryMaze2D-15x15-v1").unwrapped.params
     for seed in range(6):
         rng, _ = gym.utils.seeding.np_random(seed)
         start = core.start_episode(rng, params, seed)
@@ -87,7 +89,7 @@ def test_shortest_paths_match_bfs_distance_on_random_mazes():
 
 
 def test_expert_as_oracle_solves_plan_mode_on_the_test_split():
-    env = gym.make("MemoryMaze2D-9x9-LongHorizon-v0", split="test")
+    env = gym.make("MemoryMaze2D-9x9-LongHorizon-v2", split="test")
     expert = make_expert(env)
     for seed in range(20):
         obs, info = env.reset(seed=seed)

@@ -108,7 +108,7 @@ def test_agent_gets_only_readonly_copies_and_no_privileged_channel(fake_id, agen
 
 
 def test_rerun_gives_identical_numbers(no_cards):
-    maze = "MemoryMaze2D-9x9-v0"
+    maze = "MemoryMaze2D-9x9-v2"
     a = score(_cfg(maze, "random", episodes=8, seed=3)).to_dict()
     b = score(_cfg(maze, "random", episodes=8, seed=3)).to_dict()
     assert a["metrics"] == b["metrics"] and a["episodes"] == b["episodes"]
@@ -116,7 +116,7 @@ def test_rerun_gives_identical_numbers(no_cards):
     assert c["episodes"] != a["episodes"]  # the run seed does reach the agent
 
 
-@pytest.mark.parametrize("env_id", ["fake", "MemoryMaze2D-9x9-v0"])
+@pytest.mark.parametrize("env_id", ["fake", "MemoryMaze2D-9x9-v2"])
 def test_workers_give_identical_json(env_id, fake_id, no_cards):
     env_id = fake_id if env_id == "fake" else env_id
     one = score(_cfg(env_id, "random", episodes=7, workers=1)).to_dict()

@@ -13,7 +13,7 @@ from pomdp_plan_bench.cli import app
 from pomdp_plan_bench.errors import AgentError
 from pomdp_plan_bench.scoring.harness import ScoreConfig, score
 
-MAZE = "MemoryMaze2D-9x9-v0"
+MAZE = "MemoryMaze2D-9x9-v2"
 
 # Every attacker falls back to one safe step when its trick finds nothing: success 0 on the maze.
 FALLBACK = """

@@ -13,7 +13,7 @@ def results(tmp_path, no_cards):
     paths = []
     for agent in ("random", "oracle", "memoryless"):
         path = tmp_path / f"{agent}.json"
-        score_to_file(ScoreConfig(env_id="MemoryMaze2D-9x9-v0", agent=agent, episodes=4), path)
+        score_to_file(ScoreConfig(env_id="MemoryMaze2D-9x9-v2", agent=agent, episodes=4), path)
         paths.append(path)
     path = tmp_path / "smnist.json"
     score_to_file(ScoreConfig(env_id="SMNIST-v0", agent="memoryless", episodes=2), path)
@@ -40,7 +40,7 @@ def test_leaderboard_outputs(results, tmp_path):
     assert "![leaderboard](board.png)" in md_path.read_text()
     table = list(csv.DictReader(io.StringIO(csv_path.read_text())))
     assert {(r["method"], r["env_id"], r["metric"]) for r in table} >= {
-        ("oracle", "MemoryMaze2D-9x9-v0", "return"),
+        ("oracle", "MemoryMaze2D-9x9-v2", "return"),
         ("memoryless", "SMNIST-v0", "mse"),
     }
     assert fig_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -55,7 +55,7 @@ def test_maze_success_reaches_json_table_and_leaderboard(results, tmp_path):
     assert oracle["metrics"]["success"] == {"mean": 1.0, "stderr": 0.0, "n": 4}
     assert oracle["metric_directions"]["success"] is True
     assert all(e["metrics"]["success"] == 1.0 for e in oracle["episodes"])
-    table = format_table(score(ScoreConfig(env_id="MemoryMaze2D-9x9-v0", agent="memoryless", episodes=2)))
+    table = format_table(score(ScoreConfig(env_id="MemoryMaze2D-9x9-v2", agent="memoryless", episodes=2)))
     assert any(line.split()[:2] == ["success", "0.0000"] for line in table.splitlines())
     md_path, csv_path = tmp_path / "board.md", tmp_path / "board.csv"
     md = write_leaderboard(results, markdown=md_path, csv_path=csv_path)
@@ -87,7 +87,7 @@ def test_cli_score_and_leaderboard(tmp_path, no_cards):
             "-m",
             "pomdp_plan_bench.cli",
             "score",
-            "MemoryMaze2D-9x9-v0",
+            "MemoryMaze2D-9x9-v2",
             "--agent",
             "oracle",
             "--episodes",
@@ -113,7 +113,7 @@ def test_cli_score_and_leaderboard(tmp_path, no_cards):
             "-m",
             "pomdp_plan_bench.cli",
             "score",
-            "MemoryMaze2D-9x9-v0",
+            "MemoryMaze2D-9x9-v2",
             "--agent",
             "nope_module:make",
             "--episodes",
@@ -143,7 +143,7 @@ def test_label_names_the_method_on_the_leaderboard(tmp_path, no_cards):
     paths = []
     for label in ("run-a", "run-b"):  # one agent string, two labels: two rows
         path = tmp_path / f"{label}.json"
-        score_to_file(ScoreConfig(env_id="MemoryMaze2D-9x9-v0", agent="random", episodes=2, label=label), path)
+        score_to_file(ScoreConfig(env_id="MemoryMaze2D-9x9-v2", agent="random", episodes=2, label=label), path)
         paths.append(path)
     md = write_leaderboard(paths)
     assert "`run-a`" in md and "`run-b`" in md
@@ -153,7 +153,7 @@ def test_closed_loop_results_are_their_own_rows(tmp_path, no_cards):
     paths = []
     for name, k in (("open", None), ("closed", 1)):
         path = tmp_path / f"{name}.json"
-        score_to_file(ScoreConfig(env_id="MemoryMaze2D-9x9-v0", agent="walker", episodes=2, replan_every=k), path)
+        score_to_file(ScoreConfig(env_id="MemoryMaze2D-9x9-v2", agent="walker", episodes=2, replan_every=k), path)
         paths.append(path)
     md = write_leaderboard(paths)
     assert "| `walker` |" in md and "| `walker (closed loop, k=1)` |" in md
@@ -209,7 +209,7 @@ def test_a_signing_key_rejects_unsigned_files(results, tmp_path, monkeypatch):
     with pytest.raises(TamperedResult, match="not signed"):
         write_leaderboard([results[0]])
     signed = tmp_path / "signed.json"
-    score_to_file(ScoreConfig(env_id="MemoryMaze2D-9x9-v0", agent="random", episodes=2), signed)
+    score_to_file(ScoreConfig(env_id="MemoryMaze2D-9x9-v2", agent="random", episodes=2), signed)
     assert "`random`" in write_leaderboard([signed])
 
 
@@ -217,8 +217,8 @@ def test_duplicate_labels_need_keep(results, tmp_path, no_cards):
     from pomdp_plan_bench.errors import LeaderboardError
 
     again = tmp_path / "random-again.json"
-    score_to_file(ScoreConfig(env_id="MemoryMaze2D-9x9-v0", agent="random", episodes=3), again)
-    with pytest.raises(LeaderboardError, match="both 'random' on MemoryMaze2D-9x9-v0.*--keep"):
+    score_to_file(ScoreConfig(env_id="MemoryMaze2D-9x9-v2", agent="random", episodes=3), again)
+    with pytest.raises(LeaderboardError, match="both 'random' on MemoryMaze2D-9x9-v2.*--keep"):
         write_leaderboard([results[0], again])
     md = write_leaderboard([results[0], again], keep=[again])
     assert "(3, public)" in md and "(4, public)" not in md
@@ -241,19 +241,3 @@ def test_v1_results_load_checked_and_marked(results, tmp_path):
 
     with pytest.raises(TamperedResult, match="old-edited.json"):
         write_leaderboard([_edit(results[1], tmp_path, "old-edited.json", v1_edited, reseal=False)])
-
-
-def test_a_retained_version_gets_its_own_table_beside_the_current_one(tmp_path, no_cards):
-    # MemoryMaze2D-9x9-v0 is retained beside -v1 (docs/versions.md): both rows stand, each in its id's table
-    paths = []
-    for env_id in ("MemoryMaze2D-9x9-v0", "MemoryMaze2D-9x9-v1"):
-        path = tmp_path / f"{env_id}.json"
-        score_to_file(ScoreConfig(env_id=env_id, agent="random", episodes=2, label=f"random on {env_id}"), path)
-        paths.append(path)
-    md = write_leaderboard(paths)
-    tables = md.split("### Normalized score")[0]
-    for env_id in ("MemoryMaze2D-9x9-v0", "MemoryMaze2D-9x9-v1"):
-        table = tables.split(f"#### {env_id}\n", 1)[1].split("####", 1)[0]
-        assert f"`random on {env_id}`" in table  # its own row, in its own table
-        other = "MemoryMaze2D-9x9-v1" if env_id.endswith("v0") else "MemoryMaze2D-9x9-v0"
-        assert f"`random on {other}`" not in table

@@ -13,7 +13,7 @@ from pomdp_plan_bench.cli import app
 from pomdp_plan_bench.errors import AgentError, DatasetCardError, InvalidScoreConfig, SplitLeak
 from pomdp_plan_bench.scoring.harness import ScoreConfig, score, score_to_file
 
-MAZE = "MemoryMaze2D-9x9-v0"
+MAZE = "MemoryMaze2D-9x9-v2"
 CARDS = Path(__file__).resolve().parents[2] / "datasets"
 
 
@@ -76,7 +76,7 @@ def test_the_checkpoint_names_its_training_data_and_it_is_checked(tmp_path, agen
         score(ScoreConfig(**base, checkpoint=str(_checkpoint(tmp_path, "memorymaze2d-9x9-mini-test"))))
     # Trained for another env: refused unless the transfer is asked for.
     other = str(_checkpoint(tmp_path, "memorymaze2d-15x15-mini"))
-    with pytest.raises(AgentError, match="MemoryMaze2D-15x15-v0, but is scored on MemoryMaze2D-9x9-v0"):
+    with pytest.raises(AgentError, match="MemoryMaze2D-15x15-v1, but is scored on MemoryMaze2D-9x9-v2"):
         score(ScoreConfig(**base, checkpoint=other))
     assert score(ScoreConfig(**base, checkpoint=other, allow_other_env=True)).failed == 0
     # A checkpoint of a training dataset: recorded by its dataset id.

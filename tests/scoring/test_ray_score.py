@@ -21,7 +21,7 @@ from pomdp_plan_bench.errors import ExecutorError
 from pomdp_plan_bench.scoring.episodes import episode_agent_seed
 from pomdp_plan_bench.scoring.harness import ScoreConfig, score
 
-MAZE = "MemoryMaze2D-9x9-v0"
+MAZE = "MemoryMaze2D-9x9-v2"
 
 
 @pytest.fixture(scope="module")

@@ -30,26 +30,26 @@ def test_every_registered_env_has_reference_scores():
 
 def test_maze_references_recompute():
     # All 100 reference episodes of the 9x9 maze: a few seconds, so it runs by default.
-    _assert_same(REFERENCE_SCORES["MemoryMaze2D-9x9-v1"], compute_reference_scores("MemoryMaze2D-9x9-v1"))
+    _assert_same(REFERENCE_SCORES["MemoryMaze2D-9x9-v2"], compute_reference_scores("MemoryMaze2D-9x9-v2"))
 
 
-@pytest.mark.parametrize("name", ["MemoryMaze2D-9x9", "MemoryMaze2D-9x9-LongHorizon"])
-def test_a_retained_maze_version_has_the_reference_scores_of_its_successor(name):
-    # map version 1 changes training maps only: the test episodes, and so every score, are the same
-    assert REFERENCE_SCORES[f"{name}-v0"] == REFERENCE_SCORES[f"{name}-v1"]
+@pytest.mark.parametrize("env_id", ["MemoryMaze2D-9x9-v2", "MemoryMaze2D-15x15-v1", "MemoryMaze2D-9x9-LongHorizon-v2"])
+def test_the_context_oracle_solves_every_maze_episode(env_id):
+    # the plan goal is drawn among the burn-in's cells, so the context suffices to reach it (docs/envs/maze.md)
+    assert REFERENCE_SCORES[env_id]["context-oracle"]["success"] == 1.0
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("env_id", [e.id for e in ENTRIES if e.id != "MemoryMaze2D-9x9-v1"])
+@pytest.mark.parametrize("env_id", [e.id for e in ENTRIES if e.id != "MemoryMaze2D-9x9-v2"])
 def test_all_references_recompute(env_id):
     _assert_same(REFERENCE_SCORES[env_id], compute_reference_scores(env_id, workers=2))
 
 
 def test_normalized_score_ends_and_lookup():
-    maze = "MemoryMaze2D-9x9-v0"
+    maze = "MemoryMaze2D-9x9-v2"
     refs = REFERENCE_SCORES[maze]
-    assert normalized_score(maze, refs["random"]["return"]) == pytest.approx(0.0)
-    assert normalized_score(maze, refs["oracle"]["return"]) == pytest.approx(100.0)
+    assert normalized_score(maze, refs["random"]["success"]) == pytest.approx(0.0)
+    assert normalized_score(maze, refs["oracle"]["success"]) == pytest.approx(100.0)
     assert reference_scores(f"pomdp_plan_bench:{maze}") is refs  # the module-prefixed id gymnasium.make takes
     # A lower-is-better metric: the oracle's MSE 0 is still 100, random's still 0.
     sm = REFERENCE_SCORES["SMNIST-v0"]

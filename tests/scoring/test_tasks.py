@@ -11,7 +11,7 @@ from pomdp_plan_bench.scoring.tasks import EpisodeTrace, task_for
 def _trace(views, plans, rewards, distance, exhausted=False, horizon=0, terminated=False):
     obs = [{"view": v, "goal": v} for v in views]
     return EpisodeTrace(
-        env_id="MemoryMaze2D-9x9-v0",
+        env_id="MemoryMaze2D-9x9-v2",
         env_kwargs={},
         seed=0,
         observations=obs,
@@ -84,7 +84,7 @@ def test_failed_episode_scores_worst_values():
 
 
 def test_task_lookup():
-    assert task_for("MemoryMaze2D-15x15-v0").size == 15
+    assert task_for("MemoryMaze2D-15x15-v1").size == 15
     assert task_for("SMNIST-6.2k-v0").name == "smnist"
     assert task_for("BlindColorMatching-v0").primary == "success"
     with pytest.raises(InvalidEnvArgument, match="no task spec"):

@@ -45,7 +45,7 @@ from pomdp_plan_bench.errors import InvalidModelConfig, InvalidTrainConfig
 from pomdp_plan_bench.fileio import read_toml
 
 GOALS: tuple[str, ...] = ("dataset", "hindsight", "none")
-PLAN_STARTS: tuple[str, ...] = ("any", "new_goal", "episode_end")
+PLAN_STARTS: tuple[str, ...] = ("any", "new_goal", "context_goal", "episode_end")
 DEVICES: tuple[str, ...] = ("auto", "cpu", "cuda", "mps")
 PRECISIONS: tuple[str, ...] = ("auto", "fp32", "bf16")
 ARRAYS: tuple[str, ...] = ("auto", "memory", "mmap")
@@ -66,8 +66,9 @@ class DataConfig:
     # goal = "dataset": end each plan where the expert reaches its goal (later steps hold there), as a
     # plan-mode episode ends; without it the rest of the window follows the next, unseen, goal
     stop_at_goal: bool = False
-    # "any" step, or only "new_goal" steps where a fresh goal was just drawn (the maze's plan-mode
-    # start), or "episode_end": the plan is the episode's last H steps (Blind Color Matching's)
+    # "any" step, or only "new_goal" steps where a fresh goal was just drawn, "context_goal": those
+    # whose goal cell the context visited (the maze's plan-mode start), or "episode_end": the plan is
+    # the episode's last H steps (Blind Color Matching's)
     plan_starts: str = "any"
     # only windows whose expert reaches the goal within the plan (needs stop_at_goal, "new_goal"
     # starts): then the last plan step is the goal observation, which `inpaint_goal` fixes
@@ -94,14 +95,14 @@ class DataConfig:
             )
         if self.plan_starts not in PLAN_STARTS:
             _bad("data", "plan_starts", self.plan_starts, f"one of {PLAN_STARTS}")
-        if self.plan_starts == "new_goal" and self.goal != "dataset":
+        if self.plan_starts in ("new_goal", "context_goal") and self.goal != "dataset":
             _bad(
                 "data",
                 "plan_starts",
                 self.plan_starts,
                 "'any' unless goal = 'dataset' (new goals are read from the dataset's goal field)",
             )
-        if self.plan_reaches_goal and not (self.stop_at_goal and self.plan_starts == "new_goal"):
+        if self.plan_reaches_goal and not (self.stop_at_goal and self.plan_starts in ("new_goal", "context_goal")):
             _bad(
                 "data",
                 "plan_reaches_goal",

@@ -26,8 +26,6 @@ from numpy.lib.stride_tricks import sliding_window_view
 from pomdp_plan_bench.contract import Context, check_mode
 from pomdp_plan_bench.envs.maze.generator import MazeLayout, check_size, generate_maze
 from pomdp_plan_bench.envs.maze.splits import (
-    DEFAULT_MAP_VERSION,
-    check_map_version,
     check_split,
     check_split_size,
     split_map,
@@ -40,6 +38,9 @@ ACTION_NAMES: tuple[str, ...] = ("up", "down", "left", "right")
 # Color of view cells that fall outside the map (only for view_size > 3).
 VOID_COLOR: tuple[int, int, int] = (96, 96, 96)
 UNIFORM_CHUNK = 64
+# Burn-ins a plan-mode reset draws (a new start cell and walk each) until one ends L1 > goal_threshold
+# from a cell it stood on, so the goal can be far and seen; 9x9 needs one in 1.7 on average, 15x15 1.03.
+MAX_BURN_IN_DRAWS = 64
 
 # Paper defaults per size: burn-in context length, goal L1 threshold, episode length (B.2);
 # planning horizon is the suite's own choice (the paper does not state it).
@@ -61,7 +62,6 @@ class MazeParams:
     mode: str
     split: str | None
     episode_length: int
-    map_version: int = DEFAULT_MAP_VERSION
 
     @property
     def cells(self) -> int:
@@ -99,7 +99,6 @@ def make_params(
     mode: str,
     split: object,
     episode_length: object,
-    map_version: object = DEFAULT_MAP_VERSION,
 ) -> MazeParams:
     """Validate the env kwargs (None means the default for `size`) into a MazeParams."""
     size = check_size(size, env_name)
@@ -118,10 +117,9 @@ def make_params(
     ):
         values[name] = defaults[name] if value is None else _check_int(env_name, name, value, low, hint)
     split = check_split(split, env_name)
-    map_version = check_map_version(map_version, env_name)
-    check_split_size(split, size, env_name, map_version)
+    check_split_size(split, size, env_name)
     mode = check_mode(env_name, mode)
-    return MazeParams(size=size, view_size=view_size, mode=mode, split=split, map_version=map_version, **values)
+    return MazeParams(size=size, view_size=view_size, mode=mode, split=split, **values)
 
 
 @lru_cache(maxsize=16)
@@ -227,11 +225,9 @@ def build_tables(layout: MazeLayout, view_size: int) -> MazeTables:
 
 
 @lru_cache(maxsize=512)  # ~100 KB a 15x15 table set; enough for a vector env's live maps
-def split_tables(
-    split: str, size: int, index: int, view_size: int, map_version: int = DEFAULT_MAP_VERSION
-) -> MazeTables:
+def split_tables(split: str, size: int, index: int, view_size: int) -> MazeTables:
     """Cached tables of a split map (a fixed map is reused across many episodes)."""
-    return build_tables(split_map(split, size, index, map_version), view_size)
+    return build_tables(split_map(split, size, index), view_size)
 
 
 class UniformStream:
@@ -316,26 +312,18 @@ def start_episode(rng: np.random.Generator, params: MazeParams, seed: int | None
     else:
         n = split_size(params.split)
         map_index = int(seed) % n if seed is not None else int(rng.integers(n))
-        tables = split_tables(params.split, params.size, map_index, params.view_size, params.map_version)
-    cell = int(tables.floor[rng.integers(len(tables.floor))])
-    draw = GoalDraw(tables, params.goal_threshold, UniformStream(rng))
-    goal = draw(cell)
+        tables = split_tables(params.split, params.size, map_index, params.view_size)
     n_ctx = params.burn_in if params.mode == "plan" else 0
-    cells = np.empty(n_ctx, dtype=np.int64)
-    goals = np.empty(n_ctx, dtype=np.int64)
-    actions = np.empty(n_ctx, dtype=np.int64)
+    for _ in range(MAX_BURN_IN_DRAWS):
+        cell = int(tables.floor[rng.integers(len(tables.floor))])
+        draw = GoalDraw(tables, params.goal_threshold, UniformStream(rng))
+        goal = draw(cell)
+        cells, goals, actions, end = burn_in(tables.next_rows, draw, cell, goal, n_ctx)
+        if not n_ctx or far_visited(cells, end, params).size:
+            break
     if n_ctx:
-        # The burn-in is explore mode driven by the BFS expert: walk to the goal, draw a new far goal, repeat.
-        rows = tables.next_rows
-        dist = bfs_distances(rows, goal)
-        for t in range(n_ctx):
-            a = greedy_action(rows, dist, cell)
-            cells[t], goals[t], actions[t] = cell, goal, a
-            cell, next_goal = explore_step(rows, draw, cell, goal, a)
-            if next_goal != goal:
-                goal = next_goal
-                dist = bfs_distances(rows, goal)
-        goal = draw(cell)  # the goal the agent must plan for
+        cell = end
+        goal = context_goal(tables, draw, cells, cell, params.goal_threshold)  # the goal to plan for
     return EpisodeStart(
         tables=tables,
         map_index=map_index,
@@ -346,6 +334,54 @@ def start_episode(rng: np.random.Generator, params: MazeParams, seed: int | None
         context_goals=goals,
         context_actions=actions,
     )
+
+
+def burn_in(
+    rows: list[tuple[int, ...]], draw: GoalDraw, cell: int, goal: int, steps: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """The BFS expert in explore dynamics for `steps` steps: (cells, goals, actions) (steps,) int64 each,
+    and the cell it ends on. It walks to the goal, draws a new far goal there, and repeats."""
+    cells = np.empty(steps, dtype=np.int64)
+    goals = np.empty(steps, dtype=np.int64)
+    actions = np.empty(steps, dtype=np.int64)
+    if not steps:
+        return cells, goals, actions, cell
+    dist = bfs_distances(rows, goal)
+    for t in range(steps):
+        a = greedy_action(rows, dist, cell)
+        cells[t], goals[t], actions[t] = cell, goal, a
+        cell, next_goal = explore_step(rows, draw, cell, goal, a)
+        if next_goal != goal:
+            goal = next_goal
+            dist = bfs_distances(rows, goal)
+    return cells, goals, actions, cell
+
+
+def far_visited(visited: np.ndarray, cell: int, params: MazeParams) -> np.ndarray:
+    """The cells of `visited` at L1 distance > goal_threshold from `cell`, ascending and distinct."""
+    candidates = np.unique(visited)
+    return candidates[l1_matrix(params.size)[cell, candidates] > params.goal_threshold]
+
+
+def context_goal(tables: MazeTables, draw: GoalDraw, visited: np.ndarray, cell: int, threshold: int) -> int:
+    """The plan-mode goal: a cell the agent stood on in the burn-in, at L1 distance > `threshold`.
+
+    The paper sized the burn-in so that the context suffices to reach any goal (B.2). Drawing the
+    goal among the burn-in's own cells makes that hold by construction: the goal's view is one of
+    the context's views, and the walked trajectory is a route to it over floor the context showed.
+    One uniform from the episode's stream picks among those cells (ascending). `start_episode` redraws
+    a burn-in that leaves none far enough (up to MAX_BURN_IN_DRAWS); should all of them, the farthest
+    cells it stood on are the candidates, and with none (it never left `cell`) the explore-mode draw.
+    """
+    candidates = np.unique(visited)  # (K,) ascending
+    distance = l1_matrix(tables.layout.size)[cell, candidates]
+    far = candidates[distance > threshold]
+    if not len(far):
+        moved = distance > 0
+        far = candidates[moved & (distance == distance.max(initial=0))]
+    if not len(far):
+        return draw(cell)
+    return int(far[int(draw.stream.next() * len(far))])
 
 
 def make_context(start: EpisodeStart) -> Context:

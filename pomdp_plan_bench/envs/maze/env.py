@@ -140,18 +140,23 @@ class MemoryMaze2DEnv(gym.Env):
 
     The map: with a split, `reset(seed=s)` uses map `s % n_maps` of that split (train 5,000,
     validation 100, test 100; see `pomdp_plan_bench.envs.maze.splits`); with `split=None` the maze is
-    generated from the seed. With `map_version=1` (the `-v1` ids) the 5,000 training maps are distinct
-    wall layouts; with 0 (the `-v0` ids) they are distinct as (walls, colors), but as wall layouts the
-    5,000 9x9 training maps hold 4,488 (larger sizes: all distinct, and the same maps in both versions).
-    No validation or test map has a training map's wall layout, and those maps are the same in both
-    versions. The start cell, burn-in targets and goal always come from the seed.
+    generated from the seed. The 5,000 training maps are distinct wall layouts (from 9x9 up), and no
+    validation or test map has a training map's wall layout. The start cell, burn-in targets and goal
+    always come from the seed.
     In `mode="explore"` the agent starts on a random floor cell with a goal at L1 distance above
-    `goal_threshold`. In `mode="plan"` (default) `reset` first runs the BFS expert in explore
-    dynamics for `burn_in` steps (walking shortest paths to random far goals) and returns them as
+    `goal_threshold` (where no walkable cell is that far, the farthest walkable cells are the
+    candidates). In `mode="plan"` (default) `reset` first runs the BFS expert in explore dynamics for
+    `burn_in` steps (walking shortest paths to random far goals) and returns them as
     `info["context"]`, a `Context` with observations `{"view": (N,3,3,3), "goal": (N,3,3,3)}` uint8
-    (the goal the expert was walking to at each step) and actions (N,) int64; then it draws the goal
-    to plan for, at L1 distance above `goal_threshold` from the agent. Where no walkable cell is that
-    far (a central cell and a large threshold), the farthest walkable cells are the candidates.
+    (the goal the expert was walking to at each step) and actions (N,) int64. Then it draws the goal
+    to plan for **among the cells the agent stood on during the burn-in**, at L1 distance above
+    `goal_threshold` from the agent, uniformly. A burn-in that ends with no cell it stood on that far
+    (about 4 in 10 on 9x9, 1 in 40 on 15x15) is redrawn, start cell and walk, from the same generator
+    (up to 64 times; then the farthest cells it stood on are the candidates).
+    So every plan-mode goal is solvable from memory by construction, as the paper chose its burn-in
+    for (B.2: "approximately 100 frames are sufficient to solve any goal location"): the goal's view
+    is one of the context's views, and the walked trajectory is a route to it over floor the context
+    showed. With `burn_in=0` the goal is drawn over the whole maze, as in explore mode.
 
     ## Episode End
 
@@ -186,27 +191,23 @@ class MemoryMaze2DEnv(gym.Env):
       every reset and step, at `metadata["render_fps"]` (10) steps a second (needs pygame:
       `pip install "pomdp-plan-bench[human]"`).
     * `obs_format` ("image", "flat" or "flat_float"; default "image"): the layout of the views.
-    * `map_version` (0 or 1; default 0): the split's map lists (`pomdp_plan_bench.envs.maze.splits`);
-      the registered id sets it. Version 1 needs size >= 9 for every split.
 
     Other sizes scale the defaults between the 9x9 and 15x15 values (`core.default_params`).
 
     ## Registered Configurations
 
-    * `MemoryMaze2D-9x9-v1`: size 9, burn-in 100, goal threshold 8, horizon 64, map version 1.
-    * `MemoryMaze2D-15x15-v0`: size 15, burn-in 300, goal threshold 12, horizon 128.
-    * `MemoryMaze2D-9x9-LongHorizon-v1`: size 9, burn-in 100, goal threshold 5, horizon 256, map version 1.
-    * `MemoryMaze2D-9x9-v0`, `MemoryMaze2D-9x9-LongHorizon-v0`: the same with map version 0, kept
-      registered while the shipped checkpoints trained on their data are on the leaderboard.
+    * `MemoryMaze2D-9x9-v2`: size 9, burn-in 100, goal threshold 8, horizon 64.
+    * `MemoryMaze2D-15x15-v1`: size 15, burn-in 300, goal threshold 12, horizon 128.
+    * `MemoryMaze2D-9x9-LongHorizon-v2`: size 9, burn-in 100, goal threshold 5, horizon 256.
 
     `gymnasium.make_vec(id, num_envs, vectorization_mode="vector_entry_point")` gives the native
     batched `MemoryMaze2DVectorEnv`, whose rollouts equal this env's under the same seeds.
 
     ## Version History
 
-    * v1 (9x9 and 9x9-LongHorizon): the training maps are distinct wall layouts (map version 1);
-      the validation and test maps, and so every score, are unchanged.
-    * v0: initial release.
+    * The first release: 9x9-v2, 15x15-v1 and 9x9-LongHorizon-v2. The plan-mode goal is drawn among
+      the burn-in's cells and the training maps are distinct wall layouts; the earlier versions, never
+      released, are removed (docs/versions.md).
     """
 
     metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 10}
@@ -225,13 +226,12 @@ class MemoryMaze2DEnv(gym.Env):
         expose_state: bool = False,
         render_mode: str | None = None,
         obs_format: str = "image",
-        map_version: int = 0,
         **unknown: Any,
     ) -> None:
         name = type(self).__name__
         reject_unknown_kwargs(name, unknown)
         self.params = core.make_params(
-            name, size, view_size, burn_in, goal_threshold, horizon, mode, split, episode_length, map_version
+            name, size, view_size, burn_in, goal_threshold, horizon, mode, split, episode_length
         )
         self.obs_format = check_obs_format(name, obs_format)
         if render_mode is not None and render_mode not in RENDER_MODES:

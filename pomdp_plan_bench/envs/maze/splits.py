@@ -8,15 +8,9 @@ between releases, and anyone can regenerate them. A validation or test map whose
 training map's is redrawn (:func:`map_seed`), so no eval maze is a training maze, even with other colors;
 ``tests/envs/test_maze_splits.py`` proves it.
 
-Two versions of the map lists exist (``map_version``, set by the registered id):
-
-* 0 (the ``-v0`` ids): training map ``i`` is the first candidate of its spawn key. The maps differ as
-  (walls, colors), but the 5,000 9x9 training maps hold only 4,488 distinct wall layouts.
-* 1 (``MemoryMaze2D-9x9-v1``, ``MemoryMaze2D-9x9-LongHorizon-v1``): a training map whose wall layout
-  repeats an earlier training map's, or a validation or test map's, is redrawn, so the 5,000 training
-  maps are distinct layouts, as the paper's "5,000 unique maps" says. Every other training map and
-  every validation and test map is the version-0 map, so scores on the two versions' test splits are
-  the same numbers. Version 1 needs size >= 9 for every split (smaller mazes have too few layouts).
+Training maps are distinct wall layouts, as the paper's "5,000 unique maps" says: training map ``i``
+is the first candidate of its spawn key whose wall layout no earlier training map and no validation or
+test map has. Below 9x9 (too few layouts for that) training map ``i`` is the first candidate of its key.
 """
 
 from __future__ import annotations
@@ -39,9 +33,6 @@ MIN_EVAL_SIZE = 9
 # Redraws of an eval map before giving up; the suite's 9x9..15x15 maps need at most 2
 # (benchmarks/maze_layouts.py), so this bound changes none of them.
 MAX_REDRAWS = 100
-MAP_VERSIONS: tuple[int, ...] = (0, 1)
-# The class default, so that a directly built env and the -v0 ids keep their maps; the -v1 ids pass 1.
-DEFAULT_MAP_VERSION = 0
 
 
 def check_split(split: object, env_name: str = "MemoryMaze2D") -> str | None:
@@ -54,32 +45,13 @@ def check_split(split: object, env_name: str = "MemoryMaze2D") -> str | None:
     return split
 
 
-def check_map_version(map_version: object, env_name: str = "MemoryMaze2D") -> int:
-    """Return `map_version` if it is one of MAP_VERSIONS, else raise InvalidEnvArgument."""
-    if isinstance(map_version, bool) or map_version not in MAP_VERSIONS:
-        raise InvalidEnvArgument(
-            f"{env_name}: map_version={map_version!r} is not one of {MAP_VERSIONS}; the registered id sets it "
-            f"(1: distinct training layouts, the -v1 ids; 0: the -v0 ids' maps)."
-        )
-    return int(map_version)
-
-
-def check_split_size(
-    split: str | None, size: int, env_name: str = "MemoryMaze2D", map_version: int = DEFAULT_MAP_VERSION
-) -> None:
-    """Raise InvalidEnvArgument if `split` has no maps of `size` (eval splits, and every split of map
-    version 1, need size >= MIN_EVAL_SIZE)."""
+def check_split_size(split: str | None, size: int, env_name: str = "MemoryMaze2D") -> None:
+    """Raise InvalidEnvArgument if `split` has no maps of `size` (eval splits need size >= MIN_EVAL_SIZE)."""
     if split in ("validation", "test") and size < MIN_EVAL_SIZE:
         raise InvalidEnvArgument(
             f"{env_name}: split={split!r} has no maps of size={size}; a {size}x{size} maze has too few distinct "
             f"wall layouts for {split} maps that are not training maps. Use size >= {MIN_EVAL_SIZE}, or "
             f"split='train' or split=None at this size."
-        )
-    if split == "train" and map_version >= 1 and size < MIN_EVAL_SIZE:
-        raise InvalidEnvArgument(
-            f"{env_name}: split='train' of map_version {map_version} has no maps of size={size}; a {size}x{size} "
-            f"maze has fewer distinct wall layouts than the {SPLIT_SIZES['train']} training maps. Use size >= "
-            f"{MIN_EVAL_SIZE}, or split=None at this size."
         )
 
 
@@ -102,13 +74,14 @@ def _walls(seed: np.random.SeedSequence, size: int) -> bytes:
 
 @lru_cache(maxsize=4)
 def _train_walls(size: int) -> frozenset[bytes]:
-    """The wall layouts of every version-0 training map of `size` (0.5 s for 9x9, 2 s for 15x15, once a process)."""
-    return frozenset(split_map("train", size, i, 0).walls.tobytes() for i in range(SPLIT_SIZES["train"]))
+    """The wall layouts of every training key's first candidate of `size` (0.5 s for 9x9, 2 s for 15x15, once a
+    process): the eval maps avoid these, and the distinct training maps start from them."""
+    return frozenset(_walls(_candidate_seed("train", size, i, 0), size) for i in range(SPLIT_SIZES["train"]))
 
 
 @lru_cache(maxsize=4)
 def _distinct_train_seeds(size: int) -> tuple[np.random.SeedSequence, ...]:
-    """Version 1's training map seeds: map i's first candidate whose wall layout is neither an earlier
+    """The training map seeds: map i's first candidate whose wall layout is neither an earlier
     training map's nor a validation or test map's (about 2 s for 9x9, once a process)."""
     seen = {
         _walls(map_seed(split, size, i), size) for split in ("validation", "test") for i in range(SPLIT_SIZES[split])
@@ -117,8 +90,7 @@ def _distinct_train_seeds(size: int) -> tuple[np.random.SeedSequence, ...]:
     for index in range(SPLIT_SIZES["train"]):
         for attempt in range(MAX_REDRAWS + 1):
             seed = _candidate_seed("train", size, index, attempt)
-            # attempt 0 is the version-0 map, which the eval maps' check has generated and cached
-            walls = split_map("train", size, index, 0).walls.tobytes() if attempt == 0 else _walls(seed, size)
+            walls = _walls(seed, size)
             if walls not in seen:
                 break
         else:
@@ -132,27 +104,25 @@ def _distinct_train_seeds(size: int) -> tuple[np.random.SeedSequence, ...]:
 
 
 @lru_cache(maxsize=16384)
-def map_seed(split: str, size: int, index: int, map_version: int = DEFAULT_MAP_VERSION) -> np.random.SeedSequence:
+def map_seed(split: str, size: int, index: int) -> np.random.SeedSequence:
     """The SeedSequence that generates map `index` of `split` for mazes of `size`.
 
-    Training map i uses spawn key (0, size, i) (map version 1: the first (0, size, i, attempt) whose
-    wall layout no earlier training map and no validation or test map has). Validation / test map i
-    uses (k, size, i), or, if that maze's wall layout equals a version-0 training map's, the first
-    (k, size, i, attempt) that does not: small mazes (9x9) repeat layouts often enough that, without
-    this, an eval maze could be a memorized training maze with other colors. The validation and test
-    maps are the same in both versions.
+    Training map i uses the first spawn key (0, size, i[, attempt]) whose wall layout no earlier
+    training map and no validation or test map has (below 9x9: (0, size, i)). Validation / test map i
+    uses (k, size, i), or, if that maze's wall layout equals a training key's first candidate, the
+    first (k, size, i, attempt) that does not: small mazes (9x9) repeat layouts often enough that,
+    without this, an eval maze could be a memorized training maze with other colors.
     """
     n = split_size(split)
     size = check_size(size)
-    map_version = check_map_version(map_version, "map_seed")
     if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < n:
         raise InvalidEnvArgument(
             f"map_seed: index={index!r} is outside split {split!r}; expected an int 0 <= index < {n}."
         )
     index = int(index)
-    check_split_size(split, size, "map_seed", map_version)
+    check_split_size(split, size, "map_seed")
     if split == "train":
-        if map_version >= 1:
+        if size >= MIN_EVAL_SIZE:
             return _distinct_train_seeds(size)[index]
         return _candidate_seed(split, size, index, 0)
     train = _train_walls(size)
@@ -167,9 +137,9 @@ def map_seed(split: str, size: int, index: int, map_version: int = DEFAULT_MAP_V
     )
 
 
-def map_seeds(split: str, size: int, map_version: int = DEFAULT_MAP_VERSION) -> list[np.random.SeedSequence]:
+def map_seeds(split: str, size: int) -> list[np.random.SeedSequence]:
     """Every map seed of `split` for `size`, in map order (the data and scoring code use these)."""
-    return [map_seed(split, size, i, map_version) for i in range(split_size(split))]
+    return [map_seed(split, size, i) for i in range(split_size(split))]
 
 
 def map_index_for_seed(split: str, seed: int) -> int:
@@ -178,17 +148,10 @@ def map_index_for_seed(split: str, seed: int) -> int:
 
 
 @lru_cache(maxsize=8192)
-def split_map(split: str, size: int, index: int, map_version: int = DEFAULT_MAP_VERSION) -> MazeLayout:
+def split_map(split: str, size: int, index: int) -> MazeLayout:
     """Map `index` of `split` (cached; the layout's arrays are read-only).
 
     The first validation or test map of a size generates every training map of that size once, to
     keep the splits' wall layouts disjoint (see :func:`map_seed`).
     """
-    return generate_maze(np.random.default_rng(map_seed(split, size, index, map_version)), size)
-
-
-def env_map_version(env_id: str) -> int:
-    """The map version a registered maze id uses (its `map_version` kwarg; the class default if unset)."""
-    import gymnasium
-
-    return int(gymnasium.spec(env_id).kwargs.get("map_version", DEFAULT_MAP_VERSION))
+    return generate_maze(np.random.default_rng(map_seed(split, size, index)), size)

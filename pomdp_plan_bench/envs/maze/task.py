@@ -33,15 +33,14 @@ class MazeTask(Task):
 
     name = "maze"
     title = "2D Memory Maze"
-    primary = "return"
+    # The paper's Table 1 "Return" is a success rate (docs/results.md), so the normalized score is on Success.
+    primary = "success"
     context_oracle = "pomdp_plan_bench.agents.context_oracle:maze"
     memoryless = "pomdp_plan_bench.agents.memoryless:maze"
     walker = "pomdp_plan_bench.agents.walker:make"
 
-    def __init__(self, size: int = 9, primary: str = "return") -> None:
+    def __init__(self, size: int = 9) -> None:
         self.size = int(size)
-        # The -v0 ids keep Return; from -v1 the normalized score is on Success (docs/versions.md).
-        self.primary = primary
         # The farthest a cell can be in L1 is 2 (size - 1) < 2 size; eq. 12 then gives > 0, so the
         # worst distance 2 size matches the worst return 0.
         self.metrics = (
@@ -86,14 +85,11 @@ class MazeTask(Task):
 
 @lru_cache(maxsize=4)
 def _seen_walls(size: int) -> frozenset[bytes]:
-    """Wall layouts of every train and validation map (and the public test maps) of `size`, under
-    every map version (either version's training data may have been seen)."""
-    from pomdp_plan_bench.envs.maze.splits import MAP_VERSIONS, MIN_EVAL_SIZE, SPLIT_SIZES, split_map
+    """Wall layouts of every train and validation map (and the public test maps) of `size`."""
+    from pomdp_plan_bench.envs.maze.splits import SPLIT_SIZES, split_map
 
-    versions = MAP_VERSIONS if size >= MIN_EVAL_SIZE else (0,)
     return frozenset(
-        split_map(split, size, i, version).walls.tobytes()
-        for version in versions
+        split_map(split, size, i).walls.tobytes()
         for split in ("train", "validation", "test")
         for i in range(SPLIT_SIZES[split])
     )
@@ -131,10 +127,5 @@ def maze_mse(trace: EpisodeTrace) -> float | None:
 
 
 def make_task(env_kwargs: dict) -> MazeTask:
-    """The task of a -v0 maze id (its size sets the worst distance): primary metric Return."""
+    """The task of a maze id (its size sets the worst distance): primary metric Success."""
     return MazeTask(env_kwargs.get("size", 9))
-
-
-def make_task_v1(env_kwargs: dict) -> MazeTask:
-    """The task of a -v1 maze id: primary metric Success (the paper's Table 1 "Return" is a success rate)."""
-    return MazeTask(env_kwargs.get("size", 9), primary="success")

@@ -66,7 +66,6 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
         render_mode: str | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         obs_format: str = "image",
-        map_version: int = 0,
         max_episode_steps: int | None = None,
         **unknown: Any,
     ) -> None:
@@ -76,7 +75,7 @@ class MemoryMaze2DVectorEnv(gym.vector.VectorEnv):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise InvalidEnvArgument(f"{name}: num_envs={num_envs!r} is invalid; expected an int >= 1.")
         self.params = p = core.make_params(
-            name, size, view_size, burn_in, goal_threshold, horizon, mode, split, episode_length, map_version
+            name, size, view_size, burn_in, goal_threshold, horizon, mode, split, episode_length
         )
         if render_mode == "human":
             raise InvalidEnvArgument(
