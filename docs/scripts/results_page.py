@@ -1,0 +1,145 @@
+"""The results page's headline table, generated from the committed score files.
+
+    python docs/scripts/results_page.py          # rewrite the table in docs/results.md
+    python docs/scripts/results_page.py --check  # exit 1 if the page and the score files disagree
+
+Each row is one claim of `docs/scripts/claims.toml`: the paper's value, the suite's (mean ± standard
+error over the episodes of the score file, or the paired difference over the episodes two files
+share), and a verdict by two standard errors:
+
+* a value claim: "at the paper's level" when the paper's number lies within two standard errors of
+  the suite's, else "below the paper" / "above the paper";
+* an order claim (the paper says A beats B): "supported" when A − B is more than two standard errors
+  above 0, "contradicted" when it is more than two below, else "not resolved".
+
+A claim whose score file is not committed yet is "pending", with the reason the spec gives.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+CLAIMS = ROOT / "docs" / "scripts" / "claims.toml"
+PAGE = ROOT / "docs" / "results.md"
+START, END = "<!-- headline:start -->", "<!-- headline:end -->"
+PERCENT = {"success"}  # shown in percent (and differences in points)
+
+
+@dataclass(frozen=True)
+class Row:
+    """One line of the headline table."""
+
+    claim: str
+    paper: str
+    suite: str
+    files: str
+    verdict: str
+
+
+def per_episode(path: Path, metric: str) -> dict[int, float]:
+    """{episode seed: metric} over the score file's episodes that report `metric`."""
+    data = json.loads(path.read_text())
+    return {int(e["seed"]): float(e["metrics"][metric]) for e in data["episodes"] if metric in e.get("metrics", {})}
+
+
+def mean_se(values: list[float]) -> tuple[float, float]:
+    n = len(values)
+    mean = sum(values) / n
+    var = sum((v - mean) ** 2 for v in values) / (n - 1) if n > 1 else 0.0
+    return mean, math.sqrt(var / n)
+
+
+def show(value: float, metric: str, signed: bool = False) -> str:
+    scale, digits = (100.0, 1) if metric in PERCENT else (1.0, 3)
+    return f"{value * scale:{'+' if signed else ''}.{digits}f}"
+
+
+def unit(metric: str) -> str:
+    return " %" if metric in PERCENT else ""
+
+
+def row(claim: dict) -> Row:
+    metric = claim["metric"]
+    name = f"{claim['claim']} ({claim['source']})"
+    paper = claim.get("paper")
+    if paper is None:
+        paper_text = claim["paper_metric"]
+    elif claim["kind"] == "order":
+        points = " points" if metric in PERCENT else ""
+        paper_text = f"{show(paper, metric, signed=True)}{points} ({claim['paper_metric']})"
+    else:
+        paper_text = f"{show(paper, metric)}{unit(metric)} ({claim['paper_metric']})"
+    if claim["kind"] == "value":
+        paths = [ROOT / claim["result"]]
+    else:
+        paths = [ROOT / claim["better"], ROOT / claim["worse"]]
+    files = ", ".join(f"`{p.relative_to(ROOT).name}`" for p in paths)
+    if not all(p.is_file() for p in paths):
+        return Row(name, paper_text, "—", files, f"pending: {claim.get('pending', 'no score file yet')}")
+    if claim["kind"] == "value":
+        values = list(per_episode(paths[0], metric).values())
+        mean, se = mean_se(values)
+        suite = f"{show(mean, metric)} ± {show(se, metric)}{unit(metric)} (n = {len(values)})"
+        if abs(mean - paper) <= 2 * se:
+            verdict = "at the paper's level"
+        else:
+            verdict = "below the paper" if mean < paper else "above the paper"
+        return Row(name, paper_text, suite, files, verdict)
+    a, b = (per_episode(p, metric) for p in paths)
+    shared = sorted(set(a) & set(b))
+    if len(shared) < 2:
+        return Row(name, paper_text, "—", files, "pending: the two files share fewer than two episodes")
+    diff, se = mean_se([a[s] - b[s] for s in shared])
+    suite = f"{show(diff, metric, signed=True)} ± {show(se, metric)}{' points' if metric in PERCENT else ''} (paired, n = {len(shared)})"
+    if diff - 2 * se > 0:
+        verdict = "supported"
+    elif diff + 2 * se < 0:
+        verdict = "contradicted"
+    else:
+        verdict = "not resolved (within two standard errors)"
+    return Row(name, paper_text, suite, files, verdict)
+
+
+def table() -> str:
+    claims = tomllib.loads(CLAIMS.read_text())["claim"]
+    lines = [
+        "| Claim (source) | Paper | Suite | Score files | Verdict |",
+        "|---|---:|---:|---|---|",
+    ]
+    for r in map(row, claims):
+        lines.append(f"| {r.claim} | {r.paper} | {r.suite} | {r.files} | {r.verdict} |")
+    return "\n".join(lines)
+
+
+def render(page: str) -> str:
+    """`page` with the text between the headline markers replaced by the generated table."""
+    if START not in page or END not in page:
+        raise SystemExit(f"{PAGE}: the markers {START} and {END} are missing; put them where the table goes.")
+    head, rest = page.split(START, 1)
+    _, tail = rest.split(END, 1)
+    return f"{head}{START}\n{table()}\n{END}{tail}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true", help="exit 1 if the page's table is not the generated one")
+    args = parser.parse_args()
+    page = PAGE.read_text()
+    new = render(page)
+    if args.check:
+        if new != page:
+            print(f"{PAGE} disagrees with the score files; run `python docs/scripts/results_page.py`.", file=sys.stderr)
+            sys.exit(1)
+        return
+    PAGE.write_text(new)
+
+
+if __name__ == "__main__":
+    main()
