@@ -98,7 +98,7 @@ def validate_plan(plan: Any, task: TaskSpec, agent: str) -> Plan:
     where = f"agent {agent!r} on {task.env_id}"
     if not isinstance(plan, Plan):
         raise AgentError(f"{where}: plan() returned a {type(plan).__name__}, expected a pomdp_plan_bench.scoring.Plan.")
-    actions = np.asarray(plan.actions)
+    actions = _as_array(plan.actions, f"{where}: plan actions")
     space = task.action_space
     want_shape = tuple(space.shape or ())
     if actions.ndim != 1 + len(want_shape) or tuple(actions.shape[1:]) != want_shape or len(actions) == 0:
@@ -146,6 +146,17 @@ def validate_plan(plan: Any, task: TaskSpec, agent: str) -> Plan:
     return Plan(actions=np.array(actions), observations=predicted)
 
 
+def _as_array(value: Any, what: str) -> np.ndarray:
+    """`value` as an array of numbers; AgentError if it is ragged or holds anything else."""
+    try:
+        arr = np.asarray(value)
+    except (ValueError, TypeError, OverflowError) as e:
+        raise AgentError(f"{what} are not a rectangular array of numbers ({e}).") from None
+    if arr.dtype.kind not in "biuf":
+        raise AgentError(f"{what} must be numbers, got dtype {arr.dtype}.")
+    return arr
+
+
 def _validate_predicted(observations: Any, task: TaskSpec, horizon: int, where: str) -> None:
     from pomdp_plan_bench.errors import AgentError
 
@@ -166,7 +177,7 @@ def _validate_predicted(observations: Any, task: TaskSpec, horizon: int, where: 
     else:
         pairs.append(("observations", observations, space))
     for key, value, sub in pairs:
-        arr = np.asarray(value)
+        arr = _as_array(value, f"{where}: plan {key}")
         expected = (horizon, *(sub.shape or ()))
         if arr.shape != expected:
             raise AgentError(f"{where}: plan {key} have shape {arr.shape}, expected {expected} (one per plan action).")

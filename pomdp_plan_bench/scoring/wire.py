@@ -19,8 +19,16 @@ import numpy as np
 from pomdp_plan_bench.contract import Context
 from pomdp_plan_bench.scoring.protocol import Plan, TaskSpec
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2  # 2: every request carries an "id" that its reply repeats
 _KINDS = "biuf"
+MAX_MESSAGE_BYTES = 256 << 20  # a line longer than this is a protocol error, not a memory hog
+MAX_DEPTH = 32  # lists and objects nested deeper than this are refused
+MAX_DIMS = 32  # numpy's own limit on an array's dimensions
+_DTYPES = frozenset(f"{order}{kind}{size}" for order in "<|=" for kind in "iuf" for size in (1, 2, 4, 8)) | {
+    "|b1",
+    "<b1",
+    "=b1",
+}
 
 
 class WireError(ValueError):
@@ -50,25 +58,64 @@ def encode(value: Any) -> Any:
     raise WireError(f"cannot send a {type(value).__name__}; send arrays, numbers, strings, lists or dicts.")
 
 
+def _shape(value: Any) -> tuple[int, ...]:
+    """An array's shape from the wire: at most MAX_DIMS non-negative ints (no bools, floats or infs)."""
+    if not isinstance(value, list) or len(value) > MAX_DIMS:
+        raise WireError(f"array shape must be a list of at most {MAX_DIMS} ints, got {str(value)[:80]}.")
+    if not all(type(n) is int and 0 <= n <= MAX_MESSAGE_BYTES for n in value):
+        raise WireError(f"array shape {str(value)[:80]} must hold ints in 0..{MAX_MESSAGE_BYTES}.")
+    return tuple(value)
+
+
+def _array(value: dict) -> np.ndarray:
+    """An encoded array, its dtype, shape and size checked before numpy sees the bytes."""
+    dtype_name, data = value.get("dtype"), value.get("__ndarray__")
+    if not isinstance(dtype_name, str) or dtype_name not in _DTYPES:
+        raise WireError(
+            f"array dtype {str(dtype_name)[:40]!r} is not bool, int, uint or float (e.g. '<f4', '<i8', '|u1', '|b1')."
+        )
+    if not isinstance(data, str):
+        raise WireError("malformed array: __ndarray__ must be a base64 string; expected __ndarray__, dtype and shape.")
+    shape = _shape(value.get("shape"))
+    dtype = np.dtype(dtype_name)
+    count = 1
+    for n in shape:  # Python ints: no overflow
+        count *= n
+    if count * dtype.itemsize > MAX_MESSAGE_BYTES:
+        raise WireError(f"array of shape {shape} and dtype {dtype} cannot hold the bytes sent.")
+    try:
+        raw = base64.b64decode(data, validate=True)
+    except ValueError as e:
+        raise WireError(f"malformed array ({e}); expected __ndarray__, dtype and shape.") from None
+    if len(raw) != dtype.itemsize * count:
+        raise WireError(f"array of shape {shape} and dtype {dtype} cannot hold {len(raw)} bytes.")
+    return np.frombuffer(raw, dtype=dtype).reshape(shape).copy()
+
+
 def decode(value: Any) -> Any:
     """The inverse of :func:`encode` (arrays come back as writable numpy arrays)."""
     if isinstance(value, dict):
         if "__ndarray__" in value:
-            try:
-                dtype = np.dtype(str(value["dtype"]))
-                shape = tuple(int(n) for n in value["shape"])
-                raw = base64.b64decode(value["__ndarray__"], validate=True)
-            except (KeyError, TypeError, ValueError) as e:
-                raise WireError(f"malformed array ({e}); expected __ndarray__, dtype and shape.") from None
-            if dtype.kind not in _KINDS:
-                raise WireError(f"array dtype {dtype} is not bool, int, uint or float.")
-            if len(raw) != dtype.itemsize * int(np.prod(shape, dtype=np.int64)) or any(n < 0 for n in shape):
-                raise WireError(f"array of shape {shape} and dtype {dtype} cannot hold {len(raw)} bytes.")
-            return np.frombuffer(raw, dtype=dtype).reshape(shape).copy()
+            return _array(value)
         return {k: decode(v) for k, v in value.items()}
     if isinstance(value, list):
         return [decode(v) for v in value]
     return value
+
+
+def numeric(value: Any, what: str) -> np.ndarray:
+    """`value` (an array, or nested lists of numbers) as a bool/int/uint/float array; WireError if it
+    is ragged, holds anything else, or a number no numpy dtype holds."""
+    if isinstance(value, np.ndarray):
+        arr = value
+    else:
+        try:
+            arr = np.asarray(value)
+        except (ValueError, TypeError, OverflowError) as e:
+            raise WireError(f"{what} must be an array or a rectangular list of numbers ({e}).") from None
+    if arr.dtype.kind not in _KINDS:
+        raise WireError(f"{what} must be numbers, got dtype {arr.dtype}.")
+    return arr
 
 
 def dumps(message: dict) -> bytes:
@@ -76,15 +123,37 @@ def dumps(message: dict) -> bytes:
     return json.dumps(message, separators=(",", ":"), allow_nan=False).encode() + b"\n"
 
 
+def _depth_ok(value: Any) -> bool:
+    todo = [(value, 0)]
+    while todo:
+        item, depth = todo.pop()
+        if depth > MAX_DEPTH:
+            return False
+        if isinstance(item, dict):
+            todo.extend((v, depth + 1) for v in item.values())
+        elif isinstance(item, list):
+            todo.extend((v, depth + 1) for v in item)
+    return True
+
+
 def loads(line: bytes) -> dict:
-    """One received line as a message dict with a "type"."""
+    """One received line as a message dict with a "type" (at most MAX_MESSAGE_BYTES, nested at most MAX_DEPTH)."""
+    if len(line) > MAX_MESSAGE_BYTES:
+        raise WireError(f"a message of {len(line)} bytes exceeds {MAX_MESSAGE_BYTES >> 20} MiB.")
     try:
-        message = json.loads(line)
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise WireError(f"not a JSON line ({e}): {line[:80]!r}") from None
+        message = json.loads(line, parse_constant=_no_constant)
+    except (UnicodeDecodeError, RecursionError, ValueError) as e:  # JSONDecodeError is a ValueError
+        what = "nests too deep" if isinstance(e, RecursionError) else str(e)[:200]
+        raise WireError(f"not a JSON line ({what}): {line[:80]!r}") from None
+    if not _depth_ok(message):
+        raise WireError(f"a message nests lists or objects more than {MAX_DEPTH} deep.")
     if not isinstance(message, dict) or not isinstance(message.get("type"), str):
         raise WireError(f"a message must be a JSON object with a string 'type', got {line[:80]!r}")
     return message
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not JSON; send finite numbers")
 
 
 def encode_space(space: gymnasium.Space) -> dict:
@@ -146,12 +215,13 @@ def decode_plan(message: dict) -> Plan:
     """A Plan from a plan reply (validate it with protocol.validate_plan)."""
     if "actions" not in message:
         raise WireError("a plan reply needs 'actions'.")
-    actions = decode(message["actions"])
-    if not isinstance(actions, np.ndarray):
-        actions = np.asarray(actions)
-        if actions.dtype.kind not in _KINDS:
-            raise WireError(f"plan actions must be numbers, got dtype {actions.dtype}.")
-    return Plan(actions=actions, observations=decode(message.get("observations")))
+    actions = numeric(decode(message["actions"]), "plan actions")
+    observations = decode(message.get("observations"))
+    if isinstance(observations, dict):
+        observations = {str(k): numeric(v, f"plan observations[{str(k)[:40]!r}]") for k, v in observations.items()}
+    elif observations is not None:
+        observations = numeric(observations, "plan observations")
+    return Plan(actions=actions, observations=observations)
 
 
 def encode_request(context: Context, observation: Any, goal: Any) -> dict:
