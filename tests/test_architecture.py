@@ -206,6 +206,9 @@ def test_the_agent_side_of_the_protocol_imports_no_env_harness_or_metric_code(na
         "pomdp_plan_bench.scoring.wire",
         "pomdp_plan_bench.scoring.protocol",
         "pomdp_plan_bench.scoring.loading",
+        # the client's process isolation (environment, user, the tree's supervisor): no env or metric code
+        "pomdp_plan_bench.scoring.isolation",
+        "pomdp_plan_bench.scoring.agent_reaper",
     }
     assert suite <= allowed, sorted(suite - allowed)
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import select
+import shutil
 import signal
 import subprocess
 import sys
@@ -26,10 +27,18 @@ import numpy as np
 
 from pomdp_plan_bench.contract import Context
 from pomdp_plan_bench.errors import AgentError
-from pomdp_plan_bench.scoring import wire
+from pomdp_plan_bench.scoring import agent_reaper, wire
+from pomdp_plan_bench.scoring.isolation import (
+    LIVE_SUPERVISORS,
+    Isolation,
+    agent_environment,
+    choose_isolation,
+    end_orphans,
+    harden_host,
+    private_home,
+    process_start_time,
+)
 from pomdp_plan_bench.scoring.protocol import Plan, TaskSpec, declared_replan_every, readonly_copy
-
-MAX_MESSAGE_BYTES = 256 << 20  # a reply larger than this is a protocol error, not a memory hog
 
 
 @dataclass(frozen=True)
@@ -64,44 +73,61 @@ class AgentClient:
         limits: Limits,
         references: dict[str, str] | None = None,
         command: list[str] | None = None,
+        agent_user: str | None = None,
     ) -> None:
         self.agent, self.factory, self.task, self.checkpoint, self.seed = agent, factory, task, checkpoint, seed
         self.limits, self.references = limits, dict(references or {})
-        self.command = command
+        self.command, self.agent_user = command, agent_user
+        self.isolation: Isolation | None = None  # chosen at the first spawn
         self._proc: subprocess.Popen | None = None
         self._buffer = b""
+        self._home: str | None = None
+        self._reaped = False
+        self._started = 0
+        self._next_id = 0
         self.declared_replan_every: int | None = None  # what the agent's "ready" reply declared
-        self._pending_reset = False  # a reset was sent whose "ok" is not read yet
+        self._pending_reset: int | None = None  # the id of a reset whose "ok" is not read yet
 
     # -- lifecycle -------------------------------------------------------------------------------
     def spawn(self) -> None:
         """Start the process (its imports run while the harness prepares the run); `start` then builds the agent."""
         if self.alive:
             return
-        env = dict(os.environ)
-        # The agent's module is found where the caller found its own (tests add folders to sys.path).
-        env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+        harden_host()
         command = self.command or [sys.executable, "-m", "pomdp_plan_bench.scoring.agent_process"]
+        if self.isolation is None:
+            self.isolation = choose_isolation(command, self.agent_user)
+        self._home = private_home(self.isolation)
+        # The agent's module is found where the caller found its own (tests add folders to sys.path).
+        env = agent_environment(os.pathsep.join(p for p in sys.path if p), self._home)
+        self._reaped = sys.platform.startswith("linux")
+        if self._reaped:  # the supervisor that kills the whole tree (and drops to the agent's user)
+            iso = self.isolation
+            command = [sys.executable, "-I", "-S", agent_reaper.__file__, str(os.getpid()), str(iso.uid), str(iso.gid)]
+            command += ["--", *(self.command or [sys.executable, "-m", "pomdp_plan_bench.scoring.agent_process"])]
         memory = self.limits.memory_mb
 
         def limit() -> None:  # runs in the child before exec
-            if sys.platform.startswith("linux"):
-                import ctypes
-
-                # PR_SET_PDEATHSIG = 1: the agent dies with the harness, even mid-plan (no orphans).
-                ctypes.CDLL(None).prctl(1, signal.SIGKILL)
             if memory is not None:
                 import resource
 
                 resource.setrlimit(resource.RLIMIT_AS, (memory << 20, memory << 20))
 
         self._proc = subprocess.Popen(
-            command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, start_new_session=True, preexec_fn=limit
+            command,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            env=env,
+            start_new_session=True,
+            preexec_fn=limit if memory is not None else None,
         )
+        self._started = process_start_time(self._proc.pid)
+        if self._reaped:
+            LIVE_SUPERVISORS.add(self._proc.pid)
         os.set_blocking(self._pipe("stdin").fileno(), False)
         os.set_blocking(self._pipe("stdout").fileno(), False)
         self._buffer = b""
-        self._pending_reset = False
+        self._pending_reset = None
 
     def start(self) -> None:
         """Start the process (unless spawned) and build the agent; AgentFailure if either fails."""
@@ -149,21 +175,38 @@ class AgentClient:
         return self._proc is not None and self._proc.poll() is None
 
     def kill(self) -> None:
-        """Kill the process and everything it started."""
-        if self._proc is None:
+        """Kill the process and everything it started; return once all of it is gone."""
+        proc = self._proc
+        if proc is None:
             return
+        if self._reaped and proc.poll() is None:
+            try:  # the supervisor SIGKILLs the whole tree, reaps it and exits
+                os.kill(proc.pid, signal.SIGCONT)
+                os.kill(proc.pid, signal.SIGTERM)
+                proc.wait(timeout=5.0)
+            except (ProcessLookupError, PermissionError):
+                pass
+            except subprocess.TimeoutExpired:
+                pass
         try:
-            os.killpg(self._proc.pid, signal.SIGKILL)
+            os.killpg(proc.pid, signal.SIGKILL)
         except (ProcessLookupError, PermissionError):
             pass
-        self._proc.wait()
-        for stream in (self._proc.stdin, self._proc.stdout):
+        proc.wait()
+        if self._reaped and proc.returncode < 0:
+            # The supervisor did not end the tree itself (it was killed): end what came back to us.
+            end_orphans(self._started)
+        for stream in (proc.stdin, proc.stdout):
             try:
                 if stream is not None:
                     stream.close()
             except OSError:
                 pass
         self._proc = None
+        LIVE_SUPERVISORS.discard(proc.pid)
+        if self._home is not None:
+            shutil.rmtree(self._home, ignore_errors=True)
+            self._home = None
 
     def close(self) -> None:
         """Ask the agent to exit, then make sure it did."""
@@ -181,22 +224,23 @@ class AgentClient:
         """Send the episode's reset; its reply is read before the next plan's (one round trip saved)."""
         if not self.alive:
             raise AgentFailure(f"agent {self.agent!r} is not running.", True)
-        self._send({"type": "reset", "seed": int(seed)}, deadline, "reset(seed)")
-        self._pending_reset = True
+        self._pending_reset = self._send({"type": "reset", "seed": int(seed)}, deadline, "reset(seed)")
 
     def _finish_reset(self, deadline: float) -> None:
-        if not self._pending_reset:
+        if self._pending_reset is None:
             return
-        self._pending_reset = False
-        reply = self._receive(deadline, "reset(seed)", True)
+        rid, self._pending_reset = self._pending_reset, None
+        reply = self._receive(rid, deadline, "reset(seed)", True)
         if reply["type"] == "error":
             raise AgentFailure(
-                f"agent {self.agent!r}: reset(seed) raised {reply.get('error', 'an error')}: "
-                f"{reply.get('message', '')}",
+                f"agent {self.agent!r}: reset(seed) raised {_text(reply.get('error', 'an error'))}: "
+                f"{_text(reply.get('message', ''))}",
                 False,
             )
         if reply["type"] != "ok":
-            raise AgentFailure(f"agent {self.agent!r} answered reset with {reply['type']!r}, expected 'ok'.", True)
+            raise AgentFailure(
+                f"agent {self.agent!r} answered reset with {_text(reply['type'])!r}, expected 'ok'.", True
+            )
 
     def plan(self, context: Context, observation: Any, goal: Any, deadline: float) -> Plan:
         """One plan (unvalidated), within the per-plan limit and `deadline` (the episode's)."""
@@ -207,7 +251,7 @@ class AgentClient:
             wire.encode_request(context, observation, goal), timeout, "plan()", episode_bound=timeout < per_plan
         )
         if reply["type"] != "plan":
-            raise AgentFailure(f"agent {self.agent!r} answered a plan request with {reply['type']!r}.", True)
+            raise AgentFailure(f"agent {self.agent!r} answered a plan request with {_text(reply['type'])!r}.", True)
         try:
             return wire.decode_plan(reply)
         except wire.WireError as e:
@@ -218,11 +262,12 @@ class AgentClient:
         if not self.alive:
             raise AgentFailure(f"agent {self.agent!r} is not running.", True)
         deadline = time.monotonic() + (timeout if timeout is not None else 1e9)
-        self._send(message, deadline, what)
-        reply = self._receive(deadline, what, episode_bound)
+        rid = self._send(message, deadline, what)
+        reply = self._receive(rid, deadline, what, episode_bound)
         if reply["type"] == "error":
             raise AgentFailure(
-                f"agent {self.agent!r}: {what} raised {reply.get('error', 'an error')}: {reply.get('message', '')}",
+                f"agent {self.agent!r}: {what} raised {_text(reply.get('error', 'an error'))}: "
+                f"{_text(reply.get('message', ''))}",
                 False,
             )
         return reply
@@ -245,6 +290,8 @@ class AgentClient:
             except subprocess.TimeoutExpired:
                 code = None
         self.kill()
+        if code is not None and self._reaped and code > 128:
+            code = 128 - code  # the supervisor exits with 128 + the signal that killed the agent
         how = (
             f"was killed by signal {-code}"
             if code is not None and code < 0
@@ -254,8 +301,10 @@ class AgentClient:
         )
         return AgentFailure(f"agent {self.agent!r}: the agent process {how} during {what}.", True)
 
-    def _send(self, message: dict, deadline: float, what: str) -> None:
-        data = memoryview(wire.dumps(message))
+    def _send(self, message: dict, deadline: float, what: str) -> int:
+        """Write `message` with a fresh request id (returned), before `deadline`."""
+        self._next_id += 1
+        data = memoryview(wire.dumps({**message, "id": self._next_id}))
         fd = self._pipe("stdin").fileno()
         while data:
             remaining = deadline - time.monotonic()
@@ -271,10 +320,14 @@ class AgentClient:
             except BlockingIOError:
                 continue
             data = data[n:]
+        return self._next_id
 
-    def _receive(self, deadline: float, what: str, episode_bound: bool) -> dict:
+    def _receive(self, rid: int, deadline: float, what: str, episode_bound: bool) -> dict:
+        """The reply to request `rid`, read by `deadline` on this process's clock (a reply that is
+        there only after the deadline is late, however long this process itself was stopped)."""
         fd = self._pipe("stdout").fileno()
-        while b"\n" not in self._buffer:
+        parts, size = [self._buffer], len(self._buffer)
+        while b"\n" not in parts[-1]:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 raise self._timeout(what, deadline, episode_bound)
@@ -287,18 +340,34 @@ class AgentClient:
                 continue
             if not chunk:
                 raise self._died(what)
-            self._buffer += chunk
-            if len(self._buffer) > MAX_MESSAGE_BYTES:
+            parts.append(chunk)
+            size += len(chunk)
+            if size > wire.MAX_MESSAGE_BYTES:
                 self.kill()
                 raise AgentFailure(
-                    f"agent {self.agent!r}: a reply to {what} exceeded {MAX_MESSAGE_BYTES >> 20} MiB.", True
+                    f"agent {self.agent!r}: a reply to {what} exceeded {wire.MAX_MESSAGE_BYTES >> 20} MiB.", True
                 )
-        line, _, self._buffer = self._buffer.partition(b"\n")
+        if time.monotonic() > deadline:
+            raise self._timeout(what, deadline, episode_bound)
+        line, _, self._buffer = b"".join(parts).partition(b"\n")
         try:
-            return wire.loads(line)
+            reply = wire.loads(line)
         except wire.WireError as e:
             self.kill()
             raise AgentFailure(f"agent {self.agent!r} broke the message protocol during {what}: {e}", True) from None
+        if reply.get("id") != rid:
+            self.kill()
+            raise AgentFailure(
+                f"agent {self.agent!r} broke the message protocol during {what}: the reply carries id "
+                f"{_text(reply.get('id'))}, expected {rid} (every reply repeats the id of its request).",
+                True,
+            )
+        return reply
+
+
+def _text(value: Any) -> str:
+    """A value from the agent, shortened for a failure reason."""
+    return str(value)[:200]
 
 
 # -- the Python agent host (the child process) --------------------------------------------------------
@@ -355,6 +424,7 @@ def main() -> None:
         except wire.WireError as e:
             out.write(wire.dumps(_error(e)))
             continue
+        rid = message.get("id")
         if message["type"] == "close":
             break
         try:
@@ -370,9 +440,9 @@ def main() -> None:
                 reply = {"type": "error", "error": "ProtocolError", "message": "send 'init' first"}
             else:
                 reply = _handle(agent, message)
-            data = wire.dumps(reply)
+            data = wire.dumps({**reply, "id": rid})
         except BaseException as e:  # noqa: BLE001 (SystemExit, KeyboardInterrupt: the episode fails, we go on)
-            data = wire.dumps(_error(e))
+            data = wire.dumps({**_error(e), "id": rid})
         out.write(data)
     out.close()
     os._exit(0)  # no atexit handlers of the agent's code

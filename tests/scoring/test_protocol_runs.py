@@ -204,6 +204,7 @@ for line in sys.stdin:
         reply = {"type": "plan", "actions": array([1] * target), "observations": None}
     else:
         break
+    reply["id"] = msg["id"]  # every reply repeats the id of its request
     sys.stdout.write(json.dumps(reply) + "\n")
     sys.stdout.flush()
 """
