@@ -20,6 +20,14 @@ class _OneLineErrors(TyperGroup):
             line = " ".join(str(error).split()) or type(error).__name__  # a message written over lines stays one
             typer.echo(f"error: {line}", err=True)
             raise typer.Exit(2) from None
+        except OSError as error:  # disk full, no permission, a read-only folder: nothing was published
+            where = f" ({error.filename})" if error.filename else ""
+            typer.echo(
+                f"error: {error.strerror or error}{where}; nothing was written. Free space or choose a writable "
+                f"folder, then run the command again.",
+                err=True,
+            )
+            raise typer.Exit(2) from None
 
 
 app = typer.Typer(
@@ -161,10 +169,19 @@ def score_cmd(
     ),
     out: str = typer.Option(None, help="write the JSON result here (atomically)"),
     label: str = typer.Option(None, help="the method's name on the leaderboard (default: the agent string)"),
-    secret_seed: str = typer.Option(
+    secret_seed_file: str = typer.Option(
         None,
-        help="hidden test episodes from this secret (default: $POMDP_BENCH_SECRET_SEED; unset: the public test seeds)",
+        help="hidden test episodes from the secret in this file ('-': stdin; default: $POMDP_BENCH_SECRET_SEED; "
+        "unset: the public test seeds)",
         show_default=False,
+    ),
+    secret_seed: str = typer.Option(
+        None, hidden=True, help="refused: a command line is public; see --secret-seed-file"
+    ),
+    agent_user: str = typer.Option(
+        None,
+        help="when score runs as root: the unprivileged user the agent runs as (default: $POMDP_BENCH_AGENT_USER, "
+        "else nobody; root: keep root, recorded as the weakest isolation)",
     ),
     plan_timeout: float = typer.Option(60.0, help="seconds one plan() may take"),
     episode_timeout: float = typer.Option(600.0, help="seconds all of an episode's agent calls may take"),
@@ -186,6 +203,7 @@ def score_cmd(
     episode failed (the agent raised, hung, died or planned badly)."""
     import shlex
 
+    from pomdp_plan_bench.errors import InvalidScoreConfig
     from pomdp_plan_bench.scoring.harness import (
         ScoreConfig,
         failure_summary,
@@ -193,6 +211,12 @@ def score_cmd(
         score_to_file,
     )
 
+    if secret_seed is not None:
+        raise InvalidScoreConfig(
+            "--secret-seed puts the secret on the command line, which every process of this machine (the agent's "
+            "included) can read in /proc; write it to a file and pass --secret-seed-file FILE (or '-' for stdin), "
+            "or set $POMDP_BENCH_SECRET_SEED."
+        )
     config = ScoreConfig(
         env_id=env_id,
         agent=agent,
@@ -205,7 +229,8 @@ def score_cmd(
         replan_every=replan_every,
         dataset_id=dataset_id,
         label=label,
-        secret_seed=secret_seed,
+        secret_seed_file=secret_seed_file,
+        agent_user=agent_user,
         plan_timeout_s=plan_timeout,
         episode_timeout_s=episode_timeout,
         startup_timeout_s=startup_timeout,
@@ -216,6 +241,12 @@ def score_cmd(
     )
     result = score_to_file(config, out)
     typer.echo(format_table(result))
+    if result.limits.get("isolation") == "root":
+        typer.echo(
+            f"warning: the agent ran as root, so nothing of this process was hidden from it "
+            f"({result.limits.get('isolation_note', '')}); the result records isolation 'root'.",
+            err=True,
+        )
     if out:
         typer.echo(f"wrote {out}")
     if result.failed:

@@ -24,6 +24,7 @@ import platform
 import sys
 import time
 from dataclasses import dataclass
+from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any, cast
 
@@ -42,6 +43,7 @@ from pomdp_plan_bench.scoring.episodes import (
     episode_agent_seed,
     run_episode,
 )
+from pomdp_plan_bench.scoring.isolation import Isolation
 from pomdp_plan_bench.scoring.loading import (
     LoadedAgent,
     build_agent,
@@ -54,7 +56,7 @@ from pomdp_plan_bench.scoring.provenance import check_provenance, checkpoint_pro
 from pomdp_plan_bench.scoring.ray_executor import EXECUTORS, run_on_ray
 from pomdp_plan_bench.scoring.report import failure_summary, format_table
 from pomdp_plan_bench.scoring.results import EpisodeRecord, ScoreResult
-from pomdp_plan_bench.scoring.secret import secret_digest, secret_episode_seeds, secret_from_env
+from pomdp_plan_bench.scoring.secret import read_secret, secret_digest, secret_episode_seeds
 from pomdp_plan_bench.scoring.splits import SCORE_SPLIT
 from pomdp_plan_bench.scoring.tasks import Task, resolve_spec, task_for
 
@@ -89,7 +91,8 @@ class ScoreConfig:
     dataset_id: str | None = None
     cards_dir: str | None = None  # folder of dataset cards for the split check (default: datasets/)
     label: str | None = None  # leaderboard name, e.g. "SSM-POMDiffuser" (two checkpoints of one agent string differ)
-    secret_seed: str | None = None  # hidden test episodes (else $POMDP_BENCH_SECRET_SEED, else public)
+    secret_seed: str | None = None  # hidden test episodes (else secret_seed_file, else $POMDP_BENCH_SECRET_SEED)
+    secret_seed_file: str | None = None  # a file holding the secret ("-": stdin), so it is on no command line
     plan_timeout_s: float | None = Limits.plan_s
     episode_timeout_s: float | None = Limits.episode_s
     startup_timeout_s: float | None = Limits.startup_s
@@ -97,6 +100,9 @@ class ScoreConfig:
     allow_repeat: bool = False  # score more episodes than the public test split has distinct ones
     allow_other_env: bool = False  # score a checkpoint trained on another env id
     agent_command: tuple[str, ...] | None = None  # run this command as the agent process (any language)
+    # the user the agent runs as when the harness is root (None: $POMDP_BENCH_AGENT_USER, else nobody);
+    # "root" keeps root, recorded as the isolation level "root"
+    agent_user: str | None = None
     # False: run the agent in this process (quick checks while developing, the overhead benchmark); the
     # result records it (limits.isolated) and the leaderboard marks it "in-process". The CLI never does.
     isolate: bool = True
@@ -175,6 +181,7 @@ class _Job:
     references: dict
     command: tuple[str, ...] | None
     isolate: bool
+    agent_user: str | None
     secret: bool
     env_import: str  # the env id as given ("module:EnvId" imports a plug-in's envs in a Ray worker)
 
@@ -197,6 +204,7 @@ def _planner(job: _Job) -> Planner:
         job.limits,
         job.references,
         list(job.command) if job.command else None,
+        job.agent_user,
     )
     return ProcessPlanner(client)
 
@@ -226,6 +234,74 @@ def _run_chunk(job: _Job, items: list[tuple[int, int]], planner: Planner | None 
     finally:
         env.close()
         planner.close()
+
+
+def _chunk_worker(job: _Job, items: list[tuple[int, int]], conn: Connection) -> None:
+    """A worker process: score `items`, send back the records (or the error that stopped them)."""
+    try:
+        out: tuple[str, Any] = ("ok", _run_chunk(job, items))
+    except BaseException as e:  # noqa: BLE001 (the harness re-raises it: an env error stops the run)
+        out = ("error", e)
+    try:
+        conn.send(out)
+    except Exception as e:  # noqa: BLE001 (an exception that does not pickle: send its text)
+        conn.send(("error", RuntimeError(f"{type(out[1]).__name__}: {out[1]}; ({e})")))
+    conn.close()
+
+
+def _lost_chunk(job: _Job, items: list[tuple[int, int]], why: str) -> list[EpisodeRecord]:
+    """The records of a chunk whose worker process died: every episode failed, with why."""
+    task = task_for(job.spec.env_id)
+    return [
+        EpisodeRecord(
+            index=i, seed=-1 if job.secret else s, status="failed", metrics=task.failed_metrics(), steps=0, reason=why
+        )
+        for i, s in items
+    ]
+
+
+def _run_local_chunks(job: _Job, chunks: list[list[tuple[int, int]]]) -> list[list[EpisodeRecord]]:
+    """Each chunk in its own worker process; a worker that dies (killed, out of memory) before it
+    sends its records fails its chunk's episodes with the reason, and the run goes on."""
+    # fork keeps envs registered by the caller (plug-ins, tests) visible in the workers.
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    ctx = cast(Any, multiprocessing.get_context(method))
+    running = []
+    try:
+        for items in chunks:
+            receive, send = ctx.Pipe(duplex=False)
+            proc = ctx.Process(target=_chunk_worker, args=(job, items, send), daemon=True)
+            proc.start()
+            send.close()
+            running.append((proc, receive, items))
+        parts = []
+        for proc, receive, items in running:
+            try:
+                status, value = receive.recv()
+            except (EOFError, OSError):
+                proc.join()
+                how = (
+                    f"was killed by signal {-proc.exitcode}"
+                    if proc.exitcode is not None and proc.exitcode < 0
+                    else f"exited with code {proc.exitcode}"
+                )
+                parts.append(
+                    _lost_chunk(
+                        job, items, f"the worker process scoring this chunk of episodes {how} before it finished."
+                    )
+                )
+                continue
+            proc.join()
+            if status == "error":
+                raise value
+            parts.append(value)
+        return parts
+    finally:
+        for proc, receive, _ in running:
+            if proc.is_alive():
+                proc.kill()
+            proc.join()
+            receive.close()
 
 
 def _run_remote_chunk(job: _Job, items: list[tuple[int, int]]) -> list[EpisodeRecord]:
@@ -277,8 +353,22 @@ def _check_settings(config: ScoreConfig) -> None:
         value = getattr(config, name)
         if value is not None and not value > 0:
             raise InvalidScoreConfig(f"{name}={value}: a time limit must be > 0 seconds (or None for none).")
+    check_label(config.agent, config.label, bool(config.agent_command))
     if config.agent_memory_mb is not None and config.agent_memory_mb < 64:
         raise InvalidScoreConfig(f"agent_memory_mb={config.agent_memory_mb}: give the agent at least 64 MB.")
+
+
+def check_label(agent: str, label: str | None, command: bool) -> None:
+    """Refuse a leaderboard name that is a reference agent's unless the run is that reference agent."""
+    from pomdp_plan_bench.agents import REFERENCE_AGENTS
+
+    reserved = {name.casefold() for name in REFERENCE_AGENTS}
+    for what, name in (("label", label), ("agent", agent if command else None)):
+        if name is not None and " ".join(name.split()).casefold() in reserved and (what == "agent" or label != agent):
+            raise InvalidScoreConfig(
+                f"{what} {name!r} is the name of a reference agent ({', '.join(REFERENCE_AGENTS)}); the leaderboard "
+                f"keeps these names for the reference agents themselves: pass another --label."
+            )
 
 
 def _episode_seeds(config: ScoreConfig, task: Task, spec_id: str, env_kwargs: dict, secret: str | None) -> list[int]:
@@ -320,6 +410,7 @@ def score(config: ScoreConfig) -> ScoreResult:
             config.seed,
             config.limits,
             command=list(config.agent_command) if config.agent_command else None,
+            agent_user=config.agent_user,
         )
         early.spawn()
     try:
@@ -342,7 +433,7 @@ def _score(
 ) -> ScoreResult:
     from pomdp_plan_bench.scoring.references import normalized_score
 
-    secret = secret_from_env(config.secret_seed)
+    secret = read_secret(config.secret_seed, config.secret_seed_file)
     # Provenance: the checkpoint's own training datasets are checked, with or without --dataset-id.
     named = [config.dataset_id] if config.dataset_id else []
     if config.checkpoint is not None:
@@ -370,6 +461,7 @@ def _score(
         references=references,
         command=tuple(config.agent_command) if config.agent_command else None,
         isolate=config.isolate,
+        agent_user=config.agent_user,
         secret=secret is not None,
         env_import=env_import,
     )
@@ -392,6 +484,11 @@ def _score(
         raise AgentError(e.reason) from None
     if config.replan_every is None and declared is not None:
         job = dataclasses.replace(job, replan_every=declared)
+    isolation = (
+        (planner.client.isolation or Isolation("process"))
+        if isinstance(planner, ProcessPlanner)
+        else Isolation("in-process")
+    )
     items = list(enumerate(seeds))
     workers = min(config.workers, len(items))
     # Episode i goes to chunk i % workers whatever runs the chunks; the records are put back in order.
@@ -403,10 +500,7 @@ def _score(
         parts = [_run_chunk(job, items, planner)]
     else:
         planner.close()  # each worker starts its own
-        # fork keeps envs registered by the caller (plug-ins, tests) visible in the workers.
-        method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
-        with multiprocessing.get_context(method).Pool(workers) as pool:
-            parts = pool.starmap(_run_chunk, [(job, c) for c in chunks])
+        parts = _run_local_chunks(job, chunks)
     records = sorted((r for part in parts for r in part), key=lambda r: r.index)
     summaries = summarize((r.metrics for r in records), task.metrics)
     primary = summaries[task.primary].mean
@@ -438,7 +532,9 @@ def _score(
         env_import=env_import if ":" in env_import else None,
         task_title=task.title or task.name,
         metric_labels={m.name: m.label for m in task.metrics},
-        limits=dataclasses.asdict(config.limits) | {"isolated": bool(config.isolate and not privileged)},
+        limits=dataclasses.asdict(config.limits)
+        | {"isolated": bool(config.isolate and not privileged), "isolation": isolation.level}
+        | ({"isolation_note": isolation.why} if isolation.why else {}),
     )
 
 

@@ -121,6 +121,9 @@ def load_entries(paths: Sequence[str | Path], keep: Sequence[str | Path] | None 
         protocol = data.get("protocol", "public-test") if data["schema"] == SCHEMA else "public-test (v1)"
         if data["schema"] == SCHEMA and data.get("limits", {}).get("isolated") is False and data["agent"] != "oracle":
             protocol += " (in-process)"  # a development run: the agent shared the harness's process
+        elif data["schema"] == SCHEMA and data.get("limits", {}).get("isolation") in WEAK_ISOLATION:
+            protocol += f" (agent as {WEAK_ISOLATION[data['limits']['isolation']]})"
+        _check_reserved(data, path)
         method = data.get("label") or data["agent"]
         if data.get("replan_every") is not None:  # a closed-loop number must never pass for an open-loop one
             method = f"{method} (closed loop, k={data['replan_every']})"
@@ -156,6 +159,24 @@ def load_entries(paths: Sequence[str | Path], keep: Sequence[str | Path] | None 
                 continue
         found[key] = entry
     return list(found.values())
+
+
+# Isolation levels weaker than another user (scoring.isolation), as the leaderboard names them.
+WEAK_ISOLATION = {"process": "the scorer's user", "root": "root"}
+
+
+def _check_reserved(data: dict, path: str | Path) -> None:
+    """Refuse a result that carries a reference agent's name but is not that reference agent's run."""
+    from pomdp_plan_bench.agents import REFERENCE_AGENTS
+
+    reserved = {n.casefold(): n for n in REFERENCE_AGENTS}
+    label, agent = data.get("label"), str(data.get("agent"))
+    name = " ".join(str(label).split()).casefold() if label is not None else None
+    if name in reserved and label != agent:
+        raise TamperedResult(
+            f"result file {path} is labelled {label!r}, a reference agent's name, but scored agent {agent!r}; "
+            f"the leaderboard keeps reference names for the reference agents: score it again with another --label."
+        )
 
 
 def _methods(entries: list[Entry]) -> list[str]:
@@ -241,6 +262,8 @@ def to_markdown(entries: list[Entry]) -> str:
                 e.protocol.replace("public-test", "public")
                 .replace(" (v1)", ", v1")
                 .replace(" (in-process)", ", in-process")
+                .replace(" (agent as ", ", agent as ")
+                .replace(")", "")
             )
             cells.append(f"{norm} ({e.episodes}, {proto}{f', {e.failed} failed' if e.failed else ''})")
         out.append("| " + " | ".join([f"`{method}`"] + cells) + " |")

@@ -26,6 +26,27 @@ from pomdp_plan_bench.fileio import atomic_write_text
 SCHEMA = "pomdp-plan-bench/score/v2"
 SCHEMA_V1 = "pomdp-plan-bench/score/v1"  # no digest, no protocol field: read, checked for consistency
 KEY_ENV = "POMDP_BENCH_RESULT_KEY"
+KEY_FILE_ENV = "POMDP_BENCH_RESULT_KEY_FILE"  # a file holding the key (keep it unreadable by agents)
+
+
+def result_key() -> str | None:
+    """The signing key: $POMDP_BENCH_RESULT_KEY, else the first line of $POMDP_BENCH_RESULT_KEY_FILE."""
+    key = os.environ.get(KEY_ENV)
+    if key:
+        return key
+    path = os.environ.get(KEY_FILE_ENV)
+    if not path:
+        return None
+    try:
+        key = Path(path).read_text(encoding="utf-8").strip()
+    except (OSError, UnicodeDecodeError) as e:
+        raise DataSourceError(
+            f"${KEY_FILE_ENV}={path}: cannot read the result key ({getattr(e, 'strerror', None) or e}); "
+            f"name a readable file that holds it, or unset {KEY_FILE_ENV}."
+        ) from None
+    if not key:
+        raise DataSourceError(f"${KEY_FILE_ENV}={path} is empty; write the key into it, or unset {KEY_FILE_ENV}.")
+    return key
 
 
 @dataclass(frozen=True)
@@ -105,7 +126,10 @@ class ScoreResult:
 
 def _canonical(data: dict) -> bytes:
     body = {k: v for k, v in data.items() if k not in ("digest", "signature")}
-    return json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+    try:
+        return json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+    except (ValueError, TypeError, RecursionError) as e:  # NaN, odd keys: never written by `score`
+        raise TamperedResult(f"a result holds values `pomdp-bench score` never writes ({str(e)[:100]}).") from None
 
 
 def seal(data: dict) -> dict:
@@ -113,22 +137,29 @@ def seal(data: dict) -> dict:
     data = {k: v for k, v in data.items() if k not in ("digest", "signature")}
     raw = _canonical(data)
     data["digest"] = hashlib.sha256(raw).hexdigest()
-    key = os.environ.get(KEY_ENV)
+    key = result_key()
     if key:
         data["signature"] = hmac.new(key.encode(), raw, hashlib.sha256).hexdigest()
     return data
 
 
 def check_seal(data: dict, path: str | Path) -> None:
-    """Raise TamperedResult if a v2 result's digest (or, with the key set, its signature) is wrong."""
+    """Raise TamperedResult if a result's signature (with the key set, whatever its schema) or a v2
+    result's digest is wrong."""
     raw = _canonical(data)
+    check_signature(data, path)
     if data.get("digest") != hashlib.sha256(raw).hexdigest():
         raise TamperedResult(
             f"result file {path} was edited after `pomdp-bench score` wrote it (its digest does not "
             f"match its contents); score the agent again instead of editing the file."
         )
-    key = os.environ.get(KEY_ENV)
+
+
+def check_signature(data: dict, path: str | Path) -> None:
+    """With a key set: TamperedResult unless `data` carries a valid signature under it."""
+    key = result_key()
     if key:
+        raw = _canonical(data)
         want = hmac.new(key.encode(), raw, hashlib.sha256).hexdigest()
         if not isinstance(data.get("signature"), str) or not hmac.compare_digest(data["signature"], want):
             raise TamperedResult(
@@ -158,10 +189,12 @@ def load_result(path: str | Path) -> dict:
         raise DataSourceError(
             f"result file {path} does not exist; write one with `pomdp-bench score ENV --agent A --out {path}`."
         ) from None
-    except json.JSONDecodeError as e:
+    except (json.JSONDecodeError, RecursionError, UnicodeDecodeError) as e:
         raise DataSourceError(
             f"result file {path} is not JSON ({e}); expected the output of `pomdp-bench score`."
         ) from None
+    if isinstance(data, dict):
+        check_signature(data, path)  # with a key set, nothing unsigned is read further, whatever its schema
     if not isinstance(data, dict) or data.get("schema") not in (SCHEMA, SCHEMA_V1):
         raise DataSourceError(
             f"result file {path} has schema {data.get('schema') if isinstance(data, dict) else None!r}, expected {SCHEMA!r}; it was not written by `pomdp-bench score`."

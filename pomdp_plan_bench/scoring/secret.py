@@ -1,6 +1,7 @@
 """Hidden test seeds for leaderboard runs: episodes drawn from a stream only the secret's owner knows.
 
-``score --secret-seed S`` (or ``$POMDP_BENCH_SECRET_SEED``) hashes S into a SeedSequence entropy and
+``score --secret-seed-file FILE`` (or ``$POMDP_BENCH_SECRET_SEED``; never a command-line argument,
+which every process of the machine can read in ``/proc``) hashes S into a SeedSequence entropy and
 draws one 63-bit reset seed per episode from it; no public code produces these. The task spec says
 how the env is made for them (the mazes: procedural maps, ``split=None``, instead of the 100 public
 test maps; SMNIST and BlindColorMatching: their test split, other seeds) and rejects any episode that
@@ -12,6 +13,8 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
+from pathlib import Path
 
 import gymnasium
 import numpy as np
@@ -28,6 +31,26 @@ def secret_from_env(secret: str | None) -> str | None:
     if secret is not None:
         return str(secret)
     return os.environ.get(SECRET_ENV) or None
+
+
+def read_secret(secret: str | None, secret_file: str | None) -> str | None:
+    """The secret: given (the API), else read from `secret_file` ("-": stdin; its first line, stripped),
+    else $POMDP_BENCH_SECRET_SEED, else None (the public test episodes). Never on a command line."""
+    if secret is None and secret_file is not None:
+        try:
+            text = sys.stdin.readline() if secret_file == "-" else Path(secret_file).read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as e:
+            raise InvalidScoreConfig(
+                f"--secret-seed-file {secret_file}: cannot read it ({getattr(e, 'strerror', None) or e}); name a "
+                f"readable UTF-8 file that holds the secret (e.g. `openssl rand -hex 16 > secret.txt`)."
+            ) from None
+        secret = text.strip()
+        if not secret:
+            raise InvalidScoreConfig(
+                f"--secret-seed-file {secret_file} is empty; write a long random string into it "
+                f"(e.g. `openssl rand -hex 16 > secret.txt`)."
+            )
+    return secret_from_env(secret)
 
 
 def secret_digest(secret: str) -> str:

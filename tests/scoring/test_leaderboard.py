@@ -221,7 +221,7 @@ def test_duplicate_labels_need_keep(results, tmp_path, no_cards):
     with pytest.raises(LeaderboardError, match="both 'random' on MemoryMaze2D-9x9-v0.*--keep"):
         write_leaderboard([results[0], again])
     md = write_leaderboard([results[0], again], keep=[again])
-    assert "(3, public)" in md and "(4, public)" not in md
+    assert "(3, public" in md and "(4, public" not in md  # (then the isolation level, where it is weak)
 
 
 def test_v1_results_load_checked_and_marked(results, tmp_path):
