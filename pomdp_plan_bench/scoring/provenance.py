@@ -8,6 +8,7 @@ for another env id than the one scored.
 
 from __future__ import annotations
 
+import pickle
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,18 +31,44 @@ class Provenance:
     readable: bool  # False where the file is not a checkpoint this package can read (a user's format)
 
 
+# torch's legacy (non-zip) format opens with its magic number, pickled (protocol 2) as a 10-byte LONG1.
+_LEGACY_HEAD = b"\x80\x02\x8a\x0a" + (0x1950A86A20F9469CFC6C).to_bytes(10, "little")
+
+
+def _torch_format(path: Path) -> str | None:
+    """ "zip" (torch.save's default), "legacy" (``_use_new_zipfile_serialization=False``: a pickle) or None."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(_LEGACY_HEAD))
+    except OSError:
+        return None
+    if zipfile.is_zipfile(path):
+        return "zip"
+    return "legacy" if head == _LEGACY_HEAD else None
+
+
 def checkpoint_provenance(path: str | Path) -> Provenance:
-    """The training datasets a `pomdp-bench train` checkpoint names (torch zip with an "experiment")."""
+    """The training datasets a `pomdp-bench train` checkpoint names (a torch file, zip or legacy format,
+    whose dict holds an "experiment"), read with ``weights_only=True``. A torch file that only loads
+    with pickled code is refused (AgentError): its provenance cannot be read safely. A file that is
+    no torch file at all (the agent's own format) has none to read."""
     path = Path(path)
-    if path.is_dir() or not zipfile.is_zipfile(path):
+    fmt = None if path.is_dir() else _torch_format(path)
+    if fmt is None:
         return Provenance((), False)
     try:
         import torch
     except ImportError:
         return Provenance((), False)
     try:
-        blob = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
-    except Exception:  # noqa: BLE001 (not a torch checkpoint, or not one of ours: nothing to read)
+        blob = torch.load(path, map_location="cpu", weights_only=True, mmap=fmt == "zip")
+    except pickle.UnpicklingError:
+        raise AgentError(
+            f"checkpoint {path} is a torch file that loads only with weights_only=False (it pickles objects "
+            f"other than tensors and plain data), so its training data cannot be read safely; save a dict of "
+            f"tensors and plain data (e.g. a state_dict and the experiment config as a dict)."
+        ) from None
+    except Exception:  # noqa: BLE001 (a pickle or zip that is not a torch checkpoint: nothing to read)
         return Provenance((), False)
     experiment = blob.get("experiment") if isinstance(blob, dict) else None
     data = experiment.get("data") if isinstance(experiment, dict) else None
