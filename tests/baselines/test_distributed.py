@@ -36,7 +36,7 @@ def _losses(out: Path) -> list[float]:
 
 
 def _weights(out: Path) -> dict[str, torch.Tensor]:
-    return torch.load(out / "model.pt", weights_only=False)["state_dict"]
+    return torch.load(out / "model.pt", weights_only=True)["state_dict"]
 
 
 @pytest.fixture(scope="module")
@@ -72,9 +72,9 @@ def test_two_ranks_equal_one_process_with_the_same_global_batch(runs):
 
 
 def test_a_two_rank_run_resumes_with_two_ranks(runs):
-    state = torch.load(runs["two"] / "train_state.pt", weights_only=False)
+    state = torch.load(runs["two"] / "train_state.pt", weights_only=True)
     assert state["step"] == STEPS and state["world_size"] == 2 and len(state["sampler"]) == 2
-    assert torch.load(runs["two_at_2"] / "train_state.pt", weights_only=False)["step"] == 2
+    assert torch.load(runs["two_at_2"] / "train_state.pt", weights_only=True)["step"] == 2
 
 
 def test_a_two_rank_checkpoint_loads_and_resumes_in_one_process(runs, tmp_path):

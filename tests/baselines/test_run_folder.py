@@ -79,3 +79,25 @@ def test_a_context_longer_than_the_episodes_is_refused(tmp_path, minari_session_
     config = _config(tmp_path, **{"context_length = 12": "context_length = 100000"})
     _fails_cleanly(_train(config, tmp_path / "run"), "context_length=100000", "1000 steps")
     assert not (tmp_path / "run").exists()
+
+
+class _RunsCode:
+    """A pickled object whose unpickling would run a command: what a hostile run folder could hold."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (Path.touch, (self.marker,))
+
+
+def test_a_train_state_that_pickles_code_is_refused_without_running_it(finished_run, tmp_path):
+    import torch
+
+    config, out = finished_run
+    marker = tmp_path / "code-ran"
+    state = torch.load(out / "train_state.pt", weights_only=True)
+    state["sampler"] = _RunsCode(marker)
+    torch.save(state, out / "train_state.pt")
+    _fails_cleanly(_train(config, out), "train_state.pt", "not a training state")
+    assert not marker.exists()

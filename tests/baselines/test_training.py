@@ -135,8 +135,8 @@ def test_resume_equals_an_uninterrupted_run(tmp_path, minari_session_root):
     assert part.step == 3 and part.stopped_early
     resumed = train(tiny_config(tmp_path / "split", steps=8), progress=False)
     assert resumed.step == 8
-    a = torch.load(full.out_dir / "train_state.pt", weights_only=False)
-    b = torch.load(resumed.out_dir / "train_state.pt", weights_only=False)
+    a = torch.load(full.out_dir / "train_state.pt", weights_only=True)
+    b = torch.load(resumed.out_dir / "train_state.pt", weights_only=True)
     for key in ("model", "ema"):
         for name, value in a[key].items():
             assert torch.equal(value, b[key][name]), f"{key}.{name} differs after resuming"

@@ -512,7 +512,7 @@ def _resume(
     device: torch.device,
 ) -> int:
     """Load a run's train_state.pt into this rank's objects; the step it had reached."""
-    st = torch.load(path, map_location=device, weights_only=False)
+    st = torch.load(path, map_location=device, weights_only=True)  # a run folder may be untrusted: no pickled code
     # a one-stream file of before the streams: one state, not a list of them
     sampler = st["sampler"] if isinstance(st["sampler"], list) else [st["sampler"]]
     noise = st["noise_rng"] if isinstance(st["noise_rng"], list) else [st["noise_rng"]]

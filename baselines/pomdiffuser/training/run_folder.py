@@ -75,7 +75,7 @@ def check_run_folder(cfg: ExperimentConfig) -> None:
 
 def _load_state(path: Path) -> dict[str, Any]:
     try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
+        state = torch.load(path, map_location="cpu", weights_only=True)  # a run folder may be untrusted
     except Exception as e:  # noqa: BLE001 — a truncated or foreign file: torch raises pickle, zip or runtime errors
         raise RunFolderError(
             f"{path} is not a training state written by `pomdp-bench train` (reading it raised "
