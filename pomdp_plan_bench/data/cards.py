@@ -68,6 +68,10 @@ _OPTIONAL: dict[str, tuple[type, Any]] = {
     "state_keys": (list, []),
 }
 _TABLES = ("env_kwargs", "eval_env_kwargs", "canonical")
+# Bounds on a card's numbers: a card is untrusted input, and collect must not loop for ever on a typo.
+MAX_CARD_NUMBERS = {"num_episodes": 10_000_000, "episode_length": 1_000_000, "shard_size": 100_000}
+MAX_CARD_STEPS = 10_000_000_000  # num_episodes x episode_length
+MAX_SEED = 2**63 - 1
 # Minari's own id rule (no dots anywhere), with the version required.
 _ID_RE = re.compile(r"^(?:[-_\w][-_\w/]*[-_\w]+/)?[-_\w]+?-v\d+$")
 
@@ -201,8 +205,21 @@ def card_from_dict(raw: dict, path: Path) -> DatasetCard:
     for key in ("num_episodes", "episode_length", "shard_size"):
         if values[key] < 1:
             raise DatasetCardError(f"{where}: {key}={values[key]} must be a positive integer.")
-    if values["seed"] < 0:
-        raise DatasetCardError(f"{where}: seed={values['seed']} must be >= 0 (episode i uses seed + i).")
+        if values[key] > MAX_CARD_NUMBERS[key]:
+            raise DatasetCardError(
+                f"{where}: {key}={values[key]} is more than {MAX_CARD_NUMBERS[key]:,}; no dataset of this suite "
+                f"needs that many (a typo?). Use a number up to {MAX_CARD_NUMBERS[key]:,}."
+            )
+    if values["num_episodes"] * values["episode_length"] > MAX_CARD_STEPS:
+        raise DatasetCardError(
+            f"{where}: num_episodes x episode_length = {values['num_episodes'] * values['episode_length']:,} steps is "
+            f"more than {MAX_CARD_STEPS:,}; split it into several datasets or collect fewer steps."
+        )
+    if not 0 <= values["seed"] <= MAX_SEED - values["num_episodes"]:
+        raise DatasetCardError(
+            f"{where}: seed={values['seed']} must be in 0..{MAX_SEED - values['num_episodes']} "
+            f"(episode i uses seed + i, a 63-bit reset seed)."
+        )
     if values["compression"] not in COMPRESSIONS:
         raise DatasetCardError(f"{where}: compression={values['compression']!r} is not one of {COMPRESSIONS}.")
     if values["format_version"] != FORMAT_VERSION:

@@ -89,3 +89,24 @@ def test_subset_card_shares_the_first_shards(cards):
     assert (sub.num_episodes, sub.num_shards, list(sub.shard_range(1))) == (4, 2, [3])
     with pytest.raises(DatasetCardError, match="subset"):
         card.subset(11)
+
+
+@pytest.mark.parametrize(
+    "old,new,match",
+    [
+        ("num_episodes = 2", "num_episodes = 100000000000000000000000", "num_episodes="),
+        ("episode_length = 5", "episode_length = 1000000000", "episode_length=1000000000"),
+        ("seed = 0", "seed = 9223372036854775807", "seed=9223372036854775807"),
+    ],
+)
+def test_collect_refuses_unbounded_card_numbers_in_one_line(cards, old, new, match):
+    from typer.testing import CliRunner
+
+    from pomdp_plan_bench.cli import app
+
+    text = FAKE_CARD.format(split="train", num_episodes=2, episode_length=5, seed=0, shard_size=1)
+    assert old in text
+    (cards / "huge.toml").write_text(text.replace(old, new, 1).replace("expert-train-v0", "expert-huge-v0"))
+    res = CliRunner().invoke(app, ["collect", "huge"])
+    assert res.exit_code == 2 and "Traceback" not in res.output, res.output
+    assert len(res.output.strip().splitlines()) == 1 and match in res.output, res.output
