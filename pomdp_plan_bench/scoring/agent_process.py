@@ -345,7 +345,7 @@ class AgentClient:
             if size > wire.MAX_MESSAGE_BYTES:
                 self.kill()
                 raise AgentFailure(
-                    f"agent {self.agent!r}: a reply to {what} exceeded {wire.MAX_MESSAGE_BYTES >> 20} MiB.", True
+                    f"agent {self.agent!r}: a reply to {what} exceeded {wire.MAX_MESSAGE_BYTES:,} bytes.", True
                 )
         if time.monotonic() > deadline:
             raise self._timeout(what, deadline, episode_bound)

@@ -50,10 +50,10 @@ def test_secret_smnist_draws_other_pairs(no_cards):
     assert public.protocol == "public-test" and public.episode_seeds == [0, 1]
 
 
-def _checkpoint(tmp_path: Path, dataset: str) -> Path:
+def _checkpoint(tmp_path: Path, dataset: str, legacy: bool = False) -> Path:
     torch = pytest.importorskip("torch")
-    path = tmp_path / f"{dataset}.pt"
-    torch.save({"experiment": {"data": {"dataset": dataset}}}, path)
+    path = tmp_path / f"{dataset}{'-legacy' if legacy else ''}.pt"
+    torch.save({"experiment": {"data": {"dataset": dataset}}}, path, _use_new_zipfile_serialization=not legacy)
     return path
 
 
@@ -84,6 +84,24 @@ def test_the_checkpoint_names_its_training_data_and_it_is_checked(tmp_path, agen
     assert ok.dataset_id == "pomdp-plan-bench/memorymaze2d-9x9/expert-mini-v0"
     with pytest.raises(DatasetCardError, match="'no/such-v0' has no card"):
         score(ScoreConfig(**base, dataset_id="no/such-v0"))
+
+
+def test_provenance_is_read_from_torchs_legacy_format_and_code_is_refused(tmp_path, agent_module):
+    torch = pytest.importorskip("torch")
+    agent_module("any_ckpt", IGNORES_CHECKPOINT)
+    legacy = _checkpoint(tmp_path, "memorymaze2d-9x9-mini-test", legacy=True)
+    res = CliRunner().invoke(
+        app, ["score", MAZE, "--agent", "any_ckpt:make", "--checkpoint", str(legacy), "--episodes", "1"],
+        env={"POMDP_BENCH_CARDS": str(CARDS)},
+    )  # fmt: skip
+    assert res.exit_code == 2 and "memorymaze2d-9x9-mini-test" in res.output and "Traceback" not in res.output
+    ok = score(ScoreConfig(env_id=MAZE, agent="any_ckpt:make", episodes=1, cards_dir=str(CARDS),
+                           checkpoint=str(_checkpoint(tmp_path, "memorymaze2d-9x9-mini", legacy=True))))  # fmt: skip
+    assert ok.dataset_id == "pomdp-plan-bench/memorymaze2d-9x9/expert-mini-v0"
+    pickles_code = tmp_path / "code.pt"
+    torch.save({"experiment": {"data": {"dataset": Path("memorymaze2d-9x9-mini")}}}, pickles_code)
+    with pytest.raises(AgentError, match="loads only with weights_only=False"):
+        score(ScoreConfig(env_id=MAZE, agent="any_ckpt:make", episodes=1, checkpoint=str(pickles_code)))
 
 
 def test_episodes_beyond_the_public_test_maps_need_allow_repeat(no_cards):
