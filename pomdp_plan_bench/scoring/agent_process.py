@@ -152,7 +152,17 @@ class AgentClient:
             )
         except AgentFailure as e:
             self.kill()
-            raise AgentFailure(e.reason.replace("starting raised", "building the agent raised"), True) from None
+            reason = e.reason.replace("starting raised", "building the agent raised")
+            if self.isolation is not None and self.isolation.level == "user":
+                import pwd
+
+                user = pwd.getpwuid(self.isolation.uid).pw_name
+                reason += (
+                    f" (the agent runs as user {user!r}, uid {self.isolation.uid}: its modules, its checkpoint and "
+                    f"their folders must be readable by that user; or pass --agent-user root, recorded as "
+                    f"the weakest isolation)"
+                )
+            raise AgentFailure(reason, True) from None
         if reply["type"] != "ready":
             self.kill()
             raise AgentFailure(f"agent {self.agent!r} answered init with {reply['type']!r}, expected 'ready'.", True)

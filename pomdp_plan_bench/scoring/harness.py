@@ -236,8 +236,15 @@ def _run_chunk(job: _Job, items: list[tuple[int, int]], planner: Planner | None 
         planner.close()
 
 
-def _chunk_worker(job: _Job, items: list[tuple[int, int]], conn: Connection) -> None:
-    """A worker process: score `items`, send back the records (or the error that stopped them)."""
+def _chunk_worker(job: _Job, items: list[tuple[int, int]], conn: Connection, parent: int) -> None:
+    """A worker process: score `items`, send back the records (or the error that stopped them). It
+    dies with the harness (SIGKILL, Linux), and its agents' supervisors then end their trees."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, 9, 0, 0, 0)  # PR_SET_PDEATHSIG = 1, SIGKILL = 9
+        if os.getppid() != parent:
+            os._exit(1)  # the harness died before the signal was armed
     try:
         out: tuple[str, Any] = ("ok", _run_chunk(job, items))
     except BaseException as e:  # noqa: BLE001 (the harness re-raises it: an env error stops the run)
@@ -270,7 +277,7 @@ def _run_local_chunks(job: _Job, chunks: list[list[tuple[int, int]]]) -> list[li
     try:
         for items in chunks:
             receive, send = ctx.Pipe(duplex=False)
-            proc = ctx.Process(target=_chunk_worker, args=(job, items, send), daemon=True)
+            proc = ctx.Process(target=_chunk_worker, args=(job, items, send, os.getpid()), daemon=True)
             proc.start()
             send.close()
             running.append((proc, receive, items))
@@ -334,11 +341,14 @@ def hardware() -> dict[str, Any]:
     return info
 
 
+MAX_EPISODES, MAX_WORKERS, MAX_MEMORY_MB = 10_000_000, 4096, 1 << 30  # bounds on numbers a user types
+
+
 def _check_settings(config: ScoreConfig) -> None:
-    if config.episodes < 1:
-        raise InvalidScoreConfig(f"episodes={config.episodes}: score at least 1 episode.")
-    if config.workers < 1:
-        raise InvalidScoreConfig(f"workers={config.workers}: use 1 or more worker processes.")
+    if not 1 <= config.episodes <= MAX_EPISODES:
+        raise InvalidScoreConfig(f"episodes={config.episodes}: score 1 to {MAX_EPISODES:,} episodes.")
+    if not 1 <= config.workers <= MAX_WORKERS:
+        raise InvalidScoreConfig(f"workers={config.workers}: use 1 to {MAX_WORKERS} worker processes.")
     if config.executor not in EXECUTORS:
         raise InvalidScoreConfig(f"executor={config.executor!r}: use one of {', '.join(EXECUTORS)}.")
     if config.address is not None and config.executor != "ray":
@@ -354,8 +364,10 @@ def _check_settings(config: ScoreConfig) -> None:
         if value is not None and not value > 0:
             raise InvalidScoreConfig(f"{name}={value}: a time limit must be > 0 seconds (or None for none).")
     check_label(config.agent, config.label, bool(config.agent_command))
-    if config.agent_memory_mb is not None and config.agent_memory_mb < 64:
-        raise InvalidScoreConfig(f"agent_memory_mb={config.agent_memory_mb}: give the agent at least 64 MB.")
+    if config.agent_memory_mb is not None and not 64 <= config.agent_memory_mb <= MAX_MEMORY_MB:
+        raise InvalidScoreConfig(
+            f"agent_memory_mb={config.agent_memory_mb}: give the agent 64 to {MAX_MEMORY_MB:,} MB (or no limit)."
+        )
 
 
 def check_label(agent: str, label: str | None, command: bool) -> None:

@@ -46,6 +46,7 @@ def test_every_shipped_config_parses_and_builds():
         ('name = "x"\n' + MINIMAL + "[train]\nstep = 3\n", ["[train]", "'step'", "steps"]),
         ('name = "x"\n' + MINIMAL + '[train]\nlr = "fast"\n', ["[train]", "lr", "wrong type"]),
         ('name = "x"\n' + MINIMAL.replace("horizon = 4", "horizon = 0"), ["[data]", "horizon"]),
+        ('name = "x"\n' + MINIMAL + "[train]\nsteps = 100000000000000000000000\n", ["[train]", "steps", "up to"]),
         ('name = "x"\n' + MINIMAL + '[model]\nmemory = "lstm"\n', ["[model]", "memory", "lstm"]),
         ('name = "x"\n', ["[data]"]),
         (MINIMAL, ["name"]),

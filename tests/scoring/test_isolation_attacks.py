@@ -146,6 +146,35 @@ def test_an_agent_that_kills_its_supervisor_still_leaves_nothing_behind(fake_id,
     assert not _alive(int(pid_file.read_text()))
 
 
+@linux_only
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_a_killed_scorer_takes_the_whole_agent_tree_with_it(tmp_path, hostile, workers):
+    import signal
+    import subprocess
+
+    pid_file = tmp_path / "grandchild.pid"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HOSTILE), *sys.path])}
+    command = [sys.executable, "-m", "pomdp_plan_bench.cli", "score", "SMNIST-v0", "--agent", "hostile_hang:make",
+               "--checkpoint", _config(tmp_path, pid_file=str(pid_file)), "--episodes", "2", "--workers", workers,
+               "--out", str(tmp_path / "r.json")]  # fmt: skip
+    scorer = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120  # a hang guard, not a timing: the agent must get to plan()
+        while not pid_file.exists():
+            assert scorer.poll() is None and time.monotonic() < deadline, "the agent never planned"
+            time.sleep(0.05)
+        tree = [int(p) for p in pid_file.read_text().split()]  # the grandchild's first parent, the grandchild
+        tree += list(descendants(scorer.pid))
+    finally:
+        scorer.send_signal(signal.SIGKILL)
+        scorer.wait()
+    deadline = time.monotonic() + 30
+    while any(_alive(p) for p in tree) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [p for p in tree if _alive(p)]
+    assert not (tmp_path / "r.json").exists()
+
+
 # -- the host's clock ------------------------------------------------------------------------------------
 @linux_only
 def test_stopping_the_host_does_not_stop_its_clock(fake_id, tmp_path, hostile):

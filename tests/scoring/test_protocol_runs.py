@@ -119,6 +119,8 @@ def test_episodes_beyond_the_public_test_maps_need_allow_repeat(no_cards):
         (["no_such_pkg_xyz:Env-v0", "--agent", "random"], "does not import"),
         ([MAZE, "--agent", "random", "--episodes", "150"], "--allow-repeat"),
         ([MAZE, "--agent", "random", "--plan-timeout", "0"], "plan_timeout_s=0"),
+        ([MAZE, "--agent", "random", "--episodes", str(10**23), "--allow-repeat"], "score 1 to"),
+        ([MAZE, "--agent", "random", "--agent-memory-mb", str(10**12)], "agent_memory_mb"),
         ([MAZE, "--agent", "random", "--dataset-id", "nope-v0"], "has no card"),
     ],
 )

@@ -344,12 +344,17 @@ def _bad(table: str, key: str, value: Any, expected: str) -> NoReturn:
     raise InvalidTrainConfig(f"[{table}] {key} = {value!r} is invalid: expected {expected}.")
 
 
+MAX_CONFIG_INT = 10**9  # a count above this is a typo, not a run: refused before anything loops on it
+
+
 def _positive(cfg: Any, *names: str) -> None:
     table = {DataConfig: "data", TrainConfig: "train", PlanConfig: "plan"}.get(type(cfg), type(cfg).__name__)
     for n in names:
         v = getattr(cfg, n)
         if not isinstance(v, int) or isinstance(v, bool) or v < 1:
             _bad(table, n, v, "a positive integer")
+        if v > MAX_CONFIG_INT:
+            _bad(table, n, v, f"a positive integer up to {MAX_CONFIG_INT:,}")
 
 
 def _check_types(cls: type, table: str, raw: dict) -> dict:
