@@ -101,3 +101,19 @@ def test_a_train_state_that_pickles_code_is_refused_without_running_it(finished_
     torch.save(state, out / "train_state.pt")
     _fails_cleanly(_train(config, out), "train_state.pt", "not a training state")
     assert not marker.exists()
+
+
+def test_a_full_disk_during_train_is_one_line_and_writes_no_checkpoint(tmp_path, minari_session_root, monkeypatch):
+    import errno
+    import os
+
+    from pomdp_plan_bench import fileio
+
+    def full(path):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+    monkeypatch.setattr(fileio, "_fsync_file", full)
+    out = tmp_path / "run"
+    _fails_cleanly(_train(_config(tmp_path), out), "No space left on device")
+    written = [p.name for p in out.iterdir()] if out.exists() else []
+    assert not [n for n in written if n in ("model.pt", "train_state.pt") or ".tmp" in n], written
