@@ -178,6 +178,10 @@ def score_cmd(
     secret_seed: str = typer.Option(
         None, hidden=True, help="refused: a command line is public; see --secret-seed-file"
     ),
+    agent_env: Annotated[
+        list[str] | None,
+        typer.Option(help="an environment variable the agent gets, by name (repeat it; never the secret or the key)"),
+    ] = None,
     agent_user: str = typer.Option(
         None,
         help="when score runs as root: the unprivileged user the agent runs as (default: $POMDP_BENCH_AGENT_USER, "
@@ -231,6 +235,7 @@ def score_cmd(
         label=label,
         secret_seed_file=secret_seed_file,
         agent_user=agent_user,
+        agent_env=tuple(agent_env or ()),
         plan_timeout_s=plan_timeout,
         episode_timeout_s=episode_timeout,
         startup_timeout_s=startup_timeout,

@@ -74,10 +74,11 @@ class AgentClient:
         references: dict[str, str] | None = None,
         command: list[str] | None = None,
         agent_user: str | None = None,
+        agent_env: tuple[str, ...] = (),
     ) -> None:
         self.agent, self.factory, self.task, self.checkpoint, self.seed = agent, factory, task, checkpoint, seed
         self.limits, self.references = limits, dict(references or {})
-        self.command, self.agent_user = command, agent_user
+        self.command, self.agent_user, self.agent_env = command, agent_user, tuple(agent_env)
         self.isolation: Isolation | None = None  # chosen at the first spawn
         self._proc: subprocess.Popen | None = None
         self._buffer = b""
@@ -99,7 +100,7 @@ class AgentClient:
             self.isolation = choose_isolation(command, self.agent_user)
         self._home = private_home(self.isolation)
         # The agent's module is found where the caller found its own (tests add folders to sys.path).
-        env = agent_environment(os.pathsep.join(p for p in sys.path if p), self._home)
+        env = agent_environment(os.pathsep.join(p for p in sys.path if p), self._home, self.agent_env)
         self._reaped = sys.platform.startswith("linux")
         if self._reaped:  # the supervisor that kills the whole tree (and drops to the agent's user)
             iso = self.isolation

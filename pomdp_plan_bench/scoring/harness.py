@@ -43,7 +43,7 @@ from pomdp_plan_bench.scoring.episodes import (
     episode_agent_seed,
     run_episode,
 )
-from pomdp_plan_bench.scoring.isolation import Isolation
+from pomdp_plan_bench.scoring.isolation import Isolation, check_agent_env
 from pomdp_plan_bench.scoring.loading import (
     LoadedAgent,
     build_agent,
@@ -103,6 +103,7 @@ class ScoreConfig:
     # the user the agent runs as when the harness is root (None: $POMDP_BENCH_AGENT_USER, else nobody);
     # "root" keeps root, recorded as the isolation level "root"
     agent_user: str | None = None
+    agent_env: tuple[str, ...] = ()  # more environment variables the agent gets, by name (never a secret's)
     # False: run the agent in this process (quick checks while developing, the overhead benchmark); the
     # result records it (limits.isolated) and the leaderboard marks it "in-process". The CLI never does.
     isolate: bool = True
@@ -182,6 +183,7 @@ class _Job:
     command: tuple[str, ...] | None
     isolate: bool
     agent_user: str | None
+    agent_env: tuple[str, ...]
     secret: bool
     env_import: str  # the env id as given ("module:EnvId" imports a plug-in's envs in a Ray worker)
 
@@ -205,6 +207,7 @@ def _planner(job: _Job) -> Planner:
         job.references,
         list(job.command) if job.command else None,
         job.agent_user,
+        job.agent_env,
     )
     return ProcessPlanner(client)
 
@@ -364,6 +367,7 @@ def _check_settings(config: ScoreConfig) -> None:
         if value is not None and not value > 0:
             raise InvalidScoreConfig(f"{name}={value}: a time limit must be > 0 seconds (or None for none).")
     check_label(config.agent, config.label, bool(config.agent_command))
+    check_agent_env(tuple(config.agent_env))
     if config.agent_memory_mb is not None and not 64 <= config.agent_memory_mb <= MAX_MEMORY_MB:
         raise InvalidScoreConfig(
             f"agent_memory_mb={config.agent_memory_mb}: give the agent 64 to {MAX_MEMORY_MB:,} MB (or no limit)."
@@ -423,6 +427,7 @@ def score(config: ScoreConfig) -> ScoreResult:
             config.limits,
             command=list(config.agent_command) if config.agent_command else None,
             agent_user=config.agent_user,
+            agent_env=tuple(config.agent_env),
         )
         early.spawn()
     try:
@@ -474,6 +479,7 @@ def _score(
         command=tuple(config.agent_command) if config.agent_command else None,
         isolate=config.isolate,
         agent_user=config.agent_user,
+        agent_env=tuple(config.agent_env),
         secret=secret is not None,
         env_import=env_import,
     )

@@ -1,8 +1,9 @@
 """What separates an agent process from the harness: its environment, its user, the host's hardening.
 
 * **Environment.** The agent's environment is built from :data:`ALLOWED_ENV` (locale, paths, thread
-  counts, which GPUs) and the ``PYTHONPATH`` the harness computes; nothing else the harness was given
-  reaches it (no ``POMDP_BENCH_*`` variable: no secret seed, no result key).
+  counts, which GPUs, where the suite's data lives), the variables the operator names
+  (``agent_env``) and the ``PYTHONPATH`` the harness computes; nothing else the harness was given
+  reaches it, and never the secret seed or the result key (:data:`SECRET_ENV`).
 * **Host.** The process that starts agents makes itself non-dumpable (``PR_SET_DUMPABLE`` 0: its
   ``/proc/PID/environ``, ``mem`` and ``maps`` are root's, and a process of the same user cannot ptrace it)
   and a child subreaper (an orphan of the agent tree that escapes the supervisor comes back to it).
@@ -42,7 +43,13 @@ ALLOWED_ENV = (
     "MKL_NUM_THREADS",
     "OPENBLAS_NUM_THREADS",
     "SYSTEMROOT",
+    # where the suite's data lives (the reference agents read MNIST and datasets): paths, not secrets
+    "POMDP_BENCH_MNIST_DIR",
+    "POMDP_BENCH_CACHE",
+    "MINARI_DATASETS_PATH",
 )
+# Never passed on, even when named with agent_env.
+SECRET_ENV = ("POMDP_BENCH_SECRET_SEED", "POMDP_BENCH_RESULT_KEY", "POMDP_BENCH_RESULT_KEY_FILE")
 USER_ENV = "POMDP_BENCH_AGENT_USER"
 LEVELS = ("user", "process", "root", "in-process")  # strongest first
 PR_SET_DUMPABLE = 4
@@ -59,9 +66,22 @@ class Isolation:
     why: str = ""  # for a weaker level than asked: what stopped the stronger one
 
 
-def agent_environment(pythonpath: str, home: str | None) -> dict[str, str]:
-    """The agent's whole environment: the allowlisted variables, PYTHONPATH and HOME/TMPDIR."""
-    env = {k: v for k, v in os.environ.items() if k in ALLOWED_ENV or k.startswith("LC_")}
+def check_agent_env(names: tuple[str, ...]) -> None:
+    """Refuse to pass a secret's variable to the agent (`agent_env`)."""
+    for name in names:
+        if name in SECRET_ENV or not name or "=" in name:
+            raise InvalidScoreConfig(
+                f"agent_env names {name!r}: the agent may be given variables by name, but never "
+                f"{', '.join(SECRET_ENV)}; name the variables its own code reads."
+            )
+
+
+def agent_environment(pythonpath: str, home: str | None, extra: tuple[str, ...] = ()) -> dict[str, str]:
+    """The agent's whole environment: the allowlisted variables and those named in `extra` (never a
+    secret's), PYTHONPATH and HOME/TMPDIR."""
+    check_agent_env(extra)
+    allowed = set(ALLOWED_ENV) | set(extra)
+    env = {k: v for k, v in os.environ.items() if k in allowed or k.startswith("LC_")}
     env["PYTHONPATH"] = pythonpath
     env["PYTHONNOUSERSITE"] = "1"
     if home is not None:

@@ -68,7 +68,7 @@ def test_the_agent_sees_no_secret_no_key_and_nothing_the_host_was_given(fake_id,
     monkeypatch.setenv("HOST_ONLY_SETTING", "host-only-value-77")
     secret = tmp_path / "secret.txt"
     secret.write_text(SECRET + "\n")
-    needles = [SECRET, KEY, "POMDP_BENCH", "host-only-value-77"]
+    needles = [SECRET, KEY, "POMDP_BENCH_RESULT_KEY", "POMDP_BENCH_SECRET_SEED", "host-only-value-77"]
     out = tmp_path / "r.json"
     res = _score(fake_id, "--agent", "hostile_leak:make", "--checkpoint", _config(tmp_path, needles=needles),
                  "--episodes", "3", "--secret-seed-file", str(secret), "--out", str(out))  # fmt: skip
@@ -77,6 +77,15 @@ def test_the_agent_sees_no_secret_no_key_and_nothing_the_host_was_given(fake_id,
     assert data["protocol"] == "secret" and data["failed"] == 0 and data["metrics"]["return"]["mean"] == 1.0
     assert SECRET not in out.read_text() and isinstance(data["signature"], str)
     assert data["limits"]["isolation"] in ("user", "process", "root")
+
+
+def test_the_operator_names_what_else_the_agent_gets_but_never_a_secret(fake_id, tmp_path, hostile, monkeypatch):
+    monkeypatch.setenv("MY_AGENT_SETTING", "host-only-value-77")
+    cfg = _config(tmp_path, needles=["host-only-value-77"])
+    res = _score(fake_id, "--agent", "hostile_leak:make", "--checkpoint", cfg, "--episodes", "1",
+                 "--agent-env", "MY_AGENT_SETTING")  # fmt: skip
+    assert res.exit_code == 1 and "LEAKED 'host-only-value-77' through os.environ" in res.output, res.output
+    _one_line_error(_score(fake_id, "--agent", "random", "--agent-env", "POMDP_BENCH_RESULT_KEY"), "never")
 
 
 def test_a_secret_on_the_command_line_is_refused(fake_id, no_cards):
