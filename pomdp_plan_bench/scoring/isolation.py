@@ -12,7 +12,8 @@
   read anything of its process. The level a run got is recorded (``limits.isolation``):
 
   ``user``: another, unprivileged user; ``process``: the harness's own (non-root) user, which
-  can still signal the harness; ``root``: the harness is root and the agent could not be given
+  can still signal the harness; ``group``: outside Linux, the harness's user with neither the
+  supervisor nor the hardening (only the agent's process group is killed); ``root``: the harness is root and the agent could not be given
   another user (the interpreter is not readable by it, or ``agent_user="root"``), so it runs as root
   and nothing of the harness's process is hidden from it.
 
@@ -51,7 +52,7 @@ ALLOWED_ENV = (
 # Never passed on, even when named with agent_env.
 SECRET_ENV = ("POMDP_BENCH_SECRET_SEED", "POMDP_BENCH_RESULT_KEY", "POMDP_BENCH_RESULT_KEY_FILE")
 USER_ENV = "POMDP_BENCH_AGENT_USER"
-LEVELS = ("user", "process", "root", "in-process")  # strongest first
+LEVELS = ("user", "process", "group", "root", "in-process")  # strongest first
 PR_SET_DUMPABLE = 4
 PR_SET_CHILD_SUBREAPER = 36
 
@@ -127,7 +128,9 @@ def choose_isolation(command: list[str], agent_user: str | None) -> Isolation:
 
     `agent_user`: the user to run the agent as when the harness is root (default ``nobody``, or
     ``$POMDP_BENCH_AGENT_USER``); ``"root"`` keeps root (recorded as the level ``root``)."""
-    if not hasattr(os, "geteuid") or os.geteuid() != 0:
+    if not sys.platform.startswith("linux"):
+        return Isolation("group", why="no supervisor or host hardening outside Linux: only the process group is killed")
+    if os.geteuid() != 0:
         return Isolation("process")
     name = agent_user or os.environ.get(USER_ENV) or "nobody"
     if name == "root":

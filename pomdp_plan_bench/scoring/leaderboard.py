@@ -162,7 +162,7 @@ def load_entries(paths: Sequence[str | Path], keep: Sequence[str | Path] | None 
 
 
 # Isolation levels weaker than another user (scoring.isolation), as the leaderboard names them.
-WEAK_ISOLATION = {"process": "the scorer's user", "root": "root"}
+WEAK_ISOLATION = {"process": "the scorer's user", "group": "the scorer's user, unsupervised", "root": "root"}
 
 
 def _check_reserved(data: dict, path: str | Path) -> None:

@@ -270,6 +270,18 @@ def test_the_leaderboard_refuses_a_result_relabelled_as_a_reference(fake_id, no_
     _one_line_error(CliRunner().invoke(app, ["leaderboard", str(out)]), "reference agent")
 
 
+def test_the_result_records_the_isolation_level_and_the_leaderboard_shows_a_weak_one(fake_id, no_cards, tmp_path):
+    from pomdp_plan_bench.scoring.leaderboard import WEAK_ISOLATION
+
+    out = tmp_path / "r.json"
+    assert _score(fake_id, "--agent", "random", "--episodes", "2", "--out", str(out)).exit_code == 0
+    level = json.loads(out.read_text())["limits"]["isolation"]
+    board = CliRunner().invoke(app, ["leaderboard", str(out)]).output
+    assert (f"agent as {WEAK_ISOLATION[level]}" in board) if level in WEAK_ISOLATION else ("agent as" not in board)
+    _reseal(out, lambda d: d["limits"].update(isolation="root"))
+    assert "(2, public, agent as root)" in CliRunner().invoke(app, ["leaderboard", str(out)]).output
+
+
 def test_with_a_key_the_leaderboard_refuses_any_unsigned_file_whatever_its_schema(
     fake_id, no_cards, tmp_path, monkeypatch
 ):
