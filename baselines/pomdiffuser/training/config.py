@@ -395,6 +395,24 @@ def _type_ok(value: Any, want: Any) -> bool:
     return True
 
 
+def _check_numbers(raw: Any, source: str, where: str = "") -> None:
+    """Every number of a config, in any table, bounded: ints up to MAX_CONFIG_INT in size (seeds up to
+    2**63), floats finite; a config is untrusted input, and a typo must not become a run that never ends."""
+    items = raw.items() if isinstance(raw, dict) else enumerate(raw) if isinstance(raw, list) else []
+    for key, value in items:
+        name = f"{where}.{key}" if where else str(key)
+        if isinstance(value, (dict, list)):
+            _check_numbers(value, source, name)
+        elif isinstance(value, bool):
+            continue
+        elif isinstance(value, int):
+            bound = 2**63 - 1 if "seed" in str(key) else MAX_CONFIG_INT
+            if abs(value) > bound:
+                raise InvalidTrainConfig(f"{source}: {name} = {value} is out of range; expected at most {bound:,}.")
+        elif isinstance(value, float) and not math.isfinite(value):
+            raise InvalidTrainConfig(f"{source}: {name} = {value} is not a finite number; give a finite one.")
+
+
 def config_from_mapping(raw: dict, source: str = "<dict>") -> ExperimentConfig:
     """Validate a parsed TOML mapping into an `ExperimentConfig`; raise InvalidTrainConfig naming the bad key."""
     tables = {"data": DataConfig, "model": ModelConfig, "train": TrainConfig, "plan": PlanConfig}
@@ -403,6 +421,7 @@ def config_from_mapping(raw: dict, source: str = "<dict>") -> ExperimentConfig:
         raise InvalidTrainConfig(
             f"{source}: unknown top-level key(s) {sorted(unknown)}; expected 'name' and the tables {sorted(tables)}."
         )
+    _check_numbers(raw, source)
     if "name" not in raw or not isinstance(raw["name"], str) or not raw["name"]:
         raise InvalidTrainConfig(
             f"{source}: missing top-level key 'name' (a string naming the run, e.g. name = \"maze-ssm\")."
