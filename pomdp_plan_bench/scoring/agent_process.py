@@ -245,7 +245,7 @@ class AgentClient:
         if reply["type"] == "error":
             raise AgentFailure(
                 f"agent {self.agent!r}: reset(seed) raised {_text(reply.get('error', 'an error'))}: "
-                f"{_text(reply.get('message', ''))}",
+                f"{_text(reply.get('message', ''), 2000)}",
                 False,
             )
         if reply["type"] != "ok":
@@ -278,7 +278,7 @@ class AgentClient:
         if reply["type"] == "error":
             raise AgentFailure(
                 f"agent {self.agent!r}: {what} raised {_text(reply.get('error', 'an error'))}: "
-                f"{_text(reply.get('message', ''))}",
+                f"{_text(reply.get('message', ''), 2000)}",
                 False,
             )
         return reply
@@ -376,9 +376,9 @@ class AgentClient:
         return reply
 
 
-def _text(value: Any) -> str:
+def _text(value: Any, limit: int = 200) -> str:
     """A value from the agent, shortened for a failure reason."""
-    return str(value)[:200]
+    return str(value)[:limit]
 
 
 # -- the Python agent host (the child process) --------------------------------------------------------
