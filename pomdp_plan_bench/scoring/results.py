@@ -2,9 +2,11 @@
 
 Each result file carries ``digest``: the sha256 of its canonical JSON (sorted keys, no spaces)
 without the ``digest`` and ``signature`` fields, so it covers the metrics, every per-episode value,
-the env spec and kwargs, the protocol and the package version. With ``POMDP_BENCH_RESULT_KEY`` set,
-``signature`` is an HMAC-SHA256 of the same bytes under that key: a digest shows an edit made
-without recomputing it, a signature also one made by someone without the key.
+the env spec and kwargs, the protocol and the package version. With ``POMDP_BENCH_RESULT_KEY`` (or
+a file named by ``POMDP_BENCH_RESULT_KEY_FILE``) set, ``signature`` is an HMAC-SHA256 of the same
+bytes under that key: a digest shows an edit made without recomputing it, a signature also one made
+by someone without the key. With the key set, a file without a valid signature is refused before
+anything else of it is read, whatever its schema.
 """
 
 from __future__ import annotations
