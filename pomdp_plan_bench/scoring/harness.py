@@ -55,7 +55,7 @@ from pomdp_plan_bench.scoring.protocol import TaskSpec, declared_replan_every, v
 from pomdp_plan_bench.scoring.provenance import check_provenance, checkpoint_provenance
 from pomdp_plan_bench.scoring.ray_executor import EXECUTORS, run_on_ray
 from pomdp_plan_bench.scoring.report import failure_summary, format_table
-from pomdp_plan_bench.scoring.results import EpisodeRecord, ScoreResult
+from pomdp_plan_bench.scoring.results import EpisodeRecord, ScoreResult, result_key
 from pomdp_plan_bench.scoring.secret import read_secret, secret_digest, secret_episode_seeds
 from pomdp_plan_bench.scoring.splits import SCORE_SPLIT
 from pomdp_plan_bench.scoring.tasks import Task, resolve_spec, task_for
@@ -562,6 +562,8 @@ def score_to_file(config: ScoreConfig, out: str | Path | None) -> ScoreResult:
         from pomdp_plan_bench.errors import DataSourceError
 
         raise DataSourceError(f"--out {out} is a directory; name a file, e.g. {Path(out) / 'result.json'}.")
+    if out is not None:
+        result_key()  # an unreadable key file fails before the run, not after it
     result = score(config)
     if out is not None:
         result.write(Path(out))

@@ -309,6 +309,18 @@ def test_with_a_key_the_leaderboard_refuses_any_unsigned_file_whatever_its_schem
     assert CliRunner().invoke(app, ["leaderboard", str(out)]).exit_code == 0
 
 
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0, reason="the agent's user is chosen as root")
+def test_an_unknown_agent_user_is_one_line(fake_id, no_cards):
+    _one_line_error(_score(fake_id, "--agent", "random", "--agent-user", "no-such-user-31"), "not a user")
+
+
+def test_an_unreadable_key_file_is_one_line(fake_id, no_cards, tmp_path, monkeypatch):
+    monkeypatch.setenv("POMDP_BENCH_RESULT_KEY_FILE", str(tmp_path / "missing-key"))
+    res = _score(fake_id, "--agent", "random", "--episodes", "1", "--out", str(tmp_path / "r.json"))
+    _one_line_error(res, "POMDP_BENCH_RESULT_KEY_FILE", "missing-key")
+    assert not (tmp_path / "r.json").exists()
+
+
 # -- a full disk ------------------------------------------------------------------------------------------
 def test_a_full_disk_is_one_line_and_leaves_no_file(fake_id, no_cards, tmp_path, monkeypatch):
     from pomdp_plan_bench import fileio
