@@ -23,7 +23,7 @@ class _OneLineErrors(TyperGroup):
         except OSError as error:  # disk full, no permission, a read-only folder: nothing was published
             where = f" ({error.filename})" if error.filename else ""
             typer.echo(
-                f"error: {error.strerror or error}{where}; nothing was written. Free space or choose a writable "
+                f"error: {error.strerror or error}{where}; no file was left half-written. Free space or choose a writable "
                 f"folder, then run the command again.",
                 err=True,
             )

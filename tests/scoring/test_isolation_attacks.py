@@ -332,5 +332,5 @@ def test_a_full_disk_is_one_line_and_leaves_no_file(fake_id, no_cards, tmp_path,
     folder = tmp_path / "out"
     folder.mkdir()
     _one_line_error(_score(fake_id, "--agent", "random", "--episodes", "1", "--out", str(folder / "r.json")),
-                    "No space left on device", "nothing was written")  # fmt: skip
+                    "No space left on device", "no file was left half-written")  # fmt: skip
     assert list(folder.iterdir()) == []

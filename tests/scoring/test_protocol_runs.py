@@ -50,6 +50,13 @@ def test_secret_smnist_draws_other_pairs(no_cards):
     assert public.protocol == "public-test" and public.episode_seeds == [0, 1]
 
 
+def _mini_dataset_id() -> str:
+    """The id of the maze's mini training card, as the card says (it follows the env's versions)."""
+    from pomdp_plan_bench.data.cards import parse_card
+
+    return parse_card(CARDS / "memorymaze2d-9x9-mini.toml").dataset_id
+
+
 def _checkpoint(tmp_path: Path, dataset: str, legacy: bool = False) -> Path:
     torch = pytest.importorskip("torch")
     path = tmp_path / f"{dataset}{'-legacy' if legacy else ''}.pt"
@@ -81,7 +88,7 @@ def test_the_checkpoint_names_its_training_data_and_it_is_checked(tmp_path, agen
     assert score(ScoreConfig(**base, checkpoint=other, allow_other_env=True)).failed == 0
     # A checkpoint of a training dataset: recorded by its dataset id.
     ok = score(ScoreConfig(**base, checkpoint=str(_checkpoint(tmp_path, "memorymaze2d-9x9-mini"))))
-    assert ok.dataset_id == "pomdp-plan-bench/memorymaze2d-9x9/expert-mini-v0"
+    assert ok.dataset_id == _mini_dataset_id()
     with pytest.raises(DatasetCardError, match="'no/such-v0' has no card"):
         score(ScoreConfig(**base, dataset_id="no/such-v0"))
 
@@ -97,7 +104,7 @@ def test_provenance_is_read_from_torchs_legacy_format_and_code_is_refused(tmp_pa
     assert res.exit_code == 2 and "memorymaze2d-9x9-mini-test" in res.output and "Traceback" not in res.output
     ok = score(ScoreConfig(env_id=MAZE, agent="any_ckpt:make", episodes=1, cards_dir=str(CARDS),
                            checkpoint=str(_checkpoint(tmp_path, "memorymaze2d-9x9-mini", legacy=True))))  # fmt: skip
-    assert ok.dataset_id == "pomdp-plan-bench/memorymaze2d-9x9/expert-mini-v0"
+    assert ok.dataset_id == _mini_dataset_id()
     pickles_code = tmp_path / "code.pt"
     torch.save({"experiment": {"data": {"dataset": Path("memorymaze2d-9x9-mini")}}}, pickles_code)
     with pytest.raises(AgentError, match="loads only with weights_only=False"):
