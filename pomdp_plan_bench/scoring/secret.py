@@ -67,7 +67,9 @@ def secret_episode_seeds(
 ) -> list[int]:
     """`episodes` reset seeds from the secret stream, each held out from train and validation."""
     if not secret:
-        raise InvalidScoreConfig("--secret-seed is empty; pass a long random string (e.g. `openssl rand -hex 16`).")
+        raise InvalidScoreConfig(
+            "the secret seed is empty; put a long random string in the --secret-seed-file (e.g. `openssl rand -hex 16 > secret.txt`)."
+        )
     entropy = int.from_bytes(hashlib.sha256(b"pomdp-plan-bench/secret/" + secret.encode()).digest(), "big")
     stream = np.random.SeedSequence(entropy)
     check = gymnasium.make(env_id, **env_kwargs) if _uses_held_out(task) else None
