@@ -33,7 +33,7 @@ context_length = 100
 horizon = 32
 goal = "dataset"
 stop_at_goal = true
-plan_starts = "new_goal"
+plan_starts = "context_goal"  # a fresh goal whose cell the context visited, as in plan mode
 
 [model]
 kind = "pomdiffuser"

@@ -43,10 +43,19 @@ class Row:
     verdict: str
 
 
-def per_episode(path: Path, metric: str) -> dict[int, float]:
-    """{episode seed: metric} over the score file's episodes that report `metric`."""
+def per_episode(path: Path, metric: str) -> dict[tuple[str, int], float]:
+    """{episode key: metric} over the score file's episodes that report `metric`.
+
+    A public episode is keyed by its seed; a hidden one (its seed is not in the file) by its index
+    under the secret's hash, so two files pair only where they played the same hidden episodes.
+    """
     data = json.loads(path.read_text())
-    return {int(e["seed"]): float(e["metrics"][metric]) for e in data["episodes"] if metric in e.get("metrics", {})}
+    secret = data.get("secret_sha256")
+    return {
+        (secret or "public", int(e["index"] if secret else e["seed"])): float(e["metrics"][metric])
+        for e in data["episodes"]
+        if metric in e.get("metrics", {})
+    }
 
 
 def mean_se(values: list[float]) -> tuple[float, float]:
