@@ -225,7 +225,13 @@ def score_cmd(
 
 @app.command("leaderboard")
 def leaderboard_cmd(
-    results: Annotated[list[str], typer.Argument(help="result JSON files written by `pomdp-bench score --out`")],
+    results: Annotated[
+        list[str] | None,
+        typer.Argument(help="result JSON files written by `pomdp-bench score --out` (none: the shipped board)"),
+    ] = None,
+    format: str = typer.Option(
+        None, "--format", help="text | md | csv | json (default: text for the shipped board, md for files)"
+    ),
     markdown: str = typer.Option(None, help="write the Markdown leaderboard here"),
     csv: str = typer.Option(None, help="write the CSV (long format) here"),
     figure: str = typer.Option(None, help="write the PNG figure here"),
@@ -234,10 +240,20 @@ def leaderboard_cmd(
     ] = None,
 ) -> None:
     """Aggregate score results into a Markdown table (Table 1 layout), a CSV and a figure; edited or
-    inconsistent result files are refused."""
-    from pomdp_plan_bench.scoring.leaderboard import write_leaderboard
+    inconsistent result files are refused. With no files, print the shipped board: the trained
+    baselines first, the reference agents after."""
+    from pomdp_plan_bench.scoring.board import BoardSection, render_sections, shipped_board
+    from pomdp_plan_bench.scoring.leaderboard import load_entries, write_leaderboard
 
-    typer.echo(write_leaderboard(results, markdown=markdown, csv_path=csv, figure=figure, keep=keep or []))
+    if not results:
+        typer.echo(render_sections(shipped_board(), format or "text"), nl=False)
+        return
+    md = write_leaderboard(results, markdown=markdown, csv_path=csv, figure=figure, keep=keep or [])
+    if format in (None, "md"):
+        typer.echo(md)
+    else:
+        section = BoardSection("results", "Leaderboard", load_entries(results, keep or []))
+        typer.echo(render_sections([section], format), nl=False)
 
 
 @app.command("play")

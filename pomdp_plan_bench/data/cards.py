@@ -136,11 +136,14 @@ class DatasetCard:
 
 
 def cards_dir() -> Path:
-    """The folder of dataset cards: $POMDP_BENCH_CARDS, else `datasets/` at the repository root."""
+    """The folder of dataset cards: $POMDP_BENCH_CARDS, else `datasets/` at the repository root (an
+    installed wheel's copy of it)."""
+    from pomdp_plan_bench.resources import shipped
+
     env = os.environ.get(CARDS_ENV_VAR)
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[2] / "datasets"
+    return shipped("datasets")
 
 
 def parse_card(path: Path) -> DatasetCard:

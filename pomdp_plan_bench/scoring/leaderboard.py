@@ -7,6 +7,7 @@ import csv
 import io
 import math
 import os
+import textwrap
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -158,9 +159,56 @@ def load_entries(paths: Sequence[str | Path], keep: Sequence[str | Path] | None 
     return list(found.values())
 
 
-def _methods(entries: list[Entry]) -> list[str]:
+def entries_from_csv(path: str | Path) -> list[Entry]:
+    """The entries a CSV written by `to_csv` holds (it records no failed episodes: 0 each)."""
+    from collections import defaultdict
+
+    from pomdp_plan_bench.scoring.tasks import task_for
+
+    metrics: dict[tuple[str, str], dict] = defaultdict(dict)
+    normalized: dict[tuple[str, str], float | None] = {}
+    with Path(path).open(newline="") as f:
+        for row in csv.DictReader(f):
+            key = (row["method"], row["env_id"])
+            metrics[key][row["metric"]] = {
+                "mean": float(row["mean"]),
+                "stderr": float(row["stderr"]),
+                "n": int(row["n"]),
+            }
+            normalized[key] = float(row["normalized_score"]) if row["normalized_score"] else None
+    entries = []
+    for (method, env_id), found in metrics.items():
+        task = task_for(env_id)
+        order = [m.name for m in task.metrics if m.name in found]  # the protocol's column order, as a result file has
+        found = {name: found[name] for name in order}
+        entries.append(
+            Entry(
+                method=method,
+                env_id=env_id,
+                metrics=found,
+                directions={m.name: m.higher_is_better for m in task.metrics},
+                primary=task.primary,
+                normalized=normalized[(method, env_id)],
+                episodes=found[task.primary]["n"],
+                failed=0,
+                source=str(path),
+                family=task.name,
+                title=task.title or task.name,
+                labels={m.name: m.label for m in task.metrics},
+            )
+        )
+    return entries
+
+
+def _methods(entries: list[Entry], trained_first: bool = False) -> list[str]:
+    """The row order: the reference agents (in `_ORDER`) then the rest by name, or with
+    `trained_first` the rest first and the reference agents after them."""
     names = {e.method for e in entries}
-    return [m for m in _ORDER if m in names] + sorted(names - set(_ORDER))
+    if not trained_first:
+        return [m for m in _ORDER if m in names] + sorted(names - set(_ORDER))
+    base = {m: m.split(" (")[0].split(" [")[0] for m in names}  # "walker (closed loop, k=1)" is the walker
+    references = sorted((m for m in names if base[m] in _ORDER), key=lambda m: (_ORDER.index(base[m]), m))
+    return sorted(names - set(references)) + references
 
 
 def _envs(entries: list[Entry]) -> list[str]:
@@ -193,11 +241,12 @@ def _label(entries: list[Entry], env_id: str, name: str) -> str:
     return next((e.labels[name] for e in entries if e.env_id == env_id and name in e.labels), name)
 
 
-def to_markdown(entries: list[Entry]) -> str:
+def to_markdown(entries: list[Entry], trained_first: bool = False) -> str:
     """Table 1's content per task family, one table per env (rows: methods; columns: metrics, with
-    the direction each is better in), then one table of normalized scores (methods x envs)."""
+    the direction each is better in), then one table of normalized scores (methods x envs). The
+    reference agents' rows come first, or last with `trained_first`."""
     index = {(e.method, e.env_id): e for e in entries}
-    envs, methods = _envs(entries), _methods(entries)
+    envs, methods = _envs(entries), _methods(entries, trained_first)
     families: dict[str, list[str]] = {}
     titles: dict[str, str] = {}
     for env_id in envs:
@@ -248,13 +297,13 @@ def to_markdown(entries: list[Entry]) -> str:
     return "\n".join(out)
 
 
-def to_csv(entries: list[Entry]) -> str:
+def to_csv(entries: list[Entry], trained_first: bool = False) -> str:
     """Long format: method, env_id, metric, mean, stderr, n, higher_is_better, normalized_score."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(["method", "env_id", "metric", "mean", "stderr", "n", "higher_is_better", "normalized_score"])
     for env_id in _envs(entries):
-        for method in _methods(entries):
+        for method in _methods(entries, trained_first):
             for e in entries:
                 if e.method != method or e.env_id != env_id:
                     continue
@@ -274,41 +323,91 @@ def to_csv(entries: list[Entry]) -> str:
     return buf.getvalue()
 
 
-def to_figure(entries: list[Entry], path: str | Path) -> Path:
-    """A PNG: one panel per env, a labelled bar per method of its primary metric (± standard error)."""
+def to_text(markdown: str) -> str:
+    """The Markdown of `to_markdown` as plain text for a terminal: headings underlined, each table's
+    columns padded to one width, code marks dropped."""
+    out: list[str] = []
+    table: list[list[str]] = []
+
+    def flush() -> None:
+        if table:
+            widths = [max(len(row[i]) for row in table if i < len(row)) for i in range(len(table[0]))]
+            for r, row in enumerate(table):
+                cells = [c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths))]
+                out.append("  ".join(cells).rstrip())
+                if r == 0:
+                    out.append("  ".join("-" * w for w in widths))
+            table.clear()
+
+    for line in markdown.splitlines():
+        if line.startswith("|"):
+            cells = [c.strip().replace("`", "") for c in line.strip().strip("|").split("|")]
+            if not all(set(c) <= set("-:") for c in cells):  # the Markdown separator row
+                table.append(cells)
+            continue
+        flush()
+        if line.startswith("#"):
+            title = line.lstrip("#").strip()
+            out.extend([title, "=" * len(title) if line.startswith("# ") else "-" * len(title)])
+        else:
+            out.append(line.replace("`", ""))
+    flush()
+    return "\n".join(out).strip() + "\n"
+
+
+def _unit_range(means: list[float], errs: list[float]) -> bool:
+    """Whether a panel's values (± their errors) all lie in [0, 1]: a rate, drawn on [0, 1]."""
+    return all(m - e >= -1e-9 and m + e <= 1 + 1e-9 for m, e in zip(means, errs))
+
+
+def to_figure(entries: list[Entry], path: str | Path, trained_first: bool = False) -> Path:
+    """A PNG: one panel per env, a labelled bar per method of its primary metric (± standard error).
+
+    Each panel is as tall as its own rows; a metric whose values all lie in [0, 1] (returns,
+    success rates, accuracies) is drawn on exactly [0, 1], the values printed right of the axis."""
     import matplotlib
 
     matplotlib.use("Agg")  # no display needed; must precede pyplot
     import matplotlib.pyplot as plt
+    from matplotlib.transforms import blended_transform_factory
 
-    envs, methods = _envs(entries), _methods(entries)
+    envs, methods = _envs(entries), _methods(entries, trained_first)
     index = {(e.method, e.env_id): e for e in entries}
-    # One panel a row, drawn at the docs' text width (7 in at 100 dpi), so its text shows at full size there.
-    rows = len(envs)
-    height = 0.9 + 0.3 * len(methods)
-    fig, axes = plt.subplots(rows, 1, figsize=(7.0, height * rows), squeeze=False)
+    present = {env_id: [m for m in methods if (m, env_id) in index] for env_id in envs}
+    # One panel a row, drawn at the docs' text width (9 in at 100 dpi), its height following its rows.
+    heights = [0.9 + 0.3 * len(present[env_id]) for env_id in envs]
+    names = {m: textwrap.fill(m, 44) for m in methods}  # a long name on two lines
+    width = 0.3 + 0.068 * max(len(line) for m in methods for line in names[m].splitlines())  # inches
+    fig, axes = plt.subplots(
+        len(envs), 1, figsize=(9.0, sum(heights)), squeeze=False, gridspec_kw={"height_ratios": heights}
+    )
     for ax, env_id in zip(axes.ravel(), envs):
-        present = [m for m in methods if (m, env_id) in index]
-        primary = index[(present[0], env_id)].primary
-        summaries = [index[(m, env_id)].metrics[primary] for m in present]
+        rows = present[env_id]
+        primary = index[(rows[0], env_id)].primary
+        summaries = [index[(m, env_id)].metrics[primary] for m in rows]
         means = [s["mean"] or 0.0 for s in summaries]
         errs = [s["stderr"] or 0.0 for s in summaries]
-        y = range(len(present))
-        ax.barh(y, means, xerr=errs, color=[f"C{methods.index(m)}" for m in present], capsize=3)
-        ax.set_yticks(y, present, fontsize=10)
+        y = range(len(rows))
+        ax.barh(y, means, xerr=errs, color=[f"C{methods.index(m) % 10}" for m in rows], capsize=3)
+        ax.set_yticks(y, [names[m] for m in rows], fontsize=8)
         ax.invert_yaxis()  # the table's order, top to bottom
-        span = max([abs(m) + e for m, e in zip(means, errs)] + [1e-12])
-        for i, (s, m, e) in enumerate(zip(summaries, means, errs)):  # the value, so a zero bar reads "0"
-            ax.text(max(m + e, 0) + 0.02 * span, i, mean_se(s["mean"], s["stderr"]), va="center", fontsize=9)
-        ax.set_xlim(min(0.0, min(means)) * 1.1, span * 1.45)
-        up = index[(present[0], env_id)].directions.get(primary, True)
+        if _unit_range(means, errs):
+            ax.set_xlim(0.0, 1.0)
+        else:
+            span = max([abs(m) + e for m, e in zip(means, errs)] + [1e-12])
+            ax.set_xlim(min(0.0, min(means)) * 1.1, span * 1.05)
+        at_right = blended_transform_factory(ax.transAxes, ax.transData)  # x in axes units, y in rows
+        for i, s in enumerate(summaries):  # the value beside the axis, so a zero bar reads "0"
+            ax.text(1.01, i, mean_se(s["mean"], s["stderr"]), va="center", fontsize=8, transform=at_right)
+        up = index[(rows[0], env_id)].directions.get(primary, True)
         ax.set_title(
             f"{env_id}: {_label(entries, env_id, primary)} ({'higher' if up else 'lower'} is better)",
-            fontsize=11,
+            fontsize=10,
             loc="left",
         )
-        ax.tick_params(axis="x", labelsize=9)
-    fig.tight_layout()
+        ax.tick_params(axis="x", labelsize=8)
+    fig.subplots_adjust(left=width / 9.0, right=0.84, top=1 - 0.35 / sum(heights), bottom=0.3 / sum(heights))
+    fig.subplots_adjust(hspace=0.9 / (sum(heights) / len(envs)))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     try:

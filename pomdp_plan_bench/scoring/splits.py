@@ -64,7 +64,9 @@ def default_cards_dir() -> Path:
 
         return cards_dir()
     except ImportError:  # the datasets module is optional for scoring
-        return Path(__file__).resolve().parents[2] / "datasets"
+        from pomdp_plan_bench.resources import shipped
+
+        return shipped("datasets")
 
 
 def check_test_split_unused(env_id: str, dataset_id: str | None = None, directory: str | Path | None = None) -> None:

@@ -1,0 +1,65 @@
+"""`pomdp-bench leaderboard` with no files: the shipped board, trained rows first, in four formats."""
+
+import csv
+import io
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from pomdp_plan_bench.cli import app
+from pomdp_plan_bench.errors import InvalidArgument, LeaderboardError
+from pomdp_plan_bench.scoring.board import render_sections, shipped_board
+from pomdp_plan_bench.scoring.leaderboard import _methods, _unit_range
+
+REFERENCES = {"random", "memoryless", "context-oracle", "oracle", "walker (closed loop, k=1)"}
+
+
+@pytest.fixture(scope="module")
+def board():
+    return shipped_board()
+
+
+def test_the_trained_section_comes_first_and_its_reference_rows_last(board):
+    trained, reference = board
+    assert (trained.name, reference.name) == ("trained", "reference")
+    methods = _methods(trained.entries, trained_first=True)
+    first_reference = next(i for i, m in enumerate(methods) if m in REFERENCES)
+    assert first_reference > 0 and set(methods[first_reference:]) <= REFERENCES
+    assert {e.method for e in reference.entries} <= REFERENCES
+
+
+@pytest.mark.parametrize("fmt", ["text", "md", "csv", "json"])
+def test_the_cli_prints_the_shipped_board_in_each_format(fmt):
+    res = CliRunner().invoke(app, ["leaderboard", "--format", fmt])
+    assert res.exit_code == 0, res.output
+    out = res.output
+    if fmt == "json":
+        sections = json.loads(out)
+        assert [s["section"] for s in sections] == ["trained", "reference"]
+        assert sections[0]["entries"][0]["method"] not in REFERENCES
+    elif fmt == "csv":
+        rows = list(csv.DictReader(io.StringIO(out)))
+        assert rows[0]["section"] == "trained" and rows[0]["method"] not in REFERENCES
+        assert rows[-1]["section"] == "reference"
+    else:
+        assert out.index("Trained baselines") < out.index("Reference agents")
+        assert ("| `" in out) == (fmt == "md")
+
+
+def test_the_default_format_is_text():
+    res = CliRunner().invoke(app, ["leaderboard"])
+    assert res.exit_code == 0 and res.output.startswith("Trained baselines") and "| `" not in res.output
+
+
+def test_a_bad_format_and_a_missing_board_are_one_line_errors(tmp_path, board):
+    with pytest.raises(InvalidArgument, match="text, md, csv, json"):
+        render_sections(board, "html")
+    with pytest.raises(LeaderboardError, match="pomdp-bench leaderboard FILE.json"):
+        shipped_board(results_dir=tmp_path)
+    res = CliRunner().invoke(app, ["leaderboard", "--format", "html"])
+    assert res.exit_code == 2 and "error: --format 'html'" in res.output
+
+
+def test_rates_are_drawn_on_the_unit_interval():
+    assert _unit_range([0.2, 1.0], [0.01, 0.0]) and not _unit_range([0.5, 1.4], [0.0, 0.0])
