@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from pomdp_plan_bench.flat_layout import LAYOUTS as _LAYOUTS
+
 
 @dataclass(frozen=True)
 class ReferenceAgent:
@@ -52,4 +54,42 @@ REFERENCE_AGENTS: dict[str, ReferenceAgent] = {
     )
 }
 
-__all__ = ["REFERENCE_AGENTS", "ReferenceAgent"]
+
+@dataclass(frozen=True)
+class LibraryAgent:
+    """A policy format of another library, named ``KIND`` or ``KIND:ARG`` on the command line
+    (`pomdp_plan_bench.agents.library_policies` loads it from ``--checkpoint``)."""
+
+    kind: str
+    argument: str  # what ARG is
+    default: str | None  # ARG when it is left out (None: it is required)
+    summary: str
+    choices: tuple[str, ...] = ()  # the values ARG may take (empty: any identifier)
+
+    def target(self, arg: str) -> str:
+        """The "module:factory" string of ``KIND:arg`` (``arg`` "" for ``KIND`` alone)."""
+        from pomdp_plan_bench.errors import AgentError
+
+        arg = arg or (self.default or "")
+        if not arg.isidentifier() or (self.choices and arg not in self.choices):
+            example = f"{self.kind}:{self.default or 'PPO'}"
+            raise AgentError(f"agent {self.kind}:{arg!r} needs {self.argument}, e.g. --agent {example}.")
+        return f"pomdp_plan_bench.agents.library_policies:{self.kind}_{arg}"
+
+
+LIBRARY_AGENTS: dict[str, LibraryAgent] = {
+    a.kind: a
+    for a in (
+        LibraryAgent(
+            "sb3", "the algorithm class (PPO, RecurrentPPO, DQN, ...)", None, "a Stable-Baselines3 model .zip"
+        ),
+        LibraryAgent(
+            "torchscript", "a flat layout (flat_float or flat)", "flat_float", "a torch.jit.save policy", _LAYOUTS
+        ),
+        LibraryAgent(
+            "d3rlpy", "a flat layout (flat_float or flat)", "flat_float", "d3rlpy's save_policy TorchScript", _LAYOUTS
+        ),
+    )
+}
+
+__all__ = ["LIBRARY_AGENTS", "REFERENCE_AGENTS", "LibraryAgent", "ReferenceAgent"]

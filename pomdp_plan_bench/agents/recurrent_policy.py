@@ -6,10 +6,10 @@ one observation at a time (the actions the policy answers are dropped: the exper
 from then on it returns one-action plans. It declares ``replan_every = 1``, so the harness plays it
 closed loop without a ``--replan-every`` flag. `SB3Policy` wraps a Stable-Baselines3 model
 (``RecurrentPPO`` or any other) and `CleanRLPolicy` a CleanRL-style LSTM module in that interface.
-`sb3_recurrent_ppo` and `sb3_ppo` are ready factories for a saved SB3 model:
+`sb3_recurrent_ppo` and `sb3_ppo` are ready factories for a saved SB3 model; ``--agent sb3:ALGO``
+(`pomdp_plan_bench.agents.library_policies`) loads any algorithm's:
 
-    pomdp-bench score MemoryMaze2D-9x9-v0 --checkpoint rppo.zip \
-        --agent pomdp_plan_bench.agents.recurrent_policy:sb3_recurrent_ppo
+    pomdp-bench score MemoryMaze2D-9x9-v2 --checkpoint rppo.zip --agent sb3:RecurrentPPO
 """
 
 from __future__ import annotations
@@ -118,13 +118,18 @@ class CleanRLPolicy:
 
 
 def preprocess_for(space: gym.Space, task: TaskSpec) -> Callable[[Any], Any] | None:
-    """The map from the scored env's observations to a policy's `space`: None where they agree, else
-    the maze `obs_format` whose space is `space`; AgentError where neither fits."""
+    """The map from the scored env's observations to a policy's `space`: None where they agree; the
+    flat layout (`pomdp_plan_bench.flat_layout`: sorted keys, [0, 1] if the Box's bounds are) for a
+    flat Box of the scored env's size; the maze `obs_format` whose space is `space`; else AgentError."""
     from pomdp_plan_bench.envs.maze.env import OBS_FORMATS, format_observation, observation_space
+    from pomdp_plan_bench.flat_layout import flat_size, flat_vector
 
     if space == task.observation_space:
         return None
     scored = task.observation_space
+    if isinstance(space, gym.spaces.Box) and space.shape == (flat_size(scored),):  # a flattened-env policy
+        layout = "flat_float" if np.all(space.high <= 1.0) else "flat"
+        return partial(flat_vector, space=scored, layout=layout)
     if isinstance(scored, gym.spaces.Dict) and "view" in scored.spaces:
         view_size = cast("tuple[int, ...]", scored["view"].shape)[0]
         if scored == observation_space(view_size, "image"):

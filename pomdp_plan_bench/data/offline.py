@@ -1,13 +1,17 @@
 """A dataset as the flat per-step arrays offline-RL libraries take (d3rlpy's MDPDataset, CORL, D4RL).
 
-    arrays = offline_arrays(load("memorymaze2d-9x9-mini"))
+    arrays = offline_arrays(load("memorymaze2d-9x9-v1-mini"))
     d3rlpy.dataset.MDPDataset(arrays.observations, arrays.actions, arrays.rewards,
                               arrays.terminals, arrays.timeouts)
 
-Step t of every episode, in episode order: the observation the action was taken at (flattened as
-`pomdp_plan_bench.data.flat` does: a Dict's keys in sorted order), the action, its reward, and
-whether the episode terminated or was truncated (a timeout) after it. The hidden state in the
-infos is left out: these are the agent's observations only.
+Step t of every episode, in episode order: the observation the action was taken at, the action, its
+reward, and whether the episode terminated or was truncated (a timeout) after it. The hidden state
+in the infos is left out: these are the agent's observations only.
+
+The observations are in the suite's one flat layout (`pomdp_plan_bench.flat_layout`): a Dict's keys
+in sorted order (goal, view), uint8 values scaled to [0, 1] (``layout="flat_float"``, the default;
+``"flat"`` keeps 0..255). A policy trained on them is scored with ``--agent d3rlpy`` or
+``--agent torchscript``, which hand it the scored env's observations in the same layout.
 """
 
 from __future__ import annotations
@@ -17,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from pomdp_plan_bench.data.flat import flatten_observations, obs_keys
 from pomdp_plan_bench.errors import InvalidDataArgument
+from pomdp_plan_bench.flat_layout import LAYOUTS, flat_keys, flat_vectors
 
 
 @dataclass(frozen=True)
@@ -46,11 +50,16 @@ class OfflineArrays:
         }
 
 
-def offline_arrays(dataset: Any, episodes: int | None = None, exclude: tuple[str, ...] = ()) -> OfflineArrays:
+def offline_arrays(
+    dataset: Any, episodes: int | None = None, exclude: tuple[str, ...] = (), layout: str = "flat_float"
+) -> OfflineArrays:
     """The flat arrays of a `minari.MinariDataset` (its first `episodes` episodes; all by default).
 
-    `exclude` drops Dict observation keys (e.g. ``("goal",)`` for a goal-free policy).
+    `exclude` drops Dict observation keys (e.g. ``("goal",)`` for a goal-free policy); `layout` is
+    ``"flat_float"`` (uint8 keys scaled to [0, 1], the scored agents' default) or ``"flat"`` (raw).
     """
+    if layout not in LAYOUTS:
+        raise InvalidDataArgument(f"offline_arrays: layout={layout!r} is not one of {LAYOUTS}.")
     total = dataset.total_episodes
     if episodes is not None and (
         isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or not 1 <= episodes <= total
@@ -60,11 +69,11 @@ def offline_arrays(dataset: Any, episodes: int | None = None, exclude: tuple[str
             f"{dataset.spec.dataset_id} holds {total} episodes (None takes them all)."
         )
     space = dataset.observation_space
-    keys = obs_keys(space, exclude)
+    keys = flat_keys(space, exclude)
     indices = list(range(total if episodes is None else int(episodes)))
     parts: dict[str, list[np.ndarray]] = {k: [] for k in ("obs", "next", "act", "rew", "term", "trunc")}
     for episode in dataset.iterate_episodes(indices):
-        flat = flatten_observations(episode.observations, space, keys, np.dtype(np.float32))  # (T+1, D)
+        flat = flat_vectors(episode.observations, space, layout, exclude)  # (T+1, D)
         parts["obs"].append(flat[:-1])
         parts["next"].append(flat[1:])
         parts["act"].append(np.asarray(episode.actions))

@@ -1,4 +1,4 @@
-"""Resolve an agent string (a reference name or "module:factory") into a ready agent."""
+"""Resolve an agent string (a reference name, a library format such as sb3:PPO, or "module:factory") into a ready agent."""
 
 from __future__ import annotations
 
@@ -29,8 +29,11 @@ def resolve_agent(agent: str, task: Task | None = None) -> tuple[str, bool]:
     Reference agents whose planner depends on the family (context-oracle, memoryless, walker) are
     looked up in the task spec; a "module:factory" string is the user's own (never privileged).
     """
-    from pomdp_plan_bench.agents import REFERENCE_AGENTS
+    from pomdp_plan_bench.agents import LIBRARY_AGENTS, REFERENCE_AGENTS
 
+    kind, _, arg = agent.partition(":")
+    if kind in LIBRARY_AGENTS:  # another library's saved policy: sb3:PPO, torchscript, d3rlpy
+        return LIBRARY_AGENTS[kind].target(arg), False
     if agent in REFERENCE_AGENTS:
         ref = REFERENCE_AGENTS[agent]
         if ref.factory is not None:
@@ -46,8 +49,9 @@ def resolve_agent(agent: str, task: Task | None = None) -> tuple[str, bool]:
     if ":" in agent:
         return agent, False  # user agents never get the privileged channel
     raise AgentError(
-        f"agent {agent!r} is neither a reference agent ({', '.join(REFERENCE_AGENTS)}) nor a "
-        f"'module:factory' string; pass e.g. --agent my_pkg.planner:make."
+        f"agent {agent!r} is neither a reference agent ({', '.join(REFERENCE_AGENTS)}), another library's "
+        f"policy ({', '.join(LIBRARY_AGENTS)}: e.g. sb3:PPO, torchscript, d3rlpy) nor a 'module:factory' "
+        f"string; pass e.g. --agent my_pkg.planner:make."
     )
 
 

@@ -35,6 +35,9 @@ def checkpoint_provenance(path: str | Path) -> Provenance:
     path = Path(path)
     if path.is_dir() or not zipfile.is_zipfile(path):
         return Provenance((), False)
+    with zipfile.ZipFile(path) as archive:  # a TorchScript policy (torch.jit.save, d3rlpy) names no dataset
+        if any(name.endswith("/constants.pkl") for name in archive.namelist()):
+            return Provenance((), False)
     try:
         import torch
     except ImportError:

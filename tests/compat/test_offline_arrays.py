@@ -40,10 +40,10 @@ def test_arrays_line_up_with_the_episodes(dataset) -> None:
     assert arrays.episode_starts.tolist() == [0, 50, 100, 150]
     episode = next(dataset.iterate_episodes([1]))
     flat = flatten_observation(episode.observations)
-    np.testing.assert_array_equal(
-        arrays.observations[50:100], np.concatenate([flat["goal"], flat["view"]], axis=1)[:-1]
-    )
-    np.testing.assert_array_equal(arrays.next_observations[50:100, 27:], flat["view"][1:])
+    raw = np.concatenate([flat["goal"], flat["view"]], axis=1)  # sorted keys: goal, then view
+    np.testing.assert_array_equal(arrays.observations[50:100], (raw.astype(np.float32) * np.float32(1 / 255))[:-1])
+    np.testing.assert_array_equal(offline_arrays(dataset, layout="flat").observations[50:100], raw[:-1])
+    np.testing.assert_array_equal(arrays.next_observations[50:99], arrays.observations[51:100])
     np.testing.assert_array_equal(arrays.actions[50:100], episode.actions)
     np.testing.assert_array_equal(arrays.rewards[50:100], episode.rewards)
 
@@ -65,3 +65,26 @@ def test_exclude_and_episodes(dataset) -> None:
 def test_bad_episode_count_names_the_range(dataset, bad) -> None:
     with pytest.raises(InvalidDataArgument, match=r"episodes=.*\[1, 3\]"):
         offline_arrays(dataset, episodes=bad)
+
+
+def test_the_layout_is_the_envs_flat_float_with_sorted_keys(dataset) -> None:
+    """offline_arrays and obs_format="flat_float" share one scale; the key order is sorted (goal, view)."""
+    import gymnasium as gym
+
+    from pomdp_plan_bench.flat_layout import flat_vector
+
+    arrays = offline_arrays(dataset, episodes=1)
+    episode = next(dataset.iterate_episodes([0]))
+    card = D.find_card("maze-tiny")
+    env = gym.make(card.env_id, mode="explore", obs_format="flat_float", **card.env_kwargs)
+    obs, _ = env.reset(seed=D.episode_seeds(dataset, [0])[0])
+    assert list(obs) == ["view", "goal"]  # the env's dict order, which the layout does not follow
+    np.testing.assert_array_equal(arrays.observations[0], np.concatenate([obs["goal"], obs["view"]]))
+    np.testing.assert_array_equal(flat_vector(obs, env.observation_space, "flat"), arrays.observations[0])
+    image = {k: v[0] for k, v in episode.observations.items()}
+    np.testing.assert_array_equal(flat_vector(image, dataset.observation_space), arrays.observations[0])
+
+
+def test_a_bad_layout_names_the_layouts(dataset) -> None:
+    with pytest.raises(InvalidDataArgument, match="flat_float"):
+        offline_arrays(dataset, layout="unit")

@@ -426,9 +426,24 @@ def config_from_mapping(raw: dict, source: str = "<dict>") -> ExperimentConfig:
 
 
 def load_config(path: str | Path) -> ExperimentConfig:
-    """Read and validate a TOML experiment config."""
+    """Read and validate a TOML experiment config: a path, or the name of a shipped config
+    (``memorymaze2d-9x9-ssm-cpu.toml`` or ``baselines/configs/memorymaze2d-9x9-ssm-cpu.toml`` where
+    no such file is here: the copy in the installed wheel)."""
+    path = shipped_config(path)
     raw = read_toml(path, InvalidTrainConfig, "config file", missing="see baselines/configs/ for the shipped configs")
     return config_from_mapping(raw, str(path))
+
+
+def shipped_config(path: str | Path) -> Path:
+    """`path` if it exists, else the shipped config of that file name (with or without .toml), if any."""
+    from pomdp_plan_bench.resources import shipped
+
+    path = Path(path)
+    if path.exists():
+        return path
+    name = path.name if path.suffix == ".toml" else f"{path.name}.toml"
+    candidate = shipped("configs") / name
+    return candidate if candidate.is_file() else path
 
 
 def parse_config(text: str, source: str = "<string>") -> ExperimentConfig:
