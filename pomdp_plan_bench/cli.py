@@ -94,9 +94,20 @@ def datasets_list() -> None:
     from pomdp_plan_bench.data.checks import dataset_status
 
     rows = [(c, dataset_status(c)) for c in list_cards()]
-    for c, built in rows:
-        canon = "checksum" if c.sha256 else "no-checksum"
-        typer.echo(f"{c.name:<34} {c.dataset_id:<52} {c.split:<10} {c.num_episodes}x{c.episode_length} {canon} {built}")
+    table = [("card", "dataset id", "split", "episodes x steps", "canonical", "built here")] + [
+        (
+            c.name,
+            c.dataset_id,
+            c.split,
+            f"{c.num_episodes}x{c.episode_length}",
+            "checksum" if c.sha256 else "no-checksum",
+            built,
+        )
+        for c, built in rows
+    ]
+    widths = [max(len(row[i]) for row in table) for i in range(5)]
+    for row in table:
+        typer.echo(" ".join(f"{cell:<{w}}" for cell, w in zip(row[:5], widths)) + f" {row[5]}")
 
 
 @datasets_app.command("show")

@@ -21,7 +21,7 @@ from types import ModuleType
 from pomdp_plan_bench import ray_reaper
 from pomdp_plan_bench.errors import ExecutorError, PomdpBenchError
 
-RAY_INSTALL = 'pip install "pomdp-plan-bench[ray]" (in a checkout: pip install -e ".[ray]")'
+RAY_INSTALL = 'pip install ray (in the clone: pip install ".[ray]")'
 
 
 def import_ray() -> ModuleType:

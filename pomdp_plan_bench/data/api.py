@@ -29,8 +29,19 @@ def _damaged(dataset_id: str, problem: str, card: DatasetCard | None) -> DataSou
     )
 
 
+def _build_hint(card: DatasetCard | None) -> str:
+    """How to build a dataset that is not here (they are built from their cards, not downloaded)."""
+    if card is None:
+        return "see `pomdp-bench datasets list` for the cards, then build one with `pomdp-bench collect NAME`"
+    return (
+        f"build it with `pomdp-bench collect {card.name}` (these datasets are built from their cards, not "
+        "downloaded: minari.load_dataset's download=True cannot fetch them)"
+    )
+
+
 def load(name_or_id: str, build_mini: bool = True, verify: bool = False) -> Any:
-    """The `minari.MinariDataset` of a card name or dataset id.
+    """The `minari.MinariDataset` of a card name or dataset id; use it rather than `minari.load_dataset`,
+    whose not-found message suggests a download these locally built datasets do not have.
 
     A dataset that is not built yet is collected first if its card is a `-mini` card and
     `build_mini` is True (seconds); a full dataset must be collected explicitly (`pomdp-bench collect`).
@@ -51,12 +62,9 @@ def load(name_or_id: str, build_mini: bool = True, verify: bool = False) -> Any:
             except DatasetExistsError:
                 pass  # the build we waited for published it
         else:
-            how = (
-                f"run `pomdp-bench collect {card.name}`"
-                if card is not None
-                else "see `pomdp-bench datasets list` for the cards"
+            raise DataSourceError(
+                f"dataset {dataset_id} is not built under {dataset_dir(dataset_id).parent}; {_build_hint(card)}."
             )
-            raise DataSourceError(f"dataset {dataset_id} is not built under {dataset_dir(dataset_id).parent}; {how}.")
     if verify:
         if card is None:
             raise DataSourceError(f"verify=True needs the card of {dataset_id}; see `pomdp-bench datasets list`.")
@@ -67,7 +75,9 @@ def load(name_or_id: str, build_mini: bool = True, verify: bool = False) -> Any:
     if problem:
         raise _damaged(dataset_id, problem, card)
     try:
-        return minari.load_dataset(dataset_id)
+        return minari.load_dataset(dataset_id)  # never download=True: these datasets are built here, not hosted
+    except FileNotFoundError as e:  # removed since the check above; Minari's own message says download=True
+        raise DataSourceError(f"dataset {dataset_id} is not built here ({e}); {_build_hint(card)}.") from None
     except Exception as e:  # noqa: BLE001 — Minari's reader fails in many ways on damaged files
         raise _damaged(dataset_id, f"Minari cannot read it ({type(e).__name__}: {e})", card) from None
 

@@ -50,16 +50,28 @@ def test_documented_code_runs(lang: str, body: str, tmp_path: Path, monkeypatch)
 
 
 def test_readme_set_up_installs_what_its_test_command_needs() -> None:
-    """The README's set-up installs the `test` extra, and that extra holds pytest and the compat libraries."""
+    """The README's set-up: a clone line, a user install without the test tools, and apart the
+    contributor install of the `test` extra, which holds pytest and the compat libraries."""
     import tomllib
 
     readme = (ROOT / "README.md").read_text()
-    setup = readme.split("## Set-up", 1)[1]
-    commands = [body for _, lang, body in BLOCK.findall(setup) if lang == "bash"]
-    assert 'pip install -e ".[test]"' in commands[0]
-    assert commands[1].strip() == "python -m pytest -q"
+    setup = readme.split("## Set-up", 1)[1].split("\n## ", 1)[0]
+    commands = [body.strip() for _, lang, body in BLOCK.findall(setup) if lang == "bash"]
+    assert commands[0].startswith("git clone https://github.com/")
+    assert commands[1] == "pip install torch==2.13.0 && pip install ."  # the user install: no extras
+    assert "pomdp-bench quickstart --tiny" in commands[2]
+    assert commands[3] == 'pip install torch==2.13.0 && pip install -e ".[test]"'
+    assert commands[4] == "python -m pytest -q"
     extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]["test"]
     names = {re.split(r"[<>=\[ ]", e, maxsplit=1)[0] for e in extras}
     assert {"pytest", "stable-baselines3", "sb3-contrib", "mkdocs-material"} <= names
     ci = (ROOT / ".ci" / "run").read_text()
     assert 'pip install --quiet -e ".[test]"' in ci and "python -m pytest -q" in ci
+    assert ".ci/wheel-test" in ci  # the release test runs in CI, after the tests
+
+
+def test_no_page_promises_an_install_from_the_package_index() -> None:
+    """The package is not on PyPI: every install line installs from the clone (`.`, `-e .`) or a wheel."""
+    index_install = re.compile(r"pip install [\"']?pomdp-plan-bench")
+    pages = [p for p in DOCS if index_install.search(p.read_text())]
+    assert pages == []
