@@ -3,7 +3,7 @@
 The page is `pomdp-bench leaderboard`'s board (`pomdp_plan_bench.scoring.board`): the trained rows
 first (baselines/checkpoints/results/*.json, the figure drawn from them), then the reference rows
 (docs/leaderboard.csv, the long-format export of the reference runs' result files, which are not
-committed). The hand-written text of each section, above its `<!-- generated -->` line, is kept.
+committed). The hand-written text of each section, above its GENERATED line, is kept.
 Seconds, no scoring: ``python docs/scripts/leaderboard_page.py``.
 """
 
@@ -17,7 +17,7 @@ from pomdp_plan_bench.scoring.leaderboard import to_figure, to_markdown
 ROOT = Path(__file__).resolve().parents[2]
 PAGE, FIGURE = ROOT / "docs" / "leaderboard.md", ROOT / "docs" / "leaderboard.png"
 MARKS = {"trained": "## Trained baselines", "reference": "## Reference agents"}
-GENERATED = "<!-- generated: the tables below come from docs/scripts/leaderboard_page.py -->"
+GENERATED = "<!-- leaderboard_page.py writes the tables below -->"
 
 
 def hand_written(page: str, mark: str) -> str:
@@ -26,20 +26,25 @@ def hand_written(page: str, mark: str) -> str:
     return mark + section.split(GENERATED, 1)[0].rstrip() + "\n\n"
 
 
-def main() -> None:
-    """Rewrite the page's generated tables and the figure, keeping its hand-written text."""
-    page = PAGE.read_text()
+def render(page: str, figure: Path | None = FIGURE) -> str:
+    """The page with its generated tables rewritten (and the figure drawn, unless `figure` is None)."""
     intro = page.split("\n## ", 1)[0].rstrip() + "\n\n"  # the title and the provenance lines
     trained, reference = shipped_board()
-    to_figure(trained.entries, FIGURE, trained_first=True)
+    if figure is not None:
+        to_figure(trained.entries, figure, trained_first=True)
     out = [intro]
     for section in (trained, reference):
-        out.append(hand_written(page, MARKS[section.name]))
+        out.append(hand_written(page, MARKS[section.name]) + GENERATED + "\n\n")
         if section.name == "trained":
             out.append(f"![leaderboard]({FIGURE.name})\n\n")
-        out.append(GENERATED + "\n\n" + to_markdown(section.entries, trained_first=True).replace("### ", "#### "))
+        out.append(to_markdown(section.entries, trained_first=True).replace("### ", "#### "))
         out.append("\n")
-    PAGE.write_text("".join(out).rstrip() + "\n")
+    return "".join(out).rstrip() + "\n"
+
+
+def main() -> None:
+    """Rewrite the page's generated tables and the figure, keeping its hand-written text."""
+    PAGE.write_text(render(PAGE.read_text()))
     print(f"wrote {PAGE.relative_to(ROOT)} and {FIGURE.relative_to(ROOT)}")
 
 

@@ -63,3 +63,18 @@ def test_a_bad_format_and_a_missing_board_are_one_line_errors(tmp_path, board):
 
 def test_rates_are_drawn_on_the_unit_interval():
     assert _unit_range([0.2, 1.0], [0.01, 0.0]) and not _unit_range([0.5, 1.4], [0.0, 0.0])
+
+
+def test_the_docs_page_is_the_shipped_board_and_leads_with_the_trained_rows():
+    import importlib.util
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / "docs" / "scripts" / "leaderboard_page.py"
+    spec = importlib.util.spec_from_file_location("leaderboard_page", script)
+    page_module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(page_module)
+    page = page_module.PAGE.read_text()
+    assert page_module.render(page, figure=None) == page, "run python docs/scripts/leaderboard_page.py"
+    assert page.index("## Trained baselines") < page.index("![leaderboard]") < page.index("## Reference agents")
+    first_row = next(line for line in page.splitlines() if line.startswith("| `"))
+    assert first_row.split("`")[1] not in REFERENCES
