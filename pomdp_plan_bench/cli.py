@@ -149,7 +149,11 @@ def datasets_verify(dataset: str = typer.Argument(..., help="card name or datase
 @app.command("score")
 def score_cmd(
     env_id: str = typer.Argument(..., help="registered env id, e.g. MemoryMaze2D-9x9-v0 (a plug-in's: module:EnvId)"),
-    agent: str = typer.Option(..., help="random | oracle | context-oracle | memoryless | walker, or module:factory"),
+    agent: str = typer.Option(
+        ...,
+        help="random | oracle | context-oracle | memoryless | walker; another library's saved policy with "
+        "--checkpoint: sb3:ALGO (e.g. sb3:PPO), torchscript[:flat], d3rlpy[:flat]; or module:factory",
+    ),
     checkpoint: str = typer.Option(None, help="checkpoint path handed to the agent factory"),
     episodes: int = typer.Option(100, help="test episodes; episode i is reset(seed=i)"),
     seed: int = typer.Option(0, help="run seed (the agent's per-episode seeds derive from it)"),
