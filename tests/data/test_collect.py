@@ -216,7 +216,9 @@ def test_ray_executor_same_bytes(minari_root, cards, tmp_path):
 
 def test_collect_on_ray_without_ray_is_an_executor_error(minari_root, cards, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
-    with pytest.raises(ExecutorError, match=r'needs Ray, .* install it with pip install "pomdp-plan-bench\[ray\]"'):
+    with pytest.raises(
+        ExecutorError, match=r'needs Ray, .* install it with pip install ray \(in the clone: pip install "\.\[ray\]"\)'
+    ):
         collect(find_card("fake-test"), executor="ray", progress=False)
     assert not minari_root.exists() or not any(minari_root.rglob("*.hdf5"))  # it failed before any work
 
