@@ -78,3 +78,12 @@ def test_the_docs_page_is_the_shipped_board_and_leads_with_the_trained_rows():
     assert page.index("## Trained baselines") < page.index("![leaderboard]") < page.index("## Reference agents")
     first_row = next(line for line in page.splitlines() if line.startswith("| `"))
     assert first_row.split("`")[1] not in REFERENCES
+
+
+def test_given_files_print_in_the_format_asked(board):
+    files = sorted({e.source for e in board[0].entries if e.method in ("random", "oracle")})[:2]
+    res = CliRunner().invoke(app, ["leaderboard", *files, "--format", "json"])
+    assert res.exit_code == 0, res.output
+    (section,) = json.loads(res.output)
+    assert {e["method"] for e in section["entries"]} <= {"random", "oracle"}
+    assert CliRunner().invoke(app, ["leaderboard", *files]).output.lstrip().startswith("###")  # md, as before
