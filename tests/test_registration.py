@@ -45,3 +45,18 @@ def test_context_equality_is_elementwise():
     assert a == Context({"view": np.zeros((2, 3))}, np.array([0, 1]))
     assert a != Context({"view": np.ones((2, 3))}, np.array([0, 1]))
     assert a != Context({"view": np.zeros((2, 3))}, np.array([0, 2]))
+
+
+USAGE_ID = "MemoryMaze2D-15x15-v0"  # the design's usage line's id
+
+
+def test_the_usage_line_works_in_a_fresh_interpreter():
+    """`import gymnasium, pomdp_plan_bench; gymnasium.make(ID)`, as the README and getting started show it
+    (Gymnasium 1.x reads no plugin entry points: the import registers the ids)."""
+    code = (
+        "import gymnasium, pomdp_plan_bench\n"
+        "gymnasium.register_envs(pomdp_plan_bench)\n"
+        f"env = gymnasium.make({USAGE_ID!r})\n"
+        f"assert env.spec.id == {USAGE_ID!r}, env.spec.id\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
