@@ -21,8 +21,8 @@ def test_register_envs_is_idempotent_and_accepts_module():
 def test_module_prefixed_id_resolves_without_prior_import():
     code = (
         "import gymnasium, sys\n"
-        "env = gymnasium.make('pomdp_plan_bench:MemoryMaze2D-9x9-v0')\n"
-        "assert env.spec.id == 'MemoryMaze2D-9x9-v0', env.spec.id\n"
+        "env = gymnasium.make('pomdp_plan_bench:MemoryMaze2D-9x9-v2')\n"
+        "assert env.spec.id == 'MemoryMaze2D-9x9-v2', env.spec.id\n"
         "assert 'pomdp_plan_bench' in sys.modules\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
@@ -47,7 +47,7 @@ def test_context_equality_is_elementwise():
     assert a != Context({"view": np.zeros((2, 3))}, np.array([0, 2]))
 
 
-USAGE_ID = "MemoryMaze2D-15x15-v0"  # the design's usage line's id
+USAGE_ID = "MemoryMaze2D-15x15-v1"  # the design's usage line's id
 
 
 def test_the_usage_line_works_in_a_fresh_interpreter():

@@ -1,6 +1,6 @@
 """A dataset as the flat per-step arrays offline-RL libraries take (d3rlpy's MDPDataset, CORL, D4RL).
 
-    arrays = offline_arrays(load("memorymaze2d-9x9-v1-mini"))
+    arrays = offline_arrays(load("memorymaze2d-9x9-mini"))
     d3rlpy.dataset.MDPDataset(arrays.observations, arrays.actions, arrays.rewards,
                               arrays.terminals, arrays.timeouts)
 

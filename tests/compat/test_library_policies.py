@@ -24,7 +24,7 @@ from pomdp_plan_bench.errors import AgentError
 from pomdp_plan_bench.scoring.harness import ScoreConfig, make_task_spec, score
 from pomdp_plan_bench.scoring.loading import load_agent, resolve_agent
 
-ENV_ID = "MemoryMaze2D-9x9-v1"  # the maze id the policies are trained and scored on
+ENV_ID = "MemoryMaze2D-9x9-v2"  # the maze id the policies are trained and scored on
 ROOT = Path(__file__).resolve().parents[2]
 torch = pytest.importorskip("torch")
 
@@ -134,11 +134,11 @@ def _d3rlpy_python() -> str | None:
     "/tmp/d3/bin/pip install torch==2.13.0 d3rlpy) and set POMDP_BENCH_D3RLPY_PYTHON=/tmp/d3/bin/python",
 )
 def test_a_d3rlpy_policy_trained_on_offline_arrays_scores_as_saved(tmp_path, monkeypatch):
-    card = (ROOT / "datasets" / "memorymaze2d-9x9-v1-mini.toml").read_text().split("[canonical]")[0]
+    card = (ROOT / "datasets" / "memorymaze2d-9x9-mini.toml").read_text().split("[canonical]")[0]
     card = card.replace("num_episodes = 64", "num_episodes = 2").replace("episode_length = 1000", "episode_length = 64")
     (tmp_path / "cards").mkdir()
     (tmp_path / "cards" / "maze-d3.toml").write_text(
-        card.replace("expert-mini-v1", "expert-d3-v1").replace("shard_size = 16", "shard_size = 2")
+        card.replace("expert-mini-v2", "expert-d3-v2").replace("shard_size = 16", "shard_size = 2")
     )
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
     monkeypatch.setenv("POMDP_BENCH_CARDS", str(tmp_path / "cards"))

@@ -20,7 +20,7 @@ def dataset(tmp_path_factory):
     """A 3-episode x 50-step maze dataset, built from a copy of the mini card in a temporary Minari root."""
     tmp = tmp_path_factory.mktemp("offline")
     card = (ROOT / "datasets" / "memorymaze2d-9x9-mini.toml").read_text()
-    card = card.split("[canonical]")[0].replace("expert-mini-v0", "expert-tiny-v0")
+    card = card.split("[canonical]")[0].replace("expert-mini-v2", "expert-tiny-v2")
     card = card.replace("num_episodes = 64", "num_episodes = 3").replace("episode_length = 1000", "episode_length = 50")
     (tmp / "cards").mkdir()
     (tmp / "cards" / "maze-tiny.toml").write_text(card.replace("shard_size = 16", "shard_size = 3"))

@@ -7,7 +7,7 @@ import pomdp_plan_bench.data as D
 from pomdp_plan_bench.cli import app
 from pomdp_plan_bench.errors import DataSourceError
 
-CARD = "memorymaze2d-9x9-v1"  # a full (not -mini) card of the shipped cards
+CARD = "memorymaze2d-9x9"  # a full (not -mini) card of the shipped cards
 
 
 def test_datasets_list_starts_with_a_header_row(tmp_path, monkeypatch):
