@@ -12,7 +12,18 @@ from pomdp_plan_bench.errors import InvalidArgument, LeaderboardError
 from pomdp_plan_bench.scoring.board import render_sections, shipped_board
 from pomdp_plan_bench.scoring.leaderboard import _methods, _unit_range
 
-REFERENCES = {"random", "memoryless", "context-oracle", "oracle", "walker (closed loop, k=1)"}
+REFERENCE_NAMES = ("random", "memoryless", "walker", "context-oracle", "oracle")
+
+
+def is_reference(method: str) -> bool:
+    """A reference agent's row: its name, or its name with a suffix ("walker (closed loop, k=1)")."""
+    return method.split(" (")[0] in REFERENCE_NAMES
+
+
+def trained_first(methods: list[str]) -> bool:
+    """Whether no trained row follows a reference row."""
+    flags = [is_reference(m) for m in methods]
+    return flags == sorted(flags)
 
 
 @pytest.fixture(scope="module")
@@ -24,9 +35,8 @@ def test_the_trained_section_comes_first_and_its_reference_rows_last(board):
     trained, reference = board
     assert (trained.name, reference.name) == ("trained", "reference")
     methods = _methods(trained.entries, trained_first=True)
-    first_reference = next(i for i, m in enumerate(methods) if m in REFERENCES)
-    assert first_reference > 0 and set(methods[first_reference:]) <= REFERENCES
-    assert {e.method for e in reference.entries} <= REFERENCES
+    assert trained_first(methods) and not is_reference(methods[0])
+    assert all(is_reference(e.method) for e in reference.entries)
 
 
 @pytest.mark.parametrize("fmt", ["text", "md", "csv", "json"])
@@ -37,11 +47,14 @@ def test_the_cli_prints_the_shipped_board_in_each_format(fmt):
     if fmt == "json":
         sections = json.loads(out)
         assert [s["section"] for s in sections] == ["trained", "reference"]
-        assert sections[0]["entries"][0]["method"] not in REFERENCES
+        for env in {e["env_id"] for e in sections[0]["entries"]}:
+            assert trained_first([e["method"] for e in sections[0]["entries"] if e["env_id"] == env])
+        assert not all(is_reference(e["method"]) for e in sections[0]["entries"])
     elif fmt == "csv":
         rows = list(csv.DictReader(io.StringIO(out)))
-        assert rows[0]["section"] == "trained" and rows[0]["method"] not in REFERENCES
-        assert rows[-1]["section"] == "reference"
+        assert rows[0]["section"] == "trained" and rows[-1]["section"] == "reference"
+        for env in {r["env_id"] for r in rows}:
+            assert trained_first([r["method"] for r in rows if r["section"] == "trained" and r["env_id"] == env])
     else:
         assert out.index("Trained baselines") < out.index("Reference agents")
         assert ("| `" in out) == (fmt == "md")
@@ -76,8 +89,11 @@ def test_the_docs_page_is_the_shipped_board_and_leads_with_the_trained_rows():
     page = page_module.PAGE.read_text()
     assert page_module.render(page, figure=None) == page, "run python docs/scripts/leaderboard_page.py"
     assert page.index("## Trained baselines") < page.index("![leaderboard]") < page.index("## Reference agents")
-    first_row = next(line for line in page.splitlines() if line.startswith("| `"))
-    assert first_row.split("`")[1] not in REFERENCES
+    trained = page.split("## Trained baselines", 1)[1].split("## Reference agents", 1)[0]
+    for table in trained.split("\n\n"):
+        methods = [line.split("`")[1] for line in table.splitlines() if line.startswith("| `")]
+        if "Normalized score" not in table and methods:
+            assert trained_first(methods), methods
 
 
 def test_given_files_print_in_the_format_asked(board):
