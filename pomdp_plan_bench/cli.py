@@ -102,9 +102,20 @@ def datasets_list() -> None:
     from pomdp_plan_bench.data.checks import dataset_status
 
     rows = [(c, dataset_status(c)) for c in list_cards()]
-    for c, built in rows:
-        canon = "checksum" if c.sha256 else "no-checksum"
-        typer.echo(f"{c.name:<34} {c.dataset_id:<52} {c.split:<10} {c.num_episodes}x{c.episode_length} {canon} {built}")
+    table = [("card", "dataset id", "split", "episodes x steps", "canonical", "built here")] + [
+        (
+            c.name,
+            c.dataset_id,
+            c.split,
+            f"{c.num_episodes}x{c.episode_length}",
+            "checksum" if c.sha256 else "no-checksum",
+            built,
+        )
+        for c, built in rows
+    ]
+    widths = [max(len(row[i]) for row in table) for i in range(5)]
+    for row in table:
+        typer.echo(" ".join(f"{cell:<{w}}" for cell, w in zip(row[:5], widths)) + f" {row[5]}")
 
 
 @datasets_app.command("show")
@@ -146,7 +157,11 @@ def datasets_verify(dataset: str = typer.Argument(..., help="card name or datase
 @app.command("score")
 def score_cmd(
     env_id: str = typer.Argument(..., help="registered env id, e.g. MemoryMaze2D-9x9-v2 (a plug-in's: module:EnvId)"),
-    agent: str = typer.Option(..., help="random | oracle | context-oracle | memoryless | walker, or module:factory"),
+    agent: str = typer.Option(
+        ...,
+        help="random | oracle | context-oracle | memoryless | walker; another library's saved policy with "
+        "--checkpoint: sb3:ALGO (e.g. sb3:PPO), torchscript[:flat], d3rlpy[:flat]; or module:factory",
+    ),
     checkpoint: str = typer.Option(None, help="checkpoint path handed to the agent factory"),
     episodes: int = typer.Option(100, help="test episodes; episode i is reset(seed=i)"),
     seed: int = typer.Option(0, help="run seed (the agent's per-episode seeds derive from it)"),
@@ -261,7 +276,13 @@ def score_cmd(
 
 @app.command("leaderboard")
 def leaderboard_cmd(
-    results: Annotated[list[str], typer.Argument(help="result JSON files written by `pomdp-bench score --out`")],
+    results: Annotated[
+        list[str] | None,
+        typer.Argument(help="result JSON files written by `pomdp-bench score --out` (none: the shipped board)"),
+    ] = None,
+    format: str = typer.Option(
+        None, "--format", help="text | md | csv | json (default: text for the shipped board, md for files)"
+    ),
     markdown: str = typer.Option(None, help="write the Markdown leaderboard here"),
     csv: str = typer.Option(None, help="write the CSV (long format) here"),
     figure: str = typer.Option(None, help="write the PNG figure here"),
@@ -270,10 +291,20 @@ def leaderboard_cmd(
     ] = None,
 ) -> None:
     """Aggregate score results into a Markdown table (Table 1 layout), a CSV and a figure; edited or
-    inconsistent result files are refused."""
-    from pomdp_plan_bench.scoring.leaderboard import write_leaderboard
+    inconsistent result files are refused. With no files, print the shipped board: the trained
+    baselines first, the reference agents after."""
+    from pomdp_plan_bench.scoring.board import BoardSection, render_sections, shipped_board
+    from pomdp_plan_bench.scoring.leaderboard import load_entries, write_leaderboard
 
-    typer.echo(write_leaderboard(results, markdown=markdown, csv_path=csv, figure=figure, keep=keep or []))
+    if not results:
+        typer.echo(render_sections(shipped_board(), format or "text"), nl=False)
+        return
+    md = write_leaderboard(results, markdown=markdown, csv_path=csv, figure=figure, keep=keep or [])
+    if format in (None, "md"):
+        typer.echo(md)
+    else:
+        section = BoardSection("results", "Leaderboard", load_entries(results, keep or []))
+        typer.echo(render_sections([section], format), nl=False)
 
 
 @app.command("play")

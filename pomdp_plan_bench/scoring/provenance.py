@@ -56,6 +56,9 @@ def checkpoint_provenance(path: str | Path) -> Provenance:
     fmt = None if path.is_dir() else _torch_format(path)
     if fmt is None:
         return Provenance((), False)
+    with zipfile.ZipFile(path) as archive:  # a TorchScript policy (torch.jit.save, d3rlpy) names no dataset
+        if any(name.endswith("/constants.pkl") for name in archive.namelist()):
+            return Provenance((), False)
     try:
         import torch
     except ImportError:
