@@ -21,7 +21,7 @@ import numpy as np
 
 from pomdp_plan_bench.errors import MissingDependency
 
-HUMAN_INSTALL = 'pip install "pomdp-plan-bench[human]" (or: pip install pygame)'
+HUMAN_INSTALL = 'pip install pygame (or, in a clone of the suite: pip install ".[human]")'
 WINDOW_SIDE = 640  # the window's longer side is scaled up towards this many pixels
 
 

@@ -24,11 +24,11 @@ def hooks():
 def test_dataset_cards_table_has_one_row_per_card(hooks, tmp_path: Path) -> None:
     card = (ROOT / "datasets" / "memorymaze2d-9x9-mini.toml").read_text()
     (tmp_path / "a-mini.toml").write_text(card)
-    (tmp_path / "b.toml").write_text(card.replace("expert-mini-v0", "expert-b-v0"))
+    (tmp_path / "b.toml").write_text(card.replace("expert-mini-v2", "expert-b-v2"))
     table = hooks.dataset_cards_table(tmp_path)
     rows = [line for line in table.splitlines() if line.startswith("| `")]
     assert [r.split("|")[1].strip() for r in rows] == ["`a-mini`", "`b`"]
-    assert "(v0)" in rows[0] and "64 x 1,000" in rows[0]
+    assert "(v2)" in rows[0] and "64 x 1,000" in rows[0]
     assert "No dataset cards" in hooks.dataset_cards_table(tmp_path / "none")
 
 

@@ -127,7 +127,7 @@ class BlindColorMatchingEnv(gym.Env):
     * ``render_mode``: ``None``, ``"rgb_array"`` (128 x 128 TinyRenderer image, no GPU or display) or
       ``"human"``: that image, scaled to 640 x 640, in a pygame window after every reset and step (at
       most ``metadata["render_fps"]`` = 60 a second, the control rate; TinyRenderer takes tens of ms a
-      frame, so usually slower). Needs pygame: ``pip install "pomdp-plan-bench[human]"``.
+      frame, so usually slower). Needs pygame: ``pip install ".[human]"`` in a clone, or ``pip install pygame``.
     * ``expose_state``: put the hidden state in ``info["state"]`` (configuration index, cube and
       tile colours, spots and positions, held cube, tip).
 

@@ -319,7 +319,7 @@ def start_episode(rng: np.random.Generator, params: MazeParams, seed: int | None
         draw = GoalDraw(tables, params.goal_threshold, UniformStream(rng))
         goal = draw(cell)
         cells, goals, actions, end = burn_in(tables.next_rows, draw, cell, goal, n_ctx)
-        if not n_ctx or far_visited(cells, end, params).size:
+        if not n_ctx or far_visited(cells, end, params.size, params.goal_threshold).size:
             break
     if n_ctx:
         cell = end
@@ -357,10 +357,10 @@ def burn_in(
     return cells, goals, actions, cell
 
 
-def far_visited(visited: np.ndarray, cell: int, params: MazeParams) -> np.ndarray:
-    """The cells of `visited` at L1 distance > goal_threshold from `cell`, ascending and distinct."""
+def far_visited(visited: np.ndarray, cell: int, size: int, threshold: int) -> np.ndarray:
+    """The cells of `visited` at L1 distance > `threshold` from `cell`, ascending and distinct."""
     candidates = np.unique(visited)
-    return candidates[l1_matrix(params.size)[cell, candidates] > params.goal_threshold]
+    return candidates[l1_matrix(size)[cell, candidates] > threshold]
 
 
 def context_goal(tables: MazeTables, draw: GoalDraw, visited: np.ndarray, cell: int, threshold: int) -> int:
@@ -373,12 +373,11 @@ def context_goal(tables: MazeTables, draw: GoalDraw, visited: np.ndarray, cell: 
     a burn-in that leaves none far enough (up to MAX_BURN_IN_DRAWS); should all of them, the farthest
     cells it stood on are the candidates, and with none (it never left `cell`) the explore-mode draw.
     """
-    candidates = np.unique(visited)  # (K,) ascending
-    distance = l1_matrix(tables.layout.size)[cell, candidates]
-    far = candidates[distance > threshold]
+    far = far_visited(visited, cell, tables.layout.size, threshold)
     if not len(far):
-        moved = distance > 0
-        far = candidates[moved & (distance == distance.max(initial=0))]
+        candidates = np.unique(visited)
+        distance = l1_matrix(tables.layout.size)[cell, candidates]
+        far = candidates[(distance > 0) & (distance == distance.max(initial=0))]
     if not len(far):
         return draw(cell)
     return int(far[int(draw.stream.next() * len(far))])

@@ -189,7 +189,7 @@ class MemoryMaze2DEnv(gym.Env):
       above, (16 * size, 16 * size, 3) uint8 (agent: white square, goal: white ring, the agent's view
       outlined); "ansi" the map as text; "human" shows the "rgb_array" frame in a pygame window after
       every reset and step, at `metadata["render_fps"]` (10) steps a second (needs pygame:
-      `pip install "pomdp-plan-bench[human]"`).
+      `pip install ".[human]"` in a clone, or `pip install pygame`).
     * `obs_format` ("image", "flat" or "flat_float"; default "image"): the layout of the views.
 
     Other sizes scale the defaults between the 9x9 and 15x15 values (`core.default_params`).

@@ -131,7 +131,7 @@ class SMNISTEnv(gym.Env):
     * ``render_mode`` (None | "rgb_array" | "human"): "rgb_array" renders x1, x2 (as observed), the
       target and the plan so far side by side (pixels not emitted yet in dark blue); "human" shows
       that frame in a pygame window after every reset and step, at ``metadata["render_fps"]`` (60)
-      steps a second, so a plan is drawn in 13 s (needs pygame: ``pip install "pomdp-plan-bench[human]"``).
+      steps a second, so a plan is drawn in 13 s (needs pygame: ``pip install ".[human]"`` in a clone, or ``pip install pygame``).
 
     ## Registered Configurations
     * ``SMNIST-v0``: resolution 28, context 1,568, plan 784.
