@@ -21,8 +21,8 @@ from pomdiffuser import plan_selection as sel
 from pomdiffuser.model_base import GOAL_BUFFERS, PlanningModel, SampledPlan, load_checkpoint
 from pomdiffuser.plan_critic import PlanCritic, plan_features
 from pomdiffuser.training.config import PlanConfig, config_from_mapping
-from pomdiffuser.training.data import ObsLayout
-from pomdiffuser.training.loop import resolve_device
+from pomdiffuser.training.distributed import resolve_device
+from pomdiffuser.training.obs_layout import ObsLayout
 from pomdp_plan_bench.contract import Context
 from pomdp_plan_bench.errors import AgentError
 from pomdp_plan_bench.fileio import atomic_path

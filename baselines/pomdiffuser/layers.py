@@ -4,14 +4,18 @@ from __future__ import annotations
 
 import gc
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Generic, ParamSpec, TypeVar
 
 import torch
 from torch import nn
 
 from pomdp_plan_bench.errors import InvalidModelConfig
+
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
 
 
 @dataclass(frozen=True)
@@ -139,3 +143,40 @@ def gc_paused() -> Iterator[None]:
     finally:
         if was_enabled:
             gc.enable()
+
+
+class CompileOpaque(Generic[_P, _R]):
+    """A function that an outer `torch.compile` runs as it is, without tracing into it.
+
+    `torch.compiler.disable` would do this as a decorator, but it imports torch._dynamo (and sympy),
+    seconds of import that sampling and scoring never use. This wrapper calls the function directly
+    until `seal_for_compile()` (called before any `torch.compile` of a model) swaps in the disabled one.
+    """
+
+    registry: list[CompileOpaque] = []
+
+    def __init__(self, fn: Callable[_P, _R]) -> None:
+        self.fn = fn
+        self.target: Callable[_P, _R] = fn
+        self.__doc__ = fn.__doc__
+        self.__name__ = fn.__name__
+        self.__wrapped__ = fn
+        CompileOpaque.registry.append(self)
+
+    def __call__(self, *args: _P.args, **kwargs: _P.kwargs) -> _R:
+        return self.target(*args, **kwargs)
+
+    def seal(self) -> None:
+        if self.target is self.fn:
+            self.target = torch.compiler.disable(self.fn)
+
+
+def compile_opaque(fn: Callable[_P, _R]) -> CompileOpaque[_P, _R]:
+    """Decorator: `fn` stays opaque to an outer `torch.compile` once `seal_for_compile()` has run."""
+    return CompileOpaque(fn)
+
+
+def seal_for_compile() -> None:
+    """Make every `compile_opaque` function opaque to torch.compile; call before compiling a model."""
+    for opaque in CompileOpaque.registry:
+        opaque.seal()

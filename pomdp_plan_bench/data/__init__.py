@@ -9,13 +9,51 @@ stats = D.load_stats("memorymaze2d-9x9-mini")   # per-dimension mean/std
 seeds = D.episode_seeds(ds)                     # each episode's reset seed (a true replay)
 """
 
-from pomdp_plan_bench.data.api import episode_seeds, load, load_stats
-from pomdp_plan_bench.data.cards import DatasetCard, find_card, list_cards, parse_card
-from pomdp_plan_bench.data.checks import VerifyReport, verify
-from pomdp_plan_bench.data.collector import CollectResult, collect, dataset_dir
-from pomdp_plan_bench.data.sampler import EpisodeArrays, WindowSampler, load_arrays
-from pomdp_plan_bench.data.stats import NormalizationStats
-from pomdp_plan_bench.data.windows import WindowBatch
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pomdp_plan_bench.data.api import episode_seeds, load, load_stats
+    from pomdp_plan_bench.data.cards import DatasetCard, find_card, list_cards, parse_card
+    from pomdp_plan_bench.data.checks import VerifyReport, verify
+    from pomdp_plan_bench.data.collector import CollectResult, collect, dataset_dir
+    from pomdp_plan_bench.data.sampler import EpisodeArrays, WindowSampler, load_arrays
+    from pomdp_plan_bench.data.stats import NormalizationStats
+    from pomdp_plan_bench.data.windows import WindowBatch
+
+# Each name is imported on first use: `pomdp_plan_bench.data.windows` (all a sampling model needs)
+# must not load h5py and Minari, which `api`, `checks` and `collector` import.
+_HOME = {
+    "episode_seeds": "api",
+    "load": "api",
+    "load_stats": "api",
+    "DatasetCard": "cards",
+    "find_card": "cards",
+    "list_cards": "cards",
+    "parse_card": "cards",
+    "VerifyReport": "checks",
+    "verify": "checks",
+    "CollectResult": "collector",
+    "collect": "collector",
+    "dataset_dir": "collector",
+    "EpisodeArrays": "sampler",
+    "WindowSampler": "sampler",
+    "load_arrays": "sampler",
+    "NormalizationStats": "stats",
+    "WindowBatch": "windows",
+}
+
+
+def __getattr__(name: str) -> object:
+    home = _HOME.get(name)
+    if home is None:
+        raise AttributeError(f"module 'pomdp_plan_bench.data' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"pomdp_plan_bench.data.{home}"), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     "CollectResult",

@@ -8,9 +8,13 @@ for another env id than the one scored.
 
 from __future__ import annotations
 
+import collections
+import io
+import pickle
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from pomdp_plan_bench.errors import AgentError, DatasetCardError
 from pomdp_plan_bench.scoring.splits import (
@@ -30,19 +34,70 @@ class Provenance:
     readable: bool  # False where the file is not a checkpoint this package can read (a user's format)
 
 
+MAX_PICKLE_BYTES = 64 * 2**20  # a checkpoint's data.pkl holds its structure and config, not its tensors
+
+
+class _Tensor:
+    """What a tensor of the checkpoint reads as: nothing (the provenance needs only the config)."""
+
+
+def _tensor(*_args: object) -> _Tensor:
+    return _Tensor()
+
+
+class _StructureUnpickler(pickle.Unpickler):
+    """Reads a torch zip checkpoint's data.pkl without torch: plain values, OrderedDicts, tensor stubs.
+
+    Any other global (a class of the user's code, numpy) fails the read, and the caller falls back
+    to torch.load(weights_only=True).
+    """
+
+    def find_class(self, module: str, name: str) -> Any:
+        if (module, name) == ("collections", "OrderedDict"):
+            return collections.OrderedDict
+        if module == "torch._utils" and name.startswith("_rebuild_"):
+            return _tensor
+        if module == "torch" and name.endswith("Storage"):
+            return _Tensor
+        raise pickle.UnpicklingError(f"global {module}.{name} is not read without torch")
+
+    def persistent_load(self, pid: object) -> _Tensor:
+        return _Tensor()
+
+
+def _read_structure(path: Path) -> object:
+    """The checkpoint's pickled object with tensors as stubs; raises where that read is not possible."""
+    with zipfile.ZipFile(path) as z:
+        names = [i for i in z.infolist() if i.filename.endswith("/data.pkl") or i.filename == "data.pkl"]
+        if len(names) != 1 or names[0].file_size > MAX_PICKLE_BYTES:
+            raise pickle.UnpicklingError("no single data.pkl of a bounded size")
+        return _StructureUnpickler(io.BytesIO(z.read(names[0]))).load()
+
+
+def _load_with_torch(path: Path) -> object | None:
+    try:
+        import torch
+    except ImportError:
+        return None
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True, mmap=True)
+    except Exception:  # noqa: BLE001 (not a torch checkpoint, or not one of ours: nothing to read)
+        return None
+
+
 def checkpoint_provenance(path: str | Path) -> Provenance:
-    """The training datasets a `pomdp-bench train` checkpoint names (torch zip with an "experiment")."""
+    """The training datasets a `pomdp-bench train` checkpoint names (torch zip with an "experiment").
+
+    The config is read from the zip's pickle without importing torch (seconds of import the harness
+    process does not otherwise need); a pickle that needs more than plain values goes through torch.
+    """
     path = Path(path)
     if path.is_dir() or not zipfile.is_zipfile(path):
         return Provenance((), False)
     try:
-        import torch
-    except ImportError:
-        return Provenance((), False)
-    try:
-        blob = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
-    except Exception:  # noqa: BLE001 (not a torch checkpoint, or not one of ours: nothing to read)
-        return Provenance((), False)
+        blob = _read_structure(path)
+    except Exception:  # noqa: BLE001 (any failure of the light read: torch.load decides)
+        blob = _load_with_torch(path)
     experiment = blob.get("experiment") if isinstance(blob, dict) else None
     data = experiment.get("data") if isinstance(experiment, dict) else None
     if not isinstance(data, dict):

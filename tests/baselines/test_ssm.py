@@ -232,3 +232,27 @@ def test_compiled_backend_falls_back_to_fused_when_compiling_fails(monkeypatch):
     assert "C++ compiler" in compiled_scan.COMPILED.broken
     for a, b in zip(got, _block_grads("fused", x, mask)):
         torch.testing.assert_close(a, b)
+
+
+def test_an_outer_compile_runs_the_scan_as_it_is_once_sealed():
+    from pomdiffuser.layers import seal_for_compile
+
+    inside = []
+    eager = selective_scan.fn
+
+    def spy(*args, **kwargs):
+        inside.append(torch.compiler.is_compiling())
+        return eager(*args, **kwargs)
+
+    seal_for_compile()
+    target = selective_scan.target
+    assert target is not eager and target._torchdynamo_disable  # sealed: dynamo skips it
+    selective_scan.target = torch.compiler.disable(spy)
+    try:
+        m = SelectiveSSM(8, d_state=4, backend="fused")
+        x = torch.randn(2, 5, 8)
+        got, _ = torch.compile(m, backend="eager")(x)
+    finally:
+        selective_scan.target = target
+    assert inside == [False]  # called once, outside dynamo's trace
+    torch.testing.assert_close(got, m(x)[0])

@@ -20,7 +20,7 @@ from typing import Any
 
 import torch
 
-from pomdiffuser.layers import gc_paused
+from pomdiffuser.layers import compile_opaque, gc_paused, seal_for_compile
 
 BLOCK = 8  # steps per compiled call: long enough to fuse, short enough to compile in seconds
 
@@ -98,6 +98,7 @@ class _Compiled:
 
     def get(self) -> tuple[Callable[..., Any], ...]:
         if self.fns is None:
+            seal_for_compile()
             self.fns = tuple(torch.compile(f, dynamic=False) for f in (_forward_block, _states_block, _backward_block))
         return self.fns
 
@@ -150,7 +151,7 @@ class CompiledSelectiveScan(torch.autograd.Function):
         return g_du * delta, g_dd + g_du * u, g_a_rows.sum(0), g_b, g_c, g_h
 
 
-@torch.compiler.disable  # an outer torch.compile (the [train] compile option) must not trace into it
+@compile_opaque  # an outer torch.compile (the [train] compile option) must not trace into it
 def compiled_selective_scan(
     u: torch.Tensor,
     delta: torch.Tensor,

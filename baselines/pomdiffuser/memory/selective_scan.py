@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import torch
 
-from pomdiffuser.layers import gc_paused
+from pomdiffuser.layers import compile_opaque, gc_paused
 
 
 def _states(
@@ -118,7 +118,7 @@ def _backward_loop(
     return stack(g_du), stack(g_delta_decay), g_a_rows.sum(0), stack(g_b), stack(g_c), g_h
 
 
-@torch.compiler.disable  # a hand-written autograd node: torch.compile would unroll its L-step loop, for nothing
+@compile_opaque  # a hand-written autograd node: torch.compile would unroll its L-step loop, for nothing
 def selective_scan(
     u: torch.Tensor,
     delta: torch.Tensor,

@@ -37,7 +37,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from pomdiffuser.batch import prev_action_valid
-from pomdiffuser.layers import ActionSpec, ObsActionEmbedding, gc_paused, step_prev_action
+from pomdiffuser.layers import ActionSpec, ObsActionEmbedding, compile_opaque, gc_paused, step_prev_action
 from pomdiffuser.memory.base import Memory, MemoryTokens, step_tokens
 from pomdiffuser.memory.compiled_scan import compiled_selective_scan
 from pomdiffuser.memory.odometry import check_odometry, odometry_rows, position_embedding, position_from_start
@@ -117,7 +117,7 @@ def auto_backend(device: torch.device) -> str:
     return "parallel"
 
 
-@torch.compiler.disable  # an opaque CUDA kernel: torch.compile runs it as it is
+@compile_opaque  # an opaque CUDA kernel: torch.compile runs it as it is
 def mamba_selective_scan(
     u: torch.Tensor, delta: torch.Tensor, a: torch.Tensor, b: torch.Tensor, c: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:

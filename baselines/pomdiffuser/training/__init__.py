@@ -3,27 +3,65 @@
 pomdp-bench train baselines/configs/memorymaze2d-9x9-ssm-cpu.toml
 """
 
-from pomdiffuser.training.build import MODEL_KINDS, BuildInputs, ModelKind, build_model, register_model_kind
-from pomdiffuser.training.config import (
-    DataConfig,
-    ExperimentConfig,
-    ModelConfig,
-    PlanConfig,
-    TrainConfig,
-    config_from_mapping,
-    load_config,
-    parse_config,
-)
-from pomdiffuser.training.data import ObsLayout, TrainingData, load_training_data
-from pomdiffuser.training.loop import (
-    LOG_FILE,
-    MODEL_FILE,
-    STATE_FILE,
-    TrainResult,
-    lr_factor,
-    resolve_device,
-    train,
-)
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pomdiffuser.training.build import MODEL_KINDS, BuildInputs, ModelKind, build_model, register_model_kind
+    from pomdiffuser.training.config import (
+        DataConfig,
+        ExperimentConfig,
+        ModelConfig,
+        PlanConfig,
+        TrainConfig,
+        config_from_mapping,
+        load_config,
+        parse_config,
+    )
+    from pomdiffuser.training.data import TrainingData, load_training_data
+    from pomdiffuser.training.distributed import resolve_device
+    from pomdiffuser.training.loop import LOG_FILE, MODEL_FILE, STATE_FILE, TrainResult, lr_factor, train
+    from pomdiffuser.training.obs_layout import ObsLayout
+
+# Each name is imported on first use: loading a checkpoint for sampling needs `config` and
+# `obs_layout`, not the loop and the dataset readers (h5py, Minari) that `data` and `loop` import.
+_HOME = {
+    "MODEL_KINDS": "build",
+    "BuildInputs": "build",
+    "ModelKind": "build",
+    "build_model": "build",
+    "register_model_kind": "build",
+    "DataConfig": "config",
+    "ExperimentConfig": "config",
+    "ModelConfig": "config",
+    "PlanConfig": "config",
+    "TrainConfig": "config",
+    "config_from_mapping": "config",
+    "load_config": "config",
+    "parse_config": "config",
+    "TrainingData": "data",
+    "load_training_data": "data",
+    "ObsLayout": "obs_layout",
+    "LOG_FILE": "loop",
+    "MODEL_FILE": "loop",
+    "STATE_FILE": "loop",
+    "TrainResult": "loop",
+    "lr_factor": "loop",
+    "train": "loop",
+    "resolve_device": "distributed",
+}
+
+
+def __getattr__(name: str) -> object:
+    home = _HOME.get(name)
+    if home is None:
+        raise AttributeError(f"module 'pomdiffuser.training' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"pomdiffuser.training.{home}"), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     "LOG_FILE",

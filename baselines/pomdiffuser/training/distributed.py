@@ -69,6 +69,13 @@ class Ranks:
         return cls(rank, world, local, local_world)
 
 
+def resolve_device(name: str) -> torch.device:
+    """'auto' -> cuda if available, else cpu."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
 def rank_device(name: str, ranks: Ranks) -> torch.device:
     """The device a rank trains on: 'auto' -> cuda if available, else cpu; a rank's GPU is cuda:LOCAL_RANK."""
     if name == "auto":
@@ -165,4 +172,13 @@ def launch(
         )
 
 
-__all__ = ["TRAIN_MODULE", "Ranks", "launch", "rank_device", "rank_options", "start_process_group", "torchrun_command"]
+__all__ = [
+    "TRAIN_MODULE",
+    "Ranks",
+    "launch",
+    "rank_device",
+    "rank_options",
+    "resolve_device",
+    "start_process_group",
+    "torchrun_command",
+]

@@ -45,6 +45,7 @@ from torch.nn.parallel import DistributedDataParallel
 
 from pomdiffuser.batch import TorchBatch, to_torch
 from pomdiffuser.config_io import config_to_dict
+from pomdiffuser.layers import seal_for_compile
 from pomdiffuser.model_base import PlanningModel
 from pomdiffuser.torch_data import WindowDataset, infinite, window_loader
 from pomdiffuser.training.build import build_model
@@ -71,13 +72,6 @@ class TrainResult:
     loss: float  # mean loss of the last logging interval
     seconds: float  # wall time of this call
     stopped_early: bool  # the time budget or `stop_after` ended the run before `steps`
-
-
-def resolve_device(name: str) -> torch.device:
-    """'auto' -> cuda if available, else cpu."""
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(name)
 
 
 def autocast_dtype(device: torch.device, precision: str) -> torch.dtype | None:
@@ -179,6 +173,7 @@ def objective_for(
             find_unused_parameters=autoencoder_stage,
         )
     if tc.compile:
+        seal_for_compile()
         objective = torch.compile(objective)
     return objective
 
