@@ -1,6 +1,9 @@
 """Speed of the SMNIST envs: data load (cold and cached), reset in both modes, and step.
 
 Run: python benchmarks/smnist_speed.py
+
+Each step rate is also given against the MemoryMaze2D 9x9 unwrapped explore step, measured in the
+same run (random actions, resets included), so the ratio holds on a loaded machine too.
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ import numpy as np
 import pomdp_plan_bench  # noqa: F401  (registers the ids)
 from pomdp_plan_bench.envs.smnist import mnist_source as ms
 
+MAZE_ID = "MemoryMaze2D-9x9-v1"
+
 
 def _per_call(fn, n: int) -> float:
     """Mean seconds per call of fn over n calls."""
@@ -21,6 +26,20 @@ def _per_call(fn, n: int) -> float:
     for i in range(n):
         fn(i)
     return (time.perf_counter() - start) / n
+
+
+def maze_step_rate(steps: int = 200_000) -> float:
+    """Unwrapped MemoryMaze2D-9x9 explore steps/s, random actions, resets included (as env_speed.py)."""
+    env = gym.make(MAZE_ID, mode="explore").unwrapped
+    actions = np.random.default_rng(0).integers(0, 4, steps).tolist()
+    env.reset(seed=0)
+    step = env.step
+    start = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = step(a)
+        if terminated or truncated:
+            env.reset()
+    return steps / (time.perf_counter() - start)
 
 
 def main() -> None:
@@ -32,6 +51,8 @@ def main() -> None:
     print(
         f"embedded MNIST load: cold (parse CSV + write cache) {cold * 1e3:.0f} ms, from the .npy cache {warm * 1e3:.1f} ms"
     )
+    maze = maze_step_rate()
+    print(f"{MAZE_ID} unwrapped explore step: {1e6 / maze:.2f} us ({maze:,.0f} steps/s)")
     for env_id in ("SMNIST-v0", "SMNIST-3.5k-v0", "SMNIST-6.2k-v0"):
         plan_env = gym.make(env_id).unwrapped
         explore_env = gym.make(env_id, mode="explore").unwrapped
@@ -44,7 +65,7 @@ def main() -> None:
         print(
             f"{env_id:15s} L={plan_env.context_length:5d}  reset plan {reset_plan * 1e3:.3f} ms  "
             f"reset explore {reset_explore * 1e3:.3f} ms  step {step * 1e6:.2f} us "
-            f"({1 / step:,.0f} steps/s, unwrapped)"
+            f"({1 / step:,.0f} steps/s, unwrapped; {1 / step / maze:.2f}x the maze step)"
         )
 
 

@@ -40,6 +40,8 @@ class RealAction:
         # SMNIST steps some 400 000 times a second: the usual actions skip numpy's array checks.
         if type(action) is float:
             value = float(self.dtype(action))
+        elif type(action) is np.ndarray and action.shape == (1,) and action.dtype.type is self.dtype:
+            value = action.item()  # already `dtype`: exact, and 8x cheaper than a cast of the scalar
         elif type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind in _REAL_KINDS:
             value = float(self.dtype(action[0]))
         else:

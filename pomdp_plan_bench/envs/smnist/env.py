@@ -38,6 +38,7 @@ _ACTION = RealAction(
     hint="the action is the predicted pixel (x1 + x2) / 2, clip it to [0, 1]",
 )
 MAX_RESOLUTION = 224  # 64x the pixels of a digit; far past the paper's 56, and still a cheap reset
+_CONTEXT_PHASE, _PLAN_PHASE = np.int64(0), np.int64(1)
 _PANEL = 112  # rendered panel side in pixels
 _EMPTY = np.array([40, 40, 90], dtype=np.uint8)  # colour of plan pixels not emitted yet
 # An action is the predicted target pixel divided by ACTION_SCALE, so the action space is [0, 1]:
@@ -89,7 +90,8 @@ class SMNISTEnv(gym.Env):
     | "step"  | Discrete(L + 785)         | t, the index of this observation (0 .. L + 784)        |
 
     The observation after the last plan action (the terminal one) has step = L + 784, hence the
-    ``L + 785`` values.
+    ``L + 785`` values. A context "pixel" is a read-only view of the episode's stream (copy it to
+    change it).
 
     ## Rewards
     0 for each context step; ``-(2 a - y[t - L])^2`` for each plan step, the squared error in
@@ -235,6 +237,8 @@ class SMNISTEnv(gym.Env):
             }
         )
         self.action_space = spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32)
+        # the "step" values as numpy scalars, made once: np.int64(t) costs as much as the rest of a step
+        self._step_values = [np.int64(t) for t in range(self.total_steps + 1)]
 
         self._episode: Episode | None = None
         self._plan = np.zeros(self.plan_length, dtype=np.float32)  # filled in place, one pixel a step
@@ -370,10 +374,10 @@ class SMNISTEnv(gym.Env):
     def _obs(self, t: int) -> dict:
         if t < self.context_length:
             assert self._episode is not None
-            pixel = self._episode.stream[t : t + 1].copy()  # a fresh (1,) array: callers keep observations
-        else:
-            pixel = np.zeros(1, dtype=np.float32)
-        return {"pixel": pixel, "phase": np.int64(t >= self.context_length), "step": np.int64(t)}
+            # a view of the episode's read-only stream: callers may keep it, nobody can change it
+            return {"pixel": self._episode.stream[t : t + 1], "phase": _CONTEXT_PHASE, "step": self._step_values[t]}
+        # a fresh array each step: gymnasium's checker refuses observations that share memory across calls
+        return {"pixel": np.zeros(1, dtype=np.float32), "phase": _PLAN_PHASE, "step": self._step_values[t]}
 
     def _context(self, ep: Episode) -> Context:
         length = self.context_length
