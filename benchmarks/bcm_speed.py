@@ -4,7 +4,9 @@
     python benchmarks/bcm_speed.py --episodes 32
 
 Prints wall and CPU time (CPU time is the robust figure on a machine shared with other jobs):
-(1) control steps/s of env.step alone (4 physics substeps each), (2) the expert's episodes/s,
+(1) control steps/s of env.step alone (4 physics substeps each), and its CPU time against the
+PyBullet calls a step needs (the same calls on a twin env fed the same actions, in alternating
+blocks of steps, so both see the same load; target <= 1.25x), (2) the expert's episodes/s,
 steps per episode and success, (3) a plan-mode reset, new (the expert runs) and cached, and
 (4) the soft reset against a new client loading the world.
 """
@@ -15,7 +17,9 @@ import argparse
 import time
 
 import numpy as np
+import pybullet
 
+from pomdp_plan_bench.envs.bcm import scene as scenemod
 from pomdp_plan_bench.envs.bcm.env import BlindColorMatchingEnv
 from pomdp_plan_bench.envs.bcm.kinematics import JOINT_LIMITS
 from pomdp_plan_bench.envs.bcm.scene import Scene
@@ -31,15 +35,18 @@ def _since(start: tuple[float, float]) -> tuple[float, float]:
     return wall - start[0], cpu - start[1]
 
 
+def _actions(obs: np.ndarray, steps: int) -> np.ndarray:
+    """Small random joint targets around the start pose, so the arm moves and nothing is grasped."""
+    rng = np.random.default_rng(0)
+    actions = np.clip(np.append(obs[:7] / JOINT_LIMITS, -1.0) + rng.normal(0.0, 0.02, (steps, 8)), -1, 1)
+    actions[:, 7] = -1.0
+    return actions.astype(np.float32)
+
+
 def step_rate(steps: int) -> None:
     env = BlindColorMatchingEnv(mode="explore", max_episode_steps=steps + 1)
     obs, _ = env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    # small random joint targets around the start pose, so the arm moves and nothing is grasped
-    actions = np.clip(np.append(obs[:7] / JOINT_LIMITS, -1.0) + rng.normal(0.0, 0.02, (steps, 8)), -1, 1).astype(
-        np.float32
-    )
-    actions[:, 7] = -1.0
+    actions = _actions(obs, steps)
     start = _clock()
     for a in actions:
         env.step(a)
@@ -48,6 +55,46 @@ def step_rate(steps: int) -> None:
         f"env.step: {steps / wall:8.0f} steps/s wall, {steps / cpu:8.0f} steps/s CPU ({1e6 * cpu / steps:.0f} us CPU per step)"
     )
     env.close()
+
+
+def pybullet_share(steps: int, block: int = 50) -> None:
+    """CPU time of env.step against the PyBullet calls it makes (motors, substeps, joint, link and
+    cube reads), the latter replayed on a twin env with the same actions, in alternating blocks."""
+    env = BlindColorMatchingEnv(mode="explore", max_episode_steps=steps + 1)
+    twin = BlindColorMatchingEnv(mode="explore", max_episode_steps=steps + 1)
+    obs, _ = env.reset(seed=0)
+    twin.reset(seed=0)
+    actions = _actions(obs, steps)
+    targets = [(a[:7] * JOINT_LIMITS).tolist() for a in actions]
+    sc = twin._scene
+    robot, joints, cubes, link = sc.robot, sc.joints, list(sc.cubes), scenemod.ROBOT_LINK_TIP
+    forces, gains = [scenemod.MOTOR_FORCE] * 7, [scenemod.POSITION_GAIN] * 7
+    motors, sim, joint_states, link_state = sc._motors, sc._step_sim, sc._joint_states, sc._link_state
+    base_pose, base_vel = sc._base_pose, sc._base_vel
+    env_cpu = bullet_cpu = 0.0
+    for lo in range(0, steps, block):
+        start = time.process_time()
+        for a in actions[lo : lo + block]:
+            env.step(a)
+        env_cpu += time.process_time() - start
+        start = time.process_time()
+        for q in targets[lo : lo + block]:
+            motors(robot, joints, pybullet.POSITION_CONTROL, targetPositions=q, forces=forces, positionGains=gains)
+            for _ in range(scenemod.SUBSTEPS):
+                sim()
+            joint_states(robot, joints)
+            link_state(robot, link, computeForwardKinematics=True)
+            for cube in cubes:
+                base_pose(cube)
+                base_vel(cube)
+        bullet_cpu += time.process_time() - start
+    ratio = env_cpu / bullet_cpu
+    print(
+        f"env.step against its PyBullet calls: {1e6 * env_cpu / steps:.0f} us against {1e6 * bullet_cpu / steps:.0f} us "
+        f"CPU a step, {ratio:.2f}x (target <= 1.25x: {'met' if ratio <= 1.25 else 'NOT met'})"
+    )
+    env.close()
+    twin.close()
 
 
 def expert_rate(episodes: int) -> None:
@@ -116,6 +163,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3000, help="env steps to time")
     args = parser.parse_args()
     step_rate(args.steps)
+    pybullet_share(args.steps)
     expert_rate(args.episodes)
     plan_reset(max(args.episodes // 4, 2))
     soft_reset(500)

@@ -56,8 +56,10 @@ class RealAction:
             a = action.astype(self.dtype)
         else:
             a = self._as_array(action)
-        if not np.logical_and(a >= self.low, a <= self.high).all():  # also False where an entry is NaN
-            raise self._outside(a)
+        low, high = self.low, self.high
+        for v in a.ravel().tolist():  # a Python loop: numpy's checks cost more on a few values
+            if not low <= v <= high:  # also True where an entry is NaN
+                raise self._outside(a)
         return a
 
     def _as_array(self, action: Any) -> np.ndarray:

@@ -41,6 +41,7 @@ _ACTION = RealAction(
     expected="a float array of shape (8,): 7 joint targets as fractions of the joint limits, then the suction signal",
     hint="clip it, e.g. np.clip(a, -1, 1) (joint targets are normalised by the joint limits)",
 )
+_PLACED_SPEED2 = PLACED_SPEED**2  # compared with a cube's squared speed
 DEFAULT_HORIZON = 192  # the paper's planning length (appendix D)
 DEFAULT_MAX_STEPS = 3000
 CHECKPOINT_EVERY = 256
@@ -227,6 +228,7 @@ class BlindColorMatchingEnv(gym.Env):
         self._config_index = -1
         self._spot_tile_color = np.full(N_SPOTS, -1.0)
         self._target_xy = np.zeros((3, 2))
+        self._target_xy_list = [(0.0, 0.0)] * 3
         self._snap: Snapshot | None = None
         self._blind = np.zeros(obsmod.BLIND_DIM, dtype=np.float32)
         self._obs = np.zeros(self.observation_space.shape, dtype=np.float32)
@@ -421,6 +423,7 @@ class BlindColorMatchingEnv(gym.Env):
         for spot, color in zip(config.tile_spots, config.tile_colors):
             self._spot_tile_color[spot] = color
         self._target_xy = SPOT_XY[list(config.targets)]  # (3, 2) centre of cube i's tile
+        self._target_xy_list = [(x, y) for x, y in self._target_xy.tolist()]
         self._scene.set_layout(layout)
         self._t = 0
         self._observe()
@@ -471,14 +474,23 @@ class BlindColorMatchingEnv(gym.Env):
         self._placed = self._count_placed(snap)
 
     def _count_placed(self, snap: Snapshot) -> int:
-        resting = (
-            np.all(np.abs(snap.cube_pos[:, :2] - self._target_xy) < TILE_HALF, axis=1)
-            & (snap.cube_pos[:, 2] <= PLACED_HEIGHT)
-            & (np.einsum("ij,ij->i", snap.cube_vel, snap.cube_vel) < PLACED_SPEED**2)
-        )  # (3,)
-        if snap.attached >= 0:
-            resting[snap.attached] = False
-        return int(resting.sum())
+        """The cubes resting on their tiles: within the tile, low enough, slower than PLACED_SPEED.
+
+        Scalar arithmetic on 3 cubes (numpy costs more than the test on arrays this small); the
+        speed test is decided by `np.einsum`, as it always was, only within a rounding band of the
+        threshold, where a differently ordered sum could round to the other side.
+        """
+        placed = 0
+        targets = self._target_xy_list
+        for i, ((x, y, z), (vx, vy, vz)) in enumerate(zip(snap.cube_pos.tolist(), snap.cube_vel.tolist())):
+            tx, ty = targets[i]
+            if i == snap.attached or not (abs(x - tx) < TILE_HALF and abs(y - ty) < TILE_HALF and z <= PLACED_HEIGHT):
+                continue
+            speed2 = vx * vx + vy * vy + vz * vz
+            if abs(speed2 - _PLACED_SPEED2) <= 1e-12 * _PLACED_SPEED2:
+                speed2 = float(np.einsum("i,i->", snap.cube_vel[i], snap.cube_vel[i]))
+            placed += speed2 < _PLACED_SPEED2
+        return placed
 
     def _info(self) -> dict[str, Any]:
         info: dict[str, Any] = {"placed": self._placed, "step": self._t}

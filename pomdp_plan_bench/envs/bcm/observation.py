@@ -22,6 +22,8 @@ robot; a cube knocked farther away reads as on its edge).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from pomdp_plan_bench.envs.bcm.kinematics import JOINT_LIMITS, SPOT_XY
@@ -37,6 +39,8 @@ FLOOR = slice(18, 22)
 FLOOR_BARE = 3  # index inside FLOOR
 POS_LOW = np.array([-1.5, -1.5, -0.1])
 POS_HIGH = np.array([1.5, 1.5, 1.6])
+_NO_CUBE = [0.0] * 10  # the sensed-cube entries when no cube is near the tip
+_SPOT_XY_LIST = [tuple(xy) for xy in SPOT_XY.tolist()]  # (6,) of (x, y): the spots as Python floats
 
 
 def blind_bounds() -> tuple[np.ndarray, np.ndarray]:
@@ -65,17 +69,40 @@ def full_bounds() -> tuple[np.ndarray, np.ndarray]:
 
 
 def sensed_cube(tip: np.ndarray, cube_pos: np.ndarray, radius: float) -> int:
-    """Index of the cube whose centre is nearest the tip within `radius`, or -1."""
-    d = np.linalg.norm(cube_pos - tip, axis=1)  # (3,)
-    i = int(np.argmin(d))
-    return i if d[i] < radius else -1
+    """Index of the cube whose centre is nearest the tip within `radius`, or -1.
+
+    Scalar float64 arithmetic on 3 cubes, in the order numpy's norm sums ((dx² + dy²) + dz²), so
+    the distances are the ones `np.linalg.norm(cube_pos - tip, axis=1)` gives, bit for bit; the
+    first of equal distances wins and a NaN distance senses nothing, as with `np.argmin`.
+    """
+    tx, ty, tz = tip.tolist()
+    best, best_d = -1, math.inf
+    for i, (x, y, z) in enumerate(cube_pos.tolist()):
+        dx, dy, dz = x - tx, y - ty, z - tz
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if d != d:  # NaN: argmin would pick it, and NaN < radius is False
+            return -1
+        if d < best_d:
+            best, best_d = i, d
+    return best if best_d < radius else -1
 
 
 def sensed_spot(tip: np.ndarray, radius: float) -> int:
-    """Index of the spot whose floor centre (z = 0) is nearest the tip within `radius`, or -1."""
-    d = np.sqrt(np.sum((SPOT_XY - tip[:2]) ** 2, axis=1) + tip[2] ** 2)  # (6,)
-    s = int(np.argmin(d))
-    return s if d[s] < radius else -1
+    """Index of the spot whose floor centre (z = 0) is nearest the tip within `radius`, or -1.
+
+    The distance sqrt((dx² + dy²) + z²) in scalar float64, as the array expression computed it.
+    """
+    tx, ty, tz = tip.tolist()
+    z2 = tz * tz
+    best, best_d = -1, math.inf
+    for s, (x, y) in enumerate(_SPOT_XY_LIST):
+        dx, dy = x - tx, y - ty
+        d = math.sqrt(dx * dx + dy * dy + z2)
+        if d != d:
+            return -1
+        if d < best_d:
+            best, best_d = s, d
+    return best if best_d < radius else -1
 
 
 def blind_observation(
@@ -90,20 +117,32 @@ def blind_observation(
     low: np.ndarray,
     high: np.ndarray,
 ) -> np.ndarray:
-    """(22,) float32; spot_tile_color (6,) is each spot's tile colour or -1."""
-    out = np.zeros(BLIND_DIM)
-    out[Q] = q
-    out[HELD] = 1.0 if held >= 0 else 0.0
+    """(22,) float32; spot_tile_color (6,) is each spot's tile colour or -1.
+
+    Built as a list of Python floats and made an array once: on 22 values, numpy's per-slice
+    assignments cost more than the numbers themselves.
+    """
+    values = q.tolist()
+    values.append(1.0 if held >= 0 else 0.0)
     i = sensed_cube(tip, cube_pos, radius)
     if i >= 0:
-        out[CUBE_POS] = cube_pos[i]
-        out[CUBE_QUAT] = cube_quat[i]
-        out[15 + cube_colors[i]] = 1.0
+        values += cube_pos[i].tolist()
+        values += cube_quat[i].tolist()
+        color = [0.0, 0.0, 0.0]
+        color[cube_colors[i]] = 1.0
+        values += color
+    else:
+        values += _NO_CUBE
+    floor = [0.0, 0.0, 0.0, 0.0]
     s = sensed_spot(tip, radius)
     if s >= 0:
-        color = int(spot_tile_color[s])
-        out[18 + (color if color >= 0 else FLOOR_BARE)] = 1.0
-    return np.clip(out, low, high).astype(np.float32)
+        color_index = int(spot_tile_color[s])
+        floor[color_index if color_index >= 0 else FLOOR_BARE] = 1.0
+    values += floor
+    out = np.array(values)  # (22,) float64
+    np.maximum(out, low, out=out)  # np.clip(out, low, high) without its Python wrapper
+    np.minimum(out, high, out=out)
+    return out.astype(np.float32)
 
 
 def full_state(

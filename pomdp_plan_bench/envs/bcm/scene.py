@@ -125,6 +125,10 @@ class Checkpoint:
     grip: Grip | None
 
 
+_FORCES = [MOTOR_FORCE] * 7
+_GAINS = [POSITION_GAIN] * 7
+
+
 class Scene:
     """The pybullet world; every call goes through this scene's own client."""
 
@@ -217,9 +221,9 @@ class Scene:
             self.robot,
             self.joints,
             pybullet.POSITION_CONTROL,
-            targetPositions=list(q_target),
-            forces=[MOTOR_FORCE] * 7,
-            positionGains=[POSITION_GAIN] * 7,
+            targetPositions=q_target.tolist(),
+            forces=_FORCES,
+            positionGains=_GAINS,
         )
         for _ in range(SUBSTEPS):
             self._step_sim()
@@ -290,19 +294,23 @@ class Scene:
         """Joint positions, tip, cube poses and velocities now."""
         q = np.array([s[0] for s in self._joint_states(self.robot, self.joints)])
         link = self._link_state(self.robot, ROBOT_LINK_TIP, computeForwardKinematics=True)
-        frame_pos, frame_orn = np.array(link[4]), link[5]
-        # the tip is TIP_OFFSET along link 7's z axis (third column of its rotation matrix)
-        x, y, z, w = frame_orn
-        axis = np.array([2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)])
-        pos = np.empty((3, 3))
-        quat = np.empty((3, 4))
-        vel = np.empty((3, 3))
-        for i, cube in enumerate(self.cubes):
-            p, o = self._base_pose(cube)
-            pos[i] = p
-            quat[i] = o
-            vel[i] = self._base_vel(cube)[0]
-        return Snapshot(q, frame_pos + TIP_OFFSET * axis, pos, quat, vel, self.attached)
+        (fx, fy, fz), (x, y, z, w) = link[4], link[5]
+        # the tip is TIP_OFFSET along link 7's z axis (third column of its rotation matrix); scalar
+        # arithmetic on pybullet's tuples, the same float64 operations as on arrays, at a tenth of the cost
+        tip = np.array(
+            [
+                fx + TIP_OFFSET * (2.0 * (x * z + w * y)),
+                fy + TIP_OFFSET * (2.0 * (y * z - w * x)),
+                fz + TIP_OFFSET * (1.0 - 2.0 * (x * x + y * y)),
+            ]
+        )
+        base_pose, base_vel = self._base_pose, self._base_vel
+        rows = []  # per cube: position (3), orientation (4), linear velocity (3), as one array
+        for cube in self.cubes:
+            p, o = base_pose(cube)
+            rows.append((*p, *o, *base_vel(cube)[0]))
+        cubes = np.array(rows).reshape(-1, 10)
+        return Snapshot(q, tip, cubes[:, 0:3], cubes[:, 3:7], cubes[:, 7:10], self.attached)
 
     def render(self, width: int = 128, height: int = 128) -> np.ndarray:
         """(height, width, 3) uint8 RGB from a fixed camera, TinyRenderer (no GPU, no display)."""
