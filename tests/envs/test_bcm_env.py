@@ -394,3 +394,28 @@ def test_rss_stays_bounded_over_thousands_of_resets(monkeypatch):
     assert growth < 1_500_000, f"RSS grew {growth} bytes over 2,000 resets"  # ~5 MB without the renewal
     np.testing.assert_array_equal(env.reset(seed=3)[0], first)
     env.close()
+
+
+def test_the_scalar_sensing_equals_the_array_formulas():
+    def array_cube(tip, cube_pos, radius):
+        d = np.linalg.norm(cube_pos - tip, axis=1)
+        i = int(np.argmin(d))
+        return i if d[i] < radius else -1
+
+    def array_spot(tip, radius):
+        d = np.sqrt(np.sum((SPOT_XY - tip[:2]) ** 2, axis=1) + tip[2] ** 2)
+        s = int(np.argmin(d))
+        return s if d[s] < radius else -1
+
+    rng = np.random.default_rng(0)
+    for _ in range(3000):
+        tip = rng.uniform(-0.8, 0.8, 3)
+        cubes = np.concatenate([rng.uniform(-0.8, 0.8, (3, 2)), rng.uniform(0, 0.2, (3, 1))], 1)
+        radius = float(rng.uniform(0.05, 0.6))
+        assert obsmod.sensed_cube(tip, cubes, radius) == array_cube(tip, cubes, radius)
+        assert obsmod.sensed_spot(tip, radius) == array_spot(tip, radius)
+    tie = np.array([[0.1, 0.0, 0.0], [0.1, 0.0, 0.0], [0.5, 0.5, 0.5]])
+    assert obsmod.sensed_cube(np.zeros(3), tie, 1.0) == array_cube(np.zeros(3), tie, 1.0) == 0
+    nan = np.array([[0.1, 0.0, 0.0], [np.nan, 0.0, 0.0], [0.5, 0.5, 0.5]])
+    assert obsmod.sensed_cube(np.zeros(3), nan, 1.0) == array_cube(np.zeros(3), nan, 1.0) == -1
+    assert obsmod.sensed_spot(np.array([0.6, 0.0, np.nan]), 1.0) == array_spot(np.array([0.6, 0.0, np.nan]), 1.0)
