@@ -16,8 +16,15 @@ import numpy as np
 
 import pomdp_plan_bench  # noqa: F401  (registers the ids)
 from pomdp_plan_bench.envs.smnist import mnist_source as ms
+from pomdp_plan_bench.registration import ENTRIES
 
-MAZE_ID = "MemoryMaze2D-9x9-v1"
+
+def current_id(name: str) -> str:
+    """The registered id of `name`'s current version (e.g. "MemoryMaze2D-9x9" -> "MemoryMaze2D-9x9-v1")."""
+    return next(e.id for e in ENTRIES if e.id.rsplit("-v", 1)[0] == name and not e.retained)
+
+
+MAZE_ID = current_id("MemoryMaze2D-9x9")
 
 
 def _per_call(fn, n: int) -> float:

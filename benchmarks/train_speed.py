@@ -9,7 +9,11 @@ model on the config's mini card (the same windows, shapes and model as the full 
 is smaller), runs `--warmup` untimed gradient steps, then times `--steps` steps of sampling + forward
 + backward + AdamW, exactly what `pomdp-bench train` does per step. Variants:
 
-* base: the config as shipped (its batch size, eager PyTorch, its torch_threads);
+* base: the config as `pomdp-bench train` runs it (its batch size, its torch_threads, and an SSM
+  "auto" scan resolved as the training loop does: "compiled" on this CPU where a C++ compiler is
+  found, the config's steps being enough to pay for the compile);
+* scan-fused: the SSM configs with `backend = "fused"` (the eager scan, what "auto" trained with
+  before it chose the compiled one);
 * batch128: batch 128 (more windows per step: the per-step overhead is paid once per 128 windows);
 * compile: `torch.compile` of the model's loss (inductor on CPU; the first steps compile);
 * threads2: two torch threads (on a machine with another job running, this competes with it);
@@ -23,20 +27,33 @@ is smaller), runs `--warmup` untimed gradient steps, then times `--steps` steps 
   does on CPU: an SSM's fast-decaying modes drive its state into denormals, which x86 multiplies
   tens of times slower).
 
-Figures, not assertions. The ratio columns compare each variant with `base` of the same config,
-measured in the same process, one after the other.
+Each row also gives the step's FLOPs (the matmuls, convolutions and attention that
+`torch.utils.flop_counter` counts in one forward + backward; the elementwise scan counts none) and
+its FLOP utilization: the FLOPs/s of the timed steps against a `torch.mm` of two 1024x1024 float32
+matrices timed just before, in the same process with the same threads.
+
+The variants of a config are built and warmed up first (compiles included), then timed in
+`--rounds` alternating rounds of `--steps` steps each, so that a machine's changing load reaches all
+of them alike; a row gives the median round. Figures, not assertions. The ratio column compares
+each variant with `base` of the same config, measured side by side in the same process.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
+import os
+import statistics
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
 
 from pomdiffuser.batch import to_torch
+from pomdiffuser.layers import seal_for_compile
+from pomdiffuser.memory.ssm import SelectiveSSM, prefer_compiled_scan
 from pomdiffuser.torch_data import WindowDataset
 from pomdiffuser.training.config import load_config
 from pomdiffuser.training.data import load_training_data
@@ -57,6 +74,7 @@ NAMES = (
 )
 VARIANTS = (
     "base",
+    "scan-fused",
     "batch128",
     "compile",
     "scan-compiled",
@@ -68,15 +86,57 @@ VARIANTS = (
 WIDTH_TABLES = ("memory_args", "planner_args", "inverse_dynamics", "args")  # the model tables with a d_model
 
 
-@dataclasses.dataclass(frozen=True)
-class Speed:
-    """One timed run."""
+@dataclasses.dataclass
+class Runner:
+    """One variant of one config, built and warmed up: `one_step` runs a training step."""
 
     config: str
     variant: str
     batch: int
-    steps_per_s: float
-    windows_per_s: float
+    threads: int
+    flush_denormal: bool
+    flops_per_step: float  # counted matmul / conv / attention FLOPs of one forward + backward
+    one_step: Callable[[], None]
+    rounds: list[tuple[float, float]] = dataclasses.field(default_factory=list)  # (steps/s, mm FLOP/s)
+
+    def time(self, steps: int) -> None:
+        """One round: the matmul rate, then `steps` timed steps, with this variant's threads."""
+        torch.set_num_threads(self.threads)
+        torch.set_flush_denormal(self.flush_denormal)
+        mm = matmul_rate()
+        start = time.perf_counter()
+        for _ in range(steps):
+            self.one_step()
+        self.rounds.append((steps / (time.perf_counter() - start), mm))
+
+    @property
+    def steps_per_s(self) -> float:
+        return statistics.median(r[0] for r in self.rounds)
+
+    @property
+    def windows_per_s(self) -> float:
+        return self.steps_per_s * self.batch
+
+    @property
+    def mm_flops_per_s(self) -> float:
+        return statistics.median(r[1] for r in self.rounds)
+
+    @property
+    def utilization(self) -> float:
+        """The counted FLOPs/s of a step as a share of the matmul rate of the same round (median)."""
+        return statistics.median(self.flops_per_step * sps / mm for sps, mm in self.rounds)
+
+
+def matmul_rate(n: int = 1024, repeats: int = 8) -> float:
+    """FLOPs/s of torch.mm on two (n, n) float32 matrices at the current thread count (best of `repeats`)."""
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    torch.mm(a, b)
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        torch.mm(a, b)
+        best = min(best, time.perf_counter() - start)
+    return 2 * n**3 / best
 
 
 def doubled(table: dict | None) -> dict | None:
@@ -86,11 +146,12 @@ def doubled(table: dict | None) -> dict | None:
     return {**table, "d_model": 2 * table["d_model"]}
 
 
-def time_config(name: str, variant: str, steps: int, warmup: int) -> Speed:
+def prepare(name: str, variant: str, warmup: int) -> Runner:
     cfg = load_config(CONFIGS / f"memorymaze2d-9x9-{name}-cpu.toml")
     data_cfg = dataclasses.replace(cfg.data, dataset=f"{cfg.data.dataset}-mini", build=False)
     batch = 128 if variant == "batch128" else cfg.train.batch_size
-    torch.set_num_threads(2 if variant.endswith("threads2") else max(cfg.train.torch_threads, 1))
+    threads = 2 if variant.endswith("threads2") else max(cfg.train.torch_threads, 1)
+    torch.set_num_threads(threads)
     torch.set_flush_denormal(variant != "denormals")
     torch.manual_seed(0)
     data = load_training_data(data_cfg)
@@ -107,17 +168,20 @@ def time_config(name: str, variant: str, steps: int, warmup: int) -> Speed:
         plan_reaches_goal=data_cfg.plan_reaches_goal,
     ).sampler
     model_cfg = cfg.model
-    if variant.startswith("scan-compiled"):
-        model_cfg = dataclasses.replace(model_cfg, memory_args={**model_cfg.memory_args, "backend": "compiled"})
+    if variant.startswith("scan-"):
+        scan = "compiled" if variant.startswith("scan-compiled") else "fused"
+        model_cfg = dataclasses.replace(model_cfg, memory_args={**model_cfg.memory_args, "backend": scan})
     if variant == "width2x":
         model_cfg = dataclasses.replace(model_cfg, **{t: doubled(getattr(model_cfg, t)) for t in WIDTH_TABLES})
     model = model_for_data(model_cfg, data_cfg, data)
+    prefer_compiled_scan(model, torch.device("cpu"), cfg.train.steps)  # what the training loop does with "auto"
     if getattr(model, "autoencoder", None) is not None:  # latent planning: time stage 2, the autoencoder frozen
         model.autoencoder.requires_grad_(False)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.train.lr)
     noise = torch.Generator().manual_seed(1)
     loss_fn = model.loss
     if variant == "compile":
+        seal_for_compile()  # as the training loop does: the scans stay opaque to the outer compile
         loss_fn = torch.compile(model.loss, dynamic=False)
 
     def one_step() -> None:
@@ -131,35 +195,51 @@ def time_config(name: str, variant: str, steps: int, warmup: int) -> Speed:
     model.train()
     for _ in range(warmup):
         one_step()
-    start = time.perf_counter()
-    for _ in range(steps):
-        one_step()
-    seconds = time.perf_counter() - start
-    return Speed(name, variant, batch, steps / seconds, steps * batch / seconds)
+    from torch.utils.flop_counter import FlopCounterMode
+
+    # counted on a copy with the eager scan: a compiled function run under the counter's dispatch mode
+    # falls back to eager for good (the scan's elementwise work counts no FLOPs either way)
+    counted = copy.deepcopy(model)
+    for block in counted.modules():
+        if isinstance(block, SelectiveSSM):
+            block.backend, block.auto_training_backend = "fused", None
+    with FlopCounterMode(display=False) as counter:
+        b = to_torch(sampler.sample(batch))
+        sum(counted.loss_terms(b, generator=torch.Generator().manual_seed(2)).values()).backward()
+    del counted
+    return Runner(name, variant, batch, threads, variant != "denormals", counter.get_total_flops(), one_step)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--configs", nargs="+", default=list(NAMES), choices=NAMES)
     ap.add_argument("--variants", nargs="+", default=["base", "batch128"], choices=VARIANTS)
-    ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--steps", type=int, default=10, help="timed steps per round")
+    ap.add_argument("--rounds", type=int, default=3, help="alternating rounds over the variants")
     ap.add_argument("--warmup", type=int, default=3)
     args = ap.parse_args()
     print(
-        f"torch {torch.__version__}, {torch.get_num_threads()} threads available; {args.steps} timed steps "
-        f"after {args.warmup} warm-up steps, the configs' mini cards"
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads available; {args.rounds} rounds of "
+        f"{args.steps} timed steps after {args.warmup} warm-up steps, the configs' mini cards; "
+        f"load average {os.getloadavg()[0]:.1f}"
     )
-    print(f"{'config':24s} {'variant':9s} {'batch':>5s} {'steps/s':>8s} {'windows/s':>10s} {'x base':>7s}")
+    print(
+        f"{'config':24s} {'variant':22s} {'batch':>5s} {'steps/s':>8s} {'windows/s':>10s} {'x base':>7s} "
+        f"{'GFLOP/step':>10s} {'mm GFLOP/s':>10s} {'FLOP util':>9s}"
+    )
     for name in args.configs:
-        base = None
-        for variant in args.variants:
-            if variant.startswith("scan-compiled") and "ssm" not in name:
-                continue  # only an SSM memory has a scan
-            s = time_config(name, variant, args.steps, args.warmup + (5 if "compile" in variant else 0))
-            base = s if variant == "base" else base
-            ratio = s.windows_per_s / base.windows_per_s if base is not None else float("nan")
+        variants = [v for v in args.variants if "ssm" in name or not v.startswith("scan-")]  # only an SSM has a scan
+        # compiling variants (and an SSM's base, whose "auto" scan compiles) get 5 more warm-up steps
+        runners = [prepare(name, v, args.warmup + (5 if "compile" in v or "ssm" in name else 0)) for v in variants]
+        for _ in range(args.rounds):
+            for runner in runners:
+                runner.time(args.steps)
+        base = next((r for r in runners if r.variant == "base"), None)
+        for r in runners:
+            ratio = r.windows_per_s / base.windows_per_s if base is not None else float("nan")
             print(
-                f"{s.config:24s} {s.variant:9s} {s.batch:5d} {s.steps_per_s:8.2f} {s.windows_per_s:10.1f} {ratio:7.2f}",
+                f"{r.config:24s} {r.variant:22s} {r.batch:5d} {r.steps_per_s:8.2f} {r.windows_per_s:10.1f} {ratio:7.2f} "
+                f"{r.flops_per_step / 1e9:10.3f} {r.mm_flops_per_s / 1e9:10.1f} {100 * r.utilization:8.1f}%",
                 flush=True,
             )
 

@@ -44,7 +44,9 @@ def loaded_after(code: str) -> set[str]:
         "import pomdp_plan_bench.data",
         "import pomdp_plan_bench.scoring.harness",
         "import pomdp_plan_bench.scoring.agent_process",
-        "import gymnasium as gym, pomdp_plan_bench\ngym.make('MemoryMaze2D-9x9-v1').reset(seed=0)",
+        "import gymnasium as gym, pomdp_plan_bench\n"
+        "gym.make(next(e.id for e in pomdp_plan_bench.ENTRIES if e.id.startswith('MemoryMaze2D-9x9-v') and not e.retained))"
+        ".reset(seed=0)",
         "import gymnasium as gym, pomdp_plan_bench\ngym.make('SMNIST-v0').reset(seed=0)",
     ],
 )

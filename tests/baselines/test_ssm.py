@@ -256,3 +256,26 @@ def test_an_outer_compile_runs_the_scan_as_it_is_once_sealed():
         selective_scan.target = target
     assert inside == [False]  # called once, outside dynamo's trace
     torch.testing.assert_close(got, m(x)[0])
+
+
+def test_auto_trains_with_the_compiled_scan_in_a_long_cpu_run_with_a_compiler(monkeypatch):
+    from pomdiffuser.memory import ssm
+
+    def blocks():
+        auto = SSMMemory(5, ActionSpec(discrete=True, n=4), SSMMemoryConfig(d_model=8, num_layers=2, d_state=4))
+        fused = SSMMemory(5, ActionSpec(True, 4), SSMMemoryConfig(d_model=8, num_layers=1, d_state=4, backend="fused"))
+        return torch.nn.ModuleList([auto, fused])
+
+    cpu, steps = torch.device("cpu"), ssm.COMPILED_SCAN_MIN_STEPS
+    monkeypatch.setattr(ssm, "cxx_available", lambda: True)
+    model = blocks()
+    assert ssm.prefer_compiled_scan(model, cpu, steps) == 2  # the two "auto" blocks; "fused" stays
+    chosen = [m._resolve_backend(cpu) for m in model.modules() if isinstance(m, SelectiveSSM)]
+    assert chosen == ["compiled", "compiled", "fused"]
+    assert [m._resolve_backend(torch.device("cuda")) for m in model.modules() if isinstance(m, SelectiveSSM)][0] != (
+        "compiled"
+    )
+    assert ssm.prefer_compiled_scan(blocks(), cpu, steps - 1) == 0  # too short a run to pay for compiling
+    assert ssm.prefer_compiled_scan(blocks(), torch.device("cuda"), steps) == 0
+    monkeypatch.setattr(ssm, "cxx_available", lambda: False)
+    assert ssm.prefer_compiled_scan(blocks(), cpu, steps) == 0

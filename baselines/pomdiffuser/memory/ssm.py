@@ -5,12 +5,15 @@ A diagonal), gated by SiLU(z) and preceded by an optional causal depthwise conv.
 compute the same recurrence:
 
 * "fused": one autograd node with a hand-written backward (`selective_scan.py`), the fastest eager
-  backend on CPU at training size, with O(L·d) activation memory; "auto" picks it on CPU;
+  backend on CPU at training size, with O(L·d) activation memory; "auto" picks it on CPU, except
+  in a CPU training run long enough for "compiled" to pay back its compile (below);
 * "sequential": autograd over a loop of `unbind`ed time steps (on CPU far faster in the backward
   pass than indexing x[:, t]);
 * "compiled": the fused scan's recurrence in `torch.compile`d blocks of steps
   (`compiled_scan.py`), several times faster on CPU where inductor has a C++ compiler; only
-  training compiles (sampling runs "fused"), and a failed compile falls back to "fused";
+  training compiles (sampling runs "fused"), and a failed compile falls back to "fused"; "auto"
+  trains with it on CPU where a C++ compiler is found and the run has at least
+  COMPILED_SCAN_MIN_STEPS steps (`prefer_compiled_scan`, called by the training loop);
 * "parallel": a chunked log-space scan (Heinsen-style `logcumsumexp` inside chunks, a short loop
   over chunk boundaries); "auto" picks it off the CPU;
 * "mamba": the CUDA kernel of the optional `mamba-ssm` package, on a GPU; "auto" picks it on CUDA
@@ -28,6 +31,8 @@ prefill (forward) then step equals one forward over the whole sequence.
 from __future__ import annotations
 
 import math
+import os
+import shutil
 from dataclasses import dataclass
 from functools import cache, partial
 from typing import NamedTuple
@@ -45,6 +50,9 @@ from pomdiffuser.memory.selective_scan import selective_scan
 from pomdp_plan_bench.errors import InvalidModelConfig
 
 BACKENDS = ("auto", "fused", "compiled", "sequential", "parallel", "mamba")
+# Compiling the scan costs ~15 s (inductor's cache warm) to a few minutes (cold, loaded 2 cores); the
+# compiled scan saves about a third of an SSM memory's forward + backward, so it pays over this many steps.
+COMPILED_SCAN_MIN_STEPS = 1000
 
 
 class SSMState(NamedTuple):
@@ -108,6 +116,25 @@ def mamba_available() -> bool:
     return True
 
 
+def cxx_available() -> bool:
+    """Whether a C++ compiler that inductor can use is on the PATH ($CXX, c++, g++ or clang++)."""
+    return any(shutil.which(c) for c in (os.environ.get("CXX", ""), "c++", "g++", "clang++") if c)
+
+
+def prefer_compiled_scan(model: nn.Module, device: torch.device, steps: int) -> int:
+    """Let every "auto" SSM block of `model` train with the "compiled" scan where that pays: on CPU,
+    with a C++ compiler, for a run of at least COMPILED_SCAN_MIN_STEPS steps. Returns how many blocks.
+
+    Nothing of this is saved: the checkpoint keeps "auto", and sampling runs "fused" either way.
+    """
+    if device.type != "cpu" or steps < COMPILED_SCAN_MIN_STEPS or not cxx_available():
+        return 0
+    blocks = [m for m in model.modules() if isinstance(m, SelectiveSSM) and m.backend == "auto"]
+    for block in blocks:
+        block.auto_training_backend = "compiled"
+    return len(blocks)
+
+
 def auto_backend(device: torch.device) -> str:
     """The scan "auto" runs on `device`: fused on CPU, mamba-ssm's kernel on CUDA where it imports, else parallel."""
     if device.type == "cpu":
@@ -165,6 +192,7 @@ class SelectiveSSM(nn.Module):
         self.d_state = d_state
         self.d_conv = d_conv
         self.backend = backend
+        self.auto_training_backend: str | None = None  # what "auto" trains with on CPU (prefer_compiled_scan)
         self.chunk = chunk
         self.dt_rank = dt_rank or math.ceil(d_model / 16)
         self.in_proj = nn.Linear(d_model, 2 * self.d_inner, bias=False)
@@ -189,6 +217,8 @@ class SelectiveSSM(nn.Module):
 
     def _resolve_backend(self, device: torch.device) -> str:
         if self.backend == "auto":
+            if self.auto_training_backend is not None and device.type == "cpu":
+                return self.auto_training_backend
             return auto_backend(device)
         if self.backend == "mamba" and device.type != "cuda":
             return "fused"
@@ -282,7 +312,7 @@ class SSMMemoryConfig:
     d_state: int = 16
     expand: int = 2
     d_conv: int = 4  # 0 disables the causal conv
-    backend: str = "auto"  # "fused", "compiled" (torch.compile'd blocks: faster CPU training), "sequential", "parallel", "mamba" (CUDA kernel) or "auto" (fused on CPU, mamba on CUDA where it imports, else parallel)
+    backend: str = "auto"  # "fused", "compiled" (torch.compile'd blocks: faster CPU training), "sequential", "parallel", "mamba" (CUDA kernel) or "auto" (fused on CPU, compiled in a long CPU training run where a C++ compiler is found, mamba on CUDA where it imports, else parallel)
     chunk: int = 64  # chunk length of the parallel scan, and of the fused scan's recomputation
     dt_min: float = 1e-3  # Δ is initialized log-uniform in [dt_min, dt_max] (Mamba's defaults)
     dt_max: float = 1e-1

@@ -46,6 +46,7 @@ from torch.nn.parallel import DistributedDataParallel
 from pomdiffuser.batch import TorchBatch, to_torch
 from pomdiffuser.config_io import config_to_dict
 from pomdiffuser.layers import seal_for_compile
+from pomdiffuser.memory.ssm import prefer_compiled_scan
 from pomdiffuser.model_base import PlanningModel
 from pomdiffuser.torch_data import WindowDataset, infinite, window_loader
 from pomdiffuser.training.build import build_model
@@ -350,6 +351,7 @@ def _train(
 
     # --- model, EMA, optimizer, schedule ---------------------------------------------------------
     model = model_for_data(cfg.model, cfg.data, data).to(device)
+    prefer_compiled_scan(model, device, cfg.train.steps)  # "auto" SSM scans compile where a run pays for it
     ema = copy.deepcopy(model).requires_grad_(False)
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, betas=tc.betas, weight_decay=tc.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, tc.warmup_steps, tc.steps, tc.min_lr_ratio))
