@@ -8,7 +8,7 @@ A closed-loop agent (``replan_every = 1``) is asked for one action per env step.
 (steps of the larger run minus the smaller, over the time between them) leaves out the agent
 process's start-up (interpreter and imports), which a run pays once. Targets (issue 32): >= 1,000
 isolated agent steps/s for the trivial agent; the recurrent SB3 policy isolated within 1.5x of in
-process. The SB3 policy is an untrained sb3-contrib ``RecurrentPPO`` (``MlpLstmPolicy``), saved and
+process. The SB3 policy is an untrained sb3-contrib ``RecurrentPPO`` (``MultiInputLstmPolicy``), saved and
 loaded through the ready factory, as a trained one would be. Figures, not assertions.
 """
 
@@ -83,7 +83,7 @@ def sb3_checkpoint(env_id: str, folder: Path) -> str:
     from sb3_contrib import RecurrentPPO
 
     env = gym.make(env_id, obs_format="flat_float", mode="explore")
-    model = RecurrentPPO("MlpLstmPolicy", env, seed=0, device="cpu")
+    model = RecurrentPPO("MultiInputLstmPolicy", env, seed=0, device="cpu")  # a Dict of two views
     path = folder / "rppo.zip"
     model.save(path)
     env.close()

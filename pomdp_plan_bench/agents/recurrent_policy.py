@@ -150,6 +150,12 @@ def _sb3_agent(algorithm: str, task: TaskSpec, checkpoint: Path | None) -> Recur
         raise AgentError(
             f'agent sb3_{algorithm.lower()} needs Stable-Baselines3 ({e}); install it with pip install -e ".[sb3]".'
         ) from e
+    import torch  # loaded with Stable-Baselines3
+
+    # One torch thread: a policy step is far too small to share, and on 2 loaded cores 2 threads ran
+    # it 10x slower (a closed-loop step, or each of the ~100 burn-in steps, is one such call); a CPU
+    # kernel's result can also change in its last bits with the thread count, so a score reproduces.
+    torch.set_num_threads(1)
     model = algo.load(checkpoint, device="cpu")
     return RecurrentPolicyAgent(SB3Policy(model), preprocess=preprocess_for(model.observation_space, task))
 
