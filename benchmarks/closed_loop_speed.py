@@ -1,7 +1,7 @@
 """Closed-loop scoring speed: agent steps/s of a trivial closed-loop agent and of an SB3 recurrent policy,
 with the agent in its own process (what `score` does) and in the harness's process, side by side.
 
-    python benchmarks/closed_loop_speed.py [--env ID] [--episodes 20 80] [--skip-sb3]
+    python benchmarks/closed_loop_speed.py [--env ID] [--episodes 20 80] [--skip-sb3] [--smnist]
 
 A closed-loop agent (``replan_every = 1``) is asked for one action per env step. Each row scores
 `--episodes` counts of plan-mode episodes twice, isolated and in process; the marginal rate
@@ -21,6 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
 from pomdp_plan_bench.contract import Context
@@ -37,20 +38,25 @@ def current_id(name: str) -> str:
 
 
 class TrivialClosedLoop:
-    """Plays action 0 one step at a time: what the harness and the protocol cost, the agent nothing."""
+    """Plays a zero action one step at a time: what the harness and the protocol cost, the agent nothing."""
 
     replan_every = 1
+
+    def __init__(self, action_space: gym.Space) -> None:
+        zero = np.zeros(action_space.shape or (), dtype=action_space.dtype)
+        self._plan = Plan(actions=zero[None])  # (1, ...) one action
 
     def reset(self, seed: int) -> None:
         pass
 
     def plan(self, context: Context, observation: object, goal: object | None) -> Plan:
-        return Plan(actions=np.zeros(1, dtype=np.int64))
+        return self._plan
 
 
 def trivial(task: TaskSpec | None, checkpoint: Path | None, seed: int) -> TrivialClosedLoop:
     """Factory of the trivial agent (`closed_loop_speed:trivial`)."""
-    return TrivialClosedLoop()
+    assert task is not None
+    return TrivialClosedLoop(task.action_space)
 
 
 def _run(env_id: str, agent: str, episodes: int, isolate: bool, checkpoint: str | None) -> tuple[int, float]:
@@ -95,6 +101,7 @@ def main() -> None:
     parser.add_argument("--env", default=current_id("MemoryMaze2D-9x9"))
     parser.add_argument("--episodes", type=int, nargs=2, default=[20, 80], help="the two episode counts")
     parser.add_argument("--skip-sb3", action="store_true")
+    parser.add_argument("--smnist", action="store_true", help="also the trivial agent on SMNIST-v0 (1 and 3 episodes)")
     args = parser.parse_args()
     sys.path.insert(0, str(HERE))  # the agent process finds `closed_loop_speed:trivial` on the harness's path
     os.environ.setdefault("POMDP_BENCH_CARDS", tempfile.mkdtemp())  # measure the harness, not the split check
@@ -105,6 +112,8 @@ def main() -> None:
     )
     score(ScoreConfig(env_id=args.env, agent="random", episodes=5, isolate=False, allow_repeat=True))  # warm-up
     row(args.env, "trivial closed loop", "closed_loop_speed:trivial", args.episodes)
+    if args.smnist:  # 784 closed-loop steps an episode, each request carrying the 1,568-pixel context
+        row("SMNIST-v0", "trivial, SMNIST-v0", "closed_loop_speed:trivial", [1, 3])
     if not args.skip_sb3:
         with tempfile.TemporaryDirectory() as tmp:
             checkpoint = sb3_checkpoint(args.env, Path(tmp))

@@ -10,12 +10,19 @@ Targets (issue 2): single env >= 30x MiniGrid's single-env steps/s; native vecto
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import gymnasium as gym
 import numpy as np
 
 import pomdp_plan_bench  # noqa: F401  (registers the ids)
+from pomdp_plan_bench.registration import ENTRIES
+
+
+def current_id(name: str) -> str:
+    """The registered id of `name`'s current version (e.g. "MemoryMaze2D-9x9" -> "MemoryMaze2D-9x9-v1")."""
+    return next(e.id for e in ENTRIES if e.id.rsplit("-v", 1)[0] == name and not e.retained)
 
 
 def single_env_rate(env: gym.Env, steps: int, seed: int = 0) -> float:
@@ -59,7 +66,7 @@ def main() -> None:
     parser.add_argument("--size", type=int, default=9, choices=(9, 15))
     parser.add_argument("--minigrid-steps", type=int, default=30_000)
     args = parser.parse_args()
-    env_id = f"MemoryMaze2D-{args.size}x{args.size}-v0"
+    env_id = current_id(f"MemoryMaze2D-{args.size}x{args.size}")
 
     import minigrid  # noqa: F401  (registers MiniGrid ids)
 
@@ -84,7 +91,7 @@ def main() -> None:
     for name, rate in rows:
         print(f"{name:<{width}}  {rate:>12,.0f}  {rate / mg_single:>10.1f}")
     plan_resets = reset_rate(gym.make(env_id), 300)
-    print(f"{env_id} plan-mode resets/s (burn-in included): {plan_resets:,.0f}")
+    print(f"{env_id} plan-mode resets/s (burn-in included): {plan_resets:,.0f}; load average {os.getloadavg()[0]:.1f}")
     print(
         f"targets: single (make) >= 30x MiniGrid -> {'met' if ours_single >= 30 * mg_single else 'NOT met'}; "
         f"vector >= 5,000,000 -> {'met' if ours_vec >= 5e6 else 'NOT met'}"

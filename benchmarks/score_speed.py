@@ -15,7 +15,13 @@ import os
 import tempfile
 import time
 
+from pomdp_plan_bench.registration import ENTRIES
 from pomdp_plan_bench.scoring.harness import ScoreConfig, score
+
+
+def current_id(name: str) -> str:
+    """The registered id of `name`'s current version (e.g. "MemoryMaze2D-9x9" -> "MemoryMaze2D-9x9-v1")."""
+    return next(e.id for e in ENTRIES if e.id.rsplit("-v", 1)[0] == name and not e.retained)
 
 
 def _rate(env_id: str, agent: str, episodes: int, workers: int, isolate: bool) -> tuple[float, float]:
@@ -29,13 +35,15 @@ def _rate(env_id: str, agent: str, episodes: int, workers: int, isolate: bool) -
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("ids", nargs="*", default=["MemoryMaze2D-9x9-v0", "MemoryMaze2D-15x15-v0", "SMNIST-v0"])
+    default = [current_id("MemoryMaze2D-9x9"), current_id("MemoryMaze2D-15x15"), current_id("SMNIST")]
+    parser.add_argument("ids", nargs="*", default=default)
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--agents", default="random,context-oracle,memoryless")
     args = parser.parse_args()
     # The benchmark measures the harness, not the split check: point it at an empty cards folder.
     os.environ.setdefault("POMDP_BENCH_CARDS", tempfile.mkdtemp())
+    print(f"load average {os.getloadavg()[0]:.1f}")
     print(f"{'env':<30}{'agent':<16}{'workers':>8}{'in-process ep/s':>17}{'isolated ep/s':>15}{'ratio':>8}")
     for env_id in args.ids:
         # Warm-up: the first run pays for imports and the per-map table caches; do not time it.
