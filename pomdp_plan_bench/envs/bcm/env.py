@@ -41,6 +41,7 @@ _ACTION = RealAction(
     expected="a float array of shape (8,): 7 joint targets as fractions of the joint limits, then the suction signal",
     hint="clip it, e.g. np.clip(a, -1, 1) (joint targets are normalised by the joint limits)",
 )
+_JOINT_LIMITS = JOINT_LIMITS.tolist()  # (7,) as Python floats
 _PLACED_SPEED2 = PLACED_SPEED**2  # compared with a cube's squared speed
 DEFAULT_HORIZON = 192  # the paper's planning length (appendix D)
 DEFAULT_MAX_STEPS = 3000
@@ -438,7 +439,9 @@ class BlindColorMatchingEnv(gym.Env):
         return np.array_equal(self._obs, run.observations[run.start]) and _same_snapshot(self._snap, run.snapshot)
 
     def _control(self, a: np.ndarray) -> None:
-        self._scene.control(a[:7] * JOINT_LIMITS, bool(a[7] > 0.0))
+        # the joint targets a[:7] * JOINT_LIMITS in float64, as Python floats (what PyBullet takes)
+        values = a.tolist()
+        self._scene.control([v * limit for v, limit in zip(values, _JOINT_LIMITS)], values[7] > 0.0)
 
     def _observe(self) -> None:
         snap = self._scene.snapshot()

@@ -139,10 +139,12 @@ def blind_observation(
         color_index = int(spot_tile_color[s])
         floor[color_index if color_index >= 0 else FLOOR_BARE] = 1.0
     values += floor
-    out = np.array(values)  # (22,) float64
+    # Rounded to float32, then clipped to the float32 bounds: the same as clipping in float64 first,
+    # since rounding is monotonic and the bounds are float32 values.
+    out = np.array(values, dtype=np.float32)  # (22,)
     np.maximum(out, low, out=out)  # np.clip(out, low, high) without its Python wrapper
     np.minimum(out, high, out=out)
-    return out.astype(np.float32)
+    return out
 
 
 def full_state(

@@ -209,7 +209,7 @@ class Scene:
         self.layouts_set += 1
 
     # --- control --------------------------------------------------------------------------------
-    def control(self, q_target: np.ndarray, grasp: bool) -> None:
+    def control(self, q_target: np.ndarray | list[float], grasp: bool) -> None:
         """One control step: grasp or release first (on the state the agent saw), then SUBSTEPS of physics."""
         if grasp and self.attached < 0:
             cube = self._touching_cube()
@@ -221,7 +221,7 @@ class Scene:
             self.robot,
             self.joints,
             pybullet.POSITION_CONTROL,
-            targetPositions=q_target.tolist(),
+            targetPositions=q_target.tolist() if isinstance(q_target, np.ndarray) else q_target,
             forces=_FORCES,
             positionGains=_GAINS,
         )
