@@ -13,7 +13,7 @@ run() {
     { echo "## $name: $*"; echo "load before: $(cat /proc/loadavg)"; date -u; "$@"; echo "load after: $(cat /proc/loadavg)"; } \
         >"$out/$name.txt" 2>"$out/$name.err"
 }
-maze=$($P -c "import pomdp_plan_bench as p; print(next(e.id for e in p.ENTRIES if e.id.startswith('MemoryMaze2D-9x9-v') and not e.retained))")
+maze=$($P -c "import pomdp_plan_bench as p; print(max((e.id for e in p.ENTRIES if e.id.startswith('MemoryMaze2D-9x9-v')), key=lambda i: int(i.rsplit('-v', 1)[1])))")
 run env_speed $P benchmarks/env_speed.py
 run smnist_speed $P benchmarks/smnist_speed.py
 run bcm_speed $P benchmarks/bcm_speed.py --episodes 8
@@ -23,7 +23,7 @@ run sampler_speed $P benchmarks/sampler_speed.py
 run score_speed $P benchmarks/score_speed.py --episodes 10 --agents random,oracle,context-oracle "$maze" SMNIST-v0
 run score_isolated_100 $P benchmarks/score_speed.py "$maze" --episodes 100 --workers 2 --agents context-oracle
 run score_isolated_300 $P benchmarks/score_speed.py "$maze" --episodes 300 --workers 2 --agents context-oracle
-ckpt=baselines/checkpoints/memorymaze2d-9x9-null-x0
+ckpt=baselines/checkpoints/smnist-1.5k-ssm-carry-x0
 ckpt_env=$($P -c "import json; print(json.load(open('$ckpt.json'))['env_id'])")
 score_model() {  # the fixed cost of scoring a model in its own process: 2 and 12 episodes
     for n in 2 12; do

@@ -21,8 +21,9 @@ from pomdp_plan_bench.registration import ENTRIES
 
 
 def current_id(name: str) -> str:
-    """The registered id of `name`'s current version (e.g. "MemoryMaze2D-9x9" -> "MemoryMaze2D-9x9-v1")."""
-    return next(e.id for e in ENTRIES if e.id.rsplit("-v", 1)[0] == name and not e.retained)
+    """The registered id of `name`'s newest version (e.g. "MemoryMaze2D-9x9" -> "MemoryMaze2D-9x9-v2")."""
+    ids = [e.id for e in ENTRIES if e.id.rsplit("-v", 1)[0] == name]
+    return max(ids, key=lambda i: int(i.rsplit("-v", 1)[1]))
 
 
 def single_env_rate(env: gym.Env, steps: int, seed: int = 0) -> float:

@@ -20,6 +20,14 @@ class _OneLineErrors(TyperGroup):
             line = " ".join(str(error).split()) or type(error).__name__  # a message written over lines stays one
             typer.echo(f"error: {line}", err=True)
             raise typer.Exit(2) from None
+        except OSError as error:  # disk full, no permission, a read-only folder: nothing was published
+            where = f" ({error.filename})" if error.filename else ""
+            typer.echo(
+                f"error: {error.strerror or error}{where}; no file was left half-written. Free space or choose a writable "
+                f"folder, then run the command again.",
+                err=True,
+            )
+            raise typer.Exit(2) from None
 
 
 app = typer.Typer(
@@ -137,7 +145,7 @@ def datasets_verify(dataset: str = typer.Argument(..., help="card name or datase
 
 @app.command("score")
 def score_cmd(
-    env_id: str = typer.Argument(..., help="registered env id, e.g. MemoryMaze2D-9x9-v0 (a plug-in's: module:EnvId)"),
+    env_id: str = typer.Argument(..., help="registered env id, e.g. MemoryMaze2D-9x9-v2 (a plug-in's: module:EnvId)"),
     agent: str = typer.Option(..., help="random | oracle | context-oracle | memoryless | walker, or module:factory"),
     checkpoint: str = typer.Option(None, help="checkpoint path handed to the agent factory"),
     episodes: int = typer.Option(100, help="test episodes; episode i is reset(seed=i)"),
@@ -161,10 +169,23 @@ def score_cmd(
     ),
     out: str = typer.Option(None, help="write the JSON result here (atomically)"),
     label: str = typer.Option(None, help="the method's name on the leaderboard (default: the agent string)"),
-    secret_seed: str = typer.Option(
+    secret_seed_file: str = typer.Option(
         None,
-        help="hidden test episodes from this secret (default: $POMDP_BENCH_SECRET_SEED; unset: the public test seeds)",
+        help="hidden test episodes from the secret in this file ('-': stdin; default: $POMDP_BENCH_SECRET_SEED; "
+        "unset: the public test seeds)",
         show_default=False,
+    ),
+    secret_seed: str = typer.Option(
+        None, hidden=True, help="refused: a command line is public; see --secret-seed-file"
+    ),
+    agent_env: Annotated[
+        list[str] | None,
+        typer.Option(help="an environment variable the agent gets, by name (repeat it; never the secret or the key)"),
+    ] = None,
+    agent_user: str = typer.Option(
+        None,
+        help="when score runs as root: the unprivileged user the agent runs as (default: $POMDP_BENCH_AGENT_USER, "
+        "else nobody; root: keep root, recorded as the weakest isolation)",
     ),
     plan_timeout: float = typer.Option(60.0, help="seconds one plan() may take"),
     episode_timeout: float = typer.Option(600.0, help="seconds all of an episode's agent calls may take"),
@@ -186,6 +207,7 @@ def score_cmd(
     episode failed (the agent raised, hung, died or planned badly)."""
     import shlex
 
+    from pomdp_plan_bench.errors import InvalidScoreConfig
     from pomdp_plan_bench.scoring.harness import (
         ScoreConfig,
         failure_summary,
@@ -193,6 +215,12 @@ def score_cmd(
         score_to_file,
     )
 
+    if secret_seed is not None:
+        raise InvalidScoreConfig(
+            "--secret-seed puts the secret on the command line, which every process of this machine (the agent's "
+            "included) can read in /proc; write it to a file and pass --secret-seed-file FILE (or '-' for stdin), "
+            "or set $POMDP_BENCH_SECRET_SEED."
+        )
     config = ScoreConfig(
         env_id=env_id,
         agent=agent,
@@ -205,7 +233,9 @@ def score_cmd(
         replan_every=replan_every,
         dataset_id=dataset_id,
         label=label,
-        secret_seed=secret_seed,
+        secret_seed_file=secret_seed_file,
+        agent_user=agent_user,
+        agent_env=tuple(agent_env or ()),
         plan_timeout_s=plan_timeout,
         episode_timeout_s=episode_timeout,
         startup_timeout_s=startup_timeout,
@@ -216,6 +246,12 @@ def score_cmd(
     )
     result = score_to_file(config, out)
     typer.echo(format_table(result))
+    if result.limits.get("isolation") == "root":
+        typer.echo(
+            f"warning: the agent ran as root, so nothing of this process was hidden from it "
+            f"({result.limits.get('isolation_note', '')}); the result records isolation 'root'.",
+            err=True,
+        )
     if out:
         typer.echo(f"wrote {out}")
     if result.failed:
@@ -242,7 +278,7 @@ def leaderboard_cmd(
 
 @app.command("play")
 def play_cmd(
-    env_id: str = typer.Argument("MemoryMaze2D-9x9-v0", help="a MemoryMaze2D id"),
+    env_id: str = typer.Argument("MemoryMaze2D-9x9-v2", help="a MemoryMaze2D id"),
     seed: int = typer.Option(0, help="episode seed (with the test split: test map SEED, as `score` plays it)"),
     show_map: bool = typer.Option(False, "--show-map", help="also draw the whole map (the agent never sees it)"),
     mode: str = typer.Option("plan", help="plan (the scored task, after the burn-in) | explore"),
@@ -266,7 +302,7 @@ def play_cmd(
 
 @app.command("render")
 def render_cmd(
-    env_id: str = typer.Argument(..., help="registered env id, e.g. MemoryMaze2D-9x9-v0"),
+    env_id: str = typer.Argument(..., help="registered env id, e.g. MemoryMaze2D-9x9-v2"),
     seed: int = typer.Option(0, help="episode seed (episode SEED of `pomdp-bench score`)"),
     agent: str = typer.Option(
         "oracle", help="random | oracle | context-oracle | memoryless | walker, or module:factory"
@@ -303,7 +339,7 @@ def train_cmd(
     precision: str = typer.Option(None, help="override [train] precision (auto | fp32 | bf16)"),
     compile: bool = typer.Option(None, "--compile/--no-compile", help="override [train] compile (torch.compile)"),
     dataset: str = typer.Option(
-        None, help="override [data] dataset: a card name or dataset id, e.g. memorymaze2d-9x9-v1 (the -v1 maps)"
+        None, help="override [data] dataset: a card name or dataset id, e.g. memorymaze2d-9x9-mini"
     ),
 ) -> None:
     """Train a baseline from a TOML config; writes model.pt, train_state.pt and log.csv."""

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-CHECKPOINT = ROOT / "baselines" / "checkpoints" / "memorymaze2d-9x9-null-x0.pt"
+CHECKPOINT = ROOT / "baselines" / "checkpoints" / "smnist-1.5k-ssm-carry-x0.pt"  # an SSM model
 
 # loaded only where asked for: compiling (torch._dynamo, sympy), Ray executors, the BCM env, the docs build
 NEVER = ("torch._dynamo", "sympy", "ray", "pybullet", "mkdocs")
@@ -45,8 +45,7 @@ def loaded_after(code: str) -> set[str]:
         "import pomdp_plan_bench.scoring.harness",
         "import pomdp_plan_bench.scoring.agent_process",
         "import gymnasium as gym, pomdp_plan_bench\n"
-        "gym.make(next(e.id for e in pomdp_plan_bench.ENTRIES if e.id.startswith('MemoryMaze2D-9x9-v') and not e.retained))"
-        ".reset(seed=0)",
+        "gym.make(next(e.id for e in pomdp_plan_bench.ENTRIES if e.id.startswith('MemoryMaze2D-9x9-v'))).reset(seed=0)",
         "import gymnasium as gym, pomdp_plan_bench\ngym.make('SMNIST-v0').reset(seed=0)",
     ],
 )
@@ -57,7 +56,7 @@ def test_the_suite_entry_points_load_no_torch_datasets_or_extras(code: str) -> N
 def test_reading_a_checkpoints_provenance_does_not_import_torch() -> None:
     code = (
         "from pomdp_plan_bench.scoring.provenance import checkpoint_provenance\n"
-        f"assert checkpoint_provenance({str(CHECKPOINT)!r}).datasets == ('memorymaze2d-9x9',)"
+        f"assert checkpoint_provenance({str(CHECKPOINT)!r}).datasets == ('smnist-1.5k',)"
     )
     assert loaded_after(code) == set()
 

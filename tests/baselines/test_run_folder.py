@@ -79,3 +79,44 @@ def test_a_context_longer_than_the_episodes_is_refused(tmp_path, minari_session_
     config = _config(tmp_path, **{"context_length = 12": "context_length = 100000"})
     _fails_cleanly(_train(config, tmp_path / "run"), "context_length=100000", "1000 steps")
     assert not (tmp_path / "run").exists()
+
+
+class _RunsCode:
+    """A pickled object whose unpickling would run a command: what a hostile run folder could hold."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (Path.touch, (self.marker,))
+
+
+def test_a_train_state_that_pickles_code_is_refused_without_running_it(finished_run, tmp_path):
+    import torch
+
+    config, out = finished_run
+    marker = tmp_path / "code-ran"
+    state = torch.load(out / "train_state.pt", weights_only=True)
+    state["sampler"] = _RunsCode(marker)
+    torch.save(state, out / "train_state.pt")
+    _fails_cleanly(_train(config, out), "train_state.pt", "not a training state")
+    assert not marker.exists()
+
+
+def test_a_full_disk_during_train_is_one_line_and_writes_no_checkpoint(tmp_path, minari_session_root, monkeypatch):
+    import errno
+    import os
+
+    from pomdp_plan_bench import fileio
+
+    def full(path):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+    monkeypatch.setattr(fileio, "_fsync_file", full)
+    out = tmp_path / "run"
+    result = _train(_config(tmp_path), out)
+    text = result.output.strip()  # (after the progress bar, when the failing write is a log line)
+    assert result.exit_code == 2 and "Traceback" not in text and len(text.splitlines()) == 1, text
+    assert "error:" in text and "No space left on device" in text, text
+    written = [p.name for p in out.iterdir()] if out.exists() else []
+    assert not [n for n in written if n in ("model.pt", "train_state.pt") or ".tmp" in n], written

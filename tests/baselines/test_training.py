@@ -46,6 +46,9 @@ def test_every_shipped_config_parses_and_builds():
         ('name = "x"\n' + MINIMAL + "[train]\nstep = 3\n", ["[train]", "'step'", "steps"]),
         ('name = "x"\n' + MINIMAL + '[train]\nlr = "fast"\n', ["[train]", "lr", "wrong type"]),
         ('name = "x"\n' + MINIMAL.replace("horizon = 4", "horizon = 0"), ["[data]", "horizon"]),
+        ('name = "x"\n' + MINIMAL + "[train]\nsteps = 100000000000000000000000\n", ["train.steps", "at most"]),
+        ('name = "x"\n' + MINIMAL + "[train]\nlr = inf\n", ["train.lr", "finite"]),
+        ('name = "x"\n' + MINIMAL + "[model.planner_args]\nd_model = 10000000000\n", ["planner_args.d_model"]),
         ('name = "x"\n' + MINIMAL + '[model]\nmemory = "lstm"\n', ["[model]", "memory", "lstm"]),
         ('name = "x"\n', ["[data]"]),
         (MINIMAL, ["name"]),
@@ -135,8 +138,8 @@ def test_resume_equals_an_uninterrupted_run(tmp_path, minari_session_root):
     assert part.step == 3 and part.stopped_early
     resumed = train(tiny_config(tmp_path / "split", steps=8), progress=False)
     assert resumed.step == 8
-    a = torch.load(full.out_dir / "train_state.pt", weights_only=False)
-    b = torch.load(resumed.out_dir / "train_state.pt", weights_only=False)
+    a = torch.load(full.out_dir / "train_state.pt", weights_only=True)
+    b = torch.load(resumed.out_dir / "train_state.pt", weights_only=True)
     for key in ("model", "ema"):
         for name, value in a[key].items():
             assert torch.equal(value, b[key][name]), f"{key}.{name} differs after resuming"
@@ -225,10 +228,10 @@ def test_the_train_command_overrides_the_dataset_and_refuses_an_unknown_one(tmp_
     path = tmp_path / "tiny.toml"
     path.write_text(TINY_TOML.format(kind="pomdiffuser", memory="ssm", steps=50, out=str(tmp_path / "unused")))
     out = tmp_path / "v1"
-    args = ["train", str(path), "--out", str(out), "--steps", "2", "--dataset", "memorymaze2d-9x9-v1-mini"]
+    args = ["train", str(path), "--out", str(out), "--steps", "2", "--dataset", "memorymaze2d-9x9-mini"]
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 0, result.output
-    assert json.loads((out / "config.json").read_text())["data"]["dataset"] == "memorymaze2d-9x9-v1-mini"
+    assert json.loads((out / "config.json").read_text())["data"]["dataset"] == "memorymaze2d-9x9-mini"
     import torch
 
     blob = torch.load(out / "model.pt", map_location="cpu", weights_only=True)

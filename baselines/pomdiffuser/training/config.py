@@ -45,7 +45,7 @@ from pomdp_plan_bench.errors import InvalidModelConfig, InvalidTrainConfig
 from pomdp_plan_bench.fileio import read_toml
 
 GOALS: tuple[str, ...] = ("dataset", "hindsight", "none")
-PLAN_STARTS: tuple[str, ...] = ("any", "new_goal", "episode_end")
+PLAN_STARTS: tuple[str, ...] = ("any", "new_goal", "context_goal", "episode_end")
 DEVICES: tuple[str, ...] = ("auto", "cpu", "cuda", "mps")
 PRECISIONS: tuple[str, ...] = ("auto", "fp32", "bf16")
 ARRAYS: tuple[str, ...] = ("auto", "memory", "mmap")
@@ -66,8 +66,9 @@ class DataConfig:
     # goal = "dataset": end each plan where the expert reaches its goal (later steps hold there), as a
     # plan-mode episode ends; without it the rest of the window follows the next, unseen, goal
     stop_at_goal: bool = False
-    # "any" step, or only "new_goal" steps where a fresh goal was just drawn (the maze's plan-mode
-    # start), or "episode_end": the plan is the episode's last H steps (Blind Color Matching's)
+    # "any" step, or only "new_goal" steps where a fresh goal was just drawn, "context_goal": those
+    # whose goal cell the context visited (the maze's plan-mode start), or "episode_end": the plan is
+    # the episode's last H steps (Blind Color Matching's)
     plan_starts: str = "any"
     # only windows whose expert reaches the goal within the plan (needs stop_at_goal, "new_goal"
     # starts): then the last plan step is the goal observation, which `inpaint_goal` fixes
@@ -94,14 +95,14 @@ class DataConfig:
             )
         if self.plan_starts not in PLAN_STARTS:
             _bad("data", "plan_starts", self.plan_starts, f"one of {PLAN_STARTS}")
-        if self.plan_starts == "new_goal" and self.goal != "dataset":
+        if self.plan_starts in ("new_goal", "context_goal") and self.goal != "dataset":
             _bad(
                 "data",
                 "plan_starts",
                 self.plan_starts,
                 "'any' unless goal = 'dataset' (new goals are read from the dataset's goal field)",
             )
-        if self.plan_reaches_goal and not (self.stop_at_goal and self.plan_starts == "new_goal"):
+        if self.plan_reaches_goal and not (self.stop_at_goal and self.plan_starts in ("new_goal", "context_goal")):
             _bad(
                 "data",
                 "plan_reaches_goal",
@@ -344,12 +345,17 @@ def _bad(table: str, key: str, value: Any, expected: str) -> NoReturn:
     raise InvalidTrainConfig(f"[{table}] {key} = {value!r} is invalid: expected {expected}.")
 
 
+MAX_CONFIG_INT = 10**9  # a count above this is a typo, not a run: refused before anything loops on it
+
+
 def _positive(cfg: Any, *names: str) -> None:
     table = {DataConfig: "data", TrainConfig: "train", PlanConfig: "plan"}.get(type(cfg), type(cfg).__name__)
     for n in names:
         v = getattr(cfg, n)
         if not isinstance(v, int) or isinstance(v, bool) or v < 1:
             _bad(table, n, v, "a positive integer")
+        if v > MAX_CONFIG_INT:
+            _bad(table, n, v, f"a positive integer up to {MAX_CONFIG_INT:,}")
 
 
 def _check_types(cls: type, table: str, raw: dict) -> dict:
@@ -390,6 +396,24 @@ def _type_ok(value: Any, want: Any) -> bool:
     return True
 
 
+def _check_numbers(raw: Any, source: str, where: str = "") -> None:
+    """Every number of a config, in any table, bounded: ints up to MAX_CONFIG_INT in size (seeds up to
+    2**63), floats finite; a config is untrusted input, and a typo must not become a run that never ends."""
+    items = raw.items() if isinstance(raw, dict) else enumerate(raw) if isinstance(raw, list) else []
+    for key, value in items:
+        name = f"{where}.{key}" if where else str(key)
+        if isinstance(value, (dict, list)):
+            _check_numbers(value, source, name)
+        elif isinstance(value, bool):
+            continue
+        elif isinstance(value, int):
+            bound = 2**63 - 1 if "seed" in str(key) else MAX_CONFIG_INT
+            if abs(value) > bound:
+                raise InvalidTrainConfig(f"{source}: {name} = {value} is out of range; expected at most {bound:,}.")
+        elif isinstance(value, float) and not math.isfinite(value):
+            raise InvalidTrainConfig(f"{source}: {name} = {value} is not a finite number; give a finite one.")
+
+
 def config_from_mapping(raw: dict, source: str = "<dict>") -> ExperimentConfig:
     """Validate a parsed TOML mapping into an `ExperimentConfig`; raise InvalidTrainConfig naming the bad key."""
     tables = {"data": DataConfig, "model": ModelConfig, "train": TrainConfig, "plan": PlanConfig}
@@ -398,6 +422,7 @@ def config_from_mapping(raw: dict, source: str = "<dict>") -> ExperimentConfig:
         raise InvalidTrainConfig(
             f"{source}: unknown top-level key(s) {sorted(unknown)}; expected 'name' and the tables {sorted(tables)}."
         )
+    _check_numbers(raw, source)
     if "name" not in raw or not isinstance(raw["name"], str) or not raw["name"]:
         raise InvalidTrainConfig(
             f"{source}: missing top-level key 'name' (a string naming the run, e.g. name = \"maze-ssm\")."
