@@ -104,6 +104,9 @@ def checkpoint_provenance(path: str | Path) -> Provenance:
         return Provenance((), False)
     blob: object = None
     if fmt == "zip":
+        with zipfile.ZipFile(path) as archive:  # a TorchScript policy (torch.jit.save, d3rlpy) names no dataset
+            if any(name.endswith("/constants.pkl") for name in archive.namelist()):
+                return Provenance((), False)
         try:
             blob = _read_structure(path)
         except Exception:  # noqa: BLE001 (any failure of the light read: torch.load decides)
