@@ -85,6 +85,9 @@ def sb3_agent(algorithm: str, task: TaskSpec, checkpoint: Path | None, seed: int
             f"agent {agent!r}: no algorithm {algorithm!r} in {' or '.join(_SB3_MODULES)} (installed: the "
             f'sb3 extra, pip install ".[sb3]"); name its class, e.g. sb3:PPO, sb3:RecurrentPPO, sb3:DQN.'
         )
+    import torch  # loaded with Stable-Baselines3
+
+    torch.set_num_threads(1)  # a policy step is too small to share (recurrent_policy._sb3_agent says why)
     model = algo.load(path, device="cpu")
     return RecurrentPolicyAgent(SB3Policy(model), preprocess=preprocess_for(model.observation_space, task))
 

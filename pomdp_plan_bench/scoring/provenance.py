@@ -8,10 +8,13 @@ for another env id than the one scored.
 
 from __future__ import annotations
 
+import collections
+import io
 import pickle
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from pomdp_plan_bench.errors import AgentError, DatasetCardError
 from pomdp_plan_bench.scoring.splits import (
@@ -33,6 +36,7 @@ class Provenance:
 
 # torch's legacy (non-zip) format opens with its magic number, pickled (protocol 2) as a 10-byte LONG1.
 _LEGACY_HEAD = b"\x80\x02\x8a\x0a" + (0x1950A86A20F9469CFC6C).to_bytes(10, "little")
+MAX_PICKLE_BYTES = 64 * 2**20  # a zip checkpoint's data.pkl holds its structure and config, not its tensors
 
 
 def _torch_format(path: Path) -> str | None:
@@ -47,32 +51,81 @@ def _torch_format(path: Path) -> str | None:
     return "legacy" if head == _LEGACY_HEAD else None
 
 
+class _Tensor:
+    """What a tensor of the checkpoint reads as: nothing (the provenance needs only the config)."""
+
+
+def _tensor(*_args: object) -> _Tensor:
+    return _Tensor()
+
+
+class _StructureUnpickler(pickle.Unpickler):
+    """Reads a torch zip checkpoint's data.pkl without torch: plain values, OrderedDicts, tensor stubs.
+
+    It calls nothing but OrderedDict and the stubs; any other global (a class of the user's code,
+    numpy, a torch rebuild function other than the plain tensor's and parameter's) fails the read,
+    and `torch.load(weights_only=True)` decides instead.
+    """
+
+    def find_class(self, module: str, name: str) -> Any:
+        if (module, name) == ("collections", "OrderedDict"):
+            return collections.OrderedDict
+        if module == "torch._utils" and name in ("_rebuild_tensor_v2", "_rebuild_parameter"):
+            return _tensor
+        if module == "torch" and name.endswith("Storage"):
+            return _Tensor
+        raise pickle.UnpicklingError(f"global {module}.{name} is not read without torch")
+
+    def persistent_load(self, pid: object) -> _Tensor:
+        return _Tensor()
+
+
+def _read_structure(path: Path) -> object:
+    """The zip checkpoint's pickled object with tensors as stubs; raises where that read is not possible."""
+    with zipfile.ZipFile(path) as z:
+        names = [i for i in z.infolist() if i.filename.endswith("/data.pkl") or i.filename == "data.pkl"]
+        if len(names) != 1 or names[0].file_size > MAX_PICKLE_BYTES:
+            raise pickle.UnpicklingError("no single data.pkl of a bounded size")
+        return _StructureUnpickler(io.BytesIO(z.read(names[0]))).load()
+
+
 def checkpoint_provenance(path: str | Path) -> Provenance:
     """The training datasets a `pomdp-bench train` checkpoint names (a torch file, zip or legacy format,
     whose dict holds an "experiment"), read with ``weights_only=True``. A torch file that only loads
     with pickled code is refused (AgentError): its provenance cannot be read safely. A file that is
-    no torch file at all (the agent's own format) has none to read."""
+    no torch file at all (the agent's own format) has none to read.
+
+    A zip checkpoint of plain values and tensors is read from its pickle without importing torch
+    (seconds of import the harness process does not otherwise need); any other goes through torch.
+    """
     path = Path(path)
     fmt = None if path.is_dir() else _torch_format(path)
     if fmt is None:
         return Provenance((), False)
-    with zipfile.ZipFile(path) as archive:  # a TorchScript policy (torch.jit.save, d3rlpy) names no dataset
-        if any(name.endswith("/constants.pkl") for name in archive.namelist()):
+    blob: object = None
+    if fmt == "zip":
+        with zipfile.ZipFile(path) as archive:  # a TorchScript policy (torch.jit.save, d3rlpy) names no dataset
+            if any(name.endswith("/constants.pkl") for name in archive.namelist()):
+                return Provenance((), False)
+        try:
+            blob = _read_structure(path)
+        except Exception:  # noqa: BLE001 (any failure of the light read: torch.load decides)
+            blob = None
+    if blob is None:
+        try:
+            import torch
+        except ImportError:
             return Provenance((), False)
-    try:
-        import torch
-    except ImportError:
-        return Provenance((), False)
-    try:
-        blob = torch.load(path, map_location="cpu", weights_only=True, mmap=fmt == "zip")
-    except pickle.UnpicklingError:
-        raise AgentError(
-            f"checkpoint {path} is a torch file that loads only with weights_only=False (it pickles objects "
-            f"other than tensors and plain data), so its training data cannot be read safely; save a dict of "
-            f"tensors and plain data (e.g. a state_dict and the experiment config as a dict)."
-        ) from None
-    except Exception:  # noqa: BLE001 (a pickle or zip that is not a torch checkpoint: nothing to read)
-        return Provenance((), False)
+        try:
+            blob = torch.load(path, map_location="cpu", weights_only=True, mmap=fmt == "zip")
+        except pickle.UnpicklingError:
+            raise AgentError(
+                f"checkpoint {path} is a torch file that loads only with weights_only=False (it pickles objects "
+                f"other than tensors and plain data), so its training data cannot be read safely; save a dict of "
+                f"tensors and plain data (e.g. a state_dict and the experiment config as a dict)."
+            ) from None
+        except Exception:  # noqa: BLE001 (a pickle or zip that is not a torch checkpoint: nothing to read)
+            return Provenance((), False)
     experiment = blob.get("experiment") if isinstance(blob, dict) else None
     data = experiment.get("data") if isinstance(experiment, dict) else None
     if not isinstance(data, dict):
