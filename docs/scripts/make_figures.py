@@ -11,6 +11,7 @@ expert fails this script, and its test.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 from collections.abc import Callable
@@ -43,7 +44,7 @@ def maze(out: Path, quick: bool) -> list[Path]:
     paths = []
     for env_id in ids:
         first = record_episode(env_id, seed=0, agent="oracle", max_steps=0).frames[0]
-        name = env_id.removeprefix("MemoryMaze2D-").removesuffix("-v0").lower()
+        name = re.sub(r"-v\d+$", "", env_id.removeprefix("MemoryMaze2D-")).lower()
         paths.append(save_png(first, out / f"maze-{name}.png"))
     gif = record_episode("MemoryMaze2D-9x9-v2", seed=1, agent="oracle", max_steps=4 if quick else None)
     paths.append(save_gif(gif.frames, out / "maze-oracle.gif", fps=4))

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import importlib.metadata
 import multiprocessing
 import os
 import platform
@@ -327,8 +328,8 @@ def _run_remote_chunk(job: _Job, items: list[tuple[int, int]]) -> list[EpisodeRe
 
 
 def hardware() -> dict[str, Any]:
-    """Where the run happened: platform, python, CPU count, and torch's version and device when the
-    harness process imported torch (to read a checkpoint's provenance)."""
+    """Where the run happened: platform, python, CPU count, the installed torch's version (the agent
+    process imports it; the harness need not), and its device when the harness imported torch."""
     info: dict[str, Any] = {
         "platform": platform.platform(),
         "python": platform.python_version(),
@@ -336,6 +337,10 @@ def hardware() -> dict[str, Any]:
         "torch": None,
         "torch_device": None,
     }
+    try:
+        info["torch"] = importlib.metadata.version("torch")
+    except importlib.metadata.PackageNotFoundError:
+        pass
     if "torch" in sys.modules:
         torch = sys.modules["torch"]
 

@@ -227,7 +227,7 @@ def test_the_train_command_overrides_the_dataset_and_refuses_an_unknown_one(tmp_
 
     path = tmp_path / "tiny.toml"
     path.write_text(TINY_TOML.format(kind="pomdiffuser", memory="ssm", steps=50, out=str(tmp_path / "unused")))
-    out = tmp_path / "v1"
+    out = tmp_path / "mini"
     args = ["train", str(path), "--out", str(out), "--steps", "2", "--dataset", "memorymaze2d-9x9-mini"]
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 0, result.output
@@ -235,10 +235,10 @@ def test_the_train_command_overrides_the_dataset_and_refuses_an_unknown_one(tmp_
     import torch
 
     blob = torch.load(out / "model.pt", map_location="cpu", weights_only=True)
-    # the provenance scoring reads: the -v1 card (here its first episodes, as the tiny config takes)
+    # the provenance scoring reads: the mini card (here its first episodes, as the tiny config takes)
     assert blob["dataset_id"].startswith("pomdp-plan-bench/memorymaze2d-9x9/expert-mini") and blob[
         "dataset_id"
-    ].endswith("-v1")
+    ].endswith("-v2")
     bad = CliRunner().invoke(app, ["train", str(path), "--out", str(tmp_path / "bad"), "--dataset", "no-such-card"])
     assert bad.exit_code == 2 and "no-such-card" in bad.output and "Traceback" not in bad.output
     assert not (tmp_path / "bad").exists()  # nothing left behind
