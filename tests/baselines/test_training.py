@@ -19,7 +19,7 @@ from pomdiffuser.layers import ActionSpec
 from pomdiffuser.training import build_model, load_config, lr_factor, parse_config, train
 from pomdp_plan_bench.errors import InvalidTrainConfig
 
-CONFIGS = sorted((Path(__file__).resolve().parents[2] / "baselines" / "configs").glob("*.toml"))
+CONFIGS = sorted((Path(__file__).resolve().parents[2] / "baselines" / "configs").glob("*.toml"))  # bases/ not included
 MINIMAL = '[data]\ndataset = "memorymaze2d-9x9-mini"\ncontext_length = 4\nhorizon = 4\n'
 
 

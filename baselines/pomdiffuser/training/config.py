@@ -24,6 +24,10 @@ A config file has four tables::
     method = "ddim"
     steps = 20
 
+A config may start from another: `base = "_maze-9x9-cpu.toml"` (relative to its folder) merges
+that file's tables under this one's, recursively, this file's keys winning; `name` is never
+inherited (see `resolve_config_file`).
+
 Every key is checked: an unknown or mistyped key raises `InvalidTrainConfig` naming the key, the
 table it is in and the keys that table accepts.
 """
@@ -451,9 +455,57 @@ def config_from_mapping(raw: dict, source: str = "<dict>") -> ExperimentConfig:
 
 
 def load_config(path: str | Path) -> ExperimentConfig:
-    """Read and validate a TOML experiment config."""
-    raw = read_toml(path, InvalidTrainConfig, "config file", missing="see baselines/configs/ for the shipped configs")
-    return config_from_mapping(raw, str(path))
+    """Read and validate a TOML experiment config, its `base` chain merged in (see `resolve_config_file`)."""
+    return config_from_mapping(resolve_config_file(path), str(path))
+
+
+def resolve_config_file(path: str | Path) -> dict:
+    """The raw mapping of a config file with its `base` chain merged in, `base` itself removed.
+
+    `base = "other.toml"` (relative to the file's folder) names the config this one overrides: tables
+    merge recursively and the file's own keys win; `name` is never inherited. Bases may have bases;
+    a cycle is refused, naming the chain.
+    """
+    chain: list[Path] = []
+    layers: list[dict] = []
+    here = Path(path)
+    while True:
+        key = here.resolve()
+        if key in chain:
+            names = " -> ".join(p.name for p in [*chain, key])
+            raise InvalidTrainConfig(f"{path}: the base chain {names} is a cycle; remove one of its `base` keys.")
+        chain.append(key)
+        raw = read_toml(
+            here,
+            InvalidTrainConfig,
+            "config file" if len(chain) == 1 else f"base config of {path}",
+            missing="see baselines/configs/ for the shipped configs",
+        )
+        layers.append(raw)
+        base = raw.get("base")
+        if base is None:
+            break
+        if not isinstance(base, str) or not base:
+            raise InvalidTrainConfig(
+                f"{here}: base = {base!r} is invalid: expected a config file name relative to {here.parent}."
+            )
+        here = here.parent / base
+    merged: dict = {}
+    for raw in reversed(layers[1:]):
+        merged = _merge_tables(merged, {k: v for k, v in raw.items() if k not in ("base", "name")})
+    merged = _merge_tables(merged, {k: v for k, v in layers[0].items() if k != "base"})
+    return merged
+
+
+def _merge_tables(base: dict, child: dict) -> dict:
+    """`base` with `child`'s keys over it; a table in both merges recursively."""
+    out = dict(base)
+    for key, value in child.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge_tables(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 def parse_config(text: str, source: str = "<string>") -> ExperimentConfig:
@@ -462,4 +514,8 @@ def parse_config(text: str, source: str = "<string>") -> ExperimentConfig:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InvalidTrainConfig(f"{source} is not valid TOML: {e}.") from None
+    if "base" in raw:
+        raise InvalidTrainConfig(
+            f"{source}: base = {raw['base']!r} needs a config file to be relative to; load the file with load_config."
+        )
     return config_from_mapping(raw, source)
