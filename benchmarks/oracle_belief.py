@@ -1,7 +1,7 @@
 """Diagnostic: how well does the CPU-scale maze planner plan when its memory holds the true map?
 
 This script separates the two halves of the maze problem, reading the map and planning with it. It trains the Transformer-memory POMDiffuser of
-`memorymaze2d-9x9-tf-cpu.toml` (same windows, planner, inverse dynamics, optimizer, schedule and
+`memorymaze2d-9x9-tf-odometry-cpu.toml` without its odometry (same windows, planner, inverse dynamics, optimizer, schedule and
 EMA) on an *oracle belief* in place of the burn-in context: 81 memory tokens, one per maze cell,
 each holding the cell's wall flag and color, whether the agent and the goal are there and its 2-D
 coordinates, absolute and relative to the agent and to the goal (from the dataset's hidden state,
@@ -59,7 +59,7 @@ from pomdp_plan_bench.scoring.protocol import Plan, Privileged
 from pomdp_plan_bench.scoring.results import MetricSummary
 from pomdp_plan_bench.scoring.tasks import task_for
 
-CONFIG = Path(__file__).resolve().parents[1] / "baselines" / "configs" / "memorymaze2d-9x9-tf-cpu.toml"
+CONFIG = Path(__file__).resolve().parents[1] / "baselines" / "configs" / "memorymaze2d-9x9-tf-odometry-cpu.toml"
 ENV_ID = "MemoryMaze2D-9x9-v2"
 
 
@@ -212,7 +212,9 @@ def train_oracle(
     data = load_training_data(cfg.data)
     states = load_states(data.dataset_id, data.arrays.num_episodes)
     size = states["walls"].shape[1]
-    memory_args = {**cfg.model.memory_args, "max_len": size * size + 1, "causal": False}
+    # the config's memory without its odometry: the map tokens carry coordinates (or `odometry` below)
+    config_memory = {k: v for k, v in cfg.model.memory_args.items() if k != "odometry"}
+    memory_args = {**config_memory, "max_len": size * size + 1, "causal": False}
     if odometry:  # the walk's moves give every token its offset from the agent
         memory_args.update(
             max_len=oracle_walk(np.zeros((1, 2), np.int64), size)[0].shape[1] + 1,

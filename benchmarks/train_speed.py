@@ -1,8 +1,8 @@
 """Training speed of the maze CPU configs: gradient steps/s and windows/s, variants side by side in one run.
 
     python benchmarks/train_speed.py                                   # every 9x9 CPU config, 1 thread
-    python benchmarks/train_speed.py --configs ssm tf --variants base batch128 compile --steps 30
-    python benchmarks/train_speed.py --configs longhorizon-ssm longhorizon-latent-ssm longhorizon-homogeneous --variants base width2x
+    python benchmarks/train_speed.py --configs ssm tf-odometry --variants base batch128 compile --steps 30
+    python benchmarks/train_speed.py --configs longhorizon-ssm longhorizon-latent-ssm --variants base width2x
 
 For each config (baselines/configs/memorymaze2d-9x9-NAME-cpu.toml) and each variant, it builds the
 model on the config's mini card (the same windows, shapes and model as the full card; only the data
@@ -46,14 +46,11 @@ CONFIGS = Path(__file__).resolve().parents[1] / "baselines" / "configs"
 NAMES = (
     "null",
     "ssm",
-    "ssm-large",
     "rnn",
-    "tf",
     "tf-odometry",
     "homogeneous",
     "longhorizon-ssm",
     "longhorizon-latent-ssm",
-    "longhorizon-homogeneous",
 )
 VARIANTS = (
     "base",
