@@ -242,3 +242,108 @@ def test_registration_names_env_modules_only_as_strings() -> None:
             if i.top_level and _within(i.module, "pomdp_plan_bench.envs")
         ]
         assert eager == []
+
+
+# The import graph of both packages, for the circles: pomdiffuser's modules are named from baselines/.
+BASELINES = ROOT / "baselines"
+ALL_MODULES: dict[str, Path] = {
+    **MODULES,
+    **{
+        ".".join(p.relative_to(BASELINES).with_suffix("").parts).removesuffix(".__init__"): p
+        for p in sorted((BASELINES / "pomdiffuser").rglob("*.py"))
+    },
+}
+# the one circle left, named on docs/architecture.md ("Where the code departs from these rules today")
+KNOWN_CIRCLES = ({"pomdp_plan_bench.scoring.harness", "pomdp_plan_bench.scoring.references"},)
+
+
+def _runtime_imports(path: Path, name: str) -> set[str]:
+    """The modules of ALL_MODULES that `path` imports when it runs: at module level or in a function,
+    not under `if TYPE_CHECKING:` (annotations only)."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found: set[str] = set()
+
+    def known(module: str) -> str | None:
+        while module and module not in ALL_MODULES:
+            module = module.rpartition(".")[0]
+        return module or None
+
+    def visit(node: ast.AST) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.If) and ast.unparse(child.test).endswith("TYPE_CHECKING"):
+                for other in child.orelse:
+                    visit(other)
+                continue
+            if isinstance(child, ast.Import):
+                found.update(m for a in child.names if (m := known(a.name)))
+            elif isinstance(child, ast.ImportFrom):
+                base = child.module or ""
+                if child.level:
+                    anchor = package.split(".")[: len(package.split(".")) - (child.level - 1)]
+                    base = ".".join([*anchor, base] if base else anchor)
+                for alias in child.names:
+                    full = f"{base}.{alias.name}"
+                    module = full if full in ALL_MODULES else known(base)
+                    if module:
+                        found.add(module)
+            visit(child)
+
+    visit(tree)
+    found.discard(name)
+    return found
+
+
+def import_circles(graph: dict[str, set[str]]) -> list[set[str]]:
+    """The strongly connected components of more than one module (Tarjan), each a set of module names."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    circles: list[set[str]] = []
+
+    def strong(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                strong(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = set()
+            while True:
+                w = stack.pop()
+                component.add(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                circles.append(component)
+
+    for v in sorted(graph):
+        if v not in index:
+            strong(v)
+    return circles
+
+
+def test_the_circle_finder_sees_a_circle_through_a_lazy_import(tmp_path: Path) -> None:
+    assert import_circles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [{"a", "b", "c"}]
+    assert import_circles({"a": {"b"}, "b": set()}) == []
+    module = tmp_path / "m.py"
+    module.write_text(
+        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import pomdiffuser.agent\n"
+        "def f():\n    from pomdiffuser import model_base\n"
+    )
+    assert _runtime_imports(module, "pomdiffuser.x") == {"pomdiffuser.model_base"}
+
+
+def test_no_import_circles_in_the_suite_or_the_baselines() -> None:
+    # A circle (a imports b imports ... a), even through an import inside a function, means the
+    # modules are one unit whatever their files say, and which one finishes importing first depends
+    # on who is imported first. Break it by moving the shared piece down (e.g. load_checkpoint lives
+    # in checkpoint_classes, above every model, not in model_base below them).
+    assert len(ALL_MODULES) > len(MODULES) + 30 and "pomdiffuser.training.build" in ALL_MODULES
+    graph = {name: _runtime_imports(path, name) for name, path in ALL_MODULES.items()}
+    assert "pomdiffuser.checkpoint_classes" in graph["pomdiffuser.agent"]
+    circles = [sorted(c) for c in import_circles(graph) if c not in KNOWN_CIRCLES]
+    assert circles == [], f"import circles: {circles}"

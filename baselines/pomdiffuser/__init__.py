@@ -9,6 +9,7 @@ Import name `pomdiffuser` (the source lives under baselines/, which is not itsel
 from pomdiffuser.autoencoder import AutoencoderConfig, PlanAutoencoder
 from pomdiffuser.autoregressive import AutoregressiveConfig, AutoregressiveTransformer
 from pomdiffuser.batch import MemoryInputs, TorchBatch, memory_inputs, to_torch
+from pomdiffuser.checkpoint_classes import load_checkpoint
 from pomdiffuser.components import MEMORIES, PLANNERS, Component, register_memory, register_planner
 from pomdiffuser.config_io import config_from_dict, config_to_dict
 from pomdiffuser.diffusion import DiffusionConfig, GaussianDiffusion
@@ -19,7 +20,7 @@ from pomdiffuser.memory.base import Memory, MemoryTokens
 from pomdiffuser.memory.gru import GRUMemory, GRUMemoryConfig
 from pomdiffuser.memory.ssm import SelectiveSSM, SSMMemory, SSMMemoryConfig
 from pomdiffuser.memory.transformer import TransformerMemory, TransformerMemoryConfig
-from pomdiffuser.model_base import PlanningModel, SampledPlan, load_checkpoint, save_checkpoint
+from pomdiffuser.model_base import PlanningModel, SampledPlan, save_checkpoint
 from pomdiffuser.null_diffuser import NullDiffuser
 from pomdiffuser.planner.denoiser import TransformerDenoiser, TransformerDenoiserConfig
 from pomdiffuser.planner.unet1d import UNet1D, UNet1DConfig

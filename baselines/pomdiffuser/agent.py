@@ -18,7 +18,8 @@ import numpy as np
 import torch
 
 from pomdiffuser import plan_selection as sel
-from pomdiffuser.model_base import GOAL_BUFFERS, PlanningModel, SampledPlan, load_checkpoint
+from pomdiffuser.checkpoint_classes import load_checkpoint
+from pomdiffuser.model_base import GOAL_BUFFERS, PlanningModel, SampledPlan
 from pomdiffuser.plan_critic import PlanCritic, plan_features
 from pomdiffuser.training.config import PlanConfig, config_from_mapping
 from pomdiffuser.training.data import ObsLayout

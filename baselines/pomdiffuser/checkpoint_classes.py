@@ -1,4 +1,5 @@
-"""The classes a checkpoint names by class name, read from explicit tables: its model and its config blob's configs.
+"""Reading a checkpoint: the classes it names by class name, from explicit tables (its model and its config
+blob's configs), and `load_checkpoint`.
 
 `load_checkpoint` reads these tables, so loading depends on no module having been imported for its
 side effect. The model classes and the models' config classes come from the model kinds
@@ -9,12 +10,18 @@ has run.
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
+import torch
+
 from pomdiffuser.autoencoder import AutoencoderConfig
 from pomdiffuser.components import MEMORIES, PLANNERS
+from pomdiffuser.config_io import config_from_dict
 from pomdiffuser.diffusion import DiffusionConfig
 from pomdiffuser.inverse_dynamics import InverseDynamicsConfig
 from pomdiffuser.layers import ActionSpec
-from pomdiffuser.model_base import PlanningModel
+from pomdiffuser.model_base import GOAL_BUFFERS, PlanningModel
 from pomdiffuser.training.build import MODEL_KINDS
 from pomdp_plan_bench.errors import InvalidModelConfig
 
@@ -51,3 +58,18 @@ def config_classes() -> dict[str, type]:
                 "checkpoints store configs by class name, so rename the registered one."
             )
     return out
+
+
+def load_checkpoint(path: str | os.PathLike, device: torch.device | str = "cpu") -> PlanningModel:
+    """Rebuild the model from its config and load its weights on `device`."""
+    blob = torch.load(Path(path), map_location=device, weights_only=True)
+    cls = model_class(blob["class"])
+    model = cls(config_from_dict(blob["config"], config_classes())).to(device)
+    state = dict(blob["state_dict"])
+    # Checkpoints from before the goal normalizer and the observation range lived in the model lack
+    # those buffers; they keep the identity / no range here (`pomdiffuser.agent` sets the goal
+    # statistics from those stored beside the weights).
+    for name in (*GOAL_BUFFERS, "obs_low", "obs_high"):
+        state.setdefault(name, getattr(model, name))
+    model.load_state_dict(state)
+    return model

@@ -1,7 +1,7 @@
 """Configs (nested frozen dataclasses) to plain dicts and back, for checkpoints and TOML/JSON files.
 
-A dict names its config class by class name; `config_from_dict` finds it in a table of classes, by
-default every class a checkpoint may hold (`pomdiffuser.checkpoint_classes.config_classes`).
+A dict names its config class by class name; `config_from_dict` finds it in the table of classes it is
+given (every class a checkpoint may hold: `pomdiffuser.checkpoint_classes.config_classes()`).
 """
 
 from __future__ import annotations
@@ -25,13 +25,8 @@ def config_to_dict(cfg: Any) -> Any:
     return cfg
 
 
-def config_from_dict(d: Any, classes: Mapping[str, type] | None = None) -> Any:
+def config_from_dict(d: Any, classes: Mapping[str, type]) -> Any:
     """Inverse of `config_to_dict` (lists inside a dataclass become tuples); `classes`: the config classes by name."""
-    if classes is None:
-        # imported here: the table imports the model modules, which import this one (through model_base)
-        from pomdiffuser.checkpoint_classes import config_classes
-
-        classes = config_classes()
     if isinstance(d, dict) and "__kind__" in d:
         kind = d["__kind__"]
         if kind not in classes:

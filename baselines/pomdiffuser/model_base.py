@@ -1,19 +1,19 @@
 """What every planner of the family shares: the observation normalizer, inverse dynamics, the
-`loss(batch)` / `plan(...)` interface, the `SampledPlan` record and checkpoints (state_dict + config)."""
+`loss(batch)` / `plan(...)` interface, the `SampledPlan` record and writing checkpoints (state_dict + config;
+`pomdiffuser.checkpoint_classes.load_checkpoint` reads them)."""
 
 from __future__ import annotations
 
 import math
 import os
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import torch
 from torch import nn
 
 from pomdiffuser.batch import TorchBatch
-from pomdiffuser.config_io import config_from_dict, config_to_dict
+from pomdiffuser.config_io import config_to_dict
 from pomdiffuser.inverse_dynamics import InverseDynamics, InverseDynamicsConfig
 from pomdiffuser.layers import ActionSpec
 from pomdp_plan_bench.errors import InvalidModelConfig
@@ -150,24 +150,6 @@ def save_checkpoint(model: PlanningModel, path: str | os.PathLike) -> None:
             {"class": type(model).__name__, "config": config_to_dict(model.config), "state_dict": model.state_dict()},
             tmp,
         )
-
-
-def load_checkpoint(path: str | os.PathLike, device: torch.device | str = "cpu") -> PlanningModel:
-    """Rebuild the model from its config and load its weights on `device`."""
-    # imported here: the tables import every model module, and each of them imports this one
-    from pomdiffuser.checkpoint_classes import config_classes, model_class
-
-    blob = torch.load(Path(path), map_location=device, weights_only=True)
-    cls = model_class(blob["class"])
-    model = cls(config_from_dict(blob["config"], config_classes())).to(device)
-    state = dict(blob["state_dict"])
-    # Checkpoints from before the goal normalizer and the observation range lived in the model lack
-    # those buffers; they keep the identity / no range here (`pomdiffuser.agent` sets the goal
-    # statistics from those stored beside the weights).
-    for name in (*GOAL_BUFFERS, "obs_low", "obs_high"):
-        state.setdefault(name, getattr(model, name))
-    model.load_state_dict(state)
-    return model
 
 
 GOAL_BUFFERS = ("goal_mean", "goal_std")
