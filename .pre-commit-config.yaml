@@ -1,5 +1,5 @@
 # `pip install -e ".[lint]" && pre-commit install`: ruff (lint and format) and mypy on every commit, as CI runs them
-# (tests/test_lint.py). The hooks run the versions installed in this environment (language: system),
+# (.ci/run's lint steps). The hooks run the versions installed in this environment (language: system),
 # the ones pinned in pyproject.toml's extras, so a hook and CI never disagree.
 repos:
   - repo: local

@@ -30,6 +30,7 @@ def episode():
     start.close()
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_scored_through_the_harness_it_beats_memoryless_and_never_sees_the_env(monkeypatch):
     assert REFERENCE_AGENTS["context-oracle"].privileged is False
     assert not hasattr(BCMContextOracle, "plan_privileged")
@@ -65,6 +66,7 @@ def test_scored_through_the_harness_it_beats_memoryless_and_never_sees_the_env(m
     assert context.metrics["placed"].mean > memoryless.metrics["placed"].mean
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_mdp_variant_solves_an_episode():
     result = score(ScoreConfig(env_id=MDP, agent="context-oracle", episodes=1))
     assert result.failed == 0 and result.metrics["success"].mean == 1.0
@@ -86,6 +88,7 @@ def test_reconstruction_matches_the_hidden_state(episode):
     np.testing.assert_array_equal(knowledge.q, obs[:7].astype(np.float64))
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_rebuilt_plan_tracks_the_episode_and_is_deterministic(episode):
     obs, info, _ = episode
     agent = BCMContextOracle(make_task_spec(BCM))

@@ -22,6 +22,7 @@ def _score(env_id, agent, n, **kw):
 @pytest.mark.parametrize(
     "env_id, n", [(MAZE, 40), ("MemoryMaze2D-15x15-v1", 5), ("MemoryMaze2D-9x9-LongHorizon-v2", 5)]
 )
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_oracle_reaches_every_maze_goal(env_id, n):
     result = _score(env_id, "oracle", n)
     assert result.failed == 0
@@ -68,6 +69,7 @@ def test_context_oracle_undoes_the_smnist_upscale():
     assert result.metrics["mse"].mean < 1e-6 and result.metrics["pair_accuracy"].mean == 1.0
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 @pytest.mark.parametrize("env_id", ["SMNIST-3.5k-Subset-v0", "SMNIST-6.2k-Subset-v0"])
 def test_context_oracle_reads_the_pixel_subset(env_id):
     # The subset is rank-deficient (732 or 731 of 784), so the least-squares read is close, not exact.
@@ -76,6 +78,7 @@ def test_context_oracle_reads_the_pixel_subset(env_id):
     assert 1e-4 < result.metrics["mse"].mean < 0.03 and result.metrics["pair_accuracy"].mean == 1.0
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_context_oracle_follows_a_custom_subset():
     from pomdp_plan_bench.agents.context_oracle import SMNISTContextOracle
     from pomdp_plan_bench.scoring.harness import make_task_spec

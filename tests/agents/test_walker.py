@@ -59,6 +59,7 @@ def test_walker_is_deterministic_under_its_seed():
     assert _walk(3, agent_seed=7)[0] != _walk(3, agent_seed=8)[0]
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_walker_scores_closed_loop_and_stops_open_loop():
     closed = score(ScoreConfig(env_id=MAZE, agent="walker", episodes=6, replan_every=1))
     assert closed.failed == 0 and "maze_mse" not in closed.metrics

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 from bcm_plans import figure, runs_of
@@ -28,6 +29,7 @@ class ExpertReplay:
         return Plan(actions=actions, observations=np.repeat(observation[None], len(actions), axis=0))
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_expert_plan_executes_as_the_expert_and_the_figure_is_written(tmp_path):
     env = gym.make("pomdp_plan_bench:BlindColorMatching-v0", split="test")
     runs = runs_of(env, ExpertReplay(env), seed=0)

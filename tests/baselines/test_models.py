@@ -572,6 +572,7 @@ def test_the_x0_objective_overfits_plans_that_need_memory():
     assert (own < other).all() and own.max() < 0.1, own.tolist()
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_the_belief_loss_trains_the_memory_to_tell_what_was_seen_where():
     moves = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))
     memory = SSMMemoryConfig(d_model=16, num_layers=1, d_state=4, odometry=moves, state_tokens=True)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import gymnasium
 import numpy as np
+import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 from oracle_belief import oracle_context
@@ -22,6 +23,7 @@ def episode_of_a_test_map() -> tuple[dict, dict, ObsLayout]:
     return obs, info["state"], ObsLayout.of(env.observation_space, "dataset")
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_oracle_tokens_hold_the_walls_colors_agent_and_goal_of_a_real_map():
     _, st, layout = episode_of_a_test_map()
     cells = oracle_context(st["walls"][None], st["colors"][None], st["agent"][None], st["goal"][None], layout)[0]

@@ -33,6 +33,7 @@ def test_probe_reports_layout_mse_against_the_mean_layout(tmp_path, minari_sessi
     assert saved["decoder"] == decoder and decoder in result.summary()
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 @pytest.mark.parametrize("decoder", ["transformer", "mlp"])
 def test_a_probe_decodes_a_layout_the_belief_holds_and_not_one_it_lacks(decoder):
     # Beliefs of 3 tokens: one holds the wall grid (a random linear code of it), the others noise.

@@ -75,6 +75,7 @@ def test_a_bad_declaration_is_an_agent_error(monkeypatch) -> None:
         score(ScoreConfig(env_id=MAZE, agent="compat_agents:bad_declaration", episodes=1))
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_sb3_recurrent_ppo_is_scored_on_the_test_split(tmp_path: Path, monkeypatch) -> None:
     sb3_contrib = pytest.importorskip("sb3_contrib")
     import gymnasium as gym
@@ -99,6 +100,7 @@ def test_sb3_recurrent_ppo_is_scored_on_the_test_split(tmp_path: Path, monkeypat
         assert all(r.steps >= 1 for r in result.episodes)
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_sb3_factory_refuses_a_model_of_another_space(tmp_path: Path) -> None:
     sb3 = pytest.importorskip("stable_baselines3")
     import gymnasium as gym

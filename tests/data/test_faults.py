@@ -116,6 +116,7 @@ def _corrupt(rng, data, clean):
     return name, kind
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_verify_reports_every_random_corruption(minari_root, cards):
     collect(find_card("fake-train"), progress=False)  # so the split check reads another dataset's levels too
     card = find_card("fake-test")
@@ -280,6 +281,7 @@ def test_wait_serializes_behind_the_holder(minari_root, cards):
     assert results and results[0].num_episodes == 3
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_concurrent_overwrites_never_publish_a_wrong_dataset(minari_root, cards):
     card = _big_card(cards, num_episodes=8, episode_length=2000)
     reference = collect(card, progress=False).sha256

@@ -58,9 +58,13 @@ def test_readme_set_up_installs_what_its_test_command_needs() -> None:
     setup = readme.split("## Set-up", 1)[1]
     commands = [body for _, lang, body in BLOCK.findall(setup) if lang == "bash"]
     assert 'pip install -e ".[test]"' in commands[0]
-    assert commands[1].strip() == "python -m pytest -q"
+    steps = [step.strip() for step in commands[1].strip().split("&&")]
+    assert steps[-1] == "python -m pytest -q" and {"ruff check .", "mypy"} <= set(steps), steps
     extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]["test"]
     names = {re.split(r"[<>=\[ ]", e, maxsplit=1)[0] for e in extras}
     assert {"pytest", "stable-baselines3", "sb3-contrib", "mkdocs-material"} <= names
     ci = (ROOT / ".ci" / "run").read_text()
-    assert 'pip install --quiet -e ".[test]"' in ci and "python -m pytest -q" in ci
+    assert 'pip install --quiet -e ".[test]"' in ci
+    ci_steps = [line.strip() for line in ci.splitlines()]
+    at = [ci_steps.index(step) for step in steps]  # CI runs the README's test command, step by step, in order
+    assert at == sorted(at), (steps, ci)

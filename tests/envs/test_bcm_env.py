@@ -74,6 +74,7 @@ def test_check_env_explore_mode_without_warnings(kwargs):
     assert all(WRAPPED_NOTICE in str(w.message) for w in caught), [str(w.message) for w in caught]
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_check_env_plan_mode_without_warnings():
     # Plan mode runs the expert on every new reset (~1 s); gymnasium's checker resets six new
     # episodes, the same six the second time (seeded), which the env's cache of runs then serves.
@@ -262,6 +263,7 @@ def test_runs_are_bit_identical_across_clients_resets_and_processes():
     reused.close()
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_plan_mode_context_is_the_expert_run_and_its_tail_solves():
     env = gym.make("BlindColorMatching-v0", expose_state=True)
     obs, info = env.reset(seed=6)
@@ -380,6 +382,7 @@ def test_close_then_reset_step_render_raise_env_closed_and_close_is_idempotent()
         copied.reset(seed=0)
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_rss_stays_bounded_over_thousands_of_resets(monkeypatch):
     # Bullet keeps a record per body made; the scene is renewed every SCENE_RENEW_LAYOUTS layouts.
     monkeypatch.setattr(scenemod, "SCENE_RENEW_LAYOUTS", 100)

@@ -7,6 +7,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -66,6 +67,7 @@ maze_kwargs = st.fixed_dictionaries(
 )
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 @FAST
 @given(kwargs=maze_kwargs, seed=st.integers(0, 2**31 - 1), actions=st.lists(st.integers(0, 3), max_size=80))
 def test_maze_observations_in_space_and_seeded_replay_identical(kwargs, seed, actions):
@@ -82,6 +84,7 @@ def test_maze_observations_in_space_and_seeded_replay_identical(kwargs, seed, ac
     seed=st.integers(0, 2**31 - 1),
     steps=st.lists(st.lists(st.integers(0, 3), min_size=4, max_size=4), max_size=40),
 )
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_maze_vector_env_observations_in_space_and_seeded_replay_identical(kwargs, num_envs, seed, steps):
     actions = [np.array(s[:num_envs], dtype=np.int64) for s in steps]
 

@@ -304,6 +304,7 @@ def test_bad_kwargs_raise(kwargs, name):
         MemoryMaze2DEnv(**kwargs)
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_custom_sizes_and_harder_variants():
     env = MemoryMaze2DEnv(size=11, burn_in=50, goal_threshold=9, horizon=40)
     _, info = env.reset(seed=0)

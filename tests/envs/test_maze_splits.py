@@ -31,6 +31,7 @@ def test_map_is_generated_from_its_seed():
         assert split_map(split, 9, index) == expected
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 @pytest.mark.parametrize("size", [9, 15])
 def test_no_validation_or_test_maze_equals_a_training_maze(size):
     train = [split_map("train", size, i) for i in range(SPLIT_SIZES["train"])]
@@ -97,6 +98,7 @@ def test_the_largest_size_resets():
     assert obs["view"].shape == (3, 3, 3)
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 @pytest.mark.parametrize("size", [9, 11])
 def test_training_maps_are_distinct_layouts_apart_from_the_eval_maps(size):
     train = [split_map("train", size, i) for i in range(SPLIT_SIZES["train"])]

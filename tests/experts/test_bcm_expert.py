@@ -45,6 +45,7 @@ def test_make_expert_finds_the_bcm_expert():
     env.close()
 
 
+@pytest.mark.integration  # over a few seconds: out of the unit tier
 def test_expert_solves_a_seeded_sample_and_explores_only_what_it_must():
     env = BlindColorMatchingEnv(mode="explore", split="test", expose_state=True)
     for seed in (0, 17, 29):
