@@ -62,12 +62,16 @@ def test_readme_set_up_installs_what_its_test_command_needs() -> None:
     assert commands[1] == "pip install torch==2.13.0 && pip install ."  # the user install: no extras
     assert "pomdp-bench quickstart --tiny" in commands[2]
     assert commands[3] == 'pip install torch==2.13.0 && pip install -e ".[test]"'
-    assert commands[4] == "python -m pytest -q"
+    steps = [step.strip() for step in commands[4].split("&&")]
+    assert steps[-1] == "python -m pytest -q" and {"ruff check .", "mypy"} <= set(steps), steps
     extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]["test"]
     names = {re.split(r"[<>=\[ ]", e, maxsplit=1)[0] for e in extras}
     assert {"pytest", "stable-baselines3", "sb3-contrib", "mkdocs-material"} <= names
     ci = (ROOT / ".ci" / "run").read_text()
-    assert 'pip install --quiet -e ".[test]"' in ci and "python -m pytest -q" in ci
+    assert 'pip install --quiet -e ".[test]"' in ci
+    ci_steps = [line.strip() for line in ci.splitlines()]
+    at = [ci_steps.index(step) for step in steps]  # CI runs the README's test command, step by step, in order
+    assert at == sorted(at), (steps, ci)
     assert ".ci/wheel-test" in ci  # the release test runs in CI, after the tests
 
 
