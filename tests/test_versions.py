@@ -70,6 +70,7 @@ def test_every_registered_id_is_the_latest_row_of_the_table(history) -> None:
         )
 
 
+@pytest.mark.filterwarnings("ignore:.*out of date:DeprecationWarning")  # gymnasium warns, then raises
 def test_every_table_row_is_registered_or_deprecated(history) -> None:
     latest = _latest(history)
     registered = {e.id for e in ENTRIES}

@@ -95,7 +95,7 @@ def test_no_display_is_one_clear_error(pygame, monkeypatch):
 @pytest.mark.parametrize("env_id", list(CLASSES))
 def test_without_pygame_a_human_env_is_refused_at_once_naming_the_install(env_id, monkeypatch):
     monkeypatch.setitem(sys.modules, "pygame", None)  # `import pygame` now raises ImportError
-    install = r'pip install "pomdp-plan-bench\[human\]" \(or: pip install pygame\)'
+    install = r'pip install pygame \(or, in a clone of the suite: pip install "\.\[human\]"\)'
     with pytest.raises(MissingDependency, match=install) as raised:
         gym.make(env_id, render_mode="human")
     assert isinstance(raised.value, gym.error.DependencyNotInstalled)  # what gymnasium's own envs raise

@@ -142,7 +142,7 @@ def test_bad_executor_settings_are_one_line_and_exit_2(args, message, no_cards):
 
 def test_missing_ray_names_the_install_command(monkeypatch, no_cards):
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` now raises ImportError
-    with pytest.raises(ExecutorError, match=r'pip install -e "\.\[ray\]"'):
+    with pytest.raises(ExecutorError, match=r'pip install ray \(in the clone: pip install "\.\[ray\]"\)'):
         score(ScoreConfig(env_id=MAZE, agent="random", episodes=1, executor="ray"))
     res = CliRunner().invoke(app, ["score", MAZE, "--agent", "random", "--episodes", "1", "--executor", "ray"])
     assert res.exit_code == 2 and len(res.output.strip().splitlines()) == 1 and "[ray]" in res.output
