@@ -59,8 +59,9 @@ def test_readme_set_up_installs_what_its_test_command_needs() -> None:
     setup = readme.split("## Set-up", 1)[1].split("\n## ", 1)[0]
     commands = [body.strip() for _, lang, body in BLOCK.findall(setup) if lang == "bash"]
     assert commands[0].startswith("git clone https://github.com/")
-    assert commands[1] == "pip install torch==2.13.0 && pip install ."  # the user install: no extras
-    assert "pomdp-bench quickstart --tiny" in commands[2]
+    # the user install (no extras) and the main job on the embedded default
+    assert commands[1] == "pip install torch==2.13.0 && pip install . && pomdp-bench quickstart"
+    assert commands[2] == "pomdp-bench quickstart --tiny"
     assert commands[3] == 'pip install torch==2.13.0 && pip install -e ".[test]"'
     steps = [step.strip() for step in commands[4].split("&&")]
     assert steps[-1] == "python -m pytest -q" and {"ruff check .", "mypy"} <= set(steps), steps
