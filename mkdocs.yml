@@ -74,7 +74,7 @@ nav:
   - Leaderboard: leaderboard.md
   - Baselines: baselines.md
   - Training at scale: training-at-scale.md
-  - CPU-scale results: results.md
+  - Results: results.md
   - Play and render: play.md
   - Performance: performance.md
   - API reference: api.md
