@@ -254,7 +254,7 @@ ALL_MODULES: dict[str, Path] = {
     },
 }
 # the one circle left, named on docs/architecture.md ("Where the code departs from these rules today")
-KNOWN_CIRCLES = ({"pomdp_plan_bench.scoring.harness", "pomdp_plan_bench.scoring.references"},)
+KNOWN_CIRCLES: tuple[set[str], ...] = ()
 
 
 def _runtime_imports(path: Path, name: str) -> set[str]:

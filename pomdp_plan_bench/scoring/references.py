@@ -11,9 +11,6 @@ by ``python -m pomdp_plan_bench.scoring.compute_references`` (which recomputes a
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import gymnasium
 
 REFERENCE_PROTOCOL: dict[str, int] = {"episodes": 100, "seed": 0}
@@ -120,34 +117,3 @@ def normalized_score(env_id: str, value: float, metric: str | None = None) -> fl
     if low is None or high is None or high == low:
         return None
     return 100.0 * (value - low) / (high - low)
-
-
-def compute_reference_scores(
-    env_id: str,
-    episodes: int | None = None,
-    workers: int = 1,
-    agents: tuple[str, ...] = REFERENCE_AGENT_NAMES,
-    results_dir: str | Path | None = None,
-) -> dict[str, dict[str, float]]:
-    """Score each reference agent on `env_id` under the reference protocol; agent -> metric -> mean.
-
-    An agent with no planner for the env (it raises AgentError) is left out.
-    With `results_dir`, each run's JSON is written there as ``{env_id}__{agent}.json``.
-    """
-    from pomdp_plan_bench.errors import AgentError
-    from pomdp_plan_bench.scoring.harness import ScoreConfig, score
-
-    n = reference_episodes(env_id) if episodes is None else episodes
-    out: dict[str, dict[str, float]] = {}
-    for agent in agents:
-        try:
-            result = score(
-                ScoreConfig(env_id=env_id, agent=agent, episodes=n, seed=REFERENCE_PROTOCOL["seed"], workers=workers)
-            )
-        except AgentError as e:
-            print(f"{env_id}: {agent} skipped ({e})", file=sys.stderr)
-            continue
-        if results_dir is not None:
-            result.write(Path(results_dir) / f"{result.env_id}__{agent}.json")
-        out[agent] = {name: s.mean for name, s in result.metrics.items()}
-    return out

@@ -2,10 +2,8 @@ import pytest
 
 from pomdp_plan_bench.registration import ENTRIES
 from pomdp_plan_bench.scoring import normalized_score, reference_scores
-from pomdp_plan_bench.scoring.references import (
-    REFERENCE_SCORES,
-    compute_reference_scores,
-)
+from pomdp_plan_bench.scoring.compute_references import compute_reference_scores
+from pomdp_plan_bench.scoring.references import REFERENCE_SCORES
 from pomdp_plan_bench.scoring.tasks import task_for
 
 
