@@ -13,17 +13,10 @@ import time
 
 import gymnasium as gym
 import numpy as np
+from env_speed import current_id, single_env_rate  # benchmarks/ is the script's folder
 
 import pomdp_plan_bench  # noqa: F401  (registers the ids)
 from pomdp_plan_bench.envs.smnist import mnist_source as ms
-from pomdp_plan_bench.registration import ENTRIES
-
-
-def current_id(name: str) -> str:
-    """The registered id of `name`'s newest version (e.g. "MemoryMaze2D-9x9" -> "MemoryMaze2D-9x9-v2")."""
-    ids = [e.id for e in ENTRIES if e.id.rsplit("-v", 1)[0] == name]
-    return max(ids, key=lambda i: int(i.rsplit("-v", 1)[1]))
-
 
 MAZE_ID = current_id("MemoryMaze2D-9x9")
 
@@ -38,16 +31,7 @@ def _per_call(fn, n: int) -> float:
 
 def maze_step_rate(steps: int = 200_000) -> float:
     """Unwrapped MemoryMaze2D-9x9 explore steps/s, random actions, resets included (as env_speed.py)."""
-    env = gym.make(MAZE_ID, mode="explore").unwrapped
-    actions = np.random.default_rng(0).integers(0, 4, steps).tolist()
-    env.reset(seed=0)
-    step = env.step
-    start = time.perf_counter()
-    for a in actions:
-        _, _, terminated, truncated, _ = step(a)
-        if terminated or truncated:
-            env.reset()
-    return steps / (time.perf_counter() - start)
+    return single_env_rate(gym.make(MAZE_ID, mode="explore").unwrapped, steps)
 
 
 def main() -> None:
