@@ -372,6 +372,11 @@ def train_cmd(
     dataset: str = typer.Option(
         None, help="override [data] dataset: a card name or dataset id, e.g. memorymaze2d-9x9-mini"
     ),
+    sets: list[str] = typer.Option(
+        None,
+        "--set",
+        help="override any config key, TABLE.KEY=VALUE with a TOML value (repeatable), e.g. --set train.batch_size=2",
+    ),
 ) -> None:
     """Train a baseline from a TOML config; writes model.pt, train_state.pt and log.csv."""
 
@@ -379,12 +384,13 @@ def train_cmd(
     from pomdiffuser.train import overrides as train_overrides
     from pomdiffuser.training import load_config, train
 
-    cfg = load_config(config)
+    sets = sets or []
+    cfg = load_config(config, sets)
     overrides = train_overrides(out, steps, minutes, device, seed, precision=precision, compile=compile)
     if nproc != 1:  # the same training, one torchrun rank per process; rank 0 prints the summary
         from pomdiffuser.training.distributed import launch, rank_options
 
-        launch(config, nproc, rank_options(overrides) + (["--dataset", dataset] if dataset else []))
+        launch(config, nproc, rank_options(overrides, sets) + (["--dataset", dataset] if dataset else []))
         return
     result = train(configured(cfg, overrides, dataset))
     typer.echo(

@@ -29,6 +29,14 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--precision", help="override [train] precision (auto | fp32 | bf16)")
     p.add_argument("--compile", action=argparse.BooleanOptionalAction, default=None, help="override [train] compile")
     p.add_argument("--dataset", help="override [data] dataset (a card name or dataset id)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        dest="sets",
+        metavar="TABLE.KEY=VALUE",
+        help="override any config key with a TOML value (repeatable), e.g. --set train.batch_size=2",
+    )
     p.add_argument("--stop-after", type=int, help="end after this many steps in total (a simulated interruption)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
@@ -78,7 +86,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         ranks = Ranks.from_env()
-        cfg = load_config(a.config)
+        cfg = load_config(a.config, a.sets)
         tr = overrides(a.out, a.steps, a.minutes, a.device, a.seed, a.micro_batches, a.precision, a.compile)
         result = train(configured(cfg, tr, a.dataset), progress=not a.quiet, stop_after=a.stop_after)
     except PomdpBenchError as e:

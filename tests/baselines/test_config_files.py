@@ -82,9 +82,10 @@ def test_a_config_string_cannot_name_a_base() -> None:
 
 
 def test_the_configs_stay_few_and_every_base_is_used() -> None:
-    # one paper-scale and one CPU config per reported (task, model), the ones checkpoint cards name
-    # and the maze's canonical CPU baselines; a variant is a `base = ...` override on its docs page
-    assert len(CONFIGS) <= 50, [p.name for p in CONFIGS]
+    # one paper-scale and one CPU config per reported (task, model with a memory); a variant (the
+    # null-Diffuser, a longer context, a smaller batch) is a shipped config and its `--set` keys,
+    # written in its card's train_command, or a `base = ...` override on its docs page
+    assert len(CONFIGS) < 30, [p.name for p in CONFIGS]
     named = {(p.parent / base_of(p)).resolve() for p in CONFIGS if base_of(p)}
     assert {p.resolve() for p in BASES} <= named, "a file in baselines/configs/bases/ that no config names"
 
@@ -110,7 +111,7 @@ def test_every_config_loads() -> None:
         ("memorymaze2d-9x9-null-cpu", {"plan_starts": "context_goal", "steps": 6000, "batch": 32, "kind": "null"}),
         ("memorymaze2d-9x9-ssm", {"plan_starts": "context_goal", "steps": 100000, "batch": 256}),
         ("smnist-1.5k-tf-carry-cpu", {"horizon": 784, "batch": 8, "goal": "none"}),
-        ("blindcolormatching-ssm-long-batch2-cpu", {"batch": 2, "memory": "ssm"}),
+        ("blindcolormatching-ssm-cpu", {"batch": 8, "memory": "ssm"}),
     ],
 )
 def test_shipped_configs_resolve_to_their_known_values(name: str, values: dict) -> None:
@@ -143,3 +144,43 @@ def test_the_documented_overrides_load_beside_the_shipped_configs(snippet: str, 
     text = snippet.replace(f'"{raw["base"]}"', f'"{(CONFIG_DIR / raw["base"]).as_posix()}"')
     cfg = load_config(write(tmp_path, f"{raw['name']}.toml", text))
     assert cfg.name == raw["name"]
+
+
+def test_set_assigns_keys_over_the_file_and_a_table_value_replaces_the_table(tmp_path: Path) -> None:
+    path = write(tmp_path, "x.toml", 'name = "x"\n' + DATA + "[model.planner_args]\nd_model = 32\nnum_layers = 2\n")
+    cfg = load_config(
+        path,
+        [
+            "train.batch_size=2",
+            "data.dataset=smnist-3.5k",
+            "model.planner_args.num_layers=3",
+            "model.memory_args={d_model = 16, num_layers = 1}",
+            "plan.odometry=[[-1, 0], [1, 0]]",
+            "train.compile=true",
+        ],
+    )
+    assert (cfg.train.batch_size, cfg.data.dataset, cfg.train.compile) == (2, "smnist-3.5k", True)
+    assert cfg.model.planner_args == {"d_model": 32, "num_layers": 3}
+    assert cfg.model.memory_args == {"d_model": 16, "num_layers": 1}
+    assert cfg.plan.odometry == ((-1.0, 0.0), (1.0, 0.0))
+    cfg = load_config(path, ["model.planner_args={num_layers = 1}"])
+    assert cfg.model.planner_args == {"num_layers": 1}
+
+
+@pytest.mark.parametrize(
+    ("item", "names"),
+    [
+        ("train", ["TABLE.KEY=VALUE"]),
+        ("train.=3", ["TABLE.KEY=VALUE"]),
+        ("data.dataset=a b", ["'a b'", "not a TOML value", "quote a string"]),
+        ("train.steps.x=1", ["train.steps is a value, not a table"]),
+        ("train.bogus=1", ["unknown key 'bogus'", "batch_size"]),
+        ("train.batch_size=x", ["batch_size = 'x'", "wrong type"]),
+    ],
+)
+def test_a_bad_set_is_one_line_naming_it(tmp_path: Path, item: str, names: list[str]) -> None:
+    path = write(tmp_path, "x.toml", 'name = "x"\n' + DATA + "[train]\nsteps = 5\n")
+    with pytest.raises(InvalidTrainConfig) as e:
+        load_config(path, [item])
+    message = str(e.value)
+    assert "\n" not in message and all(n in message for n in names), message

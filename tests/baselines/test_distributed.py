@@ -121,8 +121,10 @@ def test_rank_options_round_trip_through_the_rank_parser():
     tr = overrides(
         out="runs/x", steps=5, minutes=1.5, device="cpu", seed=3, micro_batches=2, precision="bf16", compile=False
     )
-    a = parser().parse_args(["cfg.toml", *rank_options(tr)])
+    sets = ["train.batch_size=2", "model.planner_args={dim = 16, dim_mults = [1, 2]}"]
+    a = parser().parse_args(["cfg.toml", *rank_options(tr, sets)])
     assert overrides(a.out, a.steps, a.minutes, a.device, a.seed, a.micro_batches, a.precision, a.compile) == tr
+    assert a.sets == sets
 
 
 def test_a_bad_rank_count_is_a_config_error():

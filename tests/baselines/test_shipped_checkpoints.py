@@ -66,3 +66,37 @@ def test_a_shipped_checkpoint_reproduces_its_first_episodes(card_path):
     assert card["metrics"] and all(m["n"] >= need for m in card["metrics"].values()), (
         f"a card's row has {need} episodes"
     )
+
+
+@pytest.mark.parametrize("card_path", CARDS, ids=[c.stem for c in CARDS])
+def test_a_card_train_command_builds_the_config_its_checkpoint_was_trained_with(card_path):
+    import shlex
+
+    import torch
+
+    from pomdiffuser.train import configured, overrides, parser
+    from pomdiffuser.training import load_config
+    from pomdiffuser.training.config import config_from_mapping
+
+    card = json.loads(card_path.read_text())
+    first, *then = card["train_command"].split(" && ")
+    words = shlex.split(first)
+    assert words[:2] == ["pomdp-bench", "train"], card["train_command"]
+    a = parser().parse_args(words[2:])
+    built = configured(
+        load_config(ROOT / a.config, a.sets),
+        overrides(a.out, a.steps, a.minutes, a.device, a.seed, a.micro_batches, a.precision, a.compile),
+        a.dataset,
+    ).to_dict()
+    saved = torch.load(ROOT / card["checkpoint"], map_location="cpu", weights_only=True)["experiment"]
+    trained = config_from_mapping(saved).to_dict()
+    # The run's name and folder only say where it was written; a later step of the command (choosing
+    # the plan selection on validation maps) writes the [plan] table, nothing else.
+    ignored = {"name"} | ({"plan"} if then else set())
+    for table in ("name", "data", "model", "train", "plan"):
+        if table in ignored:
+            continue
+        want, got = trained[table], built[table]
+        if table == "train":
+            want, got = {**want, "out_dir": ""}, {**got, "out_dir": ""}
+        assert got == want, f"{card_path.name}: [{table}] of its train_command differs from its checkpoint's"

@@ -200,7 +200,7 @@ def test_tensorboard_missing_falls_back_to_csv(tmp_path, minari_session_root, mo
     assert "pip install tensorboard" in capsys.readouterr().out
 
 
-def test_the_train_command_overrides_the_seed_and_steps(tmp_path, minari_session_root):
+def test_the_train_command_overrides_the_seed_steps_and_any_key_by_set(tmp_path, minari_session_root):
     import json
 
     from training_fixtures import TINY_TOML
@@ -211,10 +211,12 @@ def test_the_train_command_overrides_the_seed_and_steps(tmp_path, minari_session
     path = tmp_path / "tiny.toml"
     path.write_text(TINY_TOML.format(kind="pomdiffuser", memory="ssm", steps=50, out=str(tmp_path / "unused")))
     out = tmp_path / "seed3"
-    result = CliRunner().invoke(app, ["train", str(path), "--out", str(out), "--seed", "3", "--steps", "2"])
+    args = ["train", str(path), "--out", str(out), "--seed", "3", "--steps", "2", "--set", "train.lr=0.005"]
+    result = CliRunner().invoke(app, [*args, "--set", "model.planner_args.num_layers=2"])
     assert result.exit_code == 0, result.output
     saved = json.loads((out / "config.json").read_text())
     assert saved["train"]["seed"] == 3 and saved["train"]["steps"] == 2 and "step=2" in result.output
+    assert saved["train"]["lr"] == 0.005 and saved["model"]["planner_args"]["num_layers"] == 2
 
 
 def test_the_train_command_overrides_the_dataset_and_refuses_an_unknown_one(tmp_path, minari_session_root):

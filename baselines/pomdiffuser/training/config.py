@@ -28,6 +28,10 @@ A config may start from another: `base = "_maze-9x9-cpu.toml"` (relative to its 
 that file's tables under this one's, recursively, this file's keys winning; `name` is never
 inherited (see `resolve_config_file`).
 
+On the command line, ``pomdp-bench train CONFIG --set TABLE.KEY=VALUE`` overrides any key of the
+merged file (see `apply_sets`); a run that differs from a shipped config in a few keys is that
+config and its assignments, not a file of its own.
+
 Every key is checked: an unknown or mistyped key raises `InvalidTrainConfig` naming the key, the
 table it is in and the keys that table accepts.
 """
@@ -36,7 +40,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NoReturn, get_type_hints
@@ -454,13 +460,62 @@ def config_from_mapping(raw: dict, source: str = "<dict>") -> ExperimentConfig:
     return ExperimentConfig(**built)
 
 
-def load_config(path: str | Path) -> ExperimentConfig:
+def load_config(path: str | Path, sets: Sequence[str] = ()) -> ExperimentConfig:
     """Read and validate a TOML experiment config, its `base` chain merged in (see `resolve_config_file`):
     a path, or the name of a shipped config (``memorymaze2d-9x9-ssm-cpu.toml`` or
     ``baselines/configs/memorymaze2d-9x9-ssm-cpu.toml`` where no such file is here: the copy in the
-    installed wheel)."""
+    installed wheel). `sets`: the command line's ``--set TABLE.KEY=VALUE`` assignments, applied
+    over the file before it is validated (see `apply_sets`)."""
     path = shipped_config(path)
-    return config_from_mapping(resolve_config_file(path), str(path))
+    return config_from_mapping(apply_sets(resolve_config_file(path), sets), str(path))
+
+
+_BARE_WORD = re.compile(r"[A-Za-z0-9_.:/+-]+")
+
+
+def apply_sets(raw: dict, sets: Sequence[str]) -> dict:
+    """`raw` with each ``TABLE.KEY=VALUE`` assignment applied in order (``--set train.batch_size=2``).
+
+    VALUE is TOML (``2``, ``true``, ``[1, 2]``, ``{dim = 32}``, ``"text"``); a bare word such as
+    ``smnist-3.5k`` is read as a string. An assignment replaces the key's value, a table included;
+    ``model.memory_args.d_model=32`` sets one key of a table and keeps the rest. The result is
+    validated like a file, so an unknown key is refused naming the keys its table accepts.
+    """
+    out = _merge_tables({}, raw)
+    for item in sets:
+        key, sep, text = item.partition("=")
+        path = key.strip().split(".")
+        if not sep or not all(path):
+            raise InvalidTrainConfig(
+                f"--set {item!r} is invalid: expected TABLE.KEY=VALUE, e.g. --set train.batch_size=2."
+            )
+        value = _set_value(item, text.strip())
+        table = out
+        for i, part in enumerate(path[:-1]):
+            inner = table.get(part)
+            if inner is None:
+                inner = table[part] = {}
+            elif not isinstance(inner, dict):
+                where = ".".join(path[: i + 1])
+                raise InvalidTrainConfig(f"--set {item!r} is invalid: {where} is a value, not a table.")
+            else:
+                inner = table[part] = dict(inner)
+            table = inner
+        table[path[-1]] = value
+    return out
+
+
+def _set_value(item: str, text: str) -> Any:
+    """The value of one --set assignment: TOML, or a bare word as a string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        if _BARE_WORD.fullmatch(text):
+            return text
+        raise InvalidTrainConfig(
+            f"--set {item!r} is invalid: {text!r} is not a TOML value; quote a string "
+            f"(--set 'data.dataset=\"smnist-3.5k\"') or write a number, true/false, [list] or {{table}}."
+        ) from None
 
 
 def resolve_config_file(path: str | Path) -> dict:

@@ -114,9 +114,10 @@ _OPTIONS = {
 }
 
 
-def rank_options(train_overrides: dict) -> list[str]:
-    """`python -m pomdiffuser.train` options for [train] overrides (the inverse of `pomdiffuser.train.overrides`)."""
-    args: list[str] = []
+def rank_options(train_overrides: dict, sets: Sequence[str] = ()) -> list[str]:
+    """`python -m pomdiffuser.train` options for [train] overrides (the inverse of `pomdiffuser.train.overrides`)
+    and the command line's `--set` assignments."""
+    args: list[str] = [arg for item in sets for arg in ("--set", item)]
     for key, value in train_overrides.items():
         if key == "compile":
             args.append("--compile" if value else "--no-compile")
