@@ -3,8 +3,9 @@
 The consistency key of `plan_selection.py` orders the N samples by hand: reaches the goal, then
 the fewest unconfirmed steps, then the fewest steps. A critic weighs the same evidence, and what
 the samples say of each other, by what actually reached the goal on the *training* maps
-(`benchmarks/plan_critic.py` plays every sample there and fits the weights). Its features use only
-what the agent saw and planned: no walls, no map, no privileged state, as for the key.
+(`python -m pomdiffuser.fit_plan_critic` plays every sample there and fits the weights). Its
+features use only what the agent saw and planned: no walls, no map, no privileged state, as for
+the key.
 
 The fit is listwise: per episode, a softmax over its N samples' scores, maximizing the probability
 it gives to the samples that reached the goal (episodes where none did carry no signal and are
@@ -47,7 +48,7 @@ class PlanCritic:
         if len(self.weights) != len(FEATURES):
             raise InvalidModelConfig(
                 f"[plan] critic has {len(self.weights)} weights, but the critic's features are {len(FEATURES)} "
-                f"({', '.join(FEATURES)}); refit it with benchmarks/plan_critic.py."
+                f"({', '.join(FEATURES)}); refit it with python -m pomdiffuser.fit_plan_critic."
             )
 
     def scores(self, features: np.ndarray) -> np.ndarray:

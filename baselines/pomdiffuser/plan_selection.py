@@ -16,8 +16,9 @@ The kept plan is the first by
 
 Nothing here knows the maze: no walls, no view geometry, no privileged state. It only uses what
 the agent itself saw and did, so it is a planning-time search, and its rows say so in the docs.
-The key was chosen on the validation maps (`benchmarks/plan_selection.py`), never on test. A critic
-fitted on what reached the goal can replace the key: `plan_critic.py` (`[plan] select = "learned"`).
+The key was chosen on the validation maps (`python -m pomdiffuser.fit_plan_selection`), never on
+test. A critic fitted on what reached the goal can replace the key: `plan_critic.py` (`[plan]
+select = "learned"`, fitted by `python -m pomdiffuser.fit_plan_critic`).
 """
 
 from __future__ import annotations

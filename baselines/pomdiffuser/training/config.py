@@ -329,7 +329,7 @@ def _either(names: tuple[str, ...]) -> str:
 def _critic_values(critic: Any, select: str) -> tuple[float, ...]:
     """[plan] critic as floats: [bias, one weight per plan_critic.FEATURES] when select = 'learned', else empty."""
     want = len(FEATURES) + 1
-    fit = "fit one with benchmarks/plan_critic.py CHECKPOINT --write OUT.pt"
+    fit = "fit one with python -m pomdiffuser.fit_plan_critic CHECKPOINT --write OUT.pt"
     if not isinstance(critic, (list, tuple)):
         _bad("plan", "critic", critic, f"a list of {want} numbers ({fit})")
     if select != "learned":

@@ -1,6 +1,6 @@
 """Fit a learned chooser for best-of-N on the 9x9 *training* maps; compare it on the validation maps.
 
-    python benchmarks/plan_critic.py CHECKPOINT [--samples 32] [--train-episodes 1000] [--episodes 200]
+    python -m pomdiffuser.fit_plan_critic CHECKPOINT [--samples 32] [--train-episodes 1000] [--episodes 200]
         [--write OUT.pt] [--cache runs/critic/NAME.npz]
 
 For each episode (reset(seed=i), planning seeded with i, as `score` does) the checkpoint's agent
@@ -27,23 +27,9 @@ import numpy as np
 import pomdp_plan_bench  # noqa: F401  (registers the env ids)
 from pomdiffuser import plan_selection as sel
 from pomdiffuser.agent import PomdiffuserAgent, load, with_plan
+from pomdiffuser.fit_plan_selection import ENV_ID, MOVES, reached
 from pomdiffuser.plan_critic import FEATURES, fit_critic, plan_features
 from pomdp_plan_bench.scoring.harness import make_task_spec
-
-ENV_ID = "MemoryMaze2D-9x9-v2"
-MOVES = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))
-
-
-def reached(env: gymnasium.Env, seed: int, actions: np.ndarray) -> bool:
-    """Whether playing `actions` open loop from reset(seed) ends on the goal."""
-    env.reset(seed=seed)
-    distance = None
-    for action in actions:
-        _, _, terminated, truncated, info = env.step(int(action))
-        distance = info["distance"]
-        if terminated or truncated:
-            break
-    return distance == 0
 
 
 def episodes(agent: PomdiffuserAgent, split: str, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -79,9 +65,12 @@ def cached(path: str | None, make: Callable[[], Arrays]) -> Arrays:
     return out
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("checkpoint")
+def main(argv: list[str] | None = None) -> None:
+    """The command line (the module docstring)."""
+    parser = argparse.ArgumentParser(
+        prog="python -m pomdiffuser.fit_plan_critic", description=str(__doc__).splitlines()[0]
+    )
+    parser.add_argument("checkpoint", type=Path)
     parser.add_argument("--samples", type=int, default=32)
     parser.add_argument("--tolerance", type=float, default=0.5)
     parser.add_argument("--train-episodes", type=int, default=1000, help="training-map episodes to fit on")
@@ -91,7 +80,7 @@ def main() -> None:
         "--cache", help="a .npz prefix: keep the sampled features there (PREFIX-train.npz, -validation.npz)"
     )
     parser.add_argument("--write", help="write a copy of CHECKPOINT that plans with the fitted critic")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
 
     agent = load(make_task_spec(ENV_ID), args.checkpoint, seed=0)
     agent.sampling = dataclasses.replace(

@@ -1,7 +1,7 @@
 """Best-of-N plan selection on the 9x9 *validation* maps: success per (samples, tolerance), paired.
 
-    python benchmarks/plan_selection.py CHECKPOINT [--episodes 200] [--samples 1 4 16] [--tolerance 0.5] [--any]
-    python benchmarks/plan_selection.py CHECKPOINT --write OUT.pt --samples 32 --tolerance 0.5
+    python -m pomdiffuser.fit_plan_selection CHECKPOINT [--episodes 200] [--samples 1 4 16] [--tolerance 0.5] [--any]
+    python -m pomdiffuser.fit_plan_selection CHECKPOINT --write OUT.pt --samples 32 --tolerance 0.5
 
 Plays the checkpoint's agent open loop on ``MemoryMaze2D-9x9-v2`` with ``split="validation"``
 (episode i is reset(seed=i), its planning seeded with i), once per setting, and prints success and
@@ -15,19 +15,20 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import time
+from pathlib import Path
 
 import gymnasium
 import numpy as np
 
 import pomdp_plan_bench  # noqa: F401  (registers the env ids)
-from pomdiffuser.agent import load, with_plan
+from pomdiffuser.agent import PomdiffuserAgent, load, with_plan
 from pomdp_plan_bench.scoring.harness import make_task_spec
 
 ENV_ID = "MemoryMaze2D-9x9-v2"
-MOVES = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))
+MOVES = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))  # the maze's odometry: one (row, col) move per action
 
 
-def play(env: gymnasium.Env, agent: object, seed: int) -> tuple[float, float]:
+def play(env: gymnasium.Env, agent: PomdiffuserAgent, seed: int) -> tuple[float, float]:
     """(success, return) of one open-loop episode."""
     obs, info = env.reset(seed=seed)
     agent.reset(seed)
@@ -39,29 +40,38 @@ def play(env: gymnasium.Env, agent: object, seed: int) -> tuple[float, float]:
         distance = step_info["distance"]
         if terminated or truncated:
             return float(distance == 0), total
+    assert distance is not None  # a plan has at least one step
     return float(distance == 0), 1.0 - distance / 18.0  # plan exhausted: eq. 12's partial credit
 
 
-def any_succeeds(env: gymnasium.Env, agent: object, seed: int, n: int) -> float:
+def reached(env: gymnasium.Env, seed: int, actions: np.ndarray) -> bool:
+    """Whether playing `actions` open loop from reset(seed) ends on the goal."""
+    env.reset(seed=seed)
+    distance = None
+    for action in actions:
+        _, _, terminated, truncated, info = env.step(int(action))
+        distance = info["distance"]
+        if terminated or truncated:
+            break
+    return distance == 0
+
+
+def any_succeeds(env: gymnasium.Env, agent: PomdiffuserAgent, seed: int, n: int) -> float:
     """1.0 if any of the n plans the agent samples for this episode reaches the goal when played."""
     obs, info = env.reset(seed=seed)
     agent.reset(seed)
     agent.sampling = dataclasses.replace(agent.sampling, samples=n)
     sampled = agent.sample_plans(agent.inputs(info["context"], obs, obs["goal"]))
-    for actions in sampled.actions.numpy():
-        env.reset(seed=seed)
-        for action in actions[: agent.horizon]:
-            _, _, terminated, truncated, step_info = env.step(int(action))
-            if terminated or truncated:
-                break
-        if step_info["distance"] == 0:
-            return 1.0
-    return 0.0
+    assert sampled.actions is not None  # a maze model plans actions
+    return float(any(reached(env, seed, actions[: agent.horizon]) for actions in sampled.actions.numpy()))
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("checkpoint")
+def main(argv: list[str] | None = None) -> None:
+    """The command line (the module docstring)."""
+    parser = argparse.ArgumentParser(
+        prog="python -m pomdiffuser.fit_plan_selection", description=str(__doc__).splitlines()[0]
+    )
+    parser.add_argument("checkpoint", type=Path)
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--samples", type=int, nargs="+", default=[1, 4, 16])
     parser.add_argument("--tolerance", type=float, nargs="+", default=[0.5])
@@ -71,7 +81,7 @@ def main() -> None:
         help="also print the share of episodes where any of the N samples reaches the goal (the most a chooser can get)",
     )
     parser.add_argument("--write", help="write a copy of CHECKPOINT that plans best-of-N with these settings, and stop")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     if args.write:
         out = with_plan(
             args.checkpoint,
