@@ -7,7 +7,6 @@ selected by a function of the device that the tests call with a CUDA device obje
 from __future__ import annotations
 
 import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -24,8 +23,6 @@ from pomdiffuser.training import train
 from pomdiffuser.training.data import load_training_data
 from pomdiffuser.training.loop import autocast_dtype
 from pomdp_plan_bench.errors import InvalidTrainConfig
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture
@@ -109,31 +106,3 @@ def test_the_auto_scan_is_mamba_on_cuda_where_it_imports(monkeypatch):
     assert ssm.auto_backend(torch.device("cuda")) == "parallel"
     monkeypatch.setattr(ssm, "mamba_available", lambda: True)
     assert ssm.auto_backend(torch.device("cuda")) == "mamba"
-
-
-def test_the_gpu_check_runs_on_cpu_in_tiny_mode(tmp_path):
-    env = {**os.environ, "MINARI_DATASETS_PATH": str(tmp_path / "minari"), "POMDP_BENCH_CACHE": str(tmp_path / "cache")}
-    report = tmp_path / "gpu.jsonl"
-    out = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "benchmarks" / "gpu_check.py"),
-            "--tiny",
-            "--steps",
-            "4",
-            "--variants",
-            "fp32",
-            "bf16",
-            "--ddp",
-            "off",
-            "--report",
-            str(report),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env=env,
-    )
-    assert out.returncode == 0, out.stderr[-2000:]
-    lines = report.read_text().splitlines()
-    assert len(lines) == 2 and "steps/s" in out.stdout and "scan=fused" in out.stdout

@@ -31,7 +31,7 @@ _SPLIT_KEY = {"train": 0, "validation": 1, "test": 2}
 # training maps hold (nearly) all of them and no eval map outside them can be drawn.
 MIN_EVAL_SIZE = 9
 # Redraws of an eval map before giving up; the suite's 9x9..15x15 maps need at most 2
-# (benchmarks/maze_layouts.py), so this bound changes none of them.
+# (experiments/maze_layouts.py), so this bound changes none of them.
 MAX_REDRAWS = 100
 
 

@@ -1,15 +1,10 @@
-"""The oracle-belief diagnostic (benchmarks/oracle_belief.py): its map tokens say what the map holds."""
+"""The oracle-belief diagnostic (experiments/oracle_belief.py): its map tokens say what the map holds."""
 
 from __future__ import annotations
-
-import sys
-from pathlib import Path
 
 import gymnasium
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 from oracle_belief import oracle_context
 
 from pomdiffuser.training.data import ObsLayout

@@ -1,6 +1,6 @@
 """When does the 9x9 maze need memory in closed loop? Success and Return against the plan horizon.
 
-    python benchmarks/closed_loop_horizon.py [--episodes 500] [HORIZONS...]
+    python experiments/closed_loop_horizon.py [--episodes 500] [HORIZONS...]
 
 For each horizon H, registers a 9x9 maze id with ``horizon=H`` (the harness scores registered ids
 only; everything else about the episodes is the same: start, goal and burn-in come from the seed)

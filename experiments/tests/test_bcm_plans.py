@@ -1,15 +1,10 @@
-"""The BCM plan figure (benchmarks/bcm_plans.py): the three trajectories it draws are the ones it names."""
+"""The BCM plan figure (experiments/bcm_plans.py): the three trajectories it draws are the ones it names."""
 
 from __future__ import annotations
-
-import sys
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 from bcm_plans import figure, runs_of
 
 from pomdp_plan_bench.scoring.protocol import Plan

@@ -1,13 +1,8 @@
-"""The attention-map analysis (benchmarks/attention_maps.py): the maps it recomputes are the layers' own."""
+"""The attention-map analysis (experiments/attention_maps.py): the maps it recomputes are the layers' own."""
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import torch
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 from attention_maps import capture
 
 from pomdiffuser.layers import ActionSpec

@@ -1,7 +1,7 @@
 """Sample SMNIST plans as one picture: per test episode, the two digits as observed, their target
 and the plan of each checkpoint, side by side.
 
-    python benchmarks/smnist_plans.py --checkpoint x0=runs/smnist-tf-x0/model.pt \
+    python experiments/smnist_plans.py --checkpoint x0=runs/smnist-tf-x0/model.pt \
         --checkpoint eps=runs/smnist-tf-eps/model.pt --episodes 6 --out docs/img/smnist-plans.png
 
 Episode i is the env's test episode `reset(seed=i)`, the i-th episode `pomdp-bench score` plays;

@@ -13,8 +13,8 @@ plan-mode reset and measures, from the episode's own context:
 * ``the env's goal``: the same test on the goal the env drew (by construction 1.0 on the released ids).
 * ``context-oracle``: its success rate playing the episode.
 
-    python benchmarks/burn_in_coverage.py                       # the released ids, 100 test maps each
-    python benchmarks/burn_in_coverage.py --burn-in 200 300 500  # the same at other burn-in lengths
+    python experiments/burn_in_coverage.py                       # the released ids, 100 test maps each
+    python experiments/burn_in_coverage.py --burn-in 200 300 500  # the same at other burn-in lengths
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The results page's tables from score JSONs: each metric ± standard error, and paired differences.
 
-    python benchmarks/results_table.py runs/null-x0-6k-500.json runs/ssm-x0-6k-500.json --paired runs/null-x0-6k-500.json
-    python benchmarks/results_table.py runs/smnist-rnn-x0-500.json --paired smnist-memoryless-500.json
+    python experiments/results_table.py runs/null-x0-6k-500.json runs/ssm-x0-6k-500.json --paired runs/null-x0-6k-500.json
+    python experiments/results_table.py runs/smnist-rnn-x0-500.json --paired smnist-memoryless-500.json
 
 Each row is one result file (its label, else its agent string). The columns are the task's
 metrics: on a maze success, Return and Distance, Success read per episode (distance 0 at the end:

@@ -1,4 +1,4 @@
-"""benchmarks/results_table.py: the results page's tables from score files."""
+"""experiments/results_table.py: the results page's tables from score files."""
 
 import json
 import subprocess
@@ -6,10 +6,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from results_table import clustered_se, mean_se
 
-from benchmarks.results_table import clustered_se, mean_se
-
-ROOT = Path(__file__).resolve().parents[2]
+SCRIPT = Path(__file__).resolve().parents[1] / "results_table.py"
 
 
 def write_result(path: Path, values: dict[int, float], label: str) -> Path:
@@ -36,9 +35,8 @@ def test_clustered_se_weighs_groups_of_unequal_size_by_their_episodes():
 def test_table_gives_paired_and_clustered_errors(tmp_path):
     a = write_result(tmp_path / "a.json", {s: float(s % 2 == 0) for s in range(8)}, "model A")
     b = write_result(tmp_path / "b.json", {s: 0.0 for s in range(8)}, "model B")
-    script = ROOT / "benchmarks" / "results_table.py"
     out = subprocess.run(
-        [sys.executable, str(script), str(a), str(b), "--paired", str(b), "--clusters", "4"],
+        [sys.executable, str(SCRIPT), str(a), str(b), "--paired", str(b), "--clusters", "4"],
         capture_output=True,
         text=True,
         check=True,
@@ -46,13 +44,12 @@ def test_table_gives_paired_and_clustered_errors(tmp_path):
     row = next(line for line in out.splitlines() if line.startswith("| model A"))
     assert "50.0 ± 18.9 [28.9]" in row  # success in percent; 4 groups of 2: means 1, 0, 1, 0
     assert "+50.0 ± 18.9 [28.9]" in row  # paired against B's zeros: the same figures
-    bad = subprocess.run([sys.executable, str(script), str(a), "--clusters", "1"], capture_output=True, text=True)
+    bad = subprocess.run([sys.executable, str(SCRIPT), str(a), "--clusters", "1"], capture_output=True, text=True)
     assert bad.returncode != 0 and "2 or more groups" in bad.stderr
 
 
 def run_table(*args) -> subprocess.CompletedProcess:
-    script = ROOT / "benchmarks" / "results_table.py"
-    return subprocess.run([sys.executable, str(script), *map(str, args)], capture_output=True, text=True)
+    return subprocess.run([sys.executable, str(SCRIPT), *map(str, args)], capture_output=True, text=True)
 
 
 def test_one_occupied_group_and_secret_seeds_are_refused(tmp_path):

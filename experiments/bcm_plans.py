@@ -1,6 +1,6 @@
 """Planned against executed joint trajectories on Blind Color Matching, one picture per checkpoint.
 
-    python benchmarks/bcm_plans.py runs/bcm-ssm-x0/model.pt --episodes 0 1 --out docs/img/bcm-ssm-plans.png
+    python experiments/bcm_plans.py runs/bcm-ssm-x0/model.pt --episodes 0 1 --out docs/img/bcm-ssm-plans.png
 
 Episode i is the env's test episode `reset(seed=i)`, the i-th episode `pomdp-bench score` plays.
 The agent plans once from the burn-in and its plan is played open loop, as the score does. Per

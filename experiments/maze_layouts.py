@@ -1,6 +1,6 @@
 """Distinct wall layouts per maze size and split, and the redraws the maps took.
 
-    python benchmarks/maze_layouts.py [--sizes 9 11 13 15]
+    python experiments/maze_layouts.py [--sizes 9 11 13 15]
 
 The paper's splits are "5,000 unique maps": a training map whose wall layout repeats an earlier
 training map's or an eval map's is redrawn, and a validation / test map whose wall layout is a

@@ -1,6 +1,6 @@
 """The attention maps of a Transformer memory over the context (paper section 5.6, Table 4).
 
-    python benchmarks/attention_maps.py --checkpoint H784=baselines/checkpoints/smnist-1.5k-tf-x0.pt \
+    python experiments/attention_maps.py --checkpoint H784=baselines/checkpoints/smnist-1.5k-tf-x0.pt \
         --env SMNIST-v0 --episodes 20 --threshold 0.01 --out docs/img/smnist-attention.png
 
 For each checkpoint (a POMDiffuser with `memory = "transformer"`) and each test episode i (the

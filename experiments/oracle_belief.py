@@ -18,7 +18,7 @@ that cell, the stuff plans are made of.
   into plans at this budget, and what is missing is a memory that learns the map from the context.
 * If it scores like the null Diffuser, the planner itself cannot yet plan at this budget.
 
-    MINARI_DATASETS_PATH=... python benchmarks/oracle_belief.py --steps 2000 --episodes 500 \
+    MINARI_DATASETS_PATH=... python experiments/oracle_belief.py --steps 2000 --episodes 500 \
         --paired null-500.json --out oracle-belief-500.json
 
 Prints the training time, Return ± standard error, successes, and (with --paired) the difference

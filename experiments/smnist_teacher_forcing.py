@@ -1,6 +1,6 @@
 """The autoregressive SMNIST planner with and without teacher forcing, on the same test pairs.
 
-    python benchmarks/smnist_teacher_forcing.py --checkpoint runs/smnist-ar-pixels/model.pt --episodes 100
+    python experiments/smnist_teacher_forcing.py --checkpoint runs/smnist-ar-pixels/model.pt --episodes 100
 
 Section 5.2 says the autoregressive Transformer predicts the next pixel perfectly under teacher
 forcing but fails at inference from compounding errors. For each test episode (`reset(seed=i)`, as

@@ -1,6 +1,6 @@
 """Ship a trained run as a small checkpoint with its card: baselines/checkpoints/NAME.pt and NAME.json.
 
-    python benchmarks/ship_checkpoint.py runs/ssm-x0-6k --score ssm-x0-6k-500.json --name memorymaze2d-9x9-ssm-x0 \
+    python experiments/ship_checkpoint.py runs/ssm-x0-6k --score ssm-x0-6k-500.json --name memorymaze2d-9x9-ssm-x0 \
         --command "pomdp-bench train baselines/configs/memorymaze2d-9x9-ssm-cpu.toml --steps 6000 --out runs/ssm-x0-6k"
 
 The checkpoint is the run's model.pt (the EMA weights the agent plays, with the model and
