@@ -3,6 +3,9 @@ agent in its own process (what `score` does) and, side by side, in the harness's
 harness before agents were isolated; kept as `ScoreConfig(isolate=False)` for this comparison only).
 
     python benchmarks/score_speed.py [--episodes 100] [--workers 2] [--agents random,context-oracle] [IDS...]
+    # a shipped model, in its own process and in the harness's, over 100 episodes:
+    python benchmarks/score_speed.py MemoryMaze2D-9x9-v2 --agents pomdiffuser.agent:load --workers 1 \
+        --checkpoint baselines/checkpoints/memorymaze2d-9x9-tf-odometry-x0.pt
 
 Prints one line per (env, agent, workers, isolation): wall time and episodes/s, and the isolated /
 in-process ratio. The figures depend on the machine; compare runs made on the same one.
@@ -25,10 +28,20 @@ def current_id(name: str) -> str:
     return max(ids, key=lambda i: int(i.rsplit("-v", 1)[1]))
 
 
-def _rate(env_id: str, agent: str, episodes: int, workers: int, isolate: bool) -> tuple[float, float]:
+def _rate(
+    env_id: str, agent: str, episodes: int, workers: int, isolate: bool, checkpoint: str | None = None
+) -> tuple[float, float]:
     start = time.perf_counter()
     result = score(
-        ScoreConfig(env_id=env_id, agent=agent, episodes=episodes, workers=workers, isolate=isolate, allow_repeat=True)
+        ScoreConfig(
+            env_id=env_id,
+            agent=agent,
+            checkpoint=checkpoint,
+            episodes=episodes,
+            workers=workers,
+            isolate=isolate,
+            allow_repeat=True,
+        )
     )
     wall = time.perf_counter() - start
     return wall, len(result.episodes) / wall
@@ -41,18 +54,25 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--agents", default="random,context-oracle,memoryless")
+    parser.add_argument(
+        "--checkpoint", help="checkpoint handed to each agent (a model: --agents pomdiffuser.agent:load)"
+    )
     args = parser.parse_args()
     # The benchmark measures the harness, not the split check: point it at an empty cards folder.
-    os.environ.setdefault("POMDP_BENCH_CARDS", tempfile.mkdtemp())
+    # (A checkpoint's training data is checked whatever the folder: keep the cards then.)
+    if not args.checkpoint:
+        os.environ.setdefault("POMDP_BENCH_CARDS", tempfile.mkdtemp())
     print(f"load average {os.getloadavg()[0]:.1f}")
     print(f"{'env':<30}{'agent':<16}{'workers':>8}{'in-process ep/s':>17}{'isolated ep/s':>15}{'ratio':>8}")
     for env_id in args.ids:
         # Warm-up: the first run pays for imports and the per-map table caches; do not time it.
         score(ScoreConfig(env_id=env_id, agent="random", episodes=args.episodes, isolate=False, allow_repeat=True))
+        if args.checkpoint:  # and the model's imports and first forward passes
+            _rate(env_id, args.agents.split(",")[0], 2, 1, False, args.checkpoint)
         for agent in args.agents.split(","):
             for workers in sorted({1, args.workers}):
-                _, before = _rate(env_id, agent, args.episodes, workers, isolate=False)
-                _, after = _rate(env_id, agent, args.episodes, workers, isolate=True)
+                _, before = _rate(env_id, agent, args.episodes, workers, False, args.checkpoint)
+                _, after = _rate(env_id, agent, args.episodes, workers, True, args.checkpoint)
                 print(f"{env_id:<30}{agent:<16}{workers:>8}{before:>17.1f}{after:>15.1f}{after / before:>8.2f}")
 
 

@@ -108,7 +108,6 @@ def test_every_config_loads() -> None:
             {"plan_starts": "context_goal", "steps": 24000, "batch": 32, "lr": 1e-3, "memory": "transformer"},
         ),
         ("memorymaze2d-9x9-ssm-cpu", {"plan_starts": "context_goal", "steps": 24000, "batch": 32, "memory": "ssm"}),
-        ("memorymaze2d-9x9-null-cpu", {"plan_starts": "context_goal", "steps": 6000, "batch": 32, "kind": "null"}),
         ("memorymaze2d-9x9-ssm", {"plan_starts": "context_goal", "steps": 100000, "batch": 256}),
         ("smnist-1.5k-tf-carry-cpu", {"horizon": 784, "batch": 8, "goal": "none"}),
         ("blindcolormatching-ssm-cpu", {"batch": 8, "memory": "ssm"}),
