@@ -7,14 +7,15 @@ harness before agents were isolated; kept as `ScoreConfig(isolate=False)` for th
     python benchmarks/score_speed.py MemoryMaze2D-9x9-v2 --agents pomdiffuser.agent:load --workers 1 \
         --checkpoint baselines/checkpoints/memorymaze2d-9x9-tf-odometry-x0.pt
 
-Prints one line per (env, agent, workers, isolation): wall time and episodes/s, and the isolated /
-in-process ratio. The figures depend on the machine; compare runs made on the same one.
+Prints one line per (env, agent, workers): episodes/s in process and isolated, and the isolated /
+in-process ratio (medians over `--rounds` alternating rounds). The figures depend on the machine; compare runs made on the same one.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import tempfile
 import time
 
@@ -57,6 +58,9 @@ def main() -> None:
     parser.add_argument(
         "--checkpoint", help="checkpoint handed to each agent (a model: --agents pomdiffuser.agent:load)"
     )
+    parser.add_argument(
+        "--rounds", type=int, default=1, help="alternate in-process and isolated this many times; print the medians"
+    )
     args = parser.parse_args()
     # The benchmark measures the harness, not the split check: point it at an empty cards folder.
     # (A checkpoint's training data is checked whatever the folder: keep the cards then.)
@@ -71,9 +75,18 @@ def main() -> None:
             _rate(env_id, args.agents.split(",")[0], 2, 1, False, args.checkpoint)
         for agent in args.agents.split(","):
             for workers in sorted({1, args.workers}):
-                _, before = _rate(env_id, agent, args.episodes, workers, False, args.checkpoint)
-                _, after = _rate(env_id, agent, args.episodes, workers, True, args.checkpoint)
-                print(f"{env_id:<30}{agent:<16}{workers:>8}{before:>17.1f}{after:>15.1f}{after / before:>8.2f}")
+                # Alternated, so a change of the machine's load falls on both sides alike.
+                rates = [
+                    (
+                        _rate(env_id, agent, args.episodes, workers, False, args.checkpoint)[1],
+                        _rate(env_id, agent, args.episodes, workers, True, args.checkpoint)[1],
+                    )
+                    for _ in range(args.rounds)
+                ]
+                before = statistics.median(r[0] for r in rates)
+                after = statistics.median(r[1] for r in rates)
+                ratio = statistics.median(r[1] / r[0] for r in rates)
+                print(f"{env_id:<30}{agent:<16}{workers:>8}{before:>17.1f}{after:>15.1f}{ratio:>8.2f}")
 
 
 if __name__ == "__main__":

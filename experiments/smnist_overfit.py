@@ -1,6 +1,6 @@
 """Can an SMNIST config's model tell 8 training pairs apart? Overfit one fixed batch, then compare plans.
 
-    python experiments/smnist_overfit.py baselines/configs/smnist-1.5k-tf-actions-cpu.toml --steps 300
+    python experiments/smnist_overfit.py baselines/configs/smnist-1.5k-tf-carry-cpu.toml --steps 300
 
 It trains the config's model on the first 8 pairs of the mini SMNIST card (one fixed batch, the
 config's optimizer learning rate, one thread) and every `--every` steps samples one plan per pair

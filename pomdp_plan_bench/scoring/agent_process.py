@@ -129,6 +129,7 @@ class AgentClient:
         os.set_blocking(self._pipe("stdout").fileno(), False)
         self._buffer = b""
         self._pending_reset = None
+        self._context_len = 0  # context steps the agent holds of this episode (sent in earlier requests)
 
     def start(self) -> None:
         """Start the process (unless spawned) and build the agent; AgentFailure if either fails."""
@@ -236,6 +237,7 @@ class AgentClient:
         if not self.alive:
             raise AgentFailure(f"agent {self.agent!r} is not running.", True)
         self._pending_reset = self._send({"type": "reset", "seed": int(seed)}, deadline, "reset(seed)")
+        self._context_len = 0  # the agent drops its episode's context on reset
 
     def _finish_reset(self, deadline: float) -> None:
         if self._pending_reset is None:
@@ -258,8 +260,12 @@ class AgentClient:
         self._finish_reset(deadline)
         per_plan = self.limits.plan_s if self.limits.plan_s is not None else np.inf
         timeout = min(per_plan, deadline - time.monotonic())
+        # Within an episode the harness's contexts only grow (closed loop appends the steps played):
+        # send the new steps only, so a request costs the steps since the last one, not the episode.
+        start = self._context_len if self._context_len <= len(context) else 0
+        self._context_len = len(context)
         reply = self.request(
-            wire.encode_request(context, observation, goal), timeout, "plan()", episode_bound=timeout < per_plan
+            wire.encode_request(context, observation, goal, start), timeout, "plan()", episode_bound=timeout < per_plan
         )
         if reply["type"] != "plan":
             raise AgentFailure(f"agent {self.agent!r} answered a plan request with {_text(reply['type'])!r}.", True)
@@ -402,15 +408,23 @@ def _build(message: dict) -> Any:
     )
 
 
-def _handle(agent: Any, message: dict) -> dict:
+class _Episode:
+    """What the agent host keeps of the current episode: the context steps sent so far."""
+
+    context: Context | None = None
+
+
+def _handle(agent: Any, message: dict, episode: _Episode) -> dict:
     kind = message["type"]
     if kind == "reset":
+        episode.context = None
         reset = getattr(agent, "reset", None)
         if callable(reset):
             reset(int(message["seed"]))
         return {"type": "ok"}
     if kind == "plan":
-        context, observation, goal = wire.decode_request(message)
+        context, observation, goal = wire.decode_request(message, episode.context)
+        episode.context = context
         plan = agent.plan(readonly_copy(context), readonly_copy(observation), readonly_copy(goal))
         if not isinstance(plan, Plan):
             return {
@@ -428,7 +442,7 @@ def main() -> None:
     os.dup2(2, 1)  # the agent's prints go to stderr, never into the message stream
     sys.stdout = sys.stderr
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C in the terminal stops the harness, which stops us
-    agent = None
+    agent, episode = None, _Episode()
     for line in sys.stdin.buffer:
         try:
             message = wire.loads(line)
@@ -450,7 +464,7 @@ def main() -> None:
             elif agent is None:
                 reply = {"type": "error", "error": "ProtocolError", "message": "send 'init' first"}
             else:
-                reply = _handle(agent, message)
+                reply = _handle(agent, message, episode)
             data = wire.dumps({**reply, "id": rid})
         except BaseException as e:  # noqa: BLE001 (SystemExit, KeyboardInterrupt: the episode fails, we go on)
             data = wire.dumps({**_error(e), "id": rid})

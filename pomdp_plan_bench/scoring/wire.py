@@ -19,7 +19,9 @@ import numpy as np
 from pomdp_plan_bench.contract import Context
 from pomdp_plan_bench.scoring.protocol import Plan, TaskSpec
 
-PROTOCOL_VERSION = 2  # 2: every request carries an "id" that its reply repeats
+# 2: every request carries an "id" that its reply repeats; 3: a plan request carries the context
+# steps from "context_from" on, the agent holding the earlier ones of its episode (closed loop)
+PROTOCOL_VERSION = 3
 _KINDS = "biuf"
 MAX_MESSAGE_BYTES = 256 << 20  # a line longer than this is a protocol error, not a memory hog
 MAX_DEPTH = 32  # lists and objects nested deeper than this are refused
@@ -224,16 +226,46 @@ def decode_plan(message: dict) -> Plan:
     return Plan(actions=actions, observations=observations)
 
 
-def encode_request(context: Context, observation: Any, goal: Any) -> dict:
-    """A plan request."""
-    return {"type": "plan", "context": encode(context), "observation": encode(observation), "goal": encode(goal)}
+def context_steps(context: Context, start: int) -> Context:
+    """Steps `start:` of a context (its observations dict or array, and its actions)."""
+    obs = context.observations
+    sliced = {k: np.asarray(v)[start:] for k, v in obs.items()} if isinstance(obs, dict) else np.asarray(obs)[start:]
+    return Context(observations=sliced, actions=np.asarray(context.actions)[start:])
 
 
-def decode_request(message: dict) -> tuple[Context, Any, Any]:
-    """(context, observation, goal) of a plan request."""
-    ctx = message["context"]
-    return (
-        Context(observations=decode(ctx["observations"]), actions=decode(ctx["actions"])),
-        decode(message["observation"]),
-        decode(message.get("goal")),
-    )
+def join_context(held: Context | None, start: int, steps: Context) -> Context:
+    """The context a plan request stands for: the `start` steps the agent holds from its episode's
+    earlier requests, then the steps the request carries; WireError if the agent holds another count."""
+    if start == 0:
+        return steps
+    if held is None or len(held) != start:
+        have = 0 if held is None else len(held)
+        raise WireError(f"a plan request sent context steps from {start}, but the agent holds {have} of this episode.")
+    if isinstance(held.observations, dict):
+        if not isinstance(steps.observations, dict) or steps.observations.keys() != held.observations.keys():
+            raise WireError("a plan request's context observations have other keys than the episode's.")
+        obs: Any = {k: np.concatenate([v, steps.observations[k]]) for k, v in held.observations.items()}
+    else:
+        obs = np.concatenate([held.observations, steps.observations])
+    return Context(observations=obs, actions=np.concatenate([held.actions, steps.actions]))
+
+
+def encode_request(context: Context, observation: Any, goal: Any, context_from: int = 0) -> dict:
+    """A plan request carrying the context's steps from `context_from` on (the agent holds the rest)."""
+    steps = context_steps(context, context_from) if context_from else context
+    return {
+        "type": "plan",
+        "context_from": context_from,
+        "context": encode(steps),
+        "observation": encode(observation),
+        "goal": encode(goal),
+    }
+
+
+def decode_request(message: dict, held: Context | None = None) -> tuple[Context, Any, Any]:
+    """(context, observation, goal) of a plan request, its context joined to the `held` earlier steps."""
+    ctx, start = message["context"], message.get("context_from", 0)
+    if type(start) is not int or start < 0:
+        raise WireError(f"context_from must be a non-negative int, got {str(start)[:40]}.")
+    steps = Context(observations=decode(ctx["observations"]), actions=decode(ctx["actions"]))
+    return join_context(held, start, steps), decode(message["observation"]), decode(message.get("goal"))

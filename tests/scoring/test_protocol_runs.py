@@ -244,3 +244,80 @@ def test_an_agent_command_that_speaks_the_protocol_without_the_package(fake_id, 
     script.write_text(BARE_AGENT)
     result = score(ScoreConfig(env_id=fake_id, agent="bare", episodes=4, agent_command=(sys.executable, str(script))))
     assert result.failed == 0 and result.metrics["return"].mean == 1.0
+
+
+CONTEXT_ECHO = """
+import numpy as np
+from pomdp_plan_bench.scoring import Plan
+class A:
+    replan_every = 1
+    def reset(self, seed):
+        self.seen = []
+    def plan(self, context, observation, goal):
+        # acts on the whole context: a step played earlier in the episode changes the next action
+        self.seen.append(len(context))
+        obs = np.asarray(context.observations)
+        action = int(obs[:, 0].sum() + np.asarray(context.actions).sum() + len(self.seen)) % 3
+        return Plan(actions=np.array([action], dtype=np.int64))
+def make(task, checkpoint, seed):
+    return A()
+"""
+
+
+def test_closed_loop_contexts_reach_the_agent_whole_though_only_new_steps_are_sent(fake_id, agent_module, no_cards):
+    agent_module("context_echo", CONTEXT_ECHO)
+    config = ScoreConfig(env_id=fake_id, agent="context_echo:make", episodes=4)
+    isolated = score(config).to_dict()
+    in_process = score(ScoreConfig(**{**config.__dict__, "isolate": False})).to_dict()
+    assert isolated["episodes"] == in_process["episodes"] and isolated["failed"] == 0
+    assert sum(e["steps"] for e in isolated["episodes"]) > 8  # several plans an episode
+
+
+def test_a_closed_loop_request_carries_only_the_steps_since_the_last_one(fake_id, tmp_path, no_cards):
+    import json
+    import sys
+
+    log = tmp_path / "requests.jsonl"
+    script = tmp_path / "logging_agent.py"
+    script.write_text(
+        BARE_AGENT.replace("for line in sys.stdin:", f"LOG = open({str(log)!r}, 'a')\nfor line in sys.stdin:")
+        .replace(
+            'elif msg["type"] == "plan":\n',
+            'elif msg["type"] == "plan":\n'
+            '        LOG.write(json.dumps([msg["context_from"], msg["context"]["actions"]["shape"][0]]) + "\\n")\n'
+            "        LOG.flush()\n",
+        )
+        .replace("array([1] * target)", "array([1])")
+    )
+    result = score(
+        ScoreConfig(
+            env_id=fake_id, agent="bare", episodes=2, replan_every=1, agent_command=(sys.executable, str(script))
+        )
+    )
+    assert result.failed == 0
+    requests = [json.loads(line) for line in log.read_text().splitlines()]
+    # each episode: the whole burn-in first, then one new step a request, counted from what was sent
+    held = 0
+    for start, sent in requests:
+        assert start in (0, held) and (start == 0 or sent == 1), requests
+        held = start + sent
+    assert sum(start == 0 for start, _ in requests) == 2 and len(requests) > 2
+
+
+def test_a_context_from_the_agent_does_not_hold_is_refused():
+    from pomdp_plan_bench.contract import Context
+    from pomdp_plan_bench.scoring import wire
+
+    two = Context(observations={"v": np.arange(6, dtype=np.float32).reshape(2, 3)}, actions=np.array([1, 2]))
+    held = wire.context_steps(two, 0)
+    first = Context(observations={"v": held.observations["v"][:1]}, actions=held.actions[:1])
+    second = wire.loads(wire.dumps(wire.encode_request(two, None, None, context_from=1)))
+    assert second["context"]["actions"]["shape"] == [1]  # step 1 alone travels
+    joined, _, _ = wire.decode_request(second, first)
+    assert joined == two
+    with pytest.raises(wire.WireError, match="from 1, but the agent holds 0"):
+        wire.decode_request(second, None)
+    with pytest.raises(wire.WireError, match="other keys"):
+        wire.decode_request(second, Context(observations={"w": np.zeros((1, 3))}, actions=np.array([1])))
+    with pytest.raises(wire.WireError, match="non-negative int"):
+        wire.decode_request({**second, "context_from": -1}, None)
