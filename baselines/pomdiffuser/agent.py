@@ -19,7 +19,7 @@ import torch
 
 from pomdiffuser import plan_selection as sel
 from pomdiffuser.checkpoint_classes import load_checkpoint
-from pomdiffuser.model_base import GOAL_BUFFERS, PlanningModel, SampledPlan
+from pomdiffuser.model_base import PlanningModel, SampledPlan
 from pomdiffuser.plan_critic import PlanCritic, plan_features
 from pomdiffuser.training.config import PlanConfig, config_from_mapping
 from pomdiffuser.training.distributed import resolve_device
@@ -191,16 +191,13 @@ def load_agent_checkpoint(path: str | Path, device: str = "cpu") -> tuple[Planni
         )
     dev = resolve_device(device)
     blob = torch.load(path, map_location=dev, weights_only=True)
-    for key in ("class", "config", "state_dict", "experiment", "layout", "goal_mean", "goal_std"):
+    for key in ("class", "config", "state_dict", "experiment", "layout"):
         if key not in blob:
             raise AgentError(
                 f"{path} has no {key!r} entry: it is not a checkpoint written by `pomdp-bench train` "
                 "(expected runs/NAME/model.pt)."
             )
     model = load_checkpoint(path, dev)
-    if not all(name in blob["state_dict"] for name in GOAL_BUFFERS):
-        # written before the model normalized its goal: the statistics stored beside it are the ones it was trained with
-        model.set_goal_normalizer(blob["goal_mean"].to(dev), blob["goal_std"].to(dev))
     return model, blob
 
 

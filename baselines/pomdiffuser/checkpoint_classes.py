@@ -21,7 +21,7 @@ from pomdiffuser.config_io import config_from_dict
 from pomdiffuser.diffusion import DiffusionConfig
 from pomdiffuser.inverse_dynamics import InverseDynamicsConfig
 from pomdiffuser.layers import ActionSpec
-from pomdiffuser.model_base import GOAL_BUFFERS, PlanningModel
+from pomdiffuser.model_base import PlanningModel
 from pomdiffuser.training.build import MODEL_KINDS
 from pomdp_plan_bench.errors import InvalidModelConfig
 
@@ -65,11 +65,14 @@ def load_checkpoint(path: str | os.PathLike, device: torch.device | str = "cpu")
     blob = torch.load(Path(path), map_location=device, weights_only=True)
     cls = model_class(blob["class"])
     model = cls(config_from_dict(blob["config"], config_classes())).to(device)
-    state = dict(blob["state_dict"])
-    # Checkpoints from before the goal normalizer and the observation range lived in the model lack
-    # those buffers; they keep the identity / no range here (`pomdiffuser.agent` sets the goal
-    # statistics from those stored beside the weights).
-    for name in (*GOAL_BUFFERS, "obs_low", "obs_high"):
-        state.setdefault(name, getattr(model, name))
+    state = blob["state_dict"]
+    missing, unexpected = sorted(set(model.state_dict()) - set(state)), sorted(set(state) - set(model.state_dict()))
+    if missing or unexpected:
+        raise InvalidModelConfig(
+            f"checkpoint {path}: its weights do not fit its {blob['class']} "
+            f"({'missing ' + ', '.join(missing[:6]) if missing else ''}{'; ' if missing and unexpected else ''}"
+            f"{'unexpected ' + ', '.join(unexpected[:6]) if unexpected else ''}); it was not written by this "
+            "version of `pomdp-bench train`: train the model again."
+        )
     model.load_state_dict(state)
     return model

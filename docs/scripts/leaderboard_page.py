@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pomdp_plan_bench.scoring.board import left_out_note, shipped_board
+from pomdp_plan_bench.scoring.board import shipped_board
 from pomdp_plan_bench.scoring.leaderboard import to_figure, to_markdown
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -34,7 +34,7 @@ def render(page: str, figure: Path | None = FIGURE) -> str:
         to_figure(trained.entries, figure, trained_first=True)
     out = [intro]
     for section in (trained, reference):
-        out.append(hand_written(page, MARKS[section.name]) + GENERATED + "\n\n" + left_out_note(section))
+        out.append(hand_written(page, MARKS[section.name]) + GENERATED + "\n\n")
         if section.name == "trained":
             out.append(f"![leaderboard]({FIGURE.name})\n\n")
         out.append(to_markdown(section.entries, trained_first=True).replace("### ", "#### "))

@@ -35,7 +35,6 @@ from pomdp_plan_bench.data.storage import (
     MAIN_FILE,
     METADATA_FILE,
     metadata_checksum_problem,
-    metadata_checksum_recorded,
     read_metadata,
     space_json,
 )
@@ -175,11 +174,6 @@ def _check_metadata(card: DatasetCard, data: Path, env: gym.Env) -> tuple[bool, 
         problems.append("normalization statistics are not finite (or a std is negative)")
     if problems:
         return False, "; ".join(problems)
-    if not metadata_checksum_recorded(meta):
-        return True, (
-            f"{METADATA_FILE} has no checksum of its own (built before metadata checksums; its statistics are "
-            "checked against the data); rebuild to cover every byte"
-        )
     return True, f"{METADATA_FILE} matches its metadata_sha256; spaces and statistics consistent"
 
 

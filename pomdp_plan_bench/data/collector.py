@@ -581,7 +581,7 @@ def _assemble(
     finally:
         env.close()
     _ensure_namespace(card.dataset_id)
-    if target.exists() and not overwrite:  # created without the lock (by hand, or an older version of this package)
+    if target.exists() and not overwrite:  # created without the lock (by hand, or by another tool)
         raise DatasetExistsError(
             f"dataset {card.dataset_id} appeared at {target} during the build; pass --overwrite to replace it."
         )

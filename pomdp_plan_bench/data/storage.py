@@ -20,8 +20,7 @@ bytes of `main_data.hdf5` (the number a card's `[canonical]` table records). `me
 sha256 of metadata.json's own bytes with that field's value written as 64 zeros, so every byte of
 the metadata (the normalization statistics included) is covered too. It is not in the cards: it
 also hashes the Minari version and the serialized spaces, which vary with the installed libraries.
-A dataset built before scheme 2 (no `scheme` key) still verifies; its statistics are checked by
-recomputing them from the data.
+A checksum record of any other form (no `scheme` 2 with its `metadata_sha256`) is refused as damaged.
 """
 
 from __future__ import annotations
@@ -121,8 +120,7 @@ def merge_shards(shard_files: list[Path], out: Path) -> int:
 
 
 _ZEROS = "0" * 64
-CHECKSUM_SCHEME = 2  # 1: main_data.hdf5 only (no `scheme` key); 2: also metadata.json, by metadata_sha256
-_SCHEME_1_KEYS = {"algorithm", "file", "sha256", "size_bytes"}
+CHECKSUM_SCHEME = 2  # main_data.hdf5 by sha256, metadata.json by metadata_sha256
 
 
 def _metadata_field(digest: str) -> bytes:
@@ -139,11 +137,7 @@ def write_metadata(data_dir: Path, metadata: dict) -> None:
 
 
 def metadata_checksum_problem(data_dir: Path) -> str | None:
-    """None if metadata.json matches its own `metadata_sha256`, else what is wrong.
-
-    A dataset built before metadata checksums (no such field, the older checksum keys exactly)
-    gives None; `metadata_checksum_recorded` tells the two apart.
-    """
+    """None if metadata.json matches its own `metadata_sha256`, else what is wrong."""
     path = Path(data_dir) / METADATA_FILE
     raw = _read_bytes(path)
     meta = _parse_metadata(raw, path)
@@ -152,21 +146,16 @@ def metadata_checksum_problem(data_dir: Path) -> str | None:
     )
     if not isinstance(checksum, dict):
         return "pomdp_plan_bench.checksum is not a table"
-    if set(checksum) == _SCHEME_1_KEYS:
-        return None  # scheme 1 records no metadata checksum
     if checksum.get("scheme") != CHECKSUM_SCHEME or "metadata_sha256" not in checksum:
-        return f"the checksum record {sorted(checksum)} is neither scheme 1 nor scheme {CHECKSUM_SCHEME} (with metadata_sha256)"
+        return (
+            f"the checksum record {sorted(checksum)} is not the one `pomdp-bench collect` writes "
+            f"(scheme {CHECKSUM_SCHEME}, with metadata_sha256)"
+        )
     digest = checksum["metadata_sha256"]
     if not isinstance(digest, str) or len(digest) != 64 or raw.count(_metadata_field(digest)) != 1:
         return f"metadata_sha256={digest!r} is not a 64-digit hex checksum written by the build"
     actual = hashlib.sha256(raw.replace(_metadata_field(digest), _metadata_field(_ZEROS))).hexdigest()
     return None if actual == digest else f"sha256 of metadata.json is {actual}, recorded {digest}"
-
-
-def metadata_checksum_recorded(meta: dict) -> bool:
-    """Whether metadata.json carries its own checksum (builds since metadata checksums)."""
-    ours = meta.get("pomdp_plan_bench")
-    return isinstance(ours, dict) and isinstance(ours.get("checksum"), dict) and set(ours["checksum"]) != _SCHEME_1_KEYS
 
 
 def _parse_metadata(raw: bytes, path: Path) -> dict:

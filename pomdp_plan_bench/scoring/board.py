@@ -4,9 +4,9 @@
 leaderboard page is generated from:
 
 * **trained**: every score file of `baselines/checkpoints/results/` (the shipped checkpoints, and
-  the reference agents scored on the same 500 or 160 episodes), checked as any result file is; the
-  trained methods' rows first, the reference agents' rows after them. A file scored on an id that
-  is no longer registered (a removed version) is left out and named;
+  the reference agents scored on the same 500 or 160 episodes), checked as any result file is (one
+  scored on an id that is not registered is refused, as `pomdp-bench leaderboard FILE` refuses it);
+  the trained methods' rows first, the reference agents' rows after them;
 * **reference**: the reference agents on the first 100 test episodes of every registered id
   (`docs/leaderboard.csv`, the long-format export of their runs).
 
@@ -42,23 +42,6 @@ class BoardSection:
     name: str  # "trained" | "reference"
     title: str
     entries: list[Entry]
-    left_out: tuple[str, ...] = ()  # score files of ids no longer registered (not comparable), by name
-
-
-def _registered(path: Path) -> bool:
-    """Whether the id a score file was scored on is still registered (a removed version is not)."""
-    import gymnasium
-
-    from pomdp_plan_bench.errors import InvalidEnvArgument
-    from pomdp_plan_bench.scoring.results import load_result
-    from pomdp_plan_bench.scoring.tasks import resolve_spec
-
-    data = load_result(path)
-    try:
-        resolve_spec(data.get("env_import") or data["env_id"])
-    except (gymnasium.error.Error, InvalidEnvArgument):
-        return False
-    return True
 
 
 def shipped_board(results_dir: str | Path | None = None, reference_csv: str | Path | None = None) -> list[BoardSection]:
@@ -73,13 +56,11 @@ def shipped_board(results_dir: str | Path | None = None, reference_csv: str | Pa
             "run from a clone of the repository or an installed wheel, or pass result files: "
             "pomdp-bench leaderboard FILE.json ..."
         )
-    current = [f for f in files if _registered(f)]
     return [
         BoardSection(
             "trained",
             "Trained baselines (shipped checkpoints; reference agents on the same episodes after)",
-            load_entries(current),
-            tuple(f.name for f in files if f not in current),
+            load_entries(files),
         ),
         BoardSection(
             "reference", "Reference agents (the first 100 test episodes of every id)", entries_from_csv(references)
@@ -107,20 +88,8 @@ def render_sections(sections: list[BoardSection], fmt: str) -> str:
             head, rows = lines[0], lines[1:]
             parts += ([f"section,{head}"] if i == 0 else []) + [f"{s.name},{row}" for row in rows]
         return "\n".join(parts) + "\n"
-    md = "\n".join(
-        f"## {s.title}\n\n" + left_out_note(s) + to_markdown(s.entries, trained_first=True) for s in sections
-    )
+    md = "\n".join(f"## {s.title}\n\n" + to_markdown(s.entries, trained_first=True) for s in sections)
     return md if fmt == "md" else to_text(md)
-
-
-def left_out_note(section: BoardSection) -> str:
-    """The line naming the score files a section left out (empty if none)."""
-    if not section.left_out:
-        return ""
-    return (
-        f"Left out: {len(section.left_out)} score file(s) of ids no longer registered, not comparable with the "
-        f"current versions ({', '.join(section.left_out)}).\n\n"
-    )
 
 
 def _section_json(section: BoardSection) -> dict:
@@ -130,7 +99,6 @@ def _section_json(section: BoardSection) -> dict:
     return {
         "section": section.name,
         "title": section.title,
-        "left_out": list(section.left_out),
         "entries": [
             {
                 "method": e.method,

@@ -15,7 +15,7 @@ from pathlib import Path
 from pomdp_plan_bench.errors import LeaderboardError, TamperedResult
 from pomdp_plan_bench.fileio import atomic_path, atomic_write_text
 from pomdp_plan_bench.scoring.formatting import mean_se
-from pomdp_plan_bench.scoring.results import SCHEMA, MetricSummary, load_result
+from pomdp_plan_bench.scoring.results import MetricSummary, load_result
 from pomdp_plan_bench.scoring.splits import check_same_version
 
 _ORDER = ("random", "memoryless", "walker", "context-oracle", "oracle")  # reference agents first, then the rest
@@ -35,7 +35,7 @@ class Entry:
     episodes: int
     failed: int
     source: str
-    protocol: str = "public-test"  # "public-test", "secret", or "public-test (v1)" for a file without digest
+    protocol: str = "public-test"  # "public-test" or "secret", then the isolation mark where it is weak
     family: str = ""
     title: str = ""
     labels: dict[str, str] = field(default_factory=dict)
@@ -73,7 +73,7 @@ def _recompute(data: dict, path: str | Path) -> dict[str, dict]:
 
 
 def load_entries(paths: Sequence[str | Path], keep: Sequence[str | Path] | None = None) -> list[Entry]:
-    """Read and check result files. Each file's digest (schema v2) and its summaries against its own
+    """Read and check result files. Each file's digest and its summaries against its own
     per-episode values are checked, and the normalized score is recomputed, never read. Two files
     for the same (method, env, protocol) are refused unless `keep` names the one to use. A
     closed-loop result (``--replan-every k``) is its own method, named with k; a secret-seed result
@@ -117,10 +117,10 @@ def load_entries(paths: Sequence[str | Path], keep: Sequence[str | Path] | None 
             else data.get("metric_directions", {})
         )
         labels = {m.name: m.label for m in task.metrics} if task is not None else data.get("metric_labels", {})
-        protocol = data.get("protocol", "public-test") if data["schema"] == SCHEMA else "public-test (v1)"
-        if data["schema"] == SCHEMA and data.get("limits", {}).get("isolated") is False and data["agent"] != "oracle":
+        protocol = data.get("protocol", "public-test")
+        if data.get("limits", {}).get("isolated") is False and data["agent"] != "oracle":
             protocol += " (in-process)"  # a development run: the agent shared the harness's process
-        elif data["schema"] == SCHEMA and data.get("limits", {}).get("isolation") in WEAK_ISOLATION:
+        elif data.get("limits", {}).get("isolation") in WEAK_ISOLATION:
             protocol += f" (agent as {WEAK_ISOLATION[data['limits']['isolation']]})"
         _check_reserved(data, path)
         method = data.get("label") or data["agent"]
@@ -290,10 +290,9 @@ def to_markdown(entries: list[Entry], trained_first: bool = False) -> str:
     out.append("### Normalized score\n")
     out.append(
         "100 × (score − random) / (oracle − random) on each env's primary metric "
-        "(mazes: Return for the -v0 ids, Success for the -v1 ids; SMNIST: pair identification accuracy; Blind "
-        "Color Matching: Success), recomputed from the per-episode values; episodes scored in brackets, failed "
-        "episodes and the test protocol marked (public: test seeds 0..n-1; secret: hidden seeds; v1: a result "
-        "file of schema 1, written before results carried a digest).\n"
+        "(mazes: Success; SMNIST: pair identification accuracy; Blind Color Matching: Success), recomputed "
+        "from the per-episode values; episodes scored in brackets, failed episodes and the test protocol "
+        "marked (public: test seeds 0..n-1; secret: hidden seeds).\n"
     )
     out.append("| Method | " + " | ".join(envs) + " |")
     out.append("|" + "|".join(["---"] + ["---:"] * len(envs)) + "|")
@@ -307,7 +306,6 @@ def to_markdown(entries: list[Entry], trained_first: bool = False) -> str:
             norm = "–" if e.normalized is None else f"{round(e.normalized, 1) + 0.0:.1f}"  # + 0.0: no "-0.0"
             proto = (
                 e.protocol.replace("public-test", "public")
-                .replace(" (v1)", ", v1")
                 .replace(" (in-process)", ", in-process")
                 .replace(" (agent as ", ", agent as ")
                 .replace(")", "")

@@ -26,7 +26,6 @@ from pomdp_plan_bench.errors import DataSourceError, TamperedResult
 from pomdp_plan_bench.fileio import atomic_write_text
 
 SCHEMA = "pomdp-plan-bench/score/v2"
-SCHEMA_V1 = "pomdp-plan-bench/score/v1"  # no digest, no protocol field: read, checked for consistency
 KEY_ENV = "POMDP_BENCH_RESULT_KEY"
 KEY_FILE_ENV = "POMDP_BENCH_RESULT_KEY_FILE"  # a file holding the key (keep it unreadable by agents)
 
@@ -146,8 +145,7 @@ def seal(data: dict) -> dict:
 
 
 def check_seal(data: dict, path: str | Path) -> None:
-    """Raise TamperedResult if a result's signature (with the key set, whatever its schema) or a v2
-    result's digest is wrong."""
+    """Raise TamperedResult if a result's signature (with the key set) or its digest is wrong."""
     raw = _canonical(data)
     check_signature(data, path)
     if data.get("digest") != hashlib.sha256(raw).hexdigest():
@@ -182,8 +180,8 @@ def _finite(value: Any) -> Any:
 
 
 def load_result(path: str | Path) -> dict:
-    """Read a result JSON written by `pomdp-bench score`; raise DataSourceError if it is not one and
-    TamperedResult if its digest shows an edit (a v1 file has none; `leaderboard` checks it otherwise)."""
+    """Read a result JSON written by `pomdp-bench score`; raise DataSourceError if it is not one (a
+    schema other than `SCHEMA` included) and TamperedResult if its digest shows an edit."""
     path = Path(path)
     try:
         data = json.loads(path.read_text())
@@ -197,10 +195,11 @@ def load_result(path: str | Path) -> dict:
         ) from None
     if isinstance(data, dict):
         check_signature(data, path)  # with a key set, nothing unsigned is read further, whatever its schema
-    if not isinstance(data, dict) or data.get("schema") not in (SCHEMA, SCHEMA_V1):
+    if not isinstance(data, dict) or data.get("schema") != SCHEMA:
+        found = data.get("schema") if isinstance(data, dict) else None
         raise DataSourceError(
-            f"result file {path} has schema {data.get('schema') if isinstance(data, dict) else None!r}, expected {SCHEMA!r}; it was not written by `pomdp-bench score`."
+            f"result file {path} has schema {found!r}, expected {SCHEMA!r}; it was not written by this "
+            f"version of `pomdp-bench score`: score the agent again with `pomdp-bench score ENV --agent A --out {path}`."
         )
-    if data["schema"] == SCHEMA:
-        check_seal(data, path)
+    check_seal(data, path)
     return data

@@ -17,7 +17,7 @@ from pomdiffuser.agent import load
 from pomdiffuser.batch import to_torch
 from pomdiffuser.torch_data import WindowDataset
 from pomdiffuser.training import build_model, load_training_data, train
-from pomdp_plan_bench.errors import AgentError
+from pomdp_plan_bench.errors import AgentError, InvalidModelConfig
 from pomdp_plan_bench.scoring.harness import make_task_spec
 from pomdp_plan_bench.scoring.loading import load_agent
 
@@ -119,13 +119,11 @@ def test_a_model_overfit_on_one_window_plans_a_path_that_reaches_the_goal(tmp_pa
     assert sum(reached) >= 5, f"{sum(reached)} of 8 plans reach the goal at step {k}: {plan.actions[:, :k].tolist()}"
 
 
-def test_an_older_checkpoint_gets_its_goal_statistics_from_beside_the_weights(tmp_path, checkpoint):
-    # model.pt files written before the model normalized its goal have no goal buffers in the state_dict
+def test_a_checkpoint_without_the_goal_statistics_in_its_weights_is_refused(tmp_path, checkpoint):
+    # the model normalizes its goal with buffers of its own state_dict, which `train` always writes
     blob = torch.load(checkpoint, weights_only=True)
-    assert blob["goal_std"].shape == (27,) and (blob["goal_std"] != 1).any()
-    torch.testing.assert_close(blob["state_dict"]["goal_mean"], blob["goal_mean"])
+    assert blob["state_dict"]["goal_std"].shape == (27,) and (blob["state_dict"]["goal_std"] != 1).any()
     old = {**blob, "state_dict": {k: v for k, v in blob["state_dict"].items() if k not in ("goal_mean", "goal_std")}}
     torch.save(old, tmp_path / "old.pt")
-    agent = load(make_task_spec(ENV), tmp_path / "old.pt", 0)
-    torch.testing.assert_close(agent.model.goal_mean, blob["goal_mean"])
-    torch.testing.assert_close(agent.model.goal_std, blob["goal_std"])
+    with pytest.raises(InvalidModelConfig, match=r"old.pt: .*missing goal_mean, goal_std.*train the model again"):
+        load(make_task_spec(ENV), tmp_path / "old.pt", 0)

@@ -427,15 +427,17 @@ def test_the_model_normalizes_the_raw_goal_itself(name):
     torch.testing.assert_close(after.obs, before.obs, atol=1e-4, rtol=1e-4)
 
 
-def test_a_checkpoint_without_goal_buffers_still_loads(tmp_path):
+@pytest.mark.parametrize("names", [("goal_mean", "goal_std"), ("obs_low", "obs_high")])
+def test_a_checkpoint_without_its_buffers_is_refused_naming_them(tmp_path, names):
     model = all_models()["null"]
     save_checkpoint(model, tmp_path / "m.pt")
     blob = torch.load(tmp_path / "m.pt", weights_only=True)
-    for name in ("goal_mean", "goal_std"):
+    for name in names:
         del blob["state_dict"][name]
     torch.save(blob, tmp_path / "old.pt")
-    loaded = load_checkpoint(tmp_path / "old.pt")
-    assert torch.equal(loaded.goal_mean, torch.zeros(G)) and torch.equal(loaded.goal_std, torch.ones(G))
+    missing = ", ".join(sorted(names))
+    with pytest.raises(InvalidModelConfig, match=rf"old.pt: .*missing {missing}\).*train the model again"):
+        load_checkpoint(tmp_path / "old.pt")
 
 
 def goal_batch(repeat: int = 8) -> TorchBatch:

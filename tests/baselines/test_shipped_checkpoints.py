@@ -5,12 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import gymnasium
 import pytest
 
 from pomdp_plan_bench.fileio import file_sha256
 from pomdp_plan_bench.scoring.harness import ScoreConfig, score
-from pomdp_plan_bench.scoring.tasks import task_for
 
 ROOT = Path(__file__).resolve().parents[2]
 CARDS = sorted((ROOT / "baselines" / "checkpoints").glob("*.json"))
@@ -40,9 +38,6 @@ def test_a_shipped_checkpoint_reproduces_its_first_episodes(card_path):
             replan_every=card["replan_every"],
         )
     )
-    env = gymnasium.make(f"pomdp_plan_bench:{card['env_id']}")
-    horizon = task_for(card["env_id"]).plan_horizon(env)
-    env.close()
     # Metrics that average float32 model outputs (Maze MSE, SMNIST's MSE and PSNR) move in their last
     # digits with the CPU's kernels (AVX-512, AVX2, AMX: up to 3e-6 relative measured between two
     # machines), so every metric is compared to 1e-4 relative; a changed action moves a discrete one
@@ -50,18 +45,7 @@ def test_a_shipped_checkpoint_reproduces_its_first_episodes(card_path):
     tol = {"rel": 1e-4, "abs": 1e-9}
     for want, got in zip(first, result.episodes):
         assert got.seed == want["seed"] and got.status == "ok"
-        old_mse = want["metrics"].get("maze_mse")
-        rest = {k: v for k, v in want["metrics"].items() if k != "maze_mse"}
-        assert {k: v for k, v in got.metrics.items() if k != "maze_mse"} == pytest.approx(rest, **tol), (
-            f"episode {got.seed}"
-        )
-        if old_mse is not None:
-            # The card predates Maze MSE over the planned steps: a plan that ran out before the
-            # horizon now also counts its missing steps as 1.0 each.
-            s = got.steps
-            assert got.metrics["maze_mse"] == pytest.approx(old_mse, **tol) or got.metrics["maze_mse"] == pytest.approx(
-                (old_mse * s + (horizon - s)) / horizon, **tol
-            ), f"episode {got.seed}"
+        assert got.metrics == pytest.approx(want["metrics"], **tol), f"episode {got.seed}"
     need = ROW_EPISODES.get(card["env_id"], 500)
     assert card["metrics"] and all(m["n"] >= need for m in card["metrics"].values()), (
         f"a card's row has {need} episodes"

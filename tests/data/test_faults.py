@@ -179,22 +179,25 @@ def test_edited_metadata_fails_verify_load_and_stats(minari_root, cards, edit):
         load_stats("fake-test")
 
 
-def _scheme_1(meta):
-    """metadata.json as builds before metadata checksums wrote it."""
+def _without_metadata_checksum(meta):
+    """metadata.json with the checksum record of a build that wrote no `scheme` and no `metadata_sha256`."""
     for key in ("scheme", "metadata_sha256"):
         meta["pomdp_plan_bench"]["checksum"].pop(key)
 
 
-def test_a_dataset_from_before_metadata_checksums_verifies_and_its_stats_are_checked(minari_root, cards):
+def test_a_checksum_record_without_scheme_2_is_refused_with_the_rebuild_command(minari_root, cards):
     card = find_card("fake-test")
     collect(card, progress=False)
-    _edit_metadata(_data(card), _scheme_1)
+    _edit_metadata(_data(card), _without_metadata_checksum)
     out = _verify_cli("fake-test")
-    assert out.exit_code == 0 and "no checksum of its own" in out.output, out.output
-    assert load("fake-test").total_episodes == 3
-    _edit_metadata(_data(card), _scale_stats)
-    out = _verify_cli("fake-test")
-    assert out.exit_code == 1 and "FAIL statistics" in out.output, out.output
+    assert out.exit_code == 1 and "FAIL checksum (metadata)" in out.output and "scheme 2" in out.output, out.output
+    with pytest.raises(
+        DataSourceError, match="damaged: .*the checksum record.*scheme 2.*collect fake-test --overwrite"
+    ):
+        load("fake-test")
+    with pytest.raises(DataSourceError, match="scheme 2"):
+        load_stats("fake-test")
+    assert dataset_status(card).startswith("broken (") and "scheme 2" in dataset_status(card)
 
 
 @pytest.mark.parametrize("content", [None, b"", b"{not json", b"\xff\xfe garbage", b"[1, 2]"])

@@ -224,20 +224,39 @@ def test_duplicate_labels_need_keep(results, tmp_path, no_cards):
     assert "(3, public" in md and "(4, public" not in md  # (then the isolation level, where it is weak)
 
 
-def test_v1_results_load_checked_and_marked(results, tmp_path):
-    from pomdp_plan_bench.errors import TamperedResult
+def _schema(path):
+    import json
 
-    def v1(d):
+    return json.loads(path.read_text())["schema"]
+
+
+def test_a_result_of_another_schema_is_refused_naming_file_schema_and_the_fix(results, tmp_path):
+    import re
+
+    from typer.testing import CliRunner
+
+    from pomdp_plan_bench.cli import app
+    from pomdp_plan_bench.errors import DataSourceError
+
+    def v1(d):  # the pre-release layout: no digest, no protocol
         d["schema"] = "pomdp-plan-bench/score/v1"
         for key in ("digest", "protocol", "secret_sha256", "env_import", "task_title", "metric_labels", "limits"):
             d.pop(key, None)
 
-    md = write_leaderboard([_edit(results[1], tmp_path, "old.json", v1, reseal=False)])
-    assert "100.0 (4, public, v1)" in md
-
-    def v1_edited(d):
-        v1(d)
-        d["metrics"]["return"]["mean"] = 0.5
-
-    with pytest.raises(TamperedResult, match="old-edited.json"):
-        write_leaderboard([_edit(results[1], tmp_path, "old-edited.json", v1_edited, reseal=False)])
+    cases = [
+        ("old.json", v1, False),
+        ("old-sealed.json", lambda d: d.update(schema="pomdp-plan-bench/score/v1"), True),  # its digest is valid
+        ("future.json", lambda d: d.update(schema="pomdp-plan-bench/score/v3"), True),
+    ]
+    for name, change, reseal in cases:
+        path = _edit(results[1], tmp_path, name, change, reseal=reseal)
+        want = (
+            rf"result file .*{re.escape(name)} has schema {re.escape(repr(_schema(path)))}, expected "
+            r"'pomdp-plan-bench/score/v2'.*score the agent again with `pomdp-bench score"
+        )
+        with pytest.raises(DataSourceError, match=want):
+            write_leaderboard([results[0], path])
+        res = CliRunner().invoke(app, ["leaderboard", str(path)])
+        text = res.output.strip()
+        assert res.exit_code == 2 and len(text.splitlines()) == 1 and text.startswith("error:"), text
+        assert name in text and "pomdp-bench score" in text and "score/v2" in text, text
