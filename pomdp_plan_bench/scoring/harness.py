@@ -271,21 +271,25 @@ def _lost_chunk(job: _Job, items: list[tuple[int, int]], why: str) -> list[Episo
     ]
 
 
-def _run_local_chunks(job: _Job, chunks: list[list[tuple[int, int]]]) -> list[list[EpisodeRecord]]:
+def _run_local_chunks(
+    job: _Job, chunks: list[list[tuple[int, int]]], first: Planner | None = None
+) -> list[list[EpisodeRecord]]:
     """Each chunk in its own worker process; a worker that dies (killed, out of memory) before it
-    sends its records fails its chunk's episodes with the reason, and the run goes on."""
+    sends its records fails its chunk's episodes with the reason, and the run goes on. With `first`
+    (the agent the run started while it checked its inputs, already warm), the first chunk is
+    played here on it while the workers play the rest, so no agent start-up is thrown away."""
     # fork keeps envs registered by the caller (plug-ins, tests) visible in the workers.
-    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    method = "fork" if method_forks() else "spawn"
     ctx = cast(Any, multiprocessing.get_context(method))
     running = []
     try:
-        for items in chunks:
+        for items in chunks[1:] if first is not None else chunks:
             receive, send = ctx.Pipe(duplex=False)
             proc = ctx.Process(target=_chunk_worker, args=(job, items, send, os.getpid()), daemon=True)
             proc.start()
             send.close()
             running.append((proc, receive, items))
-        parts = []
+        parts = [_run_chunk(job, chunks[0], first)] if first is not None else []
         for proc, receive, items in running:
             try:
                 status, value = receive.recv()
@@ -313,6 +317,12 @@ def _run_local_chunks(job: _Job, chunks: list[list[tuple[int, int]]]) -> list[li
                 proc.kill()
             proc.join()
             receive.close()
+
+
+def method_forks() -> bool:
+    """Whether local workers are forked (Linux, macOS): a forked worker never touches the pipes of the
+    agent it inherits, so that agent can stay with the harness; a spawned worker needs none of it."""
+    return "fork" in multiprocessing.get_all_start_methods()
 
 
 def _run_remote_chunk(job: _Job, items: list[tuple[int, int]]) -> list[EpisodeRecord]:
@@ -521,6 +531,8 @@ def _score(
         parts = run_on_ray(_run_remote_chunk, job, chunks, config.address)
     elif workers == 1:
         parts = [_run_chunk(job, items, planner)]
+    elif isinstance(planner, ProcessPlanner) and method_forks():
+        parts = _run_local_chunks(job, chunks, planner)  # the warm agent plays the first chunk here
     else:
         planner.close()  # each worker starts its own
         parts = _run_local_chunks(job, chunks)

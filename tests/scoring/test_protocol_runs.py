@@ -321,3 +321,32 @@ def test_a_context_from_the_agent_does_not_hold_is_refused():
         wire.decode_request(second, Context(observations={"w": np.zeros((1, 3))}, actions=np.array([1])))
     with pytest.raises(wire.WireError, match="non-negative int"):
         wire.decode_request({**second, "context_from": -1}, None)
+
+
+def test_two_workers_start_two_agents_the_warm_one_playing_the_first_chunk(fake_id, agent_module, no_cards, tmp_path):
+    import os
+
+    log = tmp_path / "builds.txt"
+    agent_module(
+        "counted",
+        f"""
+import os
+import numpy as np
+from pomdp_plan_bench.scoring import Plan
+class A:
+    def reset(self, seed):
+        self.rng = np.random.default_rng(seed)
+    def plan(self, context, observation, goal):
+        return Plan(actions=self.rng.integers(0, 3, size=6).astype(np.int64))
+def make(task, checkpoint, seed):
+    with open({str(log)!r}, "a") as f:
+        f.write(f"{{os.getpid()}}\\n")
+    return A()
+""",
+    )
+    one = score(ScoreConfig(env_id=fake_id, agent="counted:make", episodes=6, workers=1)).to_dict()
+    log.unlink()
+    two = score(ScoreConfig(env_id=fake_id, agent="counted:make", episodes=6, workers=2)).to_dict()
+    builds = log.read_text().split()
+    assert len(builds) == len(set(builds)) == 2 and str(os.getpid()) not in builds
+    assert one["episodes"] == two["episodes"] and two["failed"] == 0

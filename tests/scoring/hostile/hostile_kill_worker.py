@@ -1,4 +1,4 @@
-"""The first agent to plan SIGKILLs the harness worker process that runs it (never the test itself)."""
+"""The first agent to plan in a harness worker process SIGKILLs that worker (never the test itself)."""
 
 import os
 import signal
@@ -12,11 +12,13 @@ class KillWorker:
 
     def plan(self, context, observation, goal):
         host = host_pid()
+        if host == self.cfg["test_pid"]:  # the harness itself plays the first chunk: not a worker
+            return walk(context, observation)
         try:
             first = os.open(self.cfg["marker"], os.O_CREAT | os.O_EXCL | os.O_WRONLY)
         except FileExistsError:
             first = None
-        if first is not None and host != self.cfg["test_pid"]:
+        if first is not None:
             os.kill(host, signal.SIGKILL)
         return walk(context, observation)
 
