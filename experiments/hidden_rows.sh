@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The 9x9 rows on hidden episodes: every shipped MemoryMaze2D-9x9 checkpoint and the context-oracle,
-# 200 episodes each, all from one secret, so the results page's differences between them are paired.
+# The maze rows on hidden episodes: every shipped MemoryMaze2D checkpoint and the context-oracle of
+# its task, 200 episodes each, all from one secret, so the results page's differences between rows
+# of one task are paired.
 #
 #     head -c 32 /dev/urandom | base64 > /tmp/secret.txt     # keep it out of the repository
 #     bash experiments/hidden_rows.sh /tmp/secret.txt
@@ -12,13 +13,19 @@ cd "$(dirname "$0")/.."
 secret=${1:?usage: bash experiments/hidden_rows.sh SECRET_FILE}
 out=baselines/checkpoints/results/hidden
 mkdir -p "$out"
-hidden() { pomdp-bench score MemoryMaze2D-9x9-v2 --episodes 200 --seed 0 --secret-seed-file "$secret" "$@"; }
+field() { python -c "import json, sys; print(json.load(open(sys.argv[1]))[sys.argv[2]])" "$1" "$2"; }
 
-hidden --agent context-oracle --out "$out/reference-9x9-context-oracle-secret-200.json"
-for card in baselines/checkpoints/memorymaze2d-9x9-*.json; do
+declare -A oracle=([MemoryMaze2D-9x9-v2]=9x9 [MemoryMaze2D-15x15-v1]=15x15 [MemoryMaze2D-9x9-LongHorizon-v2]=longhorizon)
+declare -A tasks=()
+for card in baselines/checkpoints/memorymaze2d-*.json; do
     name=$(basename "$card" .json)
-    label=$(python -c "import json, sys; print(json.load(open(sys.argv[1]))['label'])" \
-        "baselines/checkpoints/results/$name-500.json")
-    hidden --agent pomdiffuser.agent:load --checkpoint "baselines/checkpoints/$name.pt" --label "$label" \
-        --out "$out/$name-secret-200.json"
+    env_id=$(field "$card" env_id)
+    tasks[$env_id]=1
+    pomdp-bench score "$env_id" --episodes 200 --seed 0 --secret-seed-file "$secret" \
+        --agent pomdiffuser.agent:load --checkpoint "baselines/checkpoints/$name.pt" \
+        --label "$(field "baselines/checkpoints/results/$name-500.json" label)" --out "$out/$name-secret-200.json"
+done
+for env_id in "${!tasks[@]}"; do
+    pomdp-bench score "$env_id" --episodes 200 --seed 0 --secret-seed-file "$secret" --agent context-oracle \
+        --out "$out/reference-${oracle[$env_id]}-context-oracle-secret-200.json"
 done
