@@ -1,9 +1,9 @@
-"""Best-of-N plan selection on the 9x9 *validation* maps: success per (samples, tolerance), paired.
+"""Best-of-N plan selection on a maze's *validation* maps: success per (samples, tolerance), paired.
 
-    python -m pomdiffuser.fit_plan_selection CHECKPOINT [--episodes 200] [--samples 1 4 16] [--tolerance 0.5] [--any]
+    python -m pomdiffuser.fit_plan_selection CHECKPOINT [--env MemoryMaze2D-9x9-v2] [--episodes 200] [--samples 1 4 16] [--tolerance 0.5] [--any]
     python -m pomdiffuser.fit_plan_selection CHECKPOINT --write OUT.pt --samples 32 --tolerance 0.5
 
-Plays the checkpoint's agent open loop on ``MemoryMaze2D-9x9-v2`` with ``split="validation"``
+Plays the checkpoint's agent open loop on the maze id ``--env`` (default ``MemoryMaze2D-9x9-v2``) with ``split="validation"``
 (episode i is reset(seed=i), its planning seeded with i), once per setting, and prints success and
 Return with standard errors and the paired success difference to the first setting. Settings are
 chosen here, never on the test split. `--write` copies the checkpoint with the chosen [plan]
@@ -29,7 +29,8 @@ MOVES = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))  # the maze's odometr
 
 
 def play(env: gymnasium.Env, agent: PomdiffuserAgent, seed: int) -> tuple[float, float]:
-    """(success, return) of one open-loop episode."""
+    """(success, return) of one open-loop episode (eq. 12's Return where the plan runs out)."""
+    size = int(env.get_wrapper_attr("params").size)
     obs, info = env.reset(seed=seed)
     agent.reset(seed)
     plan = agent.plan(info["context"], obs, obs["goal"])
@@ -41,7 +42,7 @@ def play(env: gymnasium.Env, agent: PomdiffuserAgent, seed: int) -> tuple[float,
         if terminated or truncated:
             return float(distance == 0), total
     assert distance is not None  # a plan has at least one step
-    return float(distance == 0), 1.0 - distance / 18.0  # plan exhausted: eq. 12's partial credit
+    return float(distance == 0), 1.0 - distance / (2 * size)  # plan exhausted: eq. 12's partial credit
 
 
 def reached(env: gymnasium.Env, seed: int, actions: np.ndarray) -> bool:
@@ -72,6 +73,7 @@ def main(argv: list[str] | None = None) -> None:
         prog="python -m pomdiffuser.fit_plan_selection", description=str(__doc__).splitlines()[0]
     )
     parser.add_argument("checkpoint", type=Path)
+    parser.add_argument("--env", default=ENV_ID, help="a MemoryMaze2D id whose validation maps choose the setting")
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--samples", type=int, nargs="+", default=[1, 4, 16])
     parser.add_argument("--tolerance", type=float, nargs="+", default=[0.5])
@@ -93,8 +95,8 @@ def main(argv: list[str] | None = None) -> None:
         )
         print(f"wrote {out}: best of {args.samples[-1]} by consistency, tolerance {args.tolerance[-1]}")
         return
-    task = make_task_spec(ENV_ID)
-    env = gymnasium.make(ENV_ID, split="validation", mode="plan")
+    task = make_task_spec(args.env)
+    env = gymnasium.make(args.env, split="validation", mode="plan")
     agent = load(task, args.checkpoint, seed=0)
     base = agent.sampling
     settings = [(1, base.tolerance)] + [(n, t) for n in args.samples if n > 1 for t in args.tolerance]
