@@ -44,7 +44,7 @@ from pomdp_plan_bench.scoring.episodes import (
     episode_agent_seed,
     run_episode,
 )
-from pomdp_plan_bench.scoring.isolation import Isolation, check_agent_env
+from pomdp_plan_bench.scoring.isolation import Isolation, check_agent_env, end_orphans, process_start_time
 from pomdp_plan_bench.scoring.loading import (
     LoadedAgent,
     build_agent,
@@ -288,13 +288,16 @@ def _run_local_chunks(
             proc = ctx.Process(target=_chunk_worker, args=(job, items, send, os.getpid()), daemon=True)
             proc.start()
             send.close()
-            running.append((proc, receive, items))
+            running.append((proc, receive, items, process_start_time(proc.pid)))
         parts = [_run_chunk(job, chunks[0], first)] if first is not None else []
-        for proc, receive, items in running:
+        for proc, receive, items, started in running:
             try:
                 status, value = receive.recv()
             except (EOFError, OSError):
                 proc.join()
+                # Its agent's supervisor came back to this process (a child subreaper) when the worker
+                # died: end that tree now, so nothing of the run outlives it.
+                end_orphans(started)
                 how = (
                     f"was killed by signal {-proc.exitcode}"
                     if proc.exitcode is not None and proc.exitcode < 0
@@ -312,7 +315,7 @@ def _run_local_chunks(
             parts.append(value)
         return parts
     finally:
-        for proc, receive, _ in running:
+        for proc, receive, _, _ in running:
             if proc.is_alive():
                 proc.kill()
             proc.join()
