@@ -149,10 +149,7 @@ def test_out_as_a_directory_is_an_error_and_leaves_nothing(tmp_path, no_cards):
     assert res.exit_code == 2 and "is a directory" in res.output
 
 
-def test_workers_give_identical_json_for_a_user_agent(fake_id, agent_module, no_cards):
-    agent_module(
-        "seeded_user",
-        """
+SEEDED_USER = """
 import numpy as np
 from pomdp_plan_bench.scoring import Plan
 class A:
@@ -162,8 +159,11 @@ class A:
         return Plan(actions=self.rng.integers(0, 3, size=6).astype(np.int64))
 def make(task, checkpoint, seed):
     return A()
-""",
-    )
+"""
+
+
+def test_workers_give_identical_json_for_a_user_agent(fake_id, agent_module, no_cards):
+    agent_module("seeded_user", SEEDED_USER)
     one = score(ScoreConfig(env_id=fake_id, agent="seeded_user:make", episodes=6, workers=1)).to_dict()
     two = score(ScoreConfig(env_id=fake_id, agent="seeded_user:make", episodes=6, workers=2)).to_dict()
     assert one["episodes"] == two["episodes"] and one["metrics"] == two["metrics"]
@@ -327,23 +327,12 @@ def test_two_workers_start_two_agents_the_warm_one_playing_the_first_chunk(fake_
     import os
 
     log = tmp_path / "builds.txt"
-    agent_module(
-        "counted",
-        f"""
-import os
-import numpy as np
-from pomdp_plan_bench.scoring import Plan
-class A:
-    def reset(self, seed):
-        self.rng = np.random.default_rng(seed)
-    def plan(self, context, observation, goal):
-        return Plan(actions=self.rng.integers(0, 3, size=6).astype(np.int64))
-def make(task, checkpoint, seed):
-    with open({str(log)!r}, "a") as f:
-        f.write(f"{{os.getpid()}}\\n")
-    return A()
-""",
+    # the seeded agent, its factory logging the process that builds it
+    counted = SEEDED_USER.replace(
+        "def make(task, checkpoint, seed):\n",
+        f"def make(task, checkpoint, seed):\n    import os\n    open({str(log)!r}, 'a').write(f'{{os.getpid()}}\\n')\n",
     )
+    agent_module("counted", counted)
     one = score(ScoreConfig(env_id=fake_id, agent="counted:make", episodes=6, workers=1)).to_dict()
     log.unlink()
     two = score(ScoreConfig(env_id=fake_id, agent="counted:make", episodes=6, workers=2)).to_dict()
