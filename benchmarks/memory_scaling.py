@@ -119,7 +119,7 @@ def belief_latency(name: str, model: torch.nn.Module, batch: TorchBatch, n: int 
     ctx, acts, mask = batch.context_obs[:1], batch.context_actions[:1], batch.mask[:1]
     if isinstance(model, HomogeneousDiffuser):
         return None
-    if model.memory.recurrent:
+    if model.memory.can_step:
         _, state = model.belief_prefill(ctx, acts, mask, current)
         t0 = time.perf_counter()
         times = []

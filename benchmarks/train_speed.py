@@ -162,7 +162,6 @@ def prepare(name: str, variant: str, warmup: int) -> Runner:
         min_context=data_cfg.min_context,
         stop_at_goal=data_cfg.stop_at_goal,
         plan_starts=data_cfg.plan_starts,
-        plan_reaches_goal=data_cfg.plan_reaches_goal,
     ).sampler
     model_cfg = cfg.model
     if variant.startswith("scan-"):
@@ -172,7 +171,7 @@ def prepare(name: str, variant: str, warmup: int) -> Runner:
         model_cfg = dataclasses.replace(model_cfg, **{t: doubled(getattr(model_cfg, t)) for t in WIDTH_TABLES})
     model = model_for_data(model_cfg, data_cfg, data)
     prefer_compiled_scan(model, torch.device("cpu"), cfg.train.steps)  # what the training loop does with "auto"
-    if getattr(model, "autoencoder", None) is not None:  # latent planning: time stage 2, the autoencoder frozen
+    if model.latent:  # latent planning: time stage 2, the autoencoder frozen
         model.autoencoder.requires_grad_(False)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.train.lr)
     noise = torch.Generator().manual_seed(1)

@@ -37,6 +37,15 @@ class PlanningModel(nn.Module):
     """
 
     config: Any
+    # Whether the model plans its (Box) actions itself: set by `_init_planned_actions`; the trainer
+    # then gives it the training actions' statistics (`set_action_stats`).
+    plans_actions: bool = False
+
+    @property
+    def latent(self) -> bool:
+        """Whether it diffuses the latents of a plan `autoencoder` (trained first, for `[model]
+        autoencoder_steps`, by `autoencoder_loss`) instead of observations; default no."""
+        return False
 
     def _init_common(
         self, obs_dim: int, action: ActionSpec, inverse_dynamics: InverseDynamicsConfig | None, goal_dim: int = 0
@@ -68,6 +77,7 @@ class PlanningModel(nn.Module):
 
     def _init_planned_actions(self, n: int) -> None:
         """Buffers of a model that plans its (Box) actions itself: their training mean, std and range."""
+        self.plans_actions = True
         self.register_buffer("action_mean", torch.zeros(n))
         self.register_buffer("action_std", torch.ones(n))
         self.register_buffer("action_low", torch.full((n,), -math.inf))
@@ -150,3 +160,6 @@ def save_checkpoint(model: PlanningModel, path: str | os.PathLike) -> None:
             {"class": type(model).__name__, "config": config_to_dict(model.config), "state_dict": model.state_dict()},
             tmp,
         )
+
+
+GOAL_BUFFERS = ("goal_mean", "goal_std")

@@ -27,14 +27,12 @@ from torch import nn
 
 from pomdiffuser.autoencoder import AutoencoderConfig, PlanAutoencoder
 from pomdiffuser.batch import TorchBatch, memory_inputs
-from pomdiffuser.belief_readout import BeliefReadout, belief_loss, offset_grid
 from pomdiffuser.components import MEMORIES, PLANNERS, MemoryConfig, PlannerConfig
 from pomdiffuser.diffusion import DiffusionConfig, GaussianDiffusion
 from pomdiffuser.inverse_dynamics import InverseDynamicsConfig
 from pomdiffuser.layers import ActionSpec
 from pomdiffuser.memory.base import Memory, MemoryTokens
 from pomdiffuser.memory.ssm import SSMMemoryConfig
-from pomdiffuser.memory.transformer import TransformerMemoryConfig
 from pomdiffuser.model_base import PlanningModel, SampledPlan, checked_static_columns
 from pomdiffuser.planner.denoiser import TransformerDenoiserConfig
 from pomdp_plan_bench.errors import InvalidModelConfig
@@ -58,17 +56,6 @@ class POMDiffuserConfig:
     # they were noise to fit (in the data a new goal is drawn every ~13 steps, at random), and an
     # overfit null Diffuser's DDPM plans reached the goal 0-2 times in 8 (6-7 copied; measured).
     static_columns: tuple[int, ...] = ()
-    # Observation columns that hold the goal vector on the goal cell (the maze's `view`): set, the
-    # plan's last step is inpainted with the goal there, as Diffuser inpaints its goal state. Its
-    # training windows must end on the goal (`plan_reaches_goal`), or the fixed step is false.
-    goal_inpaint_columns: tuple[int, ...] = ()
-    # The auxiliary belief loss (pomdiffuser/belief_readout.py): > 0 adds this weight times the MSE of
-    # the observations read from the memory tokens at `belief_queries` random context offsets per
-    # window. Needs a memory with odometry (the offsets are dead-reckoned).
-    belief_loss_weight: float = 0.0
-    belief_queries: int = 16
-    # R > 0: the readout's features at every offset within R also become planner tokens (needs the loss).
-    belief_token_radius: int = 0
     # Diffuse each step's (Box) action with its observation and play the plan's own actions (see the
     # module docstring); the plan's last `action.n` columns are the actions, standardized.
     plan_actions: bool = False
@@ -126,17 +113,17 @@ class POMDiffuser(PlanningModel):
         if config.plan_actions:
             self._check_planned_actions()
             self.plan_dim += config.action.n
-        per_step = isinstance(config.memory, TransformerMemoryConfig) or getattr(config.memory, "step_tokens", False)
-        if getattr(config.planner, "time_period", 0) and not per_step:
+        self.planner = build_planner(self.plan_dim, e, config.planner)
+        # a planner that reads each memory token's step (`memory_ago`) declares it: the Transformer
+        # denoiser's time codes (time_period); it needs a memory that declares one token per step
+        self.planner_reads_token_steps = bool(getattr(self.planner, "reads_token_steps", False))
+        if self.planner_reads_token_steps and not (self.memory is not None and self.memory.tokens_per_step):
             raise InvalidModelConfig(
                 "[model.planner_args] time_period needs a memory with one token per step: the Transformer memory "
                 '(memory = "transformer"), or the GRU or SSM memory with [model.memory_args] step_tokens = true; '
-                f"got memory {type(config.memory).__name__ if config.memory else None}."
+                f"got memory {type(self.memory).__name__ if self.memory is not None else None}."
             )
-        self.planner = build_planner(self.plan_dim, e, config.planner)
         self.diffusion = GaussianDiffusion(config.diffusion)
-        self.belief_readout = self._belief_readout(e, len(keep))
-        self._check_goal_inpainting(set(keep))
 
     def _check_planned_actions(self) -> None:
         cfg = self.config
@@ -148,50 +135,6 @@ class POMDiffuser(PlanningModel):
                 f"{'on' if cfg.inverse_dynamics is not None else 'off'} (set use_inverse_dynamics = false)."
             )
         self._init_planned_actions(cfg.action.n)
-
-    def _belief_readout(self, d_model: int, out_dim: int) -> BeliefReadout | None:
-        cfg = self.config
-        if cfg.belief_loss_weight < 0 or cfg.belief_queries < 1:
-            raise InvalidModelConfig(
-                f"belief_loss_weight must be >= 0 and belief_queries >= 1, got "
-                f"{cfg.belief_loss_weight} and {cfg.belief_queries}."
-            )
-        if cfg.belief_token_radius < 0 or (cfg.belief_token_radius and cfg.belief_loss_weight == 0):
-            raise InvalidModelConfig(
-                f"belief_token_radius must be >= 0 and needs belief_loss_weight > 0 (the loss trains "
-                f"the readout the tokens come from), got radius {cfg.belief_token_radius} and "
-                f"weight {cfg.belief_loss_weight}."
-            )
-        if cfg.belief_loss_weight == 0:
-            return None
-        displacement = getattr(self.memory, "displacement", None)
-        if displacement is None or displacement.numel() == 0:
-            raise InvalidModelConfig(
-                "belief_loss_weight needs a memory with odometry (its offsets are dead-reckoned); "
-                "set [model.memory_args] odometry, or belief_loss_weight = 0."
-            )
-        axes = displacement.shape[1]
-        self.register_buffer("belief_offsets", offset_grid(cfg.belief_token_radius, axes), persistent=False)
-        return BeliefReadout(d_model, out_dim)
-
-    def _check_goal_inpainting(self, planned: set[int]) -> None:
-        cols = self.config.goal_inpaint_columns
-        if not cols:
-            return
-        if self.latent:
-            raise InvalidModelConfig(
-                "goal_inpaint_columns need an observation-space plan; unset them for latent planning."
-            )
-        if len(cols) != self.config.goal_dim or not set(cols) <= planned:
-            raise InvalidModelConfig(
-                f"goal_inpaint_columns {cols} must be {self.config.goal_dim} planned (non-static) "
-                "columns, one per goal entry."
-            )
-        # the goal entry i lands in position plan_position[i] of the diffused (plan-space) vector
-        position = {c: i for i, c in enumerate(int(c) for c in self.plan_columns)}
-        self.register_buffer(
-            "goal_plan_positions", torch.tensor([position[c] for c in cols], dtype=torch.long), persistent=False
-        )
 
     @property
     def latent(self) -> bool:
@@ -212,18 +155,18 @@ class POMDiffuser(PlanningModel):
     def belief_prefill(
         self, context_obs: torch.Tensor, context_actions: torch.Tensor, mask: torch.Tensor, current_obs: torch.Tensor
     ) -> tuple[MemoryTokens, Any]:
-        """Recurrent memory: tokens and state after the context, to continue with `belief_step`."""
+        """A memory that can step (`Memory.can_step`): tokens and state after the context, to continue with `belief_step`."""
         m = memory_inputs(self.normalize(context_obs), context_actions, mask, self.normalize(current_obs))
-        return self._recurrent_memory().prefill(m.obs, m.prev_actions, m.mask)
+        return self._stepping_memory().prefill(m.obs, m.prev_actions, m.mask)
 
     def belief_step(
         self, obs_t: torch.Tensor, prev_action: torch.Tensor | None, state: Any
     ) -> tuple[MemoryTokens, Any]:
-        """Recurrent memory: the O(1) belief update with a new (raw) observation and the action before it."""
-        return self._recurrent_memory().step(self.normalize(obs_t), prev_action, state)
+        """A memory that can step: the O(1) belief update with a new (raw) observation and the action before it."""
+        return self._stepping_memory().step(self.normalize(obs_t), prev_action, state)
 
-    def _recurrent_memory(self) -> Memory:
-        """The memory to prefill and step (its own `prefill` refuses a non-recurrent one)."""
+    def _stepping_memory(self) -> Memory:
+        """The memory to prefill and step (its own `prefill` and `step` refuse it where it cannot step)."""
         if self.memory is None:
             raise InvalidModelConfig(
                 "this model has no memory (the null Diffuser): there is no belief state to step; call plan()."
@@ -231,11 +174,7 @@ class POMDiffuser(PlanningModel):
         return self.memory
 
     def with_goal(self, tokens: MemoryTokens, goal: torch.Tensor | None) -> MemoryTokens:
-        """The planner's conditioning: the memory tokens, the offset tokens read from them (if any), the goal token."""
-        # belief_token_radius > 0 needs the belief loss, so the readout exists (checked in __init__)
-        if self.belief_readout is not None and self.config.belief_token_radius:
-            offsets = self.belief_offsets.expand(tokens.tokens.shape[0], -1, -1)
-            tokens = tokens.append(self.belief_readout.features(tokens, offsets))
+        """The planner's conditioning: the memory tokens, then the goal token (if the model has one)."""
         if self.goal_token is None:
             return tokens
         if goal is None:
@@ -248,9 +187,7 @@ class POMDiffuser(PlanningModel):
     def to_plan_space(self, plan_obs: torch.Tensor, plan_actions: torch.Tensor | None = None) -> torch.Tensor:
         """Raw observations (B, H, D) -> what is diffused (normalized non-static obs columns, or scaled
         latents), with the standardized actions (B, H, A) after them when the model plans actions."""
-        x = self.normalize(plan_obs)
-        if self.config.static_columns:
-            x = x[..., self.plan_columns]
+        x = self.normalize(plan_obs)[..., self.plan_columns]  # every column where none is static
         if self.autoencoder is not None:
             with torch.no_grad():
                 x = self.autoencoder.encode(x) * self.latent_scale
@@ -309,42 +246,31 @@ class POMDiffuser(PlanningModel):
             return None
         inf = torch.full((self.config.obs_dim,), math.inf, device=self.device)
         low, high = bounds if bounds is not None else (-inf, inf)  # unset: the observations unclamped
-        if self.config.static_columns:
-            low, high = low[self.plan_columns], high[self.plan_columns]
+        low, high = low[self.plan_columns], high[self.plan_columns]
         if self.config.plan_actions:
             low = torch.cat([low, (self.action_low - self.action_mean) / self.action_std])
             high = torch.cat([high, (self.action_high - self.action_mean) / self.action_std])
         return low, high
 
-    def _known(
-        self, current_obs: torch.Tensor, goal: torch.Tensor | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor] | None:
+    def _known(self, current_obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
         """Inpainting (mask, values) in plan space: step 0 is the current observation (observation-space
-        plans only) and, with `goal_inpaint_columns`, the last step's goal columns are the goal."""
+        plans only); a mask per step, or per entry where the step's action is planned beside it."""
         if self.latent:
             return None
         b, n = current_obs.shape[0], self.n_planned_obs
         values = torch.zeros(b, self.plan_len, self.plan_dim, device=current_obs.device)
         values[:, 0, :n] = self.to_plan_space(current_obs[:, None])[:, 0]
-        if not self.config.goal_inpaint_columns and not self.config.plan_actions:
+        if not self.config.plan_actions:
             mask = torch.zeros(b, self.plan_len, dtype=torch.bool, device=current_obs.device)
             mask[:, 0] = True
             return mask, values
         mask = torch.zeros(b, self.plan_len, self.plan_dim, dtype=torch.bool, device=current_obs.device)
         mask[:, 0, :n] = True  # the current observation; the action taken there is planned
-        if not self.config.goal_inpaint_columns:
-            return mask, values
-        if goal is None:
-            raise InvalidModelConfig("this model inpaints its goal (goal_inpaint_columns): plan() needs the goal.")
-        at_goal = current_obs.clone()  # the observation on the goal cell: the goal in the goal columns
-        at_goal[:, list(self.config.goal_inpaint_columns)] = goal.to(at_goal.dtype)
-        mask[:, -1, self.goal_plan_positions] = True
-        values[:, -1, :n] = self.to_plan_space(at_goal[:, None])[:, 0]
         return mask, values
 
     def _denoise(self, x: torch.Tensor, k: torch.Tensor, cond: MemoryTokens) -> torch.Tensor:
         """The planner's prediction for the noisy plan x at step k, given its conditioning tokens."""
-        if getattr(self.config.planner, "time_period", 0):
+        if self.planner_reads_token_steps:
             return self.planner(x, k, cond.tokens, cond.mask, memory_ago=cond.ago)
         return self.planner(x, k, cond.tokens, cond.mask)
 
@@ -354,7 +280,7 @@ class POMDiffuser(PlanningModel):
         memory_tokens = self.encode_memory(batch.context_obs, batch.context_actions, batch.mask, current)
         tokens = self.with_goal(memory_tokens, batch.goal)
         x0 = self.to_plan_space(batch.plan_obs, batch.plan_actions if self.config.plan_actions else None)
-        known = self._known(current, batch.goal)
+        known = self._known(current)
         weight = (~known[0]).float() if known is not None else None
         if self.config.plan_actions and batch.plan_mask is not None and weight is not None:
             weight[..., self.n_planned_obs :] *= batch.plan_mask[..., None].to(weight.dtype)  # undefined actions
@@ -366,21 +292,6 @@ class POMDiffuser(PlanningModel):
             "diffusion": self.diffusion.training_loss(denoiser, x0, weight=weight, known=known, generator=generator)
         }
         terms.update(self.inverse_dynamics_terms(batch))
-        if self.belief_readout is not None:
-            assert self.memory is not None  # the readout needs a memory with odometry (checked in __init__)
-            m = memory_inputs(
-                self.normalize(batch.context_obs), batch.context_actions, batch.mask, self.normalize(current)
-            )
-            loss = belief_loss(
-                self.belief_readout,
-                memory_tokens,
-                m,
-                m.obs[..., self.plan_columns],
-                self.memory.displacement,
-                self.config.belief_queries,
-                generator,
-            )
-            terms["belief"] = self.config.belief_loss_weight * loss
         return terms
 
     # ----- planning -----------------------------------------------------------------------------
@@ -412,7 +323,7 @@ class POMDiffuser(PlanningModel):
             steps=steps,
             eta=eta,
             temperature=temperature,
-            known=self._known(current_obs, goal),
+            known=self._known(current_obs),
             generator=generator,
             x0_range=self._plan_range(),
         )

@@ -159,7 +159,7 @@ def beliefs(
         tokens.append(tok.tokens.cpu())
         masks.append(tok.mask.cpu())
     t, m = torch.cat(tokens), torch.cat(masks)
-    if getattr(model.memory, "recurrent", False):  # a fixed number of tokens: keep them all
+    if model.memory is not None and model.memory.can_step:  # a state's fixed number of tokens: keep them all
         vectors = t.flatten(1)
     else:
         w = m.float()[..., None]

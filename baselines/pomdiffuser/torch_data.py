@@ -28,7 +28,6 @@ class _WindowSettings(TypedDict):
     min_context: int
     stop_at_goal: bool
     plan_starts: str
-    plan_reaches_goal: bool
 
 
 class WindowDataset(IterableDataset):
@@ -45,7 +44,6 @@ class WindowDataset(IterableDataset):
         min_context: int = 1,
         stop_at_goal: bool = False,
         plan_starts: str = "any",
-        plan_reaches_goal: bool = False,
     ) -> None:
         super().__init__()
         self.arrays, self.batch_size, self.seed = arrays, batch_size, seed
@@ -56,7 +54,6 @@ class WindowDataset(IterableDataset):
             min_context=min_context,
             stop_at_goal=stop_at_goal,
             plan_starts=plan_starts,
-            plan_reaches_goal=plan_reaches_goal,
         )
         # The in-process sampler (num_workers=0); built now so that a bad window setting fails here.
         self.sampler = WindowSampler(arrays, seed=seed, **self.kwargs)

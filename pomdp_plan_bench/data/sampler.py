@@ -34,12 +34,6 @@ among the burn-in's cells so that the context suffices to reach it (docs/envs/ma
 "episode_end" only p = T - H, the plan being the episode's last H steps: where a plan-mode episode
 of a task that ends when the expert's run ends starts (Blind Color Matching: the context is the
 expert run up to T - H, the plan the steps that place the last cube).
-
-Plans that reach their goal (option `plan_reaches_goal`, with `stop_at_goal` and "new_goal" or
-"context_goal" starts):
-only the windows whose expert reaches the goal within the plan (by step H - 1), so that the plan's
-last observation is always the one on the goal cell. A planner that inpaints the goal as its last
-step (`pomdiffuser`'s `inpaint_goal`) needs these windows for its training target to hold.
 """
 
 from __future__ import annotations
@@ -200,7 +194,6 @@ class WindowSampler:
         goal: str = "hindsight",
         stop_at_goal: bool = False,
         plan_starts: str = "any",
-        plan_reaches_goal: bool = False,
     ) -> None:
         if context_length < 1 or plan_horizon < 1:
             raise InvalidDataArgument(f"context_length={context_length} and plan_horizon={plan_horizon} must be >= 1.")
@@ -229,13 +222,7 @@ class WindowSampler:
                 f"plan_starts='context_goal' compares the goal field with the context's views, but they are "
                 f"{goal_width} and {arrays.hindsight.shape[1]} wide; use plan_starts='new_goal'."
             )
-        if plan_reaches_goal and not (stop_at_goal and plan_starts in ("new_goal", "context_goal")):
-            raise InvalidDataArgument(
-                "plan_reaches_goal=True needs stop_at_goal=True and plan_starts='new_goal' or 'context_goal' (it keeps "
-                "the plans from a "
-                f"fresh goal that reach it); got stop_at_goal={stop_at_goal}, plan_starts={plan_starts!r}."
-            )
-        self.stop_at_goal, self.plan_starts, self.plan_reaches_goal = stop_at_goal, plan_starts, plan_reaches_goal
+        self.stop_at_goal, self.plan_starts = stop_at_goal, plan_starts
         self.arrays, self.L, self.H = arrays, context_length, plan_horizon
         self.min_context, self.goal = min_context, goal
         self.rng = np.random.default_rng(seed)
@@ -270,10 +257,6 @@ class WindowSampler:
         episode = np.searchsorted(a.obs_offsets, flat, side="right") - 1
         p = flat - a.obs_offsets[episode]
         ok = (p >= self.min_context) & (p + self.H <= a.lengths[episode])
-        if self.plan_reaches_goal:
-            # the next new goal in the same episode is drawn the step this one is reached
-            same = np.append(episode[1:] == episode[:-1], False)
-            ok &= same & (np.append(np.diff(flat), self.H) <= self.H - 1)
         return episode[ok].astype(np.int64), p[ok].astype(np.int64)
 
     def _context_goal_starts(self, episode: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -307,7 +290,6 @@ class WindowSampler:
         goal_key: str = "goal",
         stop_at_goal: bool = False,
         plan_starts: str = "any",
-        plan_reaches_goal: bool = False,
     ) -> WindowSampler:
         """Load `source` (a MinariDataset, dataset id or folder) into memory and sample from it."""
         return cls(
@@ -319,7 +301,6 @@ class WindowSampler:
             goal,
             stop_at_goal,
             plan_starts,
-            plan_reaches_goal,
         )
 
     @property

@@ -26,7 +26,7 @@ H = 16
 
 def overfit_config(tmp_path, objective: str):
     cfg = tiny_config(tmp_path / objective, kind="null")
-    data = dataclasses.replace(cfg.data, horizon=H, stop_at_goal=True, plan_starts="new_goal", plan_reaches_goal=True)
+    data = dataclasses.replace(cfg.data, horizon=H, stop_at_goal=True, plan_starts="new_goal")
     diffusion = {"num_steps": 50, "objective": objective}
     model = dataclasses.replace(
         cfg.model, diffusion=diffusion, planner_args={"d_model": 64, "num_layers": 2, "num_heads": 4}
@@ -60,9 +60,12 @@ def test_x0_overfits_8_maze_windows_until_every_plan_reaches_its_goal(tmp_path, 
         goal="dataset",
         stop_at_goal=True,
         plan_starts="new_goal",
-        plan_reaches_goal=True,
     ).sampler
-    episode, p = sampler.window_starts(8)
+    # 8 windows whose expert reaches the goal within the plan (its last step stands on the goal)
+    episode, p = sampler.window_starts(256)
+    reached_in_plan = ~sampler.gather(episode, p).plan_mask[:, -1]
+    episode, p = episode[reached_in_plan][:8], p[reached_in_plan][:8]
+    assert len(episode) == 8
     batch = to_torch(sampler.gather(episode, p))
     model = model_for_data(cfg.model, cfg.data, data)
     opt = torch.optim.AdamW(model.parameters(), lr=1e-3)

@@ -17,7 +17,10 @@ def make(kind: str, action: ActionSpec, backend: str = "sequential"):
     if kind == "gru":
         return GRUMemory(D, action, GRUMemoryConfig(d_model=E, num_layers=2))
     if kind == "ssm":
-        return SSMMemory(D, action, SSMMemoryConfig(d_model=E, num_layers=2, d_state=4, backend=backend, chunk=8))
+        mem = SSMMemory(D, action, SSMMemoryConfig(d_model=E, num_layers=2, d_state=4, backend=backend))
+        for mixer in mem.mixers:
+            mixer.chunk = 8  # several chunks of the parallel scan in a short window
+        return mem
     return TransformerMemory(D, action, TransformerMemoryConfig(d_model=E, num_layers=2, num_heads=2, max_len=64))
 
 
@@ -108,6 +111,15 @@ def test_recurrent_prefill_then_step_equals_sequence(kind, discrete):
     torch.testing.assert_close(tok.tokens[:, 0], full[:, 0], atol=1e-5, rtol=1e-5)
 
 
+@pytest.mark.parametrize(
+    ("kind", "can_step", "per_step"), [("gru", True, False), ("ssm", True, False), ("transformer", False, True)]
+)
+def test_each_memory_declares_what_it_can_do(kind, can_step, per_step):
+    # the model reads these capabilities, never the memory's type or config (docs/architecture.md)
+    mem, _ = build(kind)
+    assert (mem.can_step, mem.tokens_per_step) == (can_step, per_step)
+
+
 def test_transformer_memory_keeps_the_last_n_steps():
     torch.manual_seed(0)
     action = ActionSpec(True, 4)
@@ -165,7 +177,7 @@ def test_a_mask_with_a_hole_is_not_a_suffix():
 def test_prefill_is_refused_by_the_transformer_memory():
     mem, action = build("transformer")
     obs, acts, mask = inputs(action)
-    with pytest.raises(TypeError, match="not recurrent"):
+    with pytest.raises(TypeError, match="cannot step"):
         mem.prefill(obs, acts, mask)
 
 
@@ -245,50 +257,6 @@ def test_an_ssm_memory_with_odometry_carries_the_position_in_its_state():
         SSMMemory(D, ActionSpec(False, 2), cfg)
 
 
-def test_an_ssm_map_files_each_step_under_its_position_and_steps_like_one_pass():
-    from pomdp_plan_bench.errors import InvalidModelConfig
-
-    moves = [[-1, 0], [1, 0], [0, -1], [0, 1]]
-    torch.manual_seed(0)
-    cfg = SSMMemoryConfig(d_model=E, num_layers=1, d_state=4, backend="sequential", odometry=moves, map_size=7)
-    mem = SSMMemory(D, ActionSpec(True, 4), cfg).eval()
-    obs, acts, mask = inputs(ActionSpec(True, 4), b=2, l=15)
-    mask[1, :4] = False  # left padding writes nothing
-    full = mem(obs, acts, mask)
-    assert full.tokens.shape == (2, 1 + 49, E)
-    out, state = mem.sequence(obs, acts, mask)
-    # every visited cell holds the output of the last real step that stood there
-    from pomdiffuser.batch import prev_action_valid
-    from pomdiffuser.memory.odometry import position_from_start
-
-    pos = position_from_start(acts, prev_action_valid(mask), torch.tensor(moves, dtype=torch.float32))
-    for b in range(2):
-        last = {}
-        for t in range(15):
-            if mask[b, t]:
-                r, c = (int(v) % 7 for v in pos[b, t])
-                last[r + 7 * c] = t
-        assert set(torch.nonzero(state.visited[b]).flatten().tolist()) == set(last)
-        for cell, t in last.items():
-            torch.testing.assert_close(state.map[b, cell], out[b, t])
-    # prefill then step equals one pass over the whole sequence, map tokens included
-    tok, st = mem.prefill(obs[:, :9], acts[:, :9], mask[:, :9])
-    for t in range(9, 15):
-        tok, st = mem.step(obs[:, t], acts[:, t], st)
-    assert torch.equal(tok.mask, full.mask)
-    torch.testing.assert_close(tok.tokens[full.mask], full.tokens[full.mask], atol=1e-5, rtol=1e-5)
-    # cell tokens carry their offset from the present: moving the agent changes them
-    other = acts.clone()
-    other[:, -1] = (acts[:, -1] + 1) % 4
-    assert not torch.allclose(
-        mem(obs, other, mask).tokens[:, 1:][full.mask[:, 1:]], full.tokens[:, 1:][full.mask[:, 1:]]
-    )
-    with pytest.raises(InvalidModelConfig, match="map_size needs odometry"):
-        SSMMemoryConfig(map_size=7)
-    with pytest.raises(InvalidModelConfig, match="4,096"):
-        SSMMemoryConfig(map_size=100, odometry=moves)
-
-
 @pytest.mark.parametrize("kind", ["gru", "ssm"])
 def test_step_tokens_hand_the_planner_every_step_and_refuse_stepping(kind):
     torch.manual_seed(0)
@@ -303,6 +271,7 @@ def test_step_tokens_hand_the_planner_every_step_and_refuse_stepping(kind):
     out, _ = mem.sequence(obs, acts, mask)
     assert torch.equal(tokens.tokens, out) and torch.equal(tokens.mask, mask)
     assert tokens.ago.tolist() == list(range(19, -1, -1))  # the last token is the present
+    assert mem.tokens_per_step and not mem.can_step  # what the model reads, not the config
     with pytest.raises(TypeError, match="step_tokens = true"):
         mem.prefill(obs, acts, mask)
     with pytest.raises(TypeError, match="step_tokens = true"):

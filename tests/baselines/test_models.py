@@ -427,17 +427,15 @@ def test_the_model_normalizes_the_raw_goal_itself(name):
     torch.testing.assert_close(after.obs, before.obs, atol=1e-4, rtol=1e-4)
 
 
-@pytest.mark.parametrize("names", [("goal_mean", "goal_std"), ("obs_low", "obs_high")])
-def test_a_checkpoint_without_its_buffers_is_refused_naming_them(tmp_path, names):
+def test_a_checkpoint_without_goal_buffers_still_loads(tmp_path):
     model = all_models()["null"]
     save_checkpoint(model, tmp_path / "m.pt")
     blob = torch.load(tmp_path / "m.pt", weights_only=True)
-    for name in names:
+    for name in ("goal_mean", "goal_std"):
         del blob["state_dict"][name]
     torch.save(blob, tmp_path / "old.pt")
-    missing = ", ".join(sorted(names))
-    with pytest.raises(InvalidModelConfig, match=rf"old.pt: .*missing {missing}\).*train the model again"):
-        load_checkpoint(tmp_path / "old.pt")
+    loaded = load_checkpoint(tmp_path / "old.pt")
+    assert torch.equal(loaded.goal_mean, torch.zeros(G)) and torch.equal(loaded.goal_std, torch.ones(G))
 
 
 def goal_batch(repeat: int = 8) -> TorchBatch:
@@ -508,54 +506,6 @@ def test_inverse_dynamics_ignores_actions_where_plan_mask_is_false(discrete):
     assert not torch.allclose(model.inverse_dynamics_terms(batch)["inverse_dynamics"], a)
 
 
-def test_goal_inpainting_fixes_the_last_plan_step_and_keeps_it_out_of_the_loss():
-    # D = 4: columns 0-1 are what is seen (the maze's view), 2-3 the goal key (static); on the goal
-    # cell the seen columns equal the goal vector
-    torch.manual_seed(0)
-    cfg = POMDiffuserConfig(
-        obs_dim=4,
-        action=ActionSpec(True, 4),
-        horizon=H,
-        goal_dim=2,
-        memory=None,
-        planner=SMALL_PLANNER,
-        diffusion=DiffusionConfig(num_steps=20, objective="x0"),
-        inverse_dynamics=None,
-        token_dim=16,
-        static_columns=(2, 3),
-        goal_inpaint_columns=(0, 1),
-    )
-    model = NullDiffuser(cfg).eval()
-    model.set_normalizer(torch.tensor([1.0, -1.0, 0.0, 0.0]), torch.tensor([2.0, 0.5, 1.0, 1.0]))
-    g = torch.Generator().manual_seed(0)
-    plan_obs = torch.randn(4, H, 4, generator=g)
-    goal = torch.randn(4, 2, generator=g)
-    plan_obs[:, :, 2:] = goal[:, None]
-    batch = TorchBatch(
-        torch.zeros(4, L, 4),
-        torch.zeros(4, L, dtype=torch.long),
-        plan_obs,
-        torch.zeros(4, H, dtype=torch.long),
-        goal,
-        torch.ones(4, L, dtype=torch.bool),
-    )
-    for method in ("ddim", "ddpm"):
-        plan = model.plan_batch(batch, method=method, steps=5, generator=torch.Generator().manual_seed(0))
-        torch.testing.assert_close(plan.obs[:, -1, :2], goal, atol=1e-5, rtol=0)
-        torch.testing.assert_close(plan.obs[:, 0], plan_obs[:, 0], atol=1e-5, rtol=0)
-    junk = plan_obs.clone()
-    junk[:, -1, :2] += 100.0  # the inpainted entries are not fit
-    gen = lambda: torch.Generator().manual_seed(1)
-    torch.testing.assert_close(
-        model.loss_terms(batch, gen())["diffusion"],
-        model.loss_terms(dataclasses.replace(batch, plan_obs=junk), gen())["diffusion"],
-    )
-    with pytest.raises(InvalidModelConfig, match="goal_inpaint_columns"):
-        NullDiffuser(dataclasses.replace(cfg, goal_inpaint_columns=(2, 3)))  # static columns are not planned
-    with pytest.raises(InvalidModelConfig, match="needs the goal"):
-        model.plan_batch(dataclasses.replace(batch, goal=None))
-
-
 def test_the_x0_objective_overfits_plans_that_need_memory():
     torch.manual_seed(0)
     cfg = dataclasses.replace(
@@ -572,67 +522,6 @@ def test_the_x0_objective_overfits_plans_that_need_memory():
     own = (plan.obs - eight.plan_obs).abs().mean(dim=(1, 2))
     other = (plan.obs - eight.plan_obs.roll(1, 0)).abs().mean(dim=(1, 2))
     assert (own < other).all() and own.max() < 0.1, own.tolist()
-
-
-@pytest.mark.integration  # over a few seconds: out of the unit tier
-def test_the_belief_loss_trains_the_memory_to_tell_what_was_seen_where():
-    moves = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))
-    memory = SSMMemoryConfig(d_model=16, num_layers=1, d_state=4, odometry=moves, state_tokens=True)
-    torch.manual_seed(0)
-    model = POMDiffuser(pomdiffuser_config(memory, belief_loss_weight=1.0, belief_queries=8))
-    # a world where what is seen depends on where: obs = world[position] along random walks
-    g = torch.Generator().manual_seed(1)
-    world = torch.randn(2 * L + 1, 2 * L + 1, D, generator=g)
-    acts = torch.randint(0, 4, (8, L + 1), generator=g)
-    step = torch.tensor(moves).long()[acts]  # action t moves from obs t to obs t+1
-    pos = torch.cat([torch.zeros(8, 1, 2, dtype=torch.long), step.cumsum(1)], dim=1) + L
-    seen = world[pos[..., 0], pos[..., 1]]  # (8, L + 2, D)
-    base = random_batch(b=8)
-    batch = dataclasses.replace(
-        base,
-        context_obs=seen[:, :L],
-        context_actions=acts[:, :L],
-        plan_obs=torch.cat([seen[:, L : L + 1], base.plan_obs[:, 1:]], dim=1),
-        mask=torch.ones(8, L, dtype=torch.bool),
-    )
-    terms = model.loss_terms(batch, generator=torch.Generator().manual_seed(0))
-    assert set(terms) == {"diffusion", "inverse_dynamics", "belief"} and torch.isfinite(terms["belief"])
-    # its gradient reaches the memory, and training on it lowers it
-    terms["belief"].backward()
-    assert model.memory.embed.obs[0].weight.grad.abs().sum() > 0
-    opt = torch.optim.Adam([p for n, p in model.named_parameters() if n.startswith(("memory", "belief"))], lr=3e-3)
-    first = None
-    for i in range(100):
-        loss = model.loss_terms(batch, generator=torch.Generator().manual_seed(i))["belief"]
-        first = loss.item() if first is None else first
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    assert loss.item() < 0.7 * first
-    with pytest.raises(InvalidModelConfig, match="odometry"):
-        POMDiffuser(pomdiffuser_config(MEMORIES["ssm"], belief_loss_weight=1.0))
-    with pytest.raises(InvalidModelConfig, match="belief_queries"):
-        POMDiffuser(pomdiffuser_config(memory, belief_loss_weight=1.0, belief_queries=0))
-    assert POMDiffuser(pomdiffuser_config(memory)).belief_readout is None  # off by default: no extra weights
-
-
-def test_belief_tokens_hand_the_planner_the_belief_read_at_every_offset_nearby():
-    moves = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))
-    memory = SSMMemoryConfig(d_model=16, num_layers=1, d_state=4, odometry=moves, state_tokens=True)
-    torch.manual_seed(0)
-    model = POMDiffuser(pomdiffuser_config(memory, belief_loss_weight=1.0, belief_token_radius=2)).eval()
-    batch = random_batch(b=3)
-    tokens = model.encode_memory(batch.context_obs, batch.context_actions, batch.mask, batch.plan_obs[:, 0])
-    cond = model.with_goal(tokens, batch.goal)
-    assert cond.tokens.shape[1] == tokens.tokens.shape[1] + 25 + 1  # 5 x 5 offsets, then the goal token
-    torch.testing.assert_close(
-        cond.tokens[:, tokens.tokens.shape[1] : -1],
-        model.belief_readout.features(tokens, model.belief_offsets.expand(3, -1, -1)),
-    )
-    plan = model.plan(batch.context_obs, batch.context_actions, batch.mask, batch.plan_obs[:, 0], batch.goal, steps=2)
-    assert plan.obs.shape == (3, H, D)
-    with pytest.raises(InvalidModelConfig, match="belief_token_radius"):
-        POMDiffuser(pomdiffuser_config(memory, belief_token_radius=2))
 
 
 def blind_plan_batch(repeat: int = 16) -> TorchBatch:

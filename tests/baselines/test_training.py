@@ -34,7 +34,6 @@ def test_every_shipped_config_parses_and_builds():
             action=action,
             goal_dim=0 if cfg.data.goal == "none" else 4,
             horizon=cfg.data.horizon,
-            goal_columns=(0, 1, 2, 3) if cfg.model.inpaint_goal else (),
         )
         assert sum(p.numel() for p in model.parameters()) > 0, path.name
         assert path.stem == cfg.name, f"{path.name}: name = {cfg.name!r} should match the file name"
@@ -58,12 +57,6 @@ def test_every_shipped_config_parses_and_builds():
             ["[data]", "stop_at_goal", "goal = 'dataset'"],
         ),
         ('name = "x"\n' + MINIMAL + 'plan_starts = "goal"\n', ["[data]", "plan_starts", "new_goal"]),
-        ('name = "x"\n' + MINIMAL + "plan_reaches_goal = true\n", ["[data]", "plan_reaches_goal", "stop_at_goal"]),
-        ('name = "x"\n' + MINIMAL + "[model]\ninpaint_goal = true\n", ["[model]", "inpaint_goal", "plan_reaches_goal"]),
-        (
-            'name = "x"\n' + MINIMAL + '[model]\nkind = "homogeneous"\ninpaint_goal = true\n',
-            ["[model]", "inpaint_goal", "'null'"],
-        ),
     ],
 )
 def test_bad_config_names_the_key(text, names):

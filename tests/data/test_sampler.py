@@ -214,27 +214,6 @@ def test_episode_end_plan_starts_take_each_episodes_last_plan(arrays):
         WindowSampler(arrays, 40, 4, min_context=37, plan_starts="episode_end")
 
 
-def test_plan_reaches_goal_keeps_the_plans_that_end_on_their_goal():
-    arrays = goal_arrays()
-    kw = dict(goal="dataset", stop_at_goal=True, plan_starts="new_goal")
-    sampler = WindowSampler(arrays, 4, 7, seed=0, plan_reaches_goal=True, **kw)
-    # goals drawn at 5, 11 (ep 0) and 8 (ep 1) are reached 6 steps later, at plan index 6 = H - 1;
-    # the goal drawn at 14 in episode 1 is never reached
-    episode, p = sampler.window_starts(400)
-    assert set(zip(episode.tolist(), p.tolist())) == {(0, 5), (0, 11), (1, 8)}
-    batch = sampler.gather(episode, p)
-    assert not batch.plan_mask[:, -1].any() and batch.plan_mask[:, -2].all()  # the last step stands on the goal
-    # from the episode starts (min_context=0): goal 100 is reached at step 5, but goal 101 only at step 14
-    both = WindowSampler(arrays, 4, 7, seed=0, min_context=0, **kw).window_starts(400)
-    reached = WindowSampler(arrays, 4, 7, seed=0, min_context=0, plan_reaches_goal=True, **kw).window_starts(400)
-    assert (1, 0) in set(zip(*(x.tolist() for x in both))) and (0, 0) in set(zip(*(x.tolist() for x in reached)))
-    assert (1, 0) not in set(zip(*(x.tolist() for x in reached)))
-    with pytest.raises(InvalidDataArgument, match="no episode is long enough"):
-        WindowSampler(arrays, 4, 6, seed=0, plan_reaches_goal=True, **kw)  # 6 steps to each goal: none within 5
-    with pytest.raises(InvalidDataArgument, match="plan_reaches_goal=True needs stop_at_goal=True"):
-        WindowSampler(arrays, 4, 7, goal="dataset", plan_starts="new_goal", plan_reaches_goal=True)
-
-
 def test_goal_window_options_need_a_goal_field(arrays):
     with pytest.raises(InvalidDataArgument, match="stop_at_goal=True needs goal='dataset'"):
         WindowSampler(arrays, 10, 4, goal="hindsight", stop_at_goal=True)

@@ -38,16 +38,30 @@ class Memory(nn.Module):
     """A memory encoder over the (o_t, a_{t-1}) sequence.
 
     - `sequence(obs, prev_actions, mask) -> (outputs (B, L, E), state)`: causal per-step outputs
-      (output t depends on steps <= t only) and, for recurrent memories, the state after step L.
+      (output t depends on steps <= t only) and, for a memory that can step, the state after step L.
     - `forward(obs, prev_actions, mask) -> MemoryTokens`: the tokens the planner attends to.
     Padded steps (mask False, left padding) never change a real step's output.
-    Recurrent memories (`recurrent = True`) also provide `initial_state(batch_size, device)` and
-    `step(obs_t, prev_action_t, state) -> (tokens (B, 1, E), state)`, an O(1) belief update with
-    `prev_action_t = None` for the first step of an episode.
+
+    What a memory can do, it declares (the model reads these, never the memory's type or config):
+
+    - `can_step`: its planner tokens are a state's, so `prefill` then `step(obs_t, prev_action_t,
+      state) -> (tokens, state)` continue a context in O(1) per step (`prev_action_t = None` for an
+      episode's first step); such a memory also provides `initial_state(batch_size, device)`.
+    - `tokens_per_step`: its tokens are one per context step, each with `ago` (its steps before the
+      present), which a planner that reads token steps (the denoiser's `time_period`) needs.
     """
 
-    recurrent: bool = False
     d_model: int
+
+    @property
+    def can_step(self) -> bool:
+        """Whether `prefill` and `step` continue the belief in O(1) per step (default: no)."""
+        return False
+
+    @property
+    def tokens_per_step(self) -> bool:
+        """Whether the planner tokens are one per context step, each with its `ago` (default: no)."""
+        return False
 
     def sequence(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, Any]:
         raise NotImplementedError
@@ -56,16 +70,16 @@ class Memory(nn.Module):
         raise NotImplementedError
 
     def prefill(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> tuple[MemoryTokens, Any]:
-        """Recurrent memories: encode a context in parallel and return the tokens and the state to `step` from."""
-        self.check_recurrent()
+        """A memory that can step: encode a context in parallel and return the tokens and the state to `step` from."""
+        self.check_can_step()
         out, state = self.sequence(obs, prev_actions, mask)
         last = out[:, -1:]
         return MemoryTokens(last, torch.ones(last.shape[:2], dtype=torch.bool, device=last.device)), state
 
-    def check_recurrent(self) -> None:
+    def check_can_step(self) -> None:
         """Refuse to prefill or step a memory whose planner tokens a state update cannot give."""
-        if not self.recurrent:
+        if not self.can_step:
             raise TypeError(
-                f"{type(self).__name__} is not recurrent (a Transformer, or step_tokens = true): it has no "
+                f"{type(self).__name__} cannot step (a Transformer, or step_tokens = true): it has no "
                 "state to step from; call it on the window."
             )

@@ -43,8 +43,6 @@ class GRUMemory(Memory):
     (torch.where on the mask), so the belief equals that of the unpadded context.
     """
 
-    recurrent = True
-
     def __init__(self, obs_dim: int, action: ActionSpec, config: GRUMemoryConfig = GRUMemoryConfig()) -> None:
         super().__init__()
         self.config = config
@@ -52,7 +50,14 @@ class GRUMemory(Memory):
         self.embed = ObsActionEmbedding(obs_dim, action, config.d_model)
         self.gru = nn.GRU(config.d_model, config.d_model, num_layers=config.num_layers, batch_first=True)
         self.norm = nn.LayerNorm(config.d_model)
-        self.recurrent = not config.step_tokens
+
+    @property
+    def can_step(self) -> bool:
+        return not self.config.step_tokens  # every step's output as a token: no state holds them
+
+    @property
+    def tokens_per_step(self) -> bool:
+        return self.config.step_tokens
 
     def _layer(self, i: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         g = self.gru
@@ -88,14 +93,14 @@ class GRUMemory(Memory):
         return self.norm(out), torch.stack(finals)
 
     def forward(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> MemoryTokens:
-        if self.config.step_tokens:
+        if self.tokens_per_step:
             return step_tokens(self.sequence(obs, prev_actions, mask)[0], mask)
         return self.prefill(obs, prev_actions, mask)[0]
 
     def step(
         self, obs_t: torch.Tensor, prev_action_t: torch.Tensor | None, state: torch.Tensor
     ) -> tuple[MemoryTokens, torch.Tensor]:
-        self.check_recurrent()
+        self.check_can_step()
         b = obs_t.shape[0]
         prev, valid = step_prev_action(self.embed.act.action, prev_action_t, b, obs_t.device)
         x = self.embed(obs_t, prev, valid)  # (B, E)

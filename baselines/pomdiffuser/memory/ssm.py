@@ -50,6 +50,8 @@ from pomdiffuser.memory.selective_scan import selective_scan
 from pomdp_plan_bench.errors import InvalidModelConfig
 
 BACKENDS = ("auto", "fused", "compiled", "sequential", "parallel", "mamba")
+# the chunk length of the parallel scan, and of the fused scan's recomputation
+SCAN_CHUNK = 64
 # Compiling the scan costs ~15 s (inductor's cache warm) to a few minutes (cold, loaded 2 cores); the
 # compiled scan saves about a third of an SSM memory's forward + backward, so it pays over this many steps.
 COMPILED_SCAN_MIN_STEPS = 1000
@@ -181,7 +183,7 @@ class SelectiveSSM(nn.Module):
         dt_min: float = 1e-3,
         dt_max: float = 1e-1,
         backend: str = "auto",
-        chunk: int = 64,
+        chunk: int = SCAN_CHUNK,
     ) -> None:
         super().__init__()
         if backend not in BACKENDS:
@@ -313,7 +315,6 @@ class SSMMemoryConfig:
     expand: int = 2
     d_conv: int = 4  # 0 disables the causal conv
     backend: str = "auto"  # "fused", "compiled" (torch.compile'd blocks: faster CPU training), "sequential", "parallel", "mamba" (CUDA kernel) or "auto" (fused on CPU, compiled in a long CPU training run where a C++ compiler is found, mamba on CUDA where it imports, else parallel)
-    chunk: int = 64  # chunk length of the parallel scan, and of the fused scan's recomputation
     dt_min: float = 1e-3  # Δ is initialized log-uniform in [dt_min, dt_max] (Mamba's defaults)
     dt_max: float = 1e-1
     # The belief the planner attends to: False = the last step's output only (M = 1); True = that
@@ -325,54 +326,31 @@ class SSMMemoryConfig:
     # step's input also carries its position dead-reckoned from where the sequence began, so the
     # state can file what it sees by where; the state carries the position on (`SSMMemoryState`).
     odometry: tuple[tuple[float, ...], ...] = ()
-    # A position-keyed map (needs odometry): S > 0 adds a second state of S^P cells, one per position
-    # modulo S, and each step's output is written into the cell of its dead-reckoned position,
-    # replacing what was there: h_t = (1 - w_t) h_{t-1} + w_t y_t with w_t the one-hot of the cell, a
-    # linear recurrence whose input-dependent gate is the position instead of a learned Δ. The
-    # visited cells are tokens, each with its offset from the present. S must be at least twice the
-    # extent of the world (17 for a 9x9 maze), so that two cells never share a slot. 0 = no map.
-    map_size: int = 0
     # True: the planner attends to every step's output, one token per step as with the Transformer
-    # memory (not with state_tokens or a map); the memory then runs over the whole window at each
-    # plan (no O(1) `step`). For comparing memories under one per-step planner mask (SMNIST).
+    # memory (not with state_tokens); the memory then runs over the whole window at each plan (no
+    # O(1) `step`). For comparing memories under one per-step planner mask (SMNIST).
     step_tokens: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "odometry", odometry_rows(self.odometry))
-        if self.step_tokens and (self.state_tokens or self.map_size):
+        if self.step_tokens and self.state_tokens:
             raise InvalidModelConfig(
-                "step_tokens gives the planner every step's output; it does not combine with state_tokens or "
-                "map_size (tokens of the last state only). Set one of them."
-            )
-        if self.map_size < 0:
-            raise InvalidModelConfig(f"map_size must be >= 0 (0 = no map), got {self.map_size}.")
-        if self.map_size and not self.odometry:
-            raise InvalidModelConfig(
-                "map_size needs odometry: the map files each step by its dead-reckoned position; "
-                "set odometry (one displacement per action) or map_size = 0."
-            )
-        if self.map_size and self.map_size ** len(self.odometry[0]) > 4096:
-            raise InvalidModelConfig(
-                f"map_size {self.map_size} gives {self.map_size ** len(self.odometry[0])} cells "
-                f"in {len(self.odometry[0])} axes; keep it at 4,096 or fewer."
+                "step_tokens gives the planner every step's output; it does not combine with state_tokens "
+                "(tokens of the last state). Set one of them."
             )
 
 
 class SSMMemoryState(NamedTuple):
-    """What `step` continues from: each block's state, where the last step was (odometry), and the map."""
+    """What `step` continues from: each block's state and where the last step was (odometry)."""
 
     blocks: list[SSMState]
     position: torch.Tensor  # (B, P): the last step's dead-reckoned position; P = 0 without odometry
-    map: torch.Tensor  # (B, S^P, E): the last output filed under each cell; (B, 0, E) without a map
-    visited: torch.Tensor  # (B, S^P) bool: cells written at least once
 
 
 class SSMMemory(Memory):
     """A stack of pre-norm residual selective-SSM blocks; its tokens are the output at the last step
-    (M = 1), with `state_tokens` the last block's state as d_state tokens, and with `map_size` the
-    visited cells of the position-keyed map."""
-
-    recurrent = True
+    (M = 1), with `state_tokens` also the last block's state as d_state tokens, and with
+    `step_tokens` every step's output instead."""
 
     def __init__(self, obs_dim: int, action: ActionSpec, config: SSMMemoryConfig = SSMMemoryConfig()) -> None:
         super().__init__()
@@ -387,7 +365,6 @@ class SSMMemory(Memory):
                 expand=config.expand,
                 d_conv=config.d_conv,
                 backend=config.backend,
-                chunk=config.chunk,
                 dt_min=config.dt_min,
                 dt_max=config.dt_max,
             )
@@ -399,64 +376,32 @@ class SSMMemory(Memory):
             self.state_proj = nn.Sequential(nn.Linear(d_inner, config.d_model), RMSNorm(config.d_model))
         displacement = check_odometry(config.odometry, action) if config.odometry else torch.zeros(0, 0)
         self.register_buffer("displacement", displacement, persistent=False)
-        if config.map_size:
-            self.map_proj = nn.Sequential(nn.Linear(config.d_model, config.d_model), RMSNorm(config.d_model))
-            axes = displacement.shape[1]
-            # cell index -> its coordinates (S^P, P), each in [0, S)
-            grid = torch.cartesian_prod(*[torch.arange(config.map_size)] * axes).reshape(-1, axes).flip(-1)
-            self.register_buffer("map_cells", grid.float(), persistent=False)
-            self.register_buffer("map_strides", config.map_size ** torch.arange(axes), persistent=False)
-        self.recurrent = not config.step_tokens
+
+    @property
+    def can_step(self) -> bool:
+        return not self.config.step_tokens  # every step's output as a token: no state holds them
+
+    @property
+    def tokens_per_step(self) -> bool:
+        return self.config.step_tokens
 
     def _tokens(self, out: torch.Tensor, state: SSMMemoryState) -> MemoryTokens:
-        """The belief tokens from the last output (B, 1, E), the blocks' states and the map."""
-        mask = torch.ones(out.shape[:2], dtype=torch.bool, device=out.device)
+        """The belief tokens from the last output (B, 1, E) and the blocks' states."""
         if self.config.state_tokens:
             # (B, d_inner, d_state) -> d_state tokens of width d_inner -> E
             out = torch.cat([out, self.state_proj(state.blocks[-1].ssm.transpose(1, 2))], dim=1)
-            mask = torch.ones(out.shape[:2], dtype=torch.bool, device=out.device)
-        if self.config.map_size:
-            s = self.config.map_size
-            # each cell's offset from the present, wrapped into [-S/2, S/2)
-            here = torch.remainder(state.position, s)
-            offset = torch.remainder(self.map_cells[None] - here[:, None] + s // 2, s) - s // 2  # (B, S^P, P)
-            cells = self.map_proj(state.map) + position_embedding(offset, self.d_model)
-            out = torch.cat([out, cells], dim=1)
-            mask = torch.cat([mask, state.visited], dim=1)
-        return MemoryTokens(out, mask)
-
-    def _cell(self, pos: torch.Tensor) -> torch.Tensor:
-        """(..., P) positions -> (...,) the index of their map cell."""
-        return (torch.remainder(pos.round().long(), self.config.map_size) * self.map_strides).sum(-1)
-
-    def _write_map(
-        self, state: SSMMemoryState, out: torch.Tensor, pos: torch.Tensor, mask: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """File each real step's output (B, L, E) under its cell; the last write to a cell wins."""
-        cells = self.map_cells.shape[0]
-        hit = F.one_hot(self._cell(pos), cells).to(out.dtype) * mask[..., None].to(out.dtype)  # (B, L, S^P)
-        later = hit.flip(1).cumsum(1).flip(1) - hit  # writes to the same cell after step t
-        last = hit * (later == 0).to(out.dtype)
-        written = hit.amax(1)  # (B, S^P)
-        new_map = state.map * (1 - written)[..., None] + torch.einsum("blg,ble->bge", last, out)
-        return new_map, state.visited | written.bool()
+        return MemoryTokens(out, torch.ones(out.shape[:2], dtype=torch.bool, device=out.device))
 
     def prefill(
         self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor
     ) -> tuple[MemoryTokens, SSMMemoryState]:
-        self.check_recurrent()
+        self.check_can_step()
         out, state = self.sequence(obs, prev_actions, mask)
         return self._tokens(out[:, -1:], state), state
 
     def initial_state(self, batch_size: int, device: torch.device | str) -> SSMMemoryState:
         position = torch.zeros(batch_size, self.displacement.shape[1], device=device)
-        cells = self.map_cells.shape[0] if self.config.map_size else 0
-        return SSMMemoryState(
-            [m.initial_state(batch_size, device) for m in self.mixers],
-            position,
-            torch.zeros(batch_size, cells, self.d_model, device=device),
-            torch.zeros(batch_size, cells, dtype=torch.bool, device=device),
-        )
+        return SSMMemoryState([m.initial_state(batch_size, device) for m in self.mixers], position)
 
     def _embed(
         self, obs: torch.Tensor, prev_actions: torch.Tensor, valid_prev: torch.Tensor, start: torch.Tensor | None
@@ -479,21 +424,17 @@ class SSMMemory(Memory):
             x = x + y
             new_blocks.append(s)
         position = state.position if pos is None else pos[:, -1]
-        out = self.norm_out(x)
-        new_map, visited = (
-            self._write_map(state, out, pos, mask) if self.config.map_size else (state.map, state.visited)
-        )
-        return out, SSMMemoryState(new_blocks, position, new_map, visited)
+        return self.norm_out(x), SSMMemoryState(new_blocks, position)
 
     def forward(self, obs: torch.Tensor, prev_actions: torch.Tensor, mask: torch.Tensor) -> MemoryTokens:
-        if self.config.step_tokens:
+        if self.tokens_per_step:
             return step_tokens(self.sequence(obs, prev_actions, mask)[0], mask)
         return self.prefill(obs, prev_actions, mask)[0]
 
     def step(
         self, obs_t: torch.Tensor, prev_action_t: torch.Tensor | None, state: SSMMemoryState
     ) -> tuple[MemoryTokens, SSMMemoryState]:
-        self.check_recurrent()
+        self.check_can_step()
         b = obs_t.shape[0]
         prev, valid = step_prev_action(self.embed.act.action, prev_action_t, b, obs_t.device)
         x, pos = self._embed(obs_t[:, None], prev[:, None], valid[:, None], state.position)
@@ -504,8 +445,5 @@ class SSMMemory(Memory):
             x = x + y
             new_blocks.append(s)
         out = self.norm_out(x)[:, None]
-        new_map, visited = state.map, state.visited
-        if self.config.map_size:
-            new_map, visited = self._write_map(state, out, pos, torch.ones(b, 1, dtype=torch.bool, device=out.device))
-        new = SSMMemoryState(new_blocks, state.position if pos is None else pos[:, 0], new_map, visited)
+        new = SSMMemoryState(new_blocks, state.position if pos is None else pos[:, 0])
         return self._tokens(out, new), new

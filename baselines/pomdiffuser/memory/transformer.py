@@ -65,7 +65,9 @@ class TransformerMemory(Memory):
     step attends to itself only, so no row of the attention is empty (which would give NaN).
     """
 
-    recurrent = False
+    @property
+    def tokens_per_step(self) -> bool:
+        return True  # every kept step's output is a token
 
     def __init__(
         self, obs_dim: int, action: ActionSpec, config: TransformerMemoryConfig = TransformerMemoryConfig()

@@ -82,6 +82,12 @@ class TransformerDenoiser(nn.Module):
             )
         self.time_code = nn.Embedding(config.time_period, e) if config.time_period else None
 
+    @property
+    def reads_token_steps(self) -> bool:
+        """Whether it reads each memory token's step (`memory_ago`): with time codes (`time_period`).
+        A model hands it `memory_ago` then, and needs a memory whose `tokens_per_step` holds."""
+        return self.time_code is not None
+
     def forward(
         self,
         x: torch.Tensor,

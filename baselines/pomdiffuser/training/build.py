@@ -43,8 +43,7 @@ class BuildInputs:
     horizon: int  # H, the current observation included
     diffusion: DiffusionConfig  # [model.diffusion]
     inverse_dynamics: InverseDynamicsConfig | None  # [model.inverse_dynamics]; None: use_inverse_dynamics = false
-    static_columns: tuple[int, ...]  # copied from the current observation, not planned (static_goal)
-    goal_columns: tuple[int, ...]  # inpainted with the goal at the plan's last step (inpaint_goal), else ()
+    static_columns: tuple[int, ...]  # copied from the current observation, not planned (the goal key's)
 
 
 ModelBuilder: TypeAlias = "Callable[[ModelConfig, BuildInputs], PlanningModel]"
@@ -59,7 +58,6 @@ class ModelKind:
     model: type[PlanningModel]  # what `build` returns, which its checkpoint names by class name
     build: ModelBuilder
     latent_planning: bool = False  # takes [model.autoencoder]
-    goal_inpainting: bool = False  # takes `inpaint_goal` (without an autoencoder)
 
 
 class ModelKindTable(NamedTable[ModelKind]):
@@ -155,10 +153,6 @@ def _pomdiffuser_config(cfg: ModelConfig, inputs: BuildInputs, memory: MemoryCon
         else None,
         token_dim=extra.token_dim,
         static_columns=inputs.static_columns,
-        goal_inpaint_columns=inputs.goal_columns,
-        belief_loss_weight=extra.belief_loss_weight,
-        belief_queries=extra.belief_queries,
-        belief_token_radius=extra.belief_token_radius,
         plan_actions=extra.plan_actions,
     )
 
@@ -180,24 +174,14 @@ class _Extra:
     """[model.args] of a pomdiffuser / null model: POMDiffuserConfig fields not covered by a sub-table."""
 
     token_dim: int = 64
-    belief_loss_weight: float = 0.0  # the auxiliary belief loss (pomdiffuser/belief_readout.py); needs odometry
-    belief_queries: int = 16
-    belief_token_radius: int = 0  # > 0: the readout's features at offsets within it are planner tokens
     plan_actions: bool = False  # diffuse the (Box) actions with the observations and play them (SMNIST)
 
 
 MODEL_KINDS: ModelKindTable = ModelKindTable(
     "model kind",
     [
-        ModelKind(
-            "pomdiffuser",
-            POMDiffuserConfig,
-            POMDiffuser,
-            _build_pomdiffuser,
-            latent_planning=True,
-            goal_inpainting=True,
-        ),
-        ModelKind("null", POMDiffuserConfig, NullDiffuser, _build_null, latent_planning=True, goal_inpainting=True),
+        ModelKind("pomdiffuser", POMDiffuserConfig, POMDiffuser, _build_pomdiffuser, latent_planning=True),
+        ModelKind("null", POMDiffuserConfig, NullDiffuser, _build_null, latent_planning=True),
         ModelKind("homogeneous", HomogeneousDiffuserConfig, HomogeneousDiffuser, _build_homogeneous),
         ModelKind("autoregressive", AutoregressiveConfig, AutoregressiveTransformer, _build_autoregressive),
     ],
@@ -210,10 +194,9 @@ def register_model_kind(
     model: type[PlanningModel],
     build: ModelBuilder,
     latent_planning: bool = False,
-    goal_inpainting: bool = False,
 ) -> ModelKind:
     """Make `[model] kind = name` build `build(model_config, inputs)`, a `model` whose config is a `config`."""
-    return MODEL_KINDS.register(ModelKind(name, config, model, build, latent_planning, goal_inpainting))
+    return MODEL_KINDS.register(ModelKind(name, config, model, build, latent_planning))
 
 
 def build_model(
@@ -223,14 +206,12 @@ def build_model(
     goal_dim: int,
     horizon: int,
     static_columns: tuple[int, ...] = (),
-    goal_columns: tuple[int, ...] = (),
 ) -> PlanningModel:
     """The model `cfg` names, sized for D = obs_dim, the action spec, G = goal_dim and H = horizon.
 
-    static_columns: observation columns constant within an episode (the goal key's); a POMDiffuser,
-    null or homogeneous Diffuser copies them instead of diffusing them when `cfg.static_goal` is set.
-    goal_columns: the columns that equal the goal vector on the goal cell, which `cfg.inpaint_goal` fixes
-    at the plan's last step.
+    static_columns: observation columns constant until the goal is reached (the goal key's); a
+    POMDiffuser, null or homogeneous Diffuser copies them instead of diffusing them, unless it plans
+    latents (`[model.autoencoder]`).
     """
     diffusion = sub_config(DiffusionConfig, "model.diffusion", cfg.diffusion)
     inv = (
@@ -238,12 +219,7 @@ def build_model(
         if cfg.use_inverse_dynamics
         else None
     )
-    static_goal_columns = tuple(int(c) for c in static_columns) if cfg.static_goal and cfg.autoencoder is None else ()
-    if cfg.inpaint_goal and not goal_columns:
-        raise InvalidTrainConfig(
-            "[model] inpaint_goal = true, but no observation columns equal the goal on the goal cell "
-            "(it needs [data] goal = 'dataset' and a goal key as wide as the other keys, as the maze has)."
-        )
+    static_goal_columns = tuple(int(c) for c in static_columns) if cfg.autoencoder is None else ()
     inputs = BuildInputs(
         obs_dim=obs_dim,
         action=action,
@@ -252,7 +228,6 @@ def build_model(
         diffusion=diffusion,
         inverse_dynamics=inv,
         static_columns=static_goal_columns,
-        goal_columns=tuple(int(c) for c in goal_columns) if cfg.inpaint_goal else (),
     )
     try:
         return MODEL_KINDS.named(cfg.kind).build(cfg, inputs)

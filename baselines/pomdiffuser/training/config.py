@@ -80,9 +80,6 @@ class DataConfig:
     # whose goal cell the context visited (the maze's plan-mode start), or "episode_end": the plan is
     # the episode's last H steps (Blind Color Matching's)
     plan_starts: str = "any"
-    # only windows whose expert reaches the goal within the plan (needs stop_at_goal, "new_goal"
-    # starts): then the last plan step is the goal observation, which `inpaint_goal` fixes
-    plan_reaches_goal: bool = False
     # where the flat training arrays live: "memory" (read into each process), "mmap" (a cached
     # flat copy, memory-mapped, so the ranks of one machine share one page cache), "auto" (mmap
     # when several ranks train, else memory)
@@ -112,13 +109,6 @@ class DataConfig:
                 self.plan_starts,
                 "'any' unless goal = 'dataset' (new goals are read from the dataset's goal field)",
             )
-        if self.plan_reaches_goal and not (self.stop_at_goal and self.plan_starts in ("new_goal", "context_goal")):
-            _bad(
-                "data",
-                "plan_reaches_goal",
-                self.plan_reaches_goal,
-                "false unless stop_at_goal = true and plan_starts = 'new_goal' (it keeps the plans that reach a fresh goal)",
-            )
         if self.episodes < 0:
             _bad("data", "episodes", self.episodes, "0 (all episodes) or a positive number of episodes")
 
@@ -139,13 +129,6 @@ class ModelConfig:
     autoencoder: dict | None = None  # AutoencoderConfig: set for latent-level planning (section 3.4)
     autoencoder_steps: int = 0  # stage 1 of latent planning: autoencoder-only training steps
     args: dict = field(default_factory=dict)  # extra fields of the model config (homogeneous / autoregressive)
-    # kind = "pomdiffuser" / "null" without an autoencoder: the observation's `goal` key (fixed until
-    # the goal is reached) is copied from the current observation instead of diffused
-    static_goal: bool = True
-    # kind = "pomdiffuser" / "null" without an autoencoder: the plan's last step is inpainted with the
-    # goal (the observation on the goal cell), as Diffuser fixes its goal state; train it with
-    # [data] plan_reaches_goal = true so that the windows agree
-    inpaint_goal: bool = False
 
     def __post_init__(self) -> None:
         # the tables as they are now: a kind or memory registered before the config is read is allowed
@@ -163,14 +146,6 @@ class ModelConfig:
                 self.autoencoder,
                 f"unset: latent planning needs kind {_either(MODEL_KINDS.names_where(lambda k: k.latent_planning))}, "
                 f"not {self.kind!r}",
-            )
-        if self.inpaint_goal and (not kind.goal_inpainting or self.autoencoder is not None):
-            _bad(
-                "model",
-                "inpaint_goal",
-                self.inpaint_goal,
-                f"false unless kind is {_either(MODEL_KINDS.names_where(lambda k: k.goal_inpainting))} "
-                "with no autoencoder (it fixes observation entries of the plan)",
             )
         if self.autoencoder is not None and self.autoencoder_steps < 1:
             _bad(
@@ -286,16 +261,6 @@ class ExperimentConfig:
     train: TrainConfig = field(default_factory=TrainConfig)
     plan: PlanConfig = field(default_factory=PlanConfig)
 
-    def __post_init__(self) -> None:
-        if self.model.inpaint_goal and not self.data.plan_reaches_goal:
-            _bad(
-                "model",
-                "inpaint_goal",
-                True,
-                "false unless [data] plan_reaches_goal = true (the inpainted goal is "
-                "the last plan step only in windows that reach it)",
-            )
-
     @property
     def out_dir(self) -> Path:
         return Path(self.train.out_dir) if self.train.out_dir else Path("runs") / self.name
@@ -335,7 +300,7 @@ def _either(names: tuple[str, ...]) -> str:
 def _critic_values(critic: Any, select: str) -> tuple[float, ...]:
     """[plan] critic as floats: [bias, one weight per plan_critic.FEATURES] when select = 'learned', else empty."""
     want = len(FEATURES) + 1
-    fit = "fit one with python -m pomdiffuser.fit_plan_critic CHECKPOINT --write OUT.pt"
+    fit = "fit one with benchmarks/plan_critic.py CHECKPOINT --write OUT.pt"
     if not isinstance(critic, (list, tuple)):
         _bad("plan", "critic", critic, f"a list of {want} numbers ({fit})")
     if select != "learned":

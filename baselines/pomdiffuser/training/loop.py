@@ -134,7 +134,6 @@ def window_streams(cfg: ExperimentConfig, data: TrainingData, ranks: Ranks, devi
             min_context=dc.min_context,
             stop_at_goal=dc.stop_at_goal,
             plan_starts=dc.plan_starts,
-            plan_reaches_goal=dc.plan_reaches_goal,
         )
         noise = torch.Generator(device=device).manual_seed(noise_seed)
         streams.append(WindowStream(index, dataset, noise, infinite(window_loader(dataset, tc.num_workers, pin))))
@@ -200,6 +199,7 @@ def ema_update(ema: torch.nn.Module, model: torch.nn.Module, decay: float) -> No
 
 def agent_checkpoint(model: PlanningModel, cfg: ExperimentConfig, data: TrainingData, step: int) -> dict:
     """The blob `model.pt` holds: `pomdiffuser.load_checkpoint` reads its class/config/state_dict."""
+    goal_mean, goal_std = data.goal_stats(cfg.data.min_std)
     return {
         "class": type(model).__name__,
         "config": config_to_dict(model.config),
@@ -208,6 +208,9 @@ def agent_checkpoint(model: PlanningModel, cfg: ExperimentConfig, data: Training
         "dataset_id": data.dataset_id,
         "env_id": data.env_id,
         "layout": data.layout.to_dict(),
+        # also in the state_dict now (the model normalizes its goal); kept for older readers
+        "goal_mean": torch.from_numpy(goal_mean),
+        "goal_std": torch.from_numpy(goal_std),
         "step": step,
     }
 
@@ -255,7 +258,6 @@ def model_for_data(model_cfg: ModelConfig, data_cfg: DataConfig, data: TrainingD
         data.layout.goal_dim,
         data_cfg.horizon,
         static_columns=data.layout.static_columns,
-        goal_columns=data.layout.reached_goal_columns,
     )
     model.set_normalizer(torch.from_numpy(data.obs_mean), torch.from_numpy(data.obs_std), min_std=data_cfg.min_std)
     model.set_goal_normalizer(*(torch.from_numpy(a) for a in data.goal_stats(data_cfg.min_std)))
@@ -263,7 +265,7 @@ def model_for_data(model_cfg: ModelConfig, data_cfg: DataConfig, data: TrainingD
         torch.from_numpy(data.arrays.obs.min(0).astype(np.float32)),
         torch.from_numpy(data.arrays.obs.max(0).astype(np.float32)),
     )
-    if getattr(model.config, "plan_actions", False):
+    if model.plans_actions:
         model.set_action_stats(torch.from_numpy(np.asarray(data.arrays.actions, np.float32)), min_std=data_cfg.min_std)
     return model
 
@@ -351,7 +353,7 @@ def _train(
     ema = copy.deepcopy(model).requires_grad_(False)
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, betas=tc.betas, weight_decay=tc.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, tc.warmup_steps, tc.steps, tc.min_lr_ratio))
-    latent = getattr(model, "latent", False)
+    latent = model.latent
     ae_steps = cfg.model.autoencoder_steps if latent else 0
 
     # --- resume ----------------------------------------------------------------------------------
