@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from pomdiffuser.training import ExperimentConfig
+    from pomdiffuser.training import ConfigFile
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "baselines" / "configs" / "memorymaze2d-9x9-ssm.toml"
@@ -69,14 +69,14 @@ class Speed:
     ssm_backend: str
 
 
-def check_config(tiny: bool, out: Path, steps: int, minutes: float, variant: str, device: str) -> ExperimentConfig:
+def check_config(tiny: bool, out: Path, steps: int, minutes: float, variant: str, device: str) -> ConfigFile:
     """The paper-scale 9x9 SSM config on the mini card (or the tiny model), for one variant."""
-    from pomdiffuser.training import load_config
+    from pomdiffuser.training import read_config
 
-    cfg = load_config(CONFIG)
+    config = read_config(CONFIG)
     data = {"dataset": "memorymaze2d-9x9-mini"}
-    train = {
-        "steps": steps,
+    train: dict[str, object] = {"steps": steps}
+    run = {
         "max_minutes": minutes,
         "log_every": LOG_EVERY,
         "checkpoint_every": 10**9,
@@ -86,9 +86,10 @@ def check_config(tiny: bool, out: Path, steps: int, minutes: float, variant: str
     }
     if tiny:
         data.update(episodes=2, context_length=12, horizon=8)
-        train.update(batch_size=8, num_workers=0, torch_threads=1, log_every=2, warmup_steps=2)
-        return cfg.with_overrides(data=data, train=train, model=TINY_MODEL)
-    return cfg.with_overrides(data=data, train=train)
+        train.update(batch_size=8, warmup_steps=2)
+        run.update(num_workers=0, torch_threads=1, log_every=2)
+        return config.with_overrides(data=data, train=train, run=run, model=TINY_MODEL)
+    return config.with_overrides(data=data, train=train, run=run)
 
 
 def speed_of(out: Path, variant: str, ranks: int, batch: int, device: str, backend: str) -> Speed:
@@ -119,7 +120,8 @@ def run_variants(a: argparse.Namespace, tmp: Path) -> list[Speed]:
     weight = {v: 2 if VARIANTS[v]["compile"] else 1 for v in a.variants}
     minutes = a.minutes / len(a.variants)
     t = time.perf_counter()
-    data = load_training_data(check_config(a.tiny, tmp, a.steps, minutes, a.variants[0], a.device).data, progress=False)
+    first = check_config(a.tiny, tmp, a.steps, minutes, a.variants[0], a.device)
+    data = load_training_data(first.experiment.data, progress=False, build=first.run.build)
     print(
         f"data: {data.dataset_id}, {len(data.arrays.obs):,} observations, ready in {time.perf_counter() - t:.0f} s",
         flush=True,
@@ -127,11 +129,12 @@ def run_variants(a: argparse.Namespace, tmp: Path) -> list[Speed]:
     out = []
     for variant in a.variants:
         share = a.minutes * weight[variant] / sum(weight.values())
-        cfg = check_config(a.tiny, tmp / variant, a.steps, share, variant, a.device)
+        config = check_config(a.tiny, tmp / variant, a.steps, share, variant, a.device)
         if torch.cuda.is_available():
             torch.cuda.reset_peak_memory_stats()
-        train(cfg, progress=False, data=data)
-        speed = speed_of(tmp / variant, variant, 1, cfg.train.batch_size, str(device), auto_backend(device))
+        train(config.experiment, config.run, progress=False, data=data)
+        batch = config.experiment.train.batch_size
+        speed = speed_of(tmp / variant, variant, 1, batch, str(device), auto_backend(device))
         out.append(speed)
         report(speed, a.report)
     return out
@@ -174,8 +177,9 @@ def rank_main(a: argparse.Namespace) -> None:
     ranks = Ranks.from_env()
     device = rank_device(a.device, ranks)
     variant = "bf16" if device.type == "cuda" else "fp32"
-    cfg = check_config(a.tiny, Path(a.out), a.steps, a.minutes, variant, a.device)
-    train(cfg, progress=False)
+    config = check_config(a.tiny, Path(a.out), a.steps, a.minutes, variant, a.device)
+    cfg = config.experiment
+    train(cfg, config.run, progress=False)
     if ranks.is_main:
         report(
             speed_of(

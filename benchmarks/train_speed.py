@@ -55,7 +55,7 @@ from pomdiffuser.batch import to_torch
 from pomdiffuser.layers import seal_for_compile
 from pomdiffuser.memory.ssm import SelectiveSSM, prefer_compiled_scan
 from pomdiffuser.torch_data import WindowDataset
-from pomdiffuser.training.config import load_config
+from pomdiffuser.training.config import read_config
 from pomdiffuser.training.data import load_training_data
 from pomdiffuser.training.loop import model_for_data
 
@@ -144,10 +144,11 @@ def doubled(table: dict | None) -> dict | None:
 
 
 def prepare(name: str, variant: str, warmup: int) -> Runner:
-    cfg = load_config(CONFIGS / f"memorymaze2d-9x9-{name}-cpu.toml")
-    data_cfg = dataclasses.replace(cfg.data, dataset=f"{cfg.data.dataset}-mini", build=False)
+    config = read_config(CONFIGS / f"memorymaze2d-9x9-{name}-cpu.toml")
+    cfg = config.experiment
+    data_cfg = dataclasses.replace(cfg.data, dataset=f"{cfg.data.dataset}-mini")
     batch = 128 if variant == "batch128" else cfg.train.batch_size
-    threads = 2 if variant.endswith("threads2") else max(cfg.train.torch_threads, 1)
+    threads = 2 if variant.endswith("threads2") else max(config.run.torch_threads, 1)
     torch.set_num_threads(threads)
     torch.set_flush_denormal(variant != "denormals")
     torch.manual_seed(0)

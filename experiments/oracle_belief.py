@@ -45,9 +45,9 @@ import torch
 from pomdiffuser.agent import PomdiffuserAgent
 from pomdiffuser.batch import to_torch
 from pomdiffuser.torch_data import WindowDataset
-from pomdiffuser.training.config import load_config
+from pomdiffuser.training.config import read_config
 from pomdiffuser.training.data import ObsLayout, load_training_data
-from pomdiffuser.training.loop import ema_update, lr_factor, model_for_data
+from pomdiffuser.training.loop import BETAS, MIN_LR_RATIO, WEIGHT_DECAY, ema_update, lr_factor, model_for_data
 from pomdp_plan_bench.contract import Context
 from pomdp_plan_bench.data.collector import dataset_dir
 from pomdp_plan_bench.envs.maze.core import build_tables
@@ -199,17 +199,19 @@ class OracleBeliefAgent(PomdiffuserAgent):
 def train_oracle(
     steps: int, seed: int, planner: dict[str, int], odometry: bool = False, views: bool = False
 ) -> tuple[torch.nn.Module, Any, float, float]:
-    cfg = load_config(CONFIG)
-    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, steps=steps, seed=seed))
+    config = read_config(CONFIG)
+    cfg = dataclasses.replace(
+        config.experiment, train=dataclasses.replace(config.experiment.train, steps=steps, seed=seed)
+    )
     if planner:  # a larger denoiser than the config's (e.g. d_model, num_layers)
         cfg = dataclasses.replace(
             cfg, model=dataclasses.replace(cfg.model, planner_args={**cfg.model.planner_args, **planner})
         )
     tc = cfg.train
-    torch.set_num_threads(max(tc.torch_threads, 1))
+    torch.set_num_threads(max(config.run.torch_threads, 1))
     torch.manual_seed(tc.seed)
     np.random.seed(tc.seed)
-    data = load_training_data(cfg.data)
+    data = load_training_data(cfg.data, build=config.run.build)
     states = load_states(data.dataset_id, data.arrays.num_episodes)
     size = states["walls"].shape[1]
     # the config's memory without its odometry: the map tokens carry coordinates (or `odometry` below)
@@ -223,8 +225,8 @@ def train_oracle(
     model_cfg = dataclasses.replace(cfg.model, memory_args=memory_args)
     model = model_for_data(model_cfg, cfg.data, data)
     ema = copy.deepcopy(model).requires_grad_(False)
-    opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, betas=tc.betas, weight_decay=tc.weight_decay)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, tc.warmup_steps, tc.steps, tc.min_lr_ratio))
+    opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, betas=BETAS, weight_decay=WEIGHT_DECAY)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, tc.warmup_steps, tc.steps, MIN_LR_RATIO))
     sampler = WindowDataset(
         data.arrays,
         cfg.data.context_length,
@@ -267,7 +269,7 @@ def train_oracle(
         torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip if tc.grad_clip > 0 else float("inf"))
         opt.step()
         sched.step()
-        ema_update(ema, model, 0.0 if step + 1 <= tc.ema_start else tc.ema_decay)
+        ema_update(ema, model, tc.ema_decay)
         loss = float(terms["diffusion"].detach())
         if (step + 1) % 250 == 0:
             print(

@@ -37,7 +37,7 @@ def main() -> None:
     torch.set_num_threads(1)
     torch.manual_seed(0)
     cfg = load_config(args.config)
-    data_cfg = dataclasses.replace(cfg.data, dataset="smnist-1.5k-mini", build=False)
+    data_cfg = dataclasses.replace(cfg.data, dataset="smnist-1.5k-mini")
     data = load_training_data(data_cfg)
     sampler = WindowDataset(
         data.arrays,

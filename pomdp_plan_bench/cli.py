@@ -360,15 +360,15 @@ def render_cmd(
 def train_cmd(
     config: str = typer.Argument(..., help="experiment config, e.g. baselines/configs/memorymaze2d-9x9-ssm-cpu.toml"),
     out: str = typer.Option(
-        None, help="output folder (default: [train] out_dir, else runs/NAME); resumes if it holds a run"
+        None, help="output folder (default: [run] out_dir, else runs/NAME); resumes if it holds a run"
     ),
     steps: int = typer.Option(None, help="override [train] steps"),
-    minutes: float = typer.Option(None, help="override [train] max_minutes (stop and checkpoint after this budget)"),
-    device: str = typer.Option(None, help="override [train] device (auto | cpu | cuda)"),
+    minutes: float = typer.Option(None, help="override [run] max_minutes (stop and checkpoint after this budget)"),
+    device: str = typer.Option(None, help="override [run] device (auto | cpu | cuda)"),
     seed: int = typer.Option(None, help="override [train] seed (a training seed; use a fresh --out per seed)"),
     nproc: int = typer.Option(1, help="data-parallel ranks on this machine (torchrun; one per GPU, gloo on CPU)"),
-    precision: str = typer.Option(None, help="override [train] precision (auto | fp32 | bf16)"),
-    compile: bool = typer.Option(None, "--compile/--no-compile", help="override [train] compile (torch.compile)"),
+    precision: str = typer.Option(None, help="override [run] precision (auto | fp32 | bf16)"),
+    compile: bool = typer.Option(None, "--compile/--no-compile", help="override [run] compile (torch.compile)"),
     dataset: str = typer.Option(
         None, help="override [data] dataset: a card name or dataset id, e.g. memorymaze2d-9x9-mini"
     ),
@@ -382,17 +382,19 @@ def train_cmd(
 
     from pomdiffuser.train import configured
     from pomdiffuser.train import overrides as train_overrides
-    from pomdiffuser.training import load_config, train
+    from pomdiffuser.training import read_config, train
 
     sets = sets or []
-    cfg = load_config(config, sets)
+    read = read_config(config, sets)
+    cfg = read.experiment
     overrides = train_overrides(out, steps, minutes, device, seed, precision=precision, compile=compile)
     if nproc != 1:  # the same training, one torchrun rank per process; rank 0 prints the summary
         from pomdiffuser.training.distributed import launch, rank_options
 
         launch(config, nproc, rank_options(overrides, sets) + (["--dataset", dataset] if dataset else []))
         return
-    result = train(configured(cfg, overrides, dataset))
+    run = configured(read, overrides, dataset)
+    result = train(run.experiment, run.run)
     typer.echo(
         f"trained {cfg.name}: step={result.step} loss={result.loss:.4f} seconds={result.seconds:.0f} "
         f"checkpoint={result.checkpoint}{' (stopped early; run again to resume)' if result.stopped_early else ''}"

@@ -4,7 +4,7 @@
 
 The agent flattens the burn-in context and the current observation into the training layout (the
 `ObsLayout` stored in the checkpoint), keeps the last L context steps (left-padding shorter ones),
-samples one plan with the checkpoint's [plan] settings, and returns its H actions (inverse
+samples a plan with the checkpoint's [plan] settings (the best of N with [plan.selection]), and returns its H actions (inverse
 dynamics) with the predicted observations (the maze scores their "view" as Maze MSE).
 Planning is seeded per episode through `reset(seed)`.
 """
@@ -21,6 +21,7 @@ from pomdiffuser import plan_selection as sel
 from pomdiffuser.checkpoint_classes import load_checkpoint
 from pomdiffuser.model_base import PlanningModel, SampledPlan
 from pomdiffuser.plan_critic import PlanCritic, plan_features
+from pomdiffuser.selection_config import PLAIN, SelectionConfig
 from pomdiffuser.training.config import PlanConfig, config_from_mapping
 from pomdiffuser.training.distributed import resolve_device
 from pomdiffuser.training.obs_layout import ObsLayout
@@ -45,14 +46,16 @@ class PomdiffuserAgent:
     ) -> None:
         self.model = model.eval()  # it normalizes observations and the goal itself
         self.layout, self.L, self.sampling, self.horizon = layout, context_length, plan, horizon
+        self.selection: SelectionConfig = plan.selection if plan.selection is not None else PLAIN
         self.device = torch.device(device)
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
         self.action_bounds: tuple[np.ndarray, np.ndarray] | None = None
         spec = model.config.action
-        if plan.select != "first" and (not spec.discrete or len(plan.odometry) != spec.n):
+        choice = self.selection
+        if choice.select != "first" and (not spec.discrete or len(choice.odometry) != spec.n):
             raise AgentError(
-                f"[plan] select = {plan.select!r} needs one odometry row per discrete action ({spec.n} "
-                f"{'discrete' if spec.discrete else 'Box'} actions), got {len(plan.odometry)} rows."
+                f"[plan.selection] select = {choice.select!r} needs one odometry row per discrete action ({spec.n} "
+                f"{'discrete' if spec.discrete else 'Box'} actions), got {len(choice.odometry)} rows."
             )
 
     def reset(self, seed: int) -> None:
@@ -93,9 +96,9 @@ class PomdiffuserAgent:
 
     @torch.no_grad()
     def sample_plans(self, x: dict[str, torch.Tensor | None]) -> SampledPlan:
-        """`[plan] samples` plans (N, H, ...) for the batch-of-one inputs `x`, in one batch, with the [plan] settings."""
-        s = self.sampling
-        batch = {k: (v.expand(s.samples, *v.shape[1:]) if v is not None else None) for k, v in x.items()}
+        """`[plan.selection] samples` plans (N, H, ...) for the batch-of-one inputs `x`, in one batch, with the [plan] settings."""
+        s, n = self.sampling, self.selection.samples
+        batch = {k: (v.expand(n, *v.shape[1:]) if v is not None else None) for k, v in x.items()}
         sampled = self.model.plan(
             batch["context_obs"],
             batch["context_actions"],
@@ -109,18 +112,15 @@ class PomdiffuserAgent:
             generator=self.generator,
         )
         if sampled.actions is None:
-            raise AgentError(
-                "this checkpoint has no inverse dynamics (use_inverse_dynamics = false), so it cannot act."
-            )
+            raise AgentError("this checkpoint has no inverse dynamics (no [model.inverse_dynamics]), so it cannot act.")
         return sampled
 
     @torch.no_grad()
     def plan(self, context: Context, observation: Any, goal: Any | None) -> Plan:
         x = self.inputs(context, observation, goal)
-        s = self.sampling
-        n = s.samples
+        choice = self.selection
         sampled = self.sample_plans(x)
-        pick = self._select(x, sampled) if s.select != "first" and n > 1 else 0
+        pick = self._select(x, sampled) if choice.select != "first" and choice.samples > 1 else 0
         actions = sampled.actions[pick].cpu().numpy()
         obs = sampled.obs[pick].cpu().numpy()  # (H, D) raw units
         if self.horizon is not None:
@@ -133,7 +133,7 @@ class PomdiffuserAgent:
 
     def check_samples(self, x: dict[str, torch.Tensor], sampled: SampledPlan) -> tuple[list[sel.PlanCheck], np.ndarray]:
         """Each sample checked against the context (pomdiffuser/plan_selection.py), and its (N, H, P) positions."""
-        displacement = np.asarray(self.sampling.odometry, dtype=np.float64)
+        displacement = np.asarray(self.selection.odometry, dtype=np.float64)
         mask = x["mask"][0].cpu().numpy()
         norm = self.model.normalize
         context = norm(x["context_obs"][0][x["mask"][0]]).cpu().numpy()
@@ -158,7 +158,7 @@ class PomdiffuserAgent:
             seen,
             goal,
             goal_columns,
-            self.sampling.tolerance,
+            self.selection.tolerance,
         )
         return checks, plan_positions
 
@@ -170,8 +170,8 @@ class PomdiffuserAgent:
 
     def _select(self, x: dict[str, torch.Tensor], sampled: SampledPlan) -> int:
         """The sample to play: the one the context contradicts least, or the critic's best."""
-        if self.sampling.select == "learned":
-            return PlanCritic.from_list(self.sampling.critic).choose(self.plan_features(x, sampled))
+        if self.selection.select == "learned":
+            return PlanCritic.from_list(self.selection.critic).choose(self.plan_features(x, sampled))
         return sel.best_plan(self.check_samples(x, sampled)[0])
 
     def _predicted(self, obs: np.ndarray) -> Any:
@@ -229,7 +229,8 @@ def load(task: TaskSpec | None, checkpoint: Path | None, seed: int, device: str 
 
 
 def with_plan(checkpoint: str | Path, out: str | Path, **plan: object) -> Path:
-    """Copy a model.pt with other [plan] sampling settings (e.g. method="ddpm", steps=50), to score them."""
+    """Copy a model.pt with other [plan] settings (e.g. method="ddpm", steps=50, selection={"samples": 32, ...}),
+    to score them."""
     blob = torch.load(Path(checkpoint), map_location="cpu", weights_only=True)
     experiment = dict(blob["experiment"])
     experiment["plan"] = {**experiment.get("plan", {}), **plan}

@@ -78,7 +78,7 @@ class AutoregressiveTransformer(PlanningModel):
                 raise InvalidModelConfig(
                     "the autoregressive plan_actions needs Box actions and no inverse dynamics (its predicted "
                     f"actions are played); got {'discrete' if config.action.discrete else 'Box'} actions, inverse "
-                    f"dynamics {'on' if config.inverse_dynamics is not None else 'off'} (set use_inverse_dynamics = false)."
+                    f"dynamics {'on' if config.inverse_dynamics is not None else 'off'} (remove [model.inverse_dynamics])."
                 )
             self._init_planned_actions(config.action.n)
             self.action_out = nn.Sequential(nn.LayerNorm(e), nn.Linear(e, config.action.n))

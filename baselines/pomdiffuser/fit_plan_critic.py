@@ -10,7 +10,7 @@ On the validation maps every chooser picks from the *same* N samples, so the row
 sample set by sample set: the first sample (plain sampling), the consistency key
 (`select = "consistent"`), the critic, and whether any sample reached the goal (the most a chooser
 can get). Nothing here looks at the test split. `--write` copies CHECKPOINT with
-`[plan] select = "learned"` and the fitted critic, which `pomdp-bench score` then scores on test.
+`[plan.selection] select = "learned"` and the fitted critic, which `pomdp-bench score` then scores on test.
 """
 
 from __future__ import annotations
@@ -83,8 +83,8 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
 
     agent = load(make_task_spec(ENV_ID), args.checkpoint, seed=0)
-    agent.sampling = dataclasses.replace(
-        agent.sampling, samples=args.samples, select="consistent", odometry=MOVES, tolerance=args.tolerance, critic=()
+    agent.selection = dataclasses.replace(
+        agent.selection, samples=args.samples, select="consistent", odometry=MOVES, tolerance=args.tolerance, critic=()
     )
     t0 = time.perf_counter()
     train = cached(args.cache and f"{args.cache}-train.npz", lambda: episodes(agent, "train", args.train_episodes))
@@ -118,15 +118,14 @@ def main(argv: list[str] | None = None) -> None:
                 f"  {label:<16} {100 * h.mean():5.1f} ± {100 * se(h):3.1f}   Δ {100 * (h - key).mean():+5.1f} ± {100 * se(h - key):3.1f}"
             )
     if args.write:
-        out = with_plan(
-            args.checkpoint,
-            args.write,
-            samples=args.samples,
-            select="learned",
-            odometry=[list(m) for m in MOVES],
-            tolerance=args.tolerance,
-            critic=critic.to_list(),
-        )
+        selection = {
+            "samples": args.samples,
+            "select": "learned",
+            "odometry": [list(m) for m in MOVES],
+            "tolerance": args.tolerance,
+            "critic": critic.to_list(),
+        }
+        out = with_plan(args.checkpoint, args.write, selection=selection)
         print(f"\nwrote {out}: best of {args.samples} by the learned critic")
 
 

@@ -6,8 +6,8 @@
 Plays the checkpoint's agent open loop on the maze id ``--env`` (default ``MemoryMaze2D-9x9-v2``) with ``split="validation"``
 (episode i is reset(seed=i), its planning seeded with i), once per setting, and prints success and
 Return with standard errors and the paired success difference to the first setting. Settings are
-chosen here, never on the test split. `--write` copies the checkpoint with the chosen [plan]
-settings (the last --samples and --tolerance), which `pomdp-bench score` then scores on test.
+chosen here, never on the test split. `--write` copies the checkpoint with the chosen
+[plan.selection] (the last --samples and --tolerance), which `pomdp-bench score` then scores on test.
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ def any_succeeds(env: gymnasium.Env, agent: PomdiffuserAgent, seed: int, n: int)
     """1.0 if any of the n plans the agent samples for this episode reaches the goal when played."""
     obs, info = env.reset(seed=seed)
     agent.reset(seed)
-    agent.sampling = dataclasses.replace(agent.sampling, samples=n)
+    agent.selection = dataclasses.replace(agent.selection, samples=n)
     sampled = agent.sample_plans(agent.inputs(info["context"], obs, obs["goal"]))
     assert sampled.actions is not None  # a maze model plans actions
     return float(any(reached(env, seed, actions[: agent.horizon]) for actions in sampled.actions.numpy()))
@@ -85,27 +85,26 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--write", help="write a copy of CHECKPOINT that plans best-of-N with these settings, and stop")
     args = parser.parse_args(argv)
     if args.write:
-        out = with_plan(
-            args.checkpoint,
-            args.write,
-            samples=args.samples[-1],
-            select="consistent",
-            odometry=[list(m) for m in MOVES],
-            tolerance=args.tolerance[-1],
-        )
+        selection = {
+            "samples": args.samples[-1],
+            "select": "consistent",
+            "odometry": [list(m) for m in MOVES],
+            "tolerance": args.tolerance[-1],
+        }
+        out = with_plan(args.checkpoint, args.write, selection=selection)
         print(f"wrote {out}: best of {args.samples[-1]} by consistency, tolerance {args.tolerance[-1]}")
         return
     task = make_task_spec(args.env)
     env = gymnasium.make(args.env, split="validation", mode="plan")
     agent = load(task, args.checkpoint, seed=0)
-    base = agent.sampling
+    base = agent.selection
     settings = [(1, base.tolerance)] + [(n, t) for n in args.samples if n > 1 for t in args.tolerance]
     first = None
     print(
         f"{'samples':>7} {'tolerance':>9}  {'success %':>12}  {'return':>15}  {'Δ success vs N=1':>17}  {'s/plan':>6}"
     )
     for n, tol in settings:
-        agent.sampling = dataclasses.replace(
+        agent.selection = dataclasses.replace(
             base, samples=n, select="consistent" if n > 1 else "first", odometry=MOVES, tolerance=tol
         )
         t0 = time.perf_counter()

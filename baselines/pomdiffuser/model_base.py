@@ -43,8 +43,8 @@ class PlanningModel(nn.Module):
 
     @property
     def latent(self) -> bool:
-        """Whether it diffuses the latents of a plan `autoencoder` (trained first, for `[model]
-        autoencoder_steps`, by `autoencoder_loss`) instead of observations; default no."""
+        """Whether it diffuses the latents of a plan `autoencoder` (trained first, for `[model.autoencoder]
+        steps`, by `autoencoder_loss`) instead of observations; default no."""
         return False
 
     def _init_common(

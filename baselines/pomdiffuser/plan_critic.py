@@ -47,7 +47,7 @@ class PlanCritic:
     def __post_init__(self) -> None:
         if len(self.weights) != len(FEATURES):
             raise InvalidModelConfig(
-                f"[plan] critic has {len(self.weights)} weights, but the critic's features are {len(FEATURES)} "
+                f"[plan.selection] critic has {len(self.weights)} weights, but the critic's features are {len(FEATURES)} "
                 f"({', '.join(FEATURES)}); refit it with python -m pomdiffuser.fit_plan_critic."
             )
 
@@ -61,7 +61,7 @@ class PlanCritic:
 
     @classmethod
     def from_list(cls, values: list[float] | tuple[float, ...]) -> PlanCritic:
-        """From `[bias, w_1, ..., w_F]`, the form stored in a checkpoint's [plan] critic."""
+        """From `[bias, w_1, ..., w_F]`, the form stored in a checkpoint's [plan.selection] critic."""
         return cls(weights=tuple(float(v) for v in values[1:]), bias=float(values[0]) if values else 0.0)
 
     def to_list(self) -> list[float]:

@@ -132,7 +132,7 @@ class POMDiffuser(PlanningModel):
                 "plan_actions needs Box actions, an observation-space plan and no inverse dynamics (the plan's "
                 f"actions are played); got {'discrete' if cfg.action.discrete else 'Box'} actions, "
                 f"autoencoder {'set' if cfg.autoencoder is not None else 'unset'}, inverse dynamics "
-                f"{'on' if cfg.inverse_dynamics is not None else 'off'} (set use_inverse_dynamics = false)."
+                f"{'on' if cfg.inverse_dynamics is not None else 'off'} (remove [model.inverse_dynamics])."
             )
         self._init_planned_actions(cfg.action.n)
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pomdiffuser.training.config import ExperimentConfig, parse_config
+from pomdiffuser.training.config import ConfigFile, ExperimentConfig, parse_config_file
 
 ENV_ID = "MemoryMaze2D-9x9-v2"
 REFERENCES: tuple[str, ...] = ("random", "memoryless", "context-oracle", "oracle")
@@ -64,13 +64,15 @@ batch_size = 32
 lr = 1e-3
 warmup_steps = 100
 ema_decay = 0.995
-log_every = 25
-checkpoint_every = 250
-max_minutes = 10
 
 [plan]
 method = "ddim"
 steps = 10
+
+[run]
+log_every = 25
+checkpoint_every = 250
+max_minutes = 10
 """
 
 # --tiny: the same pipeline in seconds (a smoke test, not a result).
@@ -82,8 +84,9 @@ TINY_OVERRIDES: dict[str, dict[str, Any]] = {
         "diffusion": {"num_steps": 5},
         "inverse_dynamics": {"d_model": 16, "num_layers": 1, "num_heads": 2},
     },
-    "train": {"steps": 30, "batch_size": 8, "warmup_steps": 5, "log_every": 10, "checkpoint_every": 30},
+    "train": {"steps": 30, "batch_size": 8, "warmup_steps": 5},
     "plan": {"steps": 3},
+    "run": {"log_every": 10, "checkpoint_every": 30},
 }
 
 
@@ -102,18 +105,19 @@ class QuickstartResult:
 
 def quickstart_config(
     out: str | Path, minutes: float | None = None, steps: int | None = None, tiny: bool = False
-) -> ExperimentConfig:
+) -> ConfigFile:
     """The embedded config with the run's budget and folder."""
-    cfg = parse_config(QUICKSTART_TOML, "the quickstart config")
+    config = parse_config_file(QUICKSTART_TOML, "the quickstart config")
     if tiny:
-        cfg = cfg.with_overrides(**TINY_OVERRIDES)
-    train: dict[str, object] = {"out_dir": str(Path(out) / "train")}
+        config = config.with_overrides(**{k: dict(v) for k, v in TINY_OVERRIDES.items()})
+    run: dict[str, object] = {"out_dir": str(Path(out) / "train")}
+    train: dict[str, object] = {}
     if minutes is not None:
-        train["max_minutes"] = float(minutes)
+        run["max_minutes"] = float(minutes)
     if steps is not None:
         train["steps"] = int(steps)
-        train["warmup_steps"] = min(cfg.train.warmup_steps, max(0, int(steps) // 10))
-    return cfg.with_overrides(train=train)
+        train["warmup_steps"] = min(config.experiment.train.warmup_steps, max(0, int(steps) // 10))
+    return config.with_overrides(train=train, run=run)
 
 
 def quickstart(
@@ -132,8 +136,9 @@ def quickstart(
     out = Path(out)
     if tiny:
         episodes = min(episodes, 3)
-    cfg = quickstart_config(out, minutes=minutes, steps=steps, tiny=tiny)
-    result = train(cfg, progress=progress)  # builds the mini dataset on first use
+    config = quickstart_config(out, minutes=minutes, steps=steps, tiny=tiny)
+    cfg = config.experiment
+    result = train(cfg, config.run, progress=progress)  # builds the mini dataset on first use
     dataset_id = _dataset_id(cfg)
     paths = []
     for agent in (*REFERENCES, AGENT):

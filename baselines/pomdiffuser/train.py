@@ -13,21 +13,21 @@ from typing import TYPE_CHECKING
 from pomdp_plan_bench.errors import InvalidTrainConfig, PomdpBenchError
 
 if TYPE_CHECKING:
-    from pomdiffuser.training.config import ExperimentConfig
+    from pomdiffuser.training.config import ConfigFile
 
 
 def parser() -> argparse.ArgumentParser:
     """The options of one rank: the config file and the `pomdp-bench train` overrides."""
     p = argparse.ArgumentParser(prog="python -m pomdiffuser.train", description=__doc__.splitlines()[0])
     p.add_argument("config", help="experiment config (TOML)")
-    p.add_argument("--out", help="output folder (default: [train] out_dir, else runs/NAME); resumes if it holds a run")
+    p.add_argument("--out", help="output folder (default: [run] out_dir, else runs/NAME); resumes if it holds a run")
     p.add_argument("--steps", type=int, help="override [train] steps")
-    p.add_argument("--minutes", type=float, help="override [train] max_minutes")
-    p.add_argument("--device", help="override [train] device (auto | cpu | cuda)")
+    p.add_argument("--minutes", type=float, help="override [run] max_minutes")
+    p.add_argument("--device", help="override [run] device (auto | cpu | cuda)")
     p.add_argument("--seed", type=int, help="override [train] seed")
-    p.add_argument("--micro-batches", type=int, help="override [train] micro_batches")
-    p.add_argument("--precision", help="override [train] precision (auto | fp32 | bf16)")
-    p.add_argument("--compile", action=argparse.BooleanOptionalAction, default=None, help="override [train] compile")
+    p.add_argument("--micro-batches", type=int, help="override [run] micro_batches")
+    p.add_argument("--precision", help="override [run] precision (auto | fp32 | bf16)")
+    p.add_argument("--compile", action=argparse.BooleanOptionalAction, default=None, help="override [run] compile")
     p.add_argument("--dataset", help="override [data] dataset (a card name or dataset id)")
     p.add_argument(
         "--set",
@@ -51,44 +51,45 @@ def overrides(
     micro_batches: int | None = None,
     precision: str | None = None,
     compile: bool | None = None,
-) -> dict:
-    """The [train] keys the command-line options replace (the options left unset keep the config's)."""
-    values = {
-        "out_dir": out,
-        "steps": steps,
-        "max_minutes": minutes,
-        "device": device,
-        "seed": seed,
-        "micro_batches": micro_batches,
-        "precision": precision,
-        "compile": compile,
+) -> dict[str, dict]:
+    """The [train] and [run] keys the command-line options replace, by table (unset options keep the config's)."""
+    values: dict[str, dict[str, object]] = {
+        "train": {"steps": steps, "seed": seed},
+        "run": {
+            "out_dir": out,
+            "max_minutes": minutes,
+            "device": device,
+            "micro_batches": micro_batches,
+            "precision": precision,
+            "compile": compile,
+        },
     }
-    return {k: v for k, v in values.items() if v is not None}
+    tables = {table: {k: v for k, v in keys.items() if v is not None} for table, keys in values.items()}
+    return {table: keys for table, keys in tables.items() if keys}
 
 
-def configured(cfg: ExperimentConfig, train_overrides: dict, dataset: str | None = None) -> ExperimentConfig:
-    """The config with the command line's [train] overrides and its [data] dataset, if given."""
-    tables: dict[str, dict] = {}
-    if train_overrides:
-        tables["train"] = train_overrides
+def configured(config: ConfigFile, tables: dict[str, dict], dataset: str | None = None) -> ConfigFile:
+    """The config with the command line's overrides (`overrides`) and its [data] dataset, if given."""
+    tables = dict(tables)
     if dataset is not None:
         if not dataset.strip():
             raise InvalidTrainConfig("--dataset is empty; pass a card name or dataset id, e.g. memorymaze2d-9x9.")
         tables["data"] = {"dataset": dataset}
-    return cfg.with_overrides(**tables) if tables else cfg
+    return config.with_overrides(**tables) if tables else config
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Train one rank's share of the run; a package error prints one line (naming the rank) and exits 2."""
     a = parser().parse_args(argv)
-    from pomdiffuser.training import load_config, train
+    from pomdiffuser.training import read_config, train
     from pomdiffuser.training.distributed import Ranks
 
     try:
         ranks = Ranks.from_env()
-        cfg = load_config(a.config, a.sets)
-        tr = overrides(a.out, a.steps, a.minutes, a.device, a.seed, a.micro_batches, a.precision, a.compile)
-        result = train(configured(cfg, tr, a.dataset), progress=not a.quiet, stop_after=a.stop_after)
+        tables = overrides(a.out, a.steps, a.minutes, a.device, a.seed, a.micro_batches, a.precision, a.compile)
+        config = configured(read_config(a.config, a.sets), tables, a.dataset)
+        cfg = config.experiment
+        result = train(cfg, config.run, progress=not a.quiet, stop_after=a.stop_after)
     except PomdpBenchError as e:
         where = f" (rank {ranks.rank} of {ranks.world_size})" if "ranks" in locals() and ranks.distributed else ""
         print(f"error{where}: {e}", file=sys.stderr)

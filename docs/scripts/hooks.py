@@ -121,7 +121,7 @@ def baseline_configs_table(configs_dir: Path = ROOT / "baselines" / "configs") -
     rows = []
     for path in sorted(Path(configs_dir).glob("*.toml")):
         cfg = tomllib.loads(path.read_text())
-        model, data, train = cfg.get("model", {}), cfg.get("data", {}), cfg.get("train", {})
+        model, data, train, run = (cfg.get(t, {}) for t in ("model", "data", "train", "run"))
         parts = [model.get("kind", "?")] + [f"{k} {model[k]}" for k in ("memory", "planner") if k in model]
         card_path = ROOT / "datasets" / f"{data.get('dataset', '')}.toml"
         env_id = tomllib.loads(card_path.read_text())["env_id"] if card_path.is_file() else "?"
@@ -132,7 +132,7 @@ def baseline_configs_table(configs_dir: Path = ROOT / "baselines" / "configs") -
             f"--checkpoint runs/{name}/model.pt --dataset-id {data.get('dataset', '?')}`"
         )
         budget = f"{train.get('steps', '?'):,} steps" + (
-            f", <= {train['max_minutes']} min" if "max_minutes" in train else ""
+            f", <= {run['max_minutes']} min" if "max_minutes" in run else ""
         )
         episodes = f" (first {data['episodes']:,} episodes)" if "episodes" in data else ""
         rows.append([f"`{name}`", ", ".join(parts), f"`{data.get('dataset', '?')}`{episodes}", budget, commands])

@@ -11,12 +11,13 @@ import pytest
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from training_fixtures import minari_session_root, tiny_config  # noqa: F401
+from training_fixtures import minari_session_root, tiny_config, tiny_run  # noqa: F401
 
 from pomdiffuser.agent import load
 from pomdiffuser.batch import to_torch
 from pomdiffuser.torch_data import WindowDataset
 from pomdiffuser.training import build_model, load_training_data, train
+from pomdiffuser.training.data import MIN_STD
 from pomdp_plan_bench.errors import AgentError, InvalidModelConfig
 from pomdp_plan_bench.scoring.harness import make_task_spec
 from pomdp_plan_bench.scoring.loading import load_agent
@@ -27,7 +28,7 @@ ENV = "MemoryMaze2D-9x9-v2"
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory, minari_session_root):
     out = tmp_path_factory.mktemp("agent-run")
-    return train(tiny_config(out, steps=3), progress=False).checkpoint
+    return train(tiny_config(out, steps=3), tiny_run(out), progress=False).checkpoint
 
 
 def test_checkpoint_loads_as_an_agent_and_plans_the_right_shapes(checkpoint):
@@ -88,8 +89,8 @@ def test_a_model_overfit_on_one_window_plans_a_path_that_reaches_the_goal(tmp_pa
     model = build_model(
         cfg.model, data.layout.obs_dim, data.action, data.layout.goal_dim, 8, static_columns=data.layout.static_columns
     )
-    model.set_normalizer(torch.from_numpy(data.obs_mean), torch.from_numpy(data.obs_std), min_std=cfg.data.min_std)
-    model.set_goal_normalizer(*(torch.from_numpy(a) for a in data.goal_stats(cfg.data.min_std)))
+    model.set_normalizer(torch.from_numpy(data.obs_mean), torch.from_numpy(data.obs_std), min_std=MIN_STD)
+    model.set_goal_normalizer(*(torch.from_numpy(a) for a in data.goal_stats()))
     tb = to_torch(batch)
     opt = torch.optim.AdamW(model.parameters(), lr=2e-3)
     for _ in range(800):

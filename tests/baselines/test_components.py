@@ -13,7 +13,7 @@ import torch
 from torch import nn
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from training_fixtures import minari_session_root, tiny_config  # noqa: F401
+from training_fixtures import minari_session_root, tiny_config, tiny_run  # noqa: F401
 
 from pomdiffuser import (
     MEMORIES,
@@ -149,7 +149,7 @@ def toy_planner():
 
 def test_a_registered_memory_trains_and_loads_from_a_config_that_names_it(tmp_path, minari_session_root, toy_memory):
     cfg = tiny_config(tmp_path / "toy", steps=1, memory="toy").with_overrides(model={"memory_args": {"d_model": 8}})
-    result = train(cfg, progress=False)
+    result = train(cfg, tiny_run(tmp_path / "toy"), progress=False)
     assert result.step == 1 and math.isfinite(result.loss)
     model = load_checkpoint(result.checkpoint)
     assert isinstance(model, POMDiffuser) and isinstance(model.memory, ToyMemory)
@@ -259,7 +259,7 @@ def test_a_registered_model_kind_builds_trains_and_loads(tmp_path, minari_sessio
     cfg = tiny_config(tmp_path / "toy-kind", steps=1, kind="toy")
     model = build_model(cfg.model, obs_dim=3, action=ActionSpec(True, 4), goal_dim=0, horizon=4)
     assert isinstance(model, ToyModel) and model.config.horizon == 4
-    result = train(cfg, progress=False)
+    result = train(cfg, tiny_run(tmp_path / "toy-kind"), progress=False)
     assert result.step == 1 and math.isfinite(result.loss)
     loaded = load_checkpoint(result.checkpoint)
     assert isinstance(loaded, ToyModel) and loaded.config.horizon == cfg.data.horizon
@@ -268,13 +268,13 @@ def test_a_registered_model_kind_builds_trains_and_loads(tmp_path, minari_sessio
 
 def test_a_registered_kind_takes_only_the_options_it_declares(toy_kind):
     with pytest.raises(InvalidTrainConfig, match=r"latent planning needs kind 'pomdiffuser' or 'null', not 'toy'"):
-        parse_config(MINIMAL_TOML + '[model]\nkind = "toy"\nautoencoder_steps = 1\n[model.autoencoder]\n')
+        parse_config(MINIMAL_TOML + '[model]\nkind = "toy"\n[model.autoencoder]\nsteps = 1\n')
     latent = register_model_kind("toy-latent", ToyModelConfig, ToyModel, build_toy_model, latent_planning=True)
     try:
-        text = MINIMAL_TOML + '[model]\nkind = "toy-latent"\nautoencoder_steps = 1\n[model.autoencoder]\n'
+        text = MINIMAL_TOML + '[model]\nkind = "toy-latent"\n[model.autoencoder]\nsteps = 1\n'
         assert parse_config(text).model.kind == "toy-latent"
         with pytest.raises(InvalidTrainConfig, match=r"'pomdiffuser' or 'null' or 'toy-latent', not 'homogeneous'"):
-            parse_config(MINIMAL_TOML + '[model]\nkind = "homogeneous"\nautoencoder_steps = 1\n[model.autoencoder]\n')
+            parse_config(MINIMAL_TOML + '[model]\nkind = "homogeneous"\n[model.autoencoder]\nsteps = 1\n')
     finally:
         MODEL_KINDS.unregister(latent.name)
 

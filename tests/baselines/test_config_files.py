@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from pomdiffuser.training import load_config, parse_config
+from pomdiffuser.training import load_config, parse_config, read_config
 from pomdiffuser.training.config import resolve_config_file
 from pomdp_plan_bench.errors import InvalidTrainConfig
 
@@ -154,14 +154,15 @@ def test_set_assigns_keys_over_the_file_and_a_table_value_replaces_the_table(tmp
             "data.dataset=smnist-3.5k",
             "model.planner_args.num_layers=3",
             "model.memory_args={d_model = 16, num_layers = 1}",
-            "plan.odometry=[[-1, 0], [1, 0]]",
-            "train.compile=true",
+            "plan.selection.odometry=[[-1, 0], [1, 0]]",
+            "run.compile=true",
         ],
     )
-    assert (cfg.train.batch_size, cfg.data.dataset, cfg.train.compile) == (2, "smnist-3.5k", True)
+    assert (cfg.train.batch_size, cfg.data.dataset) == (2, "smnist-3.5k")
+    assert read_config(path, ["run.compile=true"]).run.compile
     assert cfg.model.planner_args == {"d_model": 32, "num_layers": 3}
     assert cfg.model.memory_args == {"d_model": 16, "num_layers": 1}
-    assert cfg.plan.odometry == ((-1.0, 0.0), (1.0, 0.0))
+    assert cfg.plan.selection is not None and cfg.plan.selection.odometry == ((-1.0, 0.0), (1.0, 0.0))
     cfg = load_config(path, ["model.planner_args={num_layers = 1}"])
     assert cfg.model.planner_args == {"num_layers": 1}
 
@@ -183,3 +184,30 @@ def test_a_bad_set_is_one_line_naming_it(tmp_path: Path, item: str, names: list[
         load_config(path, [item])
     message = str(e.value)
     assert "\n" not in message and all(n in message for n in names), message
+
+
+@pytest.mark.parametrize(
+    ("item", "fix"),
+    [
+        ("train.device=cpu", "[train] device moved to [run]"),
+        ("data.build=true", "[data] build moved to [run]"),
+        ("plan.samples=4", "[plan] samples moved to [plan.selection]"),
+        ("model.use_inverse_dynamics=false", "[model.inverse_dynamics] present turns inverse dynamics on"),
+        ("model.autoencoder_steps=5", "moved to [model.autoencoder] steps"),
+        ("train.betas=[0.9, 0.99]", "fixed at (0.9, 0.999)"),
+        ("data.min_std=0.1", "fixed at 0.01"),
+        ("run.devices=cpu", "[run] has unknown key 'devices'"),
+    ],
+)
+def test_a_key_that_left_the_schema_names_where_it_went(item: str, fix: str, tmp_path: Path) -> None:
+    path = write(tmp_path, "x.toml", 'name = "x"\n' + DATA)
+    with pytest.raises(InvalidTrainConfig, match=re.escape(fix)) as e:
+        read_config(path, [item])
+    assert "\n" not in str(e.value)
+
+
+def test_run_options_come_from_the_run_table_and_stay_out_of_the_experiment(tmp_path: Path) -> None:
+    path = write(tmp_path, "x.toml", 'name = "x"\n' + DATA + '[run]\ndevice = "cpu"\ncheckpoint_every = 7\n')
+    config = read_config(path, ["run.micro_batches=2"])
+    assert (config.run.device, config.run.checkpoint_every, config.run.micro_batches) == ("cpu", 7, 2)
+    assert "run" not in config.experiment.to_dict() and load_config(path) == config.experiment

@@ -18,7 +18,7 @@ import pytest
 import torch
 
 sys.path.insert(0, os.path.dirname(__file__))
-from training_fixtures import TINY_TOML, minari_session_root, tiny_config  # noqa: F401
+from training_fixtures import minari_session_root, tiny_config, tiny_config_text, tiny_run  # noqa: F401
 from typer.testing import CliRunner
 
 from pomdiffuser.training import train
@@ -46,14 +46,14 @@ def runs(tmp_path_factory, minari_session_root):
     old_cache = os.environ.get("POMDP_BENCH_CACHE")
     os.environ["POMDP_BENCH_CACHE"] = str(root / "cache")  # the ranks' memory-mapped flat copy
     config = root / "tiny.toml"
-    config.write_text(TINY_TOML.format(kind="pomdiffuser", memory="ssm", steps=STEPS, out=str(root / "two")))
+    config.write_text(tiny_config_text(root / "two", steps=STEPS))
     load_training_data(tiny_config(root / "unused").data)  # build the dataset once, before the ranks start
     launch(config, 2, ["--quiet", "--stop-after", "2"], timeout_s=300)
     shutil.copytree(root / "two", root / "two-at-2")
     resumed = CliRunner().invoke(app, ["train", str(config), "--nproc", "2"])  # the command launches the same ranks
     assert resumed.exit_code == 0, resumed.output
     one = root / "one"
-    train(tiny_config(one, steps=STEPS).with_overrides(train={"micro_batches": 2}), progress=False)
+    train(tiny_config(one, steps=STEPS), tiny_run(one, micro_batches=2), progress=False)
     yield {"root": root, "config": config, "two": root / "two", "two_at_2": root / "two-at-2", "one": one}
     if old_cache is None:
         os.environ.pop("POMDP_BENCH_CACHE", None)
@@ -83,7 +83,7 @@ def test_a_two_rank_checkpoint_loads_and_resumes_in_one_process(runs, tmp_path):
     load(None, runs["two"] / "model.pt", seed=0)  # the scoring agent loads a 2-rank model.pt
     out = tmp_path / "resumed"
     shutil.copytree(runs["two_at_2"], out)
-    result = train(tiny_config(out, steps=STEPS).with_overrides(train={"micro_batches": 2}), progress=False)
+    result = train(tiny_config(out, steps=STEPS), tiny_run(out, micro_batches=2), progress=False)
     assert result.step == STEPS
     for k, v in _weights(runs["one"]).items():
         torch.testing.assert_close(_weights(out)[k], v, rtol=TOL, atol=TOL)
@@ -95,7 +95,7 @@ def test_resuming_with_another_number_of_streams_names_the_fix(runs, tmp_path):
     with pytest.raises(
         DistributedTrainingError, match=r"2 rank\(s\) x 1 micro-batch\(es\) = 2 window streams.*--nproc"
     ):
-        train(tiny_config(out, steps=STEPS), progress=False)
+        train(tiny_config(out, steps=STEPS), tiny_run(out), progress=False)
 
 
 @pytest.mark.parametrize("fault", ["die", pytest.param("stall", marks=pytest.mark.slow)])
@@ -105,9 +105,7 @@ def test_a_rank_that_dies_or_stalls_fails_the_run(runs, tmp_path, monkeypatch, f
     # a stalled rank holds the others in an all-reduce until the collective timeout (3 s here)
     config = tmp_path / "tiny.toml"
     config.write_text(
-        TINY_TOML.format(kind="pomdiffuser", memory="ssm", steps=STEPS, out=str(tmp_path / "out")).replace(
-            "[train]\n", "[train]\ndist_timeout_minutes = 0.05\n"
-        )
+        tiny_config_text(tmp_path / "out", steps=STEPS).replace("[run]\n", "[run]\ndist_timeout_minutes = 0.05\n")
     )
     t0 = time.perf_counter()
     with pytest.raises(DistributedTrainingError, match="failed .torchrun exit code"):
@@ -138,6 +136,5 @@ def test_the_train_command_reports_a_bad_rank_count_in_one_line(runs):
 
 
 def test_a_batch_that_does_not_split_over_the_streams_names_the_fix(tmp_path, minari_session_root):
-    cfg = tiny_config(tmp_path / "odd").with_overrides(train={"micro_batches": 3})  # batch_size 8
-    with pytest.raises(InvalidTrainConfig, match="divisible by 3"):
-        train(cfg, progress=False)
+    with pytest.raises(InvalidTrainConfig, match="divisible by 3"):  # batch_size 8
+        train(tiny_config(tmp_path / "odd"), tiny_run(tmp_path / "odd", micro_batches=3), progress=False)

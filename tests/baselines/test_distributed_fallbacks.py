@@ -15,7 +15,7 @@ import pytest
 import torch
 
 sys.path.insert(0, os.path.dirname(__file__))
-from training_fixtures import minari_session_root, tiny_config  # noqa: F401
+from training_fixtures import minari_session_root, tiny_config, tiny_run  # noqa: F401
 
 import pomdiffuser.memory.ssm as ssm
 from pomdiffuser.layers import ActionSpec
@@ -48,8 +48,8 @@ def test_memory_mapped_arrays_equal_the_arrays_read_into_memory(tmp_path, minari
 
 
 def test_training_on_mapped_arrays_equals_training_in_memory(tmp_path, minari_session_root, cache):
-    ram = train(tiny_config(tmp_path / "ram", steps=2).with_overrides(data={"arrays": "memory"}), progress=False)
-    mapped = train(tiny_config(tmp_path / "mmap", steps=2).with_overrides(data={"arrays": "mmap"}), progress=False)
+    ram = train(tiny_config(tmp_path / "ram", steps=2), tiny_run(tmp_path / "ram", arrays="memory"), progress=False)
+    mapped = train(tiny_config(tmp_path / "mmap", steps=2), tiny_run(tmp_path / "mmap", arrays="mmap"), progress=False)
     assert mapped.loss == ram.loss
 
 
@@ -60,15 +60,15 @@ def test_precision_auto_is_fp32_on_cpu_and_bf16_on_cuda():
 
 
 def test_bf16_autocast_trains_on_cpu_close_to_fp32(tmp_path, minari_session_root):
-    fp32 = train(tiny_config(tmp_path / "fp32", steps=2), progress=False)
-    bf16 = train(tiny_config(tmp_path / "bf16", steps=2).with_overrides(train={"precision": "bf16"}), progress=False)
+    fp32 = train(tiny_config(tmp_path / "fp32", steps=2), tiny_run(tmp_path / "fp32"), progress=False)
+    bf16 = train(tiny_config(tmp_path / "bf16", steps=2), tiny_run(tmp_path / "bf16", precision="bf16"), progress=False)
     assert np.isfinite(bf16.loss) and bf16.loss != fp32.loss
     assert bf16.loss == pytest.approx(fp32.loss, rel=0.02)  # bf16 keeps 8 bits of mantissa: ~0.4 % per op
 
 
 def test_a_bad_precision_is_named():
     with pytest.raises(InvalidTrainConfig, match="precision"):
-        tiny_config(Path("unused")).with_overrides(train={"precision": "fp16"})
+        tiny_run(Path("unused"), precision="fp16")
 
 
 def test_compile_wraps_the_training_loss(tmp_path, minari_session_root, monkeypatch):
@@ -79,7 +79,7 @@ def test_compile_wraps_the_training_loss(tmp_path, minari_session_root, monkeypa
         return module
 
     monkeypatch.setattr(torch, "compile", fake_compile)
-    result = train(tiny_config(tmp_path / "c", steps=2).with_overrides(train={"compile": True}), progress=False)
+    result = train(tiny_config(tmp_path / "c", steps=2), tiny_run(tmp_path / "c", compile=True), progress=False)
     assert compiled == ["Objective"] and result.step == 2
 
 

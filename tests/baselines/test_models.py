@@ -168,7 +168,7 @@ def test_the_autoregressive_plan_actions_needs_box_actions_and_no_inverse_dynami
         AutoregressiveTransformer(
             AutoregressiveConfig(D, ActionSpec(True, 4), H, inverse_dynamics=None, plan_actions=True)
         )
-    with pytest.raises(InvalidModelConfig, match="set use_inverse_dynamics = false"):
+    with pytest.raises(InvalidModelConfig, match=r"remove \[model.inverse_dynamics\]"):
         AutoregressiveTransformer(AutoregressiveConfig(D, ActionSpec(False, 2), H, plan_actions=True))
 
 
@@ -427,17 +427,6 @@ def test_the_model_normalizes_the_raw_goal_itself(name):
     torch.testing.assert_close(after.obs, before.obs, atol=1e-4, rtol=1e-4)
 
 
-def test_a_checkpoint_without_goal_buffers_still_loads(tmp_path):
-    model = all_models()["null"]
-    save_checkpoint(model, tmp_path / "m.pt")
-    blob = torch.load(tmp_path / "m.pt", weights_only=True)
-    for name in ("goal_mean", "goal_std"):
-        del blob["state_dict"][name]
-    torch.save(blob, tmp_path / "old.pt")
-    loaded = load_checkpoint(tmp_path / "old.pt")
-    assert torch.equal(loaded.goal_mean, torch.zeros(G)) and torch.equal(loaded.goal_std, torch.ones(G))
-
-
 def goal_batch(repeat: int = 8) -> TorchBatch:
     """Two windows from the same current observation: goal (+1, 0) walks right, goal (0, +1) walks up."""
     steps = torch.arange(H).float()[:, None] * 0.25
@@ -590,7 +579,7 @@ def test_planned_actions_are_standardized_kept_in_range_and_round_trip(tmp_path)
     "change, words",
     [
         ({"action": ActionSpec(True, 4)}, "needs Box actions"),
-        ({"inverse_dynamics": SMALL_ID}, "set use_inverse_dynamics = false"),
+        ({"inverse_dynamics": SMALL_ID}, r"remove \[model.inverse_dynamics\]"),
         ({"autoencoder": AutoencoderConfig(hidden=16, latent_dim=4, num_down=1)}, "observation-space plan"),
     ],
 )

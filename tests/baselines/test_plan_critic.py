@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from training_fixtures import minari_session_root, tiny_config  # noqa: F401
+from training_fixtures import minari_session_root, tiny_config, tiny_run  # noqa: F401
 
 from pomdiffuser import plan_selection as sel
 from pomdiffuser.agent import load, with_plan
 from pomdiffuser.plan_critic import FEATURES, PlanCritic, fit_critic, plan_features
+from pomdiffuser.selection_config import SelectionConfig
 from pomdiffuser.training import train
-from pomdiffuser.training.config import PlanConfig
 from pomdp_plan_bench.errors import InvalidModelConfig, InvalidTrainConfig
 from pomdp_plan_bench.scoring.harness import make_task_spec
 
@@ -71,31 +71,30 @@ def test_features_describe_each_sample():
 
 def test_plan_settings_hold_a_critic_of_the_right_size():
     good = [0.0] * (len(FEATURES) + 1)
-    assert PlanConfig(samples=4, select="learned", odometry=MOVES, critic=good).critic == tuple(good)
+    assert SelectionConfig(samples=4, select="learned", odometry=MOVES, critic=good).critic == tuple(good)
     with pytest.raises(InvalidTrainConfig, match="critic"):
-        PlanConfig(samples=4, select="learned", odometry=MOVES)
+        SelectionConfig(samples=4, select="learned", odometry=MOVES)
     with pytest.raises(InvalidTrainConfig, match="critic"):
-        PlanConfig(samples=4, select="learned", odometry=MOVES, critic=good[:-1])
+        SelectionConfig(samples=4, select="learned", odometry=MOVES, critic=good[:-1])
     with pytest.raises(InvalidTrainConfig, match="critic"):
-        PlanConfig(samples=4, select="learned", odometry=MOVES, critic=[float("nan")] * len(good))
+        SelectionConfig(samples=4, select="learned", odometry=MOVES, critic=[float("nan")] * len(good))
     with pytest.raises(InvalidTrainConfig, match="no critic unless"):
-        PlanConfig(samples=4, select="consistent", odometry=MOVES, critic=good)
+        SelectionConfig(samples=4, select="consistent", odometry=MOVES, critic=good)
     with pytest.raises(InvalidTrainConfig, match="odometry"):
-        PlanConfig(samples=4, select="learned", critic=good)
+        SelectionConfig(samples=4, select="learned", critic=good)
     with pytest.raises(InvalidModelConfig, match="weights"):
         PlanCritic(weights=(1.0,))
 
 
 def test_a_checkpoint_with_a_critic_plays_the_sample_the_critic_scores_highest(tmp_path, minari_session_root):
-    checkpoint = train(tiny_config(tmp_path / "run", steps=3), progress=False).checkpoint
+    checkpoint = train(tiny_config(tmp_path / "run", steps=3), tiny_run(tmp_path / "run"), progress=False).checkpoint
     weights = [0.0] * len(FEATURES)
     weights[FEATURES.index("unverified")] = -5.0
     weights[FEATURES.index("same_start")] = 1.0
-    out = with_plan(
-        checkpoint, tmp_path / "critic.pt", samples=6, select="learned", odometry=MOVES, critic=[0.0, *weights]
-    )
+    selection = {"samples": 6, "select": "learned", "odometry": MOVES, "critic": [0.0, *weights]}
+    out = with_plan(checkpoint, tmp_path / "critic.pt", selection=selection)
     agent = load(make_task_spec("MemoryMaze2D-9x9-v2"), out, seed=0)
-    assert agent.sampling.select == "learned"
+    assert agent.selection.select == "learned"
     env = gymnasium.make("MemoryMaze2D-9x9-v2", split="validation", mode="plan")
     obs, info = env.reset(seed=2)
     agent.reset(7)

@@ -11,12 +11,13 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from training_fixtures import minari_session_root, tiny_config  # noqa: F401
+from training_fixtures import minari_session_root, tiny_config, tiny_run  # noqa: F401
 
 from pomdiffuser import plan_selection as sel
 from pomdiffuser.agent import load
+from pomdiffuser.selection_config import SelectionConfig
 from pomdiffuser.training import train
-from pomdiffuser.training.config import PlanConfig
+from pomdiffuser.training.config import config_from_mapping
 from pomdp_plan_bench.errors import InvalidTrainConfig
 from pomdp_plan_bench.scoring.harness import make_task_spec
 
@@ -66,23 +67,27 @@ def test_the_plan_the_context_confirms_wins():
 
 def test_plan_settings_are_validated():
     with pytest.raises(InvalidTrainConfig, match="odometry"):
-        PlanConfig(samples=4, select="consistent")
+        SelectionConfig(samples=4, select="consistent")
     with pytest.raises(InvalidTrainConfig, match="select"):
-        PlanConfig(select="best")
+        SelectionConfig(select="best")
     with pytest.raises(InvalidTrainConfig, match="samples"):
-        PlanConfig(samples=0)
+        SelectionConfig(samples=0)
     with pytest.raises(InvalidTrainConfig, match="tolerance"):
-        PlanConfig(tolerance=0.0)
+        SelectionConfig(tolerance=0.0)
+    with pytest.raises(InvalidTrainConfig, match=r"\[plan\] samples moved to \[plan.selection\]"):
+        config_from_mapping(
+            {"name": "x", "data": {"dataset": "d", "context_length": 4, "horizon": 4}, "plan": {"samples": 4}}
+        )
 
 
 def test_an_agent_plays_the_best_of_n_and_stays_seeded(tmp_path, minari_session_root):
-    checkpoint = train(tiny_config(tmp_path / "run", steps=3), progress=False).checkpoint
+    checkpoint = train(tiny_config(tmp_path / "run", steps=3), tiny_run(tmp_path / "run"), progress=False).checkpoint
     task = make_task_spec("MemoryMaze2D-9x9-v2")
     agent = load(task, checkpoint, seed=0)
     env = gymnasium.make("MemoryMaze2D-9x9-v2", split="validation", mode="plan")
     obs, info = env.reset(seed=1)
-    agent.sampling = dataclasses.replace(
-        agent.sampling, samples=6, select="consistent", odometry=tuple(map(tuple, MOVES))
+    agent.selection = dataclasses.replace(
+        agent.selection, samples=6, select="consistent", odometry=tuple(map(tuple, MOVES))
     )
     agent.reset(5)
     plan = agent.plan(info["context"], obs, obs["goal"])
@@ -90,7 +95,7 @@ def test_an_agent_plays_the_best_of_n_and_stays_seeded(tmp_path, minari_session_
     again = agent.plan(info["context"], obs, obs["goal"])
     np.testing.assert_array_equal(plan.actions, again.actions)
     # the kept plan is one of the N samples the same seed draws
-    agent.sampling = dataclasses.replace(agent.sampling, select="first")
+    agent.selection = dataclasses.replace(agent.selection, select="first")
     agent.reset(5)
     sampled = agent.sample_plans(agent.inputs(info["context"], obs, obs["goal"]))
     assert any(np.array_equal(plan.actions, a[: len(plan.actions)]) for a in sampled.actions.numpy())
@@ -101,8 +106,9 @@ def test_odometry_that_does_not_fit_the_actions_is_refused(tmp_path, minari_sess
     from pomdiffuser.agent import PomdiffuserAgent
     from pomdp_plan_bench.errors import AgentError
 
-    checkpoint = train(tiny_config(tmp_path / "run", steps=2), progress=False).checkpoint
+    checkpoint = train(tiny_config(tmp_path / "run", steps=2), tiny_run(tmp_path / "run"), progress=False).checkpoint
     agent = load(make_task_spec("MemoryMaze2D-9x9-v2"), checkpoint, seed=0)
-    bad = dataclasses.replace(agent.sampling, samples=4, select="consistent", odometry=((1.0, 0.0), (0.0, 1.0)))
+    choice = SelectionConfig(samples=4, select="consistent", odometry=((1.0, 0.0), (0.0, 1.0)))
+    bad = dataclasses.replace(agent.sampling, selection=choice)
     with pytest.raises(AgentError, match="one odometry row per discrete action"):
         PomdiffuserAgent(agent.model, agent.layout, agent.L, bad)

@@ -11,7 +11,7 @@ import pytest
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from training_fixtures import minari_session_root, tiny_config  # noqa: F401
+from training_fixtures import minari_session_root, tiny_config, tiny_run  # noqa: F401
 
 from pomdiffuser.probing import Beliefs, fit_probe, probe
 from pomdiffuser.training import train
@@ -20,7 +20,7 @@ from pomdp_plan_bench.envs.maze.splits import split_map
 
 @pytest.mark.parametrize("decoder", ["transformer", "mlp"])
 def test_probe_reports_layout_mse_against_the_mean_layout(tmp_path, minari_session_root, decoder):
-    ckpt = train(tiny_config(tmp_path / "run", steps=2), progress=False).checkpoint
+    ckpt = train(tiny_config(tmp_path / "run", steps=2), tiny_run(tmp_path / "run"), progress=False).checkpoint
     result = probe(ckpt, steps=30, train_windows=64, test_maps=4, out=tmp_path / "probe.json", decoder=decoder)
     saved = json.loads((tmp_path / "probe.json").read_text())
     assert saved["probe_mse"] == pytest.approx(result.probe_mse)
@@ -66,7 +66,9 @@ def test_an_unknown_probe_decoder_is_refused():
 
 
 def test_probing_a_model_without_memory_tokens_is_refused(tmp_path, minari_session_root):
-    ckpt = train(tiny_config(tmp_path / "ar", steps=1, kind="autoregressive"), progress=False).checkpoint
+    ckpt = train(
+        tiny_config(tmp_path / "ar", steps=1, kind="autoregressive"), tiny_run(tmp_path / "ar"), progress=False
+    ).checkpoint
     from pomdp_plan_bench.errors import InvalidTrainConfig
 
     with pytest.raises(InvalidTrainConfig, match="no separate memory"):

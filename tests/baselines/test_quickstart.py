@@ -27,7 +27,8 @@ def test_quickstart_tiny_runs_end_to_end(tmp_path, minari_session_root):
 
 
 def test_quickstart_budget_options_reach_the_config(tmp_path):
-    cfg = quickstart_config(tmp_path, minutes=3.5, steps=40)
-    assert cfg.train.max_minutes == 3.5 and cfg.train.steps == 40 and cfg.train.warmup_steps == 4
+    config = quickstart_config(tmp_path, minutes=3.5, steps=40)
+    cfg = config.experiment
+    assert config.run.max_minutes == 3.5 and cfg.train.steps == 40 and cfg.train.warmup_steps == 4
     assert cfg.data.dataset == "memorymaze2d-9x9-mini" and cfg.model.memory == "ssm"
-    assert cfg.out_dir == tmp_path / "train"
+    assert config.run.out_dir_for(cfg.name) == tmp_path / "train"

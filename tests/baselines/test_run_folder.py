@@ -10,13 +10,13 @@ import pytest
 from typer.testing import CliRunner
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from training_fixtures import TINY_TOML, minari_session_root  # noqa: F401
+from training_fixtures import minari_session_root, tiny_config_text  # noqa: F401
 
 from pomdp_plan_bench.cli import app
 
 
 def _config(tmp_path: Path, name: str = "tiny.toml", **replace: str) -> Path:
-    text = TINY_TOML.format(kind="pomdiffuser", memory="ssm", steps=2, out=str(tmp_path / "unused"))
+    text = tiny_config_text(tmp_path / "unused", steps=2)
     for old, new in replace.items():
         assert old in text
         text = text.replace(old, new)

@@ -59,7 +59,7 @@ def test_a_card_train_command_builds_the_config_its_checkpoint_was_trained_with(
     import torch
 
     from pomdiffuser.train import configured, overrides, parser
-    from pomdiffuser.training import load_config
+    from pomdiffuser.training import read_config
     from pomdiffuser.training.config import config_from_mapping
 
     card = json.loads(card_path.read_text())
@@ -68,19 +68,17 @@ def test_a_card_train_command_builds_the_config_its_checkpoint_was_trained_with(
     assert words[:2] == ["pomdp-bench", "train"], card["train_command"]
     a = parser().parse_args(words[2:])
     built = configured(
-        load_config(ROOT / a.config, a.sets),
+        read_config(ROOT / a.config, a.sets),
         overrides(a.out, a.steps, a.minutes, a.device, a.seed, a.micro_batches, a.precision, a.compile),
         a.dataset,
-    ).to_dict()
+    ).experiment.to_dict()
     saved = torch.load(ROOT / card["checkpoint"], map_location="cpu", weights_only=True)["experiment"]
     trained = config_from_mapping(saved).to_dict()
-    # The run's name and folder only say where it was written; a later step of the command (choosing
-    # the plan selection on validation maps) writes the [plan] table, nothing else.
+    # The run's name only says where it was written; a later step of the command (choosing the plan
+    # selection on validation maps) writes the [plan] table, nothing else.
     ignored = {"name"} | ({"plan"} if then else set())
     for table in ("name", "data", "model", "train", "plan"):
         if table in ignored:
             continue
         want, got = trained[table], built[table]
-        if table == "train":
-            want, got = {**want, "out_dir": ""}, {**got, "out_dir": ""}
         assert got == want, f"{card_path.name}: [{table}] of its train_command differs from its checkpoint's"

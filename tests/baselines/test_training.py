@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -13,7 +12,7 @@ import pytest
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from training_fixtures import minari_session_root, tiny_config  # noqa: F401
+from training_fixtures import minari_session_root, tiny_config, tiny_run  # noqa: F401
 
 from pomdiffuser.layers import ActionSpec
 from pomdiffuser.training import build_model, load_config, lr_factor, parse_config, train
@@ -88,7 +87,7 @@ def test_lr_schedule_warms_up_then_decays_to_the_floor():
 
 
 def test_a_short_run_writes_checkpoint_and_csv(tmp_path, minari_session_root):
-    result = train(tiny_config(tmp_path / "run", steps=6), progress=False)
+    result = train(tiny_config(tmp_path / "run", steps=6), tiny_run(tmp_path / "run"), progress=False)
     assert result.step == 6 and not result.stopped_early
     assert (tmp_path / "run" / "model.pt").exists() and (tmp_path / "run" / "train_state.pt").exists()
     rows = list(csv.DictReader(open(tmp_path / "run" / "log.csv")))
@@ -99,7 +98,7 @@ def test_a_short_run_writes_checkpoint_and_csv(tmp_path, minari_session_root):
 
 
 def test_the_minutes_budget_counts_training_not_the_data_build(tmp_path, minari_session_root, monkeypatch):
-    # a dataset built by the run (build = true) can take longer than max_minutes; the budget is for the steps
+    # a dataset built by the run ([run] build = true) can take longer than max_minutes; the budget is for the steps
     import pomdiffuser.training.loop as loop
 
     load = loop._load_in_turn
@@ -110,8 +109,7 @@ def test_the_minutes_budget_counts_training_not_the_data_build(tmp_path, minari_
 
     monkeypatch.setattr(loop, "_load_in_turn", slow_load)
     cfg = tiny_config(tmp_path / "budget", steps=6)
-    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, max_minutes=1 / 60))  # 1 s < the load
-    result = train(cfg, progress=False)
+    result = train(cfg, tiny_run(tmp_path / "budget", max_minutes=1 / 60), progress=False)  # 1 s < the load
     assert result.step > 0
     assert result.seconds >= 2.0  # the call's wall time still counts everything
 
@@ -120,16 +118,16 @@ def test_a_cpu_run_leaves_the_process_floating_point_state_as_it_found_it(tmp_pa
     # training flushes float32 denormals for speed; the setting is process state others rely on
     denormal = torch.tensor([1e-39], dtype=torch.float32)
     assert (denormal * 1.0).item() != 0.0
-    train(tiny_config(tmp_path / "ftz", steps=2), progress=False)
+    train(tiny_config(tmp_path / "ftz", steps=2), tiny_run(tmp_path / "ftz"), progress=False)
     assert (denormal * 1.0).item() != 0.0
     assert np.nextafter(np.float32(0), np.float32(1)) * np.float32(1) != 0  # numpy sees denormals too
 
 
 def test_resume_equals_an_uninterrupted_run(tmp_path, minari_session_root):
-    full = train(tiny_config(tmp_path / "full", steps=8), progress=False)
-    part = train(tiny_config(tmp_path / "split", steps=8), progress=False, stop_after=3)
+    full = train(tiny_config(tmp_path / "full", steps=8), tiny_run(tmp_path / "full"), progress=False)
+    part = train(tiny_config(tmp_path / "split", steps=8), tiny_run(tmp_path / "split"), progress=False, stop_after=3)
     assert part.step == 3 and part.stopped_early
-    resumed = train(tiny_config(tmp_path / "split", steps=8), progress=False)
+    resumed = train(tiny_config(tmp_path / "split", steps=8), tiny_run(tmp_path / "split"), progress=False)
     assert resumed.step == 8
     a = torch.load(full.out_dir / "train_state.pt", weights_only=True)
     b = torch.load(resumed.out_dir / "train_state.pt", weights_only=True)
@@ -142,13 +140,13 @@ def test_resume_equals_an_uninterrupted_run(tmp_path, minari_session_root):
 
 @pytest.mark.parametrize("kind", ["pomdiffuser", "null", "homogeneous", "autoregressive"])
 def test_every_model_kind_trains(tmp_path, minari_session_root, kind):
-    result = train(tiny_config(tmp_path / kind, steps=2, kind=kind), progress=False)
+    result = train(tiny_config(tmp_path / kind, steps=2, kind=kind), tiny_run(tmp_path / kind), progress=False)
     assert result.step == 2 and torch.isfinite(torch.tensor(result.loss))
 
 
 def test_the_loss_falls_on_a_tiny_dataset(tmp_path, minari_session_root):
-    cfg = tiny_config(tmp_path / "fall", steps=120).with_overrides(train={"log_every": 20, "lr": 2e-3})
-    train(cfg, progress=False)
+    cfg = tiny_config(tmp_path / "fall", steps=120).with_overrides(train={"lr": 2e-3})
+    train(cfg, tiny_run(tmp_path / "fall", log_every=20), progress=False)
     losses = [float(r["loss"]) for r in csv.DictReader(open(tmp_path / "fall" / "log.csv"))]
     assert losses[-1] < 0.75 * losses[0], losses
 
@@ -176,7 +174,7 @@ def test_tensorboard_logging_writes_every_csv_column(tmp_path, minari_session_ro
     fake.SummaryWriter = FakeSummaryWriter
     monkeypatch.setitem(sys.modules, "torch.utils.tensorboard", fake)
     FakeSummaryWriter.made.clear()
-    train(tiny_config(tmp_path / "tb", steps=4).with_overrides(train={"tensorboard": True}), progress=False)
+    train(tiny_config(tmp_path / "tb", steps=4), tiny_run(tmp_path / "tb", tensorboard=True), progress=False)
     (writer,) = FakeSummaryWriter.made
     assert writer.log_dir == str(tmp_path / "tb" / "tensorboard") and writer.closed
     rows = list(csv.DictReader(open(tmp_path / "tb" / "log.csv")))
@@ -188,7 +186,9 @@ def test_tensorboard_logging_writes_every_csv_column(tmp_path, minari_session_ro
 
 def test_tensorboard_missing_falls_back_to_csv(tmp_path, minari_session_root, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "torch.utils.tensorboard", None)  # import raises ImportError
-    result = train(tiny_config(tmp_path / "notb", steps=2).with_overrides(train={"tensorboard": True}), progress=False)
+    result = train(
+        tiny_config(tmp_path / "notb", steps=2), tiny_run(tmp_path / "notb", tensorboard=True), progress=False
+    )
     assert result.step == 2 and (tmp_path / "notb" / "log.csv").exists()
     assert "pip install tensorboard" in capsys.readouterr().out
 
@@ -196,13 +196,13 @@ def test_tensorboard_missing_falls_back_to_csv(tmp_path, minari_session_root, mo
 def test_the_train_command_overrides_the_seed_steps_and_any_key_by_set(tmp_path, minari_session_root):
     import json
 
-    from training_fixtures import TINY_TOML
+    from training_fixtures import tiny_config_text
     from typer.testing import CliRunner
 
     from pomdp_plan_bench.cli import app
 
     path = tmp_path / "tiny.toml"
-    path.write_text(TINY_TOML.format(kind="pomdiffuser", memory="ssm", steps=50, out=str(tmp_path / "unused")))
+    path.write_text(tiny_config_text(tmp_path / "unused", steps=50))
     out = tmp_path / "seed3"
     args = ["train", str(path), "--out", str(out), "--seed", "3", "--steps", "2", "--set", "train.lr=0.005"]
     result = CliRunner().invoke(app, [*args, "--set", "model.planner_args.num_layers=2"])
@@ -215,13 +215,13 @@ def test_the_train_command_overrides_the_seed_steps_and_any_key_by_set(tmp_path,
 def test_the_train_command_overrides_the_dataset_and_refuses_an_unknown_one(tmp_path, minari_session_root):
     import json
 
-    from training_fixtures import TINY_TOML
+    from training_fixtures import tiny_config_text
     from typer.testing import CliRunner
 
     from pomdp_plan_bench.cli import app
 
     path = tmp_path / "tiny.toml"
-    path.write_text(TINY_TOML.format(kind="pomdiffuser", memory="ssm", steps=50, out=str(tmp_path / "unused")))
+    path.write_text(tiny_config_text(tmp_path / "unused", steps=50))
     out = tmp_path / "mini"
     args = ["train", str(path), "--out", str(out), "--steps", "2", "--dataset", "memorymaze2d-9x9-mini"]
     result = CliRunner().invoke(app, args)

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from pomdiffuser.training.config import ExperimentConfig, parse_config
+from pomdiffuser.training.run_options import RunOptions
 
 # The first 2 episodes (2 maps x 1,000 steps) of the mini maze card: built in about a second.
 TINY_TOML = """
@@ -38,20 +39,38 @@ steps = {steps}
 batch_size = 8
 warmup_steps = 2
 lr = 1e-3
-log_every = 2
-checkpoint_every = 100
-device = "cpu"
-out_dir = "{out}"
 [plan]
 steps = 3
 """
 
 
+# Where and how the tiny experiment trains, for a config file that torchrun's ranks read.
+TINY_RUN_TOML = """
+[run]
+out_dir = "{out}"
+device = "cpu"
+log_every = 2
+checkpoint_every = 100
+"""
+
+
+def tiny_config_text(out: Path, steps: int = 6) -> str:
+    """The tiny config as a file's text, its [run] table training into `out`."""
+    return TINY_TOML.format(kind="pomdiffuser", memory="ssm", steps=steps) + TINY_RUN_TOML.format(out=str(out))
+
+
 def tiny_config(out: Path, steps: int = 6, kind: str = "pomdiffuser", memory: str = "ssm") -> ExperimentConfig:
-    text = TINY_TOML.format(kind=kind, memory=memory, steps=steps, out=str(out))
+    """The tiny experiment (`out`: where its run goes, see `tiny_run`; kept for the call sites' symmetry)."""
+    text = TINY_TOML.format(kind=kind, memory=memory, steps=steps)
     if kind != "pomdiffuser":  # memory_args belong to a POMDiffuser memory only
         text = text.replace("[model.memory_args]\nd_model = 16\nnum_layers = 1\n", "")
     return parse_config(text, "tiny test config")
+
+
+def tiny_run(out: Path, **options: object) -> RunOptions:
+    """The tiny experiment's run options: on the CPU, into `out`, logging every 2 steps."""
+    defaults: dict[str, object] = {"out_dir": str(out), "device": "cpu", "log_every": 2, "checkpoint_every": 100}
+    return RunOptions(**{**defaults, **options})  # type: ignore[arg-type]
 
 
 @pytest.fixture(scope="session")

@@ -151,7 +151,7 @@ class CompiledSelectiveScan(torch.autograd.Function):
         return g_du * delta, g_dd + g_du * u, g_a_rows.sum(0), g_b, g_c, g_h
 
 
-@compile_opaque  # an outer torch.compile (the [train] compile option) must not trace into it
+@compile_opaque  # an outer torch.compile (the [run] compile option) must not trace into it
 def compiled_selective_scan(
     u: torch.Tensor,
     delta: torch.Tensor,

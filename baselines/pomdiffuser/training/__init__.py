@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from pomdiffuser.training.build import MODEL_KINDS, BuildInputs, ModelKind, build_model, register_model_kind
     from pomdiffuser.training.config import (
+        ConfigFile,
         DataConfig,
         ExperimentConfig,
         ModelConfig,
@@ -19,11 +20,14 @@ if TYPE_CHECKING:
         config_from_mapping,
         load_config,
         parse_config,
+        parse_config_file,
+        read_config,
     )
     from pomdiffuser.training.data import TrainingData, load_training_data
     from pomdiffuser.training.distributed import resolve_device
     from pomdiffuser.training.loop import LOG_FILE, MODEL_FILE, STATE_FILE, TrainResult, lr_factor, train
     from pomdiffuser.training.obs_layout import ObsLayout
+    from pomdiffuser.training.run_options import RunOptions
 
 # Each name is imported on first use: loading a checkpoint for sampling needs `config` and
 # `obs_layout`, not the loop and the dataset readers (h5py, Minari) that `data` and `loop` import.
@@ -33,6 +37,7 @@ _HOME = {
     "ModelKind": "build",
     "build_model": "build",
     "register_model_kind": "build",
+    "ConfigFile": "config",
     "DataConfig": "config",
     "ExperimentConfig": "config",
     "ModelConfig": "config",
@@ -41,6 +46,9 @@ _HOME = {
     "config_from_mapping": "config",
     "load_config": "config",
     "parse_config": "config",
+    "parse_config_file": "config",
+    "read_config": "config",
+    "RunOptions": "run_options",
     "TrainingData": "data",
     "load_training_data": "data",
     "ObsLayout": "obs_layout",
@@ -69,12 +77,14 @@ __all__ = [
     "MODEL_KINDS",
     "STATE_FILE",
     "BuildInputs",
+    "ConfigFile",
     "DataConfig",
     "ExperimentConfig",
     "ModelConfig",
     "ModelKind",
     "ObsLayout",
     "PlanConfig",
+    "RunOptions",
     "TrainConfig",
     "TrainResult",
     "TrainingData",
@@ -84,6 +94,8 @@ __all__ = [
     "load_training_data",
     "lr_factor",
     "parse_config",
+    "parse_config_file",
+    "read_config",
     "register_model_kind",
     "resolve_device",
     "train",

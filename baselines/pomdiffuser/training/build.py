@@ -42,7 +42,7 @@ class BuildInputs:
     goal_dim: int  # G
     horizon: int  # H, the current observation included
     diffusion: DiffusionConfig  # [model.diffusion]
-    inverse_dynamics: InverseDynamicsConfig | None  # [model.inverse_dynamics]; None: use_inverse_dynamics = false
+    inverse_dynamics: InverseDynamicsConfig | None  # [model.inverse_dynamics]; None: the table is absent
     static_columns: tuple[int, ...]  # copied from the current observation, not planned (the goal key's)
 
 
@@ -148,7 +148,7 @@ def _pomdiffuser_config(cfg: ModelConfig, inputs: BuildInputs, memory: MemoryCon
         diffusion=inputs.diffusion,
         inverse_dynamics=inputs.inverse_dynamics,
         inverse_dynamics_weight=cfg.inverse_dynamics_weight,
-        autoencoder=sub_config(AutoencoderConfig, "model.autoencoder", cfg.autoencoder)
+        autoencoder=sub_config(AutoencoderConfig, "model.autoencoder", _without(cfg.autoencoder, "steps"))
         if cfg.autoencoder is not None
         else None,
         token_dim=extra.token_dim,
@@ -167,6 +167,11 @@ def _shared_fields(cfg: ModelConfig, inputs: BuildInputs) -> dict[str, Any]:
         inverse_dynamics=inputs.inverse_dynamics,
         inverse_dynamics_weight=cfg.inverse_dynamics_weight,
     )
+
+
+def _without(table: dict, key: str) -> dict:
+    """A [model] sub-table less the key the training loop reads (the rest is the part's own config)."""
+    return {k: v for k, v in table.items() if k != key}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -215,8 +220,8 @@ def build_model(
     """
     diffusion = sub_config(DiffusionConfig, "model.diffusion", cfg.diffusion)
     inv = (
-        sub_config(InverseDynamicsConfig, "model.inverse_dynamics", cfg.inverse_dynamics)
-        if cfg.use_inverse_dynamics
+        sub_config(InverseDynamicsConfig, "model.inverse_dynamics", _without(cfg.inverse_dynamics, "weight"))
+        if cfg.inverse_dynamics is not None
         else None
     )
     static_goal_columns = tuple(int(c) for c in static_columns) if cfg.autoencoder is None else ()

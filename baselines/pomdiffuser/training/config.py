@@ -1,6 +1,6 @@
 """Experiment configs: frozen dataclasses read from a TOML file (baselines/configs/*.toml).
 
-A config file has four tables::
+A config file has four experiment tables, and a fifth, [run], that says how it is trained::
 
     name = "memorymaze2d-9x9-ssm"        # the run's name (the default out dir is runs/NAME)
 
@@ -16,13 +16,24 @@ A config file has four tables::
     [model.memory_args]                  # fields of the memory's config class (SSMMemoryConfig here)
     d_model = 128
 
-    [train]                              # TrainConfig: optimizer, schedule, budget, logging
+    [model.inverse_dynamics]             # InverseDynamicsConfig (+ weight); absent: no inverse dynamics
+    d_model = 64
+
+    [train]                              # TrainConfig: optimizer, schedule, budget, seed
     steps = 100000
     batch_size = 256
 
     [plan]                               # PlanConfig: how the agent samples at scoring time
     method = "ddim"
     steps = 20
+    [plan.selection]                     # SelectionConfig (selection_config.py): best-of-N; absent: one sample
+    samples = 32
+
+    [run]                                # RunOptions (run_options.py): device, budget, logging, out dir
+    device = "cpu"
+
+The four experiment tables are what a checkpoint stores (`ExperimentConfig`); [run] changes how a
+run goes, not what it trains, so it stays in the run folder (`ConfigFile`, `read_config`).
 
 A config may start from another: `base = "_maze-9x9-cpu.toml"` (relative to its folder) merges
 that file's tables under this one's, recursively, this file's keys winning; `name` is never
@@ -48,17 +59,14 @@ from pathlib import Path
 from typing import Any, NoReturn, get_type_hints
 
 from pomdiffuser.components import MEMORIES, PLANNERS
-from pomdiffuser.memory.odometry import odometry_rows
-from pomdiffuser.plan_critic import FEATURES
+from pomdiffuser.selection_config import SelectionConfig
 from pomdiffuser.training.build import MODEL_KINDS
-from pomdp_plan_bench.errors import InvalidModelConfig, InvalidTrainConfig
+from pomdiffuser.training.run_options import RunOptions
+from pomdp_plan_bench.errors import InvalidTrainConfig
 from pomdp_plan_bench.fileio import read_toml
 
 GOALS: tuple[str, ...] = ("dataset", "hindsight", "none")
 PLAN_STARTS: tuple[str, ...] = ("any", "new_goal", "context_goal", "episode_end")
-DEVICES: tuple[str, ...] = ("auto", "cpu", "cuda", "mps")
-PRECISIONS: tuple[str, ...] = ("auto", "fp32", "bf16")
-ARRAYS: tuple[str, ...] = ("auto", "memory", "mmap")
 
 
 @dataclass(frozen=True)
@@ -71,8 +79,6 @@ class DataConfig:
     goal: str = "dataset"  # "dataset" (the expert's goal field), "hindsight" (o_{t+H}) or "none"
     min_context: int = 1  # every window has at least this many real context steps
     episodes: int = 0  # > 0: use the card's first N episodes only (built on demand as card.subset(N))
-    build: bool = False  # build a missing (non-mini) dataset instead of failing; -mini cards always build
-    min_std: float = 1e-2  # floor of the per-dimension std used to normalize observations
     # goal = "dataset": end each plan where the expert reaches its goal (later steps hold there), as a
     # plan-mode episode ends; without it the rest of the window follows the next, unseen, goal
     stop_at_goal: bool = False
@@ -80,15 +86,9 @@ class DataConfig:
     # whose goal cell the context visited (the maze's plan-mode start), or "episode_end": the plan is
     # the episode's last H steps (Blind Color Matching's)
     plan_starts: str = "any"
-    # where the flat training arrays live: "memory" (read into each process), "mmap" (a cached
-    # flat copy, memory-mapped, so the ranks of one machine share one page cache), "auto" (mmap
-    # when several ranks train, else memory)
-    arrays: str = "auto"
 
     def __post_init__(self) -> None:
         _positive(self, "context_length", "horizon")
-        if self.arrays not in ARRAYS:
-            _bad("data", "arrays", self.arrays, f"one of {ARRAYS}")
         if self.goal not in GOALS:
             _bad("data", "goal", self.goal, f"one of {GOALS}")
         if not 0 <= self.min_context <= self.context_length:
@@ -123,11 +123,12 @@ class ModelConfig:
     memory_args: dict = field(default_factory=dict)  # fields of the memory's config class
     planner_args: dict = field(default_factory=dict)  # fields of the planner's config class
     diffusion: dict = field(default_factory=dict)  # DiffusionConfig
-    inverse_dynamics: dict = field(default_factory=dict)  # InverseDynamicsConfig
-    use_inverse_dynamics: bool = True
-    inverse_dynamics_weight: float = 1.0
-    autoencoder: dict | None = None  # AutoencoderConfig: set for latent-level planning (section 3.4)
-    autoencoder_steps: int = 0  # stage 1 of latent planning: autoencoder-only training steps
+    # InverseDynamicsConfig and `weight`, its loss weight (default 1); absent: no inverse dynamics
+    # (a model that plans its actions itself)
+    inverse_dynamics: dict | None = None
+    # AutoencoderConfig and `steps`, stage 1's autoencoder-only training steps: set for latent-level
+    # planning (section 3.4)
+    autoencoder: dict | None = None
     args: dict = field(default_factory=dict)  # extra fields of the model config (homogeneous / autoregressive)
 
     def __post_init__(self) -> None:
@@ -139,6 +140,10 @@ class ModelConfig:
             _bad("model", "memory", self.memory, f"one of {tuple(MEMORIES)}")
         if self.planner not in PLANNERS:
             _bad("model", "planner", self.planner, f"one of {tuple(PLANNERS)}")
+        if self.inverse_dynamics is not None:
+            weight = self.inverse_dynamics.get("weight", 1.0)
+            if not _type_ok(weight, float) or not 0 <= weight < math.inf:
+                _bad("model.inverse_dynamics", "weight", weight, "a non-negative loss weight")
         if self.autoencoder is not None and not kind.latent_planning:
             _bad(
                 "model",
@@ -147,108 +152,63 @@ class ModelConfig:
                 f"unset: latent planning needs kind {_either(MODEL_KINDS.names_where(lambda k: k.latent_planning))}, "
                 f"not {self.kind!r}",
             )
-        if self.autoencoder is not None and self.autoencoder_steps < 1:
-            _bad(
-                "model",
-                "autoencoder_steps",
-                self.autoencoder_steps,
-                ">= 1 when [model.autoencoder] is set (stage 1 trains it)",
-            )
+        if self.autoencoder is not None:
+            steps = self.autoencoder.get("steps", 0)
+            if not _type_ok(steps, int) or not 1 <= steps <= MAX_CONFIG_INT:
+                _bad(
+                    "model.autoencoder",
+                    "steps",
+                    steps,
+                    "a positive number of stage-1 steps (the autoencoder alone, then frozen)",
+                )
+
+    @property
+    def inverse_dynamics_weight(self) -> float:
+        """The inverse dynamics loss weight ([model.inverse_dynamics] weight, default 1)."""
+        return float((self.inverse_dynamics or {}).get("weight", 1.0))
+
+    @property
+    def autoencoder_steps(self) -> int:
+        """Stage 1's autoencoder-only steps ([model.autoencoder] steps; 0 without an autoencoder)."""
+        return int((self.autoencoder or {}).get("steps", 0))
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Optimizer, schedule, budget, seed, device and logging of one training run."""
+    """Optimizer, schedule, budget and seed of one training run (AdamW's other settings: training.loop)."""
 
     steps: int = 10_000
     batch_size: int = 64
     lr: float = 2e-4
-    weight_decay: float = 1e-4
-    betas: tuple[float, float] = (0.9, 0.999)
-    warmup_steps: int = 500
-    min_lr_ratio: float = 0.1  # the cosine decays to lr * min_lr_ratio at `steps`
+    warmup_steps: int = 500  # then a cosine decays the rate to lr * loop.MIN_LR_RATIO at `steps`
     grad_clip: float = 1.0  # max global gradient norm (0 disables clipping)
     ema_decay: float = 0.995  # the EMA weights are what the agent plays (0 disables the EMA)
-    ema_start: int = 0  # the EMA copies the weights until this step, then averages
     seed: int = 0
-    device: str = "auto"  # "auto": cuda if available, else cpu
-    torch_threads: int = 0  # > 0: torch.set_num_threads (CPU runs on shared machines)
-    num_workers: int = 0  # DataLoader workers; 0 samples in the training process (exact resume)
-    max_minutes: float = 0.0  # > 0: stop (and checkpoint) after this many minutes of training (not data loading)
-    log_every: int = 50
-    checkpoint_every: int = 1000
-    tensorboard: bool = False  # also log to TensorBoard (if the package is installed)
-    out_dir: str = ""  # default runs/NAME
-    # the global batch (`batch_size`) is split over ranks x micro_batches window streams; a rank
-    # accumulates its micro-batches' gradients, so one process with micro_batches = N computes
-    # the step N ranks compute
-    micro_batches: int = 1
-    precision: str = "auto"  # "auto": bf16 autocast (and TF32 matmuls) on CUDA, fp32 elsewhere; "fp32"; "bf16"
-    compile: bool = False  # torch.compile the training loss (the first steps compile)
-    dist_timeout_minutes: float = 10.0  # a collective waiting longer (a dead or stuck rank) fails the run
 
     def __post_init__(self) -> None:
-        _positive(self, "steps", "batch_size", "log_every", "checkpoint_every", "micro_batches")
-        if self.precision not in PRECISIONS:
-            _bad("train", "precision", self.precision, f"one of {PRECISIONS}")
-        if self.dist_timeout_minutes <= 0:
-            _bad("train", "dist_timeout_minutes", self.dist_timeout_minutes, "a positive number of minutes")
+        _positive(self, "steps", "batch_size")
         if self.lr <= 0:
             _bad("train", "lr", self.lr, "a positive learning rate")
         if not 0 <= self.ema_decay < 1:
             _bad("train", "ema_decay", self.ema_decay, "a float in [0, 1)")
-        if not 0 <= self.min_lr_ratio <= 1:
-            _bad("train", "min_lr_ratio", self.min_lr_ratio, "a float in [0, 1]")
-        if self.warmup_steps < 0 or self.grad_clip < 0 or self.num_workers < 0 or self.max_minutes < 0:
-            _bad(
-                "train",
-                "warmup_steps/grad_clip/num_workers/max_minutes",
-                (self.warmup_steps, self.grad_clip, self.num_workers, self.max_minutes),
-                "non-negative values",
-            )
-        if self.device not in DEVICES and not self.device.startswith("cuda:"):
-            _bad("train", "device", self.device, f"one of {DEVICES} or 'cuda:N'")
+        if self.warmup_steps < 0 or self.grad_clip < 0:
+            _bad("train", "warmup_steps/grad_clip", (self.warmup_steps, self.grad_clip), "non-negative values")
 
 
 @dataclass(frozen=True)
 class PlanConfig:
-    """How the trained agent samples a plan (GaussianDiffusion.sample options)."""
+    """How the trained agent samples a plan (GaussianDiffusion.sample options) and which one it plays."""
 
     method: str = "ddim"
     steps: int = 20  # denoising steps (<= the model's diffusion num_steps)
     eta: float = 0.0
     temperature: float = 1.0
-    # Best-of-N (pomdiffuser/plan_selection.py): sample `samples` plans and play the one the agent's
-    # own context contradicts least ("consistent"; needs `odometry`, one displacement per action),
-    # the one a critic fitted on the training maps scores highest ("learned"; pomdiffuser/plan_critic.py,
-    # its [bias, weights...] in `critic`), or the first ("first", plain sampling).
-    samples: int = 1
-    select: str = "first"
-    odometry: tuple[tuple[float, ...], ...] = ()
-    tolerance: float = 0.5  # RMS difference, in normalized units, below which two observations match
-    critic: tuple[float, ...] = ()
+    selection: SelectionConfig | None = None  # best-of-N ([plan.selection]); None: play the one sample
 
     def __post_init__(self) -> None:
         if self.method not in ("ddim", "ddpm"):
             _bad("plan", "method", self.method, "'ddim' or 'ddpm'")
-        _positive(self, "steps", "samples")
-        if self.select not in ("first", "consistent", "learned"):
-            _bad("plan", "select", self.select, "'first', 'consistent' or 'learned'")
-        try:
-            object.__setattr__(self, "odometry", odometry_rows(self.odometry))
-        except (TypeError, ValueError, InvalidModelConfig) as e:
-            _bad("plan", "odometry", self.odometry, f"rows of numbers, one per discrete action ({e})")
-        if self.select in ("consistent", "learned") and not self.odometry:
-            _bad(
-                "plan",
-                "odometry",
-                self.odometry,
-                f"one displacement per discrete action when select = {self.select!r} "
-                "(the maze's [[-1, 0], [1, 0], [0, -1], [0, 1]])",
-            )
-        object.__setattr__(self, "critic", _critic_values(self.critic, self.select))
-        if not self.tolerance > 0:
-            _bad("plan", "tolerance", self.tolerance, "a positive number")
+        _positive(self, "steps")
 
 
 @dataclass(frozen=True)
@@ -260,10 +220,6 @@ class ExperimentConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     plan: PlanConfig = field(default_factory=PlanConfig)
-
-    @property
-    def out_dir(self) -> Path:
-        return Path(self.train.out_dir) if self.train.out_dir else Path("runs") / self.name
 
     def to_dict(self) -> dict:
         """Plain dict (TOML/JSON-able, tuples as lists), the inverse of `config_from_mapping`."""
@@ -284,6 +240,21 @@ class ExperimentConfig:
         return config_from_mapping(d)
 
 
+@dataclass(frozen=True)
+class ConfigFile:
+    """What a config file says: the experiment, and the [run] options it is trained with."""
+
+    experiment: ExperimentConfig
+    run: RunOptions
+
+    def with_overrides(self, **tables: dict) -> ConfigFile:
+        """A copy with some keys replaced, e.g. with_overrides(train={"steps": 10}, run={"device": "cpu"})."""
+        run = tables.pop("run", None)
+        experiment = self.experiment.with_overrides(**tables) if tables else self.experiment
+        options = run_options_from_mapping({**dataclasses.asdict(self.run), **run}) if run else self.run
+        return ConfigFile(experiment, options)
+
+
 def _plain(x: Any) -> Any:
     if isinstance(x, dict):
         return {k: _plain(v) for k, v in x.items() if v is not None}
@@ -295,25 +266,6 @@ def _plain(x: Any) -> Any:
 def _either(names: tuple[str, ...]) -> str:
     """Names as a message lists the allowed ones: 'a' or 'b'."""
     return " or ".join(repr(n) for n in names)
-
-
-def _critic_values(critic: Any, select: str) -> tuple[float, ...]:
-    """[plan] critic as floats: [bias, one weight per plan_critic.FEATURES] when select = 'learned', else empty."""
-    want = len(FEATURES) + 1
-    fit = "fit one with benchmarks/plan_critic.py CHECKPOINT --write OUT.pt"
-    if not isinstance(critic, (list, tuple)):
-        _bad("plan", "critic", critic, f"a list of {want} numbers ({fit})")
-    if select != "learned":
-        if critic:
-            _bad("plan", "critic", critic, f"no critic unless select = 'learned' ({fit})")
-        return ()
-    try:
-        values = tuple(float(v) for v in critic)
-    except (TypeError, ValueError):
-        _bad("plan", "critic", critic, f"{want} numbers ({fit})")
-    if len(values) != want or not all(math.isfinite(v) for v in values):
-        _bad("plan", "critic", critic, f"{want} finite numbers, [bias, one weight per feature of {FEATURES}] ({fit})")
-    return values
 
 
 def _bad(table: str, key: str, value: Any, expected: str) -> NoReturn:
@@ -333,6 +285,30 @@ def _positive(cfg: Any, *names: str) -> None:
             _bad(table, n, v, f"a positive integer up to {MAX_CONFIG_INT:,}")
 
 
+_RUN_KEYS = {f.name for f in dataclasses.fields(RunOptions)}
+_SELECTION_KEYS = {f.name for f in dataclasses.fields(SelectionConfig)}
+# Keys the schema no longer has, with the fix their one-line error names.
+_GONE: dict[tuple[str, str], str] = {
+    **{("train", k): f"moved to [run]; write it there (--set run.{k}=...)" for k in _RUN_KEYS},
+    **{("data", k): f"moved to [run]; write it there (--set run.{k}=...)" for k in ("build", "arrays")},
+    **{
+        ("plan", k): f"moved to [plan.selection]; write it there (--set plan.selection.{k}=...)"
+        for k in _SELECTION_KEYS
+    },
+    (
+        "model",
+        "use_inverse_dynamics",
+    ): "is gone: [model.inverse_dynamics] present turns inverse dynamics on, absent off",
+    ("model", "inverse_dynamics_weight"): "moved to [model.inverse_dynamics] weight",
+    ("model", "autoencoder_steps"): "moved to [model.autoencoder] steps",
+    ("train", "betas"): "is fixed at (0.9, 0.999) (training.loop.BETAS); remove it",
+    ("train", "weight_decay"): "is fixed at 1e-4 (training.loop.WEIGHT_DECAY); remove it",
+    ("train", "min_lr_ratio"): "is fixed at 0.1 (training.loop.MIN_LR_RATIO); remove it",
+    ("train", "ema_start"): "is gone: the EMA averages from the first step; remove it",
+    ("data", "min_std"): "is fixed at 0.01 (training.data.MIN_STD); remove it",
+}
+
+
 def _check_types(cls: type, table: str, raw: dict) -> dict:
     """Reject unknown keys and values of the wrong type, naming the key and the table."""
     hints = get_type_hints(cls)
@@ -340,13 +316,16 @@ def _check_types(cls: type, table: str, raw: dict) -> dict:
     out = {}
     for key, value in raw.items():
         if key not in hints:
+            gone = _GONE.get((table, key))
+            if gone is not None:
+                raise InvalidTrainConfig(f"[{table}] {key} {gone}.")
             raise InvalidTrainConfig(f"[{table}] has unknown key {key!r}; expected some of {names}.")
         want = hints[key]
         ok = _type_ok(value, want)
         if not ok:
             raise InvalidTrainConfig(f"[{table}] {key} = {value!r} has the wrong type: expected {want}.")
-        if key == "betas":
-            value = tuple(float(v) for v in value)
+        if want == (SelectionConfig | None) and value is not None:
+            value = SelectionConfig(**_check_types(SelectionConfig, f"{table}.{key}", value))
         elif want in (float, float | None) and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         out[key] = value
@@ -364,10 +343,8 @@ def _type_ok(value: Any, want: Any) -> bool:
         return isinstance(value, str)
     if want is dict:
         return isinstance(value, dict)
-    if want == (dict | None):
+    if want in (dict | None, SelectionConfig | None):
         return value is None or isinstance(value, dict)
-    if want == tuple[float, float]:
-        return isinstance(value, (list, tuple)) and len(value) == 2 and all(_type_ok(v, float) for v in value)
     return True
 
 
@@ -425,14 +402,36 @@ def config_from_mapping(raw: dict, source: str = "<dict>") -> ExperimentConfig:
     return ExperimentConfig(**built)
 
 
-def load_config(path: str | Path, sets: Sequence[str] = ()) -> ExperimentConfig:
-    """Read and validate a TOML experiment config, its `base` chain merged in (see `resolve_config_file`):
+def run_options_from_mapping(raw: Any, source: str = "<dict>") -> RunOptions:
+    """Validate a config file's [run] table into `RunOptions`; raise InvalidTrainConfig naming the bad key."""
+    if not isinstance(raw, dict):
+        raise InvalidTrainConfig(f"{source}: 'run' must be a table ([run]), got {type(raw).__name__}.")
+    _check_numbers(raw, source, "run")
+    try:
+        return RunOptions(**_check_types(RunOptions, "run", raw))
+    except InvalidTrainConfig as e:
+        raise InvalidTrainConfig(f"{source}: {e}") from None
+
+
+def config_file_from_mapping(raw: dict, source: str = "<dict>") -> ConfigFile:
+    """Validate a config file's mapping: the experiment tables and its [run] table (default options)."""
+    experiment = {k: v for k, v in raw.items() if k != "run"}
+    return ConfigFile(config_from_mapping(experiment, source), run_options_from_mapping(raw.get("run", {}), source))
+
+
+def read_config(path: str | Path, sets: Sequence[str] = ()) -> ConfigFile:
+    """Read and validate a TOML config file, its `base` chain merged in (see `resolve_config_file`):
     a path, or the name of a shipped config (``memorymaze2d-9x9-ssm-cpu.toml`` or
     ``baselines/configs/memorymaze2d-9x9-ssm-cpu.toml`` where no such file is here: the copy in the
     installed wheel). `sets`: the command line's ``--set TABLE.KEY=VALUE`` assignments, applied
     over the file before it is validated (see `apply_sets`)."""
     path = shipped_config(path)
-    return config_from_mapping(apply_sets(resolve_config_file(path), sets), str(path))
+    return config_file_from_mapping(apply_sets(resolve_config_file(path), sets), str(path))
+
+
+def load_config(path: str | Path, sets: Sequence[str] = ()) -> ExperimentConfig:
+    """The experiment of a config file (its [run] table validated too, then left out; see `read_config`)."""
+    return read_config(path, sets).experiment
 
 
 _BARE_WORD = re.compile(r"[A-Za-z0-9_.:/+-]+")
@@ -544,8 +543,8 @@ def shipped_config(path: str | Path) -> Path:
     return candidate if candidate.is_file() else path
 
 
-def parse_config(text: str, source: str = "<string>") -> ExperimentConfig:
-    """Validate a TOML string (e.g. the quickstart's embedded config)."""
+def parse_config_file(text: str, source: str = "<string>") -> ConfigFile:
+    """Validate a TOML string (e.g. the quickstart's embedded config), its [run] table included."""
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -554,4 +553,9 @@ def parse_config(text: str, source: str = "<string>") -> ExperimentConfig:
         raise InvalidTrainConfig(
             f"{source}: base = {raw['base']!r} needs a config file to be relative to; load the file with load_config."
         )
-    return config_from_mapping(raw, source)
+    return config_file_from_mapping(raw, source)
+
+
+def parse_config(text: str, source: str = "<string>") -> ExperimentConfig:
+    """The experiment of a TOML string (see `parse_config_file`)."""
+    return parse_config_file(text, source).experiment

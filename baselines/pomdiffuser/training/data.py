@@ -37,6 +37,7 @@ from pomdp_plan_bench.errors import (
 
 CACHE_ENV = "POMDP_BENCH_CACHE"
 CACHE_VERSION = 1
+MIN_STD = 1e-2  # floor of the per-dimension std that normalizes observations, goals and Box actions
 
 
 @dataclass(frozen=True)
@@ -52,10 +53,10 @@ class TrainingData:
     obs_mean: np.ndarray  # (D,) float32
     obs_std: np.ndarray  # (D,) float32
 
-    def goal_stats(self, min_std: float) -> tuple[np.ndarray, np.ndarray]:
+    def goal_stats(self) -> tuple[np.ndarray, np.ndarray]:
         """(G,) mean and std of the goal vector (the statistics of its columns), to normalize it."""
         cols = self.layout.goal_columns
-        return self.obs_mean[cols].copy(), np.maximum(self.obs_std[cols], min_std).astype(np.float32)
+        return self.obs_mean[cols].copy(), np.maximum(self.obs_std[cols], MIN_STD).astype(np.float32)
 
 
 def resolve_card(cfg: DataConfig) -> DatasetCard | None:
@@ -74,31 +75,32 @@ def resolve_card(cfg: DataConfig) -> DatasetCard | None:
     return card
 
 
-def load_training_data(cfg: DataConfig, progress: bool = False, mmap: bool | None = None) -> TrainingData:
-    """Build the dataset if allowed (a -mini card, or `build = true`), read or map its arrays, with its stats.
+def load_training_data(
+    cfg: DataConfig, progress: bool = False, mmap: bool = False, build: bool = False
+) -> TrainingData:
+    """Build the dataset if allowed (a -mini card, or `build`), read or map its arrays, with its stats.
 
-    mmap: memory-map a cached flat copy instead of reading the arrays into memory (None: as
-    `cfg.arrays` says, "auto" reading them).
+    mmap: memory-map a cached flat copy instead of reading the arrays into memory ([run] arrays).
+    build: collect a missing dataset of a card ([run] build).
     """
     card = resolve_card(cfg)
     dataset_id = card.dataset_id if card is not None else cfg.dataset
     if not (dataset_dir(dataset_id) / "data").exists():
-        if card is not None and (card.is_mini or cfg.build):
+        if card is not None and (card.is_mini or build):
             try:
                 collect(card, progress=progress, wait=True)  # another run building it: wait for that build
             except DatasetExistsError:
                 pass  # the build we waited for published it
         else:
             how = (
-                f"set [data] build = true to collect it ({card.num_episodes} episodes), or run `pomdp-bench collect {card.name}`"
+                f"set [run] build = true to collect it ({card.num_episodes} episodes), or run `pomdp-bench collect {card.name}`"
                 if card is not None
                 else "see `pomdp-bench datasets list` for the cards"
             )
             raise DataSourceError(f"dataset {dataset_id} is not built; {how}.")
     ds = load_dataset(dataset_id, build_mini=False)  # refuses a damaged dataset with one clear error
     layout = ObsLayout.of(ds.observation_space, cfg.goal)
-    mapped = cfg.arrays == "mmap" if mmap is None else mmap
-    arrays = mapped_arrays(dataset_id) if mapped else D.load_arrays(ds)
+    arrays = mapped_arrays(dataset_id) if mmap else D.load_arrays(ds)
     stats = _stats(dataset_id, arrays)
     return TrainingData(
         card=card,
@@ -165,7 +167,7 @@ def _write_flat_copy(source: Path, folder: Path) -> None:
         goal, hind = None, np.arange(layout.obs_dim)
     if len(hind) == 0 or not np.array_equal(hind, np.arange(hind[0], hind[0] + len(hind))):
         raise DataSourceError(
-            f"{source}: the non-goal observation keys are not one column range; use [data] arrays = 'memory'."
+            f"{source}: the non-goal observation keys are not one column range; use [run] arrays = 'memory'."
         )
     tmp = folder.with_name(f".{folder.name}.{uuid.uuid4().hex}.tmp")
     tmp.mkdir(parents=True)

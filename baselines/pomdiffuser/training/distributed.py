@@ -12,7 +12,7 @@ Several machines join through torchrun's c10d rendezvous (the same command on ev
         --rdzv-id RUN -m pomdiffuser.train CONFIG
 
 The backend is NCCL on CUDA and gloo on CPU. torchrun ends every rank when one fails, and a
-collective that waits longer than `[train] dist_timeout_minutes` fails too, so a dead rank makes
+collective that waits longer than `[run] dist_timeout_minutes` fails too, so a dead rank makes
 the run exit with an error instead of hanging.
 """
 
@@ -104,27 +104,30 @@ def start_process_group(ranks: Ranks, device: torch.device, timeout_minutes: flo
 
 
 _OPTIONS = {
-    "out_dir": "--out",
-    "steps": "--steps",
-    "max_minutes": "--minutes",
-    "device": "--device",
-    "seed": "--seed",
-    "micro_batches": "--micro-batches",
-    "precision": "--precision",
+    ("run", "out_dir"): "--out",
+    ("train", "steps"): "--steps",
+    ("run", "max_minutes"): "--minutes",
+    ("run", "device"): "--device",
+    ("train", "seed"): "--seed",
+    ("run", "micro_batches"): "--micro-batches",
+    ("run", "precision"): "--precision",
 }
 
 
-def rank_options(train_overrides: dict, sets: Sequence[str] = ()) -> list[str]:
-    """`python -m pomdiffuser.train` options for [train] overrides (the inverse of `pomdiffuser.train.overrides`)
-    and the command line's `--set` assignments."""
+def rank_options(tables: dict[str, dict], sets: Sequence[str] = ()) -> list[str]:
+    """`python -m pomdiffuser.train` options for [train] and [run] overrides by table (the inverse of
+    `pomdiffuser.train.overrides`) and the command line's `--set` assignments."""
     args: list[str] = [arg for item in sets for arg in ("--set", item)]
-    for key, value in train_overrides.items():
-        if key == "compile":
-            args.append("--compile" if value else "--no-compile")
-        elif key in _OPTIONS:
-            args += [_OPTIONS[key], str(value)]
-        else:
-            raise InvalidTrainConfig(f"[train] {key} has no `python -m {TRAIN_MODULE}` option; set it in the config.")
+    for table, values in tables.items():
+        for key, value in values.items():
+            if (table, key) == ("run", "compile"):
+                args.append("--compile" if value else "--no-compile")
+            elif (table, key) in _OPTIONS:
+                args += [_OPTIONS[table, key], str(value)]
+            else:
+                raise InvalidTrainConfig(
+                    f"[{table}] {key} has no `python -m {TRAIN_MODULE}` option; set it with --set {table}.{key}=VALUE."
+                )
     return args
 
 

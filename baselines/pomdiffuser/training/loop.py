@@ -1,11 +1,12 @@
 """The training loop, CleanRL style: `train` reads top to bottom, one helper per stage of it.
 
-    from pomdiffuser.training import load_config, train
-    result = train(load_config("baselines/configs/memorymaze2d-9x9-ssm-cpu.toml"))
+    from pomdiffuser.training import read_config, train
+    config = read_config("baselines/configs/memorymaze2d-9x9-ssm-cpu.toml")
+    result = train(config.experiment, config.run)
 
 The same function is every rank of a data-parallel run (`distributed.py`): under torchrun it joins
 the process group, each rank draws its own windows, DDP averages the gradients, and rank 0 alone
-writes the files below. The global batch is `[train] batch_size`, cut into ranks x micro_batches
+writes the files below. The global batch is `[train] batch_size`, cut into ranks x `[run] micro_batches`
 *window streams* of equal size; stream s draws its windows and its diffusion noise from seeds of
 its own (stream 0 from `seed` itself), so a run is reproducible for a given number of streams, and
 one process with `micro_batches = N` computes the same steps as N ranks.
@@ -20,7 +21,9 @@ Files in the run's out dir:
   run equals an uninterrupted one (CPU, `num_workers = 0`).
 * ``log.csv``: one row every `log_every` steps (step, loss terms, lr, grad norm, steps/s, and the
   seconds of training in this call, not counting the data load or build).
-* ``config.toml``-equivalent ``config.json``: the resolved experiment config.
+* ``config.json``: the resolved experiment config, and beside it (key ``run``) the [run] options
+  this call trained with (the checkpoints store the experiment alone: the options change how a
+  run goes, not what it trains).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import csv
+import dataclasses
 import json
 import math
 import sys
@@ -51,9 +55,10 @@ from pomdiffuser.model_base import PlanningModel
 from pomdiffuser.torch_data import WindowDataset, infinite, window_loader
 from pomdiffuser.training.build import build_model
 from pomdiffuser.training.config import DataConfig, ExperimentConfig, ModelConfig, TrainConfig
-from pomdiffuser.training.data import TrainingData, load_training_data
+from pomdiffuser.training.data import MIN_STD, TrainingData, load_training_data
 from pomdiffuser.training.distributed import Ranks, rank_device, start_process_group
 from pomdiffuser.training.run_folder import check_run_start
+from pomdiffuser.training.run_options import RunOptions
 from pomdp_plan_bench.data.windows import WindowBatch
 from pomdp_plan_bench.errors import DistributedTrainingError, InvalidTrainConfig
 from pomdp_plan_bench.fileio import atomic_path
@@ -61,6 +66,10 @@ from pomdp_plan_bench.fileio import atomic_path
 MODEL_FILE = "model.pt"
 STATE_FILE = "train_state.pt"
 LOG_FILE = "log.csv"
+# AdamW and its schedule's settings that no experiment changed: fixed, so a config states what varies
+BETAS = (0.9, 0.999)
+WEIGHT_DECAY = 1e-4
+MIN_LR_RATIO = 0.1  # the cosine decays the rate to lr * MIN_LR_RATIO at [train] steps
 
 
 @dataclass(frozen=True)
@@ -111,18 +120,20 @@ class WindowStream:
     batches: Iterator[WindowBatch | TorchBatch]
 
 
-def window_streams(cfg: ExperimentConfig, data: TrainingData, ranks: Ranks, device: torch.device) -> list[WindowStream]:
+def window_streams(
+    cfg: ExperimentConfig, run: RunOptions, data: TrainingData, ranks: Ranks, device: torch.device
+) -> list[WindowStream]:
     """This rank's micro_batches streams, each of batch_size / (ranks x micro_batches) windows."""
     tc, dc = cfg.train, cfg.data
-    total = ranks.world_size * tc.micro_batches
+    total = ranks.world_size * run.micro_batches
     if tc.batch_size % total:
         raise InvalidTrainConfig(
-            f"[train] batch_size = {tc.batch_size} does not split over {ranks.world_size} rank(s) x micro_batches = "
-            f"{tc.micro_batches}; use a batch_size divisible by {total}."
+            f"[train] batch_size = {tc.batch_size} does not split over {ranks.world_size} rank(s) x [run] "
+            f"micro_batches = {run.micro_batches}; use a batch_size divisible by {total}."
         )
     pin = device.type == "cuda"  # page-locked host batches, copied to the GPU without blocking
     streams = []
-    for index in range(ranks.rank * tc.micro_batches, (ranks.rank + 1) * tc.micro_batches):
+    for index in range(ranks.rank * run.micro_batches, (ranks.rank + 1) * run.micro_batches):
         window_seed, noise_seed = stream_seeds(tc.seed, index)
         dataset = WindowDataset(
             data.arrays,
@@ -136,7 +147,7 @@ def window_streams(cfg: ExperimentConfig, data: TrainingData, ranks: Ranks, devi
             plan_starts=dc.plan_starts,
         )
         noise = torch.Generator(device=device).manual_seed(noise_seed)
-        streams.append(WindowStream(index, dataset, noise, infinite(window_loader(dataset, tc.num_workers, pin))))
+        streams.append(WindowStream(index, dataset, noise, infinite(window_loader(dataset, run.num_workers, pin))))
     return streams
 
 
@@ -161,7 +172,7 @@ class Objective(nn.Module):
 
 
 def objective_for(
-    model: PlanningModel, autoencoder_stage: bool, tc: TrainConfig, ranks: Ranks, device: torch.device
+    model: PlanningModel, autoencoder_stage: bool, run: RunOptions, ranks: Ranks, device: torch.device
 ) -> nn.Module:
     """The loss module one step calls: wrapped in DDP across ranks, compiled if asked."""
     objective: nn.Module = Objective(model, autoencoder_stage)
@@ -172,7 +183,7 @@ def objective_for(
             device_ids=[device.index] if device.type == "cuda" else None,
             find_unused_parameters=autoencoder_stage,
         )
-    if tc.compile:
+    if run.compile:
         seal_for_compile()
         objective = torch.compile(objective)
     return objective
@@ -199,7 +210,7 @@ def ema_update(ema: torch.nn.Module, model: torch.nn.Module, decay: float) -> No
 
 def agent_checkpoint(model: PlanningModel, cfg: ExperimentConfig, data: TrainingData, step: int) -> dict:
     """The blob `model.pt` holds: `pomdiffuser.load_checkpoint` reads its class/config/state_dict."""
-    goal_mean, goal_std = data.goal_stats(cfg.data.min_std)
+    goal_mean, goal_std = data.goal_stats()
     return {
         "class": type(model).__name__,
         "config": config_to_dict(model.config),
@@ -259,14 +270,14 @@ def model_for_data(model_cfg: ModelConfig, data_cfg: DataConfig, data: TrainingD
         data_cfg.horizon,
         static_columns=data.layout.static_columns,
     )
-    model.set_normalizer(torch.from_numpy(data.obs_mean), torch.from_numpy(data.obs_std), min_std=data_cfg.min_std)
-    model.set_goal_normalizer(*(torch.from_numpy(a) for a in data.goal_stats(data_cfg.min_std)))
+    model.set_normalizer(torch.from_numpy(data.obs_mean), torch.from_numpy(data.obs_std), min_std=MIN_STD)
+    model.set_goal_normalizer(*(torch.from_numpy(a) for a in data.goal_stats()))
     model.set_obs_range(
         torch.from_numpy(data.arrays.obs.min(0).astype(np.float32)),
         torch.from_numpy(data.arrays.obs.max(0).astype(np.float32)),
     )
     if model.plans_actions:
-        model.set_action_stats(torch.from_numpy(np.asarray(data.arrays.actions, np.float32)), min_std=data_cfg.min_std)
+        model.set_action_stats(torch.from_numpy(np.asarray(data.arrays.actions, np.float32)), min_std=MIN_STD)
     return model
 
 
@@ -295,28 +306,33 @@ def denormals_flushed(enabled: bool) -> Iterator[None]:
 
 
 def train(
-    cfg: ExperimentConfig, progress: bool = True, stop_after: int | None = None, data: TrainingData | None = None
+    cfg: ExperimentConfig,
+    run: RunOptions | None = None,
+    progress: bool = True,
+    stop_after: int | None = None,
+    data: TrainingData | None = None,
 ) -> TrainResult:
-    """Train `cfg`'s model; resume from `cfg.out_dir`/train_state.pt if it exists.
+    """Train `cfg`'s model as `run` says; resume from the run's out dir's train_state.pt if it exists.
 
     stop_after: end this call after that many steps in total (a simulated interruption; the
     schedule still runs to `cfg.train.steps`). `data`: an already loaded dataset (tests, quickstart).
     Under torchrun this is one rank of a data-parallel run (module docstring).
     """
-    check_run_start(cfg, data)
+    run = run if run is not None else RunOptions()
+    check_run_start(cfg, run.out_dir_for(cfg.name), data)
     t0 = time.perf_counter()
     ranks = Ranks.from_env()
-    device = rank_device(cfg.train.device, ranks)
-    own_group = start_process_group(ranks, device, cfg.train.dist_timeout_minutes)
+    device = rank_device(run.device, ranks)
+    own_group = start_process_group(ranks, device, run.dist_timeout_minutes)
     try:
         with denormals_flushed(device.type == "cpu"):
-            return _train(cfg, ranks, device, t0, progress, stop_after, data)
+            return _train(cfg, run, ranks, device, t0, progress, stop_after, data)
     except (dist.DistError, RuntimeError) as e:
         if not ranks.distributed or not _is_collective_failure(e):
             raise
         raise DistributedTrainingError(
             f"a collective failed ({str(e).splitlines()[0][:200]}): another rank died, or stalled "
-            f"longer than [train] dist_timeout_minutes = {cfg.train.dist_timeout_minutes}."
+            f"longer than [run] dist_timeout_minutes = {run.dist_timeout_minutes}."
         ) from e
     finally:
         if own_group:
@@ -325,6 +341,7 @@ def train(
 
 def _train(
     cfg: ExperimentConfig,
+    run: RunOptions,
     ranks: Ranks,
     device: torch.device,
     t0: float,
@@ -334,25 +351,25 @@ def _train(
 ) -> TrainResult:
     """The run itself, once this rank has its device and its process group (see `train`)."""
     tc = cfg.train
-    out = cfg.out_dir
-    if tc.torch_threads > 0:
-        torch.set_num_threads(tc.torch_threads)
-    amp_dtype = autocast_dtype(device, tc.precision)
+    out = run.out_dir_for(cfg.name)
+    if run.torch_threads > 0:
+        torch.set_num_threads(run.torch_threads)
+    amp_dtype = autocast_dtype(device, run.precision)
 
     # --- seeding: numpy for the windows, one torch generator per window stream for the noise -----
     torch.manual_seed(tc.seed)
     np.random.seed(tc.seed)
 
     # --- data: the local rank 0 builds what is missing (dataset, flat copy) before the others read it
-    data = data if data is not None else _load_in_turn(cfg.data, ranks, progress)
-    streams = window_streams(cfg, data, ranks, device)
+    data = data if data is not None else _load_in_turn(cfg.data, run, ranks, progress)
+    streams = window_streams(cfg, run, data, ranks, device)
 
     # --- model, EMA, optimizer, schedule ---------------------------------------------------------
     model = model_for_data(cfg.model, cfg.data, data).to(device)
     prefer_compiled_scan(model, device, cfg.train.steps)  # "auto" SSM scans compile where a run pays for it
     ema = copy.deepcopy(model).requires_grad_(False)
-    opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, betas=tc.betas, weight_decay=tc.weight_decay)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, tc.warmup_steps, tc.steps, tc.min_lr_ratio))
+    opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, betas=BETAS, weight_decay=WEIGHT_DECAY)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, tc.warmup_steps, tc.steps, MIN_LR_RATIO))
     latent = model.latent
     ae_steps = cfg.model.autoencoder_steps if latent else 0
 
@@ -362,9 +379,9 @@ def _train(
     step = _resume(state_path, model, ema, opt, sched, streams, ranks, device) if state_path.exists() else 0
     if latent and step >= ae_steps:
         model.autoencoder.requires_grad_(False)
-    objective = objective_for(model, step < ae_steps, tc, ranks, device)
+    objective = objective_for(model, step < ae_steps, run, ranks, device)
     if ranks.is_main:
-        (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
+        (out / "config.json").write_text(json.dumps({**cfg.to_dict(), "run": dataclasses.asdict(run)}, indent=2))
 
     def save_all() -> None:  # a collective: every rank hands rank 0 its streams' RNG states
         states = _gather(
@@ -377,7 +394,7 @@ def _train(
         )
         if not ranks.is_main:
             return
-        n = len(states) * tc.micro_batches
+        n = len(states) * run.micro_batches
         sampler = [next(st["sampler"][i] for st in states if i in st["sampler"]) for i in range(n)]
         noise = [next(st["noise_rng"][i] for st in states if i in st["noise_rng"]) for i in range(n)]
         _save(
@@ -391,14 +408,14 @@ def _train(
                 "noise_rng": noise,
                 "torch_rng": [st["torch_rng"] for st in states],
                 "world_size": ranks.world_size,
-                "micro_batches": tc.micro_batches,
+                "micro_batches": run.micro_batches,
                 "experiment": cfg.to_dict(),
             },
             state_path,
         )
         _save(agent_checkpoint(ema if tc.ema_decay > 0 else model, cfg, data, step), out / MODEL_FILE)
 
-    logger = _Logger(out, step, tc, ranks)
+    logger = _Logger(out, step, run, ranks)
     from tqdm.auto import tqdm
 
     end = min(tc.steps, stop_after) if stop_after is not None else tc.steps
@@ -418,7 +435,7 @@ def _train(
     count, last_loss, tick, stopped = 0, float("nan"), started, False
     model.train()
     while step < end:
-        if _out_of_time(started, tc, ranks, device, step):
+        if _out_of_time(started, run, ranks, device, step):
             stopped = True
             break
 
@@ -427,7 +444,7 @@ def _train(
         sched.step()
         step += 1
         if tc.ema_decay > 0:
-            ema_update(ema, model, 0.0 if step <= tc.ema_start else tc.ema_decay)
+            ema_update(ema, model, tc.ema_decay)
         if latent and step == ae_steps:  # stage 1 done: freeze the autoencoder, scale its latents
             model.autoencoder.requires_grad_(False)
             model.fit_latent_scale(last_batch.plan_obs)
@@ -435,7 +452,7 @@ def _train(
                 for buf in model.buffers():
                     dist.broadcast(buf, 0)
             ema.load_state_dict(model.state_dict())  # the EMA planner starts from the frozen autoencoder
-            objective = objective_for(model, False, tc, ranks, device)
+            objective = objective_for(model, False, run, ranks, device)
 
         # --- logging and checkpoints --------------------------------------------------------------
         for k, v in terms.items():
@@ -443,7 +460,7 @@ def _train(
         sums["grad_norm"] = sums["grad_norm"] + grad_norm if "grad_norm" in sums else grad_norm
         count += 1
         bar.update(1)
-        if step % tc.log_every == 0 or step == end:
+        if step % run.log_every == 0 or step == end:
             now = time.perf_counter()
             means = _mean_over_ranks({k: v / count for k, v in sums.items()}, ranks)
             row = {
@@ -458,7 +475,7 @@ def _train(
             last_loss = row["loss"]
             bar.set_postfix(loss=f"{last_loss:.4f}")
             sums, count, tick = {}, 0, now
-        if step % tc.checkpoint_every == 0:
+        if step % run.checkpoint_every == 0:
             save_all()
     bar.close()
     save_all()
@@ -485,13 +502,13 @@ def _is_collective_failure(e: BaseException) -> bool:
     )
 
 
-def _load_in_turn(cfg: DataConfig, ranks: Ranks, progress: bool) -> TrainingData:
+def _load_in_turn(cfg: DataConfig, run: RunOptions, ranks: Ranks, progress: bool) -> TrainingData:
     """The training data; across ranks, each machine's local rank 0 first (it builds what is missing)."""
-    mmap = cfg.arrays == "mmap" or (cfg.arrays == "auto" and ranks.local_world_size > 1)
+    mmap = run.arrays == "mmap" or (run.arrays == "auto" and ranks.local_world_size > 1)
     if not ranks.distributed:
-        return load_training_data(cfg, progress=progress, mmap=mmap)
+        return load_training_data(cfg, progress=progress, mmap=mmap, build=run.build)
     first = ranks.local_rank == 0
-    data = load_training_data(cfg, progress=progress and first, mmap=mmap) if first else None
+    data = load_training_data(cfg, progress=progress and first, mmap=mmap, build=run.build) if first else None
     dist.barrier()
     return data if data is not None else load_training_data(cfg, progress=False, mmap=mmap)
 
@@ -518,7 +535,7 @@ def _resume(
         raise DistributedTrainingError(
             f"{path} holds a run of {world} rank(s) x {micro} micro-batch(es) = {len(sampler)} window streams, but this "
             f"run has {ranks.world_size} x {len(streams)} = {total}; resume it with the same --nproc (or a "
-            f"[train] micro_batches that keeps ranks x micro_batches = {len(sampler)}), or train into a fresh --out."
+            f"[run] micro_batches that keeps ranks x micro_batches = {len(sampler)}), or train into a fresh --out."
         )
     model.load_state_dict(st["model"])
     ema.load_state_dict(st["ema"])
@@ -560,14 +577,14 @@ def _gradient_step(
     return terms, grad_norm.detach(), batch
 
 
-def _out_of_time(started: float, tc: TrainConfig, ranks: Ranks, device: torch.device, step: int) -> bool:
+def _out_of_time(started: float, run: RunOptions, ranks: Ranks, device: torch.device, step: int) -> bool:
     """Whether the `max_minutes` budget is spent; ranks agree on it at logging steps (one collective)."""
-    if tc.max_minutes <= 0:
+    if run.max_minutes <= 0:
         return False
-    late = time.perf_counter() - started > 60 * tc.max_minutes
+    late = time.perf_counter() - started > 60 * run.max_minutes
     if not ranks.distributed:
         return late
-    if step % tc.log_every:
+    if step % run.log_every:
         return False
     flag = torch.tensor([float(late)], device=device)
     dist.all_reduce(flag, op=dist.ReduceOp.MAX)
@@ -587,12 +604,12 @@ def _mean_over_ranks(values: dict[str, torch.Tensor], ranks: Ranks) -> dict[str,
 class _Logger:
     """log.csv (and TensorBoard) rows, written by rank 0 alone."""
 
-    def __init__(self, out: Path, step: int, tc: TrainConfig, ranks: Ranks) -> None:
+    def __init__(self, out: Path, step: int, run: RunOptions, ranks: Ranks) -> None:
         self.path = out / LOG_FILE
         self.active = ranks.is_main
         self.rows = _read_log(self.path, step) if self.active else []
         self.writer = None
-        if tc.tensorboard and self.active:
+        if run.tensorboard and self.active:
             try:
                 from torch.utils.tensorboard import SummaryWriter
 

@@ -22,10 +22,10 @@ STATE_FILE = "train_state.pt"
 _STATE_KEYS = ("step", "model", "ema", "optimizer", "scheduler", "experiment")
 
 
-def check_run_start(cfg: ExperimentConfig, data: TrainingData | None = None) -> None:
-    """Raise before training if `cfg`'s context cannot fit its data or its out dir holds another run."""
+def check_run_start(cfg: ExperimentConfig, out: Path, data: TrainingData | None = None) -> None:
+    """Raise before training if `cfg`'s context cannot fit its data or its out dir `out` holds another run."""
     check_context_length(cfg, data)
-    check_run_folder(cfg)
+    check_run_folder(cfg, out)
 
 
 def check_context_length(cfg: ExperimentConfig, data: TrainingData | None = None) -> None:
@@ -44,9 +44,8 @@ def check_context_length(cfg: ExperimentConfig, data: TrainingData | None = None
         )
 
 
-def check_run_folder(cfg: ExperimentConfig) -> None:
-    """Refuse an out dir whose files are not a resumable run of this config (see the module doc)."""
-    out = Path(cfg.out_dir)
+def check_run_folder(cfg: ExperimentConfig, out: Path) -> None:
+    """Refuse an out dir `out` whose files are not a resumable run of this config (see the module doc)."""
     state_path, model_path = out / STATE_FILE, out / MODEL_FILE
     if not state_path.exists():
         if model_path.exists():
