@@ -1,34 +1,48 @@
-"""Re-save agent checkpoints written before issue 33's lean core, without the removed config keys.
+"""Re-save agent checkpoints, training states and run folders in the lean core's config schema (issue 33).
 
-    PYTHONPATH=$PWD:$PWD/baselines python /tmp/resave.py baselines/checkpoints/*.pt \
-        experiments/runs/*/model-*.pt [--run-config experiments/runs/NAME/config.json ...]
+    PYTHONPATH=$PWD:$PWD/baselines python experiments/resave_checkpoints.py \
+        'baselines/checkpoints/*.pt' 'experiments/runs/*/model*.pt' 'experiments/runs/*/train_state.pt'
 
-The lean core deleted knobs whose every shipped value was the default. A checkpoint written by the
-old code still stores them in its `config` (the model config, `__kind__`-tagged dicts) and its
-`experiment` (the [data]/[model]/[train]/[plan] tables), and the new code refuses unknown keys. This
-removes exactly those keys, each only where it holds the removed knob's default; any other value
-stops the script before it writes anything (such a checkpoint trained a deleted ablation and cannot
-be served by the new code). Everything else (the state_dict, layout, goal statistics, step, ...)
-is written back unchanged, with the trainer's own save (`pomdiffuser.training.loop._save`: an
-atomic rename of `torch.save`'s zip archive), then read back and compared tensor by tensor.
+Paths and globs (quoted or expanded by the shell). A file written by the old code stores, in its
+`experiment` (the [data]/[model]/[train]/[plan] tables), keys the new schema refuses, and in its
+`config` (the `__kind__`-tagged model config) fields of deleted ablations. This rewrites both:
 
-A card beside it (baselines/checkpoints/*.json whose "checkpoint" names the file) gets the new
-sha256 and the same keys removed from its "experiment" copy (it is written as ship_checkpoint.py
-writes cards: json.dumps(indent=2) + newline). `--run-config` cleans a run folder's config.json
-(the experiment dict as the trainer wrote it: json.dumps(indent=2)).
+* removed knobs (the dead ablations, and the ones now fixed constants: [train] betas,
+  weight_decay, min_lr_ratio, ema_start, [data] min_std) are dropped, each only where it holds
+  exactly its default or constant; any other value stops the script before it writes anything
+  (such a file trained something the new code cannot rebuild);
+* the run options ([train] device, out_dir, ..., [data] build, arrays) leave the experiment; the run
+  folder's config.json keeps them under "run";
+* [model] use_inverse_dynamics / inverse_dynamics_weight fold into [model.inverse_dynamics] (absent:
+  off; `weight` where it is not 1), autoencoder_steps into [model.autoencoder] steps;
+* [plan] samples, select, odometry, tolerance, critic move to [plan.selection], absent for plain
+  sampling (one sample, "first").
+
+Every other entry (state_dict, optimizer state, layout, goal statistics, step, ...) is written back
+unchanged with the trainer's own save (an atomic rename of `torch.save`'s archive), read back and
+compared tensor by tensor; the new experiment must load with the new code. A file already in the
+new form is left byte-identical, so the script can run again over the same globs.
+
+A card (baselines/checkpoints/*.json whose "checkpoint" names the file) gets the new sha256, the
+same rewrite of its "experiment" copy, and its train_command's `--set` assignments of moved keys
+renamed (json.dumps(indent=2) + newline, as ship_checkpoint.py writes cards). The config.json beside
+a rewritten file (a run folder) is rewritten too.
 """
 
 from __future__ import annotations
 
 import argparse
+import glob
 import json
+import re
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
 
 from pomdiffuser.checkpoint_classes import load_checkpoint
-from pomdiffuser.training.config import config_from_mapping
+from pomdiffuser.training.config import config_from_mapping, run_options_from_mapping
 from pomdiffuser.training.loop import _save
 from pomdp_plan_bench.fileio import file_sha256
 
@@ -45,13 +59,33 @@ REMOVED_CONFIG_FIELDS = {
     },
     "SSMMemoryConfig": {"chunk": 64, "map_size": 0},
 }
-# the removed keys of the experiment tables (dotted paths), with their defaults
+# the removed keys of the experiment tables (dotted paths), with the only value each may hold
 REMOVED_EXPERIMENT_KEYS = {
-    "data": {"plan_reaches_goal": False},
+    "data": {"plan_reaches_goal": False, "min_std": 0.01},
     "model": {"static_goal": True, "inpaint_goal": False},
     "model.memory_args": {"chunk": 64, "map_size": 0},
     "model.args": {"belief_loss_weight": 0.0, "belief_queries": 16, "belief_token_radius": 0},
+    "train": {"betas": [0.9, 0.999], "weight_decay": 1e-4, "min_lr_ratio": 0.1, "ema_start": 0},
 }
+RUN_KEYS = {
+    "train": (
+        "device",
+        "torch_threads",
+        "num_workers",
+        "max_minutes",
+        "log_every",
+        "checkpoint_every",
+        "tensorboard",
+        "out_dir",
+        "micro_batches",
+        "precision",
+        "compile",
+        "dist_timeout_minutes",
+    ),
+    "data": ("build", "arrays"),
+}
+SELECTION_KEYS = ("samples", "select", "odometry", "tolerance", "critic")
+PLAIN_SELECTION = {"odometry": [], "tolerance": 0.5, "critic": []}  # what plain sampling held
 
 
 def is_default(value: object, default: object) -> bool:
@@ -78,21 +112,67 @@ def clean_config(d: object, where: str, problems: list[str]) -> object:
     return out
 
 
-def clean_experiment(experiment: dict, where: str, problems: list[str]) -> dict:
-    """An experiment dict without the removed keys of its tables."""
+@dataclass
+class Rewritten:
+    """An experiment in the new form, and the run options taken out of it."""
+
+    experiment: dict
+    run: dict = field(default_factory=dict)
+
+
+def _table(d: dict, path: str) -> dict | None:
+    for part in path.split("."):
+        d = d.get(part) if isinstance(d, dict) else None
+    return d if isinstance(d, dict) else None
+
+
+def rewrite_experiment(experiment: dict, where: str, problems: list[str]) -> Rewritten:
+    """`experiment` in the new schema (see the module docstring); a problem for each value it cannot drop."""
     out = json.loads(json.dumps(experiment))  # a deep copy of plain data
     for path, removed in REMOVED_EXPERIMENT_KEYS.items():
-        table = out
-        for part in path.split("."):
-            table = table.get(part) if isinstance(table, dict) else None
-        if not isinstance(table, dict):
-            continue
+        table = _table(out, path)
         for key, default in removed.items():
-            if key in table:
+            if table is not None and key in table:
                 if not is_default(table[key], default):
-                    problems.append(f"{where}.{path}.{key} = {table[key]!r} (not the default {default!r})")
+                    problems.append(f"{where}.{path}.{key} = {table[key]!r} (not the fixed {default!r})")
                 del table[key]
-    return out
+    run = {}
+    for name, keys in RUN_KEYS.items():
+        table = out.get(name, {})
+        run.update({k: table.pop(k) for k in keys if k in table})
+    model = out.get("model", {})
+    weight = model.pop("inverse_dynamics_weight", 1.0)
+    if "use_inverse_dynamics" in model:
+        if model.pop("use_inverse_dynamics"):
+            model["inverse_dynamics"] = {
+                **model.get("inverse_dynamics", {}),
+                **({} if weight == 1.0 else {"weight": weight}),
+            }
+        else:
+            model.pop("inverse_dynamics", None)
+    elif weight != 1.0:
+        problems.append(f"{where}.model.inverse_dynamics_weight = {weight!r} without use_inverse_dynamics")
+    if "autoencoder_steps" in model:
+        steps = model.pop("autoencoder_steps")
+        if model.get("autoencoder") is not None:
+            model["autoencoder"] = {**model["autoencoder"], "steps": steps}
+        elif steps != 0:
+            problems.append(f"{where}.model.autoencoder_steps = {steps!r} without [model.autoencoder]")
+    plan = out.get("plan", {})
+    old = {k: plan.pop(k) for k in SELECTION_KEYS if k in plan}
+    if old:
+        if old.get("select", "first") == "first" and old.get("samples", 1) == 1:
+            for key, default in PLAIN_SELECTION.items():
+                if key in old and not is_default(old[key], default):
+                    problems.append(f"{where}.plan.{key} = {old[key]!r} with plain sampling (not {default!r})")
+        else:
+            plan["selection"] = old
+    try:
+        canonical = config_from_mapping(out, where).to_dict()
+    except Exception as e:  # noqa: BLE001 — reported with the others, before anything is written
+        problems.append(f"{where}: the rewritten experiment does not load ({e})")
+        return Rewritten(out, run)
+    return Rewritten(canonical, run)
 
 
 def same_tensor(a: torch.Tensor, b: torch.Tensor) -> bool:
@@ -120,38 +200,79 @@ def card_of(path: Path) -> Path | None:
     return None
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("checkpoints", nargs="*", type=Path)
-    ap.add_argument("--run-config", nargs="*", type=Path, default=[], help="run folders' config.json files")
-    args = ap.parse_args()
+def _inline_toml(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(_inline_toml(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {_inline_toml(v)}" for k, v in value.items()) + "}"
+    return repr(value)
 
-    # 1. plan every change, and stop before writing anything if a value is not the default
-    problems: list[str] = []
-    plans = []
-    for path in args.checkpoints:
-        blob = torch.load(path, map_location="cpu", weights_only=True)
-        new = dict(blob)
-        if "config" in blob:
-            new["config"] = clean_config(blob["config"], f"{path}:config", problems)
-        if "experiment" in blob:
-            new["experiment"] = clean_experiment(blob["experiment"], f"{path}:experiment", problems)
-        card = card_of(path)
-        card_info = json.loads(card.read_text()) if card is not None else None
-        if card_info is not None and "experiment" in card_info:
-            card_info["experiment"] = clean_experiment(card_info["experiment"], f"{card}:experiment", problems)
-        plans.append((path, blob, new, card, card_info))
-    configs = []
-    for path in args.run_config:
-        configs.append((path, clean_experiment(json.loads(path.read_text()), str(path), problems)))
-    if problems:
-        sys.exit("not re-saved: a removed knob holds a value the lean core cannot serve:\n  " + "\n  ".join(problems))
 
-    # 2. write, read back, compare, load with the new code
-    for path, blob, new, card, card_info in plans:
-        if same(new, blob):
-            print(f"{path}: nothing to remove, left as it is")
-            continue
+def rewrite_command(command: str, old_experiment: dict, where: str, problems: list[str]) -> str:
+    """A card's train_command with its `--set` assignments of moved keys in the new form."""
+    run = "|".join(RUN_KEYS["train"])
+    command = re.sub(rf"--set (['\"]?)train\.({run})=", r"--set \1run.\2=", command)
+    command = re.sub(r"--set (['\"]?)data\.(build|arrays)=", r"--set \1run.\2=", command)
+    command = re.sub(rf"--set (['\"]?)plan\.({'|'.join(SELECTION_KEYS)})=", r"--set \1plan.selection.\2=", command)
+    table = old_experiment.get("model", {}).get("inverse_dynamics", {})
+    command = command.replace(
+        "--set model.use_inverse_dynamics=true", f"--set 'model.inverse_dynamics={_inline_toml(table)}'"
+    )
+    for key in ("use_inverse_dynamics", "inverse_dynamics_weight", "autoencoder_steps"):
+        if f"model.{key}=" in command:
+            problems.append(f"{where}: train_command sets model.{key}; write it in the new form by hand")
+    return command
+
+
+@dataclass
+class Plan:
+    """What to write for one file: the new blob, and its card's and run folder's new contents."""
+
+    path: Path
+    blob: dict
+    new: dict
+    card: Path | None = None
+    card_info: dict | None = None
+    run_config: tuple[Path, dict] | None = None
+
+
+def plan_file(path: Path, problems: list[str]) -> Plan:
+    """The rewrite of one checkpoint or training state, with its card and its run folder's config.json."""
+    blob = torch.load(path, map_location="cpu", weights_only=True)
+    new = dict(blob)
+    if "config" in blob:
+        new["config"] = clean_config(blob["config"], f"{path}:config", problems)
+    if "experiment" in blob:
+        new["experiment"] = rewrite_experiment(blob["experiment"], f"{path}:experiment", problems).experiment
+    plan = Plan(path, blob, new)
+    plan.card = card_of(path)
+    if plan.card is not None:
+        info = json.loads(plan.card.read_text())
+        if "experiment" in info:
+            old = info["experiment"]
+            info["experiment"] = rewrite_experiment(old, f"{plan.card}:experiment", problems).experiment
+            info["train_command"] = rewrite_command(info.get("train_command", ""), old, str(plan.card), problems)
+        plan.card_info = info
+    folder_config = path.parent / "config.json"
+    if folder_config.is_file():
+        old = json.loads(folder_config.read_text())
+        if "run" not in old:
+            done = rewrite_experiment(old, str(folder_config), problems)
+            run_options_from_mapping(done.run, str(folder_config))
+            plan.run_config = (folder_config, {**done.experiment, "run": done.run})
+    return plan
+
+
+def write(plan: Plan) -> None:
+    """Write one planned rewrite, read it back and check it (see the module docstring)."""
+    path, blob, new = plan.path, plan.blob, plan.new
+    if same(new, blob):
+        print(f"{path}: already in the new form, left as it is")
+    else:
         old_sha = file_sha256(path)
         _save(new, path)
         back = torch.load(path, map_location="cpu", weights_only=True)
@@ -160,19 +281,43 @@ def main() -> None:
         for key in blob:
             if key not in ("config", "experiment"):
                 assert same(back[key], blob[key]), f"{path}: {key} changed"
-        load_checkpoint(path)  # the model config loads, the state_dict fits
+        if "class" in back:
+            load_checkpoint(path)  # the model config loads, the state_dict fits
         if "experiment" in back:
             config_from_mapping(back["experiment"], str(path))
-        sha = file_sha256(path)
-        print(f"{path}: {old_sha} -> {sha}")
-        if card is not None and card_info is not None:
-            card_info["sha256"] = sha
-            card.write_text(json.dumps(card_info, indent=2) + "\n")
-            print(f"  {card}: sha256 and experiment updated")
-    for path, experiment in configs:
-        config_from_mapping(experiment, str(path))
-        path.write_text(json.dumps(experiment, indent=2))
-        print(f"{path}: removed keys dropped")
+        print(f"{path}: {old_sha} -> {file_sha256(path)}")
+    if plan.card is not None and plan.card_info is not None:
+        plan.card_info["sha256"] = file_sha256(path)
+        text = json.dumps(plan.card_info, indent=2) + "\n"
+        if text != plan.card.read_text():
+            plan.card.write_text(text)
+            print(f"  {plan.card}: sha256, experiment and train_command updated")
+    if plan.run_config is not None and plan.run_config[0].exists():
+        folder_config, content = plan.run_config
+        if "run" not in json.loads(folder_config.read_text()):
+            folder_config.write_text(json.dumps(content, indent=2))
+            print(f"  {folder_config}: experiment rewritten, run options under 'run'")
+
+
+def expand(patterns: list[str]) -> list[Path]:
+    """The files the paths and globs name, each once, in order."""
+    paths: list[Path] = []
+    for pattern in patterns:
+        matches = sorted(glob.glob(pattern)) if glob.has_magic(pattern) else [pattern]
+        paths += [Path(m) for m in matches if Path(m) not in paths]
+    return paths
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=str(__doc__).splitlines()[0])
+    ap.add_argument("paths", nargs="+", help="checkpoints, training states, or globs of them")
+    args = ap.parse_args()
+    problems: list[str] = []
+    plans = [plan_file(path, problems) for path in expand(args.paths)]  # 1. plan all, write nothing yet
+    if problems:
+        sys.exit("not re-saved: a removed knob holds a value the lean core cannot serve:\n  " + "\n  ".join(problems))
+    for plan in plans:  # 2. write, read back, compare, load with the new code
+        write(plan)
 
 
 if __name__ == "__main__":
