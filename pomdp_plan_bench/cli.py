@@ -20,6 +20,13 @@ class _OneLineErrors(TyperGroup):
             line = " ".join(str(error).split()) or type(error).__name__  # a message written over lines stays one
             typer.echo(f"error: {line}", err=True)
             raise typer.Exit(2) from None
+        except BrokenPipeError:  # the reader went away (`pomdp-bench ... | head`): nothing to report to it
+            import os
+            import sys
+
+            # point stdout at /dev/null so that the interpreter's flush at exit does not fail again
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            raise typer.Exit(1) from None
         except OSError as error:  # disk full, no permission, a read-only folder: nothing was published
             where = f" ({error.filename})" if error.filename else ""
             typer.echo(

@@ -105,3 +105,19 @@ def test_every_domain_error_is_one_line_and_exit_2(error):
     result = CliRunner().invoke(app, ["boom"])
     assert result.exit_code == 2, result.output
     assert result.output.strip() == f"error: {error.__name__}: x=3 is bad; use x=4"
+
+
+def test_a_closed_pipe_ends_the_command_quietly():
+    """`pomdp-bench list | head -1`: the reader leaving is not an error (no 'disk full' line, no traceback)."""
+    import os
+    import subprocess
+    import sys
+
+    read, write = os.pipe()
+    os.close(read)  # the reader is gone before the command writes a byte
+    cli = [sys.executable, "-c", "from pomdp_plan_bench.cli import main; main()", "list"]
+    try:
+        done = subprocess.run(cli, stdout=write, stderr=subprocess.PIPE, text=True, check=False)
+    finally:
+        os.close(write)
+    assert done.returncode == 1 and done.stderr == "", done.stderr

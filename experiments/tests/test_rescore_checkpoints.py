@@ -1,0 +1,41 @@
+"""experiments/rescore_checkpoints.py: each score file maps to its card's checkpoint and its own scoring options."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import rescore_checkpoints as rescore
+
+
+def test_every_score_file_of_a_card_finds_the_card_checkpoint():
+    cards = sorted(rescore.CHECKPOINTS.glob("*.json"))
+    assert cards
+    for card in cards:
+        name = card.stem
+        for score in [rescore.RESULTS / f"{name}-500.json", rescore.RESULTS / "hidden" / f"{name}-secret-200.json"]:
+            if score.exists():
+                assert rescore.checkpoint_of(score) == rescore.CHECKPOINTS / f"{name}.pt"
+    assert rescore.checkpoint_of(rescore.RESULTS / "reference-9x9-random-500.json") is None
+
+
+def test_the_command_repeats_the_files_own_options(tmp_path: Path):
+    public = rescore.RESULTS / "memorymaze2d-9x9-ssm-x0-500.json"
+    data = json.loads(public.read_text())
+    cmd = rescore.score_command(
+        public, Path("baselines/checkpoints/memorymaze2d-9x9-ssm-x0.pt"), tmp_path / "o.json", None
+    )
+    assert cmd[2] == data["env_id"] and cmd[cmd.index("--episodes") + 1] == "500"
+    assert cmd[cmd.index("--label") + 1] == data["label"] and "--secret-seed-file" not in cmd
+    hidden = rescore.RESULTS / "hidden" / "memorymaze2d-9x9-ssm-x0-secret-200.json"
+    cmd = rescore.score_command(hidden, Path("x.pt"), tmp_path / "o.json", tmp_path / "secret")
+    assert cmd[cmd.index("--secret-seed-file") + 1] == str(tmp_path / "secret")
+    assert cmd[cmd.index("--episodes") + 1] == "200"
+
+
+def test_differences_name_what_changed():
+    old = {"metrics": {"success": {"mean": 0.5, "stderr": 0.1, "n": 2}}, "episodes": [{"a": 1}, {"a": 2}]}
+    assert rescore.differences(old, json.loads(json.dumps(old))) == []
+    new = {"metrics": {"success": {"mean": 0.4, "stderr": 0.1, "n": 2}}, "episodes": [{"a": 1}, {"a": 3}]}
+    diffs = rescore.differences(old, new)
+    assert any(d.startswith("success:") for d in diffs) and "1 of 2 differ" in diffs[-1]
