@@ -33,5 +33,6 @@ score_model() {  # the fixed cost of scoring a model in its own process: 2 and 1
     done
 }
 run score_model score_model
-run train_speed $P benchmarks/train_speed.py --configs ssm tf --variants base scan-fused --steps 5 --rounds 3 --warmup 2
+run train_speed $P benchmarks/train_speed.py --configs ssm tf-odometry --variants base scan-fused --steps 5 --rounds 3 --warmup 2
+run train_speed_against $P benchmarks/train_speed_against.py 8dd87a2 --configs ssm tf-odometry --steps 400 --skip 100 --rounds 2  # the code at the speed issue's filing
 run closed_loop_speed $P benchmarks/closed_loop_speed.py --episodes 20 200 --smnist

@@ -1,7 +1,11 @@
-"""The results page's headline table, generated from the committed score files.
+"""The results page's generated tables, from the committed score files.
 
-    python docs/scripts/results_page.py          # rewrite the table in docs/results.md
+    python docs/scripts/results_page.py          # rewrite the tables in docs/results.md
     python docs/scripts/results_page.py --check  # exit 1 if the page and the score files disagree
+
+Two tables: the headline (between the `headline` markers) and the harder mazes' rows (between the
+`harder-mazes` markers, one `[[task_row]]` of claims.toml each: public and hidden success, public
+return, and the task's context-oracle on the same hidden episodes).
 
 Each row is one claim of `docs/scripts/claims.toml`: the paper's value, the suite's (mean ± standard
 error over the episodes of the score file, or the paired difference over the episodes two files
@@ -29,6 +33,7 @@ ROOT = Path(__file__).resolve().parents[2]
 CLAIMS = ROOT / "docs" / "scripts" / "claims.toml"
 PAGE = ROOT / "docs" / "results.md"
 START, END = "<!-- headline:start -->", "<!-- headline:end -->"
+RESULTS = "baselines/checkpoints/results"
 PERCENT = {"success"}  # shown in percent (and differences in points)
 
 
@@ -127,18 +132,50 @@ def table() -> str:
     return "\n".join(lines)
 
 
+def metric_text(path: Path, metric: str) -> str:
+    """'mean ± se' of a score file's metric, or '—' while the file is not committed."""
+    if not path.is_file():
+        return "—"
+    mean, se = mean_se(list(per_episode(path, metric).values()))
+    return f"{show(mean, metric)} ± {show(se, metric)}"
+
+
+def task_table() -> str:
+    """The harder mazes' rows: each `[[task_row]]` of claims.toml, read from its score files."""
+    lines = [
+        "| Task | Model | Success %, public 500 | Success %, hidden 200 | Return, public | context-oracle, hidden |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
+    for r in tomllib.loads(CLAIMS.read_text())["task_row"]:
+        public = ROOT / RESULTS / f"{r['name']}-500.json"
+        hidden = ROOT / RESULTS / "hidden" / f"{r['name']}-secret-200.json"
+        oracle = ""
+        if "oracle" in r:
+            oracle_file = ROOT / RESULTS / "hidden" / f"{r['oracle']}-secret-200.json"
+            oracle = f"{metric_text(oracle_file, 'success')} %"
+        cells = [metric_text(public, "success"), metric_text(hidden, "success"), metric_text(public, "return")]
+        lines.append(f"| {r['task']} | {r['model']} | {' | '.join(cells)} | {oracle} |")
+    return "\n".join(lines)
+
+
+BLOCKS = {"headline": table, "harder-mazes": task_table}
+
+
 def render(page: str) -> str:
-    """`page` with the text between the headline markers replaced by the generated table."""
-    if START not in page or END not in page:
-        raise SystemExit(f"{PAGE}: the markers {START} and {END} are missing; put them where the table goes.")
-    head, rest = page.split(START, 1)
-    _, tail = rest.split(END, 1)
-    return f"{head}{START}\n{table()}\n{END}{tail}"
+    """`page` with the text between each block's markers replaced by its generated table."""
+    for name, make in BLOCKS.items():
+        start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
+        if start not in page or end not in page:
+            raise SystemExit(f"{PAGE}: the markers {start} and {end} are missing; put them where the table goes.")
+        head, rest = page.split(start, 1)
+        _, tail = rest.split(end, 1)
+        page = f"{head}{start}\n{make()}\n{end}{tail}"
+    return page
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--check", action="store_true", help="exit 1 if the page's table is not the generated one")
+    parser.add_argument("--check", action="store_true", help="exit 1 if the page's tables are not the generated ones")
     args = parser.parse_args()
     page = PAGE.read_text()
     new = render(page)
