@@ -81,3 +81,16 @@ def test_the_shipped_cards_and_score_files_name_the_package() -> None:
         agent = json.loads(result.read_text()).get("agent") or ""
         bad += [f"{result.name}: agent {agent}"] if POINTER.search(agent) else []
     assert not bad, bad
+
+
+def test_every_script_the_docs_name_exists():
+    """A page that names `benchmarks/x.py` or `experiments/x.sh` names a script that is there."""
+    named = re.compile(r"(?<![\w/-])((?:benchmarks|experiments)/[\w/]+\.(?:py|sh))")
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md")), *sorted(ROOT.glob("*/README.md"))]
+    missing = sorted(
+        f"{page.relative_to(ROOT)}: {path}"
+        for page in pages
+        for path in set(named.findall(page.read_text()))
+        if not (ROOT / path).exists()
+    )
+    assert not missing, missing

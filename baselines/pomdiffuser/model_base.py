@@ -161,5 +161,3 @@ def save_checkpoint(model: PlanningModel, path: str | os.PathLike) -> None:
             tmp,
         )
 
-
-GOAL_BUFFERS = ("goal_mean", "goal_std")

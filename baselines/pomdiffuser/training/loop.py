@@ -210,7 +210,6 @@ def ema_update(ema: torch.nn.Module, model: torch.nn.Module, decay: float) -> No
 
 def agent_checkpoint(model: PlanningModel, cfg: ExperimentConfig, data: TrainingData, step: int) -> dict:
     """The blob `model.pt` holds: `pomdiffuser.load_checkpoint` reads its class/config/state_dict."""
-    goal_mean, goal_std = data.goal_stats()
     return {
         "class": type(model).__name__,
         "config": config_to_dict(model.config),
@@ -219,9 +218,6 @@ def agent_checkpoint(model: PlanningModel, cfg: ExperimentConfig, data: Training
         "dataset_id": data.dataset_id,
         "env_id": data.env_id,
         "layout": data.layout.to_dict(),
-        # also in the state_dict now (the model normalizes its goal); kept for older readers
-        "goal_mean": torch.from_numpy(goal_mean),
-        "goal_std": torch.from_numpy(goal_std),
         "step": step,
     }
 

@@ -5,10 +5,12 @@
     torch_threads = 1
     checkpoint_every = 250
 
-These options change where and how fast a run goes, never the model it ends with (a resumed run
-equals an uninterrupted one; `micro_batches` splits the same global batch). So the checkpoint's
-experiment config leaves them out, and a run folder's config.json keeps them beside it as a
-record of how that run went.
+These options say where and how a run goes (device, threads, budget, logging, numerics), not
+what it trains: the data, model, objective and schedule are the experiment tables'. So the
+checkpoint's experiment config leaves them out, and a run folder's config.json keeps them beside
+it as a record of how that run went. Some change the numbers a run ends with without changing
+what it trains (`precision`, `compile`, and `micro_batches`, whose window streams draw from seeds
+of their own).
 """
 
 from __future__ import annotations
