@@ -160,4 +160,3 @@ def save_checkpoint(model: PlanningModel, path: str | os.PathLike) -> None:
             {"class": type(model).__name__, "config": config_to_dict(model.config), "state_dict": model.state_dict()},
             tmp,
         )
-
