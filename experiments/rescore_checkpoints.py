@@ -11,6 +11,8 @@ number for number:
 
 Two shards (``--shard 1/2`` and ``--shard 2/2``, in two shells) split the files by their recorded
 wall time. Hidden files need the secret their rows were scored with; without one they are skipped.
+Each card then takes its metrics and first episodes from its public score file again
+(``--cards-only`` does only that, e.g. once both shards are done).
 """
 
 from __future__ import annotations
@@ -65,13 +67,46 @@ def differences(old: dict, new: dict) -> list[str]:
     return diffs
 
 
+def refresh_cards() -> int:
+    """Each card's metrics, first episodes and hardware from its public score file; the cards changed."""
+    changed = 0
+    for path in sorted(CHECKPOINTS.glob("*.json")):
+        card = json.loads(path.read_text())
+        episodes = re.search(r"--episodes (\d+)", card.get("score_command", ""))
+        score_file = RESULTS / f"{path.stem}-{episodes[1]}.json" if episodes else None
+        if score_file is None or not score_file.exists():
+            continue
+        score = json.loads(score_file.read_text())
+        if score["checkpoint_sha256"] != card["sha256"]:
+            print(f"{score_file.name} scored another checkpoint than {path.name}'s; left as it is")
+            continue
+        kept = len(card["first_episodes"])
+        new = {
+            **card,
+            "metrics": score["metrics"],
+            "first_episodes": [{"seed": e["seed"], "metrics": e["metrics"]} for e in score["episodes"][:kept]],
+            "hardware": score.get("hardware"),
+        }
+        if new != card:
+            tmp = path.with_suffix(".json.tmp")
+            tmp.write_text(json.dumps(new, indent=2) + "\n")
+            os.replace(tmp, path)
+            changed += 1
+    print(f"{changed} cards took their score files' numbers")
+    return changed
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--secret-seed-file", type=Path, help="the secret the hidden rows were scored with")
     p.add_argument("--shard", default="1/1", help="K/N: the K-th of N balanced shards")
     p.add_argument("--dry-run", action="store_true", help="print the commands only")
+    p.add_argument("--cards-only", action="store_true", help="only refresh the cards from the score files")
     p.add_argument("files", nargs="*", type=Path, help="score files (default: every file with a checkpoint)")
     args = p.parse_args(argv)
+    if args.cards_only:
+        refresh_cards()
+        return 0
     k, n = (int(x) for x in args.shard.split("/"))
 
     files = [f.resolve() for f in args.files] or sorted(RESULTS.glob("*.json")) + sorted(
@@ -110,6 +145,8 @@ def main(argv: list[str] | None = None) -> int:
             print("  same numbers" if not diffs else "  CHANGED: " + "; ".join(diffs), flush=True)
             os.replace(out, f)  # the old file stays whole until the new one is complete
     print(f"{len(mine)} files, {changed} changed or failed")
+    if not args.dry_run:
+        refresh_cards()
     return 1 if changed else 0
 
 

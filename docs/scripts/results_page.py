@@ -3,9 +3,10 @@
     python docs/scripts/results_page.py          # rewrite the tables in docs/results.md
     python docs/scripts/results_page.py --check  # exit 1 if the page and the score files disagree
 
-Two tables: the headline (between the `headline` markers) and the harder mazes' rows (between the
+The tables: the headline (between the `headline` markers); the harder mazes' rows (between the
 `harder-mazes` markers, one `[[task_row]]` of claims.toml each: public and hidden success, public
-return, and the task's context-oracle on the same hidden episodes).
+return, and the task's context-oracle on the same hidden episodes); and each task table (between
+`table:NAME` markers, one `[[table]]` of claims.toml each, written by `results_table.py`).
 
 Each row is one claim of `docs/scripts/claims.toml`: the paper's value, the suite's (mean ± standard
 error over the episodes of the score file, or the paired difference over the episodes two files
@@ -26,8 +27,12 @@ import json
 import math
 import sys
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # results_table.py beside this script
+import results_table
 
 ROOT = Path(__file__).resolve().parents[2]
 CLAIMS = ROOT / "docs" / "scripts" / "claims.toml"
@@ -158,12 +163,30 @@ def task_table() -> str:
     return "\n".join(lines)
 
 
-BLOCKS = {"headline": table, "harder-mazes": task_table}
+def score_table(spec: dict) -> str:
+    """One `[[table]]` of claims.toml as results_table.py writes it, from the public score files."""
+    where = ROOT / RESULTS
+    return results_table.markdown_table(
+        [where / r["file"] for r in spec["rows"]],
+        paired=where / spec["paired"] if "paired" in spec else None,
+        clusters=spec.get("clusters"),
+        metrics=tuple(spec["metrics"]) if "metrics" in spec else None,
+        paired_metrics=tuple(spec["paired_metrics"]) if "paired_metrics" in spec else None,
+        labels=[r.get("label") for r in spec["rows"]],
+    )
+
+
+def blocks() -> dict[str, Callable[[], str]]:
+    """Each generated block of the page by its marker name."""
+    made: dict[str, Callable[[], str]] = {"headline": table, "harder-mazes": task_table}
+    for spec in tomllib.loads(CLAIMS.read_text())["table"]:
+        made[f"table:{spec['name']}"] = lambda spec=spec: score_table(spec)
+    return made
 
 
 def render(page: str) -> str:
     """`page` with the text between each block's markers replaced by its generated table."""
-    for name, make in BLOCKS.items():
+    for name, make in blocks().items():
         start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
         if start not in page or end not in page:
             raise SystemExit(f"{PAGE}: the markers {start} and {end} are missing; put them where the table goes.")

@@ -39,3 +39,21 @@ def test_differences_name_what_changed():
     new = {"metrics": {"success": {"mean": 0.4, "stderr": 0.1, "n": 2}}, "episodes": [{"a": 1}, {"a": 3}]}
     diffs = rescore.differences(old, new)
     assert any(d.startswith("success:") for d in diffs) and "1 of 2 differ" in diffs[-1]
+
+
+def test_a_card_takes_its_public_score_files_numbers(tmp_path: Path, monkeypatch):
+    checkpoints, results = tmp_path, tmp_path / "results"
+    results.mkdir()
+    card = {"sha256": "ab", "score_command": "pomdp-bench score X --episodes 3 --seed 0", "first_episodes": [{}]}
+    (checkpoints / "m.json").write_text(json.dumps({**card, "metrics": {"success": {"mean": 0.1}}}))
+    episodes = [{"seed": i, "metrics": {"success": float(i)}} for i in range(3)]
+    score = {"checkpoint_sha256": "ab", "metrics": {"success": {"mean": 0.2}}, "episodes": episodes}
+    (results / "m-3.json").write_text(json.dumps(score))
+    monkeypatch.setattr(rescore, "CHECKPOINTS", checkpoints)
+    monkeypatch.setattr(rescore, "RESULTS", results)
+    assert rescore.refresh_cards() == 1
+    new = json.loads((checkpoints / "m.json").read_text())
+    assert new["metrics"] == score["metrics"] and new["first_episodes"] == [episodes[0]]
+    assert rescore.refresh_cards() == 0  # nothing left to change
+    (results / "m-3.json").write_text(json.dumps({**score, "checkpoint_sha256": "cd"}))
+    assert rescore.refresh_cards() == 0  # another checkpoint's file is not taken

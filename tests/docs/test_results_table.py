@@ -1,4 +1,4 @@
-"""experiments/results_table.py: the results page's tables from score files."""
+"""docs/scripts/results_table.py: the results page's tables from score files."""
 
 import json
 import subprocess
@@ -6,9 +6,10 @@ import sys
 from pathlib import Path
 
 import pytest
-from results_table import clustered_se, mean_se
 
-SCRIPT = Path(__file__).resolve().parents[1] / "results_table.py"
+SCRIPT = Path(__file__).resolve().parents[2] / "docs" / "scripts" / "results_table.py"
+sys.path.insert(0, str(SCRIPT.parent))
+from results_table import clustered_se, mean_se  # noqa: E402
 
 
 def write_result(path: Path, values: dict[int, float], label: str) -> Path:

@@ -1,7 +1,10 @@
 """The results page's tables from score JSONs: each metric ± standard error, and paired differences.
 
-    python experiments/results_table.py runs/null-x0-6k-500.json runs/ssm-x0-6k-500.json --paired runs/null-x0-6k-500.json
-    python experiments/results_table.py runs/smnist-rnn-x0-500.json --paired smnist-memoryless-500.json
+    python docs/scripts/results_table.py runs/null-x0-6k-500.json runs/ssm-x0-6k-500.json --paired runs/null-x0-6k-500.json
+    python docs/scripts/results_table.py runs/smnist-rnn-x0-500.json --paired smnist-memoryless-500.json
+
+`docs/scripts/results_page.py` writes the results page's task tables with `markdown_table`, from
+the `[[table]]` entries of `docs/scripts/claims.toml`.
 
 Each row is one result file (its label, else its agent string). The columns are the task's
 metrics: on a maze success, Return and Distance, Success read per episode (distance 0 at the end:
@@ -129,6 +132,7 @@ def row(
     paired_metrics: tuple[str, ...],
     paired: dict | None,
     clusters: int | None = None,
+    label: str | None = None,
 ) -> str:
     result = read_result(path)
     eps = per_episode(result, path, by_seed=paired is not None or clusters is not None)
@@ -138,8 +142,8 @@ def row(
             "one: the bracketed error is the per-episode one.",
             file=sys.stderr,
         )
-    name = result.get("label") or result["agent"]
-    loop = f", re-plan every {result['replan_every']}" if result.get("replan_every") else ""
+    name = label or result.get("label") or result["agent"]
+    loop = f", re-plan every {result['replan_every']}" if result.get("replan_every") and not label else ""
     cells = [f"{name}{loop}"]
     for metric in metrics:
         cells.append(summary_cell(metric, {s: v[metric] for s, v in eps.items()}, clusters))
@@ -150,6 +154,39 @@ def row(
             cells.append(summary_cell(metric, diffs, clusters, signed=True))
     cells.append(str(len(eps)))
     return "| " + " | ".join(cells) + " |"
+
+
+def markdown_table(
+    results: list[Path],
+    paired: Path | None = None,
+    clusters: int | None = None,
+    metrics: tuple[str, ...] | None = None,
+    paired_metrics: tuple[str, ...] | None = None,
+    labels: list[str | None] | None = None,
+) -> str:
+    """One Markdown table, a row per result file: `metrics` (default: the task's), differences in
+    `paired_metrics` to `paired` over the episodes both played, `clusters` errors in brackets."""
+    if clusters is not None and clusters < 2:
+        raise SystemExit(f"results_table: --clusters {clusters}: give 2 or more groups.")
+    pairs = per_episode(read_result(paired), paired, by_seed=True) if paired else None
+    first = read_result(results[0])
+    if metrics is None:
+        metrics = MAZE_METRICS if is_maze(first) else tuple(first["episodes"][0]["metrics"])
+    if paired_metrics is None:
+        paired_metrics = MAZE_PAIRED if is_maze(first) and metrics == MAZE_METRICS else metrics
+    head = ["Model"] + [NAMES.get(m, m) for m in metrics]
+    if paired is not None:
+        ref = read_result(paired)
+        who = ref.get("label") or ref["agent"]
+        head += [
+            f"Δ {NAMES.get(m, m).removesuffix(' %')} vs {who}" + (" (points)" if m == "success" else "")
+            for m in paired_metrics
+        ]
+    head.append("Episodes")
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" + "---:|" * (len(head) - 1)]
+    for path, label in zip(results, labels or [None] * len(results), strict=True):
+        lines.append(row(path, metrics, paired_metrics, pairs, clusters, label))
+    return "\n".join(lines)
 
 
 def main() -> None:
@@ -163,27 +200,7 @@ def main() -> None:
         help="also give, in brackets, the standard error over K groups of episodes (seed % K; Blind Color Matching: 32 configurations)",
     )
     args = ap.parse_args()
-    if args.clusters is not None and args.clusters < 2:
-        raise SystemExit(f"results_table: --clusters {args.clusters}: give 2 or more groups.")
-    paired = per_episode(read_result(args.paired), args.paired, by_seed=True) if args.paired else None
-    first = read_result(args.results[0])
-    if is_maze(first):
-        metrics, paired_metrics = MAZE_METRICS, MAZE_PAIRED
-    else:
-        metrics = paired_metrics = tuple(first["episodes"][0]["metrics"])
-    head = ["Model"] + [NAMES.get(m, m) for m in metrics]
-    if paired is not None:
-        ref = read_result(args.paired)
-        who = ref.get("label") or ref["agent"]
-        head += [
-            f"Δ {NAMES.get(m, m).removesuffix(' %')} vs {who}" + (" (points)" if m == "success" else "")
-            for m in paired_metrics
-        ]
-    head.append("Episodes")
-    print("| " + " | ".join(head) + " |")
-    print("|" + "---|" + "---:|" * (len(head) - 1))
-    for path in args.results:
-        print(row(path, metrics, paired_metrics, paired, args.clusters))
+    print(markdown_table(args.results, args.paired, args.clusters))
 
 
 if __name__ == "__main__":
