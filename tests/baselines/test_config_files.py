@@ -189,17 +189,16 @@ def test_a_bad_set_is_one_line_naming_it(tmp_path: Path, item: str, names: list[
 @pytest.mark.parametrize(
     ("item", "fix"),
     [
-        ("train.device=cpu", "[train] device moved to [run]"),
-        ("data.build=true", "[data] build moved to [run]"),
-        ("plan.samples=4", "[plan] samples moved to [plan.selection]"),
-        ("model.use_inverse_dynamics=false", "[model.inverse_dynamics] present turns inverse dynamics on"),
-        ("model.autoencoder_steps=5", "moved to [model.autoencoder] steps"),
-        ("train.betas=[0.9, 0.99]", "fixed at (0.9, 0.999)"),
-        ("data.min_std=0.1", "fixed at 0.01"),
+        ("train.device=cpu", "[train] has no key 'device': it is a key of [run]"),
+        ("data.build=true", "[data] has no key 'build': it is a key of [run]"),
+        ("plan.samples=4", "[plan] has no key 'samples': it is a key of [plan.selection]"),
+        ("run.steps=5", "[run] has no key 'steps': it is a key of [train]"),
+        ("model.use_inverse_dynamics=false", "[model] has unknown key 'use_inverse_dynamics'; expected some of"),
+        ("train.betas=[0.9, 0.99]", "[train] has unknown key 'betas'"),
         ("run.devices=cpu", "[run] has unknown key 'devices'"),
     ],
 )
-def test_a_key_that_left_the_schema_names_where_it_went(item: str, fix: str, tmp_path: Path) -> None:
+def test_a_key_in_the_wrong_table_names_the_right_one(item: str, fix: str, tmp_path: Path) -> None:
     path = write(tmp_path, "x.toml", 'name = "x"\n' + DATA)
     with pytest.raises(InvalidTrainConfig, match=re.escape(fix)) as e:
         read_config(path, [item])

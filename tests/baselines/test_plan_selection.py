@@ -74,7 +74,7 @@ def test_plan_settings_are_validated():
         SelectionConfig(samples=0)
     with pytest.raises(InvalidTrainConfig, match="tolerance"):
         SelectionConfig(tolerance=0.0)
-    with pytest.raises(InvalidTrainConfig, match=r"\[plan\] samples moved to \[plan.selection\]"):
+    with pytest.raises(InvalidTrainConfig, match=r"\[plan\] has no key 'samples': it is a key of \[plan.selection\]"):
         config_from_mapping(
             {"name": "x", "data": {"dataset": "d", "context_length": 4, "horizon": 4}, "plan": {"samples": 4}}
         )

@@ -285,28 +285,19 @@ def _positive(cfg: Any, *names: str) -> None:
             _bad(table, n, v, f"a positive integer up to {MAX_CONFIG_INT:,}")
 
 
-_RUN_KEYS = {f.name for f in dataclasses.fields(RunOptions)}
-_SELECTION_KEYS = {f.name for f in dataclasses.fields(SelectionConfig)}
-# Keys the schema no longer has, with the fix their one-line error names.
-_GONE: dict[tuple[str, str], str] = {
-    **{("train", k): f"moved to [run]; write it there (--set run.{k}=...)" for k in _RUN_KEYS},
-    **{("data", k): f"moved to [run]; write it there (--set run.{k}=...)" for k in ("build", "arrays")},
-    **{
-        ("plan", k): f"moved to [plan.selection]; write it there (--set plan.selection.{k}=...)"
-        for k in _SELECTION_KEYS
-    },
-    (
-        "model",
-        "use_inverse_dynamics",
-    ): "is gone: [model.inverse_dynamics] present turns inverse dynamics on, absent off",
-    ("model", "inverse_dynamics_weight"): "moved to [model.inverse_dynamics] weight",
-    ("model", "autoencoder_steps"): "moved to [model.autoencoder] steps",
-    ("train", "betas"): "is fixed at (0.9, 0.999) (training.loop.BETAS); remove it",
-    ("train", "weight_decay"): "is fixed at 1e-4 (training.loop.WEIGHT_DECAY); remove it",
-    ("train", "min_lr_ratio"): "is fixed at 0.1 (training.loop.MIN_LR_RATIO); remove it",
-    ("train", "ema_start"): "is gone: the EMA averages from the first step; remove it",
-    ("data", "min_std"): "is fixed at 0.01 (training.data.MIN_STD); remove it",
-}
+def _other_table(table: str, key: str) -> str | None:
+    """The table that has `key`, when it is not `table` (a key written in the wrong table)."""
+    tables = {
+        "data": DataConfig,
+        "model": ModelConfig,
+        "train": TrainConfig,
+        "plan": PlanConfig,
+        "plan.selection": SelectionConfig,
+        "run": RunOptions,
+    }
+    return next(
+        (t for t, cls in tables.items() if t != table and key in {f.name for f in dataclasses.fields(cls)}), None
+    )
 
 
 def _check_types(cls: type, table: str, raw: dict) -> dict:
@@ -316,9 +307,9 @@ def _check_types(cls: type, table: str, raw: dict) -> dict:
     out = {}
     for key, value in raw.items():
         if key not in hints:
-            gone = _GONE.get((table, key))
-            if gone is not None:
-                raise InvalidTrainConfig(f"[{table}] {key} {gone}.")
+            other = _other_table(table, key)
+            if other is not None:
+                raise InvalidTrainConfig(f"[{table}] has no key {key!r}: it is a key of [{other}]; write it there.")
             raise InvalidTrainConfig(f"[{table}] has unknown key {key!r}; expected some of {names}.")
         want = hints[key]
         ok = _type_ok(value, want)
