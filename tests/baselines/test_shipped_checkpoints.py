@@ -82,3 +82,16 @@ def test_a_card_train_command_builds_the_config_its_checkpoint_was_trained_with(
             continue
         want, got = trained[table], built[table]
         assert got == want, f"{card_path.name}: [{table}] of its train_command differs from its checkpoint's"
+
+
+@pytest.mark.parametrize("card_path", CARDS, ids=[c.stem for c in CARDS])
+def test_a_cards_score_files_scored_its_checkpoint(card_path):
+    """Every result file of a card (public and hidden) pins the sha256 of the checkpoint it ships."""
+    card = json.loads(card_path.read_text())
+    results = ROOT / "baselines" / "checkpoints" / "results"
+    files = sorted(results.glob(f"{card_path.stem}-[0-9]*.json")) + sorted(
+        (results / "hidden").glob(f"{card_path.stem}-secret-*.json")
+    )
+    assert files, f"{card_path.name} has no score file"
+    for path in files:
+        assert json.loads(path.read_text())["checkpoint_sha256"] == card["sha256"], path.name
