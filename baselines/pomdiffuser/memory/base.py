@@ -83,3 +83,18 @@ class Memory(nn.Module):
                 f"{type(self).__name__} cannot step (a Transformer, or step_tokens = true): it has no "
                 "state to step from; call it on the window."
             )
+
+
+class RecurrentMemory(Memory):
+    """A memory with a state (GRU, SSM): it can step, unless its config's `step_tokens` hands the
+    planner every step's output instead (then no state holds the tokens)."""
+
+    config: Any  # a config with a `step_tokens` field
+
+    @property
+    def can_step(self) -> bool:
+        return not self.config.step_tokens
+
+    @property
+    def tokens_per_step(self) -> bool:
+        return bool(self.config.step_tokens)

@@ -9,7 +9,7 @@ from torch import nn
 
 from pomdiffuser.batch import prev_action_valid
 from pomdiffuser.layers import ActionSpec, ObsActionEmbedding, gc_paused, step_prev_action
-from pomdiffuser.memory.base import Memory, MemoryTokens, step_tokens
+from pomdiffuser.memory.base import MemoryTokens, RecurrentMemory, step_tokens
 
 
 @dataclass(frozen=True)
@@ -33,7 +33,7 @@ def gru_cell(gi: torch.Tensor, h: torch.Tensor, w_hh: torch.Tensor, b_hh: torch.
     return n + z * (h - n)  # (1 - z) n + z h
 
 
-class GRUMemory(Memory):
+class GRUMemory(RecurrentMemory):
     """Multi-layer GRU over the context; its token is the final belief (M = 1).
 
     The weights are an `nn.GRU`'s (same names and equations), but the time loop is ours: the input
@@ -50,14 +50,6 @@ class GRUMemory(Memory):
         self.embed = ObsActionEmbedding(obs_dim, action, config.d_model)
         self.gru = nn.GRU(config.d_model, config.d_model, num_layers=config.num_layers, batch_first=True)
         self.norm = nn.LayerNorm(config.d_model)
-
-    @property
-    def can_step(self) -> bool:
-        return not self.config.step_tokens  # every step's output as a token: no state holds them
-
-    @property
-    def tokens_per_step(self) -> bool:
-        return self.config.step_tokens
 
     def _layer(self, i: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         g = self.gru

@@ -43,7 +43,7 @@ from torch import nn
 
 from pomdiffuser.batch import prev_action_valid
 from pomdiffuser.layers import ActionSpec, ObsActionEmbedding, compile_opaque, gc_paused, step_prev_action
-from pomdiffuser.memory.base import Memory, MemoryTokens, step_tokens
+from pomdiffuser.memory.base import MemoryTokens, RecurrentMemory, step_tokens
 from pomdiffuser.memory.compiled_scan import compiled_selective_scan
 from pomdiffuser.memory.odometry import check_odometry, odometry_rows, position_embedding, position_from_start
 from pomdiffuser.memory.selective_scan import selective_scan
@@ -347,7 +347,7 @@ class SSMMemoryState(NamedTuple):
     position: torch.Tensor  # (B, P): the last step's dead-reckoned position; P = 0 without odometry
 
 
-class SSMMemory(Memory):
+class SSMMemory(RecurrentMemory):
     """A stack of pre-norm residual selective-SSM blocks; its tokens are the output at the last step
     (M = 1), with `state_tokens` also the last block's state as d_state tokens, and with
     `step_tokens` every step's output instead."""
@@ -376,14 +376,6 @@ class SSMMemory(Memory):
             self.state_proj = nn.Sequential(nn.Linear(d_inner, config.d_model), RMSNorm(config.d_model))
         displacement = check_odometry(config.odometry, action) if config.odometry else torch.zeros(0, 0)
         self.register_buffer("displacement", displacement, persistent=False)
-
-    @property
-    def can_step(self) -> bool:
-        return not self.config.step_tokens  # every step's output as a token: no state holds them
-
-    @property
-    def tokens_per_step(self) -> bool:
-        return self.config.step_tokens
 
     def _tokens(self, out: torch.Tensor, state: SSMMemoryState) -> MemoryTokens:
         """The belief tokens from the last output (B, 1, E) and the blocks' states."""
