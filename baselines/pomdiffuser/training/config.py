@@ -377,7 +377,10 @@ def config_from_mapping(raw: dict, source: str = "<dict>") -> ExperimentConfig:
         values = raw.get(table, {})
         if not isinstance(values, dict):
             raise InvalidTrainConfig(f"{source}: '{table}' must be a table ([{table}]), got {type(values).__name__}.")
-        kwargs = _check_types(cls, table, values)
+        try:
+            kwargs = _check_types(cls, table, values)
+        except InvalidTrainConfig as e:
+            raise InvalidTrainConfig(f"{source}: {e}") from None
         required = [
             f.name
             for f in dataclasses.fields(cls)
