@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import tomllib
 from collections.abc import Callable
@@ -68,13 +67,6 @@ def per_episode(path: Path, metric: str) -> dict[tuple[str, int], float]:
     }
 
 
-def mean_se(values: list[float]) -> tuple[float, float]:
-    n = len(values)
-    mean = sum(values) / n
-    var = sum((v - mean) ** 2 for v in values) / (n - 1) if n > 1 else 0.0
-    return mean, math.sqrt(var / n)
-
-
 def show(value: float, metric: str, signed: bool = False) -> str:
     scale, digits = (100.0, 1) if metric in PERCENT else (1.0, 3)
     return f"{value * scale:{'+' if signed else ''}.{digits}f}"
@@ -104,7 +96,7 @@ def row(claim: dict) -> Row:
         return Row(name, paper_text, "—", files, f"pending: {claim.get('pending', 'no score file yet')}")
     if claim["kind"] == "value":
         values = list(per_episode(paths[0], metric).values())
-        mean, se = mean_se(values)
+        mean, se = results_table.mean_se(values)
         suite = f"{show(mean, metric)} ± {show(se, metric)}{unit(metric)} (n = {len(values)})"
         if abs(mean - paper) <= 2 * se:
             verdict = "at the paper's level"
@@ -115,7 +107,7 @@ def row(claim: dict) -> Row:
     shared = sorted(set(a) & set(b))
     if len(shared) < 2:
         return Row(name, paper_text, "—", files, "pending: the two files share fewer than two episodes")
-    diff, se = mean_se([a[s] - b[s] for s in shared])
+    diff, se = results_table.mean_se([a[s] - b[s] for s in shared])
     suite = f"{show(diff, metric, signed=True)} ± {show(se, metric)}{' points' if metric in PERCENT else ''} (paired, n = {len(shared)})"
     if diff - 2 * se > 0:
         verdict = "supported"
@@ -141,7 +133,7 @@ def metric_text(path: Path, metric: str) -> str:
     """'mean ± se' of a score file's metric, or '—' while the file is not committed."""
     if not path.is_file():
         return "—"
-    mean, se = mean_se(list(per_episode(path, metric).values()))
+    mean, se = results_table.mean_se(list(per_episode(path, metric).values()))
     return f"{show(mean, metric)} ± {show(se, metric)}"
 
 
