@@ -6,7 +6,10 @@
 The tables: the headline (between the `headline` markers); the harder mazes' rows (between the
 `harder-mazes` markers, one `[[task_row]]` of claims.toml each: public and hidden success, public
 return, and the task's context-oracle on the same hidden episodes); and each task table (between
-`table:NAME` markers, one `[[table]]` of claims.toml each, written by `results_table.py`).
+`table:NAME` markers, one `[[table]]` of claims.toml each, written by `results_table.py`); and each
+learning curve (between `curve:NAME` markers, one `[[curve]]` each: validation success per kept
+checkpoint from `baselines/checkpoints/curves/`, each step paired against the run's previous one,
+and the first two runs against each other where both kept that step).
 
 Each row is one claim of `docs/scripts/claims.toml`: the paper's value, the suite's (mean ± standard
 error over the episodes of the score file, or the paired difference over the episodes two files
@@ -38,6 +41,7 @@ CLAIMS = ROOT / "docs" / "scripts" / "claims.toml"
 PAGE = ROOT / "docs" / "results.md"
 START, END = "<!-- headline:start -->", "<!-- headline:end -->"
 RESULTS = "baselines/checkpoints/results"
+CURVES = "baselines/checkpoints/curves"
 PERCENT = {"success"}  # shown in percent (and differences in points)
 
 
@@ -168,11 +172,63 @@ def score_table(spec: dict) -> str:
     )
 
 
+def paired_text(a: list[float], b: list[float]) -> str:
+    """'+d ± se' points of a − b over the episodes both lists hold (the same validation episodes)."""
+    diff, se = results_table.mean_se([x - y for x, y in zip(a, b, strict=True)])
+    return f"{show(diff, 'success', signed=True)} ± {show(se, 'success')}"
+
+
+def curve_points(run: dict) -> dict[int, tuple[dict, str]]:
+    """{step: (curve row, note)} over a `[[curve]]` run's files (a file's `note` marks its rows)."""
+    points: dict[int, tuple[dict, str]] = {}
+    for entry in run["files"]:
+        for r in json.loads((ROOT / CURVES / entry["file"]).read_text())["rows"]:
+            points[int(r["step"])] = (r, entry.get("note", ""))
+    return points
+
+
+def curve_table(spec: dict) -> str:
+    """One `[[curve]]` of claims.toml: validation success by training step, one column pair a run."""
+    runs = [curve_points(run) for run in spec["runs"]]
+    labels = [run["label"] for run in spec["runs"]]
+    header = ["Training step"]
+    for label in labels:
+        header += [label, "vs previous"]
+    if len(runs) > 1:
+        header.append(f"{labels[0]} − {labels[1]}")
+    lines = ["| " + " | ".join(header) + " |", "|" + "---:|" * len(header)]
+    previous: list[list[float] | None] = [None] * len(runs)
+    for step in sorted(set().union(*runs)):
+        notes = {points[step][1] for points in runs if step in points and points[step][1]}
+        cells = [f"{step:,}" + "".join(f" ({n})" for n in sorted(notes))]
+        for i, points in enumerate(runs):
+            if step not in points:
+                cells += ["", ""]
+                continue
+            r = points[step][0]
+            hits = [float(v) for v in r["per_episode"]]
+            cells.append(f"{metric_text_of(hits)} %")
+            cells.append(paired_text(hits, previous[i]) if previous[i] is not None else "")
+            previous[i] = hits
+        if len(runs) > 1:
+            both = step in runs[0] and step in runs[1]
+            cells.append(paired_text(runs[0][step][0]["per_episode"], runs[1][step][0]["per_episode"]) if both else "")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def metric_text_of(values: list[float]) -> str:
+    mean, se = results_table.mean_se(values)
+    return f"{show(mean, 'success')} ± {show(se, 'success')}"
+
+
 def blocks() -> dict[str, Callable[[], str]]:
     """Each generated block of the page by its marker name."""
     made: dict[str, Callable[[], str]] = {"headline": table, "harder-mazes": task_table}
     for spec in tomllib.loads(CLAIMS.read_text())["table"]:
         made[f"table:{spec['name']}"] = lambda spec=spec: score_table(spec)
+    for spec in tomllib.loads(CLAIMS.read_text()).get("curve", []):
+        made[f"curve:{spec['name']}"] = lambda spec=spec: curve_table(spec)
     return made
 
 

@@ -55,3 +55,28 @@ def test_a_missing_score_file_is_pending_with_its_reason():
         "pending": "not trained",
     }
     assert page.row(claim).verdict == "pending: not trained"
+
+
+def test_the_learning_curve_pairs_each_step_with_the_runs_previous_one(tmp_path, monkeypatch):
+    page = _page_module()
+    curves = tmp_path / page.CURVES
+    curves.mkdir(parents=True)
+
+    def write(name, rows):
+        (curves / name).write_text(json.dumps({"rows": [{"step": s, "per_episode": hits} for s, hits in rows]}))
+
+    write("a.json", [(1000, [0, 0, 1, 1]), (2000, [1, 0, 1, 1])])
+    write("a-long.json", [(4000, [1, 1, 1, 1])])
+    write("b.json", [(1000, [0, 0, 0, 1]), (2000, [0, 0, 1, 1])])
+    monkeypatch.setattr(page, "ROOT", tmp_path)
+    spec = {
+        "runs": [
+            {"label": "A", "files": [{"file": "a.json"}, {"file": "a-long.json", "note": "its own run"}]},
+            {"label": "B", "files": [{"file": "b.json"}]},
+        ]
+    }
+    lines = page.curve_table(spec).splitlines()
+    assert lines[0] == "| Training step | A | vs previous | B | vs previous | A − B |"
+    assert lines[2] == "| 1,000 | 50.0 ± 28.9 % |  | 25.0 ± 25.0 % |  | +25.0 ± 25.0 |"
+    assert lines[3] == "| 2,000 | 75.0 ± 25.0 % | +25.0 ± 25.0 | 50.0 ± 28.9 % | +25.0 ± 25.0 | +25.0 ± 25.0 |"
+    assert lines[4] == "| 4,000 (its own run) | 100.0 ± 0.0 % | +25.0 ± 25.0 |  |  |  |"
