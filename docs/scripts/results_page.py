@@ -133,12 +133,17 @@ def table() -> str:
     return "\n".join(lines)
 
 
+def summary_text(values: list[float], metric: str) -> str:
+    """'mean ± se' of a metric's values, as the tables show it."""
+    mean, se = results_table.mean_se(values)
+    return f"{show(mean, metric)} ± {show(se, metric)}"
+
+
 def metric_text(path: Path, metric: str) -> str:
     """'mean ± se' of a score file's metric, or '—' while the file is not committed."""
     if not path.is_file():
         return "—"
-    mean, se = results_table.mean_se(list(per_episode(path, metric).values()))
-    return f"{show(mean, metric)} ± {show(se, metric)}"
+    return summary_text(list(per_episode(path, metric).values()), metric)
 
 
 def task_table() -> str:
@@ -207,7 +212,7 @@ def curve_table(spec: dict) -> str:
                 continue
             r = points[step][0]
             hits = [float(v) for v in r["per_episode"]]
-            cells.append(f"{metric_text_of(hits)} %")
+            cells.append(f"{summary_text(hits, 'success')} %")
             cells.append(paired_text(hits, previous[i]) if previous[i] is not None else "")
             previous[i] = hits
         if len(runs) > 1:
@@ -215,11 +220,6 @@ def curve_table(spec: dict) -> str:
             cells.append(paired_text(runs[0][step][0]["per_episode"], runs[1][step][0]["per_episode"]) if both else "")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def metric_text_of(values: list[float]) -> str:
-    mean, se = results_table.mean_se(values)
-    return f"{show(mean, 'success')} ± {show(se, 'success')}"
 
 
 def blocks() -> dict[str, Callable[[], str]]:
