@@ -12,8 +12,8 @@ whose plan-phase observations do not show what the agent did needs it: SMNIST's 
 always 0, so a plan of observations holds no image and inverse dynamics can only return the mean
 image (docs/results.md measures both).
 Static columns (`static_columns`: the maze's goal view, which changes only when the goal is reached,
-and a plan-mode episode ends there) are not diffused: every plan step copies them from the current
-observation, and the goal token carries them.
+and a plan-mode episode ends there) are not diffused, nor encoded by a latent plan's autoencoder:
+every plan step copies them from the current observation, and the goal token carries them.
 """
 
 from __future__ import annotations
@@ -87,11 +87,7 @@ class POMDiffuser(PlanningModel):
         self.config = config
         self._init_common(config.obs_dim, config.action, config.inverse_dynamics, config.goal_dim)
         static = checked_static_columns(config.static_columns, config.obs_dim)
-        if static and config.autoencoder is not None:
-            raise InvalidModelConfig(
-                "static_columns need an observation-space plan; unset them for latent planning (autoencoder)."
-            )
-        # the diffused columns, as a buffer so that it follows .to(device); not in the state_dict
+        # the diffused (or, latent, encoded) columns, as a buffer so that it follows .to(device); not in the state_dict
         keep = [c for c in range(config.obs_dim) if c not in set(static)]
         self.register_buffer("plan_columns", torch.tensor(keep, dtype=torch.long), persistent=False)
         self.memory = build_memory(config.obs_dim, config.action, config.memory) if config.memory else None
@@ -101,7 +97,7 @@ class POMDiffuser(PlanningModel):
         self.goal_token = nn.Linear(config.goal_dim, e) if config.goal_dim > 0 else None
         self.autoencoder: PlanAutoencoder | None
         if config.autoencoder is not None:
-            self.autoencoder = PlanAutoencoder(config.obs_dim, config.autoencoder)
+            self.autoencoder = PlanAutoencoder(len(keep), config.autoencoder)
             self.plan_len = self.autoencoder.latent_length(config.horizon)
             self.plan_dim = config.autoencoder.latent_dim
             # Rombach et al.'s scale factor: set by fit_latent_scale after the autoencoder is trained
@@ -220,13 +216,13 @@ class POMDiffuser(PlanningModel):
     @torch.no_grad()
     def fit_latent_scale(self, plan_obs: torch.Tensor) -> float:
         """Set the latent scale to 1 / std of the latents of `plan_obs`, so they diffuse at unit variance."""
-        z = self._latent_autoencoder().encode(self.normalize(plan_obs))
+        z = self._latent_autoencoder().encode(self.normalize(plan_obs)[..., self.plan_columns])
         self.latent_scale.fill_(1.0 / float(z.std().clamp_min(1e-6)))
         return float(self.latent_scale)
 
     def autoencoder_loss(self, batch: TorchBatch) -> torch.Tensor:
         """Stage 1 of latent planning: reconstruction loss of the plan autoencoder."""
-        return self._latent_autoencoder().loss(self.normalize(batch.plan_obs))
+        return self._latent_autoencoder().loss(self.normalize(batch.plan_obs)[..., self.plan_columns])
 
     def _latent_autoencoder(self) -> PlanAutoencoder:
         """The plan autoencoder of latent planning, refused for an observation-space model."""

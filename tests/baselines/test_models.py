@@ -346,14 +346,10 @@ def test_a_denoiser_narrower_than_the_plan_step_is_refused():
     )
 
 
-def test_static_columns_are_copied_from_the_current_observation_not_diffused():
-    torch.manual_seed(0)
-    cfg = dataclasses.replace(pomdiffuser_config(MEMORIES["gru"]), obs_dim=3, static_columns=(1,))
-    model = POMDiffuser(cfg).eval()
-    model.set_normalizer(torch.tensor([1.0, 50.0, -2.0]), torch.tensor([2.0, 30.0, 0.5]))
-    assert model.plan_dim == 2
+def _three_column_batch() -> TorchBatch:
+    """4 windows of a 3-column observation whose column 1 is far from the others' scale."""
     g = torch.Generator().manual_seed(0)
-    batch = TorchBatch(
+    return TorchBatch(
         torch.randn(4, L, 3, generator=g),
         torch.zeros(4, L, dtype=torch.long),
         torch.randn(4, H, 3, generator=g) * 30 + 50,
@@ -361,6 +357,15 @@ def test_static_columns_are_copied_from_the_current_observation_not_diffused():
         torch.randn(4, G, generator=g),
         torch.ones(4, L, dtype=torch.bool),
     )
+
+
+def test_static_columns_are_copied_from_the_current_observation_not_diffused():
+    torch.manual_seed(0)
+    cfg = dataclasses.replace(pomdiffuser_config(MEMORIES["gru"]), obs_dim=3, static_columns=(1,))
+    model = POMDiffuser(cfg).eval()
+    model.set_normalizer(torch.tensor([1.0, 50.0, -2.0]), torch.tensor([2.0, 30.0, 0.5]))
+    assert model.plan_dim == 2
+    batch = _three_column_batch()
     assert torch.isfinite(model.loss(batch))
     plan = model.plan_batch(batch, method="ddpm", generator=torch.Generator().manual_seed(0))
     current = batch.plan_obs[:, 0]
@@ -368,8 +373,26 @@ def test_static_columns_are_copied_from_the_current_observation_not_diffused():
     torch.testing.assert_close(plan.obs[:, 0], current, atol=1e-4, rtol=0)  # step 0 is inpainted
     with pytest.raises(InvalidModelConfig, match="static_columns"):
         POMDiffuser(dataclasses.replace(cfg, static_columns=(3,)))
-    with pytest.raises(InvalidModelConfig, match="latent"):
-        POMDiffuser(dataclasses.replace(cfg, autoencoder=AutoencoderConfig(hidden=16, latent_dim=4, num_down=1)))
+
+
+def test_a_latent_plan_encodes_only_the_planned_columns_and_copies_the_static_ones():
+    # the maze's goal view is constant through a plan: an autoencoder spending latents on it would
+    # squeeze the views (experiments/plan_ceiling.py measures how much that costs)
+    torch.manual_seed(0)
+    autoencoder = AutoencoderConfig(hidden=16, latent_dim=4, num_down=1)
+    cfg = dataclasses.replace(
+        pomdiffuser_config(MEMORIES["gru"]), obs_dim=3, static_columns=(1,), autoencoder=autoencoder
+    )
+    model = POMDiffuser(cfg).eval()
+    model.set_normalizer(torch.tensor([1.0, 50.0, -2.0]), torch.tensor([2.0, 30.0, 0.5]))
+    assert model.autoencoder.encoder[0].in_channels == 2  # the two planned columns
+    batch = _three_column_batch()
+    assert torch.isfinite(model.autoencoder_loss(batch))
+    model.fit_latent_scale(batch.plan_obs)
+    assert torch.isfinite(model.loss(batch))
+    plan = model.plan_batch(batch, method="ddpm", generator=torch.Generator().manual_seed(0))
+    current = batch.plan_obs[:, 0]
+    torch.testing.assert_close(plan.obs[:, :, 1], current[:, None, 1].expand(4, H), atol=1e-4, rtol=0)
 
 
 def test_the_homogeneous_diffuser_copies_static_columns_and_keeps_them_out_of_the_loss():

@@ -215,8 +215,8 @@ def build_model(
     """The model `cfg` names, sized for D = obs_dim, the action spec, G = goal_dim and H = horizon.
 
     static_columns: observation columns constant until the goal is reached (the goal key's); a
-    POMDiffuser, null or homogeneous Diffuser copies them instead of diffusing them, unless it plans
-    latents (`[model.autoencoder]`).
+    POMDiffuser, null or homogeneous Diffuser copies them instead of diffusing them (or, planning
+    latents, instead of encoding them).
     """
     diffusion = sub_config(DiffusionConfig, "model.diffusion", cfg.diffusion)
     inv = (
@@ -224,7 +224,6 @@ def build_model(
         if cfg.inverse_dynamics is not None
         else None
     )
-    static_goal_columns = tuple(int(c) for c in static_columns) if cfg.autoencoder is None else ()
     inputs = BuildInputs(
         obs_dim=obs_dim,
         action=action,
@@ -232,7 +231,7 @@ def build_model(
         horizon=horizon,
         diffusion=diffusion,
         inverse_dynamics=inv,
-        static_columns=static_goal_columns,
+        static_columns=tuple(int(c) for c in static_columns),
     )
     try:
         return MODEL_KINDS.named(cfg.kind).build(cfg, inputs)
