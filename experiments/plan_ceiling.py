@@ -64,7 +64,8 @@ def ceiling(checkpoint: Path, env_id: str, episodes: int, inverse_dynamics: Path
     agent = load(make_task_spec(env_id), checkpoint, seed=0)
     model = agent.model
     reader = load(make_task_spec(env_id), inverse_dynamics, seed=0).model if inverse_dynamics else model
-    length = int(torch.load(checkpoint, map_location="cpu", weights_only=True)["experiment"]["data"]["horizon"])
+    # the plan's length in observations (a latent plan's steps each stand for `factor` of them)
+    length = model.plan_len * (model.autoencoder.factor if model.autoencoder is not None else 1)
     env = gymnasium.make(env_id, split="validation")
     twin = gymnasium.make(env_id, split="validation")
     rows: dict[str, list[float]] = {"inverse dynamics": []}
