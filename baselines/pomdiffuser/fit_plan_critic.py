@@ -1,7 +1,7 @@
-"""Fit a learned chooser for best-of-N on the 9x9 *training* maps; compare it on the validation maps.
+"""Fit a learned chooser for best-of-N on a maze's *training* maps; compare it on its validation maps.
 
-    python -m pomdiffuser.fit_plan_critic CHECKPOINT [--samples 32] [--train-episodes 1000] [--episodes 200]
-        [--write OUT.pt] [--cache runs/critic/NAME.npz]
+    python -m pomdiffuser.fit_plan_critic CHECKPOINT [--env MemoryMaze2D-9x9-v2] [--samples 32]
+        [--train-episodes 1000] [--episodes 200] [--write OUT.pt] [--cache runs/critic/NAME.npz]
 
 For each episode (reset(seed=i), planning seeded with i, as `score` does) the checkpoint's agent
 samples N plans; every sample is played open loop in the true maze, so each is labelled reached /
@@ -32,9 +32,11 @@ from pomdiffuser.plan_critic import FEATURES, fit_critic, plan_features
 from pomdp_plan_bench.scoring.harness import make_task_spec
 
 
-def episodes(agent: PomdiffuserAgent, split: str, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def episodes(
+    agent: PomdiffuserAgent, split: str, count: int, env_id: str = ENV_ID
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(E, N, F) features, (E, N) reached, (E,) the consistency key's pick, for episodes 0..count-1 of `split`."""
-    env = gymnasium.make(ENV_ID, split=split, mode="plan")
+    env = gymnasium.make(env_id, split=split, mode="plan")
     feats, hits, picks = [], [], []
     for i in range(count):
         obs, info = env.reset(seed=i)
@@ -71,6 +73,7 @@ def main(argv: list[str] | None = None) -> None:
         prog="python -m pomdiffuser.fit_plan_critic", description=str(__doc__).splitlines()[0]
     )
     parser.add_argument("checkpoint", type=Path)
+    parser.add_argument("--env", default=ENV_ID, help="the MemoryMaze2D id whose train and validation maps it uses")
     parser.add_argument("--samples", type=int, default=32)
     parser.add_argument("--tolerance", type=float, default=0.5)
     parser.add_argument("--train-episodes", type=int, default=1000, help="training-map episodes to fit on")
@@ -82,13 +85,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--write", help="write a copy of CHECKPOINT that plans with the fitted critic")
     args = parser.parse_args(argv)
 
-    agent = load(make_task_spec(ENV_ID), args.checkpoint, seed=0)
+    agent = load(make_task_spec(args.env), args.checkpoint, seed=0)
     agent.selection = dataclasses.replace(
         agent.selection, samples=args.samples, select="consistent", odometry=MOVES, tolerance=args.tolerance, critic=()
     )
     t0 = time.perf_counter()
-    train = cached(args.cache and f"{args.cache}-train.npz", lambda: episodes(agent, "train", args.train_episodes))
-    val = cached(args.cache and f"{args.cache}-validation.npz", lambda: episodes(agent, "validation", args.episodes))
+    train = cached(
+        args.cache and f"{args.cache}-train.npz", lambda: episodes(agent, "train", args.train_episodes, args.env)
+    )
+    val = cached(
+        args.cache and f"{args.cache}-validation.npz", lambda: episodes(agent, "validation", args.episodes, args.env)
+    )
     print(
         f"sampled and played {len(train[0])} training and {len(val[0])} validation episodes "
         f"of {args.samples} plans in {(time.perf_counter() - t0) / 60:.1f} min",

@@ -106,3 +106,31 @@ def test_a_checkpoint_with_a_critic_plays_the_sample_the_critic_scores_highest(t
     best = int(np.argmax(features @ np.asarray(weights)))
     np.testing.assert_array_equal(plan.actions, sampled.actions.numpy()[best][: len(plan.actions)])
     env.close()
+
+
+def test_the_critic_command_samples_the_maze_its_env_option_names(tmp_path, minari_session_root, monkeypatch, capsys):
+    from pomdiffuser import fit_plan_critic
+
+    checkpoint = train(tiny_config(tmp_path / "run", steps=3), tiny_run(tmp_path / "run"), progress=False).checkpoint
+    # the training-map arrays come from the cache (a 3-step model reaches no goal to learn from);
+    # the validation episodes are sampled and played for real
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0, 1, (20, 4, len(FEATURES)))
+    np.savez_compressed(
+        tmp_path / "c-train.npz", features=x, reached=x[:, :, 0] < 0.5, picks=np.zeros(20, dtype=np.int64)
+    )
+    made: list[tuple[str, str]] = []
+    real_make = gymnasium.make
+    monkeypatch.setattr(
+        gymnasium, "make", lambda env_id, **kw: made.append((env_id, kw.get("split"))) or real_make(env_id, **kw)
+    )
+    lh = "MemoryMaze2D-9x9-LongHorizon-v2"
+    out = tmp_path / "critic.pt"
+    argv = [str(checkpoint), "--env", lh, "--samples", "4", "--episodes", "2", "--cache", str(tmp_path / "c")]
+    fit_plan_critic.main([*argv, "--write", str(out)])
+    assert (lh, "validation") in made and {env_id for env_id, _ in made} == {lh}
+    assert "validation maps, 2 episodes" in capsys.readouterr().out
+    with np.load(tmp_path / "c-validation.npz") as f:
+        assert f["features"].shape == (2, 4, len(FEATURES)) and f["reached"].shape == (2, 4)
+    agent = load(make_task_spec(lh), out, seed=0)
+    assert agent.selection.select == "learned" and agent.selection.samples == 4
