@@ -6,6 +6,9 @@ arguments); raise the class of the domain the bad value belongs to, not the near
 
 from __future__ import annotations
 
+import sys
+from collections.abc import Callable
+
 import gymnasium
 
 
@@ -129,3 +132,13 @@ def reject_unknown_kwargs(env_name: str, unknown: dict) -> None:
         raise InvalidEnvArgument(
             f"{env_name} got unknown keyword argument(s): {names}. See help({env_name}) for the accepted arguments."
         )
+
+
+def run_script(main: Callable[[], object]) -> None:
+    """Run a `python -m` script's main: a package error is one line on stderr, exit 2, as `pomdp-bench` prints it."""
+    try:
+        main()
+    except PomdpBenchError as error:
+        line = " ".join(str(error).split()) or type(error).__name__
+        print(f"error: {line}", file=sys.stderr)
+        raise SystemExit(2) from None

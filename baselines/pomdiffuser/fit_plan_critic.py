@@ -29,6 +29,7 @@ from pomdiffuser import plan_selection as sel
 from pomdiffuser.agent import PomdiffuserAgent, load, with_plan
 from pomdiffuser.fit_plan_selection import ENV_ID, MOVES, reached
 from pomdiffuser.plan_critic import FEATURES, fit_critic, plan_features
+from pomdp_plan_bench.errors import run_script
 from pomdp_plan_bench.scoring.harness import make_task_spec
 
 
@@ -137,4 +138,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -22,6 +22,7 @@ import numpy as np
 
 import pomdp_plan_bench  # noqa: F401  (registers the env ids)
 from pomdiffuser.agent import PomdiffuserAgent, load, with_plan
+from pomdp_plan_bench.errors import run_script
 from pomdp_plan_bench.scoring.harness import make_task_spec
 
 ENV_ID = "MemoryMaze2D-9x9-v2"
@@ -128,4 +129,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import subprocess
 import sys
 from pathlib import Path
 
@@ -134,3 +135,13 @@ def test_the_critic_command_samples_the_maze_its_env_option_names(tmp_path, mina
         assert f["features"].shape == (2, 4, len(FEATURES)) and f["reached"].shape == (2, 4)
     agent = load(make_task_spec(lh), out, seed=0)
     assert agent.selection.select == "learned" and agent.selection.samples == 4
+
+
+@pytest.mark.parametrize("module", ["pomdiffuser.fit_plan_critic", "pomdiffuser.fit_plan_selection"])
+def test_the_fitting_commands_name_a_bad_env_id_in_one_line(module):
+    checkpoint = Path(__file__).resolve().parents[2] / "baselines/checkpoints/memorymaze2d-9x9-null-x0.pt"
+    done = subprocess.run(
+        [sys.executable, "-m", module, str(checkpoint), "--env", "NoSuchMaze-v0"], capture_output=True, text=True
+    )
+    assert done.returncode == 2
+    assert done.stderr.startswith("error: env id 'NoSuchMaze-v0' is not registered") and "Traceback" not in done.stderr
