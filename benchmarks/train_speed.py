@@ -1,6 +1,6 @@
 """Training speed of the maze CPU configs: gradient steps/s and windows/s, variants side by side in one run.
 
-    python benchmarks/train_speed.py                                   # every 9x9 CPU config, 1 thread
+    python benchmarks/train_speed.py                                   # every 9x9 CPU config
     python benchmarks/train_speed.py --configs ssm tf-odometry --variants base batch128 compile --steps 30
     python benchmarks/train_speed.py --configs longhorizon-ssm longhorizon-latent-ssm --variants base width2x
 
@@ -9,18 +9,18 @@ model on the config's mini card (the same windows, shapes and model as the full 
 is smaller), runs `--warmup` untimed gradient steps, then times `--steps` steps of sampling + forward
 + backward + AdamW, exactly what `pomdp-bench train` does per step. Variants:
 
-* base: the config as `pomdp-bench train` runs it (its batch size, its torch_threads, and an SSM
+* base: the config as `pomdp-bench train` runs it (its batch size, its torch_threads: torch's
+  default, every core this process may use, where the config leaves it 0 as the CPU configs do; an SSM
   "auto" scan resolved as the training loop does: "compiled" on this CPU where a C++ compiler is
   found, the config's steps being enough to pay for the compile);
 * scan-fused: the SSM configs with `backend = "fused"` (the eager scan, what "auto" trained with
   before it chose the compiled one);
 * batch128: batch 128 (more windows per step: the per-step overhead is paid once per 128 windows);
 * compile: `torch.compile` of the model's loss (inductor on CPU; the first steps compile);
-* threads2: two torch threads (on a machine with another job running, this competes with it);
+* threads1: one torch thread (`--set run.torch_threads=1`, for a machine that other jobs share:
+  on cores another job uses, one thread can be the faster);
 * scan-compiled: the SSM configs with `backend = "compiled"` (the scan in torch.compile'd blocks
   of steps; the first steps compile, then are timed);
-* scan-compiled-threads2: both, the fastest set-up this CPU has for an SSM config (the others
-  skip it);
 * width2x: every width (`d_model` of the memory, the planner, the inverse dynamics and a
   homogeneous model) doubled: how a model's cost grows with its size (section 5.5);
 * denormals: float32 denormals left on (every variant else flushes them, as `pomdp-bench train`
@@ -75,11 +75,11 @@ VARIANTS = (
     "batch128",
     "compile",
     "scan-compiled",
-    "threads2",
-    "scan-compiled-threads2",
+    "threads1",
     "width2x",
     "denormals",
 )
+DEFAULT_THREADS = torch.get_num_threads()  # torch's default, read before any variant sets its own
 WIDTH_TABLES = ("memory_args", "planner_args", "inverse_dynamics", "args")  # the model tables with a d_model
 
 
@@ -148,7 +148,7 @@ def prepare(name: str, variant: str, warmup: int) -> Runner:
     cfg = config.experiment
     data_cfg = dataclasses.replace(cfg.data, dataset=f"{cfg.data.dataset}-mini")
     batch = 128 if variant == "batch128" else cfg.train.batch_size
-    threads = 2 if variant.endswith("threads2") else max(config.run.torch_threads, 1)
+    threads = 1 if variant == "threads1" else config.run.torch_threads or DEFAULT_THREADS
     torch.set_num_threads(threads)
     torch.set_flush_denormal(variant != "denormals")
     torch.manual_seed(0)
@@ -221,7 +221,7 @@ def main() -> None:
         f"load average {os.getloadavg()[0]:.1f}"
     )
     print(
-        f"{'config':24s} {'variant':22s} {'batch':>5s} {'steps/s':>8s} {'windows/s':>10s} {'x base':>7s} "
+        f"{'config':24s} {'variant':22s} {'threads':>7s} {'batch':>5s} {'steps/s':>8s} {'windows/s':>10s} {'x base':>7s} "
         f"{'GFLOP/step':>10s} {'mm GFLOP/s':>10s} {'FLOP util':>9s}"
     )
     for name in args.configs:
@@ -235,7 +235,7 @@ def main() -> None:
         for r in runners:
             ratio = r.windows_per_s / base.windows_per_s if base is not None else float("nan")
             print(
-                f"{r.config:24s} {r.variant:22s} {r.batch:5d} {r.steps_per_s:8.2f} {r.windows_per_s:10.1f} {ratio:7.2f} "
+                f"{r.config:24s} {r.variant:22s} {r.threads:7d} {r.batch:5d} {r.steps_per_s:8.2f} {r.windows_per_s:10.1f} {ratio:7.2f} "
                 f"{r.flops_per_step / 1e9:10.3f} {r.mm_flops_per_s / 1e9:10.1f} {100 * r.utilization:8.1f}%",
                 flush=True,
             )

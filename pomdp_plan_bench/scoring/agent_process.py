@@ -13,6 +13,7 @@ dies is killed (with its process group) and the episode is recorded as failed wi
 
 from __future__ import annotations
 
+import importlib
 import os
 import select
 import shutil
@@ -130,6 +131,16 @@ class AgentClient:
         self._buffer = b""
         self._pending_reset = None
         self._context_len = 0  # context steps the agent holds of this episode (sent in earlier requests)
+        if self.command is None:
+            self._preload()
+
+    def _preload(self) -> None:
+        """Have the Python host import the factory's module now (torch, for a model), while the harness
+        prepares the run, rather than at `init`. No reply; a process that already died is `start`'s to report."""
+        try:
+            self._send({"type": "preload", "agent": self.factory}, time.monotonic() + 5.0, "starting")
+        except AgentFailure:
+            pass
 
     def start(self) -> None:
         """Start the process (unless spawned) and build the agent; AgentFailure if either fails."""
@@ -392,6 +403,17 @@ def _error(e: BaseException) -> dict:
     return {"type": "error", "error": type(e).__name__, "message": str(e)[:2000]}
 
 
+def _preload(message: dict) -> None:
+    """Import the module of the factory that `init` will name (no reply). An import that fails here
+    fails again at `init`, which reports it."""
+    module = str(message.get("agent", "")).partition(":")[0]
+    if module:
+        try:
+            importlib.import_module(module)
+        except BaseException:  # noqa: BLE001 (init imports it again and sends the error)
+            pass
+
+
 def _build(message: dict) -> Any:
     from pathlib import Path
 
@@ -452,6 +474,9 @@ def main() -> None:
         rid = message.get("id")
         if message["type"] == "close":
             break
+        if message["type"] == "preload":
+            _preload(message)
+            continue
         try:
             if message["type"] == "init":
                 agent = _build(message)

@@ -213,6 +213,22 @@ def _planner(job: _Job) -> Planner:
     return ProcessPlanner(client)
 
 
+def _warm_env(env_id: str, env_kwargs: dict, seed: int) -> None:
+    """Reset a throwaway env once, so that the env's tables of this process (a maze size's training
+    walls, the MNIST arrays, a PyBullet configuration) are built while the agent process imports (it
+    was spawned first), not after it is ready. An error here is left to the episode that meets it."""
+    try:
+        env = gymnasium.make(env_id, **env_kwargs)
+    except Exception:  # noqa: BLE001
+        return
+    try:
+        env.reset(seed=seed)
+    except Exception:  # noqa: BLE001
+        pass
+    finally:
+        env.close()
+
+
 def _run_chunk(job: _Job, items: list[tuple[int, int]], planner: Planner | None = None) -> list[EpisodeRecord]:
     """Score episodes `items` ((index, env seed) pairs) in this process (a fresh agent unless given)."""
     task = task_for(job.spec.env_id)
@@ -501,6 +517,10 @@ def _score(
         secret=secret is not None,
         env_import=env_import,
     )
+    items = list(enumerate(seeds))
+    workers = min(config.workers, len(items))
+    if items and config.executor != "ray" and (workers == 1 or method_forks()):
+        _warm_env(spec.id, env_kwargs, seeds[0])  # this process (or its forks) plays the episodes
     # Fail fast on a bad agent string, factory or checkpoint, before any episode (and learn what the
     # agent declares about re-planning).
     if early is not None:
@@ -525,8 +545,6 @@ def _score(
         if isinstance(planner, ProcessPlanner)
         else Isolation("in-process")
     )
-    items = list(enumerate(seeds))
-    workers = min(config.workers, len(items))
     # Episode i goes to chunk i % workers whatever runs the chunks; the records are put back in order.
     chunks = [items[w::workers] for w in range(workers)]
     if config.executor == "ray":

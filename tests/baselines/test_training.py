@@ -123,11 +123,15 @@ def test_a_cpu_run_leaves_the_process_floating_point_state_as_it_found_it(tmp_pa
     assert np.nextafter(np.float32(0), np.float32(1)) * np.float32(1) != 0  # numpy sees denormals too
 
 
-def test_resume_equals_an_uninterrupted_run(tmp_path, minari_session_root):
-    full = train(tiny_config(tmp_path / "full", steps=8), tiny_run(tmp_path / "full"), progress=False)
-    part = train(tiny_config(tmp_path / "split", steps=8), tiny_run(tmp_path / "split"), progress=False, stop_after=3)
+@pytest.mark.parametrize("threads", [1, 2])  # the CPU configs run on every core torch is given
+def test_resume_equals_an_uninterrupted_run(tmp_path, minari_session_root, threads):
+    def run(name: str):
+        return tiny_run(tmp_path / name, torch_threads=threads)
+
+    full = train(tiny_config(tmp_path / "full", steps=8), run("full"), progress=False)
+    part = train(tiny_config(tmp_path / "split", steps=8), run("split"), progress=False, stop_after=3)
     assert part.step == 3 and part.stopped_early
-    resumed = train(tiny_config(tmp_path / "split", steps=8), tiny_run(tmp_path / "split"), progress=False)
+    resumed = train(tiny_config(tmp_path / "split", steps=8), run("split"), progress=False)
     assert resumed.step == 8
     a = torch.load(full.out_dir / "train_state.pt", weights_only=True)
     b = torch.load(resumed.out_dir / "train_state.pt", weights_only=True)
@@ -191,6 +195,19 @@ def test_tensorboard_missing_falls_back_to_csv(tmp_path, minari_session_root, mo
     )
     assert result.step == 2 and (tmp_path / "notb" / "log.csv").exists()
     assert "pip install tensorboard" in capsys.readouterr().out
+
+
+def test_the_run_folder_records_the_torch_threads_a_run_used(tmp_path, minari_session_root):
+    import json
+
+    import torch
+
+    train(tiny_config(tmp_path / "default", steps=2), tiny_run(tmp_path / "default"), progress=False)
+    recorded = json.loads((tmp_path / "default" / "config.json").read_text())["run"]["torch_threads"]
+    assert recorded == torch.get_num_threads() >= 1  # 0 in the config leaves torch's count, which is recorded
+    train(tiny_config(tmp_path / "two", steps=2), tiny_run(tmp_path / "two", torch_threads=2), progress=False)
+    assert json.loads((tmp_path / "two" / "config.json").read_text())["run"]["torch_threads"] == 2
+    assert torch.get_num_threads() == 2
 
 
 def test_the_train_command_overrides_the_seed_steps_and_any_key_by_set(tmp_path, minari_session_root):

@@ -328,3 +328,40 @@ def test_scoring_env_is_the_test_split(fake_id, agent_module, no_cards):
     env = gymnasium.make(fake_id, split="test", mode="plan")
     _, info = env.reset(seed=0)
     assert result.episodes[0].steps == int(info["context"].observations[0, 1])
+
+
+def test_the_agent_process_imports_the_factorys_module_before_it_is_asked_to_build(agent_module, tmp_path):
+    """Spawned, the Python host imports the agent's module at once (torch, for a model), so the
+    import overlaps the harness's preparation instead of following it; init still builds the agent."""
+    import time
+
+    from pomdp_plan_bench.scoring.agent_process import AgentClient, Limits
+
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    marks.chmod(0o777)  # the agent may run as another user
+    agent_module(
+        "preloaded_agent",
+        f"""
+import pathlib
+pathlib.Path({str(marks / "imported")!r}).write_text("yes")
+
+def make(task, checkpoint, seed):
+    raise RuntimeError("built")
+""",
+    )
+    client = AgentClient("preloaded_agent:make", "preloaded_agent:make", None, None, 0, Limits())
+    client.spawn()
+    try:
+        deadline = time.monotonic() + 120
+        while not (marks / "imported").exists() and time.monotonic() < deadline and client.alive:
+            time.sleep(0.05)
+        assert (marks / "imported").exists(), "the module was not imported before init"
+    finally:
+        client.kill()
+
+
+def test_a_module_that_fails_to_import_early_still_fails_init_with_its_error(fake_id, agent_module, no_cards):
+    agent_module("broken_at_import", "raise ImportError('the package is missing a file')\n")
+    with pytest.raises(AgentError, match="does not import .*missing a file"):
+        score(_cfg(fake_id, "broken_at_import:make", episodes=1))

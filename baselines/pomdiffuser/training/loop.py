@@ -22,8 +22,8 @@ Files in the run's out dir:
 * ``log.csv``: one row every `log_every` steps (step, loss terms, lr, grad norm, steps/s, and the
   seconds of training in this call, not counting the data load or build).
 * ``config.json``: the resolved experiment config, and beside it (key ``run``) the [run] options
-  this call trained with (the checkpoints store the experiment alone: the options change how a
-  run goes, not what it trains).
+  this call trained with, `torch_threads` the count it used (the checkpoints store the experiment
+  alone: the options change how a run goes, not what it trains).
 """
 
 from __future__ import annotations
@@ -377,7 +377,9 @@ def _train(
         model.autoencoder.requires_grad_(False)
     objective = objective_for(model, step < ae_steps, run, ranks, device)
     if ranks.is_main:
-        (out / "config.json").write_text(json.dumps({**cfg.to_dict(), "run": dataclasses.asdict(run)}, indent=2))
+        # the threads it ran on, not 0: the record says how the run went
+        used = {**dataclasses.asdict(run), "torch_threads": torch.get_num_threads()}
+        (out / "config.json").write_text(json.dumps({**cfg.to_dict(), "run": used}, indent=2))
 
     def save_all() -> None:  # a collective: every rank hands rank 0 its streams' RNG states
         states = _gather(

@@ -2,7 +2,7 @@
 
     [run]
     device = "cpu"          # "auto": cuda if available, else cpu
-    torch_threads = 1
+    torch_threads = 1       # one core, leaving the other to the rest of a shared machine
     checkpoint_every = 250
 
 These options say where and how a run goes (device, threads, budget, logging, numerics), not
@@ -32,7 +32,9 @@ class RunOptions:
     """Device, parallelism, budget, logging and data handling of one training run."""
 
     device: str = "auto"  # "auto": cuda if available, else cpu
-    torch_threads: int = 0  # > 0: torch.set_num_threads (CPU runs on shared machines)
+    # > 0: torch.set_num_threads; 0: torch's default, the cores this process may use (its CPU
+    # affinity, or OMP_NUM_THREADS, which torchrun sets to 1 when it starts several ranks)
+    torch_threads: int = 0
     num_workers: int = 0  # DataLoader workers; 0 samples in the training process (exact resume)
     max_minutes: float = 0.0  # > 0: stop (and checkpoint) after this many minutes of training (not data loading)
     log_every: int = 50
